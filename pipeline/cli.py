@@ -1,0 +1,111 @@
+"""The ``sunshade`` command line: a thin layer over the library.
+
+``run(argv) -> int`` builds the parser, dispatches to the command module's
+``run(args)``, and maps :class:`pipeline.errors.SunshadeError` subclasses to
+their exit codes with a one-line message on stderr.  Command modules are
+imported only to build their sub-parser and must keep heavy imports (rawpy,
+OpenImageIO, colour-science, scikit-image, matplotlib) inside functions, so
+``sunshade --help`` and ``sunshade lab`` start fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from pipeline import __version__
+from pipeline.errors import EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_USAGE, SunshadeError
+
+__all__ = ["run", "main", "build_parser", "COMMAND_MODULES"]
+
+#: Sub-command name -> module providing ``add_parser(subparsers, parents)`` and ``run(args)``.
+COMMAND_MODULES = {
+    "solve": "pipeline.solve",
+    "synth": "synthetic.cli",
+    "lab": "pipeline.lab",
+    "sky": "pipeline.sky",
+    "batch": "pipeline.batch",
+    "summarize": "pipeline.batch",
+}
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that raises instead of exiting, so errors share one exit path."""
+
+    def error(self, message):
+        raise _ArgparseError(f"{self.prog}: {message} (see '{self.prog} --help')")
+
+
+class _ArgparseError(Exception):
+    pass
+
+
+def _common() -> argparse.ArgumentParser:
+    common = _Parser(add_help=False)
+    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                        help="show a traceback on errors")
+    return common
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="sunshade",
+        description="Sun and sky radiometry from photographs: the sun's solid angle "
+                    "from how dark a shadow is, and the radiometry lab it comes from.",
+        parents=[_common()],
+    )
+    parser.add_argument("--version", action="version", version=f"sunshade {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    loaded = {}
+    for name, modname in COMMAND_MODULES.items():
+        module = loaded.get(modname)
+        if module is None:
+            try:
+                module = importlib.import_module(modname)
+            except ModuleNotFoundError as exc:  # a command still being written
+                if exc.name == modname:
+                    continue
+                raise
+            loaded[modname] = module
+        module.add_parser(sub, name=name, parents=[_common()])
+    return parser
+
+
+def run(argv=None) -> int:
+    """Run the command line; returns the exit code (never raises for user errors)."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    debug = "--debug" in argv
+    try:
+        parser = build_parser()
+        try:
+            args = parser.parse_args(argv)
+        except _ArgparseError as exc:
+            print(f"sunshade: error: {exc}", file=sys.stderr)
+            return EXIT_USAGE
+        except SystemExit as exc:  # --help / --version
+            return int(exc.code or 0)
+        if not getattr(args, "command", None):
+            parser.print_help()
+            return EXIT_USAGE
+        return int(args.func(args) or 0)
+    except SunshadeError as exc:
+        if debug:
+            raise
+        print(f"sunshade: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("sunshade: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        return 0
+    except Exception as exc:  # an internal bug: one line, with a pointer to --debug
+        if debug:
+            raise
+        print(f"sunshade: internal error: {type(exc).__name__}: {exc} "
+              "(rerun with --debug for a traceback and please report it)", file=sys.stderr)
+        return EXIT_INTERNAL
+
+
+def main() -> int:
+    return run()

@@ -1,0 +1,213 @@
+"""Settings for ``solve`` (and the commands that reuse it), layered as
+defaults → TOML config file → command-line flags.
+
+A config file may hold the keys at top level or under a ``[solve]`` table;
+keys use underscores or hyphens.  Unknown keys, wrong types and out-of-range
+values are a :class:`~pipeline.errors.ConfigError` naming the key (and the
+closest valid key for a typo).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+from pipeline.errors import ConfigError, UsageError
+
+__all__ = ["Settings", "parse_roi", "load_config", "merge_settings", "SETTING_HELP"]
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Every option of ``solve``; field docs double as ``--help`` text."""
+
+    lit_roi: tuple[int, int, int, int] | None = None
+    shadow_roi: tuple[int, int, int, int] | None = None
+    sun_sky_ratio: float = 300_000.0
+    sun_sky_ratio_sigma: float = 0.0
+    sun_zenith: float = 0.0
+    sky_view_factor: float = 1.0
+    exposure_time: float | None = None
+    f_number: float | None = None
+    iso: float | None = None
+    lit_exposure_time: float | None = None
+    lit_f_number: float | None = None
+    lit_iso: float | None = None
+    shadow_exposure_time: float | None = None
+    shadow_f_number: float | None = None
+    shadow_iso: float | None = None
+    colourspace: str = "sRGB"
+    clip_threshold: float = 0.98
+    max_clipped_fraction: float = 0.02
+    bootstrap: int = 2000
+    confidence: float = 0.95
+    seed: int = 0
+    max_megapixels: float = 400.0
+
+    def exposure_overrides(self, which: str) -> dict[str, float]:
+        """Per-image flags win over the shared ones (``lit_iso`` over ``iso``)."""
+        out = {}
+        for name in ("exposure_time", "f_number", "iso"):
+            value = getattr(self, f"{which}_{name}")
+            if value is None:
+                value = getattr(self, name)
+            if value is not None:
+                out[name] = value
+        return out
+
+
+SETTING_HELP = {
+    "lit_roi": "lit region X,Y,W,H [px]",
+    "shadow_roi": "shadow region X,Y,W,H [px]",
+    "sun_sky_ratio": "sun/sky luminance ratio rho = L_sun/L_sky [1] (default 300000)",
+    "sun_sky_ratio_sigma": "relative 1-sigma uncertainty of rho [1], e.g. 0.2",
+    "sun_zenith": "solar zenith angle [deg] (default 0: sun overhead)",
+    "sky_view_factor": "fraction of the sky the shadowed point sees, in (0, 1] (default 1)",
+    "exposure_time": "exposure time [s] for both images (overrides metadata)",
+    "f_number": "f-number N for both images (overrides metadata)",
+    "iso": "ISO speed for both images (overrides metadata)",
+    "colourspace": "RGB colourspace of linear RGB input (default sRGB; e.g. ACEScg, ITU-R BT.2020)",
+    "clip_threshold": "fraction of the white level above which a raw value counts as clipped (default 0.98)",
+    "max_clipped_fraction": "fail when more than this fraction of a region is clipped (default 0.02)",
+    "bootstrap": "bootstrap resamples for the 95%% interval (default 2000)",
+    "confidence": "confidence level of the interval (default 0.95)",
+    "seed": "random seed of the bootstrap (default 0)",
+    "max_megapixels": "refuse frames whose declared size exceeds this [MP] (default 400)",
+}
+
+_RANGES = {
+    "sun_sky_ratio": (0.0, math.inf, "open"),
+    "sun_sky_ratio_sigma": (0.0, 10.0, "closed"),
+    "sun_zenith": (0.0, 90.0, "right-open"),
+    "sky_view_factor": (0.0, 1.0, "left-open"),
+    "clip_threshold": (0.0, 1.0, "left-open"),
+    "max_clipped_fraction": (0.0, 1.0, "closed"),
+    "bootstrap": (0, 1_000_000, "closed"),
+    "confidence": (0.0, 1.0, "open"),
+    "max_megapixels": (0.0, math.inf, "open"),
+}
+for _n in ("exposure_time", "f_number", "iso"):
+    for _p in ("", "lit_", "shadow_"):
+        _RANGES[_p + _n] = (0.0, math.inf, "open")
+
+
+def parse_roi(text: Any, *, name: str = "roi") -> tuple[int, int, int, int]:
+    """Parse ``"X,Y,W,H"`` (or a 4-sequence) into four ints [px]; W, H > 0."""
+    if isinstance(text, str):
+        parts = [p.strip() for p in text.replace(" ", ",").split(",") if p.strip()]
+    elif isinstance(text, (list, tuple)):
+        parts = list(text)
+    else:
+        raise UsageError(f"{name} must be X,Y,W,H in pixels, got {text!r}")
+    try:
+        values = tuple(int(str(p)) for p in parts)
+    except ValueError:
+        raise UsageError(f"{name} must be four integers X,Y,W,H in pixels, got {text!r}") from None
+    if len(values) != 4:
+        raise UsageError(f"{name} must be four integers X,Y,W,H in pixels, got {text!r}")
+    x, y, w, h = values
+    if x < 0 or y < 0:
+        raise UsageError(f"{name} origin must be >= 0, got X={x}, Y={y}")
+    if w <= 0 or h <= 0:
+        raise UsageError(f"{name} must have a positive size, got W={w}, H={h}")
+    return values
+
+
+def _coerce(name: str, value: Any, *, source: str) -> Any:
+    fdef = {f.name: f for f in fields(Settings)}[name]
+    typ = fdef.type
+    err = ConfigError if source != "flag" else UsageError
+    label = f"'{name}'" if source != "flag" else "--" + name.replace("_", "-")
+    if name.endswith("_roi"):
+        if value is None:
+            return None
+        try:
+            return parse_roi(value, name=label)
+        except UsageError as exc:
+            raise err(exc.message) from None
+    if value is None:
+        if "None" in str(typ):
+            return None
+        raise err(f"{label} must not be empty")
+    if "str" in str(typ) and not isinstance(value, str):
+        raise err(f"{label} must be a string, got {value!r}")
+    if "int" in str(typ) and "float" not in str(typ):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise err(f"{label} must be an integer, got {value!r}")
+    elif "float" in str(typ):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise err(f"{label} must be a number, got {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise err(f"{label} must be finite, got {value!r}")
+    if name in _RANGES:
+        lo, hi, kind = _RANGES[name]
+        ok_lo = value > lo if kind in ("open", "left-open") else value >= lo
+        ok_hi = value < hi if kind in ("open", "right-open") else value <= hi
+        if not (ok_lo and ok_hi):
+            lb = "(" if kind in ("open", "left-open") else "["
+            rb = ")" if kind in ("open", "right-open") else "]"
+            raise err(f"{label} must be in {lb}{lo:g}, {hi:g}{rb}, got {value!r}")
+    return value
+
+
+def load_config(path: str | Path) -> dict[str, Any]:
+    """Read a TOML settings file into a validated ``{field: value}`` dict.
+
+    Raises
+    ------
+    ConfigError
+        For a missing or malformed file, an unknown key or a bad value.
+    """
+    import tomllib
+
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError("config file not found; give the path of a TOML file "
+                          "(examples in configs/)", path=p) from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"not valid TOML ({exc}); fix the syntax", path=p) from None
+    except OSError as exc:
+        raise ConfigError(f"cannot read config ({exc.strerror})", path=p) from None
+    table = dict(data.get("solve", {})) if isinstance(data.get("solve"), dict) else {}
+    for key, value in data.items():
+        if key == "solve" or isinstance(value, dict):
+            continue  # other commands' tables are theirs to validate
+        table.setdefault(key, value)
+    return validate_mapping(table, source=str(p))
+
+
+def validate_mapping(table: dict[str, Any], *, source: str) -> dict[str, Any]:
+    names = [f.name for f in fields(Settings)]
+    out = {}
+    for raw_key, value in table.items():
+        key = str(raw_key).replace("-", "_")
+        if key not in names:
+            close = difflib.get_close_matches(key, names, n=1)
+            hint = f"; did you mean '{close[0]}'?" if close else f"; valid keys: {', '.join(names)}"
+            raise ConfigError(f"unknown key '{raw_key}'{hint}", path=source)
+        try:
+            out[key] = _coerce(key, value, source="config")
+        except ConfigError as exc:
+            raise ConfigError(exc.message, path=source) from None
+    return out
+
+
+def merge_settings(*, config: dict[str, Any] | None = None,
+                   flags: dict[str, Any] | None = None) -> Settings:
+    """Defaults, then the config file's values, then the flags that were given."""
+    values: dict[str, Any] = {}
+    values.update(config or {})
+    for key, value in (flags or {}).items():
+        if value is not None:
+            values[key] = _coerce(key, value, source="flag")
+    try:
+        return dataclasses.replace(Settings(), **values)
+    except TypeError as exc:  # pragma: no cover - guarded by validate_mapping
+        raise ConfigError(str(exc)) from None

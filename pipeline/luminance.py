@@ -1,0 +1,198 @@
+"""Luminance: camera (or file) RGB → CIE Y, on the sample grid.
+
+A *sample* is the unit every later stage works on: one CFA repeat tile of a
+RAW file (2×2 for Bayer: R, the mean of the two G, B; 6×6 for X-Trans), or
+one pixel of an RGB image.  Because Y is a linear function of camera RGB, the
+mean of Y over a region equals Y of the mean RGB, so no demosaic is needed
+for a region statistic.  Luminance is the Y row of the camera's own
+camera→XYZ matrix: the green channel, or an RGB average, weighs the bluer sky
+and the yellower sun differently from the eye and gives a wrong ratio.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "Samples",
+    "samples",
+    "rgb_to_xyz_matrix",
+    "srgb_decode",
+    "camera_to_luminance",
+]
+
+
+def rgb_to_xyz_matrix(colourspace: str = "sRGB") -> tuple[np.ndarray, str]:
+    """RGB→XYZ matrix of a named colourspace and a description of its source.
+
+    "sRGB" (and its aliases) is answered from a constant without importing
+    colour-science; any other name is looked up in colour-science's
+    ``RGB_COLOURSPACES`` (e.g. "ACEScg", "ITU-R BT.2020", "Display P3").
+    """
+    from pipeline.decode import SRGB_TO_XYZ
+    from pipeline.errors import UsageError
+
+    if colourspace.replace(" ", "").lower() in ("srgb", "rec709", "rec.709", "itu-rbt.709", "bt709",
+                                                "linearsrgb", "lin_rec709"):
+        return SRGB_TO_XYZ.copy(), "sRGB / ITU-R BT.709 primaries (D65)"
+    import colour
+
+    try:
+        space = colour.RGB_COLOURSPACES[colourspace]
+    except KeyError:
+        names = sorted(k for k in colour.RGB_COLOURSPACES.keys() if k[:1].isalpha())
+        raise UsageError(f"unknown colourspace '{colourspace}'; choose one of colour-science's "
+                         f"RGB_COLOURSPACES, e.g. sRGB, ACEScg, ITU-R BT.2020 "
+                         f"({len(names)} names)") from None
+    return np.asarray(space.matrix_RGB_to_XYZ, dtype=np.float64), f"{space.name} (colour-science)"
+
+
+def srgb_decode(values: np.ndarray) -> np.ndarray:
+    """Linearise sRGB-encoded values with colour-science's IEC 61966-2-1 curve.
+
+    Parameters
+    ----------
+    values
+        Encoded values in [0, 1], any shape.
+
+    Returns
+    -------
+    numpy.ndarray
+        Linear values, float32.
+    """
+    import colour
+
+    return np.asarray(colour.cctf_decoding(np.asarray(values, dtype=np.float64), function="sRGB"),
+                      dtype=np.float32)
+
+
+def camera_to_luminance(rgb: np.ndarray, camera_to_xyz: np.ndarray) -> np.ndarray:
+    """CIE Y of camera RGB: ``rgb @ camera_to_xyz[1]``.
+
+    Parameters
+    ----------
+    rgb
+        (..., 3) camera RGB.
+    camera_to_xyz
+        (3, 3) camera→XYZ matrix.
+
+    Returns
+    -------
+    numpy.ndarray
+        (...) luminance, in the dtype of ``rgb`` when it is floating point.
+    """
+    rgb = np.asarray(rgb)
+    dtype = rgb.dtype if rgb.dtype.kind == "f" else np.float64
+    return rgb @ np.asarray(camera_to_xyz[1], dtype=dtype)
+
+
+@dataclass
+class Samples:
+    """A rectangle of the sample grid with its rejection masks.
+
+    Attributes
+    ----------
+    rgb
+        (h, w, 3) float32 camera RGB: black-subtracted DN for RAW (negative
+        values kept: clipping them at zero would bias a dark shadow's mean),
+        linear values for RGB images.
+    clipped
+        (h, w) bool: a site/channel at or above the clipping level.
+    floor
+        (h, w) bool: a site at the ADC floor (raw value 0 with a black level
+        above 0; an 8-bit 0) — excluded.
+    at_floor
+        (h, w) bool: a site at raw 0 in a file whose black level is 0, where
+        the floor cannot be told from signal: counted, kept, warned about.
+    nonfinite
+        (h, w) bool: NaN or infinite values.
+    origin
+        (x, y) of the rectangle's top-left corner [px of the file].
+    unit
+        Side of a sample [px].
+    """
+
+    rgb: np.ndarray
+    clipped: np.ndarray
+    floor: np.ndarray
+    at_floor: np.ndarray
+    nonfinite: np.ndarray
+    origin: tuple[int, int]
+    unit: int
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.rgb.shape[:2]
+
+    @property
+    def rejected(self) -> np.ndarray:
+        return self.clipped | self.floor | self.nonfinite
+
+
+def samples(image, rect: tuple[int, int, int, int] | None = None, *,
+            clip_threshold: float = 0.98) -> Samples:
+    """Camera RGB on the sample grid for a rectangle of an image.
+
+    Parameters
+    ----------
+    image
+        A :class:`pipeline.decode.Image`.
+    rect
+        (x, y, w, h) [px], already aligned to the CFA tile (see
+        :func:`pipeline.regions.align_roi`); None for the whole frame.
+    clip_threshold
+        A raw value at or above ``black + clip_threshold · (white − black)``
+        counts as clipped [1]; for integer RGB files, a value at or above
+        ``clip_threshold`` of full scale.
+
+    Returns
+    -------
+    Samples
+        Only the rectangle's pixels are read.
+    """
+    u = image.unit
+    if rect is None:
+        rect = (0, 0, (image.width // u) * u, (image.height // u) * u)
+    x0, y0, w, h = rect
+    if image.kind == "raw":
+        return _raw_samples(image, x0, y0, w, h, clip_threshold)
+    rgb = image.rgb[y0:y0 + h, x0:x0 + w]
+    nonfinite = ~np.isfinite(rgb).all(axis=2)
+    if image.clip_level is not None:
+        clipped = (rgb >= clip_threshold * image.clip_level).any(axis=2)
+        floor = (rgb <= 0).any(axis=2) & ~nonfinite
+    else:
+        clipped = np.zeros(rgb.shape[:2], dtype=bool)
+        floor = np.zeros(rgb.shape[:2], dtype=bool)
+    return Samples(rgb=rgb, clipped=clipped, floor=floor,
+                   at_floor=np.zeros(rgb.shape[:2], dtype=bool), nonfinite=nonfinite,
+                   origin=(x0, y0), unit=1)
+
+
+def _raw_samples(image, x0, y0, w, h, clip_threshold) -> Samples:
+    p = image.unit
+    sub = image.mosaic[y0:y0 + h, x0:x0 + w]
+    hs, ws = h // p, w // p
+    rgb = np.zeros((hs, ws, 3), dtype=np.float32)
+    clipped = np.zeros((hs, ws), dtype=bool)
+    floor = np.zeros((hs, ws), dtype=bool)
+    at_floor = np.zeros((hs, ws), dtype=bool)
+    pattern = image.pattern
+    counts = np.bincount(pattern.ravel(), minlength=3)
+    white = float(image.white)
+    for i in range(p):
+        for j in range(p):
+            site = sub[i::p, j::p][:hs, :ws]
+            c = int(pattern[i, j])
+            b = float(image.black[i, j])
+            clipped |= site >= b + clip_threshold * (white - b)
+            if b > 0:
+                floor |= site == 0
+            else:
+                at_floor |= site == 0
+            acc = rgb[..., c]
+            acc += (site.astype(np.float32) - np.float32(b)) * np.float32(1.0 / counts[c])
+    return Samples(rgb=rgb, clipped=clipped, floor=floor, at_floor=at_floor,
+                   nonfinite=np.zeros((hs, ws), dtype=bool), origin=(x0, y0), unit=p)

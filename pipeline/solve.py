@@ -1,0 +1,255 @@
+"""``sunshade solve``: decode → exposure → luminance → regions → sun → report.
+
+Two ways in:
+
+* a pair ``sunshade solve LIT SHADOW``: the same target photographed in sun
+  and in shadow (whole frames by default, ``--lit-roi``/``--shadow-roi`` to
+  crop each);
+* one image with ``--lit-roi X,Y,W,H --shadow-roi X,Y,W,H``.
+
+Each image is decoded, measured and released before the next is read, so a
+pair of 24 MP frames never holds more than one frame's buffers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+from pipeline.config import SETTING_HELP, Settings, load_config, merge_settings
+from pipeline.errors import UsageError
+
+__all__ = ["Solution", "solve", "add_parser", "run", "settings_from_args"]
+
+
+@dataclass
+class Solution:
+    """Everything ``solve`` measured and inferred."""
+
+    lit: Any
+    shadow: Any
+    sun: Any
+    kinds: tuple[str, str]
+    matrix_sources: tuple[str, str]
+    warnings: list[str]
+    settings: Settings
+    truth: dict | None = None
+    extra: dict = field(default_factory=dict)
+    extra_rows: list = field(default_factory=list)
+
+
+def _reconcile_exposures(lit_exp, shadow_exp, lit_path, shadow_path, warnings):
+    """A value missing in either image is dropped from both, with a warning.
+
+    Using it on one side only would scale one image by, say, its ISO and the
+    other by 1.  Dropping it assumes the missing setting was equal in both —
+    which the warning says.
+    """
+    from pipeline.exposure import Exposure
+
+    names = {"exposure_time": ("exposure time", "--exposure-time"),
+             "f_number": ("f-number", "--f-number"), "iso": ("ISO", "--iso")}
+    same_file = lit_path == shadow_path
+    lit_vals = {n: getattr(lit_exp, n) for n in names}
+    sh_vals = {n: getattr(shadow_exp, n) for n in names}
+    for n, (label, flag) in names.items():
+        if lit_vals[n] is None or sh_vals[n] is None:
+            if not same_file:
+                which = [str(p) for p, v in ((lit_path, lit_vals[n]), (shadow_path, sh_vals[n]))
+                         if v is None]
+                warnings.append(f"{' and '.join(which)}: no {label} in the metadata and no {flag}: "
+                                f"assumed equal in both images")
+            lit_vals[n] = sh_vals[n] = None
+    lit_new = Exposure(**lit_vals, sources=dict(lit_exp.sources))
+    sh_new = Exposure(**sh_vals, sources=dict(shadow_exp.sources))
+    return lit_new, sh_new
+
+
+def solve(lit_path, shadow_path=None, settings: Settings | None = None, *,
+          truth: dict | None = None) -> Solution:
+    """Run the pipeline on a pair or on one image with two ROIs.
+
+    Parameters
+    ----------
+    lit_path
+        The lit image (or the single image).
+    shadow_path
+        The shadow image, or None for a single image.
+    settings
+        :class:`pipeline.config.Settings`; defaults if None.
+    truth
+        Optional ground-truth dict (a synthetic ``truth.json``) to compare with.
+
+    Returns
+    -------
+    Solution
+
+    Raises
+    ------
+    pipeline.errors.SunshadeError
+        Any problem with the input, with a one-line message.
+    """
+    from pipeline.decode import read_image
+    from pipeline.exposure import apply_overrides
+    from pipeline.regions import measure
+    from pipeline.sun import SunParams, infer
+
+    st = settings or Settings()
+    warnings: list[str] = []
+    single = shadow_path is None
+    if single and (st.lit_roi is None or st.shadow_roi is None):
+        try:
+            from pipeline import segment  # automatic regions (single photo)
+        except ModuleNotFoundError:
+            raise UsageError("one image needs --lit-roi X,Y,W,H and --shadow-roi X,Y,W,H "
+                             "(or give a LIT SHADOW pair)") from None
+        return segment.solve_auto(lit_path, st, truth=truth)
+
+    def load(path):
+        img = read_image(path, max_megapixels=st.max_megapixels, colourspace=st.colourspace)
+        warnings.extend(img.warnings)
+        return img
+
+    def stats(img, name, roi, exposure):
+        r = measure(img, name=name, roi=roi, exposure=exposure, clip_threshold=st.clip_threshold,
+                    max_clipped_fraction=st.max_clipped_fraction)
+        warnings.extend(r.warnings)
+        return r
+
+    lit_img = load(lit_path)
+    lit_exp = apply_overrides(lit_img.exposure, st.exposure_overrides("lit"))
+    if single:
+        sh_exp = lit_exp
+        lit = stats(lit_img, "lit", st.lit_roi, lit_exp)
+        shadow = stats(lit_img, "shadow", st.shadow_roi, sh_exp)
+        sh_img = lit_img  # one image: its exposure cancels in the ratio
+    else:
+        # The lit image's statistics are taken before the shadow image is read,
+        # so only one frame's buffers are alive at a time.
+        lit_pre = stats(lit_img, "lit", st.lit_roi, lit_exp)
+        kinds0, src0 = lit_img.kind, lit_img.matrix_source
+        lit_img.release()
+        sh_img = load(shadow_path)
+        sh_exp = apply_overrides(sh_img.exposure, st.exposure_overrides("shadow"))
+        lit_exp2, sh_exp2 = _reconcile_exposures(lit_exp, sh_exp, lit_img.path, sh_img.path, warnings)
+        shadow = stats(sh_img, "shadow", st.shadow_roi, sh_exp2)
+        lit = replace(lit_pre, exposure=lit_exp2,
+                      mean_luminance=lit_pre.mean_value * lit_exp2.scale,
+                      mean_xyz=tuple(v / lit_exp.scale * lit_exp2.scale for v in lit_pre.mean_xyz))
+        if kinds0 != sh_img.kind:
+            warnings.append(f"the lit image is {kinds0} and the shadow image {sh_img.kind}: their "
+                            "units differ unless both were calibrated alike")
+        lit_img_kind, lit_src = kinds0, src0
+        sh_img.release()
+    params = SunParams(sun_sky_ratio=st.sun_sky_ratio, sun_sky_ratio_sigma=st.sun_sky_ratio_sigma,
+                       zenith_deg=st.sun_zenith, sky_view_factor=st.sky_view_factor,
+                       bootstrap=st.bootstrap, confidence=st.confidence, seed=st.seed)
+    sun = infer(lit, shadow, params)
+    warnings.extend(sun.warnings)
+    if single:
+        lit_img_kind, lit_src = lit_img.kind, lit_img.matrix_source
+    sol = Solution(lit=lit, shadow=shadow, sun=sun, kinds=(lit_img_kind, sh_img.kind),
+                   matrix_sources=(lit_src, sh_img.matrix_source), warnings=warnings, settings=st)
+    if truth is not None:
+        sol.truth = compare_with_truth(sol, truth)
+    return sol
+
+
+def compare_with_truth(sol: Solution, truth: dict) -> dict:
+    """Errors of the result against a synthetic scene's ``truth.json``."""
+    out = {k: truth[k] for k in ("sun_solid_angle_sr", "ratio_lit_shadow", "sun_sky_luminance_ratio",
+                                 "sun_zenith_deg", "sky_view_factor") if k in truth}
+    om = truth.get("sun_solid_angle_sr")
+    if om:
+        out["sun_solid_angle_error_percent"] = 100 * (sol.sun.sun_solid_angle_sr / om - 1)
+        lo, hi = sol.sun.sun_solid_angle_ci_sr
+        out["truth_inside_ci95"] = bool(lo <= om <= hi) if math.isfinite(lo) else None
+    k = truth.get("ratio_lit_shadow")
+    if k:
+        out["ratio_lit_shadow_error_percent"] = 100 * (sol.sun.ratio_lit_shadow / k - 1)
+    return out
+
+
+# --------------------------------------------------------------------------- CLI
+
+_FLAG_TYPES = {f.name: f.type for f in fields(Settings)}
+
+
+def add_solve_options(parser: argparse.ArgumentParser) -> None:
+    """The options of ``solve``, shared by ``batch``: every default is None so
+    that only the flags actually given override the config file."""
+    g = parser.add_argument_group("model")
+    for name in ("sun_sky_ratio", "sun_sky_ratio_sigma", "sun_zenith", "sky_view_factor"):
+        g.add_argument("--" + name.replace("_", "-"), dest=name, type=float, default=None,
+                       metavar="X", help=SETTING_HELP[name])
+    g = parser.add_argument_group("regions")
+    g.add_argument("--lit-roi", dest="lit_roi", default=None, metavar="X,Y,W,H", help=SETTING_HELP["lit_roi"])
+    g.add_argument("--shadow-roi", dest="shadow_roi", default=None, metavar="X,Y,W,H",
+                   help=SETTING_HELP["shadow_roi"])
+    g.add_argument("--clip-threshold", dest="clip_threshold", type=float, default=None, metavar="F",
+                   help=SETTING_HELP["clip_threshold"])
+    g.add_argument("--max-clipped-fraction", dest="max_clipped_fraction", type=float, default=None,
+                   metavar="F", help=SETTING_HELP["max_clipped_fraction"])
+    g = parser.add_argument_group("exposure (override or supply the metadata)")
+    for prefix in ("", "lit_", "shadow_"):
+        for name, mv in (("exposure_time", "S"), ("f_number", "N"), ("iso", "ISO")):
+            key = prefix + name
+            g.add_argument("--" + key.replace("_", "-"), dest=key, type=float, default=None, metavar=mv,
+                           help=SETTING_HELP.get(key, f"{name.replace('_', ' ')} of the {prefix[:-1]} image"))
+    g = parser.add_argument_group("input and statistics")
+    g.add_argument("--colourspace", "--colorspace", dest="colourspace", default=None, metavar="NAME",
+                   help=SETTING_HELP["colourspace"])
+    g.add_argument("--bootstrap", dest="bootstrap", type=int, default=None, metavar="N",
+                   help=SETTING_HELP["bootstrap"])
+    g.add_argument("--confidence", dest="confidence", type=float, default=None, metavar="P",
+                   help=SETTING_HELP["confidence"])
+    g.add_argument("--seed", dest="seed", type=int, default=None, metavar="N", help=SETTING_HELP["seed"])
+    g.add_argument("--max-megapixels", dest="max_megapixels", type=float, default=None, metavar="MP",
+                   help=SETTING_HELP["max_megapixels"])
+    parser.add_argument("--config", default=None, metavar="FILE",
+                        help="TOML file of settings (see configs/); flags win over it")
+
+
+def settings_from_args(args: argparse.Namespace) -> Settings:
+    config = load_config(args.config) if getattr(args, "config", None) else {}
+    flags = {f.name: getattr(args, f.name, None) for f in fields(Settings)}
+    return merge_settings(config=config, flags=flags)
+
+
+def add_parser(subparsers, *, name: str = "solve", parents=()):
+    p = subparsers.add_parser(
+        name, parents=list(parents), help="infer the sun's solid angle from a lit/shadow pair or one photo",
+        description="Infer the sun's solid angle from the lit/shadow illuminance ratio "
+                    "(Levoy's exercise): Omega = (k V - 1) pi / (rho cos zenith).")
+    p.add_argument("images", nargs="+", metavar="IMAGE",
+                   help="LIT SHADOW (a pair), or one IMAGE with --lit-roi and --shadow-roi")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    p.add_argument("--truth", metavar="FILE", default=None,
+                   help="a synthetic scene's truth.json to compare the answer with")
+    add_solve_options(p)
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    from pipeline.report import dumps, format_table, solution_to_dict
+
+    if len(args.images) > 2:
+        raise UsageError(f"solve takes one or two images, got {len(args.images)}; "
+                         "use 'sunshade batch' for many")
+    settings = settings_from_args(args)
+    truth = None
+    if args.truth:
+        try:
+            truth = json.loads(Path(args.truth).read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise UsageError(f"{args.truth}: cannot read the truth file ({exc})") from None
+    lit = args.images[0]
+    shadow = args.images[1] if len(args.images) == 2 else None
+    sol = solve(lit, shadow, settings, truth=truth)
+    print(dumps(solution_to_dict(sol)) if args.json else format_table(sol))
+    return 0
