@@ -1,0 +1,54 @@
+"""Synthetic scenes with a known answer, a RAW camera model and file writers.
+
+A Lambertian, textured ground lit by a sun of solid angle :math:`\\Omega`
+and a uniform sky, rendered through a linear Bayer camera that uses a real
+camera's DNG colour matrix, and written as DNG / OpenEXR / TIFF / JPEG with
+a ``truth.json`` sidecar that holds the answer (:math:`k`, :math:`\\Omega`,
+and what a green-channel method would measure instead).
+
+Submodules
+----------
+:mod:`synthetic.camera`
+    ``CameraModel``, ``Exposure``, ``CAMERAS`` presets.
+:mod:`synthetic.scene`
+    ``SceneParams``, ``render_pair``, ``render_single``.
+:mod:`synthetic.writers`
+    ``write_dng``, ``write_exr``, ``write_tiff``, ``write_jpeg``.
+:mod:`synthetic.make`
+    ``make_pair``, ``make_single``: files plus ``truth.json``.
+:mod:`synthetic.cli`
+    ``sunshade synth``.
+
+Importing this package is cheap: the heavy modules load on first use, so
+``sunshade --help`` does not pay for numpy, OpenImageIO or colour-science.
+
+Examples
+--------
+>>> import synthetic, tempfile
+>>> truth = synthetic.make_pair(tempfile.mkdtemp(), seed=1, size=(64, 48))
+>>> round(truth["ratio_lit_shadow"], 3)
+6.632
+"""
+
+from __future__ import annotations
+
+import importlib
+
+__all__ = ["make_pair", "make_single", "camera", "scene", "writers", "make"]
+
+_LAZY = {"make_pair": ("synthetic.make", "make_pair"),
+         "make_single": ("synthetic.make", "make_single")}
+_SUBMODULES = {"camera", "scene", "writers", "make", "cli"}
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        module, attr = _LAZY[name]
+        return getattr(importlib.import_module(module), attr)
+    if name in _SUBMODULES:
+        return importlib.import_module(f"synthetic.{name}")
+    raise AttributeError(f"module 'synthetic' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))
