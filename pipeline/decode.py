@@ -51,14 +51,15 @@ RAW_EXTENSIONS = frozenset(
 LINEAR_EXTENSIONS = frozenset(".exr .hdr .pic .pfm .tif .tiff".split())
 DISPLAY_EXTENSIONS = frozenset(".jpg .jpeg .png .webp .bmp .gif".split())
 
-#: Linear sRGB / ITU-R BT.709 (D65) to CIE XYZ, IEC 61966-2-1:1999 (equal to
-#: colour-science's ``RGB_COLOURSPACES['sRGB'].matrix_RGB_to_XYZ``, tested); kept
-#: here so linear sRGB input never pays for importing colour-science.
+#: Linear sRGB / ITU-R BT.709 (D65) to CIE XYZ as IEC 61966-2-1:1999 publishes it
+#: (four decimals; the same array as colour-science's
+#: ``RGB_COLOURSPACES['sRGB'].matrix_RGB_to_XYZ``, tested), kept here so linear
+#: sRGB input never pays for importing colour-science.
 SRGB_TO_XYZ = np.array(
     [
-        [0.4123907992659595, 0.3575843393838780, 0.1804807884018343],
-        [0.2126390058715104, 0.7151686787677560, 0.0721923153607337],
-        [0.0193308187155918, 0.1191947797946260, 0.9505321522496606],
+        [0.4124, 0.3576, 0.1805],
+        [0.2126, 0.7152, 0.0722],
+        [0.0193, 0.1192, 0.9505],
     ]
 )
 

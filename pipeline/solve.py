@@ -56,14 +56,19 @@ def _reconcile_exposures(lit_exp, shadow_exp, lit_path, shadow_path, warnings):
     same_file = lit_path == shadow_path
     lit_vals = {n: getattr(lit_exp, n) for n in names}
     sh_vals = {n: getattr(shadow_exp, n) for n in names}
-    for n, (label, flag) in names.items():
+    dropped: dict[tuple[str, ...], list[str]] = {}
+    for n in names:
         if lit_vals[n] is None or sh_vals[n] is None:
-            if not same_file:
-                which = [str(p) for p, v in ((lit_path, lit_vals[n]), (shadow_path, sh_vals[n]))
-                         if v is None]
-                warnings.append(f"{' and '.join(which)}: no {label} in the metadata and no {flag}: "
-                                f"assumed equal in both images")
+            which = tuple(str(p) for p, v in ((lit_path, lit_vals[n]), (shadow_path, sh_vals[n]))
+                          if v is None)
+            dropped.setdefault(which, []).append(n)
             lit_vals[n] = sh_vals[n] = None
+    if not same_file:
+        for which, missing in dropped.items():
+            labels = ", ".join(names[n][0] for n in missing)
+            flags = "/".join(names[n][1] for n in missing)
+            warnings.append(f"{' and '.join(which)}: no {labels} in the metadata and no {flags}: "
+                            "assumed equal in both images")
     lit_new = Exposure(**lit_vals, sources=dict(lit_exp.sources))
     sh_new = Exposure(**sh_vals, sources=dict(shadow_exp.sources))
     return lit_new, sh_new
