@@ -32,11 +32,13 @@ scipy is imported inside the functions so that importing this module (and
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
 __all__ = [
     "IntegrationResult",
+    "integrate_box",
     "integrate_sphere",
     "integrate_hemisphere",
 ]
@@ -100,6 +102,94 @@ def _pieces(lo, hi, breaks, name):
     inner = sorted(float(b) for b in breaks if lo < float(b) < hi)
     edges = [lo, *inner, hi]
     return [(a, b) for a, b in zip(edges[:-1], edges[1:]) if b > a]
+
+
+@lru_cache(maxsize=16)
+def _sobol_points(d, m, replicates, seed):
+    """Scrambled Sobol' point sets, cached: the lab's root finders call the QMC
+    estimator dozens of times with the same points, and reusing them also makes
+    the estimate a smooth, deterministic function of the domain."""
+    from scipy.stats import qmc
+
+    rng = np.random.default_rng(seed)
+    # bits=52: with scipy's default 30 bits every point is a multiple of 2**-30,
+    # which biases each estimate by ~1e-9 relative, far above the standard
+    # error of a smooth integrand; 64 bits scrambles worse (measured: 1e4 x the
+    # standard error of 52 bits on a sine).
+    pts = np.stack([qmc.Sobol(d=d, scramble=True, bits=52, rng=rng).random_base2(m)
+                    for _ in range(replicates)])
+    pts.setflags(write=False)
+    return pts
+
+
+def integrate_box(func, lower, upper, *, method="quadrature", rtol=1e-10, atol=0.0,
+                  n=4096, replicates=16, seed=0, max_subdivisions=10_000):
+    """Integrate a vectorised ``func(x)`` over the box ``lower <= x <= upper``.
+
+    The engine under :func:`integrate_sphere`, for integrals that are not over
+    directions (an emitting area, an infinite plane).
+
+    Parameters
+    ----------
+    func
+        Callable taking ``x`` of shape ``(m, d)`` and returning shape
+        ``(m,)`` or ``(m, ...)``.
+    lower, upper
+        Box corners, length ``d``; quadrature accepts infinite limits, QMC
+        needs finite ones.
+    method
+        ``"quadrature"`` (adaptive Gauss-Kronrod product cubature, the error
+        is its estimate) or ``"qmc"`` (``replicates`` scrambled Sobol' sets of
+        ``n`` points, rounded up to a power of two; the error is the standard
+        error of their mean).
+    rtol, atol, max_subdivisions
+        Quadrature tolerances [1] and [units of the result], subdivision cap.
+    n, replicates, seed
+        QMC sample size per replicate, number of replicates (>= 2), seed.
+
+    Returns
+    -------
+    IntegrationResult
+
+    Examples
+    --------
+    >>> r = integrate_box(lambda x: x[:, 0] * x[:, 1], [0, 0], [1, 2])
+    >>> round(float(r.value), 12)
+    1.0
+    """
+    lo = np.asarray(lower, dtype=np.float64)
+    hi = np.asarray(upper, dtype=np.float64)
+    if lo.shape != hi.shape or lo.ndim != 1:
+        raise ValueError(f"lower and upper must be 1-D of equal length, got {lo.shape}, {hi.shape}")
+    if np.any(hi < lo):
+        raise ValueError(f"upper must be >= lower, got lower={lower!r}, upper={upper!r}")
+    if method == "quadrature":
+        from scipy.integrate import cubature
+
+        res = cubature(lambda x: np.asarray(func(x), dtype=np.float64), lo, hi, rule="gk21",
+                       rtol=rtol, atol=atol, max_subdivisions=max_subdivisions)
+        # gk21 product rule: 21**d points per region evaluated (the parent and two halves).
+        evals = 21 ** lo.size * (1 + 2 * int(res.subdivisions))
+        return IntegrationResult(res.estimate, res.error, "quadrature", evals)
+    if method == "qmc":
+        if replicates < 2:
+            raise ValueError(f"replicates must be >= 2 for a standard error, got {replicates!r}")
+        if n < 2:
+            raise ValueError(f"n must be >= 2, got {n!r}")
+        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+            raise ValueError("qmc needs finite lower and upper limits; map the domain first")
+        m = int(np.ceil(np.log2(n)))
+        pts = _sobol_points(lo.size, m, int(replicates), seed)
+        measure = float(np.prod(hi - lo))
+        estimates = np.stack([measure * np.mean(np.asarray(func(lo + u * (hi - lo)),
+                                                           dtype=np.float64), axis=0)
+                              for u in pts])
+        value = estimates.mean(axis=0)
+        error = estimates.std(axis=0, ddof=1) / np.sqrt(replicates)
+        if np.ndim(value) == 0:
+            value, error = float(value), float(error)
+        return IntegrationResult(value, error, "qmc", int(replicates) * 2**m)
+    raise ValueError(f"method must be 'quadrature' or 'qmc', got {method!r}")
 
 
 def integrate_sphere(func, *, weight="none", normal=None, zenith_limits=(0.0, np.pi),
@@ -189,47 +279,37 @@ def integrate_sphere(func, *, weight="none", normal=None, zenith_limits=(0.0, np
     tpieces = _pieces(*zenith_limits, zenith_breaks, "zenith_limits")
     ppieces = _pieces(*azimuth_limits, azimuth_breaks, "azimuth_limits")
 
-    if method == "quadrature":
-        from scipy.integrate import cubature
+    if method not in ("quadrature", "qmc"):
+        raise ValueError(f"method must be 'quadrature' or 'qmc', got {method!r}")
 
-        value, error, evals = 0.0, 0.0, 0
-        for ta, tb in tpieces:
-            for pa, pb in ppieces:
-                res = cubature(lambda x: integrand(x[:, 0], x[:, 1]), [ta, pa], [tb, pb],
-                               rule="gk21", rtol=rtol, atol=atol,
-                               max_subdivisions=max_subdivisions)
-                value = value + res.estimate
-                error = error + res.error
-                # gk21 x gk21 product rule: 441 points per region visited.
-                evals += 441 * (1 + 2 * int(res.subdivisions))
-        return IntegrationResult(value, error, "quadrature", evals)
+    def f2(x):
+        return integrand(x[:, 0], x[:, 1])
 
+    common = dict(method=method, rtol=rtol, atol=atol, n=n, replicates=replicates, seed=seed,
+                  max_subdivisions=max_subdivisions)
     if method == "qmc":
-        from scipy.stats import qmc
-
-        if replicates < 2:
-            raise ValueError(f"replicates must be >= 2 for a standard error, got {replicates!r}")
-        if n < 2:
-            raise ValueError(f"n must be >= 2, got {n!r}")
-        m = int(np.ceil(np.log2(n)))
-        ta, tb = (float(v) for v in zenith_limits)
-        pa, pb = (float(v) for v in azimuth_limits)
-        measure = (tb - ta) * (pb - pa)
-        rng = np.random.default_rng(seed)
-        estimates = []
-        for _ in range(replicates):
-            u = qmc.Sobol(d=2, scramble=True, rng=rng).random_base2(m)
-            theta = ta + u[:, 0] * (tb - ta)
-            phi = pa + u[:, 1] * (pb - pa)
-            estimates.append(measure * np.mean(integrand(theta, phi), axis=0))
-        estimates = np.asarray(estimates)
-        value = estimates.mean(axis=0)
-        error = estimates.std(axis=0, ddof=1) / np.sqrt(replicates)
-        if np.ndim(value) == 0:
-            value, error = float(value), float(error)
-        return IntegrationResult(value, error, "qmc", replicates * 2**m)
-
-    raise ValueError(f"method must be 'quadrature' or 'qmc', got {method!r}")
+        # Breaks help only the quadrature; QMC samples the whole rectangle.
+        (ta, tb), (pa, pb) = zenith_limits, azimuth_limits
+        return integrate_box(f2, [ta, pa], [tb, pb], **common)
+    boxes = [([ta, pa], [tb, pb]) for ta, tb in tpieces for pa, pb in ppieces]
+    evals = 0
+    if len(boxes) > 1:
+        # A relative tolerance per piece would chase the digits of pieces that
+        # are negligible (the far tail of a narrow lobe, ~1e-300): instead give
+        # every piece an absolute tolerance from a one-region estimate of the
+        # whole, so the total meets rtol.
+        coarse = [integrate_box(f2, lo, hi, **{**common, "max_subdivisions": 0})
+                  for lo, hi in boxes]
+        evals += sum(c.n_evaluations for c in coarse)
+        scale = float(np.max(np.sum([np.abs(c.value) for c in coarse], axis=0)))
+        common["atol"] = max(atol, rtol * scale / len(boxes))
+    value, error = 0.0, 0.0
+    for lo, hi in boxes:
+        res = integrate_box(f2, lo, hi, **common)
+        value = value + res.value
+        error = error + res.error
+        evals += res.n_evaluations
+    return IntegrationResult(value, error, "quadrature", evals)
 
 
 def integrate_hemisphere(radiance, *, weight="cosine", normal=None,

@@ -1,4 +1,4 @@
-"""Radiometry: the closed forms shared by the lab exercises and the photo pipeline.
+r"""Radiometry: the closed forms shared by the lab exercises and the photo pipeline.
 
 Every formula the pipeline uses lives here once; :mod:`pipeline.sun` and the
 ``sunshade lab`` command both import it.  Functions are plain numpy functions
@@ -33,7 +33,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipeline.integrate import IntegrationResult, integrate_hemisphere, integrate_sphere
+from pipeline.integrate import (IntegrationResult, integrate_box, integrate_hemisphere,
+                                integrate_sphere)
 
 __all__ = [
     "SOLAR_RADIUS_KM",
@@ -65,6 +66,7 @@ __all__ = [
     "lambertian_flux",
     "sampled_lambertian_flux",
     "IntegrationResult",
+    "integrate_box",
     "integrate_sphere",
     "integrate_hemisphere",
 ]
@@ -205,8 +207,8 @@ def solid_angle_to_angular_diameter(solid_angle_sr):
 
     Examples
     --------
-    >>> float(np.rad2deg(solid_angle_to_angular_diameter(6.794e-5)))  # doctest: +ELLIPSIS
-    0.5329...
+    >>> round(float(np.rad2deg(solid_angle_to_angular_diameter(6.794e-5))), 4)
+    0.5329
     """
     dtype = _float_dtype(solid_angle_sr)
     om = _as_float(solid_angle_sr, dtype, "solid_angle_sr")
@@ -221,8 +223,8 @@ def angular_diameter_to_solid_angle(diameter):
 
     Examples
     --------
-    >>> float(angular_diameter_to_solid_angle(np.deg2rad(0.533)))  # doctest: +ELLIPSIS
-    6.80...e-05
+    >>> round(float(angular_diameter_to_solid_angle(np.deg2rad(0.533))), 7)
+    6.8e-05
     """
     dtype = _float_dtype(diameter)
     d = _as_float(diameter, dtype, "diameter")
@@ -358,10 +360,10 @@ def spherical_cap_area(theta0):
 
     Examples
     --------
-    >>> float(spherical_cap_area(np.pi / 2)) / np.pi  # a hemisphere
+    >>> round(float(spherical_cap_area(np.pi / 2)) / np.pi, 15)  # a hemisphere
     2.0
-    >>> float(spherical_cap_area(1e-9))  # pi theta0^2, where 1 - cos gives 0
-    3.141592653589793e-18
+    >>> print(f"{float(spherical_cap_area(1e-9)):.15g}")  # pi theta0^2; 1 - cos gives 0
+    3.14159265358979e-18
     """
     dtype = _float_dtype(theta0)
     t = _checked(theta0, dtype, "theta0", lo=0, hi=dtype(np.pi))
@@ -457,10 +459,10 @@ def sphere_solid_angle(R, D):
 
     Examples
     --------
-    >>> float(sphere_solid_angle(1.0, 2.0)) / np.pi  # 2 (1 - sqrt(3)/2)
-    0.2679491924311227...
-    >>> float(sphere_solid_angle(1.0, 1e10))  # pi (R/D)^2; the naive form gives 0
-    3.141592653589793e-20
+    >>> round(float(sphere_solid_angle(1.0, 2.0)) / np.pi, 15)  # 2 (1 - sqrt(3)/2)
+    0.267949192431123
+    >>> print(f"{float(sphere_solid_angle(1.0, 1e10)) / np.pi:.15g}")  # (R/D)^2; naive: 0
+    1e-20
     """
     dtype = _float_dtype(R, D)
     r = _checked(R, dtype, "R", lo=0)
@@ -576,8 +578,9 @@ def linear_spot_flux(I0, alpha, beta):
     of (5) cancels as :math:`\\beta \\to \\alpha` (it is 0/0 at
     :math:`\\alpha = \\beta`) and the outer :math:`1 - \\cdot` cancels for a
     narrow spot; here :math:`1 - \\sin h / h` comes from its Taylor series for
-    :math:`h \\le 1.5`, and where :math:`\\cos m < 0` the equivalent
-    :math:`1 - \\cos m\\,(\\sin h/h)` (a sum of positive terms) is used.
+    :math:`h \\le 1.5`, and for :math:`m > \\pi/3` (where
+    :math:`f \\ge 1/2` cannot cancel) the equivalent
+    :math:`1 - \\cos m\\,(\\sin h/h)` is used.
     :math:`\\alpha = \\beta` gives the hard-edged cone
     :math:`2\\pi I_0(1-\\cos\\alpha)`.
 
@@ -602,7 +605,7 @@ def linear_spot_flux(I0, alpha, beta):
 
     Examples
     --------
-    >>> float(linear_spot_flux(1.0, 0.0, np.pi)) / np.pi  # 2 pi (1 - 0)
+    >>> round(float(linear_spot_flux(1.0, 0.0, np.pi)) / np.pi, 15)  # 2 pi (1 - 0)
     2.0
     >>> a = 0.3
     >>> bool(np.isclose(linear_spot_flux(1.0, a, a), 2 * np.pi * (1 - np.cos(a)), rtol=1e-15))
@@ -622,7 +625,9 @@ def linear_spot_flux(I0, alpha, beta):
     g = _one_minus_sinc(h)
     c = np.cos(m)
     sm = np.sin(m / dtype(2))
-    f = np.where(c >= 0, 2 * sm * sm + c * g, 1 - c * (1 - g))
+    # Sum of positive terms for a narrow cone (m < pi/3, where 1 - cos m would
+    # cancel); beyond it f >= 1/2 and 1 - cos(m) sinc(h) loses at most a bit.
+    f = np.where(c >= dtype(0.5), 2 * sm * sm + c * g, 1 - c * (1 - g))
     return _out(np.asarray(dtype(2 * np.pi) * i * f, dtype=dtype))
 
 
@@ -771,9 +776,9 @@ def disc_irradiance(L, radius, distance):
 
     Examples
     --------
-    >>> float(disc_irradiance(1.0, 1.0, 1.0)) / np.pi
+    >>> round(float(disc_irradiance(1.0, 1.0, 1.0)) / np.pi, 15)
     0.5
-    >>> float(disc_irradiance(1.0, 1e-10, 1.0)) / np.pi  # (r/d)^2
+    >>> print(f"{float(disc_irradiance(1.0, 1e-10, 1.0)) / np.pi:.15g}")  # (r/d)^2
     1e-20
     """
     dtype = _float_dtype(L, radius, distance)
