@@ -23,8 +23,8 @@ $(TSTAMP): pyproject.toml | $(PY)
 venv: $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/sunshade synth $(DEMO) --seed 1
-	$(VENV)/bin/sunshade solve $(DEMO)/lit.dng $(DEMO)/shadow.dng --truth $(DEMO)/truth.json
+	$(VENV)/bin/sunshade synth $(DEMO) --seed 1 --sun-zenith 30
+	$(VENV)/bin/sunshade solve $(DEMO)/lit.dng $(DEMO)/shadow.dng --sun-zenith 30 --truth $(DEMO)/truth.json
 
 test: $(TSTAMP)
 	$(PY) -m pytest -n 2 -q
