@@ -441,12 +441,40 @@ def _gps_degrees(tags, key, ref_key, negative) -> float | None:
 # --------------------------------------------------------------------------- RGB
 
 
+def _oiio_message(*getters) -> str:
+    """The first non-empty OpenImageIO error message, as one line.
+
+    OIIO quotes header bytes (channel and attribute names) in its messages, and
+    pybind11 raises UnicodeDecodeError converting a damaged one to ``str``
+    (found by fuzzing), which would escape as an internal error.
+    """
+    for get in getters:
+        try:
+            msg = get()
+        except UnicodeDecodeError:
+            return "error text not decodable: the header is damaged"
+        lines = [ln.strip() for ln in (msg or "").splitlines() if ln.strip()]
+        if lines:
+            return lines[0][:200]
+    return ""
+
+
+def _oiio_attributes(spec) -> dict:
+    out = {}
+    for a in spec.extra_attribs:
+        try:
+            out[a.name] = a.value
+        except UnicodeDecodeError:  # one damaged text attribute; the pixels may be fine
+            continue
+    return out
+
+
 def _read_rgb(path: Path, *, kind: str, max_megapixels: float, colourspace: str) -> Image:
     import OpenImageIO as oiio
 
     inp = oiio.ImageInput.open(str(path))
     if inp is None:
-        msg = oiio.geterror() or "unknown error"
+        msg = _oiio_message(oiio.geterror) or "unknown error"
         raise UnreadableFileError(f"cannot open image ({msg.strip().splitlines()[0][:200]}); "
                                   "the file may be damaged, truncated or of another type", path=path)
     try:
@@ -464,14 +492,14 @@ def _read_rgb(path: Path, *, kind: str, max_megapixels: float, colourspace: str)
         inp.seek_subimage(0, 0)
         pixels = inp.read_image(0, 0, 0, min(nch, 3), "float")
         if pixels is None or (isinstance(pixels, np.ndarray) and pixels.size == 0):
-            msg = inp.geterror() or oiio.geterror() or "no pixel data"
+            msg = _oiio_message(inp.geterror, oiio.geterror) or "no pixel data"
             raise UnreadableFileError(f"cannot read pixels ({msg.strip().splitlines()[0][:200]}); "
                                       "the file is probably truncated", path=path)
-        err = inp.geterror()
+        err = _oiio_message(inp.geterror)
         if err:
             raise UnreadableFileError(f"image data damaged ({err.strip().splitlines()[0][:200]}); "
                                       "copy the file again", path=path)
-        attrs = {a.name: a.value for a in spec.extra_attribs}
+        attrs = _oiio_attributes(spec)
     finally:
         inp.close()
     rgb = np.asarray(pixels, dtype=np.float32).reshape(h, w, -1)
