@@ -27,7 +27,7 @@ Examples
 >>> import synthetic, tempfile
 >>> truth = synthetic.make_pair(tempfile.mkdtemp(), seed=1, size=(64, 48))
 >>> round(truth["ratio_lit_shadow"], 3)
-6.632
+6.619
 """
 
 from __future__ import annotations

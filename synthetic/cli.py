@@ -122,8 +122,8 @@ def _size(text: str) -> tuple[int, int]:
     if not m:
         raise UsageError(f"--size must look like 640x480 (width x height), got {text!r}")
     w, h = int(m.group(1)), int(m.group(2))
-    if w < 16 or h < 16 or w % 2 or h % 2 or w * h > 120_000_000:
-        raise UsageError(f"--size must be even width and height >= 16 and at most 120 MP, got {text!r}")
+    if w < 32 or h < 32 or w % 2 or h % 2 or w * h > 120_000_000:
+        raise UsageError(f"--size must be even width and height >= 32 and at most 120 MP, got {text!r}")
     return w, h
 
 

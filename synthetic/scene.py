@@ -117,7 +117,7 @@ class SceneParams:
     Parameters
     ----------
     size
-        Image (width, height) [px]; both even (one 2x2 CFA tile per superpixel).
+        Image (width, height) [px]; both even (one 2x2 CFA tile per superpixel) and >= 32.
     sun_solid_angle_sr
         Sun's solid angle :math:`\\Omega` [sr]; default the true sun at 1 au.
     sun_sky_luminance_ratio
@@ -169,8 +169,9 @@ class SceneParams:
 
     def __post_init__(self):
         w, h = (int(v) for v in self.size)
-        if (w, h) != tuple(self.size) or w < 16 or h < 16 or w % 2 or h % 2:
-            raise ValueError(f"size must be two even integers >= 16 (width, height), got {self.size!r}")
+        # LibRaw refuses frames under 22 px on a side; 32 keeps every DNG readable.
+        if (w, h) != tuple(self.size) or w < 32 or h < 32 or w % 2 or h % 2:
+            raise ValueError(f"size must be two even integers >= 32 (width, height), got {self.size!r}")
         object.__setattr__(self, "size", (w, h))
 
         def need(name, ok, what):

@@ -321,9 +321,11 @@ def exposure_attributes(exposure, *, datetime_original: str = "2024-06-21 12:00:
 def _oiio_write(path, pixels, fmt: str, type_desc, attributes: dict | None) -> Path:
     import OpenImageIO as oiio
 
+    if pixels.ndim == 2:  # OpenImageIO's Python binding misreads 2-D arrays
+        pixels = pixels[:, :, None]
     pixels = np.ascontiguousarray(pixels)
     h, w = pixels.shape[:2]
-    nch = 1 if pixels.ndim == 2 else pixels.shape[2]
+    nch = pixels.shape[2]
     spec = oiio.ImageSpec(w, h, nch, type_desc)
     if nch == 3:
         spec.channelnames = ("R", "G", "B")
