@@ -787,7 +787,7 @@ def disc_irradiance(L, radius, distance):
     d = _checked(distance, dtype, "distance", lo=0)
     hyp = np.hypot(r, d)
     with np.errstate(invalid="ignore", divide="ignore"):
-        s = np.where(hyp > 0, r / hyp, dtype(0))
+        s = np.where(hyp == 0, dtype(0), r / hyp)  # NaN must stay NaN, not become 0
     return _out(np.asarray(dtype(np.pi) * lum * s * s, dtype=dtype))
 
 
@@ -871,7 +871,7 @@ def sky_irradiance(L, sky_view_factor=1.0):
     >>> float(sky_irradiance(1.0)) == np.pi
     True
     """
-    dtype = _float_dtype(L, sky_view_factor)
+    dtype = _float_dtype(L)  # the default V = 1.0 must not promote float32 input
     lum = _checked(L, dtype, "L", lo=0)
     v = _checked(sky_view_factor, dtype, "sky_view_factor", lo=0, hi=1)
     return _out(np.asarray(dtype(np.pi) * lum * v, dtype=dtype))

@@ -1,0 +1,189 @@
+"""``sunshade lab``: every seed exercise, closed form vs numerical, and its command line."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+import pipeline.radiometry as rm
+from pipeline import lab
+from pipeline.cli import run
+from pipeline.errors import UsageError
+
+REQUIRED_KEYS = {"id", "params", "closed_form", "numerical", "rel_error", "units"}
+
+
+@pytest.fixture(scope="module")
+def table():
+    return lab.run_table()
+
+
+def test_every_exercise_of_the_seed_is_in_the_table(table):
+    ids = {r.id for r in table}
+    assert ids == set(lab.EXERCISES)
+    assert {e.seed_exercise for e in lab.EXERCISES.values()} == {1, 2, 3, 4, 5, 6}
+    for required in ("sphere_area", "spherical_cap_area", "spherical_wedge_area",
+                     "plane_solid_angle", "sphere_solid_angle", "isotropic_point_flux",
+                     "cosine_spot_flux", "linear_spot_flux", "point_source_irradiance",
+                     "disc_irradiance", "sphere_irradiance", "sky_irradiance",
+                     "lambertian_radiosity", "lambertian_flux", "sampled_lambertian_flux",
+                     "levoy_sun_solid_angle", "levoy_from_image_means"):
+        assert required in ids
+    # ids are the library's function names (Levoy's two are the lab's own).
+    for i in ids - {"levoy_sun_solid_angle", "levoy_from_image_means"}:
+        assert i in rm.__all__ and callable(getattr(rm, i))
+
+
+def test_closed_form_and_both_integrators_agree(table):
+    for r in table:
+        assert r.agrees, r
+        expected = r.closed_form + r.offset
+        assert abs(r.numerical - expected) <= r.numerical_error + lab.FLOOR * abs(r.closed_form), r
+        assert abs(r.qmc - expected) <= lab.QMC_Z * r.qmc_stderr + lab.FLOOR * abs(r.closed_form), r
+        assert r.numerical_error >= 0 and r.qmc_stderr >= 0
+
+
+def test_quadrature_is_tight_where_the_closed_form_is_exact(table):
+    # Not merely "within its own error estimate": the cubature matches to ~1e-10
+    # except the sampled-grid row, whose error is the grid's.
+    for r in table:
+        if r.offset == 0 and r.id != "sampled_lambertian_flux":
+            assert r.rel_error < 1e-9, r
+
+
+def test_the_stable_regimes_are_in_the_table(table):
+    params = {(r.id, tuple(sorted(r.params.items()))) for r in table}
+    assert ("spherical_cap_area", (("theta0", 4.65e-3),)) in params
+    assert any(r.id == "sphere_solid_angle" and r.params["D"] / r.params["R"] >= 1e8 for r in table)
+    assert any(r.id == "linear_spot_flux" and 0 < r.params["beta"] - r.params["alpha"] < 1e-8
+               for r in table)
+    assert any(r.id == "cosine_spot_flux" and r.params["s"] == 0 for r in table)
+
+
+def test_levoy_numbers(table):
+    rows = {r.id: r for r in table}
+    levoy = rows["levoy_sun_solid_angle"]
+    assert levoy.closed_form == pytest.approx(4 * math.pi / 300000, rel=1e-15)
+    assert levoy.closed_form == pytest.approx(4.19e-5, rel=1e-3)
+    assert levoy.extra["angular_diameter_deg"] == pytest.approx(0.4184, abs=1e-4)
+    assert levoy.extra["true_solid_angle_mean_sr"] == pytest.approx(6.794e-5, rel=1e-3)
+    assert (levoy.extra["true_solid_angle_perihelion_sr"] > levoy.extra["true_solid_angle_mean_sr"]
+            > levoy.extra["true_solid_angle_aphelion_sr"])
+    assert levoy.extra["ratio_to_true_mean"] == pytest.approx(0.6165, abs=1e-3)
+    # The point-sun approximation is the only gap, and it is Omega / 4 pi.
+    assert levoy.rel_error == pytest.approx(levoy.closed_form / (4 * math.pi), rel=1e-3)
+    means = rows["levoy_from_image_means"]
+    assert means.closed_form == pytest.approx((27 / 7 - 1) * math.pi / 300000, rel=1e-15)
+    rho = rows["sun_sky_luminance_ratio"]
+    assert rho.closed_form == pytest.approx(184954.3, rel=1e-5)
+    years = sorted(r.closed_form for r in table if r.id == "true_sun_solid_angle")
+    assert years[0] == pytest.approx(6.573e-5, rel=1e-3) and years[-1] == pytest.approx(7.027e-5, rel=1e-3)
+
+
+def test_rows_are_fast(table):
+    # The first row pays scipy's import; every row stays well under a second.
+    assert all(r.seconds < 1.0 for r in table[1:])
+    assert sum(r.seconds for r in table) < 5.0
+
+
+def test_a_wrong_closed_form_is_caught(monkeypatch):
+    ex = lab.EXERCISES["spherical_cap_area"]
+    wrong = replace(ex, closed_form=lambda theta0: rm.spherical_cap_area(theta0) * (1 + 1e-7))
+    monkeypatch.setitem(lab.EXERCISES, "spherical_cap_area", wrong)
+    assert not lab.evaluate("spherical_cap_area").agrees
+    # The naive form is caught too, in the sun regime.
+    naive = replace(ex, closed_form=lambda theta0: np.float32(2 * np.pi) * (
+        np.float32(1) - np.cos(np.float32(theta0))))
+    monkeypatch.setitem(lab.EXERCISES, "spherical_cap_area", naive)
+    assert not lab.evaluate("spherical_cap_area", {"theta0": 4.65e-3}).agrees
+
+
+def test_cli_table(capsys):
+    assert run(["lab"]) == 0
+    out = capsys.readouterr().out
+    for word in ("exercise", "parameters", "closed form", "numerical", "rel diff", "units"):
+        assert word in out
+    for i in lab.EXERCISES:
+        assert i in out
+    assert f"{len(lab.DEFAULT_ROWS)}/{len(lab.DEFAULT_ROWS)} rows agree" in out
+
+
+def test_cli_json(capsys):
+    assert run(["lab", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert isinstance(rows, list) and len(rows) == len(lab.DEFAULT_ROWS)
+    for row in rows:
+        assert REQUIRED_KEYS <= set(row)
+        assert isinstance(row["params"], dict)
+        assert isinstance(row["closed_form"], float) and isinstance(row["numerical"], float)
+        assert row["agrees"] is True
+
+
+def test_cli_one_exercise_at_user_parameters(capsys):
+    assert run(["lab", "spherical_cap_area", "--param", "theta0=1e-9", "--json"]) == 0
+    (row,) = json.loads(capsys.readouterr().out)
+    assert row["id"] == "spherical_cap_area" and row["params"] == {"theta0": 1e-9}
+    assert row["closed_form"] == pytest.approx(math.pi * 1e-18, rel=1e-15)
+    assert row["rel_error"] < 1e-12
+    assert run(["lab", "linear_spot_flux", "--param", "alpha=pi/3", "--param", "beta=pi/3"]) == 0
+    out = capsys.readouterr().out
+    assert "linear_spot_flux" in out and "alpha=1.0472" in out and "1/1 rows agree" in out
+    assert run(["lab", "sphere_solid_angle", "--param", "R=1", "--param", "D=1e15"]) == 0
+    assert "3.14159265358979e-30" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["lab", "nope"], "unknown lab exercise 'nope'; valid exercises: sphere_area"),
+    (["lab", "spherical_cap_area", "--param", "phi=1"], "has no parameter 'phi'; valid parameters: theta0"),
+    (["lab", "spherical_cap_area", "--param", "theta0"], "--param must be NAME=VALUE"),
+    (["lab", "spherical_cap_area", "--param", "theta0=abc"], "'abc' is not a number"),
+    (["lab", "spherical_cap_area", "--param", "theta0=4"], "theta0 must be in [0.0, pi], got 4.0"),
+    (["lab", "sphere_solid_angle", "--param", "R=2", "--param", "D=1"], "R must be <= D"),
+    (["lab", "linear_spot_flux", "--param", "beta=0.1"], "beta must be >= alpha"),
+    (["lab", "levoy_sun_solid_angle", "--param", "sun_fraction=0"], "no direct sun"),
+    (["lab", "levoy_from_image_means", "--param", "shadow_mean=0"], "shadow_mean"),
+    (["lab", "--param", "theta0=1"], "--param needs an EXERCISE"),
+    (["lab", "--rtol", "0"], "--rtol must be > 0"),
+])
+def test_cli_usage_errors(capsys, argv, message):
+    assert run(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("sunshade: error: ") and message in err
+    assert err.count("\n") == 1  # one line, no traceback
+
+
+def test_library_usage_error_type():
+    with pytest.raises(UsageError, match="valid exercises"):
+        lab.evaluate("cap")
+    with pytest.raises(UsageError, match="valid parameters: r"):
+        lab.evaluate("sphere_area", {"radius": 2})
+    assert lab.parse_params(["theta0=2pi/4", "theta0=1e-3"], "spherical_cap_area") == {"theta0": 1e-3}
+    assert lab.parse_params(["theta0=2pi/4"], "spherical_cap_area")["theta0"] == pytest.approx(math.pi / 2)
+
+
+def test_cli_reports_disagreement_with_exit_1(monkeypatch, capsys):
+    ex = lab.EXERCISES["sphere_area"]
+    monkeypatch.setitem(lab.EXERCISES, "sphere_area",
+                        replace(ex, closed_form=lambda r: 4.1 * math.pi * r * r))
+    assert run(["lab", "sphere_area"]) == 1
+    captured = capsys.readouterr()
+    assert "NO" in captured.out and "disagree for: sphere_area" in captured.err
+
+
+def test_lab_imports_no_heavy_modules():
+    code = ("import sys, pipeline.cli, pipeline.lab\n"
+            "heavy = [m for m in ('rawpy', 'OpenImageIO', 'colour', 'skimage', 'matplotlib', 'scipy')"
+            " if m in sys.modules]\n"
+            "print(heavy)\n"
+            "pipeline.cli.run(['lab', 'sphere_area'])\n"
+            "print([m for m in ('rawpy', 'OpenImageIO', 'colour', 'skimage', 'matplotlib')"
+            " if m in sys.modules])\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    lines = out.stdout.strip().splitlines()
+    assert lines[0] == "[]" and lines[-1] == "[]"
