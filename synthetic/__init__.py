@@ -27,7 +27,7 @@ Examples
 >>> import synthetic, tempfile
 >>> truth = synthetic.make_pair(tempfile.mkdtemp(), seed=1, size=(64, 48))
 >>> round(truth["ratio_lit_shadow"], 3)
-6.619
+7.488
 """
 
 from __future__ import annotations

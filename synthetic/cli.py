@@ -90,8 +90,8 @@ def add_parser(subparsers, name: str = "synth", parents=()):
                    help="sun's solid angle [sr] (default: the true sun, 6.79e-5)")
     s.add_argument("--sun-sky-ratio", type=float, default=300000.0, metavar="R",
                    help="L_sun / L_sky (default: 300000)")
-    s.add_argument("--sun-zenith", type=float, default=30.0, metavar="DEG",
-                   help="solar zenith angle [deg] (default: 30)")
+    s.add_argument("--sun-zenith", type=float, default=0.0, metavar="DEG",
+                   help="solar zenith angle [deg] (default: 0, the sun overhead as in the seed exercise; `sunshade solve` assumes 0 unless told)")
     s.add_argument("--sky-view-factor", type=float, default=1.0, metavar="V",
                    help="sky view factor in the shadow (default: 1)")
     s.add_argument("--sky-view-factor-lit", type=float, default=1.0, metavar="V",

@@ -153,7 +153,7 @@ class SceneParams:
     size: tuple[int, int] = (640, 480)
     sun_solid_angle_sr: float = field(default_factory=_default_sun_solid_angle)
     sun_sky_luminance_ratio: float = 300_000.0
-    sun_zenith_deg: float = 30.0
+    sun_zenith_deg: float = 0.0
     sky_luminance_cd_m2: float = 5000.0
     sun_cct_k: float = 5500.0
     sky_cct_k: float = 12000.0
@@ -548,19 +548,43 @@ def rasterize_polygon(polygon, size) -> np.ndarray:
     return np.bitwise_xor.accumulate(toggles, axis=1)[:, :w].astype(bool)
 
 
-def _segment_distance(px, py, polygon, chunk=32768) -> np.ndarray:
-    """Euclidean distance [px] from points to the polygon's outline."""
+def _segment_distance(px, py, polygon, *, cutoff=np.inf, tile=64, chunk=32768) -> np.ndarray:
+    """Euclidean distance [px] from points to the polygon's outline.
+
+    Points are grouped in ``tile`` x ``tile`` px tiles and each tile is
+    compared only with the segments whose bounding box, grown by ``cutoff``
+    [px], reaches it; every point must lie within ``cutoff`` of the outline
+    (true for the penumbra band), which keeps 24 MP blobs fast.
+    """
     p = np.asarray(polygon, dtype=np.float64)
     a, b = p, np.roll(p, -1, axis=0)
-    ab = b - a
-    ab2 = np.maximum((ab ** 2).sum(axis=1), 1e-12)
     out = np.empty(px.shape, dtype=np.float64)
-    for s in range(0, px.size, chunk):
-        qx, qy = px[s:s + chunk, None], py[s:s + chunk, None]
-        t = np.clip(((qx - a[:, 0]) * ab[:, 0] + (qy - a[:, 1]) * ab[:, 1]) / ab2, 0.0, 1.0)
-        dx = qx - (a[:, 0] + t * ab[:, 0])
-        dy = qy - (a[:, 1] + t * ab[:, 1])
-        out[s:s + chunk] = np.sqrt((dx * dx + dy * dy).min(axis=1))
+    if px.size == 0:
+        return out
+    lo = np.minimum(a, b) - cutoff
+    hi = np.maximum(a, b) + cutoff
+    tx, ty = (px // tile).astype(np.int64), (py // tile).astype(np.int64)
+    key = ty * (int(tx.max()) + 1) + tx
+    order = np.argsort(key, kind="stable")
+    _, starts = np.unique(key[order], return_index=True)
+    bounds = np.append(starts, order.size)
+    for s0, s1 in zip(bounds[:-1], bounds[1:]):
+        idx = order[s0:s1]
+        x0, y0 = px[idx].min(), py[idx].min()
+        x1, y1 = px[idx].max(), py[idx].max()
+        near = (lo[:, 0] <= x1) & (hi[:, 0] >= x0) & (lo[:, 1] <= y1) & (hi[:, 1] >= y0)
+        if not near.any():
+            near[:] = True
+        sa, sb = a[near], b[near]
+        ab = sb - sa
+        ab2 = np.maximum((ab ** 2).sum(axis=1), 1e-12)
+        for c0 in range(0, idx.size, chunk):
+            sub = idx[c0:c0 + chunk]
+            qx, qy = px[sub, None], py[sub, None]
+            t = np.clip(((qx - sa[:, 0]) * ab[:, 0] + (qy - sa[:, 1]) * ab[:, 1]) / ab2, 0.0, 1.0)
+            dx = qx - (sa[:, 0] + t * ab[:, 0])
+            dy = qy - (sa[:, 1] + t * ab[:, 1])
+            out[sub] = np.sqrt((dx * dx + dy * dy).min(axis=1))
     return out
 
 
@@ -600,7 +624,7 @@ def sun_visibility(polygon, size, penumbra_px: float) -> np.ndarray:
     rows, cols = np.nonzero(band)
     if rows.size == 0:
         return vis
-    d = _segment_distance(cols + 0.5, rows + 0.5, polygon)
+    d = _segment_distance(cols + 0.5, rows + 0.5, polygon, cutoff=2.0 * reach + 2.0)
     signed = np.where(inside[rows, cols], -d, d)
     vis[rows, cols] = _disc_edge_fraction(signed / r).astype(np.float32)
     return vis
