@@ -400,6 +400,9 @@ def test_atomic_write_leaves_nothing_on_failure(tmp_path):
             tmp.write_text("partial")
             raise RuntimeError("boom")
     assert list(tmp_path.iterdir()) == []
+    writers.write_json(target, {"a": 1})
+    assert target.stat().st_mode & 0o044  # readable by others, not mkstemp's 0600
+    target.unlink()
     with pytest.raises(ValueError, match="uint16"):
         writers.write_dng(tmp_path / "a.dng", np.zeros((4, 4), np.float32), get_camera("nikon-d3"), Exposure())
     assert list(tmp_path.iterdir()) == []
