@@ -313,10 +313,32 @@ def _colour_indices(desc: bytes, pattern: np.ndarray, path: Path) -> np.ndarray:
     return out
 
 
+def _check_dng_cfa(tags: dict, path: Path) -> None:
+    """A DNG's CFAPattern must name red, green and blue, and only those.
+
+    LibRaw silently maps codes it does not expect (3 cyan, 4 magenta, 5 yellow)
+    onto R, G, B (found by fuzzing: [3, 4, 5, 3] decoded as R G / B R), which
+    would give a wrong luminance with no error.
+    """
+    pattern = _tag_numbers(tags, "Image CFAPattern")
+    if not pattern:
+        return
+    planes = _tag_numbers(tags, "Image Tag 0xC616") or [0.0, 1.0, 2.0]  # CFAPlaneColor
+    colours = [planes[int(v)] if math.isfinite(v) and v == int(v) and 0 <= v < len(planes) else -1
+               for v in pattern]
+    if not set(colours) == {0, 1, 2}:
+        raise UnreadableFileError(
+            f"CFAPattern {[int(v) if math.isfinite(v) else v for v in pattern]} does not name exactly "
+            "red, green and blue (DNG codes 0, 1, 2): damaged header or a non-RGB sensor, "
+            "which is not supported", path=path)
+
+
 def _read_raw(path: Path, *, max_megapixels: float) -> Image:
     import rawpy
 
     tags = read_metadata(path)
+    if path.suffix.lower() in (".dng", ".gpr"):
+        _check_dng_cfa(tags, path)
     raw = rawpy.RawPy()
     try:
         raw.open_file(str(path))
@@ -482,6 +504,14 @@ def _read_rgb(path: Path, *, kind: str, max_megapixels: float, colourspace: str)
         w, h, nch = spec.width, spec.height, spec.nchannels
         if w <= 0 or h <= 0 or nch <= 0:
             raise UnreadableFileError("image declares an empty size", path=path)
+        # OpenImageIO picks the reader by content, so a renamed DNG would be
+        # read as a grey linear image: its CFA mosaic, black level and all.
+        if spec.get_int_attribute("tiff:PhotometricInterpretation", 0) in (32803, 34892):
+            raise UnreadableFileError(
+                f"is camera RAW data (a DNG or CFA TIFF) under a '{path.suffix}' name; rename it "
+                "to .dng so it is decoded as RAW", path=path)
+        if inp.format_name() in ("jpeg", "png", "webp", "bmp", "gif"):
+            kind = "display"  # display-referred content whatever the file is called
         if w * h / 1e6 > max_megapixels:
             raise UnreadableFileError(
                 f"declared frame is {w}x{h} ({w * h / 1e6:.0f} MP), over the {max_megapixels:g} MP "
