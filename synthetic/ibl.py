@@ -625,21 +625,29 @@ def choose_rois(render: IBLRender, *, max_px: int | None = None):
     for msk in (umbra, lit):
         msk[0, :] = msk[-1, :] = msk[:, 0] = msk[:, -1] = False
     du = ndimage.distance_transform_cdt(umbra, metric="chessboard")
+    # Chessboard distance d: every pixel within d - 1 of the centre is umbra.
     r = int(min(du.max() - 1, max_px // 2))
     if r < 2:
         raise RegionError(f"the occluder's umbra is at most {int(du.max())} px from its edge: too "
                           "small for a shadow ROI; raise size_px or the occluder's size")
     i, j = np.unravel_index(np.argmax(du), du.shape)
-    half = r - (r % 1)
-    shadow = (int(j - half) // 2 * 2, int(i - half) // 2 * 2, 2 * half // 2 * 2, 2 * half // 2 * 2)
+    shadow = _even_square(i, j, r)
     dl = ndimage.distance_transform_cdt(lit, metric="chessboard")
-    ok = dl > half + 1
+    ok = dl > r + 1
     if not ok.any():
         raise RegionError("no fully lit area large enough for a lit ROI; enlarge ground_size_m")
     score = np.where(ok, render.sky_view_factor, -1.0)
     i, j = np.unravel_index(np.argmax(score), score.shape)
-    lit_roi = (int(j - half) // 2 * 2, int(i - half) // 2 * 2, shadow[2], shadow[3])
+    lit_roi = _even_square(i, j, r)
     return lit_roi, shadow
+
+
+def _even_square(i, j, r):
+    # Round inward to even coordinates, so the square stays inside [i-r, i+r].
+    x0 = -(-(j - r) // 2) * 2
+    y0 = -(-(i - r) // 2) * 2
+    side = min((j + r + 1 - x0), (i + r + 1 - y0)) // 2 * 2
+    return (int(x0), int(y0), int(side), int(side))
 
 
 def _roi_mean(a, roi):
@@ -677,7 +685,13 @@ def write_ibl(outdir, render: IBLRender, *, stem: str = "render", lit_roi=None, 
     exposure = Exposure(exposure_time_s=scale * f_number ** 2 / iso, f_number=f_number, iso=iso)
     rng = np.random.default_rng(scene.seed)
     native = np.clip(native, 0, None)
-    mosaic = cam.expose(lambda dy, dx, ch: native[dy::2, dx::2, ch], exposure, noise=scene.noise,
+    # Optical low-pass filter as a 2x2 box over the CFA tile: the three channels
+    # of a superpixel see the same ground, so a shadow's gradient (V changes
+    # with the distance to the occluder) does not bias Y through the sites'
+    # half-pixel offsets.
+    h2, w2 = native.shape[0] // 2, native.shape[1] // 2
+    olpf = native[:2 * h2, :2 * w2].reshape(h2, 2, w2, 2, 3).mean(axis=(1, 3))
+    mosaic = cam.expose(lambda dy, dx, ch: olpf[..., ch], exposure, noise=scene.noise,
                         rng=rng if scene.noise != "none" else None)
     white_xyz = render.irradiance_rgb[lit_roi[1]:lit_roi[1] + lit_roi[3],
                                       lit_roi[0]:lit_roi[0] + lit_roi[2]].reshape(-1, 3).mean(0) @ rgb_to_xyz.T
@@ -733,11 +747,14 @@ def closed_loop(panorama, outdir, *, scene: IBLScene | None = None, bootstrap: i
                 threshold: float = 1000.0, colourspace: str = "sRGB", rotate_deg: float = 0.0) -> dict:
     """Render under a panorama, then run ``solve`` on the DNG with ρ from ``sky``.
 
-    Three models for ``solve``: the seed (ρ = 300000, V = 1), the uniform sky
+    Models for ``solve``: the seed (ρ = 300000, V = 1), the uniform sky
     (ρ = L_sun / mean sky luminance — ``sky``'s ``sun_sky_luminance_ratio`` —
     and the geometric V of the render), and the panorama's own sky
     distribution (ρ = L_sun / (E_sky/π) — ``sun_sky_luminance_ratio_equivalent``
-    — and the render's radiance-weighted V).
+    — and the render's radiance-weighted V), and each half of that correction
+    alone (``rho_equivalent_V_geometric``, ``rho_mean_V_radiance``); the
+    uniform sky with V = 1 (``uniform_sky_v1``) is the seed's model with a
+    measured ρ.
 
     Parameters
     ----------
@@ -773,6 +790,10 @@ def closed_loop(panorama, outdir, *, scene: IBLScene | None = None, bootstrap: i
         "uniform_sky": (meas.sun_sky_luminance_ratio * scale, truth["sky_view_factor_geometric"]),
         "uniform_sky_v1": (meas.sun_sky_luminance_ratio * scale, 1.0),
         "sky_distribution": (meas.sun_sky_luminance_ratio_equivalent * scale, truth["sky_view_factor"]),
+        # The two halves of the correction, one at a time.
+        "rho_equivalent_V_geometric": (meas.sun_sky_luminance_ratio_equivalent * scale,
+                                       truth["sky_view_factor_geometric"]),
+        "rho_mean_V_radiance": (meas.sun_sky_luminance_ratio * scale, truth["sky_view_factor"]),
     }
     out = {"panorama": str(panorama), "truth": truth, "omega_given_sr": omega_given,
            "sky": {"sun_zenith_deg": meas.sun_zenith_deg, "sun_azimuth_deg": meas.sun_azimuth_deg,
