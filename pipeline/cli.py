@@ -48,7 +48,13 @@ def _common() -> argparse.ArgumentParser:
     return common
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The full parser, or (``only``) the parser of one sub-command.
+
+    Building every sub-parser imports every command module; a run of one
+    command needs only its own, which keeps ``sunshade solve`` start-up to
+    the modules it uses.
+    """
     parser = _Parser(
         prog="sunshade",
         description="Sun and sky radiometry from photographs: the sun's solid angle "
@@ -59,6 +65,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     loaded = {}
     for name, modname in COMMAND_MODULES.items():
+        if only is not None and name != only:
+            continue
         module = loaded.get(modname)
         if module is None:
             try:
@@ -77,7 +85,9 @@ def run(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     debug = "--debug" in argv
     try:
-        parser = build_parser()
+        # The first positional word is the command (the global options take no value).
+        command = next((a for a in argv if not a.startswith("-")), None)
+        parser = build_parser(command if command in COMMAND_MODULES else None)
         try:
             args = parser.parse_args(argv)
         except _ArgparseError as exc:

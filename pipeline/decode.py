@@ -308,7 +308,8 @@ def _colour_indices(desc: bytes, pattern: np.ndarray, path: Path) -> np.ndarray:
             f"CFA colours '{letters}' are not R, G, B (e.g. a CMYG sensor): not supported", path=path
         ) from None
     out = np.array([[per_index[int(c)] for c in row] for row in pattern], dtype=np.int8)
-    if set(np.unique(out)) != {0, 1, 2}:
+    # A set of the tile's few entries, not np.unique: that imports numpy.ma (~20 ms).
+    if set(out.ravel().tolist()) != {0, 1, 2}:
         raise UnreadableFileError(f"CFA pattern {out.tolist()} lacks one of R, G, B", path=path)
     return out
 
@@ -340,6 +341,7 @@ def _read_raw(path: Path, *, max_megapixels: float) -> Image:
     if path.suffix.lower() in (".dng", ".gpr"):
         _check_dng_cfa(tags, path)
     raw = rawpy.RawPy()
+    decoded = False
     try:
         raw.open_file(str(path))
     except rawpy.LibRawFileUnsupportedError:
@@ -390,11 +392,15 @@ def _read_raw(path: Path, *, max_megapixels: float) -> Image:
             camera_to_xyz, source = _libraw_camera_to_xyz(raw, path)
         exposure = exposure_from_exif(tags, libraw_other=getattr(raw, "other", None))
         metadata = _capture_metadata(tags)
-        # Keep our own copy so LibRaw's buffers can be released now; the copy is
-        # what every later stage reads.
-        mosaic = np.array(mosaic, dtype=np.uint16, copy=True)
+        # No copy: the visible mosaic is a view of LibRaw's buffer whose numpy base
+        # is the RawPy object, so LibRaw's memory lives exactly as long as an array
+        # refers to it and is freed when Image.release() drops the last view.  A
+        # copy would cost a pass over the frame and 2 bytes per pixel more.
+        mosaic = np.asarray(mosaic, dtype=np.uint16)
+        decoded = True
     finally:
-        raw.close()
+        if not decoded:
+            raw.close()
     h, w = mosaic.shape
     img = Image(path=path, kind="raw", format=path.suffix.lower().lstrip("."), width=w, height=h,
                 unit=max(p, q), camera_to_xyz=camera_to_xyz, matrix_source=source,

@@ -166,9 +166,13 @@ def measure(image, *, name: str, roi=None, mask: np.ndarray | None = None,
     RegionError
         Too much of the region is clipped, or nothing usable is left.
     """
+    rect = align_roi(roi, image, name=name) if roi is not None else None
+    if image.kind == "raw":
+        return _measure_raw(image, name=name, rect=rect, mask=mask, exposure=exposure,
+                            clip_threshold=clip_threshold,
+                            max_clipped_fraction=max_clipped_fraction, block_size=block_size)
     from pipeline.luminance import camera_to_luminance, samples
 
-    rect = align_roi(roi, image, name=name) if roi is not None else None
     s = samples(image, rect, clip_threshold=clip_threshold)
     inside = np.ones(s.shape, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
     if inside.shape != s.shape:
@@ -222,3 +226,176 @@ def measure(image, *, name: str, roi=None, mask: np.ndarray | None = None,
         mean_rgb=tuple(float(v) for v in mean_rgb), exposure=exp,
         mean_luminance=mean_value * scale, mean_xyz=tuple(float(v) for v in mean_xyz),
         block_sums=sums[keep], block_counts=counts[keep], block_size=b, warnings=tuple(warnings))
+
+
+# --------------------------------------------------------------------------- RAW, integer domain
+#
+# A RAW region's statistics are linear in the raw values, so they are computed
+# from per-site integer sums of the uint16 mosaic itself: no demosaic, no
+# float copy of the frame, no per-sample luminance plane.  Sums of uint16 are
+# exact in uint32/int64, so the result does not depend on the order of
+# summation (a float32 running sum over 24 MP would).  Rejection masks are
+# built only when the frame's min/max say a sample can be rejected at all.
+
+
+def _group_sum(a: np.ndarray, b: int, axis: int, dtype) -> np.ndarray:
+    """Sums of consecutive groups of ``b`` entries along ``axis`` (the last group may be short)."""
+    n = a.shape[axis]
+    nf = n // b
+    lead = (slice(None),) * axis
+    parts = []
+    if nf:
+        full = a[lead + (slice(0, nf * b),)]
+        parts.append(full.reshape(a.shape[:axis] + (nf, b) + a.shape[axis + 1:]).sum(axis=axis + 1,
+                                                                                     dtype=dtype))
+    if nf * b < n:
+        parts.append(a[lead + (slice(nf * b, n),)].sum(axis=axis, keepdims=True, dtype=dtype))
+    return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=axis)
+
+
+def _site_block_sums(sub: np.ndarray, p: int, b: int) -> np.ndarray:
+    """(nby, nbx, p, p) int64: sum of each CFA site over each block of b×b samples."""
+    hs, ws = sub.shape[0] // p, sub.shape[1] // p
+    # uint32 holds b rows of uint16 exactly for any b < 65537.
+    acc = np.uint32 if b <= 65536 else np.uint64
+    rows = _group_sum(sub[:hs * p].reshape(hs, p, sub.shape[1]), b, 0, acc)  # (nby, p, w)
+    rows = rows[:, :, :ws * p].reshape(rows.shape[0], p, ws, p)
+    blocks = _group_sum(rows, b, 2, np.int64)  # (nby, p, nbx, p)
+    return blocks.transpose(0, 2, 1, 3)
+
+
+def _raw_rejection(image, sub: np.ndarray, clip_threshold: float):
+    """Per-sample clipped / floor / at-floor masks, or None when no sample can be rejected.
+
+    A site is clipped at or above ``black + clip_threshold · (white − black)``;
+    raw values are integers, so the comparison is made against the ceiling of
+    that level, exactly as the float comparison of :func:`pipeline.luminance.samples`.
+    """
+    p = image.unit
+    hs, ws = sub.shape[0] // p, sub.shape[1] // p
+    white = float(image.white)
+    thr = [[math.ceil(float(image.black[i, j]) + clip_threshold * (white - float(image.black[i, j])))
+            for j in range(p)] for i in range(p)]
+    hi = int(sub.max())
+    lo = int(sub.min())
+    may_clip = hi >= min(min(r) for r in thr)
+    may_floor = lo == 0
+    if not (may_clip or may_floor):
+        return None
+    clipped = np.zeros((hs, ws), dtype=bool)
+    floor = np.zeros((hs, ws), dtype=bool)
+    at_floor = np.zeros((hs, ws), dtype=bool)
+    for i in range(p):
+        for j in range(p):
+            site = sub[i::p, j::p][:hs, :ws]
+            if may_clip and thr[i][j] <= hi:
+                clipped |= site >= thr[i][j]
+            if may_floor:
+                if float(image.black[i, j]) > 0:
+                    floor |= site == 0
+                else:
+                    at_floor |= site == 0
+    return clipped, floor, at_floor
+
+
+def _measure_raw(image, *, name, rect, mask, exposure, clip_threshold, max_clipped_fraction,
+                 block_size) -> RegionStats:
+    p = image.unit
+    if rect is None:
+        x0, y0, w, h = 0, 0, (image.width // p) * p, (image.height // p) * p
+    else:
+        x0, y0, w, h = rect
+    sub = image.mosaic[y0:y0 + h, x0:x0 + w]
+    hs, ws = h // p, w // p
+    if mask is not None:
+        inside = np.asarray(mask, dtype=bool)
+        if inside.shape != (hs, ws):
+            raise ValueError(f"mask shape {inside.shape} != sample grid {(hs, ws)}")
+        n_total = int(inside.sum())
+    else:
+        inside = None
+        n_total = hs * ws
+    where = "whole frame" if rect is None else f"ROI {','.join(map(str, rect))}"
+    if n_total == 0:
+        raise RegionError(f"{name} region ({where}) is empty", path=image.path)
+    rej = _raw_rejection(image, sub, clip_threshold)
+    if rej is None:
+        n_clipped = n_floor = 0
+        used = inside
+        n_at_floor = 0
+    else:
+        clipped, floor, at_floor = rej
+        if inside is not None:
+            clipped_in, floor_in = clipped & inside, floor & inside
+        else:
+            clipped_in, floor_in = clipped, floor
+        n_clipped = int(clipped_in.sum())
+        n_floor = int((floor_in & ~clipped_in).sum())
+        used = ~(clipped | floor)
+        if inside is not None:
+            used &= inside
+        n_at_floor = int((at_floor & used).sum())
+    frac = n_clipped / n_total
+    if frac > max_clipped_fraction:
+        raise RegionError(
+            f"{name} region ({where}) is {100 * frac:.1f} % clipped (limit "
+            f"{100 * max_clipped_fraction:g} %): the ratio would be biased; shoot with less exposure "
+            f"or choose an unclipped region", path=image.path)
+    n_used = hs * ws if used is None else int(used.sum())
+    excluded = {"clipped": n_clipped, "floor": n_floor, "nonfinite": 0}
+    if n_used == 0:
+        reasons = ", ".join(f"{v} {k}" for k, v in excluded.items() if v) or "none usable"
+        raise RegionError(f"{name} region ({where}) has no usable samples ({reasons})",
+                          path=image.path)
+    b = block_size or block_size_for((hs, ws))
+    nby, nbx = -(-hs // b), -(-ws // b)
+    nb = nby * nbx
+    n_unused = hs * ws - n_used
+    if n_unused <= hs * ws // 2:
+        # Sum every sample, then take away the few rejected ones (clipped highlights, a mask's
+        # outside): the cost stays one pass over the mosaic.
+        sums = _site_block_sums(sub, p, b).reshape(nb, p, p).astype(np.float64)
+        bh = np.minimum(b, hs - np.arange(nby) * b)
+        bw = np.minimum(b, ws - np.arange(nbx) * b)
+        counts = np.outer(bh, bw).ravel().astype(np.float64)
+        sign, sel = -1.0, (None if used is None else ~used)
+    else:
+        sums = np.zeros((nb, p, p))
+        counts = np.zeros(nb)
+        sign, sel = 1.0, used
+    if sel is not None and (sign > 0 or n_unused):
+        rows, cols = np.nonzero(sel)
+        bid = (rows // b) * nbx + (cols // b)
+        counts += sign * np.bincount(bid, minlength=nb)
+        for i in range(p):
+            for j in range(p):
+                # float64 weights hold these integer sums exactly (< 2**53).
+                vals = sub[rows * p + i, cols * p + j]
+                sums[:, i, j] += sign * np.bincount(bid, weights=vals, minlength=nb)
+    black = np.asarray(image.black, dtype=np.float64)
+    pattern = np.asarray(image.pattern)
+    per_colour = np.bincount(pattern.ravel(), minlength=3).astype(np.float64)
+    # Black is subtracted from the exact integer sums before any weighting, so a shadow a
+    # few DN above black keeps its precision; negative means are kept, never clipped at 0.
+    dark = sums - black[None] * counts[:, None, None]
+    totals = dark.sum(axis=0)
+    mean_rgb = np.array([totals[pattern == c].sum() for c in range(3)]) / per_colour / n_used
+    y_row = np.asarray(image.camera_to_xyz[1], dtype=np.float64)
+    site_weight = y_row[pattern] / per_colour[pattern]
+    block_y = dark.reshape(nb, p * p) @ site_weight.ravel()
+    keep = counts > 0
+    mean_value = float(np.dot(y_row, mean_rgb))
+    exp = exposure or image.exposure
+    scale = exp.scale
+    mean_xyz = image.camera_to_xyz @ mean_rgb * scale
+    warnings = []
+    if n_at_floor > 0.01 * n_used:
+        warnings.append(
+            f"{image.path.name}: {100 * n_at_floor / n_used:.1f} % of the {name} region reads 0 DN with a "
+            "black level of 0 (noise clipped at the floor): its mean is biased high; expose longer")
+    return RegionStats(
+        name=name, path=str(image.path), roi=rect, unit=p, n_total=n_total, n_used=n_used,
+        excluded=excluded, at_floor=n_at_floor, mean_value=mean_value,
+        mean_rgb=tuple(float(v) for v in mean_rgb), exposure=exp,
+        mean_luminance=mean_value * scale, mean_xyz=tuple(float(v) for v in mean_xyz),
+        block_sums=block_y[keep], block_counts=counts[keep], block_size=b, warnings=tuple(warnings))

@@ -235,6 +235,11 @@ def add_parser(subparsers, *, name: str = "solve", parents=()):
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     p.add_argument("--truth", metavar="FILE", default=None,
                    help="a synthetic scene's truth.json to compare the answer with")
+    p.add_argument("--explain", action="store_true",
+                   help="print the plan (which stages run, which are skipped, and why) and exit "
+                        "without reading any pixels")
+    p.add_argument("--timing", action="store_true",
+                   help="print wall time, CPU time, peak memory and the plan check on stderr")
     add_solve_options(p)
     p.set_defaults(func=run)
     return p
@@ -247,6 +252,12 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"solve takes one or two images, got {len(args.images)}; "
                          "use 'sunshade batch' for many")
     settings = settings_from_args(args)
+    from pipeline.plan import make_plan, requested_from_args
+
+    plan = make_plan(args.images, settings, requested=requested_from_args(args))
+    if getattr(args, "explain", False):
+        print(plan.explain())
+        return 0
     truth = None
     if args.truth:
         try:
@@ -257,4 +268,10 @@ def run(args: argparse.Namespace) -> int:
     shadow = args.images[1] if len(args.images) == 2 else None
     sol = solve(lit, shadow, settings, truth=truth)
     print(dumps(solution_to_dict(sol)) if args.json else format_table(sol))
+    if getattr(args, "timing", False):
+        import sys
+
+        from pipeline.plan import timing_report
+
+        print(timing_report(plan), file=sys.stderr)
     return 0
