@@ -96,8 +96,16 @@ def bootstrap_means(sums: np.ndarray, counts: np.ndarray, n: int,
     # Counting how often each block is drawn (a multinomial) gives the same
     # distribution as drawing indices, in O(n·nb) without an (n, nb) index array
     # of int64s.
-    weights = rng.multinomial(nb, np.full(nb, 1.0 / nb), size=n).astype(np.float64)
-    return (weights @ sums) / (weights @ counts)
+    # Chunks bound the (rows, nb) weight matrix at 32 MB: --bootstrap 1000000 over
+    # 400 blocks would otherwise allocate 3.2 GB per region at once.  Successive
+    # multinomial draws are the same stream, so chunks give the same resamples.
+    p = np.full(nb, 1.0 / nb)
+    step = max(1, (1 << 22) // max(nb, 1))
+    out = np.empty(n, dtype=np.float64)
+    for i in range(0, n, step):
+        weights = rng.multinomial(nb, p, size=min(step, n - i)).astype(np.float64)
+        out[i:i + len(weights)] = (weights @ sums) / (weights @ counts)
+    return out
 
 
 def _omega(rho, k, p: SunParams):
