@@ -120,7 +120,8 @@ def make_seeds(outdir) -> dict[str, Path]:
 
     Returns ``{role: path}`` with roles ``dng`` (RGGB, one black level),
     ``dng16`` (BGGR, 16-bit, per-site black levels), ``exr`` (float),
-    ``exr-half-nan``, ``tif`` (uint16), ``tiff-f32-nan``, ``jpg``, ``toml0``, ``toml1``.
+    ``exr-half-nan``, ``tif`` (uint16), ``tiff-f32-nan``, ``jpg``, ``toml0``, ``toml1``,
+    and ``argv0``, ``argv1`` (JSON lists of ``sunshade`` arguments over the seed images).
     """
     import numpy as np
 
@@ -147,7 +148,7 @@ def make_seeds(outdir) -> dict[str, Path]:
             hi = lo + (cam.white_level - lo) // 2
             mosaic = rng.integers(lo, hi, size=(h, w)).astype(np.uint16)
             seeds[role] = write_dng(out / f"seed-{name}.dng", mosaic, cam, exp,
-                                    gps={"latitude": 37.9, "longitude": -122.6, "altitude": 10})
+                                    gps={"latitude": 51.48, "longitude": 0.0, "altitude": 10})
         seeds["exr"] = write_exr(out / "seed-float.exr", rgb, attributes=attrs)
         seeds["exr-half-nan"] = write_exr(out / "seed-half-nan.exr", rgb_bad, half=True)
         seeds["tif"] = write_tiff(out / "seed-u16.tif", rgb, attributes=attrs)
@@ -176,6 +177,12 @@ def make_seeds(outdir) -> dict[str, Path]:
     for i, text in enumerate(_CONFIG_SEEDS):
         seeds[f"toml{i}"] = out / f"seed-{i}.toml"
         seeds[f"toml{i}"].write_bytes(text)
+    argvs = [["solve", str(seeds["dng"]), str(seeds["dng16"]), "--bootstrap", "50", "--json"],
+             ["solve", str(seeds["exr"]), "--lit-roi", "0,0,32,24", "--shadow-roi", "0,24,32,24",
+              "--bootstrap", "50", "--config", str(seeds["toml0"])]]
+    for i, argv in enumerate(argvs):
+        seeds[f"argv{i}"] = out / f"seed-argv{i}.json"
+        seeds[f"argv{i}"].write_text(json.dumps(argv))
     return {k: Path(v) for k, v in seeds.items()}
 
 
@@ -359,6 +366,18 @@ _TOML_KEYS = [b"sun_zenith", b"sun_zenit", b"lit_roi", b"shadow-roi", b"sun_sky_
               b'"quoted key"']
 
 
+_ARGV_FLAGS = ["--sun-sky-ratio", "--sun-sky-ratio-sigma", "--sun-zenith", "--sky-view-factor",
+               "--lit-roi", "--shadow-roi", "--clip-threshold", "--max-clipped-fraction",
+               "--exposure-time", "--f-number", "--iso", "--lit-exposure-time", "--shadow-iso",
+               "--shadow-f-number", "--colourspace", "--bootstrap", "--confidence", "--seed",
+               "--max-megapixels", "--config", "--truth", "--json"]
+_ARGV_VALUES = ["-1", "0", "1", "2", "89.9999", "90", "1e-300", "1e309", "nan", "inf", "-inf", "",
+                " ", "0x10", "1_000", "3e5", "0,0,0,0", "0,0,2,2", "1,1,1,1", "0,0,64,48", "0,0,65,48",
+                "-2,0,4,4", "a,b,c,d", "0,0,4", "0;0;4;4", "63,47,1,1", "62,46,2,2", "0 0 8 8",
+                "1000000", "999999999999", "ACEScg", "ITU-R BT.2020", "nosuchspace", "sRGB",
+                "é☀", "--", "-h", "/dev/null", "/nonexistent/x.toml", "\x00"]
+
+
 class Mutator:
     """Deterministic mutations of one seed's bytes (``random.Random`` driven)."""
 
@@ -371,7 +390,9 @@ class Mutator:
         notes = []
         buf = bytearray(data)
         for _ in range(r.choice((1, 1, 1, 2, 3))):
-            if kind == "config":
+            if kind == "argv":
+                op = self._argv
+            elif kind == "config":
                 op = r.choice((self._toml_value, self._toml_key, self._toml_line,
                                self._bitflip, self._truncate, self._bytes))
             else:
@@ -466,6 +487,35 @@ class Mutator:
         self._put(buf, f, i, v)
         return buf, f"{f.name}[{i}] = {v}"
 
+    # -- command line
+    def _argv(self, buf, fields):
+        r = self.rng
+        argv = json.loads(bytes(buf))
+        op = r.choice(("value", "value", "flag", "flag", "delete", "path"))
+        if op == "value" and len(argv) > 1:
+            i = r.randrange(1, len(argv))
+            argv[i] = r.choice(_ARGV_VALUES)
+            note = f"argv[{i}] = {argv[i]!r}"
+        elif op == "delete" and len(argv) > 1:
+            i = r.randrange(1, len(argv))
+            note = f"delete argv[{i}] {argv.pop(i)!r}"
+        elif op == "path" and len(argv) > 1:
+            files = [a for a in argv if a.startswith("/")] or argv[1:]
+            target = r.choice(files)
+            folder = Path(target).parent
+            new = r.choice([str(folder), str(folder / "absent.dng"), str(folder / "seed-0.toml"),
+                            str(folder / "seed.jpg"), str(folder / "seed-half-nan.exr"),
+                            str(folder / "seed-f32-nan.tiff"), str(folder / "seed-argv0.json"),
+                            "/dev/null", "-", ""])
+            argv[argv.index(target)] = new
+            note = f"path {new!r}"
+        else:
+            flag = r.choice(_ARGV_FLAGS)
+            i = r.randrange(1, len(argv) + 1)
+            argv[i:i] = [flag] if flag == "--json" else [flag, r.choice(_ARGV_VALUES)]
+            note = f"insert {argv[i:i + 2]!r}"
+        return bytearray(json.dumps(argv).encode()), note
+
     # -- config text
     def _toml_value(self, buf, fields):
         lines = bytes(buf).split(b"\n")
@@ -522,6 +572,8 @@ def _run_target(target: str, path: str) -> dict:
             from pipeline.config import load_config, merge_settings
 
             merge_settings(config=load_config(path))
+        elif target == "argv":
+            return _run_cli(json.loads(Path(path).read_text()))
         else:
             from pipeline.decode import read_image
             from pipeline.regions import measure
@@ -544,6 +596,29 @@ def _run_target(target: str, path: str) -> dict:
         return {"status": "bug", "detail": f"{type(exc).__name__}: {exc}"[:500] + f" at {where} ({last})",
                 "signature": f"{type(exc).__name__}@{where}@{last}",
                 "traceback": "".join(traceback.format_exception(exc))[-4000:]}
+
+
+def _run_cli(argv: list[str]) -> dict:
+    """The whole command line in the child: any exit code but 70, one line on stderr."""
+    import contextlib
+    import io
+
+    from pipeline.cli import run
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = run(argv)
+    text = err.getvalue()
+    lines = [ln for ln in text.splitlines() if ln.strip()]
+    if code == 70 or "Traceback" in text or (code not in (0, 2) and len(lines) != 1):
+        first = lines[0] if lines else ""
+        sig = first.split(":", 3)[2].strip() if first.count(":") >= 3 else first[:60]
+        return {"status": "bug", "detail": f"exit {code}: {text.strip()[:400]}",
+                "signature": f"cli:{code}:{sig}"}
+    if code == 0:
+        return {"status": "ok"}
+    return {"status": "error", "exit_code": code, "detail": text.strip()[:500],
+            "signature": f"cli:{code}"}
 
 
 def _test_hook(target: str) -> None:
@@ -577,8 +652,12 @@ def worker_main(memory_mb: int, timeout_s: float) -> int:
     import rawpy  # noqa: F401
     import tifffile  # noqa: F401
 
+    import pipeline.cli  # noqa: F401
     import pipeline.config  # noqa: F401
     import pipeline.decode  # noqa: F401
+    import pipeline.report  # noqa: F401
+    import pipeline.solve  # noqa: F401
+    import pipeline.sun  # noqa: F401
     import pipeline.luminance  # noqa: F401
     import pipeline.regions  # noqa: F401
 
@@ -689,7 +768,8 @@ class ForkServer:
 
 
 def target_of(path: Path) -> str:
-    return "config" if path.suffix.lower() == ".toml" else "image"
+    ext = path.suffix.lower()
+    return "config" if ext == ".toml" else "argv" if ext == ".json" else "image"
 
 
 # --------------------------------------------------------------------------- driver
@@ -739,7 +819,7 @@ def fuzz(*, seconds: float, seed: int = 0, out=None, max_inputs: int | None = No
             while time.monotonic() - t0 < seconds and (max_inputs is None or i < max_inputs):
                 s, data, flds = corpus[i % len(corpus)]
                 kind = target_of(s)
-                mutant, desc = mut.mutate(data, flds, "config" if kind == "config" else s.suffix)
+                mutant, desc = mut.mutate(data, flds, kind if kind != "image" else s.suffix)
                 name = work / f"in{s.suffix}"
                 name.write_bytes(mutant)
                 o = server.run(name, kind)
