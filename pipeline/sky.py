@@ -1076,10 +1076,13 @@ def plot_measurement(m: SkyMeasurement, rgb, path, *, camera_to_xyz=None) -> Pat
     if m.sun_clipped:
         lines.append("clipped: " + "; ".join(m.clip_reasons))
     ax3.text(0, 1, "\n".join(lines), va="top", fontsize=9.5, family="monospace")
+    from pipeline.io import atomic_path
+
     path = Path(path)
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path)
+        # Atomic: an interrupted run must not leave half a PNG over the last good plot.
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, format="png")
     except OSError as exc:
         raise _UE(f"cannot write the plot ({exc.strerror or exc})", path=path) from None
     finally:
