@@ -47,6 +47,23 @@ class Settings:
     confidence: float = 0.95
     seed: int = 0
     max_megapixels: float = 400.0
+    # The real sky (pipeline/solar.py, skymodel.py, colours.py, tone.py; docs/physics.md).
+    sun_azimuth: float | None = None
+    time: str | None = None
+    utc_offset: str | None = None
+    location: str | None = None
+    surface_tilt: float = 0.0
+    surface_azimuth: float = 180.0
+    ground_albedo: float = 0.2
+    sky: str = "uniform"
+    sun_solid_angle: float | None = None
+    true_sun: bool = False
+    colour: bool = False
+    tone_curve: str | None = None
+    response: str | None = None
+    #: (setting, "config" | "flag") for every setting that was given, so that
+    #: e.g. a --sun-zenith flag can win over the photo's EXIF time and place.
+    provenance: tuple = field(default=(), compare=False, repr=False, metadata={"internal": True})
 
     def exposure_overrides(self, which: str) -> dict[str, float]:
         """Per-image flags win over the shared ones (``lit_iso`` over ``iso``)."""
@@ -77,6 +94,26 @@ SETTING_HELP = {
     "confidence": "confidence level of the interval (default 0.95)",
     "seed": "random seed of the bootstrap (default 0)",
     "max_megapixels": "refuse frames whose declared size exceeds this [MP] (default 400)",
+    "sun_azimuth": "solar azimuth [deg] clockwise from north, with --sun-zenith (for a tilted "
+                   "surface or a CIE sky)",
+    "time": "capture time, ISO 8601 with a time zone (e.g. 2024-06-21T15:30+02:00); with "
+            "--location gives the sun's position (pvlib)",
+    "utc_offset": "UTC offset of a time stamp that has none (--time or EXIF), e.g. +02:00 or -7",
+    "location": "capture place LAT,LON[,ALT] [deg, deg, m], north and east positive",
+    "surface_tilt": "tilt of the measured surface from horizontal [deg] (default 0)",
+    "surface_azimuth": "azimuth the surface faces [deg] clockwise from north (default 180: south)",
+    "ground_albedo": "albedo of the ground a tilted surface sees [1] (default 0.2)",
+    "sky": "sky luminance model: uniform (default), cie-1 ... cie-15, cie-clear, cie-overcast, "
+           "cie-polluted, cie-turbid",
+    "sun_solid_angle": "inverse mode: the sun's solid angle [sr]; the photo then gives rho = "
+                       "L_sun/L_sky",
+    "true_sun": "inverse mode with the true sun's solid angle for the photo's date (annual mean "
+                "if the date is unknown)",
+    "colour": "report chromaticity and CCT of lit, shadow, sky-only and sun-only light "
+              "(colour-science)",
+    "tone_curve": "decoding of display-referred input: srgb (default), 'gamma N', linear, "
+                  "filmic, response",
+    "response": "measured camera response file (code value, linear value) for --tone-curve response",
 }
 
 _RANGES = {
@@ -89,7 +126,55 @@ _RANGES = {
     "bootstrap": (0, 1_000_000, "closed"),
     "confidence": (0.0, 1.0, "open"),
     "max_megapixels": (0.0, math.inf, "open"),
+    "sun_azimuth": (0.0, 360.0, "right-open"),
+    "surface_tilt": (0.0, 180.0, "closed"),
+    "surface_azimuth": (0.0, 360.0, "right-open"),
+    "ground_albedo": (0.0, 1.0, "closed"),
+    "sun_solid_angle": (0.0, 2 * math.pi, "open"),
 }
+
+
+def _realsky_validator(name):
+    """Validation of the real-sky settings whose values are not plain numbers or strings."""
+
+    def check(value, label, err):
+        try:
+            if name in ("true_sun", "colour"):
+                if not isinstance(value, bool):
+                    raise UsageError(f"{label} must be true or false, got {value!r}")
+                return value
+            if name == "utc_offset":
+                from pipeline.solar import parse_utc_offset
+
+                parse_utc_offset(value)
+                return value if isinstance(value, str) else f"{float(value):+g}"
+            if not isinstance(value, str):
+                raise UsageError(f"{label} must be a string, got {value!r}")
+            if name == "location":
+                from pipeline.solar import parse_location
+
+                parse_location(value)
+            elif name == "time":
+                from pipeline.solar import parse_time
+
+                parse_time(value, utc_offset=0, what=label)  # syntax only: the zone may come later
+            elif name == "sky":
+                from pipeline.skymodel import parse_sky
+
+                parse_sky(value)
+            elif name == "tone_curve" and value.strip().lower() != "response":
+                from pipeline.tone import parse_tone_curve
+
+                parse_tone_curve(value)
+            return value
+        except UsageError as exc:
+            raise err(exc.message if exc.message.startswith(label) else f"{label}: {exc.message}") from None
+
+    return check
+
+
+_VALIDATORS = {n: _realsky_validator(n) for n in
+               ("true_sun", "colour", "utc_offset", "location", "time", "sky", "tone_curve")}
 for _n in ("exposure_time", "f_number", "iso"):
     for _p in ("", "lit_", "shadow_"):
         _RANGES[_p + _n] = (0.0, math.inf, "open")
@@ -129,6 +214,8 @@ def _coerce(name: str, value: Any, *, source: str) -> Any:
             return parse_roi(value, name=label)
         except UsageError as exc:
             raise err(exc.message) from None
+    if name in _VALIDATORS and value is not None:
+        return _VALIDATORS[name](value, label, err)
     if value is None:
         if "None" in str(typ):
             return None
@@ -184,7 +271,7 @@ def load_config(path: str | Path) -> dict[str, Any]:
 
 
 def validate_mapping(table: dict[str, Any], *, source: str) -> dict[str, Any]:
-    names = [f.name for f in fields(Settings)]
+    names = [f.name for f in fields(Settings) if not f.metadata.get("internal")]
     out = {}
     for raw_key, value in table.items():
         key = str(raw_key).replace("-", "_")
@@ -204,9 +291,14 @@ def merge_settings(*, config: dict[str, Any] | None = None,
     """Defaults, then the config file's values, then the flags that were given."""
     values: dict[str, Any] = {}
     values.update(config or {})
+    given = {key: "config" for key in (config or {})}
     for key, value in (flags or {}).items():
+        if key == "provenance":
+            continue
         if value is not None:
             values[key] = _coerce(key, value, source="flag")
+            given[key] = "flag"
+    values["provenance"] = tuple(sorted(given.items()))
     try:
         return dataclasses.replace(Settings(), **values)
     except TypeError as exc:  # pragma: no cover - guarded by validate_mapping

@@ -170,7 +170,7 @@ def _check_file(path: Path) -> None:
 
 
 def read_image(path: str | Path, *, max_megapixels: float = 400.0,
-               colourspace: str = "sRGB") -> Image:
+               colourspace: str = "sRGB", tone_curve=None) -> Image:
     """Decode one image file, keeping it linear.
 
     Parameters
@@ -183,6 +183,9 @@ def read_image(path: str | Path, *, max_megapixels: float = 400.0,
     colourspace
         RGB colourspace of RGB (non-RAW) input, a name of colour-science's
         ``RGB_COLOURSPACES``; "sRGB" (BT.709 primaries) needs no colour-science.
+    tone_curve
+        :class:`pipeline.tone.ToneCurve` that linearises display-referred
+        input (JPEG, 8-bit PNG/TIFF); None: the sRGB curve.
 
     Returns
     -------
@@ -199,7 +202,8 @@ def read_image(path: str | Path, *, max_megapixels: float = 400.0,
     kind = image_kind(p)
     if kind == "raw":
         return _read_raw(p, max_megapixels=max_megapixels)
-    return _read_rgb(p, kind=kind, max_megapixels=max_megapixels, colourspace=colourspace)
+    return _read_rgb(p, kind=kind, max_megapixels=max_megapixels, colourspace=colourspace,
+                     tone_curve=tone_curve)
 
 
 # --------------------------------------------------------------------------- RAW
@@ -497,7 +501,8 @@ def _oiio_attributes(spec) -> dict:
     return out
 
 
-def _read_rgb(path: Path, *, kind: str, max_megapixels: float, colourspace: str) -> Image:
+def _read_rgb(path: Path, *, kind: str, max_megapixels: float, colourspace: str,
+              tone_curve=None) -> Image:
     import OpenImageIO as oiio
 
     inp = oiio.ImageInput.open(str(path))
@@ -548,7 +553,13 @@ def _read_rgb(path: Path, *, kind: str, max_megapixels: float, colourspace: str)
     if kind == "linear" and fmt == "uint8":
         kind = "display"  # an 8-bit TIFF is display-referred whatever its name
     clip_level = 1.0 if integer_format else None
-    if kind == "display":
+    if kind == "display" and tone_curve is not None:
+        rgb = tone_curve(rgb)
+        warnings.append(
+            f"{path.name} is display-referred ({path.suffix.lower().lstrip('.')}, {fmt}): "
+            f"linearised with the {tone_curve.name} tone curve (--tone-curve); ratios are only as "
+            "good as that curve matches the camera's")
+    elif kind == "display":
         from pipeline.luminance import srgb_decode
 
         rgb = srgb_decode(rgb)

@@ -113,9 +113,15 @@ def solve(lit_path, shadow_path=None, settings: Settings | None = None, *,
             raise UsageError("one image needs --lit-roi X,Y,W,H and --shadow-roi X,Y,W,H "
                              "(or give a LIT SHADOW pair)") from None
         return segment.solve_auto(lit_path, st, truth=truth)
+    read_opts = {}
+    if st.tone_curve is not None or st.response is not None:
+        from pipeline.tone import parse_tone_curve
+
+        read_opts["tone_curve"] = parse_tone_curve(st.tone_curve, response=st.response)
 
     def load(path):
-        img = read_image(path, max_megapixels=st.max_megapixels, colourspace=st.colourspace)
+        img = read_image(path, max_megapixels=st.max_megapixels, colourspace=st.colourspace,
+                         **read_opts)
         warnings.extend(img.warnings)
         return img
 
@@ -126,6 +132,10 @@ def solve(lit_path, shadow_path=None, settings: Settings | None = None, *,
         return r
 
     lit_img = load(lit_path)
+    from pipeline.skymodel import prepare_run, report_run
+
+    # Before any pixels are measured: a sun below the horizon fails fast.
+    real_sky = prepare_run(st, getattr(lit_img, "metadata", None), path=lit_img.path)
     lit_exp = apply_overrides(lit_img.exposure, st.exposure_overrides("lit"))
     if single:
         sh_exp = lit_exp
@@ -151,14 +161,19 @@ def solve(lit_path, shadow_path=None, settings: Settings | None = None, *,
         lit_img_kind, lit_src = kinds0, src0
         sh_img.release()
     params = SunParams(sun_sky_ratio=st.sun_sky_ratio, sun_sky_ratio_sigma=st.sun_sky_ratio_sigma,
-                       zenith_deg=st.sun_zenith, sky_view_factor=st.sky_view_factor,
-                       bootstrap=st.bootstrap, confidence=st.confidence, seed=st.seed)
+                       sky_view_factor=st.sky_view_factor,
+                       bootstrap=st.bootstrap, confidence=st.confidence, seed=st.seed,
+                       **real_sky.sun_params())
     sun = infer(lit, shadow, params)
     warnings.extend(sun.warnings)
     if single:
         lit_img_kind, lit_src = lit_img.kind, lit_img.matrix_source
     sol = Solution(lit=lit, shadow=shadow, sun=sun, kinds=(lit_img_kind, sh_img.kind),
                    matrix_sources=(lit_src, sh_img.matrix_source), warnings=warnings, settings=st)
+    extra, rows, notes = report_run(st, real_sky, sun, lit, shadow)
+    sol.extra.update(extra)
+    sol.extra_rows.extend(rows)
+    sol.warnings.extend(notes)
     if truth is not None:
         sol.truth = compare_with_truth(sol, truth)
     return sol
@@ -205,6 +220,19 @@ def add_solve_options(parser: argparse.ArgumentParser) -> None:
             key = prefix + name
             g.add_argument("--" + key.replace("_", "-"), dest=key, type=float, default=None, metavar=mv,
                            help=SETTING_HELP.get(key, f"{name.replace('_', ' ')} of the {prefix[:-1]} image"))
+    g = parser.add_argument_group("the real sky (docs/physics.md)")
+    for name, mv in (("sun_azimuth", "DEG"), ("surface_tilt", "DEG"), ("surface_azimuth", "DEG"),
+                     ("ground_albedo", "A"), ("sun_solid_angle", "SR")):
+        g.add_argument("--" + name.replace("_", "-"), dest=name, type=float, default=None, metavar=mv,
+                       help=SETTING_HELP[name])
+    for name, mv in (("time", "ISO8601"), ("utc_offset", "OFFSET"), ("location", "LAT,LON[,ALT]"),
+                     ("sky", "NAME"), ("tone_curve", "CURVE"), ("response", "FILE")):
+        g.add_argument("--" + name.replace("_", "-"), dest=name, default=None, metavar=mv,
+                       help=SETTING_HELP[name])
+    g.add_argument("--true-sun", dest="true_sun", action="store_true", default=None,
+                   help=SETTING_HELP["true_sun"])
+    g.add_argument("--colour", "--color", dest="colour", action="store_true", default=None,
+                   help=SETTING_HELP["colour"])
     g = parser.add_argument_group("input and statistics")
     g.add_argument("--colourspace", "--colorspace", dest="colourspace", default=None, metavar="NAME",
                    help=SETTING_HELP["colourspace"])

@@ -43,6 +43,13 @@ class SunParams:
         Confidence level of the intervals.
     seed
         Seed of the bootstrap's random generator.
+    geometry
+        :class:`pipeline.skymodel.Geometry` of a tilted surface, a CIE sky or
+        ground-reflected light; None (default) is the seed's world and keeps
+        its formula bit for bit.
+    sun_solid_angle_sr
+        Inverse mode: the sun's solid angle Ω [sr]; the result then also
+        gives ρ = L_sun / L_sky with its interval.
     """
 
     sun_sky_ratio: float = radiometry.DEFAULT_SUN_SKY_LUMINANCE_RATIO
@@ -52,6 +59,8 @@ class SunParams:
     bootstrap: int = 2000
     confidence: float = 0.95
     seed: int = 0
+    geometry: object = None
+    sun_solid_angle_sr: float | None = None
 
 
 @dataclass(frozen=True)
@@ -74,6 +83,8 @@ class SunResult:
     implied_sun_sky_ratio: float | None
     params: SunParams
     warnings: tuple[str, ...] = field(default=())
+    sun_sky_luminance_ratio: float | None = None
+    sun_sky_luminance_ratio_ci: tuple[float, float] | None = None
 
 
 def bootstrap_means(sums: np.ndarray, counts: np.ndarray, n: int,
@@ -109,7 +120,19 @@ def bootstrap_means(sums: np.ndarray, counts: np.ndarray, n: int,
 
 
 def _omega(rho, k, p: SunParams):
+    if p.geometry is not None:
+        from pipeline.skymodel import sun_solid_angle_general
+
+        return sun_solid_angle_general(rho, k, p.geometry)
     return radiometry.sun_solid_angle(rho, k, p.zenith_deg, p.sky_view_factor)
+
+
+def _rho(omega, k, p: SunParams):
+    if p.geometry is not None:
+        from pipeline.skymodel import sun_sky_luminance_ratio_general
+
+        return sun_sky_luminance_ratio_general(omega, k, p.geometry)
+    return radiometry.sun_sky_luminance_ratio(omega, k, p.zenith_deg, p.sky_view_factor)
 
 
 def _diameter_deg(omega):
@@ -186,7 +209,16 @@ def infer(lit, shadow, params: SunParams, *, lit_boot=None, shadow_boot=None,
         k_ci = (math.nan, math.nan)
         om_ci = om_ci_tot = (math.nan, math.nan)
         om_ci_rho = None
-    direct = k * v > 1.0
+    rho_meas = rho_meas_ci = None
+    if params.sun_solid_angle_sr is not None:
+        rho_meas = float(_rho(params.sun_solid_angle_sr, k, params))
+        if ratio_boot is not None and len(ratio_boot):
+            rho_meas_ci = tuple(float(x) for x in np.nanpercentile(
+                _rho(params.sun_solid_angle_sr, ratio_boot, params), q))
+        else:
+            rho_meas_ci = (math.nan, math.nan)
+    g = params.geometry
+    direct = k * v > 1.0 if g is None else k * g.diffuse_shadow > g.diffuse_lit
     if not direct:
         warnings.append(
             f"no direct sun: k·V = {k * v:.4g} <= 1, the lit region is not brighter than the sky alone "
@@ -202,12 +234,21 @@ def infer(lit, shadow, params: SunParams, *, lit_boot=None, shadow_boot=None,
     true_omega = float(radiometry.true_sun_solid_angle())
     zen_cos = math.cos(math.radians(params.zenith_deg))
     implied = (k * v - 1.0) * math.pi / (true_omega * zen_cos) if direct else None
+    sun_fraction = float(max(1.0 - 1.0 / (k * v), 0.0))
+    sun_to_sky = float(max(k * v - 1.0, 0.0))
+    if g is not None:
+        # rho*Omega is what k measures; the shares follow from it without rho.
+        x = max(float(_omega(1.0, k, params)), 0.0) if direct else 0.0
+        sun_direct = x * g.cos_incidence
+        sun_fraction = sun_direct / (x * g.sun_lit + g.diffuse_lit)
+        sun_to_sky = sun_direct / (x * (g.sun_lit - g.cos_incidence) + g.diffuse_lit)
+        implied = float(_rho(true_omega, k, params)) if direct else None
     om_ci_c = clip(om_ci)
     return SunResult(
         ratio_lit_shadow=float(k),
         ratio_lit_shadow_ci=k_ci,
-        sun_fraction=float(max(1.0 - 1.0 / (k * v), 0.0)),
-        sun_to_sky_irradiance=float(max(k * v - 1.0, 0.0)),
+        sun_fraction=sun_fraction,
+        sun_to_sky_irradiance=sun_to_sky,
         sun_solid_angle_sr=omega_rep,
         sun_solid_angle_ci_sr=om_ci_c,
         sun_solid_angle_ci_rho_sr=clip(om_ci_rho),
@@ -223,4 +264,6 @@ def infer(lit, shadow, params: SunParams, *, lit_boot=None, shadow_boot=None,
         implied_sun_sky_ratio=implied,
         params=params,
         warnings=tuple(warnings),
+        sun_sky_luminance_ratio=rho_meas,
+        sun_sky_luminance_ratio_ci=rho_meas_ci,
     )
