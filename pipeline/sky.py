@@ -62,7 +62,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.errors import PhysicsError, UnreadableFileError, UsageError
+from pipeline.errors import PhysicsError, UsageError
 
 __all__ = [
     "PROJECTIONS",

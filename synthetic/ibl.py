@@ -350,24 +350,21 @@ def paint_sun(image, grid, *, zenith_deg: float, azimuth_deg: float, solid_angle
     rows = np.nonzero((edges[1:] >= zen - reach) & (edges[:-1] <= zen + reach))[0]
     covered = {}
     q = subsamples
+    diag = math.hypot(math.pi / h, 2 * math.pi / w)
+    dirs = grid.directions
     for i in rows:
         ct = np.cos(edges[i]) - (np.arange(q) + 0.5) / q * (np.cos(edges[i]) - np.cos(edges[i + 1]))
         st = np.sqrt(np.clip(1 - ct ** 2, 0, None))
-        # Columns within reach of the sun in azimuth (wrapping at the seam).
-        row_reach = reach / max(math.sin(max(min(zen, math.pi - zen), 1e-6)) * 0.5, 1e-6)
-        for j in range(w):
-            az_j = float(grid.azimuth[0, j])
-            dphi = (az_j - az + math.pi) % (2 * math.pi) - math.pi
-            if abs(dphi) > min(row_reach, math.pi):
-                continue
+        near = np.nonzero(np.arccos(np.clip(dirs[i] @ centre, -1, 1)) <= alpha + diag)[0]
+        for j in near:
+            az_j = float(grid.azimuth[i, j])
             offs = az_j + ((np.arange(q) + 0.5) / q - 0.5) * (2 * math.pi / w)
             x = st[:, None] * np.sin(offs)[None, :]
             y = st[:, None] * np.cos(offs)[None, :]
             z = np.broadcast_to(ct[:, None], x.shape)
-            inside = (x * centre[0] + y * centre[1] + z * centre[2]) >= cos_alpha
-            f = inside.mean()
+            f = float(((x * centre[0] + y * centre[1] + z * centre[2]) >= cos_alpha).mean())
             if f > 0:
-                covered[(i, j)] = f * float(grid.solid_angle[i, j])
+                covered[(i, int(j))] = f * float(grid.solid_angle[i, j])
     if not covered:
         raise ValueError("the sun disc falls between the samples; raise subsamples")
     total = sum(covered.values())
@@ -382,42 +379,56 @@ def paint_sun(image, grid, *, zenith_deg: float, azimuth_deg: float, solid_angle
 
 
 def _hits_box(px, py, d, occ: Occluder, length, width):
+    # Slab test in the box's frame, in float32 (metres: 1e-6 is far below a
+    # pixel) with reciprocals, on (N, M) arrays updated in place.
     yaw = math.radians(occ.yaw_deg or 0.0)
     c, s = math.cos(yaw), math.sin(yaw)
-    qx = (px - occ.x) * c + (py - occ.y) * s
-    qy = -(px - occ.x) * s + (py - occ.y) * c
+    f32 = np.float32
+    qx = ((px - occ.x) * c + (py - occ.y) * s).astype(f32)[:, None]
+    qy = (-(px - occ.x) * s + (py - occ.y) * c).astype(f32)[:, None]
     dx = d[:, 0] * c + d[:, 1] * s
     dy = -d[:, 0] * s + d[:, 1] * c
-    tiny = 1e-300
-    dx = np.where(np.abs(dx) < tiny, tiny, dx)[None, :]
-    dy = np.where(np.abs(dy) < tiny, tiny, dy)[None, :]
-    qx, qy = qx[:, None], qy[:, None]
-    hx, hy = 0.5 * length, 0.5 * width
-    t1, t2 = (-hx - qx) / dx, (hx - qx) / dx
+    tiny = 1e-30
+    ix = (1.0 / np.where(np.abs(dx) < tiny, tiny, dx)).astype(f32)[None, :]
+    iy = (1.0 / np.where(np.abs(dy) < tiny, tiny, dy)).astype(f32)[None, :]
+    hx, hy = f32(0.5 * length), f32(0.5 * width)
+    t1 = (-hx - qx) * ix
+    t2 = (hx - qx) * ix
     lo = np.minimum(t1, t2)
-    hi = np.maximum(t1, t2)
-    t1, t2 = (-hy - qy) / dy, (hy - qy) / dy
-    lo = np.maximum(lo, np.minimum(t1, t2))
-    hi = np.minimum(hi, np.maximum(t1, t2))
-    hi = np.minimum(hi, (occ.height / d[:, 2])[None, :])
-    return np.maximum(lo, 0.0) < hi
+    hi = np.maximum(t1, t2, out=t1)
+    np.multiply(-hy - qy, iy, out=t2)
+    t3 = (hy - qy) * iy
+    np.maximum(lo, np.minimum(t2, t3), out=lo)
+    np.minimum(hi, np.maximum(t2, t3, out=t2), out=hi)
+    np.minimum(hi, (occ.height / d[:, 2]).astype(f32)[None, :], out=hi)
+    np.maximum(lo, f32(0.0), out=lo)
+    return lo < hi
 
 
 def _hits_pole(px, py, d, occ: Occluder):
-    ox, oy = (px - occ.x)[:, None], (py - occ.y)[:, None]
-    dx, dy = d[None, :, 0], d[None, :, 1]
-    a = dx * dx + dy * dy
-    b = 2 * (ox * dx + oy * dy)
-    c = ox * ox + oy * oy - occ.radius ** 2
-    disc = b * b - 4 * a * c
+    # 2-D ray/circle test on the ray's horizontal part, then the height limit;
+    # float32 like the box.
+    f32 = np.float32
+    ox = (px - occ.x).astype(f32)[:, None]
+    oy = (py - occ.y).astype(f32)[:, None]
+    c = ox * ox + oy * oy - f32(occ.radius ** 2)
+    horiz = np.hypot(d[:, 0], d[:, 1])
+    vertical = horiz <= 1e-12
+    hsafe = np.where(vertical, 1.0, horiz)
+    ux = (d[:, 0] / hsafe).astype(f32)[None, :]
+    uy = (d[:, 1] / hsafe).astype(f32)[None, :]
+    half_b = ox * ux + oy * uy                    # unit 2-D direction: a = 1
+    disc = half_b * half_b - c
     ok = disc >= 0
-    sq = np.sqrt(np.where(ok, disc, 0.0))
-    a_safe = np.where(a > 0, a, 1.0)
-    t1 = (-b - sq) / (2 * a_safe)
-    t2 = (-b + sq) / (2 * a_safe)
-    tmax = (occ.height / d[:, 2])[None, :]
-    hit = ok & (np.maximum(t1, 0.0) < np.minimum(t2, tmax))
-    return np.where(a > 0, hit, c < 0)
+    sq = np.sqrt(np.maximum(disc, f32(0.0)))
+    t_far = -half_b + sq
+    t_near = np.maximum(-half_b - sq, f32(0.0))
+    # Horizontal distance the ray travels below the top of the pole.
+    reach = (occ.height * horiz / np.maximum(d[:, 2], 1e-300)).astype(f32)[None, :]
+    hit = ok & (t_near < np.minimum(t_far, reach))
+    if vertical.any():
+        hit[:, vertical] = (c < 0)
+    return hit
 
 
 def _footprint(px, py, occ: Occluder):
@@ -452,11 +463,24 @@ def visibility(px, py, directions, occluders) -> np.ndarray:
     d = np.asarray(directions, dtype=np.float64)
     d = np.where(d[:, 2:3] > 1e-12, d, np.concatenate([d[:, :2], np.full((len(d), 1), 1e-12)], axis=1))
     vis = np.ones((px.size, d.shape[0]), dtype=bool)
+    tan_elev = d[:, 2] / np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-300)
     for occ in occluders:
-        if occ.kind == "pole":
-            vis &= ~_hits_pole(px, py, d, occ)
+        # A ray rising more steeply than the occluder's top seen from the nearest
+        # point of its bounding circle cannot hit it: test only the others.
+        reach = occ.radius if occ.kind == "pole" else 0.5 * math.hypot(occ.length, occ.width)
+        dist = np.hypot(px - occ.x, py - occ.y) - reach
+        if np.any(dist <= 0):
+            cols = np.arange(d.shape[0])
         else:
-            vis &= ~_hits_box(px, py, d, occ, occ.length, occ.width)
+            cols = np.nonzero(tan_elev <= occ.height / dist.min())[0]
+        if cols.size == 0:
+            continue
+        dc = d[cols]
+        if occ.kind == "pole":
+            hit = _hits_pole(px, py, dc, occ)
+        else:
+            hit = _hits_box(px, py, dc, occ, occ.length, occ.width)
+        vis[:, cols] &= ~hit
     return vis
 
 
@@ -580,14 +604,21 @@ def render_ibl(rgb, grid, measurement, scene: IBLScene, *, camera_to_xyz=None,
     sun_vis = np.zeros(px.size)
     V = np.zeros(px.size)
     Vg = np.zeros(px.size)
-    step = max(1, chunk_elements // len(dirs))
-    for a in range(0, px.size, step):
-        sl = slice(a, a + step)
-        vis = visibility(px[sl], py[sl], dirs, scene.occluders).astype(np.float64)
-        E[sl] = vis @ e_rgb
-        sun_vis[sl] = vis[:, :n_sun].mean(axis=1)
-        V[sl] = vis[:, n_sun:] @ e_y[n_sun:] / e_sky_y
-        Vg[sl] = vis[:, n_sun:] @ w_geo / w_geo.sum()
+    # Square tiles, so a tile far from the occluders tests only low rays.
+    side = max(2, int(math.sqrt(max(1, chunk_elements // len(dirs)))))
+    index = np.arange(px.size).reshape(H, W)
+    tiles = [index[i:i + side, j:j + side].ravel() for i in range(0, H, side) for j in range(0, W, side)]
+    # One product per tile gives E (RGB), V (radiance-weighted), V (geometric)
+    # and the visible share of the sun's disc.
+    cols = np.zeros((len(dirs), 6))
+    cols[:, :3] = e_rgb
+    cols[n_sun:, 3] = e_y[n_sun:] / e_sky_y
+    cols[n_sun:, 4] = w_geo / w_geo.sum()
+    cols[:n_sun, 5] = 1.0  # a count, divided after: full sun is exactly 1
+    for sl in tiles:
+        out = visibility(px[sl], py[sl], dirs, scene.occluders).astype(np.float64) @ cols
+        E[sl] = out[:, :3]
+        V[sl], Vg[sl], sun_vis[sl] = out[:, 3], out[:, 4], out[:, 5] / n_sun
     E[foot] = 0.0
     shape = (H, W)
     ey = E @ m[1]
@@ -744,7 +775,8 @@ def write_ibl(outdir, render: IBLRender, *, stem: str = "render", lit_roi=None, 
 
 
 def closed_loop(panorama, outdir, *, scene: IBLScene | None = None, bootstrap: int = 200,
-                threshold: float = 1000.0, colourspace: str = "sRGB", rotate_deg: float = 0.0) -> dict:
+                threshold: float = 1000.0, colourspace: str = "sRGB", rotate_deg: float = 0.0,
+                measured=None) -> dict:
     """Render under a panorama, then run ``solve`` on the DNG with ρ from ``sky``.
 
     Models for ``solve``: the seed (ρ = 300000, V = 1), the uniform sky
@@ -764,6 +796,10 @@ def closed_loop(panorama, outdir, *, scene: IBLScene | None = None, bootstrap: i
         Where the DNG and ``truth.json`` go.
     scene
         :class:`IBLScene` (default: a 2 m x 2 m x 1.5 m box).
+    measured
+        Optional ``(measurement, rgb, camera_to_xyz)`` from
+        ``measure_panorama(panorama, keep_arrays=True, return_rgb=True)``, to
+        render several scenes under one panorama without reading it again.
 
     Returns
     -------
@@ -777,9 +813,11 @@ def closed_loop(panorama, outdir, *, scene: IBLScene | None = None, bootstrap: i
     from pipeline.solve import solve
 
     scene = scene or IBLScene()
-    meas, rgb, m = measure_panorama(panorama, threshold=threshold, colourspace=colourspace,
+    if measured is None:
+        measured = measure_panorama(panorama, threshold=threshold, colourspace=colourspace,
                                     rotate_deg=rotate_deg, keep_arrays=True, return_rgb=True)
-    grid = latlong_grid(*rgb.shape[:2], rotate_deg=rotate_deg)
+    meas, rgb, m = measured
+    grid = latlong_grid(*rgb.shape[:2], rotate_deg=meas.rotate_deg)
     render = render_ibl(rgb, grid, meas, scene, camera_to_xyz=m)
     truth = write_ibl(outdir, render, panorama=str(panorama), measurement=meas)
     omega_given = truth["sun_solid_angle_sr"]
