@@ -1,0 +1,458 @@
+"""``sunshade batch`` / ``summarize``: many inputs, bad files, kills, resume, Dask.
+
+The 50-input folder is made once per module from small (128x96) synthetic
+pairs with known answers, plus four broken inputs: a truncated DNG, a text
+file named .dng, a clipped pair and a "shadow" image that is lit.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from pipeline import batch
+from pipeline.batch import read_rows
+from pipeline.cli import run as cli
+
+ROOT = Path(__file__).resolve().parent.parent
+SIZE = (128, 96)
+ZENITH = 30.0
+N_GOOD = 46
+BROKEN = {"broken_truncated": "unreadable", "broken_text": "unreadable", "broken_clipped": "region",
+          "broken_noshadow": "physics"}
+COMMON = ["--sun-zenith", str(ZENITH), "--bootstrap", "200"]
+
+
+def _make_folder(root: Path, n_good: int) -> Path:
+    import synthetic
+
+    root.mkdir(parents=True, exist_ok=True)
+    for i in range(n_good):
+        # A different sun in every frame, so a row can only be right by measuring its own pair.
+        synthetic.make_pair(root / f"frame_{i:03d}", seed=100 + i, size=SIZE, sun_zenith_deg=ZENITH,
+                            sun_solid_angle_sr=5.0e-5 + 1.0e-6 * i,
+                            datetime_original=f"2024-06-21 {9 + i // 60:02d}:{i % 60:02d}:00")
+    good = root / "frame_000"
+    for name in BROKEN:
+        (root / name).mkdir()
+    data = (good / "lit.dng").read_bytes()
+    (root / "broken_truncated" / "lit.dng").write_bytes(data[: len(data) * 2 // 5])
+    shutil.copy(good / "shadow.dng", root / "broken_truncated" / "shadow.dng")
+    (root / "broken_text" / "lit.dng").write_text("this is not a photograph\n")
+    shutil.copy(good / "shadow.dng", root / "broken_text" / "shadow.dng")
+    synthetic.make_pair(root / "broken_clipped", seed=7, size=SIZE, sun_zenith_deg=ZENITH,
+                        exposure={"exposure_time_s": 0.05, "f_number": 8.0, "iso": 100.0})
+    shutil.copy(good / "lit.dng", root / "broken_noshadow" / "lit.dng")
+    shutil.copy(good / "lit.dng", root / "broken_noshadow" / "shadow.dng")
+    return root
+
+
+@pytest.fixture(scope="module")
+def folder50(tmp_path_factory) -> Path:
+    return _make_folder(tmp_path_factory.mktemp("batch50") / "shots", N_GOOD)
+
+
+@pytest.fixture()
+def small(folder50, tmp_path) -> Path:
+    """Ten good pairs and the four broken inputs, copied (fresh keys) for one test."""
+    out = tmp_path / "small"
+    for name in [f"frame_{i:03d}" for i in range(10)] + list(BROKEN):
+        shutil.copytree(folder50 / name, out / name)
+    return out
+
+
+def _sunshade(*args, env=None, **kw) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "pipeline", *map(str, args)], cwd=ROOT, capture_output=True,
+                          text=True, env=env, timeout=120, **kw)
+
+
+def _start(*args, env=None) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "pipeline", *map(str, args)], cwd=ROOT, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+
+
+def _wait_rows(path: Path, n: int, proc: subprocess.Popen, limit: float = 60.0) -> int:
+    deadline = time.monotonic() + limit
+    while time.monotonic() < deadline:
+        if path.exists():
+            count = path.read_bytes().count(b"\n")
+            if count >= n:
+                return count
+        if proc.poll() is not None:
+            pytest.fail(f"batch ended early (exit {proc.returncode}): {proc.stderr.read()}")
+        time.sleep(0.05)
+    pytest.fail(f"fewer than {n} rows after {limit} s")
+
+
+def _reap(proc: subprocess.Popen) -> None:
+    """Kill whatever is left of a test's own process group (workers of a killed run)."""
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+    proc.wait(10)
+
+
+def _keys(rows) -> list[str]:
+    return [batch.key_string(r["key"]) for r in rows]
+
+
+def _folder_of(row) -> str:
+    return Path(row["input"]).parent.name
+
+
+# --------------------------------------------------------------------------- the 50-input folder
+
+
+def test_fifty_inputs_through_the_cli(folder50, tmp_path):
+    out, plot = tmp_path / "results.jsonl", tmp_path / "series.png"
+    proc = _sunshade("batch", folder50, "--out", out, "--jobs", 2, "--plot", plot, "--progress", "log", *COMMON)
+    assert proc.returncode == 1, proc.stderr
+    rows = read_rows(out)
+    assert len(rows) == N_GOOD + len(BROKEN) == 50
+    assert len(set(_keys(rows))) == 50
+    good = [r for r in rows if r["ok"]]
+    bad = {_folder_of(r): r for r in rows if not r["ok"]}
+    assert len(good) == N_GOOD and set(bad) == set(BROKEN)
+    for r in good:
+        truth = json.loads((Path(r["input"]).parent / "truth.json").read_text())
+        assert r["truth"]["sun_solid_angle_sr"] == truth["sun_solid_angle_sr"]
+        assert abs(r["sun_solid_angle_sr"] / truth["sun_solid_angle_sr"] - 1) < 0.01, r["input"]
+        assert abs(r["ratio_lit_shadow"] / truth["ratio_lit_shadow"] - 1) < 0.002, r["input"]
+        assert r["time"].startswith("2024-06-21T") and r["time"].endswith("+00:00")
+        assert r["sun_zenith_deg"] == ZENITH and r["key"]["lit"]["size"] > 0
+    inside = sum(r["truth"]["truth_inside_ci95"] for r in good)
+    assert inside >= 0.85 * N_GOOD
+    for name, kind in BROKEN.items():
+        r = bad[name]
+        assert r["error_kind"] == kind, (name, r["error"])
+        assert r["error"].startswith(r["input"]) and "\n" not in r["error"]
+        assert r["exit_code"] > 1 and "sun_solid_angle_sr" not in r
+    assert "50 inputs" in proc.stderr and f"{N_GOOD} ok, 4 failed" in proc.stderr
+    assert "2 unreadable" in proc.stderr and "1 region" in proc.stderr and "1 physics" in proc.stderr
+    assert proc.stderr.count("files/s ETA") == 50  # one log line per input off a terminal
+    assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    summ = _sunshade("summarize", out, "--json")
+    assert summ.returncode == 0, summ.stderr
+    s = json.loads(summ.stdout)
+    assert (s["rows"], s["ok"], s["failed"]) == (50, N_GOOD, 4)
+    assert s["failures_by_kind"] == {"unreadable": 2, "region": 1, "physics": 1}
+    expected = sorted(r["sun_solid_angle_sr"] for r in good)
+    assert s["sun_solid_angle_sr"]["median"] == pytest.approx((expected[22] + expected[23]) / 2, rel=1e-12)
+    assert s["time_first"] == "2024-06-21T09:00:00+00:00"
+
+
+def test_rows_equal_the_library_solve(folder50, tmp_path):
+    from pipeline.config import Settings
+    from pipeline.report import solution_to_dict
+    from pipeline.solve import solve
+
+    out = tmp_path / "r.jsonl"
+    pair = folder50 / "frame_005"
+    assert cli(["batch", str(pair), "--out", str(out), "--jobs", "1", "-q", *COMMON]) == 0
+    (row,) = read_rows(out)
+    direct = solution_to_dict(solve(pair / "lit.dng", pair / "shadow.dng",
+                                    Settings(sun_zenith=ZENITH, bootstrap=200)))
+    for k in ("sun_solid_angle_sr", "sun_solid_angle_ci95_sr", "ratio_lit_shadow", "sun_fraction", "lit", "shadow"):
+        assert row[k] == direct[k]
+
+
+# --------------------------------------------------------------------------- crashes, kills, Ctrl-C
+
+
+def test_a_worker_killed_by_a_signal_costs_one_row(small, tmp_path):
+    out = tmp_path / "r.jsonl"
+    env = dict(os.environ, **{batch.CRASH_HOOK_ENV: "frame_003"})
+    proc = _sunshade("batch", small, "--out", out, "--jobs", 2, "-q", *COMMON, env=env)
+    assert proc.returncode == 1, proc.stderr
+    rows = read_rows(out)
+    assert len(rows) == 14 and len(set(_keys(rows))) == 14
+    crashed = [r for r in rows if r.get("error_kind") == "crashed"]
+    assert [_folder_of(r) for r in crashed] == ["frame_003"]
+    assert "SIGSEGV" in crashed[0]["error"]
+    assert sum(r["ok"] for r in rows) == 9  # the other nine good pairs
+    assert "1 crashed" in proc.stderr
+
+
+def test_resume_after_sigkill_finishes_without_redoing(small, tmp_path):
+    out = tmp_path / "r.jsonl"
+    env = dict(os.environ, **{batch.DELAY_HOOK_ENV: "0.25"})
+    proc = _start("batch", small, "--out", out, "--jobs", 1, "-q", *COMMON, env=env)
+    try:
+        _wait_rows(out, 4, proc)
+        os.kill(proc.pid, signal.SIGKILL)  # the parent only, as an OOM killer or a power cut would
+        proc.wait(10)
+    finally:
+        _reap(proc)
+    before = out.read_bytes()
+    first = read_rows(out)
+    assert 4 <= len(first) < 14
+    again = _sunshade("batch", small, "--out", out, "--jobs", 2, "--resume", "-q", *COMMON)
+    assert again.returncode == 1, again.stderr  # the broken inputs are error rows
+    after = out.read_bytes()
+    complete = before[: before.rfind(b"\n") + 1]
+    assert after.startswith(complete)  # the killed run's rows are kept as they were, not redone
+    rows = read_rows(out)
+    assert len(rows) == 14 and len(set(_keys(rows))) == 14
+    assert sum(r["ok"] for r in rows) == 10
+    assert f"({len(complete.splitlines())} already there, skipped)" in again.stderr
+    third = _sunshade("batch", small, "--out", out, "--resume", "-q", *COMMON)
+    assert third.returncode == 1 and "nothing left to do" in third.stderr
+    assert out.read_bytes() == after
+
+
+def test_ctrl_c_stops_cleanly_with_rows_on_disk(small, tmp_path):
+    out = tmp_path / "r.jsonl"
+    env = dict(os.environ, **{batch.DELAY_HOOK_ENV: "0.25"})
+    proc = _start("batch", small, "--out", out, "--jobs", 2, "--progress", "log", *COMMON, env=env)
+    try:
+        _wait_rows(out, 3, proc)
+        os.killpg(proc.pid, signal.SIGINT)  # a terminal's Ctrl-C goes to the whole group
+        _, err = proc.communicate(timeout=20)
+    finally:
+        _reap(proc)
+    assert proc.returncode == 130, err
+    assert "interrupted" in err and "--resume" in err and "Traceback" not in err
+    text = out.read_text()
+    assert text.endswith("\n")
+    n = len(read_rows(out))
+    assert 3 <= n < 14 and n == len(text.splitlines())
+    done = _sunshade("batch", small, "--out", out, "--resume", "-q", *COMMON)
+    assert done.returncode == 1
+    rows = read_rows(out)
+    assert len(rows) == 14 and len(set(_keys(rows))) == 14
+
+
+def test_sigterm_is_a_clean_stop_too(small, tmp_path):
+    out = tmp_path / "r.jsonl"
+    env = dict(os.environ, **{batch.DELAY_HOOK_ENV: "0.25"})
+    proc = _start("batch", small, "--out", out, "--jobs", 1, "-q", *COMMON, env=env)
+    try:
+        _wait_rows(out, 2, proc)
+        os.kill(proc.pid, signal.SIGTERM)
+        _, err = proc.communicate(timeout=20)
+    finally:
+        _reap(proc)
+    assert proc.returncode == 130, err
+    assert out.read_text().endswith("\n") and len(read_rows(out)) >= 2
+
+
+# --------------------------------------------------------------------------- Dask
+
+
+def test_dask_local_cluster_equals_the_process_pool(small, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    import logging
+
+    local, remote = tmp_path / "pool.jsonl", tmp_path / "dask.jsonl"
+    assert cli(["batch", str(small), "--out", str(local), "--jobs", "2", "-q", *COMMON]) == 1
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                                  silence_logs=logging.ERROR) as cluster:
+        code = cli(["batch", str(small), "--out", str(remote), "--scheduler", cluster.scheduler_address,
+                    "-q", *COMMON])
+    assert code == 1
+
+    def by_key(path):
+        return {batch.key_string(r["key"]): r for r in read_rows(path)}
+
+    a, b = by_key(local), by_key(remote)
+    assert len(a) == 14 and a.keys() == b.keys()
+    for k, ra in a.items():
+        rb = b[k]
+        drop = {"elapsed_s", "index"}
+        assert {f: v for f, v in ra.items() if f not in drop} == {f: v for f, v in rb.items() if f not in drop}
+
+
+# --------------------------------------------------------------------------- inputs
+
+
+def test_pairing_convention(tmp_path):
+    names = ["a_lit.dng", "a_shadow.dng", "b-lit.exr", "b-shadow.exr", "sunlit.dng", "c_lit.dng",
+             "lit.dng", "shadow.dng", "x.LIT.tif", "x.SHADOW.tif"]
+    (tmp_path / "truth.json").write_text("{}")
+    (tmp_path / "a_truth.json").write_text("{}")
+    paths = [tmp_path / n for n in names]
+    got = {lit.name: (sh.name if sh else None, truth.name if truth else None, problem is not None)
+           for lit, sh, truth, problem in batch.pair_files(paths)}
+    assert got == {"a_lit.dng": ("a_shadow.dng", "a_truth.json", False),
+                   "b-lit.exr": ("b-shadow.exr", None, False),
+                   "sunlit.dng": (None, None, False),  # a single frame: 'lit' is part of a word
+                   "c_lit.dng": (None, None, True),  # no partner: an error row, not silence
+                   "lit.dng": ("shadow.dng", "truth.json", False),
+                   "x.LIT.tif": ("x.SHADOW.tif", None, False)}
+
+
+def test_manifest_columns_win_over_flags(folder50, tmp_path):
+    a, b = folder50 / "frame_001", folder50 / "frame_002"
+    man = tmp_path / "pairs.csv"
+    man.write_text("lit,shadow,sun_zenith,lit_roi,label\n"
+                   f"{a / 'lit.dng'},{a / 'shadow.dng'},30,,zenith from the row\n"
+                   f"{a / 'lit.dng'},{a / 'shadow.dng'},0,\"8,8,64,48\",row zenith and ROI\n"
+                   f"{b / 'lit.dng'},{b / 'shadow.dng'},,,zenith from the flag\n")
+    out = tmp_path / "r.jsonl"
+    assert cli(["batch", str(man), "--out", str(out), "--sun-zenith", "45", "--bootstrap", "100", "-q"]) == 0
+    rows = {r["label"]: r for r in read_rows(out)}
+    assert len(rows) == 3
+    r30, r0, r45 = rows["zenith from the row"], rows["row zenith and ROI"], rows["zenith from the flag"]
+    assert (r30["sun_zenith_deg"], r0["sun_zenith_deg"], r45["sun_zenith_deg"]) == (30.0, 0.0, 45.0)
+    assert r0["lit"]["roi"] == [8, 8, 64, 48] and r30["lit"]["roi"] is None
+    assert r0["key"]["overrides"] == {"sun_zenith": 0.0, "lit_roi": [8, 8, 64, 48]}
+    # Omega = (k V - 1) pi / (rho cos z): same pair, the zenith alone changes the answer.
+    k30, k0 = r30["ratio_lit_shadow"], r0["ratio_lit_shadow"]
+    assert r0["sun_solid_angle_sr"] / r30["sun_solid_angle_sr"] == pytest.approx(
+        (k0 - 1) / (k30 - 1) * math.cos(math.radians(30)), rel=1e-9)
+
+
+def test_manifest_mistakes_are_usage_errors(folder50, tmp_path, capsys):
+    a = folder50 / "frame_001"
+    man = tmp_path / "m.csv"
+    man.write_text(f"lit,shadow,sun_zenit\n{a / 'lit.dng'},{a / 'shadow.dng'},30\n")
+    assert cli(["batch", str(man), "--out", str(tmp_path / "r.jsonl")]) == 2
+    err = capsys.readouterr().err
+    assert "sun_zenit" in err and "did you mean 'sun_zenith'" in err and err.count("\n") == 1
+    man.write_text(f"lit,shadow,sun_zenith\n{a / 'lit.dng'},{a / 'shadow.dng'},30\n"
+                   f"{a / 'lit.dng'},{a / 'shadow.dng'},95\n")
+    assert cli(["batch", str(man), "--out", str(tmp_path / "r.jsonl")]) == 2
+    err = capsys.readouterr().err
+    assert "row 3" in err and "sun_zenith" in err and "[0, 90)" in err
+    assert not (tmp_path / "r.jsonl").exists()  # nothing is run or written before the plan is valid
+    assert cli(["batch", str(tmp_path / "nope"), "--out", str(tmp_path / "r.jsonl")]) == 2
+    assert "no such file" in capsys.readouterr().err
+
+
+def test_existing_output_needs_resume_or_overwrite(folder50, tmp_path, capsys):
+    out = tmp_path / "r.jsonl"
+    pair = str(folder50 / "frame_004")
+    assert cli(["batch", pair, "--out", str(out), "-j", "1", "-q", *COMMON]) == 0
+    assert cli(["batch", pair, "--out", str(out), "-q", *COMMON]) == 2
+    assert "--resume" in capsys.readouterr().err
+    assert cli(["batch", pair, "--out", str(out), "--overwrite", "-j", "1", "-q", *COMMON]) == 0
+    assert len(read_rows(out)) == 1
+    assert cli(["batch", pair, "--out", pair + "/lit.dng", "--format", "jsonl", "-q"]) == 2  # never an input
+    assert "input" in capsys.readouterr().err
+
+
+def test_csv_output_and_resume_after_a_torn_last_row(small, tmp_path):
+    out = tmp_path / "r.csv"
+    assert cli(["batch", str(small), "--out", str(out), "-j", "2", "-q", *COMMON]) == 1
+    rows = read_rows(out)
+    assert len(rows) == 14 and sum(r["ok"] for r in rows) == 10
+    assert all(isinstance(r["sun_solid_angle_sr"], float) for r in rows if r["ok"])
+    assert {r["error_kind"] for r in rows if not r["ok"]} == set(BROKEN.values())
+    data = out.read_bytes()
+    out.write_bytes(data[:-15])  # a run killed in the middle of its last write
+    last = rows[-1]["key"]
+    assert cli(["batch", str(small), "--out", str(out), "--resume", "-q", *COMMON]) == 1
+    again = read_rows(out)
+    assert len(again) == 14 and sorted(r["key"] for r in again) == sorted(r["key"] for r in rows)
+    assert again[-1]["key"] == last  # the torn row was dropped and its input redone
+    assert out.read_text().splitlines()[0] == ",".join(batch.CSV_COLUMNS)
+
+
+def test_retry_failed_redoes_only_error_rows(small, tmp_path):
+    out = tmp_path / "r.jsonl"
+    env = dict(os.environ, **{batch.CRASH_HOOK_ENV: "frame_002"})
+    assert _sunshade("batch", small, "--out", out, "-j", 2, "-q", *COMMON, env=env).returncode == 1
+    proc = _sunshade("batch", small, "--out", out, "--resume", "--retry-failed", "-q", *COMMON)
+    rows = read_rows(out)
+    assert len(rows) == 14 + 5  # the crashed pair and the four broken inputs, again
+    latest = {batch.key_string(r["key"]): r for r in rows}
+    assert sum(r["ok"] for r in latest.values()) == 10 and proc.returncode == 1
+    s = json.loads(_sunshade("summarize", out, "--json").stdout)
+    assert (s["rows"], s["ok"], s["failed"]) == (14, 10, 4)
+
+
+def test_all_good_rows_exit_zero_and_summary(folder50, tmp_path, capsys):
+    out = tmp_path / "r.jsonl"
+    inputs = [str(folder50 / f"frame_{i:03d}") for i in (10, 11, 12)]
+    assert cli(["batch", *inputs, "--out", str(out), "-j", "2", "--progress", "none", *COMMON]) == 0
+    err = capsys.readouterr().err
+    assert "3 inputs" in err and "3 ok, 0 failed" in err
+
+
+def test_single_frames_use_automatic_regions(tmp_path):
+    import importlib.util
+
+    if importlib.util.find_spec("pipeline.segment") is None:
+        pytest.skip("automatic regions (pipeline/segment.py) are not there yet")
+    import synthetic
+
+    for i in range(3):
+        synthetic.make_single(tmp_path / f"single_{i}", seed=20 + i, size=(192, 144), sun_zenith_deg=ZENITH,
+                              occluder="edge", penumbra_px=2.0)
+    out = tmp_path / "r.jsonl"
+    code = cli(["batch", str(tmp_path), "--out", str(out), "-j", "2", "-q", *COMMON])
+    rows = read_rows(out)
+    assert len(rows) == 3 and all(r["shadow_input"] is None for r in rows)
+    assert code == (0 if all(r["ok"] for r in rows) else 1)
+    for r in rows:
+        if r["ok"]:
+            truth = json.loads((Path(r["input"]).parent / "truth.json").read_text())
+            assert abs(r["sun_solid_angle_sr"] / truth["sun_solid_angle_sr"] - 1) < 0.1
+
+
+def test_time_and_solar_zenith_from_exif(tmp_path):
+    pvlib = pytest.importorskip("pvlib")
+    import pandas as pd
+    import synthetic
+
+    synthetic.make_pair(tmp_path / "gps", seed=3, size=SIZE, datetime_original="2024-06-21 09:30:00",
+                        offset_time="-07:00", gps={"latitude": 37.43, "longitude": -122.17, "altitude": 30.0})
+    out = tmp_path / "r.jsonl"
+    # The flag fixes the zenith the solve uses; the row still records where the sun was.
+    assert cli(["batch", str(tmp_path / "gps"), "--out", str(out), "-j", "1", "-q", *COMMON]) == 0
+    (row,) = read_rows(out)
+    assert row["time"] == "2024-06-21T09:30:00-07:00" and row["sun_zenith_deg"] == ZENITH
+    pos = pvlib.solarposition.get_solarposition(pd.DatetimeIndex([pd.Timestamp(row["time"])]), 37.43, -122.17,
+                                                altitude=30.0)
+    assert row["exif_solar_zenith_deg"] == pytest.approx(float(pos["apparent_zenith"].iloc[0]), abs=0.05)
+    assert row["gps"]["latitude_deg"] == pytest.approx(37.43, abs=1e-4)
+
+
+# --------------------------------------------------------------------------- statistics
+
+
+def test_summarize_finds_the_outlier(tmp_path, capsys):
+    import numpy as np
+
+    # A spread of +-4 %, shuffled, and one wild frame.
+    omegas = 6.8e-5 * (1 + 0.02 * np.random.default_rng(3).permutation(np.linspace(-2, 2, 30)))
+    omegas[17] = 2.0e-4  # a frame with a cloud edge in it
+    path = tmp_path / "r.jsonl"
+    with path.open("w") as fh:
+        for i, om in enumerate(omegas):
+            key = {"lit": {"path": f"/x/{i}.dng", "size": 1, "mtime_ns": 1}, "shadow": None}
+            fh.write(json.dumps({"input": f"/x/{i}.dng", "ok": True, "key": key, "index": i,
+                                 "time": f"2024-06-21T12:{i:02d}:00+00:00", "sun_solid_angle_sr": om,
+                                 "sun_solid_angle_ci95_sr": [om * 0.97, om * 1.03], "sun_fraction": 0.85,
+                                 "ratio_lit_shadow": 6.6, "sun_zenith_deg": 30.0}) + "\n")
+        fh.write('{"input": "/x/torn.dng", "ok": tr')
+    assert cli(["summarize", str(path), "--json", "--plot", str(tmp_path / "p.png")]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert [o["input"] for o in s["outliers"]] == ["/x/17.dng"]
+    assert s["sun_solid_angle_sr"]["median"] == pytest.approx(float(np.median(omegas)), rel=1e-12)
+    mad = float(np.median(np.abs(omegas - np.median(omegas))))
+    assert s["sun_solid_angle_sr"]["robust_sigma"] == pytest.approx(1.4826 * mad, rel=1e-12)
+    assert s["damaged_lines"] == 1 and s["rows"] == 30
+    assert (tmp_path / "p.png").stat().st_size > 1000
+    assert cli(["summarize", str(path)]) == 0
+    assert "outliers (1)" in capsys.readouterr().out
+
+
+def test_batch_module_is_light():
+    code = ("import sys, pipeline.batch, pipeline.timeseries\n"
+            "heavy = {'numpy', 'rawpy', 'OpenImageIO', 'colour', 'skimage', 'matplotlib', 'dask',"
+            " 'distributed', 'rich', 'pandas', 'pvlib'}\n"
+            "print(sorted(heavy & set(sys.modules)))\n")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
