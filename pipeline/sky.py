@@ -237,6 +237,10 @@ class SkyGrid:
         """(H, W, 3) unit vectors (east, north, up) of the pixel centres."""
         return _enu(self.zenith, self.azimuth)
 
+    def directions_at(self, mask) -> np.ndarray:
+        """(n, 3) unit vectors of the pixels where ``mask`` is True (no full-frame array)."""
+        return _enu(np.asarray(self.zenith)[mask], np.asarray(self.azimuth)[mask])
+
     @property
     def pixel_pitch_rad(self) -> float:
         """Angular size of a pixel near the horizon / image centre [rad]."""
@@ -633,7 +637,10 @@ def measure_sky(rgb, grid: SkyGrid, *, camera_to_xyz=None, threshold: float = 10
         rgb3 = None
     else:
         rgb3 = rgb
-        lum = rgb.astype(np.float64) @ m[1]
+        # Channel by channel into float64: no float64 copy of the whole RGB frame.
+        lum = np.multiply(rgb[..., 0], m[1, 0], dtype=np.float64)
+        lum += np.multiply(rgb[..., 1], m[1, 1], dtype=np.float64)
+        lum += np.multiply(rgb[..., 2], m[1, 2], dtype=np.float64)
     if lum.shape != grid.shape:
         raise UsageError(f"panorama is {lum.shape[1]}x{lum.shape[0]} but the grid is "
                          f"{grid.shape[1]}x{grid.shape[0]}")
@@ -665,24 +672,26 @@ def measure_sky(rgb, grid: SkyGrid, *, camera_to_xyz=None, threshold: float = 10
     wrap = grid.projection == "latlong"
     cand = upper & (lum > threshold * ref)
     sun_mask = np.zeros(lum.shape, dtype=bool)
-    dirs = None
     sun_dir = None
     radius = None
     if cand.any():
+        from scipy import ndimage
+
         labels, n = _label(cand, wrap)
         ids = np.unique(labels[cand])
-        peaks = {int(i): float(lum[labels == i].max()) for i in ids}
-        dirs = grid.directions
+        peaks = dict(zip(ids.tolist(), np.atleast_1d(ndimage.maximum(lum, labels, ids)).tolist()))
         limit = max(float(max_sun_radius_deg), 3 * np.rad2deg(grid.pixel_pitch_rad))
-        for rank, i in enumerate(sorted(peaks, key=peaks.get, reverse=True)):
+        # The few brightest candidates: a sun is among them or there is none.
+        for rank, i in enumerate(sorted(peaks, key=peaks.get, reverse=True)[:20]):
             region = labels == i
             wts = (lum * om)[region]
-            d = (dirs[region] * wts[:, None]).sum(axis=0)
+            dr = grid.directions_at(region)
+            d = (dr * wts[:, None]).sum(axis=0)
             norm = np.linalg.norm(d)
             if not norm > 0:
                 continue
             d = d / norm
-            ang = np.rad2deg(np.arccos(np.clip(dirs[region] @ d, -1.0, 1.0)))
+            ang = np.rad2deg(np.arccos(np.clip(dr @ d, -1.0, 1.0)))
             if ang.max() <= limit:
                 sun_mask, sun_dir, radius = region, d, float(ang.max())
                 if rank:
@@ -745,7 +754,7 @@ def measure_sky(rgb, grid: SkyGrid, *, camera_to_xyz=None, threshold: float = 10
     omega_true = float(true_sun_solid_angle())
     if found:
         e_sun_h = float(np.sum((lum * cw)[sun_mask]))
-        cosg = np.clip(dirs[sun_mask] @ sun_dir, 0.0, 1.0)
+        cosg = np.clip(grid.directions_at(sun_mask) @ sun_dir, 0.0, 1.0)
         e_sun_n = float(np.sum((lum * om)[sun_mask] * cosg))
         om_app = float(np.sum(om[sun_mask]))
         l_sun = e_sun_n / omega_true
@@ -1029,7 +1038,7 @@ def plot_measurement(m: SkyMeasurement, rgb, path, *, camera_to_xyz=None) -> Pat
     if m.sun_found:
         cx, cy = m.sun_centroid_px
         ax.contour(m.sun_mask.astype(float), levels=[0.5], colors="red", linewidths=1.0)
-        r = max(12, 0.03 * w)
+        r = max(4.0, 0.03 * w)
         ax.add_patch(plt.Circle((cx, cy), r, fill=False, ec="red", lw=1.5))
         ax.plot([cx - 2 * r, cx - r], [cy, cy], "r-", [cx + r, cx + 2 * r], [cy, cy], "r-", lw=1)
         ax.plot([cx, cx], [cy - 2 * r, cy - r], "r-", [cx, cx], [cy + r, cy + 2 * r], "r-", lw=1)
@@ -1043,6 +1052,8 @@ def plot_measurement(m: SkyMeasurement, rgb, path, *, camera_to_xyz=None) -> Pat
     else:
         title += "no sun found"
     ax.set_title(title, fontsize=11)
+    ax.set_xlim(-0.5, w - 0.5)
+    ax.set_ylim(h - 0.5, -0.5)
     ax.set_xticks([])
     ax.set_yticks([])
     # Zoom on the sun in log luminance, where the pixels and the threshold show.
@@ -1052,7 +1063,8 @@ def plot_measurement(m: SkyMeasurement, rgb, path, *, camera_to_xyz=None) -> Pat
         half = 12
         ci, cj = int(cy), int(cx)
         rows_ = np.clip(np.arange(ci - half, ci + half + 1), 0, h - 1)
-        cols_ = np.mod(np.arange(cj - half, cj + half + 1), w)
+        cols_ = np.arange(cj - half, cj + half + 1)
+        cols_ = np.mod(cols_, w) if m.projection == "latlong" else np.clip(cols_, 0, w - 1)
         crop = lum[np.ix_(rows_, cols_)]
         im = ax2.imshow(np.log10(np.clip(crop, ref * 1e-2, None)), cmap="magma", interpolation="nearest")
         ax2.contour(m.sun_mask[np.ix_(rows_, cols_)].astype(float), levels=[0.5], colors="cyan",

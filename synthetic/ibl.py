@@ -263,7 +263,7 @@ def sky_blocks(rgb, grid, sun_mask, *, rows: int = 24, camera_to_xyz=None):
     e_rgb = np.stack([np.bincount(b, weights=col[:, c] * w, minlength=nb) for c in range(3)], axis=1)
     e_y = e_rgb @ m[1]
     wsum = np.bincount(b, weights=w, minlength=nb)
-    d = grid.directions[use]
+    d = grid.directions_at(use)
     # Luminance-weighted centroid, falling back to the geometric one for a black block.
     yw = np.clip(col @ m[1], 0, None) * w
     dsum = np.stack([np.bincount(b, weights=d[:, k] * yw, minlength=nb) for k in range(3)], axis=1)
@@ -351,11 +351,10 @@ def paint_sun(image, grid, *, zenith_deg: float, azimuth_deg: float, solid_angle
     covered = {}
     q = subsamples
     diag = math.hypot(math.pi / h, 2 * math.pi / w)
-    dirs = grid.directions
     for i in rows:
         ct = np.cos(edges[i]) - (np.arange(q) + 0.5) / q * (np.cos(edges[i]) - np.cos(edges[i + 1]))
         st = np.sqrt(np.clip(1 - ct ** 2, 0, None))
-        near = np.nonzero(np.arccos(np.clip(dirs[i] @ centre, -1, 1)) <= alpha + diag)[0]
+        near = np.nonzero(np.arccos(np.clip(grid.directions_at(i) @ centre, -1, 1)) <= alpha + diag)[0]
         for j in near:
             az_j = float(grid.azimuth[i, j])
             offs = az_j + ((np.arange(q) + 0.5) / q - 0.5) * (2 * math.pi / w)
@@ -576,7 +575,7 @@ def render_ibl(rgb, grid, measurement, scene: IBLScene, *, camera_to_xyz=None,
     # The sun: its pixels' RGB flux normal to its direction, spread over a disc of Ω.
     mask = measurement.sun_mask
     d_sun = np.asarray(measurement.sun_direction_enu)
-    dirs_pix = grid.directions[mask]
+    dirs_pix = grid.directions_at(mask)
     cosg = np.clip(dirs_pix @ d_sun, 0, 1)
     e_sun_n_rgb = (np.asarray(rgb, dtype=np.float64)[mask] * (np.asarray(grid.solid_angle)[mask]
                                                              * cosg)[:, None]).sum(axis=0)
@@ -852,3 +851,42 @@ def closed_loop(panorama, outdir, *, scene: IBLScene | None = None, bootstrap: i
                                "omega_sr": om, "omega_ci95_sr": list(sol.sun.sun_solid_angle_ci_sr),
                                "error_percent": 100 * (om / omega_given - 1)}
     return out
+
+
+def main(argv=None) -> int:
+    """``python -m synthetic.ibl PANORAMA OUTDIR [--config FILE]``: render and close the loop.
+
+    Writes ``OUTDIR/render.dng`` and ``OUTDIR/truth.json`` and prints the Ω
+    error of each sky model as JSON.  Errors print one line and return the
+    :mod:`pipeline.errors` exit code.
+    """
+    import argparse
+    import json
+    import sys
+
+    from pipeline.errors import SunshadeError
+
+    ap = argparse.ArgumentParser(prog="python -m synthetic.ibl",
+                                 description="Render a ground and an occluder under an HDR panorama "
+                                             "to a DNG with truth.json, then solve it with rho from "
+                                             "'sunshade sky'.")
+    ap.add_argument("panorama")
+    ap.add_argument("outdir")
+    ap.add_argument("--config", default=None, help="IBL scene TOML (configs/ibl-*.toml)")
+    ap.add_argument("--rotate", type=float, default=0.0, help="azimuth of the centre column [deg]")
+    args = ap.parse_args(argv)
+    try:
+        scene = load_ibl_config(args.config) if args.config else IBLScene()
+        out = closed_loop(args.panorama, args.outdir, scene=scene, rotate_deg=args.rotate)
+    except SunshadeError as exc:
+        print(f"synthetic.ibl: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    summary = {"panorama": out["panorama"], "omega_given_sr": out["omega_given_sr"],
+               "sky": out["sky"], "models": out["models"],
+               "truth": str(Path(args.outdir) / "truth.json")}
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -341,7 +341,10 @@ def test_fisheye_cli_on_written_file(tmp_path, capsys):
     img.flat[centre] = 1e6
     path = tmp_path / "fish.exr"
     write_exr(path, np.repeat(img[..., None], 3, axis=2).astype(np.float32))
-    assert run(["sky", str(path), "--projection", "equidistant", "--fov", "180", "--json"]) == 0
+    plot = tmp_path / "fish.png"
+    assert run(["sky", str(path), "--projection", "equidistant", "--fov", "180", "--json",
+                "--plot", str(plot)]) == 0
+    assert plot.stat().st_size > 5_000
     d = json.loads(capsys.readouterr().out)
     assert d["sun_found"]
     assert d["sun_zenith_deg"] == pytest.approx(30, abs=2.5)
