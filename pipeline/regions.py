@@ -197,8 +197,8 @@ def measure(image, *, name: str, roi=None, mask: np.ndarray | None = None,
                 "nonfinite": int(nonfinite.sum())}
     if n_used == 0:
         reasons = ", ".join(f"{v} {k}" for k, v in excluded.items() if v) or "none usable"
-        raise RegionError(f"{name} region ({where}) has no usable samples ({reasons})",
-                          path=image.path)
+        raise RegionError(f"{name} region ({where}) has no usable samples ({reasons}); choose a "
+                          "region of finite, unclipped pixels above the black level", path=image.path)
     rgb = s.rgb
     # float64 accumulation: a float32 running sum over millions of samples drifts.
     mean_rgb = np.array([np.sum(rgb[..., c][used], dtype=np.float64) for c in range(3)]) / n_used
@@ -345,8 +345,8 @@ def _measure_raw(image, *, name, rect, mask, exposure, clip_threshold, max_clipp
     excluded = {"clipped": n_clipped, "floor": n_floor, "nonfinite": 0}
     if n_used == 0:
         reasons = ", ".join(f"{v} {k}" for k, v in excluded.items() if v) or "none usable"
-        raise RegionError(f"{name} region ({where}) has no usable samples ({reasons})",
-                          path=image.path)
+        raise RegionError(f"{name} region ({where}) has no usable samples ({reasons}); choose a "
+                          "region of finite, unclipped pixels above the black level", path=image.path)
     b = block_size or block_size_for((hs, ws))
     nby, nbx = -(-hs // b), -(-ws // b)
     nb = nby * nbx

@@ -209,6 +209,9 @@ def tiff_fields(path) -> list[Field]:
         be = tf.byteorder == ">"
         sub_ifds = []
         for page in tf.pages:
+            # The IFD's entry count and next-IFD link: loops and runaway counts.
+            out.append(Field("IFDCount", page.offset, 2, 1, be))
+            out.append(Field("NextIFD", page.offset + 2 + 12 * len(page.tags), 4, 1, be))
             for tag in page.tags.values():
                 _tag_fields(out, tag.name, int(tag.dtype), tag.count, tag.offset, tag.valueoffset, be)
                 if tag.code in (34665, 34853):  # Exif and GPS IFDs: tifffile reads them as dicts
@@ -346,6 +349,8 @@ _DNG_SEMANTIC = {
     "AsShotNeutral": [0],
     "CalibrationIlluminant1": [0, 255, 65535],
     "DNGVersion": [0, 1, 2, 255],
+    "IFDCount": [0, 1, 0xFFFF],
+    "NextIFD": [1, 8, 0xFFFFFFFF],  # 8: the first IFD again, a loop
 }
 _EXR_SEMANTIC = {
     "dataWindow:box2i": [0, 1, 24999, 39999, -1, -40000, 0x7FFFFFFF, -0x80000000],

@@ -55,6 +55,7 @@ def assert_one_line_error(err: str, *must_contain: str) -> None:
 
 
 def write_exr(path: Path, rgb: np.ndarray) -> Path:
+    """Float32 RGB through OpenImageIO; the format follows the extension."""
     import OpenImageIO as oiio
 
     spec = oiio.ImageSpec(rgb.shape[1], rgb.shape[0], 3, oiio.FLOAT)
@@ -182,6 +183,14 @@ def test_unreadable_files_exit_3_naming_the_file(tmp_path, capsys, seeds):
         assert_one_line_error(err, str(path), text)
 
 
+def test_display_content_under_a_linear_name_is_flagged(tmp_path, capsys, seeds):
+    renamed = tmp_path / "actually a jpeg.tif"
+    shutil.copy(seeds["jpg"], renamed)
+    code, out, err = sunshade(capsys, "solve", renamed, *HALF, "--json")
+    assert code == 0, err
+    assert any("display-referred" in w for w in json.loads(out)["warnings"])
+
+
 def test_unreadable_exit_code_through_the_real_executable(tmp_path, seeds):
     bad = tmp_path / "half copied.dng"
     bad.write_bytes(seeds["dng"].read_bytes()[:3000])
@@ -250,13 +259,14 @@ def test_region_errors_exit_5(tmp_path, capsys, seeds):
     assert_one_line_error(err, str(clipped), "clipped", "less exposure")
 
 
-def test_non_finite_pixels_are_excluded_and_counted(tmp_path, capsys):
+@pytest.mark.parametrize("ext", [".exr", ".tif"])
+def test_non_finite_pixels_are_excluded_and_counted(tmp_path, capsys, ext):
     rgb = np.full((48, 64, 3), 0.5, np.float32)
     rgb[:, 32:] = 0.1
     rgb[0:4, 0:5] = np.nan
     rgb[10, 0:3] = np.inf
     rgb[20, 1, 2] = -np.inf  # one channel is enough to make a pixel unusable
-    path = write_exr(tmp_path / "nan.exr", rgb)
+    path = write_exr(tmp_path / f"nan{ext}", rgb)  # float32 TIFF for .tif
     code, out, err = sunshade(capsys, "solve", path, *HALF, "--json")
     assert code == 0, err
     lit = json.loads(out)["lit"]
@@ -271,7 +281,8 @@ def test_all_non_finite_region_is_a_region_error(tmp_path, capsys):
     path = write_exr(tmp_path / "half nan.exr", rgb)
     code, out, err = sunshade(capsys, "solve", path, *HALF)
     assert code == EXIT_REGION
-    assert_one_line_error(err, str(path), "shadow region", "no usable samples", "1536 nonfinite")
+    assert_one_line_error(err, str(path), "shadow region", "no usable samples", "1536 nonfinite",
+                          "choose a region of finite")
 
 
 # --------------------------------------------------------------------------- physics (6)
