@@ -175,9 +175,13 @@ def _realsky_validator(name):
 
 _VALIDATORS = {n: _realsky_validator(n) for n in
                ("true_sun", "colour", "utc_offset", "location", "time", "sky", "tone_curve")}
+# Wider than any camera, narrow enough that N²/(t·S) stays far inside a float:
+# fuzzing found --shadow-iso 1e-300 overflowing to an infinite luminance.
+_EXPOSURE_RANGES = {"exposure_time": (1e-9, 1e6, "closed"), "f_number": (0.1, 1e4, "closed"),
+                    "iso": (1e-3, 1e9, "closed")}
 for _n in ("exposure_time", "f_number", "iso"):
     for _p in ("", "lit_", "shadow_"):
-        _RANGES[_p + _n] = (0.0, math.inf, "open")
+        _RANGES[_p + _n] = _EXPOSURE_RANGES[_n]
 
 
 def parse_roi(text: Any, *, name: str = "roi") -> tuple[int, int, int, int]:
