@@ -80,6 +80,9 @@ HALF = ("--lit-roi", "0,0,32,48", "--shadow-roi", "32,0,32,48", "--bootstrap", "
     (["solve", "a.dng", "--lit-roi", "0,0,0,10", "--shadow-roi", "0,0,4,4"], "--lit-roi"),
     (["solve", "a.dng", "--lit-roi", "0,0,4", "--shadow-roi", "0,0,4,4"], "--lit-roi"),
     (["solve", "a.dng", "--max-megapixels", "0"], "--max-megapixels"),
+    # found by fuzzing: N²/(t·S) overflowed to an infinite luminance, reported as "not above black"
+    (["solve", "a.dng", "--shadow-iso", "1e-300"], "--shadow-iso must be in [0.001, 1e+09]"),
+    (["solve", "a.dng", "--lit-exposure-time", "1e-300"], "--lit-exposure-time"),
     (["solve", "a.dng", "--bootstrap", "many"], "--bootstrap"),
     (["solve", "a.dng", "--no-such-flag"], "--no-such-flag"),
     (["solve", "a.dng", "b.dng", "c.dng"], "one or two images"),
@@ -92,21 +95,22 @@ def test_bad_flags_are_usage_errors_naming_the_flag(capsys, argv, names):
 
 
 @pytest.mark.parametrize("text, names", [
-    ("sun_zenit = 30\n", "did you mean 'sun_zenith'"),
-    ("[solve]\nsun-zenith = 90\n", "'sun_zenith'"),
-    ("sun_sky_ratio = -1\n", "'sun_sky_ratio'"),
-    ("sun_sky_ratio = \"300000\"\n", "'sun_sky_ratio' must be a number"),
-    ("bootstrap = 2.5\n", "'bootstrap' must be an integer"),
-    ("lit_roi = \"10,10,0,5\"\n", "'lit_roi'"),
-    ("shadow_roi = [1, 2, 3]\n", "'shadow_roi'"),
-    ("sky_view_factor = true\n", "'sky_view_factor'"),
-    ("sun_zenith = nan\n", "'sun_zenith'"),
-    ("sun_zenith = 30\nsun_zenith = 40\n", "not valid TOML"),
-    ("\xff\xfe = 1\n", "not valid TOML"),
+    (b"sun_zenit = 30\n", "did you mean 'sun_zenith'"),
+    (b"[solve]\nsun-zenith = 90\n", "'sun_zenith'"),
+    (b"sun_sky_ratio = -1\n", "'sun_sky_ratio'"),
+    (b"sun_sky_ratio = \"300000\"\n", "'sun_sky_ratio' must be a number"),
+    (b"bootstrap = 2.5\n", "'bootstrap' must be an integer"),
+    (b"exposure_time = 1e-300\n", "'exposure_time' must be in [1e-09, 1e+06]"),
+    (b"lit_roi = \"10,10,0,5\"\n", "'lit_roi'"),
+    (b"shadow_roi = [1, 2, 3]\n", "'shadow_roi'"),
+    (b"sky_view_factor = true\n", "'sky_view_factor'"),
+    (b"sun_zenith = nan\n", "'sun_zenith'"),
+    (b"sun_zenith = 30\nsun_zenith = 40\n", "not valid TOML"),
+    (b"\xff\xfe = 1\n", "not valid TOML"),
 ])
 def test_bad_config_is_a_config_error_naming_file_and_key(tmp_path, capsys, text, names):
     cfg = tmp_path / "my settings é.toml"
-    cfg.write_bytes(text.encode("utf-8", "surrogateescape") if "\xff" not in text else b"\xff\xfe = 1\n")
+    cfg.write_bytes(text)
     code, out, err = sunshade(capsys, "solve", "a.dng", "--config", cfg)
     assert code == EXIT_USAGE
     assert_one_line_error(err, str(cfg), names)
