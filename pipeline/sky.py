@@ -341,15 +341,15 @@ def fisheye_grid(height: int, width: int, *, projection: str, fov_deg: float = 1
     rc = np.hypot(X, Y)
     zen, _ = _fisheye_theta(np.minimum(rc, R), projection, R, half)
     az = np.mod(np.arctan2(-X, -Y) + np.deg2rad(rotate_deg), 2 * np.pi)
-    inside_centre = rc <= R
-    zen = np.where(inside_centre, zen, np.nan)
-    az = np.where(inside_centre, az, np.nan)
     # Pixels wholly inside / cut by the circle: corner radii bound the pixel's radii.
     ax, ay = np.abs(X), np.abs(Y)
     r_near = np.hypot(np.maximum(ax - 0.5, 0), np.maximum(ay - 0.5, 0))
     r_far = np.hypot(ax + 0.5, ay + 0.5)
     full = r_far <= R
     cut = (r_near < R) & ~full
+    # A cut pixel whose centre lies outside the circle looks along the rim.
+    zen = np.where(full | cut, zen, np.nan)
+    az = np.where(full | cut, az, np.nan)
     omega = np.zeros(shape)
     upper = np.zeros(shape)
     cosw = np.zeros(shape)
@@ -936,6 +936,9 @@ def measurement_to_dict(m: SkyMeasurement) -> dict:
         "sun_fraction": m.sun_fraction,
         "sky_mean_luminance": m.sky_mean_luminance,
         "sky_equivalent_luminance": m.sky_equivalent_luminance,
+        # 1 for a uniform sky; how far the seed's E_sky = pi L_sky is off for this one.
+        "sky_uniformity": (m.sky_equivalent_luminance / m.sky_mean_luminance
+                           if m.sky_mean_luminance else None),
         "sky_solid_angle_sr": m.sky_solid_angle_sr,
         "true_sun_solid_angle_sr": m.true_sun_solid_angle_sr,
         "sun_luminance": m.sun_luminance,
@@ -975,6 +978,10 @@ def format_measurement(m: SkyMeasurement) -> str:
         rows.append(("sun", "not found"))
     rows.append(("E_sky", f"{_g(m.sky_irradiance_horizontal)} horizontal; mean L_sky "
                           f"{_g(m.sky_mean_luminance)}, E_sky/pi {_g(m.sky_equivalent_luminance)}"))
+    if m.sky_mean_luminance:
+        rows.append(("sky uniformity", f"E_sky / (pi mean L_sky) = "
+                                       f"{m.sky_equivalent_luminance / m.sky_mean_luminance:.3f} "
+                                       "(1 for the uniform sky the seed assumes)"))
     rows.append(("E_total", f"{_g(m.total_irradiance_horizontal)}; sun share "
                             f"{100 * m.sun_fraction:.1f} %"))
     if m.sun_found:
@@ -1148,6 +1155,8 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--threshold must be above 1 (times the sky's median), got {args.threshold:g}")
     if not args.max_sun_radius > 0:
         raise UsageError(f"--max-sun-radius must be positive, got {args.max_sun_radius:g}")
+    if args.projection != "latlong" and not 0 < args.fov < 360:
+        raise UsageError(f"--fov must be in (0, 360) degrees, got {args.fov:g}")
     if args.plot and not str(args.plot).lower().endswith(".png"):
         raise UsageError(f"--plot writes a PNG; give a file name ending in .png, got {args.plot!r}")
     meas, rgb, m = measure_panorama(

@@ -14,6 +14,8 @@ import sys
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from pipeline import sky
 from pipeline.errors import EXIT_UNREADABLE, EXIT_USAGE, ConfigError, PhysicsError
@@ -42,6 +44,15 @@ def test_latlong_uniform_sky_is_exact(rows):
     assert m.total_irradiance_horizontal == pytest.approx(2.5 * np.pi, rel=1e-12, abs=0)
     assert m.sky_mean_luminance == pytest.approx(2.5, rel=1e-12, abs=0)
     assert m.sky_equivalent_luminance == pytest.approx(2.5, rel=1e-12, abs=0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(h=st.integers(1, 20000), w=st.integers(1, 64))
+def test_any_resolution_is_exact(h, w):
+    assert sky.latlong_solid_angles(h, w).sum() * w == pytest.approx(4 * np.pi, rel=1e-12, abs=0)
+    assert sky.latlong_solid_angles(h, w, upper_only=True).sum() * w == pytest.approx(
+        2 * np.pi, rel=1e-12, abs=0)
+    assert sky.latlong_cosine_weights(h, w).sum() * w == pytest.approx(np.pi, rel=1e-12, abs=0)
 
 
 def test_endpoint_and_midpoint_grids_are_not_exact_at_16_rows():
@@ -320,8 +331,7 @@ def test_cli_errors(tmp_path, capsys):
 
     assert run(["sky", str(tmp_path / "missing.hdr")]) == EXIT_UNREADABLE
     assert "not found" in capsys.readouterr().err
-    assert run(["sky", "x.hdr", "--projection", "equisolid", "--fov", "400"]) in (EXIT_USAGE,
-                                                                                  EXIT_UNREADABLE)
+    assert run(["sky", "x.hdr", "--projection", "equisolid", "--fov", "400"]) == EXIT_USAGE
     assert run(["sky", "x.hdr", "--threshold", "0.5"]) == EXIT_USAGE
     assert run(["sky", "x.hdr", "--plot", "out.jpg"]) == EXIT_USAGE
     capsys.readouterr()
