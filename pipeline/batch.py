@@ -204,7 +204,11 @@ def pair_files(paths: Iterable[Path]) -> list[tuple[Path, Path | None, Path | No
         ``shadow`` None for a single frame; ``problem`` a message for a
         ``lit``/``shadow`` file without its partner (then ``shadow`` is None).
     """
-    paths = list(paths)
+    # A file found twice (a folder and a glob over it) must not look like a partnerless extra.
+    unique: dict[str, Path] = {}
+    for p in paths:
+        unique.setdefault(os.path.abspath(p), Path(p))
+    paths = list(unique.values())
     position = {p: i for i, p in enumerate(paths)}
     groups: dict[tuple, dict[str, list[Path]]] = {}
     prefixes: dict[tuple, str] = {}
@@ -228,16 +232,16 @@ def pair_files(paths: Iterable[Path]) -> list[tuple[Path, Path | None, Path | No
             match = same[0] if len(same) == 1 else (shadows[0] if len(shadows) == 1 and not same else None)
             if match is None:
                 want = f"{prefix}shadow{lit.suffix}"
-                problem = (f"no matching shadow file: a '{lit.name}' pairs with '{want}' in the same "
-                           "folder; add it, or rename the file to process it as a single frame")
+                problem = (f"no matching shadow file: '{lit.name}' needs '{want}' in the same folder; "
+                           "add it, or rename the file to process it as a single frame")
                 out.append((position.get(lit, 0), (lit, None, None, problem)))
                 continue
             shadows.remove(match)
             truth = lit.parent / f"{prefix}truth.json"
             out.append((position.get(lit, 0), (lit, match, truth if truth.is_file() else None, None)))
         for sh in shadows:
-            problem = (f"no matching lit file: a '{sh.name}' pairs with '{prefix}lit{sh.suffix}' in the "
-                       "same folder; add it, or rename the file to process it as a single frame")
+            problem = (f"no matching lit file: '{sh.name}' needs '{prefix}lit{sh.suffix}' in the same "
+                       "folder; add it, or rename the file to process it as a single frame")
             out.append((position.get(sh, 0), (sh, None, None, problem)))
     out.sort(key=lambda t: t[0])
     return [t for _, t in out]
@@ -607,7 +611,6 @@ def run_task(task: Task) -> dict:
                 "explains, so there is no shadow to measure (cloud over the sun, or the regions are not "
                 "sun and shade); --allow-no-sun keeps such rows", EXIT_PHYSICS,
                 ratio_lit_shadow=k, elapsed_s=time.perf_counter() - t0)
-        meta = capture_time(lit_path)
     except SunshadeError as exc:
         return _error_row(task, exc.kind, _one_line(str(exc)), exc.exit_code,
                           elapsed_s=time.perf_counter() - t0)
@@ -618,6 +621,9 @@ def run_task(task: Task) -> dict:
         return _error_row(task, "internal", f"{task.input}: internal error: {type(exc).__name__}: "
                           f"{_one_line(str(exc))} (please report it)", EXIT_INTERNAL,
                           elapsed_s=time.perf_counter() - t0)
+    meta: dict = {}
+    with contextlib.suppress(Exception):  # the time is for the plot; a solved input stays solved
+        meta = capture_time(lit_path)
     row: dict[str, Any] = {"input": task.input, "shadow_input": task.shadow_input, "ok": True,
                            "time": meta.get("time")}
     if task.label is not None:
@@ -636,11 +642,34 @@ def run_task(task: Task) -> dict:
     row["index"] = task.index
     row["key"] = task.key
     row["elapsed_s"] = time.perf_counter() - t0
-    return row
+    return _json_safe(row)
 
 
 def _one_line(text: str) -> str:
     return " ".join(str(text).split())
+
+
+def _json_safe(value):
+    """Plain JSON types only (numpy scalars and arrays, tuples, paths), NaN and inf as None.
+
+    Done in the worker, so that a result the parent cannot serialise can never
+    stop the run while it writes.
+    """
+    if isinstance(value, dict):
+        return {str(k): _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple, set, frozenset)):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, bool) or value is None or isinstance(value, str):
+        return value
+    if isinstance(value, int):
+        return int(value)
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if hasattr(value, "tolist"):  # numpy scalar or array
+        return _json_safe(value.tolist())
+    if isinstance(value, os.PathLike):
+        return os.fspath(value)
+    return str(value)
 
 
 # --------------------------------------------------------------------------- output
@@ -681,7 +710,9 @@ def flatten_row(row: dict) -> dict:
     out["truth_sun_solid_angle_sr"] = truth.get("sun_solid_angle_sr")
     out["sun_solid_angle_error_percent"] = truth.get("sun_solid_angle_error_percent")
     w = row.get("warnings")
-    out["warnings"] = " | ".join(w) if isinstance(w, list) else w
+    out["warnings"] = " | ".join(_one_line(x) for x in w) if isinstance(w, list) else w
+    if out["error"] is not None:
+        out["error"] = _one_line(out["error"])
     out["key"] = key_string(row["key"]) if isinstance(row.get("key"), dict) else row.get("key")
     return out
 
@@ -771,7 +802,12 @@ def read_rows(path, fmt: str | None = None, *, damaged: list | None = None) -> l
         raise UnreadableFileError("not a sunshade batch CSV (its header differs); give a file written by "
                                   "'sunshade batch'", path=p)
     for n, rec in enumerate(reader, start=2):
-        if None in rec or rec.get("key") in (None, "") or len(rec) != len(CSV_COLUMNS):
+        try:
+            # A torn row can end inside the quoted key: only a whole key counts.
+            whole = None not in rec and isinstance(json.loads(rec.get("key") or ""), dict)
+        except ValueError:
+            whole = False
+        if not whole:
             if damaged is not None:
                 damaged.append(n)
             continue
@@ -842,6 +878,7 @@ class _Output:
         os.fsync(self.fd)
 
     def append(self, row: dict) -> None:
+        row = _json_safe(row)
         if self.fmt == "jsonl":
             self._write(json.dumps(row, allow_nan=False, separators=(",", ":")) + "\n")
         else:
