@@ -660,7 +660,15 @@ def prepare_run(settings, metadata=None, *, path=None) -> RunModel:
     return RunModel(pos, geometry, omega, source, tuple(notes))
 
 
-def report_run(settings, model: RunModel, sun, lit, shadow) -> tuple[dict, list, list]:
+#: Bias of a camera-like tone-mapped JPEG read with the sRGB curve, measured by
+#: ``tests/test_realsky.py::test_jpeg_bias_in_k_and_omega`` (docs/physics.md).
+DISPLAY_BIAS_NOTE = ("a camera-like tone curve (gain, shoulder) read as sRGB made k 31 % and Omega "
+                     "36 % too small in the synthetic test (the shadow looks far brighter than it "
+                     "is); a plain sRGB JPEG was biased +2 % by 8-bit quantisation of the shadow; a "
+                     "measured response (--tone-curve response --response FILE) brought it to 0.1 %")
+
+
+def report_run(settings, model: RunModel, sun, lit, shadow, *, kinds=()) -> tuple[dict, list, list]:
     """JSON keys, table rows and warnings of the real-sky parts of a result.
 
     Parameters
@@ -673,6 +681,8 @@ def report_run(settings, model: RunModel, sun, lit, shadow) -> tuple[dict, list,
         :class:`pipeline.sun.SunResult`.
     lit, shadow
         :class:`pipeline.regions.RegionStats` (``mean_xyz`` exposure-normalised).
+    kinds
+        The images' kinds (``"raw"``, ``"linear"``, ``"display"``).
 
     Returns
     -------
@@ -723,6 +733,11 @@ def report_run(settings, model: RunModel, sun, lit, shadow) -> tuple[dict, list,
                      "the seed says 300000)"))
     else:
         extra["mode"] = "solid_angle"
+    if "display" in tuple(kinds):
+        curve = settings.tone_curve or ("response" if settings.response else "srgb")
+        extra["display_referred"] = {"tone_curve": curve, "response": settings.response,
+                                     "bias": DISPLAY_BIAS_NOTE}
+        rows.append(("tone curve", f"{curve}: {DISPLAY_BIAS_NOTE}"))
     if settings.colour:
         from pipeline import colours
 

@@ -170,7 +170,7 @@ def solve(lit_path, shadow_path=None, settings: Settings | None = None, *,
         lit_img_kind, lit_src = lit_img.kind, lit_img.matrix_source
     sol = Solution(lit=lit, shadow=shadow, sun=sun, kinds=(lit_img_kind, sh_img.kind),
                    matrix_sources=(lit_src, sh_img.matrix_source), warnings=warnings, settings=st)
-    extra, rows, notes = report_run(st, real_sky, sun, lit, shadow)
+    extra, rows, notes = report_run(st, real_sky, sun, lit, shadow, kinds=sol.kinds)
     sol.extra.update(extra)
     sol.extra_rows.extend(rows)
     sol.warnings.extend(notes)

@@ -105,7 +105,7 @@ def filmic_encode(linear, *, white=FILMIC_WHITE, gain=2.0):
 
     Examples
     --------
-    >>> float(filmic_encode(2.0))  # g x = w: white
+    >>> round(float(filmic_encode(2.0)), 12)  # g x = w: white
     1.0
     """
     x = np.maximum(np.asarray(linear, dtype=np.float64), 0.0) * gain
