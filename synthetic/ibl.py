@@ -709,6 +709,10 @@ def write_ibl(outdir, render: IBLRender, *, stem: str = "render", lit_roi=None, 
     xyz = (render.irradiance_rgb @ rgb_to_xyz.T) * (scene.albedo / math.pi)  # reflected radiance
     native = xyz @ cam.matrix.T
     peak = float(native[~render.footprint].max())
+    if not peak > 0:
+        from pipeline.errors import PhysicsError
+
+        raise PhysicsError("the rendered ground is black: the panorama gives no light")
     # Exposure puts the brightest channel at peak_fraction of the white level.
     scale = scene.peak_fraction * cam.saturation_luminance_exposure / peak
     f_number, iso = 8.0, 100.0
