@@ -103,15 +103,20 @@ def format_table(sol) -> str:
     rows.append(("sun share of lit", f"{100 * s.sun_fraction:.1f} %"))
     rows.append(("E_sun / E_sky", _g(s.sun_to_sky_irradiance)))
     oc = d["sun_solid_angle_ci95_sr"]
-    rows.append(("sun solid angle", f"{_g(s.sun_solid_angle_sr)} sr   95 % [{_g(oc[0])}, {_g(oc[1])}]"
-                 f"   (rho = {_g(s.params.sun_sky_ratio)}, zenith {s.params.zenith_deg:g}°, "
-                 f"V = {s.params.sky_view_factor:g})"))
+    if d.get("mode") == "inverse":  # Omega is given; rho is the answer (an extra row)
+        rows.append(("sun solid angle", f"{_g(d['sun_solid_angle_sr'])} sr, given "
+                     f"({d.get('sun_solid_angle_source')}); zenith {s.params.zenith_deg:g}°, "
+                     f"V = {s.params.sky_view_factor:g}"))
+    else:
+        rows.append(("sun solid angle", f"{_g(s.sun_solid_angle_sr)} sr   95 % [{_g(oc[0])}, {_g(oc[1])}]"
+                     f"   (rho = {_g(s.params.sun_sky_ratio)}, zenith {s.params.zenith_deg:g}°, "
+                     f"V = {s.params.sky_view_factor:g})"))
     if d["sun_solid_angle_ci95_rho_sr"]:
         r = d["sun_solid_angle_ci95_rho_sr"]
         t = d["sun_solid_angle_ci95_total_sr"]
         rows.append(("  from rho's sigma", f"[{_g(r[0])}, {_g(r[1])}] sr; combined [{_g(t[0])}, {_g(t[1])}] sr"))
     dc = d["sun_angular_diameter_ci95_deg"]
-    rows.append(("angular diameter", f"{s.sun_angular_diameter_deg:.4f}°   95 % [{_g(dc[0])}, {_g(dc[1])}]°"))
+    rows.append(("angular diameter", f"{d['sun_angular_diameter_deg']:.4f}°   95 % [{_g(dc[0])}, {_g(dc[1])}]°"))
     implied = s.implied_sun_sky_ratio
     rows.append(("true sun (1 AU)", f"{_g(s.true_sun_solid_angle_sr)} sr, {s.true_sun_angular_diameter_deg:.3f}°;"
                  f" measured/true = {_g(d['true_sun']['measured_over_true'], 3)}"

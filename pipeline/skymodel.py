@@ -469,8 +469,8 @@ def diffuse_factors(sun_zenith_deg, sun_azimuth_deg=None, *, sky="uniform", surf
         raise UsageError(f"sky view factor must be in (0, 1], got {sky_view_factor!r}")
     need_azimuth = surface_tilt_deg != 0.0 or (cie is not None and sun_zenith_deg > 0.0)
     if need_azimuth and sun_azimuth_deg is None:
-        raise UsageError("a tilted surface or a CIE sky needs the sun's azimuth: give --time and "
-                         "--location (or a photo with EXIF time and GPS) instead of --sun-zenith alone")
+        raise UsageError("a tilted surface or a CIE sky needs the sun's azimuth: give --sun-azimuth "
+                         "with --sun-zenith, or --time and --location (or a photo with EXIF time and GPS)")
     az = 180.0 if sun_azimuth_deg is None else float(sun_azimuth_deg)
     beta = math.radians(surface_tilt_deg)
     cos_z = math.cos(math.radians(sun_zenith_deg))

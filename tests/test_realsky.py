@@ -368,6 +368,10 @@ def test_inverse_mode_recovers_rho(tmp_path, capsys):
     rho, (lo, hi) = d["sun_sky_luminance_ratio"], d["sun_sky_luminance_ratio_ci95"]
     assert abs(rho / truth["sun_sky_luminance_ratio"] - 1) < 0.01
     assert lo <= truth["sun_sky_luminance_ratio"] <= hi and lo < rho < hi
+    from pipeline.report import format_table
+
+    table = format_table(_solve(tmp_path, sun_zenith=40.0, sun_solid_angle=om, bootstrap=50))
+    assert "sr, given (flag)" in table and "rho = L_sun/L_sky" in table
     # --true-sun uses the photo's date (the synthetic EXIF says 21 June: near aphelion).
     rc = cli.run(["solve", str(tmp_path / "lit.dng"), str(tmp_path / "shadow.dng"), "--json",
                   "--sun-zenith", "40", "--true-sun", "--bootstrap", "50"])
