@@ -759,11 +759,18 @@ def report_run(settings, model: RunModel, sun, lit, shadow, *, kinds=()) -> tupl
             rows.append(("clear-sky check", f"sky share of horizontal illuminance: measured "
                          f"{100 * c['measured_diffuse_fraction']:.1f} %, clear-sky model "
                          f"{100 * c['predicted_diffuse_fraction']:.1f} % (Ineichen, TL "
-                         f"{c['linke_turbidity']:.2f})"))
+                         f"{c['linke_turbidity']:.2f}): {c['verdict']}"))
     return extra, rows, notes
 
 
-def _clear_sky_check(pos, g, sun, settings, notes) -> dict | None:
+def _clear_sky_check(pos, g, sun, settings, notes, *, clear_range=(0.7, 1.5)) -> dict | None:
+    """The photo's horizontal sky share next to the Ineichen clear sky's DHI/GHI.
+
+    ``clear_range`` [1]: the measured/predicted ratio taken as "consistent
+    with a clear sky" (the visible sky share runs above the broadband one;
+    below the range the regions or V are suspect, above it the day was hazy
+    or cloudy).
+    """
     from pipeline import solar
     from pipeline.errors import MetadataError
 
@@ -784,8 +791,18 @@ def _clear_sky_check(pos, g, sun, settings, notes) -> dict | None:
     measured = d_h / (x * cos_z + d_h)
     pred = cs["diffuse_fraction"]
     out = dict(cs)
+    ratio = measured / pred if pred else None
+    if ratio is None:
+        verdict = None
+    elif ratio < clear_range[0]:
+        verdict = ("less sky light than a clear sky gives: check the sky view factor and that the "
+                   "shadowed region sees the sky")
+    elif ratio <= clear_range[1]:
+        verdict = "consistent with a clear sky"
+    else:
+        verdict = "more sky light than a clear sky gives: haze or cloud"
     out.update({"measured_diffuse_fraction": measured, "predicted_diffuse_fraction": pred,
-                "measured_over_predicted": measured / pred if pred else None,
+                "measured_over_predicted": ratio, "verdict": verdict,
                 "note": "measured: the photo's sky share of the illuminance a horizontal surface "
                         "would get (luminance, visible); predicted: DHI/GHI of a clear sky "
                         "(broadband), which is a little lower than the visible share on a clear "

@@ -484,10 +484,15 @@ def clear_sky_diffuse_fraction(when, latitude_deg, longitude_deg, altitude_m=0.0
         from pvlib.location import Location
     except ImportError:
         raise MetadataError("the clear-sky check needs pvlib (pip install 'sunshade[solar]')") from None
+    import warnings
+
     times = _index(when)
     loc = Location(float(latitude_deg), float(longitude_deg), tz="UTC", altitude=float(altitude_m))
-    tl = float(clearsky.lookup_linke_turbidity(times, loc.latitude, loc.longitude).iloc[0])
-    cs = loc.get_clearsky(times, model="ineichen", linke_turbidity=tl).iloc[0]
+    with warnings.catch_warnings():
+        # pvlib 0.16 still calls DatetimeIndex.dayofyear; the deprecation is pvlib's, not the user's.
+        warnings.filterwarnings("ignore", message=".*dayofyear.*")
+        tl = float(clearsky.lookup_linke_turbidity(times, loc.latitude, loc.longitude).iloc[0])
+        cs = loc.get_clearsky(times, model="ineichen", linke_turbidity=tl).iloc[0]
     ghi, dni, dhi = float(cs["ghi"]), float(cs["dni"]), float(cs["dhi"])
     return {"model": "Ineichen-Perez clear sky (pvlib), Linke turbidity from pvlib's climatology",
             "ghi_w_m2": ghi, "dni_w_m2": dni, "dhi_w_m2": dhi,

@@ -351,6 +351,16 @@ def test_cie_sky_scene_from_time_and_place(tmp_path):
     c = sol.extra["clear_sky_check"]
     assert 0.05 < c["predicted_diffuse_fraction"] < 0.4 and 1 < c["linke_turbidity"] < 8
     assert 0 < c["measured_diffuse_fraction"] < 1
+    assert c["verdict"] == "consistent with a clear sky"  # rho 200 000: a clear day's split
+
+
+def test_true_sun_without_a_date_is_the_annual_mean():
+    st = merge_settings(flags={"sun_zenith": 30.0, "true_sun": True})
+    m = skymodel.prepare_run(st, {})
+    assert m.sun_solid_angle_source == "true sun, annual mean (1 AU)"
+    assert m.sun_solid_angle_sr == float(radiometry.true_sun_solid_angle(1.0))
+    assert skymodel.prepare_run(merge_settings(flags={"sun_zenith": 30.0}), {}).sun_params() == {
+        "zenith_deg": 30.0}  # the seed's world: no geometry, no inverse mode
 
 
 def test_inverse_mode_recovers_rho(tmp_path, capsys):
