@@ -666,6 +666,15 @@ def worker_main(memory_mb: int, timeout_s: float) -> int:
     import pipeline.luminance  # noqa: F401
     import pipeline.regions  # noqa: F401
 
+    # What the targets import lazily (colour-science for display input, pvlib and
+    # pandas for the sun's position) costs seconds per child unless loaded here.
+    import importlib
+
+    for name in ("colour", "pvlib", "pipeline.solar", "pipeline.skymodel", "pipeline.luminance"):
+        try:
+            importlib.import_module(name)
+        except ImportError:
+            pass
     oiio.attribute("threads", 1)
     limit = _vm_bytes() + memory_mb * 1024 * 1024
     out = sys.stdout
@@ -786,11 +795,12 @@ class Summary:
     counts: dict = field(default_factory=dict)
     failures: list = field(default_factory=list)  # (saved path, Outcome, description)
     seconds: float = 0.0
+    interrupted: bool = False
 
     def line(self) -> str:
         parts = ", ".join(f"{k} {v}" for k, v in sorted(self.counts.items()))
         return (f"fuzz: {self.tried} inputs in {self.seconds:.0f} s ({parts}); "
-                f"{len(self.failures)} distinct failures")
+                f"{len(self.failures)} distinct failures{' (interrupted)' if self.interrupted else ''}")
 
 
 def fuzz(*, seconds: float, seed: int = 0, out=None, max_inputs: int | None = None,
@@ -821,33 +831,36 @@ def fuzz(*, seconds: float, seed: int = 0, out=None, max_inputs: int | None = No
             # The budget is for mutants: on a busy machine setup alone can take seconds.
             t0 = time.monotonic()
             i = 0
-            while time.monotonic() - t0 < seconds and (max_inputs is None or i < max_inputs):
-                s, data, flds = corpus[i % len(corpus)]
-                kind = target_of(s)
-                mutant, desc = mut.mutate(data, flds, kind if kind != "image" else s.suffix)
-                name = work / f"in{s.suffix}"
-                name.write_bytes(mutant)
-                o = server.run(name, kind)
-                i += 1
-                summary.tried += 1
-                summary.counts[o.status] = summary.counts.get(o.status, 0) + 1
-                if o.failed:
-                    sig = f"{s.suffix}:{o.signature}"
-                    if sig in seen:
-                        continue
-                    seen.add(sig)
-                    saved = None
-                    if out is not None:
-                        out.mkdir(parents=True, exist_ok=True)
-                        h = hashlib.sha1(mutant).hexdigest()[:12]
-                        saved = out / f"{o.status}-{h}{s.suffix}"
-                        saved.write_bytes(mutant)
-                        saved.with_suffix(saved.suffix + ".json").write_text(json.dumps(
-                            {"status": o.status, "detail": o.detail, "signature": o.signature,
-                             "seed_file": s.name, "mutation": desc}, indent=2) + "\n")
-                    summary.failures.append((saved, o, desc))
-                    if log:
-                        log(f"fuzz: {o.status} from {s.name} ({desc}): {o.detail}")
+            try:
+                while time.monotonic() - t0 < seconds and (max_inputs is None or i < max_inputs):
+                    s, data, flds = corpus[i % len(corpus)]
+                    kind = target_of(s)
+                    mutant, desc = mut.mutate(data, flds, kind if kind != "image" else s.suffix)
+                    name = work / f"in{s.suffix}"
+                    name.write_bytes(mutant)
+                    o = server.run(name, kind)
+                    i += 1
+                    summary.tried += 1
+                    summary.counts[o.status] = summary.counts.get(o.status, 0) + 1
+                    if o.failed:
+                        sig = f"{s.suffix}:{o.signature}"
+                        if sig in seen:
+                            continue
+                        seen.add(sig)
+                        saved = None
+                        if out is not None:
+                            out.mkdir(parents=True, exist_ok=True)
+                            h = hashlib.sha1(mutant).hexdigest()[:12]
+                            saved = out / f"{o.status}-{h}{s.suffix}"
+                            saved.write_bytes(mutant)
+                            saved.with_suffix(saved.suffix + ".json").write_text(json.dumps(
+                                {"status": o.status, "detail": o.detail, "signature": o.signature,
+                                 "seed_file": s.name, "mutation": desc}, indent=2) + "\n")
+                        summary.failures.append((saved, o, desc))
+                        if log:
+                            log(f"fuzz: {o.status} from {s.name} ({desc}): {o.detail}")
+            except KeyboardInterrupt:  # Ctrl-C: stop, and still report what was tried
+                summary.interrupted = True
     finally:
         shutil.rmtree(work, ignore_errors=True)
         summary.seconds = time.monotonic() - t0
@@ -887,7 +900,7 @@ def main(argv=None) -> int:
              memory_mb=args.memory_mb, timeout_s=args.timeout,
              log=lambda m: print(m, flush=True))
     print(s.line())
-    return 1 if s.failures else 0
+    return 1 if s.failures else 130 if s.interrupted else 0
 
 
 if __name__ == "__main__":
