@@ -35,10 +35,6 @@ from pipeline.errors import PhysicsError
 
 __all__ = ["chromaticity", "illumination_colours"]
 
-#: CCT range [K] over which Ohno 2013 is tabulated in colour-science.
-CCT_RANGE_K = (1000.0, 100000.0)
-
-
 def chromaticity(XYZ, *, cct_range_k=(1667.0, 25000.0)) -> dict:
     """Chromaticity, CCT and Duv of tristimulus values.
 

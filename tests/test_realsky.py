@@ -274,7 +274,7 @@ def test_general_model_reduces_to_the_seed_exactly():
             float(radiometry.sun_sky_luminance_ratio(om, k, zen, v)), rel=1e-13)
 
 
-def test_infer_keeps_the_seed_path_bit_for_bit(demo_pair=None):
+def test_infer_keeps_the_seed_path_bit_for_bit():
     from dataclasses import replace
 
     from pipeline.sun import SunParams, infer
