@@ -442,3 +442,43 @@ def test_masks_and_plots_stay_under_the_output_folder(tmp_path):
     for bad in ("../lit.png", "/etc/passwd", "masks/../../x.png"):
         with pytest.raises(UsageError, match="outside the output folder"):
             ensure_under(bad, out)
+
+
+# --------------------------------------------------------------------------- batch
+
+
+def test_hostile_files_and_a_decoder_crash_in_batch_cost_only_their_rows(tmp_path, seeds):
+    """One folder as it comes off a bad SD card: a good pair, a pair whose decoder
+    dies from a signal (batch's crash hook, standing in for LibRaw segfaulting), a
+    1e9-pixel header, a DNG renamed .exr and the fuzz regression EXR."""
+    import synthetic
+    from pipeline import batch
+
+    shot = tmp_path / "shot"
+    synthetic.make_pair(shot, seed=3, size=(128, 96), sun_zenith_deg=30.0)
+    card = tmp_path / "DCIM 100"
+    card.mkdir()
+    for side in ("lit", "shadow"):
+        shutil.copy(shot / f"{side}.dng", card / f"good_{side}.dng")
+        shutil.copy(shot / f"{side}.dng", card / f"crashme_{side}.dng")
+        fuzz.patch_fields(seeds["dng"], card / f"huge_{side}.dng",
+                          {"ImageWidth": [40000], "ImageLength": [25000]})
+        shutil.copy(seeds["dng"], card / f"renamed_{side}.exr")
+        shutil.copy(REGRESSIONS / "exr-undecodable-channel-name.exr", card / f"fuzzed_{side}.exr")
+    out = tmp_path / "rows.jsonl"
+    env = dict(os.environ, **{batch.CRASH_HOOK_ENV: "crashme"})
+    r = subprocess.run([sys.executable, "-m", "pipeline", "batch", str(card), "--out", str(out),
+                        "--jobs", "2", "-q", "--sun-zenith", "30", "--bootstrap", "50"],
+                       capture_output=True, text=True, env=env, timeout=300, cwd=ROOT)
+    assert r.returncode == 1, r.stderr
+    assert "Traceback" not in r.stderr
+    rows = {Path(row["input"]).name.split("_")[0]: row for row in batch.read_rows(out)}
+    assert sorted(rows) == ["crashme", "fuzzed", "good", "huge", "renamed"]
+    assert rows["good"]["ok"] and rows["good"]["sun_solid_angle_sr"] > 0
+    assert rows["crashme"]["error_kind"] == "crashed" and "SIGSEGV" in rows["crashme"]["error"]
+    for name in ("huge", "renamed", "fuzzed"):
+        row = rows[name]
+        assert not row["ok"] and row["exit_code"] == EXIT_UNREADABLE, row
+        assert row["error"].startswith(row["input"]) and "\n" not in row["error"]
+    assert "40000x25000" in rows["huge"]["error"]
+    assert "rename it to .dng" in rows["renamed"]["error"]
