@@ -137,7 +137,8 @@ def test_single_image_with_two_rois(tmp_path):
 
 
 def test_json_schema(tmp_path, capsys):
-    synthetic.make_pair(tmp_path, seed=1, size=SMALL)
+    truth = synthetic.make_pair(tmp_path, seed=1, size=SMALL, sun_zenith_deg=30.0)
+    assert truth["sun_zenith_deg"] == 30.0
     code = cli.run(["solve", str(tmp_path / "lit.dng"), str(tmp_path / "shadow.dng"), "--json",
                     "--sun-zenith", "30", "--truth", str(tmp_path / "truth.json"),
                     "--sun-sky-ratio-sigma", "0.2"])
