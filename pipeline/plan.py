@@ -43,6 +43,7 @@ from typing import Iterable, Mapping
 
 __all__ = [
     "HEAVY_MODULES",
+    "IMPLIED_MODULES",
     "SEGMENT_SCALE_DEFAULT",
     "SEGMENT_ERROR_BOUND",
     "PRODUCTS",
@@ -57,6 +58,10 @@ __all__ = [
 #: name :data:`sys.modules` knows them under.
 HEAVY_MODULES = ("rawpy", "exifread", "OpenImageIO", "colour", "scipy", "skimage", "matplotlib",
                  "pvlib")
+
+#: Heavy modules another one imports when it is imported (measured: ``import colour``
+#: loads scipy and matplotlib, scikit-image loads scipy).
+IMPLIED_MODULES = {"colour": ("scipy", "matplotlib"), "skimage": ("scipy",)}
 
 #: Products a caller may ask for besides the answer itself.
 PRODUCTS = frozenset({"json", "table", "colour", "plot", "time", "masks", "demosaic"})
@@ -261,7 +266,12 @@ def make_plan(inputs, settings=None, *, requested: Iterable[str] = (),
     rgb = [k for k in kinds if k != "raw"]
     display = "display" in kinds
     stages: list[Stage] = []
-    add = lambda *a, **k: stages.append(Stage(*a, **k))  # noqa: E731
+
+    def add(name, run, reason, modules=()):
+        full = list(modules)
+        for m in modules:
+            full += [d for d in IMPLIED_MODULES.get(m, ()) if d not in full]
+        stages.append(Stage(name, run, reason, tuple(full)))
 
     # Decoding.
     if raw:
