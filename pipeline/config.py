@@ -47,6 +47,11 @@ class Settings:
     confidence: float = 0.95
     seed: int = 0
     max_megapixels: float = 400.0
+    # Automatic regions in one photo (pipeline/segment.py, docs/segmentation.md).
+    segment_scale: int = 1
+    penumbra_margin: float | None = None
+    band_width: float = 16.0
+    auto_regions: bool = False
     # The real sky (pipeline/solar.py, skymodel.py, colours.py, tone.py; docs/physics.md).
     sun_azimuth: float | None = None
     time: str | None = None
@@ -94,6 +99,14 @@ SETTING_HELP = {
     "confidence": "confidence level of the interval (default 0.95)",
     "seed": "random seed of the bootstrap (default 0)",
     "max_megapixels": "refuse frames whose declared size exceeds this [MP] (default 400)",
+    "segment_scale": "automatic regions: segment on N x N bins of the sample grid (2x2 CFA "
+                     "superpixel for RAW) [samples] (default 1); masks are applied at full resolution",
+    "penumbra_margin": "automatic regions: measure only samples at least this far from the shadow "
+                       "edge [px] (default: the measured 10-90%% penumbra width / 0.69 + 2 cells)",
+    "band_width": "automatic regions: depth of the paired lit and shadow bands beyond the margin "
+                  "[px] (default 16)",
+    "auto_regions": "for a LIT SHADOW pair: find the measurable region inside each image "
+                    "(lit class / shadow class, or the frame less border and hot spots)",
     "sun_azimuth": "solar azimuth [deg] clockwise from north, with --sun-zenith (for a tilted "
                    "surface or a CIE sky)",
     "time": "capture time, ISO 8601 with a time zone (e.g. 2024-06-21T15:30+02:00); with "
@@ -126,6 +139,9 @@ _RANGES = {
     "bootstrap": (0, 1_000_000, "closed"),
     "confidence": (0.0, 1.0, "open"),
     "max_megapixels": (0.0, math.inf, "open"),
+    "segment_scale": (1, 256, "closed"),
+    "penumbra_margin": (0.0, math.inf, "right-open"),
+    "band_width": (0.0, math.inf, "open"),
     "sun_azimuth": (0.0, 360.0, "right-open"),
     "surface_tilt": (0.0, 180.0, "closed"),
     "surface_azimuth": (0.0, 360.0, "right-open"),
@@ -175,6 +191,15 @@ def _realsky_validator(name):
 
 _VALIDATORS = {n: _realsky_validator(n) for n in
                ("true_sun", "colour", "utc_offset", "location", "time", "sky", "tone_curve")}
+
+
+def _check_bool(value, label, err):
+    if not isinstance(value, bool):
+        raise err(f"{label} must be true or false, got {value!r}")
+    return value
+
+
+_VALIDATORS["auto_regions"] = _check_bool
 # Wider than any camera, narrow enough that N²/(t·S) stays far inside a float:
 # fuzzing found --shadow-iso 1e-300 overflowing to an infinite luminance.
 _EXPOSURE_RANGES = {"exposure_time": (1e-9, 1e6, "closed"), "f_number": (0.1, 1e4, "closed"),

@@ -92,7 +92,9 @@ def format_table(sol) -> str:
         r = d[name]
         ex = r["samples_excluded"]
         excl = ", ".join(f"{v} {k}" for k, v in ex.items() if v) or "none excluded"
-        where = "ROI " + ",".join(map(str, r["roi"])) if r["roi"] else "whole frame"
+        auto = "segmentation" in d or "auto_regions" in d  # a mask, not a rectangle
+        where = ("ROI " + ",".join(map(str, r["roi"])) if r["roi"]
+                 else "automatic region" if auto else "whole frame")
         return (f"{r['path']}  ({where}; {r['samples_used']} samples of {r['sample_px']}x"
                 f"{r['sample_px']} px, {excl}); mean L = {_g(r['mean_relative_luminance'])}")
 

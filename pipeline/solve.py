@@ -40,6 +40,9 @@ class Solution:
     truth: dict | None = None
     extra: dict = field(default_factory=dict)
     extra_rows: list = field(default_factory=list)
+    #: In-memory outputs for plots and mask files (never in the JSON), e.g. the
+    #: :class:`pipeline.segment.Segmentation` of automatic regions.
+    artifacts: dict = field(default_factory=dict, repr=False)
 
 
 def _reconcile_exposures(lit_exp, shadow_exp, lit_path, shadow_path, warnings):
@@ -113,6 +116,11 @@ def solve(lit_path, shadow_path=None, settings: Settings | None = None, *,
             raise UsageError("one image needs --lit-roi X,Y,W,H and --shadow-roi X,Y,W,H "
                              "(or give a LIT SHADOW pair)") from None
         return segment.solve_auto(lit_path, st, truth=truth)
+    if not single and st.auto_regions and st.lit_roi is None and st.shadow_roi is None:
+        from pipeline import segment
+
+        return segment.solve_auto_pair(lit_path, shadow_path, st, truth=truth)
+
     read_opts = {}
     if st.tone_curve is not None or st.response is not None:
         from pipeline.tone import parse_tone_curve
@@ -233,6 +241,15 @@ def add_solve_options(parser: argparse.ArgumentParser) -> None:
                    help=SETTING_HELP["true_sun"])
     g.add_argument("--colour", "--color", dest="colour", action="store_true", default=None,
                    help=SETTING_HELP["colour"])
+    g = parser.add_argument_group("automatic regions (one photo without ROIs; docs/segmentation.md)")
+    g.add_argument("--segment-scale", dest="segment_scale", type=int, default=None, metavar="N",
+                   help=SETTING_HELP["segment_scale"])
+    g.add_argument("--penumbra-margin", dest="penumbra_margin", type=float, default=None, metavar="PX",
+                   help=SETTING_HELP["penumbra_margin"])
+    g.add_argument("--band-width", dest="band_width", type=float, default=None, metavar="PX",
+                   help=SETTING_HELP["band_width"])
+    g.add_argument("--auto-regions", dest="auto_regions", action="store_const", const=True, default=None,
+                   help=SETTING_HELP["auto_regions"])
     g = parser.add_argument_group("input and statistics")
     g.add_argument("--colourspace", "--colorspace", dest="colourspace", default=None, metavar="NAME",
                    help=SETTING_HELP["colourspace"])
@@ -261,6 +278,11 @@ def add_parser(subparsers, *, name: str = "solve", parents=()):
     p.add_argument("images", nargs="+", metavar="IMAGE",
                    help="LIT SHADOW (a pair), or one IMAGE with --lit-roi and --shadow-roi")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    p.add_argument("--plot", metavar="FILE.png", default=None,
+                   help="write a picture of what was measured: false-colour log-luminance with the "
+                        "regions outlined, the histogram with the threshold, and the numbers")
+    p.add_argument("--save-masks", dest="save_masks", metavar="DIR", default=None,
+                   help="write the lit/shadow masks (detected and measured) as PNGs into DIR")
     p.add_argument("--truth", metavar="FILE", default=None,
                    help="a synthetic scene's truth.json to compare the answer with")
     p.add_argument("--explain", action="store_true",
@@ -295,6 +317,14 @@ def run(args: argparse.Namespace) -> int:
     lit = args.images[0]
     shadow = args.images[1] if len(args.images) == 2 else None
     sol = solve(lit, shadow, settings, truth=truth)
+    if getattr(args, "plot", None):
+        from pipeline.plot import plot_solution
+
+        plot_solution(sol, args.plot)
+    if getattr(args, "save_masks", None):
+        from pipeline.segment import save_masks
+
+        save_masks(sol, args.save_masks)
     print(dumps(solution_to_dict(sol)) if args.json else format_table(sol))
     if getattr(args, "timing", False):
         import sys
