@@ -1,10 +1,13 @@
-"""Fuzz the file readers and the config loader, isolated from the C decoders.
+"""Fuzz the file readers, the config loader and the command line, isolated
+from the C decoders.
 
 ``python -m tests.fuzz --seconds 600`` (``make fuzz``) mutates small synthetic
 seed files — DNG, OpenEXR (float and half), TIFF (uint16, float32 with NaN and
-Inf), JPEG, and TOML configs — and runs each mutant through
-:func:`pipeline.decode.read_image` plus a whole-frame
-:func:`pipeline.regions.measure`, or through :func:`pipeline.config.load_config`.
+Inf), JPEG, TOML configs, and ``sunshade solve`` argument lists over those
+images — and runs each mutant through :func:`pipeline.decode.read_image` plus
+a whole-frame :func:`pipeline.regions.measure`, through
+:func:`pipeline.config.load_config`, or through :func:`pipeline.cli.run`
+(where any exit code but 70 is fine, with one line on stderr).
 
 LibRaw and OpenImageIO are C/C++: a mutant can crash or hang them, so the
 fuzzer never decodes in its own process.  A fork server (this file run with
@@ -645,7 +648,7 @@ def _vm_bytes() -> int:
     return 0
 
 
-def worker_main(memory_mb: int, timeout_s: float) -> int:
+def worker_main(memory_mb: int, timeout_s: float, *, preload: bool = True) -> int:
     """Fork server: JSON lines in (``{"target", "path"}``), JSON lines out."""
     import resource
 
@@ -670,7 +673,7 @@ def worker_main(memory_mb: int, timeout_s: float) -> int:
     # pandas for the sun's position) costs seconds per child unless loaded here.
     import importlib
 
-    for name in ("colour", "pvlib", "pipeline.solar", "pipeline.skymodel", "pipeline.luminance"):
+    for name in ("colour", "pvlib", "pipeline.solar", "pipeline.skymodel") if preload else ():
         try:
             importlib.import_module(name)
         except ImportError:
@@ -732,9 +735,11 @@ def worker_main(memory_mb: int, timeout_s: float) -> int:
 class ForkServer:
     """Parent side of the fork server; survives the server's own death by restarting it."""
 
-    def __init__(self, *, memory_mb: int = DEFAULT_MEMORY_MB, timeout_s: float = DEFAULT_TIMEOUT_S):
+    def __init__(self, *, memory_mb: int = DEFAULT_MEMORY_MB, timeout_s: float = DEFAULT_TIMEOUT_S,
+                 preload: bool = True):
         self.memory_mb = memory_mb
         self.timeout_s = timeout_s
+        self.preload = preload
         self.proc = None
 
     def _start(self):
@@ -742,7 +747,8 @@ class ForkServer:
                    PYTHONHASHSEED="0")
         self.proc = subprocess.Popen(
             [sys.executable, str(Path(__file__).resolve()), "--worker",
-             "--memory-mb", str(self.memory_mb), "--timeout", str(self.timeout_s)],
+             "--memory-mb", str(self.memory_mb), "--timeout", str(self.timeout_s)]
+            + ([] if self.preload else ["--no-preload"]),
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env, cwd=str(HERE.parent))
 
     def run(self, path, target: str = "image") -> Outcome:
@@ -887,9 +893,10 @@ def main(argv=None) -> int:
                     help="seconds before a decode counts as a hang")
     ap.add_argument("--replay", nargs="+", metavar="FILE", help="classify these files and exit")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--no-preload", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.worker:
-        return worker_main(args.memory_mb, args.timeout)
+        return worker_main(args.memory_mb, args.timeout, preload=not args.no_preload)
     if args.replay:
         bad = 0
         for p, o in replay(args.replay, memory_mb=args.memory_mb, timeout_s=args.timeout):
