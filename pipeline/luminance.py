@@ -175,24 +175,38 @@ def _raw_samples(image, x0, y0, w, h, clip_threshold) -> Samples:
     p = image.unit
     sub = image.mosaic[y0:y0 + h, x0:x0 + w]
     hs, ws = h // p, w // p
-    rgb = np.zeros((hs, ws, 3), dtype=np.float32)
-    clipped = np.zeros((hs, ws), dtype=bool)
-    floor = np.zeros((hs, ws), dtype=bool)
-    at_floor = np.zeros((hs, ws), dtype=bool)
+    from pipeline.regions import _raw_rejection
+
+    rgb = np.empty((hs, ws, 3), dtype=np.float32)
+    # Rejection masks from integer comparisons, and none at all when the region's
+    # min/max show that nothing is clipped or at 0.
+    rej = _raw_rejection(image, sub[:hs * p, :ws * p], clip_threshold)
+    if rej is None:
+        clipped = np.zeros((hs, ws), dtype=bool)
+        floor = np.zeros((hs, ws), dtype=bool)
+        at_floor = np.zeros((hs, ws), dtype=bool)
+    else:
+        clipped, floor, at_floor = rej
     pattern = image.pattern
     counts = np.bincount(pattern.ravel(), minlength=3)
-    white = float(image.white)
-    for i in range(p):
-        for j in range(p):
-            site = sub[i::p, j::p][:hs, :ws]
-            c = int(pattern[i, j])
-            b = float(image.black[i, j])
-            clipped |= site >= b + clip_threshold * (white - b)
-            if b > 0:
-                floor |= site == 0
-            else:
-                at_floor |= site == 0
-            acc = rgb[..., c]
-            acc += (site.astype(np.float32) - np.float32(b)) * np.float32(1.0 / counts[c])
+    # Each colour is accumulated in a contiguous float32 plane, in the same order and
+    # with the same float32 roundings as an in-place sum into the interleaved array,
+    # and written into it once.
+    plane = np.empty((hs, ws), dtype=np.float32)
+    term = np.empty((hs, ws), dtype=np.float32)
+    for c in range(3):
+        first = True
+        for i in range(p):
+            for j in range(p):
+                if int(pattern[i, j]) != c:
+                    continue
+                site = sub[i::p, j::p][:hs, :ws]
+                out = plane if first else term
+                np.subtract(site, np.float32(image.black[i, j]), out=out, dtype=np.float32)
+                out *= np.float32(1.0 / counts[c])
+                if not first:
+                    plane += term
+                first = False
+        rgb[..., c] = plane
     return Samples(rgb=rgb, clipped=clipped, floor=floor, at_floor=at_floor,
                    nonfinite=np.zeros((hs, ws), dtype=bool), origin=(x0, y0), unit=p)
