@@ -515,7 +515,11 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
     ntx = -(-w // ts)
     tile_map = np.full((h, w), -1, dtype=np.int64)
     tile_map[lit_band_all] = (i_lit[0][lit_band_all] // ts) * ntx + i_lit[1][lit_band_all] // ts
-    tile_map[sh_band_all] = (i_sh[0][sh_band_all] // ts) * ntx + i_sh[1][sh_band_all] // ts
+    # A shadow sample's nearest lit sample is taken on to *its* nearest dark
+    # sample, so both sides of a pair are keyed by the same edge point (the
+    # two nearest points lie on opposite sides of a tile edge otherwise).
+    rb, cb = i_sh[0][sh_band_all], i_sh[1][sh_band_all]
+    tile_map[sh_band_all] = (i_lit[0][rb, cb] // ts) * ntx + i_lit[1][rb, cb] // ts
     nt = (-(-h // ts)) * ntx
 
     def tally(mask):
