@@ -338,12 +338,43 @@ def _check_dng_cfa(tags: dict, path: Path) -> None:
             "which is not supported", path=path)
 
 
+def _check_dng_strips(tags: dict, path: Path) -> None:
+    """An uncompressed CFA image in IFD0 must hold exactly width x height x bits of data.
+
+    LibRaw trusts BitsPerSample and reads past StripByteCounts (found with the
+    fuzzer's header mutations: a 16-bit file relabelled 8, 12, 14 or 0 bits
+    decodes without an error into a plausible-looking but wrong mosaic).  Compressed, tiled and
+    SubIFD layouts are left to LibRaw.
+    """
+    def one(key):
+        v = _tag_numbers(tags, key)
+        return v[0] if v and len(v) == 1 and math.isfinite(v[0]) else None
+
+    if one("Image PhotometricInterpretation") != 32803 or one("Image Compression") != 1:
+        return
+    counts = _tag_numbers(tags, "Image StripByteCounts")
+    w, h, bits = one("Image ImageWidth"), one("Image ImageLength"), one("Image BitsPerSample")
+    spp = one("Image SamplesPerPixel") or 1
+    if not counts or None in (w, h, bits) or not all(math.isfinite(c) for c in counts):
+        return
+    if not 8 <= bits <= 32:
+        raise UnreadableFileError(f"declares {bits:g} bits per sample: the header is damaged; "
+                                  "copy the file again or re-export the DNG", path=path)
+    need = math.ceil(w * spp * bits / 8) * h
+    if sum(counts) != need:
+        raise UnreadableFileError(
+            f"header is inconsistent: {int(w)}x{int(h)} at {bits:g} bits needs {int(need)} bytes of "
+            f"image data, the strips hold {int(sum(counts))}; the file is damaged: copy it again or "
+            "re-export the DNG", path=path)
+
+
 def _read_raw(path: Path, *, max_megapixels: float) -> Image:
     import rawpy
 
     tags = read_metadata(path)
     if path.suffix.lower() in (".dng", ".gpr"):
         _check_dng_cfa(tags, path)
+        _check_dng_strips(tags, path)
     raw = rawpy.RawPy()
     decoded = False
     try:

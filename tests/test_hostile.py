@@ -169,8 +169,11 @@ def _unreadable_cases(tmp: Path, seeds: dict) -> list[tuple[Path, str]]:
     cases.append((patched("cmyg", {"CFAPattern": [3, 4, 5, 3]}), "does not name exactly red, green"))
     cases.append((patched("no-blue", {"CFAPattern": [0, 1, 1, 0]}), "does not name exactly red, green"))
     cases.append((patched("all-green", {"CFAPattern": [1, 1, 1, 1]}), "does not name exactly red, green"))
-    cases.append((patched("32-bit", {"BitsPerSample": [32]}), "not a RAW file"))
-    cases.append((patched("zero-width", {"ImageWidth": [0]}), "not a RAW file"))
+    cases.append((patched("32-bit", {"BitsPerSample": [32]}), "header is inconsistent"))
+    cases.append((patched("relabelled-12-bit", {"BitsPerSample": [12]}), "at 12 bits needs 4608 bytes"))
+    cases.append((patched("zero-bits", {"BitsPerSample": [0]}), "declares 0 bits per sample"))
+    cases.append((patched("short-strip", {"StripByteCounts": [3000]}), "the strips hold 3000"))
+    cases.append((patched("zero-width", {"ImageWidth": [0]}), "0x48 at 16 bits needs 0 bytes"))
     exr = tmp / "truncated.exr"
     exr.write_bytes(seeds["exr"].read_bytes()[:600])
     cases.append((exr, "cannot"))
@@ -219,7 +222,12 @@ def test_billion_pixel_frames_refused_without_allocating(tmp_path, seeds):
     """40000x25000 declared in a few-KB DNG, TIFF and EXR header: exit 3, and the
     process never grows anywhere near the 2-12 GB the frame would take."""
     crafted = [
+        # Consistent strip size, so LibRaw parses it and the megapixel limit refuses it ...
         fuzz.patch_fields(seeds["dng"], tmp_path / "huge.dng",
+                          {"ImageWidth": [40000], "ImageLength": [25000],
+                           "StripByteCounts": [2_000_000_000]}),
+        # ... and as a half-edited header, refused before LibRaw sees it.
+        fuzz.patch_fields(seeds["dng"], tmp_path / "huge-inconsistent.dng",
                           {"ImageWidth": [40000], "ImageLength": [25000]}),
         fuzz.patch_fields(seeds["tif"], tmp_path / "huge.tif",
                           {"ImageWidth": [40000], "ImageLength": [25000]}),
@@ -235,6 +243,8 @@ def test_billion_pixel_frames_refused_without_allocating(tmp_path, seeds):
         assert code == EXIT_UNREADABLE, r.stderr
         assert_one_line_error(r.stderr, str(path))
         assert "40000x25000" in r.stderr or "MB image" in r.stderr, r.stderr
+        if path.name == "huge.dng":
+            assert "over the 400 MP limit" in r.stderr
         assert peak_mb < 400, (path.name, peak_mb)
 
 
