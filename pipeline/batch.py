@@ -27,6 +27,10 @@ unavailable): LibRaw's OpenMP runtime can deadlock in a child forked from a
 process that has already used it.  Files are opened by the workers; only paths
 and settings cross the pipe, and only a small dict comes back.
 
+On Dask each task runs the solve in a helper process of the worker thread
+(:func:`run_task_isolated`), for the same reason: a crash costs one input, not
+a Dask worker and every task it held.
+
 Folder and glob inputs are paired by name (see :func:`pair_files`):
 ``NAME_lit.EXT`` with ``NAME_shadow.EXT`` (``-``, ``.`` or a space also
 separate), and ``lit.EXT`` with ``shadow.EXT`` in one folder (the layout of
@@ -78,6 +82,7 @@ __all__ = [
     "file_key",
     "key_string",
     "run_task",
+    "run_task_isolated",
     "capture_time",
     "run_batch",
     "read_rows",
@@ -995,11 +1000,7 @@ class _ProcessPool:
                             row = None
                         if row is None:
                             w["proc"].join(1)
-                            why = _signal_name(w["proc"].exitcode)
-                            row = _error_row(task, "crashed",
-                                             f"{task.input}: the worker decoding it died ({why}); the "
-                                             "file is probably corrupt or hostile to the decoder (LibRaw)",
-                                             EXIT_INTERNAL, elapsed_s=time.monotonic() - w["since"])
+                            row = _crash_row(task, w["proc"].exitcode, time.monotonic() - w["since"])
                             self._retire(w)
                             self.workers[i] = w = self._start()
                     elif self.timeout and time.monotonic() - w["since"] > self.timeout:
@@ -1033,6 +1034,90 @@ class _ProcessPool:
         self.workers = []
 
 
+def _crash_row(task: Task, exitcode: int | None, elapsed: float) -> dict:
+    return _error_row(task, "crashed",
+                      f"{task.input}: the worker decoding it died ({_signal_name(exitcode)}); the file is "
+                      "probably corrupt or hostile to the decoder (LibRaw)", EXIT_INTERNAL, elapsed_s=elapsed)
+
+
+def _helper_main() -> None:
+    """The helper process behind :func:`run_task_isolated`: length-prefixed pickles on stdin/stdout."""
+    import pickle
+    import struct
+
+    proto = os.fdopen(os.dup(1), "wb")
+    os.dup2(2, 1)  # anything a library prints goes to stderr, never into the protocol
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    inp = sys.stdin.buffer
+    while True:
+        head = inp.read(8)
+        if len(head) < 8:
+            return  # the Dask worker is gone
+        task = pickle.loads(inp.read(struct.unpack("<Q", head)[0]))
+        data = pickle.dumps(run_task(task))
+        proto.write(struct.pack("<Q", len(data)) + data)
+        proto.flush()
+
+
+class _Helper:
+    """One long-lived helper process; replaced when an input kills it."""
+
+    def __init__(self):
+        self.proc = None
+
+    def run(self, task: Task) -> dict:
+        import pickle
+        import struct
+        import subprocess
+
+        if self.proc is None or self.proc.poll() is not None:
+            env = dict(os.environ)
+            for var in _THREAD_VARS:
+                env.setdefault(var, "1")
+            self.proc = subprocess.Popen(
+                [sys.executable, "-c", "from pipeline.batch import _helper_main; _helper_main()"],
+                stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)
+        t0 = time.monotonic()
+        data = pickle.dumps(task)
+        head = b""
+        try:
+            self.proc.stdin.write(struct.pack("<Q", len(data)) + data)
+            self.proc.stdin.flush()
+            head = self.proc.stdout.read(8)
+            if len(head) == 8:
+                return pickle.loads(self.proc.stdout.read(struct.unpack("<Q", head)[0]))
+        except (OSError, EOFError, pickle.UnpicklingError):
+            pass
+        code = self.proc.wait()
+        self.proc = None
+        return _crash_row(task, code, time.monotonic() - t0)
+
+
+_HELPERS = None
+
+
+def run_task_isolated(task: Task) -> dict:
+    """:func:`run_task` in a helper process, so that a decoder crash costs this input only.
+
+    This is what a Dask task runs.  A segfault in LibRaw would otherwise kill
+    the Dask worker, and the scheduler would count the death against every
+    task that worker held, innocent ones included, until they too fail with
+    ``KilledWorker``.  Here the helper dies, the task returns that input's
+    ``crashed`` row, and the next task on this thread starts a new helper.
+    Each worker thread keeps its own helper (no fork of the Dask worker, and
+    it works in daemonic worker processes).
+    """
+    import threading
+
+    global _HELPERS
+    if _HELPERS is None:
+        _HELPERS = threading.local()
+    helper = getattr(_HELPERS, "helper", None)
+    if helper is None:
+        helper = _HELPERS.helper = _Helper()
+    return helper.run(task)
+
+
 class _DaskRunner:
     """The same tasks on a dask.distributed cluster; results come back to this process."""
 
@@ -1052,7 +1137,7 @@ class _DaskRunner:
         try:
             if self.scheduler == "local":
                 self.cluster = LocalCluster(n_workers=max(1, self.jobs), threads_per_worker=1, processes=True,
-                                            dashboard_address=None, silence_logs=logging.ERROR)
+                                            dashboard_address=None, silence_logs=logging.CRITICAL)
                 self.client = Client(self.cluster)
             else:
                 self.client = Client(self.scheduler, timeout=30)
@@ -1062,12 +1147,16 @@ class _DaskRunner:
         futures: dict = {}
         try:
             for t in tasks:
-                fut = self.client.submit(run_task, t, key=f"sunshade-batch-{os.getpid()}-{t.index}-"
+                fut = self.client.submit(run_task_isolated, t, key=f"sunshade-batch-{os.getpid()}-{t.index}-"
                                          f"{time.monotonic_ns()}", pure=False)
                 futures[fut.key] = (fut, t)
             for fut, result in as_completed([f for f, _ in futures.values()], with_results=True,
                                             raise_errors=False):
                 task = futures.pop(fut.key)[1]
+                if fut.status == "error":
+                    # raise_errors=False hands back (type, exception, traceback).
+                    result = result[1] if isinstance(result, tuple) and len(result) == 3 else result
+                    result = result if isinstance(result, BaseException) else RuntimeError(str(result))
                 if isinstance(result, BaseException):
                     # KilledWorker: the task took down workers more often than the
                     # scheduler's allowed-failures; anything else is a cluster problem.

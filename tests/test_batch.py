@@ -273,6 +273,25 @@ def test_dask_local_cluster_equals_the_process_pool(small, tmp_path):
         assert {f: v for f, v in ra.items() if f not in drop} == {f: v for f, v in rb.items() if f not in drop}
 
 
+def test_dask_decoder_crash_costs_one_row(folder50, tmp_path, monkeypatch):
+    distributed = pytest.importorskip("distributed")
+    import logging
+
+    inputs = [str(folder50 / f"frame_{i:03d}") for i in (20, 21, 22)]
+    out = tmp_path / "dask.jsonl"
+    monkeypatch.setenv(batch.CRASH_HOOK_ENV, "frame_021")  # the nannies start workers with this environment
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None,
+                                  silence_logs=logging.CRITICAL) as cluster:
+        before = set(cluster.scheduler_info["workers"])
+        code = cli(["batch", *inputs, "--out", str(out), "--scheduler", cluster.scheduler_address, "-q", *COMMON])
+        # The crash took down a helper process, not the Dask worker (a restarted one has a new address).
+        assert set(cluster.scheduler_info["workers"]) == before
+    assert code == 1
+    rows = {_folder_of(r): r for r in read_rows(out)}
+    assert len(rows) == 3 and rows["frame_020"]["ok"] and rows["frame_022"]["ok"]
+    assert rows["frame_021"]["error_kind"] == "crashed" and "SIGSEGV" in rows["frame_021"]["error"]
+
+
 # --------------------------------------------------------------------------- inputs
 
 
