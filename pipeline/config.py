@@ -291,6 +291,9 @@ def load_config(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"not valid TOML ({exc}); fix the syntax", path=p) from None
     except OSError as exc:
         raise ConfigError(f"cannot read config ({exc.strerror})", path=p) from None
+    except ValueError:  # a NUL byte in the name (found by fuzzing)
+        raise ConfigError("config file name contains a NUL byte; check the path",
+                          path=str(p).replace("\0", "\\0")) from None
     table = dict(data.get("solve", {})) if isinstance(data.get("solve"), dict) else {}
     for key, value in data.items():
         if key == "solve" or isinstance(value, dict):

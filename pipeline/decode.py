@@ -159,6 +159,9 @@ def image_kind(path: str | Path) -> str:
 
 
 def _check_file(path: Path) -> None:
+    if "\0" in str(path):  # no OS can open it, and Path.exists() raises ValueError (found by fuzzing)
+        raise UnreadableFileError("file name contains a NUL byte; check the path",
+                                  path=str(path).replace("\0", "\\0"))
     if not path.exists():
         raise UnreadableFileError("file not found; check the path", path=path)
     if path.is_dir():

@@ -116,6 +116,16 @@ def test_bad_config_is_a_config_error_naming_file_and_key(tmp_path, capsys, text
     assert_one_line_error(err, str(cfg), names)
 
 
+def test_nul_bytes_in_paths(capsys):
+    """Found by the command-line fuzzer: Path.exists() raised ValueError (exit 70)."""
+    code, out, err = sunshade(capsys, "solve", "lit\0.dng", "shadow.dng")
+    assert code == EXIT_UNREADABLE
+    assert_one_line_error(err, "lit\\0.dng", "NUL byte")
+    code, out, err = sunshade(capsys, "solve", "lit.dng", "--config", "my\0.toml")
+    assert code == EXIT_USAGE
+    assert_one_line_error(err, "my\\0.toml", "NUL byte")
+
+
 def test_missing_config_names_it(tmp_path, capsys):
     code, out, err = sunshade(capsys, "solve", "a.dng", "--config", tmp_path / "nope.toml")
     assert code == EXIT_USAGE
