@@ -13,7 +13,10 @@ configurations so that a busy neighbour slows all of them alike:
 
 Each configuration runs three times; the wall time of the whole command
 (start-up, worker start, decoding, bootstrap, writing) is the measure, and
-the median of the three is reported.  The frames are large enough that the
+the median of the three is reported.  Before and after, two spinning
+processes are timed against one: that factor is what the machine gave two
+processes at the time (2 on two idle cores), the ceiling of any speed-up
+measured here, and it goes to the CSV too.  The frames are large enough that the
 fixed start-up (about 0.8 s: interpreter, imports, worker start) is a small
 part of a run, as it is for a real folder of camera RAW files.  The issue asks for at least 1.7x from
 one to two workers on two cores; the measured factor is printed and written
@@ -78,6 +81,42 @@ def run_once(shots: Path, out: Path, extra: list[str]) -> tuple[float, float, fl
     return wall, sum(r["elapsed_s"] for r in rows), load
 
 
+def _spin(n: int, ready=None, go=None) -> None:
+    if ready is not None:
+        ready.set()
+        go.wait()
+    x = 0
+    for i in range(n):
+        x += i * i
+
+
+def machine_parallelism(n: int = 6_000_000) -> float:
+    """How many times more CPU-bound work two processes get done than one, right now [1].
+
+    2.0 on two idle cores; less when other work shares them.  The batch
+    speed-up cannot exceed it, so it is printed next to the measurement.
+    """
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn")
+    t0 = time.perf_counter()
+    _spin(n)
+    one = time.perf_counter() - t0
+    go = ctx.Event()
+    ready = [ctx.Event() for _ in range(2)]
+    procs = [ctx.Process(target=_spin, args=(n, r, go)) for r in ready]
+    for p in procs:
+        p.start()
+    for r in ready:  # time the work, not the interpreters' start-up
+        r.wait()
+    t0 = time.perf_counter()
+    go.set()
+    for p in procs:
+        p.join()
+    two = time.perf_counter() - t0
+    return 2 * one / two
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dask", action="store_true", help="also time a Dask LocalCluster of two workers")
@@ -99,6 +138,7 @@ def main(argv=None) -> int:
         times: dict[str, list[float]] = {name: [] for name, _ in configs}
         busy: dict[str, list[float]] = {name: [] for name, _ in configs}
         loads: dict[str, list[float]] = {name: [] for name, _ in configs}
+        parallel = [machine_parallelism()]
         for rep in range(REPEATS):
             for name, extra in configs:
                 wall, work, load = run_once(shots, tmp / "out.jsonl", extra)
@@ -107,6 +147,7 @@ def main(argv=None) -> int:
                 loads[name].append(load)
                 print(f"  run {rep + 1}/{REPEATS} {name:<18} {wall:6.2f} s  {N_PAIRS / wall:5.2f} files/s  "
                       f"(inputs' own time {work:5.1f} s; load average before {load:.1f})")
+        parallel.append(machine_parallelism())
     med = {name: statistics.median(v) for name, v in times.items()}
     speedup = med["jobs=1"] / med["jobs=2"]
     rows = []
@@ -115,12 +156,14 @@ def main(argv=None) -> int:
             rows.append({"config": name, "repeat": rep, "inputs": N_PAIRS, "size_px": f"{SIZE[0]}x{SIZE[1]}",
                          "cores": cores, "wall_s": f"{wall:.3f}", "files_per_s": f"{N_PAIRS / wall:.3f}",
                          "inputs_time_s": f"{busy[name][rep - 1]:.3f}",
-                         "load_average_before": f"{loads[name][rep - 1]:.2f}", "speedup_vs_jobs1": ""})
+                         "load_average_before": f"{loads[name][rep - 1]:.2f}", "speedup_vs_jobs1": "",
+                         "machine_parallelism": ""})
         rows.append({"config": name, "repeat": "median", "inputs": N_PAIRS, "size_px": f"{SIZE[0]}x{SIZE[1]}",
                      "cores": cores, "wall_s": f"{med[name]:.3f}", "files_per_s": f"{N_PAIRS / med[name]:.3f}",
                      "inputs_time_s": f"{statistics.median(busy[name]):.3f}",
                      "load_average_before": f"{statistics.median(loads[name]):.2f}",
-                     "speedup_vs_jobs1": f"{med['jobs=1'] / med[name]:.3f}"})
+                     "speedup_vs_jobs1": f"{med['jobs=1'] / med[name]:.3f}",
+                     "machine_parallelism": f"{statistics.mean(parallel):.3f}"})
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     with RESULTS.open("w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
@@ -132,6 +175,8 @@ def main(argv=None) -> int:
     verdict = "meets" if speedup >= TARGET else "MISSES"
     print(f"--jobs 2 vs --jobs 1: x{speedup:.2f} ({verdict} the x{TARGET} target on {cores} cores); "
           f"written to {RESULTS.relative_to(ROOT)}")
+    print(f"two spinning processes did x{min(parallel):.2f}..x{max(parallel):.2f} the work of one on this machine "
+          "before and after (2.00 on two idle cores): the ceiling of any speed-up measured here")
     worst = max(max(v) for v in loads.values())
     if cores and worst > 0.5 * cores:
         # Other processes on the cores take CPU from the two workers, not from one: the
