@@ -56,6 +56,8 @@ __all__ = [
     "paired_bands",
     "pair_blocks",
     "bootstrap_pairs",
+    "texture_variance",
+    "ratio_replicates",
     "measure_auto",
     "solve_auto",
     "solve_auto_pair",
@@ -170,6 +172,8 @@ class PairedBands:
         (gx, gy) albedo trend divided out [ln units per px].
     position
         (n, 2) (x, y) centre of each pair's edge tile [px].
+    tiles
+        (n,) index of each pair in :attr:`Segmentation.tile`.
     rejected_outliers
         Pairs dropped because their log-ratio is more than 5 robust sigma from the median.
     """
@@ -184,6 +188,7 @@ class PairedBands:
     rejected_outliers: int = 0
     gradient: tuple[float, float] = (0.0, 0.0)
     position: np.ndarray | None = None
+    tiles: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -665,6 +670,7 @@ def paired_bands(seg: Segmentation, samples, camera_to_xyz, *, detrend: bool = T
     sn, srgb = sums(seg.shadow_band)
     ok = (ln > 0) & (sn > 0)
     pos = np.asarray(seg.tile_centres_px, dtype=np.float64)[ok]
+    tiles = np.nonzero(ok)[0]
     lrgb = lrgb[ok] / ln[ok, None]
     srgb = srgb[ok] / sn[ok, None]
     ln, sn = ln[ok], sn[ok]
@@ -681,7 +687,7 @@ def paired_bands(seg: Segmentation, samples, camera_to_xyz, *, detrend: bool = T
         tol = 5.0 * max(mad, 1e-3)
         good &= np.abs(lr - med) <= tol
     weight = ln * sn / (ln + sn)
-    return PairedBands(gradient=(float(g[0]), float(g[1])), position=pos[good], lit_mean=lmean[good], shadow_mean=smean[good], lit_rgb=lrgb[good],
+    return PairedBands(gradient=(float(g[0]), float(g[1])), position=pos[good], tiles=tiles[good], lit_mean=lmean[good], shadow_mean=smean[good], lit_rgb=lrgb[good],
                        shadow_rgb=srgb[good], lit_n=ln[good], shadow_n=sn[good], weight=weight[good],
                        rejected_outliers=int((~good).sum()))
 
@@ -760,6 +766,146 @@ def bootstrap_pairs(pairs: PairedBands, n: int, rng: np.random.Generator, *,
         k = wl.sum() / ws.sum()
         boot = k * np.exp(c * np.log(boot / k))
     return boot
+
+
+def _lagged_sum(a, c_full, full_shape):
+    """Σ_d autocorr(a)(d) · C(d) for a small window ``a`` and a covariance on a larger FFT grid."""
+    hh, ww = a.shape
+    sh = (2 * hh, 2 * ww)
+    f = np.fft.rfft2(a, s=sh)
+    acorr = np.fft.irfft2(f * np.conj(f), s=sh)
+    li = np.r_[0:hh, -hh + 1:0] if hh > 1 else np.r_[0:1]
+    lj = np.r_[0:ww, -ww + 1:0] if ww > 1 else np.r_[0:1]
+    return float((acorr[np.ix_(li % sh[0], lj % sh[1])]
+                  * c_full[np.ix_(li % full_shape[0], lj % full_shape[1])]).sum())
+
+
+def texture_variance(seg: Segmentation, samples, camera_to_xyz, pairs: PairedBands, *,
+                     max_grid: int = 256) -> dict:
+    """Variance of ln k from albedo texture correlated *between* pairs, which resampling pairs misses.
+
+    The pair bootstrap sees each pair's own scatter; texture that is
+    correlated over more than a pair (mottling at the scale of the shadow)
+    moves all pairs together.  Its share is estimated from the lit area
+    itself, where the light is uniform: the autocovariance C(d) of its
+    detrended ln L (masked, by FFT, on a grid of at most ``max_grid`` cells
+    a side) is summed against the autocorrelation A(d) of the estimator's
+    weights (+ on lit bands, − on shadow bands)::
+
+        var_between = Σ_d A(d) C(d) − Σ_pairs Σ_d A_p(d) C(d)
+
+    The second sum (each pair with itself) is what the bootstrap already
+    holds, white noise included, so it is taken out.
+
+    Parameters
+    ----------
+    seg, samples, camera_to_xyz, pairs
+        As for :func:`paired_bands`, and its result.
+    max_grid
+        Longest side of the covariance grid [cells].
+
+    Returns
+    -------
+    dict
+        ``total``, ``within`` and ``between`` [ln-units²], ``cell`` [samples].
+    """
+    from pipeline.luminance import camera_to_luminance
+
+    h, w = seg.tile.shape
+    u = seg.unit
+    b = max(1, int(math.ceil(max(h, w) / max_grid)))
+    hb, wb = h // b, w // b
+    used = ~(samples.clipped | samples.floor | samples.nonfinite)
+    gx, gy = pairs.gradient
+    cx, cy = 0.5 * w * u, 0.5 * h * u
+
+    def cells(mask):
+        rows, cols = np.nonzero(mask)
+        keep = (rows < hb * b) & (cols < wb * b)
+        return rows[keep], cols[keep], (rows[keep] // b) * wb + cols[keep] // b
+
+    rows, cols, cid = cells(seg.lit_far & used)
+    y = camera_to_luminance(samples.rgb[rows, cols].astype(np.float64), np.asarray(camera_to_xyz, float))
+    pos = y > 0
+    rows, cols, cid, y = rows[pos], cols[pos], cid[pos], y[pos]
+    if y.size < 100:
+        return {"total": 0.0, "within": 0.0, "between": 0.0, "cell": b}
+    x = np.log(y) - (gx * ((cols + 0.5) * u - cx) + gy * ((rows + 0.5) * u - cy))
+    x -= x.mean()
+    m = np.bincount(cid, minlength=hb * wb).reshape(hb, wb).astype(np.float64)
+    xs = np.bincount(cid, weights=x, minlength=hb * wb).reshape(hb, wb)
+    occupied = m > 0
+    xb = np.where(occupied, xs / np.maximum(m, 1), 0.0)
+    shape = (2 * hb, 2 * wb)
+    fx = np.fft.rfft2(xb, s=shape)
+    fm = np.fft.rfft2(occupied.astype(np.float64), s=shape)
+    num = np.fft.irfft2(fx * np.conj(fx), s=shape)
+    den = np.fft.irfft2(fm * np.conj(fm), s=shape)
+    # Lags seen by fewer than 20 cell pairs are too noisy to use.
+    cov = np.where(den > 20, num / np.maximum(den, 1.0), 0.0)
+
+    pair_of_tile = np.full(int(seg.tile.max()) + 1, -1, dtype=np.int64)
+    pair_of_tile[pairs.tiles] = np.arange(pairs.n)
+    wsum = pairs.weight.sum()
+    weights = np.zeros(hb * wb)
+    per_pair = []
+    for band, n_side, sign in ((seg.lit_band, pairs.lit_n, 1.0), (seg.shadow_band, pairs.shadow_n, -1.0)):
+        r, c, ci = cells(band & used)
+        pidx = pair_of_tile[seg.tile[r, c]]
+        ok = pidx >= 0
+        r, c, ci, pidx = r[ok], c[ok], ci[ok], pidx[ok]
+        om = sign * pairs.weight[pidx] / n_side[pidx] / wsum
+        weights += np.bincount(ci, weights=om, minlength=hb * wb)
+        per_pair.append((r // b, c // b, pidx, om))
+    total = _lagged_sum(weights.reshape(hb, wb), cov, shape) if hb * wb else 0.0
+    rb = np.concatenate([p[0] for p in per_pair])
+    cb = np.concatenate([p[1] for p in per_pair])
+    pb = np.concatenate([p[2] for p in per_pair])
+    ob = np.concatenate([p[3] for p in per_pair])
+    order = np.argsort(pb, kind="stable")
+    rb, cb, pb, ob = rb[order], cb[order], pb[order], ob[order]
+    bounds = np.searchsorted(pb, np.arange(pairs.n + 1))
+    within = 0.0
+    for j in range(pairs.n):
+        a0, a1 = bounds[j], bounds[j + 1]
+        if a1 == a0:
+            continue
+        r0, c0 = rb[a0:a1].min(), cb[a0:a1].min()
+        win = np.zeros((rb[a0:a1].max() - r0 + 1, cb[a0:a1].max() - c0 + 1))
+        np.add.at(win, (rb[a0:a1] - r0, cb[a0:a1] - c0), ob[a0:a1])
+        within += _lagged_sum(win, cov, shape)
+    return {"total": total, "within": within, "between": max(total - within, 0.0), "cell": b}
+
+
+def ratio_replicates(seg: Segmentation, samples, camera_to_xyz, pairs: PairedBands, n: int,
+                     rng: np.random.Generator, *, texture: bool = True) -> tuple[np.ndarray, dict]:
+    """Replicates of k for the interval: the pair bootstrap, widened for between-pair texture.
+
+    The bootstrap replicates' spread in ln k is scaled by
+    ``sqrt((var_boot + var_between) / var_boot)`` (see
+    :func:`texture_variance`), so the percentile interval holds both.
+
+    Returns
+    -------
+    replicates : numpy.ndarray
+        (n,) replicates of k.
+    info : dict
+        ``bootstrap_var_ln_k``, ``texture_var_ln_k`` and ``inflation``.
+    """
+    boot = bootstrap_pairs(pairs, n, rng)
+    info = {"bootstrap_var_ln_k": None, "texture_var_ln_k": None, "inflation": 1.0}
+    if boot.size < 2:
+        return boot, info
+    k = pairs.ratio
+    lb = np.log(boot / k)
+    vb = float(np.var(lb))
+    info["bootstrap_var_ln_k"] = vb
+    if texture and vb > 0:
+        tv = texture_variance(seg, samples, camera_to_xyz, pairs)
+        f = math.sqrt((vb + tv["between"]) / vb)
+        info.update(texture_var_ln_k=tv["between"], inflation=f)
+        boot = k * np.exp(f * lb)
+    return boot, info
 
 
 def _segment_options(st) -> dict:
@@ -842,6 +988,9 @@ def measure_auto(image, settings, *, exposure=None, params=None):
     seg : Segmentation
     pairs : PairedBands
     warnings : list of str
+    interval : dict
+        Bootstrap and texture variances of ln k and the widening applied
+        (see :func:`ratio_replicates`).
     """
     from pipeline.regions import measure
     from pipeline.sun import infer
@@ -882,16 +1031,19 @@ def measure_auto(image, settings, *, exposure=None, params=None):
     if params is None:
         params = _sun_model(st, image)[0]
     rng = np.random.default_rng([params.seed, 4])
-    boot = bootstrap_pairs(pairs, params.bootstrap, rng) if params.bootstrap > 0 else None
+    boot, boot_info = (ratio_replicates(seg, smp, image.camera_to_xyz, pairs, params.bootstrap, rng)
+                       if params.bootstrap > 0 else (None, {}))
     sun = infer(lit, shadow, params, ratio_boot=boot)
     if boot is not None:
         sun = replace(sun, interval_method=(
             f"paired block bootstrap over {pairs.n} edge pairs ({seg.tile_px:g}-px tiles, "
             f"bands from {seg.margin_px:.1f} (lit) / {seg.shadow_margin_px:.1f} (shadow) px to "
             f"{seg.band_px:g} px further from the edge), {params.bootstrap} resamples of whole "
-            "pairs, expanded percentile interval"))
+            "pairs, expanded percentile interval, widened x"
+            f"{boot_info.get('inflation', 1.0):.2f} for texture correlated between pairs (lit-area "
+            "autocovariance)"))
     warns.extend(sun.warnings)
-    return lit, shadow, sun, seg, pairs, warns
+    return lit, shadow, sun, seg, pairs, warns, boot_info
 
 
 def _global_ratio(seg, smp, camera_to_xyz) -> float:
@@ -985,7 +1137,7 @@ def solve_auto(path, settings=None, *, truth: dict | None = None):
     # Before any pixels are measured: a sun below the horizon fails fast.
     params, model = _sun_model(st, img)
     exp = apply_overrides(img.exposure, st.exposure_overrides("lit"))
-    lit, shadow, sun, seg, pairs, w2 = measure_auto(img, st, exposure=exp, params=params)
+    lit, shadow, sun, seg, pairs, w2, boot_info = measure_auto(img, st, exposure=exp, params=params)
     warns.extend(w2)
     from pipeline.luminance import samples as _samples
 
@@ -993,10 +1145,16 @@ def solve_auto(path, settings=None, *, truth: dict | None = None):
                              img.camera_to_xyz)
     kind, src = img.kind, img.matrix_source
     img.release()
+    rows = _rows(seg, pairs, global_k, sun.ratio_lit_shadow)
+    if boot_info.get("texture_var_ln_k") is not None:
+        rows.append(("interval", f"pair bootstrap sd of ln k {math.sqrt(boot_info['bootstrap_var_ln_k']):.4f}"
+                                 f", texture between pairs {math.sqrt(boot_info['texture_var_ln_k']):.4f}: "
+                                 f"widened x{boot_info['inflation']:.2f}"))
     sol = Solution(lit=lit, shadow=shadow, sun=sun, kinds=(kind, kind), matrix_sources=(src, src),
                    warnings=warns, settings=st,
-                   extra={"segmentation": _seg_extra(seg, pairs, global_k)},
-                   extra_rows=_rows(seg, pairs, global_k, sun.ratio_lit_shadow))
+                   extra={"segmentation": dict(_seg_extra(seg, pairs, global_k), **{
+                       "interval_" + key: value for key, value in boot_info.items()})},
+                   extra_rows=rows)
     _set_artifacts(sol, {"segmentation": seg})
     _report_model(sol, st, model)
     if truth is not None:

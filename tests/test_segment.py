@@ -249,7 +249,8 @@ def test_interval_coverage_is_calibrated():
                           texture_amplitude=0.02, penumbra_px=(2, 6, 12)[seed % 3],
                           albedo_gradient=0.2)
         seg, smp, pairs = _pairs(img)
-        boot = segment.bootstrap_pairs(pairs, 300, np.random.default_rng(seed))
+        boot, _ = segment.ratio_replicates(seg, smp, img.camera_to_xyz, pairs, 300,
+                                           np.random.default_rng(seed))
         lo, hi = np.percentile(boot, [2.5, 97.5])
         hits += bool(lo <= res.truth["ratio_lit_shadow"] <= hi)
         n += 1
@@ -280,6 +281,18 @@ def test_solve_auto_reports_data_and_rho_intervals(single_dng):
     assert set(seg["samples_excluded"]) >= {"border", "specular", "clipped", "floor", "nonfinite", "penumbra"}
     # lit/shadow statistics are the pair-weighted means: their ratio is k.
     assert sol.lit.mean_luminance / sol.shadow.mean_luminance == pytest.approx(s.ratio_lit_shadow)
+
+
+def test_texture_correlated_between_pairs_widens_the_interval():
+    from pipeline import segment
+
+    factors = {}
+    for tex in (0.0, 0.12):
+        img, _ = _scene(23, occluder="blob", size=(480, 360), texture_amplitude=tex)
+        seg, smp, pairs = _pairs(img)
+        _, info = segment.ratio_replicates(seg, smp, img.camera_to_xyz, pairs, 300, np.random.default_rng(0))
+        factors[tex] = info["inflation"]
+    assert factors[0.0] < 1.15 and factors[0.12] > 1.5, factors
 
 
 def test_noisier_scene_gives_a_wider_interval():
