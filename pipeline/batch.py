@@ -65,7 +65,7 @@ from pathlib import Path
 from typing import Any, Iterable, Iterator
 
 from pipeline.config import Settings, validate_mapping
-from pipeline.errors import (EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, EXIT_PHYSICS,
+from pipeline.errors import (EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, EXIT_PHYSICS, EXIT_USAGE,
                              EXIT_ROWS_FAILED, ConfigError, SunshadeError, UnreadableFileError,
                              UsageError)
 
@@ -588,7 +588,7 @@ def run_task(task: Task) -> dict:
     t0 = time.perf_counter()
     if task.plan_error is not None:
         kind, message = task.plan_error
-        return _error_row(task, kind, f"{task.input}: {message}", 2, elapsed_s=0.0)
+        return _error_row(task, kind, f"{task.input}: {message}", EXIT_USAGE, elapsed_s=0.0)
     hook = os.environ.get(CRASH_HOOK_ENV)
     if hook and hook in task.input:
         os.kill(os.getpid(), signal.SIGSEGV)
