@@ -184,6 +184,15 @@ def test_a_worker_killed_by_a_signal_costs_one_row(small, tmp_path):
     assert "1 crashed" in proc.stderr
 
 
+def test_timeout_gives_an_error_row_and_moves_on(folder50, tmp_path):
+    out = tmp_path / "r.jsonl"
+    env = dict(os.environ, **{batch.DELAY_HOOK_ENV: "30"})
+    proc = _sunshade("batch", folder50 / "frame_030", "--out", out, "--timeout", 1.5, "-q", *COMMON, env=env)
+    assert proc.returncode == 1, proc.stderr
+    (row,) = read_rows(out)
+    assert row["error_kind"] == "timeout" and "--timeout" in row["error"]
+
+
 def test_resume_after_sigkill_finishes_without_redoing(small, tmp_path):
     out = tmp_path / "r.jsonl"
     env = dict(os.environ, **{batch.DELAY_HOOK_ENV: "0.25"})
