@@ -27,8 +27,9 @@ ratio compares the same surface in sun and in shade:
    or shadow band is more than ``max_clipped_fraction`` clipped is dropped
    (a partly clipped band reads too dark).
 5. **Uncertainty**: a block bootstrap resamples whole pairs (each a spatial
-   block on both sides of the edge), so the interval respects the spatial
-   correlation of texture and keeps each pair's albedo cancellation.
+   block on both sides of the edge, so each pair's albedo cancellation is
+   kept), and the interval is widened by the variance of texture correlated
+   *between* pairs, estimated from the lit area's autocovariance.
 
 References
 ----------
