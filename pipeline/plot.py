@@ -225,7 +225,10 @@ def _plot_regions(fig, sol):
     art = getattr(sol, "artifacts", None) or {}
     masks = art.get("pair_masks", (None, None))
     ncol = 1 if same else 2
-    gs = GridSpec(2, ncol + 1, figure=fig, width_ratios=[1.4] * ncol + [1.0], wspace=0.2, hspace=0.3)
+    if not same:
+        fig.set_size_inches(20, 8.6)  # two images side by side need the room
+    gs = GridSpec(2, ncol + 1, figure=fig, width_ratios=[1.4] * ncol + [1.15], wspace=0.32 if same else 0.4,
+                  hspace=0.3)
     axh = fig.add_subplot(gs[0, ncol])
     colours = {"lit": "#e8a33b", "shadow": "#3b8bff"}
     cache: dict = {}
