@@ -989,9 +989,10 @@ def measure_auto(image, settings, *, exposure=None, params=None):
     seg : Segmentation
     pairs : PairedBands
     warnings : list of str
-    interval : dict
+    info : dict
         Bootstrap and texture variances of ln k and the widening applied
-        (see :func:`ratio_replicates`).
+        (see :func:`ratio_replicates`), and ``global_means_ratio``: k from the
+        plain means of each whole class beyond the margins, for comparison.
     """
     from pipeline.regions import measure
     from pipeline.sun import infer
@@ -1044,6 +1045,7 @@ def measure_auto(image, settings, *, exposure=None, params=None):
             f"{boot_info.get('inflation', 1.0):.2f} for texture correlated between pairs (lit-area "
             "autocovariance)"))
     warns.extend(sun.warnings)
+    boot_info = dict(boot_info, global_means_ratio=_global_ratio(seg, smp, image.camera_to_xyz))
     return lit, shadow, sun, seg, pairs, warns, boot_info
 
 
@@ -1140,10 +1142,7 @@ def solve_auto(path, settings=None, *, truth: dict | None = None):
     exp = apply_overrides(img.exposure, st.exposure_overrides("lit"))
     lit, shadow, sun, seg, pairs, w2, boot_info = measure_auto(img, st, exposure=exp, params=params)
     warns.extend(w2)
-    from pipeline.luminance import samples as _samples
-
-    global_k = _global_ratio(seg, _samples(img, None, clip_threshold=st.clip_threshold),
-                             img.camera_to_xyz)
+    global_k = boot_info.pop("global_means_ratio")
     kind, src = img.kind, img.matrix_source
     img.release()
     rows = _rows(seg, pairs, global_k, sun.ratio_lit_shadow)
