@@ -1061,7 +1061,8 @@ def _global_ratio(seg, smp, camera_to_xyz) -> float:
 
 def _seg_extra(seg: Segmentation, pairs: PairedBands, global_k: float | None) -> dict:
     return {
-        "method": "Otsu threshold on smoothed log10 luminance; paired edge bands; pair bootstrap",
+        "method": ("Otsu threshold on smoothed log10 luminance; paired edge bands; pair bootstrap "
+                   "widened for texture correlated between pairs"),
         "segment_scale": seg.scale,
         "sample_px": seg.unit,
         "threshold_log10_luminance": seg.threshold_log10,
