@@ -46,10 +46,12 @@ __all__ = [
     "IMPLIED_MODULES",
     "SEGMENT_SCALE_DEFAULT",
     "SEGMENT_ERROR_BOUND",
+    "SEGMENT_MIN_CELLS",
     "PRODUCTS",
     "Stage",
     "Plan",
     "make_plan",
+    "recommended_segment_scale",
     "requested_from_args",
     "timing_report",
 ]
@@ -66,14 +68,20 @@ IMPLIED_MODULES = {"colour": ("scipy", "matplotlib"), "skimage": ("scipy",)}
 #: Products a caller may ask for besides the answer itself.
 PRODUCTS = frozenset({"json", "table", "colour", "plot", "time", "masks", "demosaic"})
 
-#: Segmentation grid binning [samples] used when the settings do not choose
-#: one: the coarsest factor on the benchmark's time-vs-error front whose
-#: |ΔΩ/Ω| stays below :data:`SEGMENT_ERROR_BOUND` (docs/performance.md).
+#: Segmentation grid binning [samples] a run uses when the settings choose none
+#: (:func:`pipeline.segment.segment`'s own default).
 SEGMENT_SCALE_DEFAULT = 1
 
-#: Largest acceptable extra relative error in Ω from segmenting on a coarser
-#: grid, compared with the full sample grid [1].
-SEGMENT_ERROR_BOUND = 1e-3
+#: Fewest segmentation cells (samples after binning) for a coarser grid: with
+#: 375 000 cells (24 MP at 1/4, 6 MP at 1/2) |ΔΩ/Ω| against the truth stayed
+#: at or below 2e-3 on the benchmark scenes, with 94 000 (1/8, 1/4) it reached
+#: 7e-3 to 1.6e-2: the bands' edges move by more than the penumbra margin allows.
+SEGMENT_MIN_CELLS = 300_000
+
+#: Largest acceptable |ΔΩ/Ω| of the automatic regions against a synthetic
+#: scene's known Ω, on every benchmark scene [1]: well inside the ±20 % that
+#: ρ's own uncertainty puts on Ω, and above the noise of a 1 MP frame's bands.
+SEGMENT_ERROR_BOUND = 1e-2
 
 _SRGB_NAMES = ("srgb", "rec709", "rec.709", "itu-rbt.709", "bt709", "linearsrgb", "lin_rec709")
 
@@ -189,6 +197,43 @@ class Plan:
         skipped = sorted(self.modules_skipped)
         lines.append("not imported: " + (", ".join(skipped) if skipped else "(none)"))
         return "\n".join(lines)
+
+
+def recommended_segment_scale(width: int, height: int, unit: int = 2, *,
+                              min_cells: int = SEGMENT_MIN_CELLS) -> int:
+    """Coarsest power-of-two segmentation binning that keeps ``min_cells`` cells.
+
+    The benchmark's time-vs-error curve (docs/performance.md): the error of
+    the automatic regions depends on how many cells the segmentation grid
+    has, not on the binning factor, so the factor that is safe grows with the
+    frame: 1 for a 1 MP frame, 2 for 6 MP, 4 for 24 MP (Bayer).
+
+    Parameters
+    ----------
+    width, height
+        Frame size [px].
+    unit
+        Side of a sample [px] (2 for Bayer RAW, 1 for RGB images).
+    min_cells
+        Fewest cells of the binned grid [1].
+
+    Returns
+    -------
+    int
+        1, 2, 4 or 8.
+
+    Examples
+    --------
+    >>> recommended_segment_scale(6000, 4000), recommended_segment_scale(3000, 2000)
+    (4, 2)
+    >>> recommended_segment_scale(1200, 800)
+    1
+    """
+    samples = (width // unit) * (height // unit)
+    scale = 1
+    while scale < 8 and samples / (2 * scale) ** 2 >= min_cells:
+        scale *= 2
+    return scale
 
 
 def _given(settings, name: str, prov: Mapping[str, str]) -> str | None:
@@ -310,10 +355,12 @@ def make_plan(inputs, settings=None, *, requested: Iterable[str] = (),
     scale = None
     if mode == "single-auto":
         scale = int(getattr(st, "segment_scale", None) or SEGMENT_SCALE_DEFAULT)
+        given = getattr(st, "segment_scale", None) is not None
         add("segmentation", True,
             f"one image without ROIs: lit/shadow found on a 1/{scale} grid of samples"
-            + (" (default: coarsest grid within the error bound)"
-               if getattr(st, "segment_scale", None) is None else " (--segment-scale)"),
+            + (" (--segment-scale)" if given else
+               f" (default; the benchmark recommends the coarsest grid with >= {SEGMENT_MIN_CELLS:,} "
+               "cells: 4 for 24 MP, 2 for 6 MP)"),
             ("scipy", "skimage"))
         add("regions", True, "the segmented, paired edge bands are measured on the full sample grid")
     else:

@@ -117,6 +117,17 @@ def test_plan_single_raw_auto_segments_on_the_default_grid():
     assert p.runs("demosaic") is False
 
 
+def test_recommended_segment_scale_keeps_enough_cells():
+    from pipeline.plan import SEGMENT_MIN_CELLS, recommended_segment_scale
+
+    assert [recommended_segment_scale(w, h) for w, h in ((640, 480), (3000, 2000), (6000, 4000),
+                                                          (12000, 8000), (24000, 16000))] == [1, 2, 4, 8, 8]
+    for w, h in ((3000, 2000), (6000, 4000), (4000, 3000)):
+        s = recommended_segment_scale(w, h)
+        assert (w // 2) * (h // 2) / s**2 >= SEGMENT_MIN_CELLS
+    assert recommended_segment_scale(3000, 2000, unit=1) == 4  # RGB: one pixel per sample
+
+
 def test_plan_exr_is_linear_and_needs_no_rawpy():
     p = _plan(["lit.exr", "shadow.exr"])
     assert p.runs("decode-rgb") and not p.runs("decode-raw")
