@@ -124,12 +124,15 @@ def align_roi(roi, image, *, name: str) -> tuple[int, int, int, int]:
 
 
 def block_size_for(shape: tuple[int, int], *, target_blocks: int = 400, minimum: int = 4,
-                   maximum: int = 64) -> int:
+                   maximum: int = 512) -> int:
     """Side of a square bootstrap block [samples] giving about ``target_blocks`` blocks.
 
     Blocks of at least ``minimum`` samples keep the bootstrap honest about
     spatially correlated texture; about 400 blocks make the percentile
-    interval stable.
+    interval stable.  ``maximum`` only guards absurd frames: a cap that binds
+    at ordinary sizes (it was 64, binding above 6.5 MP) multiplies the blocks
+    — 1500 for a 24 MP frame — and the bootstrap's cost with them, for no
+    gain in the interval.
     """
     n = shape[0] * shape[1]
     b = int(round(math.sqrt(n / target_blocks))) if n > 0 else minimum
