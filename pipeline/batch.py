@@ -196,7 +196,9 @@ def pair_files(paths: Iterable[Path]) -> list[tuple[Path, Path | None, Path | No
     or a space, case-insensitive), or exactly ``lit`` and ``shadow``.  When the
     extensions differ, a ``lit`` file pairs with the one ``shadow`` file of the
     same name if there is exactly one.  A pair's ground truth is
-    ``NAME<sep>truth.json`` (``truth.json`` for the bare names) when it exists.
+    ``NAME<sep>truth.json`` (``truth.json`` for the bare names) when it exists;
+    a single frame's is ``STEM_truth.json``, or ``truth.json`` when it is the
+    only image in its folder.
 
     Parameters
     ----------
@@ -215,13 +217,19 @@ def pair_files(paths: Iterable[Path]) -> list[tuple[Path, Path | None, Path | No
         unique.setdefault(os.path.abspath(p), Path(p))
     paths = list(unique.values())
     position = {p: i for i, p in enumerate(paths)}
+    per_folder: dict[str, int] = {}
+    for p in paths:
+        per_folder[str(p.parent)] = per_folder.get(str(p.parent), 0) + 1
     groups: dict[tuple, dict[str, list[Path]]] = {}
     prefixes: dict[tuple, str] = {}
     out: list[tuple[int, tuple]] = []
     for i, p in enumerate(paths):
         m = _ROLE.match(p.stem)
         if not m:
-            out.append((i, (p, None, None, None)))
+            truth = p.parent / f"{p.stem}_truth.json"
+            if not truth.is_file() and per_folder[str(p.parent)] == 1:
+                truth = p.parent / "truth.json"  # the layout of 'sunshade synth --single'
+            out.append((i, (p, None, truth if truth.is_file() else None, None)))
             continue
         base = m.group("base") or ""
         gkey = (str(p.parent), base.lower())

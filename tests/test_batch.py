@@ -7,6 +7,7 @@ file named .dng, a clipped pair and a "shadow" image that is lit.
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import math
 import os
@@ -27,20 +28,26 @@ ROOT = Path(__file__).resolve().parent.parent
 SIZE = (128, 96)
 ZENITH = 30.0
 N_GOOD = 46
+# Single frames need automatic regions (pipeline/segment.py); until then the folder is all pairs.
+N_SINGLE = 4 if importlib.util.find_spec("pipeline.segment") is not None else 0
 BROKEN = {"broken_truncated": "unreadable", "broken_text": "unreadable", "broken_clipped": "region",
           "broken_noshadow": "physics"}
 COMMON = ["--sun-zenith", str(ZENITH), "--bootstrap", "200"]
 
 
-def _make_folder(root: Path, n_good: int) -> Path:
+def _make_folder(root: Path, n_good: int, n_single: int = 0) -> Path:
     import synthetic
 
     root.mkdir(parents=True, exist_ok=True)
-    for i in range(n_good):
+    for i in range(n_good - n_single):
         # A different sun in every frame, so a row can only be right by measuring its own pair.
         synthetic.make_pair(root / f"frame_{i:03d}", seed=100 + i, size=SIZE, sun_zenith_deg=ZENITH,
                             sun_solid_angle_sr=5.0e-5 + 1.0e-6 * i,
                             datetime_original=f"2024-06-21 {9 + i // 60:02d}:{i % 60:02d}:00")
+    for j in range(n_single):
+        synthetic.make_single(root / f"single_{j}", seed=200 + j, size=(192, 144), sun_zenith_deg=ZENITH,
+                              occluder=("edge", "blob", "pole")[j % 3],
+                              datetime_original=f"2024-06-21 15:{j:02d}:00")
     good = root / "frame_000"
     for name in BROKEN:
         (root / name).mkdir()
@@ -58,7 +65,7 @@ def _make_folder(root: Path, n_good: int) -> Path:
 
 @pytest.fixture(scope="module")
 def folder50(tmp_path_factory) -> Path:
-    return _make_folder(tmp_path_factory.mktemp("batch50") / "shots", N_GOOD)
+    return _make_folder(tmp_path_factory.mktemp("batch50") / "shots", N_GOOD, N_SINGLE)
 
 
 @pytest.fixture()
@@ -124,15 +131,31 @@ def test_fifty_inputs_through_the_cli(folder50, tmp_path):
     good = [r for r in rows if r["ok"]]
     bad = {_folder_of(r): r for r in rows if not r["ok"]}
     assert len(good) == N_GOOD and set(bad) == set(BROKEN)
+    pairs = [r for r in good if r["shadow_input"] is not None]
+    singles = [r for r in good if r["shadow_input"] is None]
+    assert len(pairs) == N_GOOD - N_SINGLE and len(singles) == N_SINGLE
     for r in good:
         truth = json.loads((Path(r["input"]).parent / "truth.json").read_text())
         assert r["truth"]["sun_solid_angle_sr"] == truth["sun_solid_angle_sr"]
-        assert abs(r["sun_solid_angle_sr"] / truth["sun_solid_angle_sr"] - 1) < 0.01, r["input"]
-        assert abs(r["ratio_lit_shadow"] / truth["ratio_lit_shadow"] - 1) < 0.002, r["input"]
         assert r["time"].startswith("2024-06-21T") and r["time"].endswith("+00:00")
         assert r["sun_zenith_deg"] == ZENITH and r["key"]["lit"]["size"] > 0
-    inside = sum(r["truth"]["truth_inside_ci95"] for r in good)
-    assert inside >= 0.85 * N_GOOD
+    for r in pairs:
+        assert abs(r["sun_solid_angle_sr"] / r["truth"]["sun_solid_angle_sr"] - 1) < 0.01, r["input"]
+        truth_k = json.loads((Path(r["input"]).parent / "truth.json").read_text())["ratio_lit_shadow"]
+        assert abs(r["ratio_lit_shadow"] / truth_k - 1) < 0.002, r["input"]
+    assert sum(r["truth"]["truth_inside_ci95"] for r in pairs) >= 0.85 * len(pairs)
+    if singles:
+        # Automatic regions are segment.py's to get right (its own tests); here a single frame
+        # must come out of the batch exactly as 'sunshade solve IMAGE' gives it.
+        from pipeline.config import merge_settings
+        from pipeline.report import solution_to_dict
+        from pipeline.solve import solve
+
+        flags = merge_settings(flags={"sun_zenith": ZENITH, "bootstrap": 200})
+        for r in singles:
+            direct = solution_to_dict(solve(r["input"], None, flags))
+            for k in ("sun_solid_angle_sr", "sun_solid_angle_ci95_sr", "ratio_lit_shadow", "lit", "shadow"):
+                assert r[k] == direct[k], (r["input"], k)
     for name, kind in BROKEN.items():
         r = bad[name]
         assert r["error_kind"] == kind, (name, r["error"])
@@ -153,7 +176,7 @@ def test_fifty_inputs_through_the_cli(folder50, tmp_path):
 
 
 def test_rows_equal_the_library_solve(folder50, tmp_path):
-    from pipeline.config import Settings
+    from pipeline.config import merge_settings
     from pipeline.report import solution_to_dict
     from pipeline.solve import solve
 
@@ -162,7 +185,7 @@ def test_rows_equal_the_library_solve(folder50, tmp_path):
     assert cli(["batch", str(pair), "--out", str(out), "--jobs", "1", "-q", *COMMON]) == 0
     (row,) = read_rows(out)
     direct = solution_to_dict(solve(pair / "lit.dng", pair / "shadow.dng",
-                                    Settings(sun_zenith=ZENITH, bootstrap=200)))
+                                    merge_settings(flags={"sun_zenith": ZENITH, "bootstrap": 200})))
     for k in ("sun_solid_angle_sr", "sun_solid_angle_ci95_sr", "ratio_lit_shadow", "sun_fraction", "lit", "shadow"):
         assert row[k] == direct[k]
 
@@ -406,27 +429,6 @@ def test_all_good_rows_exit_zero_and_summary(folder50, tmp_path, capsys):
     assert cli(["batch", *inputs, "--out", str(out), "-j", "2", "--progress", "none", *COMMON]) == 0
     err = capsys.readouterr().err
     assert "3 inputs" in err and "3 ok, 0 failed" in err
-
-
-def test_single_frames_use_automatic_regions(tmp_path):
-    import importlib.util
-
-    if importlib.util.find_spec("pipeline.segment") is None:
-        pytest.skip("automatic regions (pipeline/segment.py) are not there yet")
-    import synthetic
-
-    for i in range(3):
-        synthetic.make_single(tmp_path / f"single_{i}", seed=20 + i, size=(192, 144), sun_zenith_deg=ZENITH,
-                              occluder="edge", penumbra_px=2.0)
-    out = tmp_path / "r.jsonl"
-    code = cli(["batch", str(tmp_path), "--out", str(out), "-j", "2", "-q", *COMMON])
-    rows = read_rows(out)
-    assert len(rows) == 3 and all(r["shadow_input"] is None for r in rows)
-    assert code == (0 if all(r["ok"] for r in rows) else 1)
-    for r in rows:
-        if r["ok"]:
-            truth = json.loads((Path(r["input"]).parent / "truth.json").read_text())
-            assert abs(r["sun_solid_angle_sr"] / truth["sun_solid_angle_sr"] - 1) < 0.1
 
 
 def test_time_and_solar_zenith_from_exif(tmp_path):
