@@ -355,7 +355,7 @@ def make_plan(inputs, settings=None, *, requested: Iterable[str] = (),
     scale = None
     if mode == "single-auto":
         scale = int(getattr(st, "segment_scale", None) or SEGMENT_SCALE_DEFAULT)
-        given = getattr(st, "segment_scale", None) is not None
+        given = _given(st, "segment_scale", prov) is not None
         add("segmentation", True,
             f"one image without ROIs: lit/shadow found on a 1/{scale} grid of samples"
             + (" (--segment-scale)" if given else
