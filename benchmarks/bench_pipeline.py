@@ -712,6 +712,7 @@ def verdicts(rows: list[dict], scaling: list[dict]) -> list[tuple[str, bool, str
 
 
 def main(argv=None) -> int:
+    global RESULTS
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="small scenes and 2 rounds (debugging)")
     ap.add_argument("--rounds", type=int, default=None, help="runs per strategy (default 5, quick 2)")
@@ -736,6 +737,10 @@ def main(argv=None) -> int:
             else []
         report(rows, scaling, SEGMENT_ERROR_BOUND, SEGMENT_SCALE_DEFAULT, replot=True)
         return 0
+    if args.quick:
+        # A debugging run must not overwrite the committed results.
+        RESULTS = CACHE / "quick-results"
+        print(f"bench_pipeline --quick: results go to {RESULTS}", file=sys.stderr)
     rounds = args.rounds or (2 if args.quick else 5)
     if args.quick:
         pairs = [(1200, 800, "iso"), (1200, 800, "none")]
@@ -804,10 +809,10 @@ def report(rows, scaling, bound, default_scale, *, replot=False):
         print(f"\nsegmentation: coarsest scale with |dO/O| <= {bound:g} against the truth on every "
               f"single scene: {chosen} (planner default {default_scale})")
     print("\ntargets:")
-    ok_all = True
-    for what, ok, detail in verdicts(rows, scaling):
-        ok_all &= ok
+    results = verdicts(rows, scaling)
+    for what, ok, detail in results:
         print(f"  [{'PASS' if ok else 'FAIL'}] {what}: {detail}")
+    print(f"  {sum(ok for _, ok, _ in results)} of {len(results)} targets met")
     print(f"\n{'redrew' if replot else 'wrote'} {RESULTS / 'pipeline.csv'}, {RESULTS / 'pareto.png'}"
           + (f", {RESULTS / 'pipeline_scaling.csv'}, {RESULTS / 'scaling.png'}" if scaling else ""))
 

@@ -100,7 +100,8 @@ def main(argv=None) -> int:
         print(f"   done in {dt:.0f} s")
         if script.stem == "bench_pipeline":
             pipeline_out = r.stdout
-    fresh = sorted(p for p in RESULTS.glob("*.csv") if p.stat().st_mtime >= started - 1)
+    dirs = [RESULTS] + ([BENCH / ".cache" / "quick-results"] if args.quick else [])
+    fresh = sorted(p for d in dirs for p in d.glob("*.csv") if p.stat().st_mtime >= started - 1)
     for path in fresh:
         print(f"\n== {path.relative_to(ROOT)}")
         print(format_csv(path))
