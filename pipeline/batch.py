@@ -557,14 +557,15 @@ def _solar_zenith_deg(when: str | None, place: dict) -> float | None:
     """
     if not when or "latitude_deg" not in place or not re.search(r"[+-]\d{2}:\d{2}$", when):
         return None
+    from pipeline import solar
+    from pipeline.errors import SunshadeError
+
     try:
-        import pandas as pd
-        from pvlib import solarposition
-    except ImportError:
+        pos = solar.solar_position(solar.parse_time(when, what="EXIF"), place["latitude_deg"],
+                                   place["longitude_deg"], place.get("altitude_m", 0.0))
+    except SunshadeError:  # pvlib not installed, or an unreadable time: no zenith column
         return None
-    pos = solarposition.get_solarposition(pd.DatetimeIndex([pd.Timestamp(when)]), place["latitude_deg"],
-                                          place["longitude_deg"], altitude=place.get("altitude_m", 0.0))
-    return float(pos["apparent_zenith"].iloc[0])
+    return pos["apparent_zenith_deg"]
 
 
 def _error_row(task: Task, kind: str, message: str, exit_code: int, **extra) -> dict:

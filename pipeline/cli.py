@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import warnings
 
 from pipeline import __version__
 from pipeline.errors import EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_USAGE, SunshadeError
@@ -80,10 +81,23 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    """Python warnings as one line each, like the errors (the file and line are for --debug)."""
+    text = " ".join(str(message).split())
+    print(f"sunshade: warning: {text}", file=sys.stderr if file is None else file)
+
+
 def run(argv=None) -> int:
     """Run the command line; returns the exit code (never raises for user errors)."""
     argv = sys.argv[1:] if argv is None else list(argv)
     debug = "--debug" in argv
+    with warnings.catch_warnings():
+        if not debug:
+            warnings.showwarning = _one_line_warning
+        return _run(argv, debug)
+
+
+def _run(argv, debug) -> int:
     try:
         # The first positional word is the command (the global options take no value).
         command = next((a for a in argv if not a.startswith("-")), None)

@@ -367,8 +367,10 @@ def resolve_sun_position(settings, metadata: dict | None = None, *, provenance: 
     PhysicsError
         The time and place put the sun at or below the horizon.
     UsageError
-        A time without a time zone and no ``--utc-offset``; only one of
+        A ``--time`` without a time zone and no ``--utc-offset``; only one of
         time and place given and the other not in the file.
+    MetadataError
+        The file's EXIF time has no time zone and no ``--utc-offset`` is given.
     """
     prov = dict(provenance or {})
 
@@ -399,7 +401,9 @@ def resolve_sun_position(settings, metadata: dict | None = None, *, provenance: 
         offset = f_offset if f_offset is not None else settings.utc_offset
         if offset is None:
             _below_for_every_plausible_zone(f_time, f_place, path)
-            raise UsageError(
+            # The file lacks what the computation needs: metadata missing (exit 4),
+            # as opposed to a --time flag given without a zone (a usage error).
+            raise MetadataError(
                 f"{path or 'the image'}: EXIF DateTimeOriginal {f_time!r} has no time zone "
                 f"(no OffsetTimeOriginal), so the sun's position from its GPS "
                 f"({f_place[0]:.4f}, {f_place[1]:.4f}) is unknown by hours; give --utc-offset "

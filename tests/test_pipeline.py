@@ -210,3 +210,17 @@ def test_no_direct_sun_is_not_a_negative_angle(tmp_path):
     assert any("no direct sun" in w for w in sol.warnings)
     d = solution_to_dict(sol)
     assert d["sun_solid_angle_sr"] == 0.0 and d["sun_fraction"] == 0.0
+
+
+def test_exif_time_without_zone_is_missing_metadata(tmp_path, capsys):
+    """A file whose clock has no time zone cannot place the sun: exit 4 (metadata), naming
+    the file and the flags that supply what is missing."""
+    synthetic.make_pair(tmp_path, seed=1, size=(64, 48), offset_time="",
+                        gps={"latitude": 48.14, "longitude": 11.58, "altitude": 520},
+                        datetime_original="2024-06-21 13:00:00")
+    code, err = _err(["solve", str(tmp_path / "lit.dng"), str(tmp_path / "shadow.dng")], capsys)
+    assert code == 4 and "lit.dng" in err and "no time zone" in err and "--utc-offset" in err
+    assert cli.run(["solve", str(tmp_path / "lit.dng"), str(tmp_path / "shadow.dng"),
+                    "--utc-offset", "+02:00", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["sun_position_source"] == "exif" and 20 < d["sun_zenith_deg"] < 30  # Munich, June noon

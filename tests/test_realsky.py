@@ -20,7 +20,7 @@ import pytest
 
 from pipeline import radiometry, skymodel, solar
 from pipeline.config import load_config, merge_settings
-from pipeline.errors import PhysicsError, UsageError
+from pipeline.errors import MetadataError, PhysicsError, UsageError
 
 ROOT = Path(__file__).resolve().parent.parent
 SAMPLES = ROOT.parent / "shared" / "samples"
@@ -113,7 +113,7 @@ def test_position_sources_and_their_precedence():
     with pytest.raises(UsageError, match="--location is needed"):
         _pos(flags={"time": _AFTERNOON})
     naive = dict(meta, offset_time_original=None)
-    with pytest.raises(UsageError, match="no time zone"):
+    with pytest.raises(MetadataError, match="no time zone"):
         _pos(metadata=naive)
     assert _pos(flags={"utc_offset": "+02:00"}, metadata=naive).zenith_deg == pytest.approx(p.zenith_deg)
 
