@@ -48,7 +48,7 @@ class Settings:
     seed: int = 0
     max_megapixels: float = 400.0
     # Automatic regions in one photo (pipeline/segment.py, docs/segmentation.md).
-    segment_scale: int = 1
+    segment_scale: int | None = None
     penumbra_margin: float | None = None
     band_width: float = 16.0
     auto_regions: bool = False
@@ -100,7 +100,8 @@ SETTING_HELP = {
     "seed": "random seed of the bootstrap (default 0)",
     "max_megapixels": "refuse frames whose declared size exceeds this [MP] (default 400)",
     "segment_scale": "automatic regions: segment on N x N bins of the sample grid (2x2 CFA "
-                     "superpixel for RAW) [samples] (default 1); masks are applied at full resolution",
+                     "superpixel for RAW) [samples] (default: the coarsest of 1, 2, 4, 8 keeping >= 300000 cells, "
+                     "e.g. 4 for 24 MP); masks are applied at full resolution",
     "penumbra_margin": "automatic regions: measure only samples at least this far from the shadow "
                        "edge [px] (default: the measured 10-90%% penumbra width / 0.69 + 2 cells)",
     "band_width": "automatic regions: depth of the paired lit and shadow bands beyond the margin "

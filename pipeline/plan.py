@@ -68,8 +68,9 @@ IMPLIED_MODULES = {"colour": ("scipy", "matplotlib"), "skimage": ("scipy",)}
 #: Products a caller may ask for besides the answer itself.
 PRODUCTS = frozenset({"json", "table", "colour", "plot", "time", "masks", "demosaic"})
 
-#: Segmentation grid binning [samples] a run uses when the settings choose none
-#: (:func:`pipeline.segment.segment`'s own default).
+#: Segmentation grid binning [samples] of :func:`pipeline.segment.segment` when
+#: called directly; a run with no ``segment_scale`` uses
+#: :func:`recommended_segment_scale` for its frame instead.
 SEGMENT_SCALE_DEFAULT = 1
 
 #: Fewest segmentation cells (samples after binning) for a coarser grid: with
@@ -354,13 +355,18 @@ def make_plan(inputs, settings=None, *, requested: Iterable[str] = (),
     # Regions.
     scale = None
     if mode == "single-auto":
-        scale = int(getattr(st, "segment_scale", None) or SEGMENT_SCALE_DEFAULT)
+        scale = getattr(st, "segment_scale", None)
         given = _given(st, "segment_scale", prov) is not None
+        if not scale:
+            md = metadata or {}
+            w, h = md.get("width"), md.get("height")
+            scale = recommended_segment_scale(w, h, md.get("unit", 2)) if w and h else None
+        grid = f"a 1/{scale} grid of samples" if scale else "the coarsest grid the frame allows"
         add("segmentation", True,
-            f"one image without ROIs: lit/shadow found on a 1/{scale} grid of samples"
+            f"one image without ROIs: lit/shadow found on {grid}"
             + (" (--segment-scale)" if given else
-               f" (default; the benchmark recommends the coarsest grid with >= {SEGMENT_MIN_CELLS:,} "
-               "cells: 4 for 24 MP, 2 for 6 MP)"),
+               f" (default: the benchmark's coarsest grid with >= {SEGMENT_MIN_CELLS:,} "
+               "cells: 4 for 24 MP, 2 for 6 MP, 1 below)"),
             ("scipy", "skimage"))
         add("regions", True, "the segmented, paired edge bands are measured on the full sample grid")
     else:

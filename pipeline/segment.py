@@ -747,7 +747,9 @@ def bootstrap_pairs(pairs: PairedBands, n: int, rng: np.random.Generator, *,
     .. [1] Hesterberg, T. C. "What teachers should know about the bootstrap",
        The American Statistician 69 (4), 371–386 (2015), Section 5.2.
     """
-    from scipy import stats
+    from scipy import special
+
+    from pipeline.sun import resampled_sums
 
     if n <= 0 or pairs.n == 0:
         return np.empty(0)
@@ -759,11 +761,12 @@ def bootstrap_pairs(pairs: PairedBands, n: int, rng: np.random.Generator, *,
         wl = np.bincount(block, weights=wl, minlength=nb)
         ws = np.bincount(block, weights=ws, minlength=nb)
     nb = wl.size
-    counts = rng.multinomial(nb, np.full(nb, 1.0 / nb), size=n).astype(np.float64)
-    boot = (counts @ wl) / (counts @ ws)
+    sl, ss = resampled_sums((wl, ws), n, rng)
+    boot = sl / ss
     if expand and nb >= 2:
         q = 0.975
-        c = math.sqrt(nb / (nb - 1)) * float(stats.t.ppf(q, nb - 1) / stats.norm.ppf(q))
+        # scipy.special's quantiles, not scipy.stats: the latter costs about a second to import.
+        c = math.sqrt(nb / (nb - 1)) * float(special.stdtrit(nb - 1, q) / special.ndtri(q))
         k = wl.sum() / ws.sum()
         boot = k * np.exp(c * np.log(boot / k))
     return boot
@@ -909,8 +912,14 @@ def ratio_replicates(seg: Segmentation, samples, camera_to_xyz, pairs: PairedBan
     return boot, info
 
 
-def _segment_options(st) -> dict:
-    opts = {"scale": getattr(st, "segment_scale", 1) or 1,
+def _segment_options(st, image) -> dict:
+    scale = getattr(st, "segment_scale", None)
+    if not scale:
+        # The coarsest grid that keeps the benchmark's error bound (docs/performance.md).
+        from pipeline.plan import recommended_segment_scale
+
+        scale = recommended_segment_scale(image.width, image.height, image.unit)
+    opts = {"scale": int(scale),
             "penumbra_margin_px": getattr(st, "penumbra_margin", None),
             "clip_threshold": st.clip_threshold, "max_clipped_fraction": st.max_clipped_fraction}
     band = getattr(st, "band_width", None)
@@ -999,7 +1008,7 @@ def measure_auto(image, settings, *, exposure=None, params=None):
 
     st = settings
     warns: list[str] = []
-    seg, smp = segment(image, **_segment_options(st))
+    seg, smp = segment(image, **_segment_options(st, image))
     pairs = paired_bands(seg, smp, image.camera_to_xyz)
     if pairs.n < 2:
         raise RegionError(f"found a shadow but only {pairs.n} usable edge pair(s) after rejection; "
@@ -1177,7 +1186,7 @@ def _auto_region_mask(image, which: str, st):
 
     from pipeline.luminance import camera_to_luminance, samples
 
-    opts = _segment_options(st)
+    opts = _segment_options(st, image)
     try:
         seg, _ = segment(image, **opts)
         mask = seg.lit_far if which == "lit" else seg.shadow_far

@@ -20,7 +20,7 @@ import numpy as np
 from pipeline import radiometry
 from pipeline.errors import PhysicsError
 
-__all__ = ["SunParams", "SunResult", "infer", "bootstrap_means"]
+__all__ = ["SunParams", "SunResult", "infer", "bootstrap_means", "resampled_sums"]
 
 
 @dataclass(frozen=True)
@@ -87,6 +87,38 @@ class SunResult:
     sun_sky_luminance_ratio_ci: tuple[float, float] | None = None
 
 
+def resampled_sums(columns, n: int, rng: np.random.Generator) -> list[np.ndarray]:
+    """Sums of whole blocks drawn with replacement, ``n`` times, for several columns at once.
+
+    Parameters
+    ----------
+    columns
+        Sequence of (nb,) per-block values (e.g. sums and counts); the same
+        draws are used for every column, so ratios of them are resampled ratios.
+    n
+        Number of resamples.
+    rng
+        The random generator.
+
+    Returns
+    -------
+    list of numpy.ndarray
+        One (n,) array per column: the sum over each resample's nb drawn blocks.
+    """
+    cols = [np.asarray(c, dtype=np.float64) for c in columns]
+    nb = cols[0].size
+    out = [np.empty(n, dtype=np.float64) for _ in cols]
+    # Drawing block indices and gathering is several times faster than
+    # multinomial counts; chunks bound the (rows, nb) index array at 32 MB, so
+    # --bootstrap 1000000 over 400 blocks never allocates gigabytes at once.
+    step = max(1, (1 << 22) // max(nb, 1))
+    for i in range(0, n, step):
+        idx = rng.integers(0, nb, size=(min(step, n - i), nb))
+        for c, o in zip(cols, out):
+            o[i:i + idx.shape[0]] = c[idx].sum(axis=1)
+    return out
+
+
 def bootstrap_means(sums: np.ndarray, counts: np.ndarray, n: int,
                     rng: np.random.Generator) -> np.ndarray:
     """Ratio-of-sums means over ``n`` resamples of whole blocks (with replacement).
@@ -103,20 +135,8 @@ def bootstrap_means(sums: np.ndarray, counts: np.ndarray, n: int,
     numpy.ndarray
         (n,) resampled means.
     """
-    nb = sums.size
-    # Counting how often each block is drawn (a multinomial) gives the same
-    # distribution as drawing indices, in O(n·nb) without an (n, nb) index array
-    # of int64s.
-    # Chunks bound the (rows, nb) weight matrix at 32 MB: --bootstrap 1000000 over
-    # 400 blocks would otherwise allocate 3.2 GB per region at once.  Successive
-    # multinomial draws are the same stream, so chunks give the same resamples.
-    p = np.full(nb, 1.0 / nb)
-    step = max(1, (1 << 22) // max(nb, 1))
-    out = np.empty(n, dtype=np.float64)
-    for i in range(0, n, step):
-        weights = rng.multinomial(nb, p, size=min(step, n - i)).astype(np.float64)
-        out[i:i + len(weights)] = (weights @ sums) / (weights @ counts)
-    return out
+    s, c = resampled_sums((sums, counts), n, rng)
+    return s / c
 
 
 def _omega(rho, k, p: SunParams):

@@ -108,11 +108,11 @@ def test_plan_raw_with_rois_touches_only_the_rois():
 
 
 def test_plan_single_raw_auto_segments_on_the_default_grid():
-    from pipeline.plan import SEGMENT_SCALE_DEFAULT
-
     p = _plan(["frame.dng"])
     assert p.mode == "single-auto" and p.runs("segmentation")
-    assert p.segment_scale == SEGMENT_SCALE_DEFAULT
+    # Before the header is read the frame size is unknown: the grid is chosen per frame.
+    assert p.segment_scale is None and "coarsest grid" in p.stage("segmentation").reason
+    assert _plan(["frame.dng"], segment_scale=2).segment_scale == 2
     assert {"scipy", "skimage"} <= p.modules_needed
     assert p.runs("demosaic") is False
 
