@@ -14,6 +14,7 @@ $(PY):
 
 $(STAMP): pyproject.toml | $(PY)
 	$(PY) -m pip install -q -e .
+	$(PY) -m compileall -q pipeline synthetic
 	@touch $@
 
 $(TSTAMP): pyproject.toml | $(PY)
@@ -30,6 +31,7 @@ test: $(TSTAMP)
 	$(PY) -m pytest -n 2 -q
 
 bench: $(TSTAMP)
+	$(PY) -m compileall -q pipeline synthetic  # installed code has bytecode; the floor's numpy and rawpy do
 	$(PY) benchmarks/run.py
 
 fuzz: $(TSTAMP)

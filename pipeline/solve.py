@@ -102,9 +102,7 @@ def solve(lit_path, shadow_path=None, settings: Settings | None = None, *,
         Any problem with the input, with a one-line message.
     """
     from pipeline.decode import read_image
-    from pipeline.exposure import apply_overrides
     from pipeline.regions import measure
-    from pipeline.sun import SunParams, infer
 
     st = settings or Settings()
     warnings: list[str] = []
@@ -127,9 +125,12 @@ def solve(lit_path, shadow_path=None, settings: Settings | None = None, *,
 
         read_opts["tone_curve"] = parse_tone_curve(st.tone_curve, response=st.response)
 
-    def load(path):
-        img = read_image(path, max_megapixels=st.max_megapixels, colourspace=st.colourspace,
-                         **read_opts)
+    def read(path):
+        return read_image(path, max_megapixels=st.max_megapixels, colourspace=st.colourspace,
+                          **read_opts)
+
+    def load(path, pending=None):
+        img = pending.result() if pending is not None else read(path)
         warnings.extend(img.warnings)
         return img
 
@@ -139,8 +140,29 @@ def solve(lit_path, shadow_path=None, settings: Settings | None = None, *,
         warnings.extend(r.warnings)
         return r
 
-    lit_img = load(lit_path)
+    if single:
+        return _finish(load(lit_path), None, st, warnings, stats, load, truth)
+    # LibRaw's unpack releases the GIL: the shadow file decodes on the other core
+    # while the lit one is read and measured.  The pool's exit waits for it, so an
+    # error in the lit image never leaves a decoder running.
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="sunshade-decode") as pool:
+        pending = pool.submit(read, shadow_path)
+        try:
+            lit_img = load(lit_path)
+            return _finish(lit_img, pending, st, warnings, stats, load, truth, shadow_path)
+        finally:
+            pending.cancel()
+
+
+def _finish(lit_img, pending, st, warnings, stats, load, truth, shadow_path=None) -> Solution:
+    """Everything after the lit image is decoded (``pending``: the shadow image's read)."""
+    from pipeline.exposure import apply_overrides
     from pipeline.skymodel import prepare_run, report_run
+    from pipeline.sun import SunParams, infer
+
+    single = pending is None
 
     # Before any pixels are measured: a sun below the horizon fails fast.
     real_sky = prepare_run(st, getattr(lit_img, "metadata", None), path=lit_img.path)
@@ -151,12 +173,10 @@ def solve(lit_path, shadow_path=None, settings: Settings | None = None, *,
         shadow = stats(lit_img, "shadow", st.shadow_roi, sh_exp)
         sh_img = lit_img  # one image: its exposure cancels in the ratio
     else:
-        # The lit image's statistics are taken before the shadow image is read,
-        # so only one frame's buffers are alive at a time.
         lit_pre = stats(lit_img, "lit", st.lit_roi, lit_exp)
         kinds0, src0 = lit_img.kind, lit_img.matrix_source
         lit_img.release()
-        sh_img = load(shadow_path)
+        sh_img = load(shadow_path, pending)
         sh_exp = apply_overrides(sh_img.exposure, st.exposure_overrides("shadow"))
         lit_exp2, sh_exp2 = _reconcile_exposures(lit_exp, sh_exp, lit_img.path, sh_img.path, warnings)
         shadow = stats(sh_img, "shadow", st.shadow_roi, sh_exp2)
