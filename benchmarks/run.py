@@ -43,6 +43,8 @@ def _fmt(value: str) -> str:
         return str(value)[:40]
     if x != x:
         return "-"
+    if x in (float("inf"), float("-inf")):
+        return "inf" if x > 0 else "-inf"
     if x == int(x) and abs(x) < 1e9:
         return str(int(x))
     return f"{x:.3g}" if abs(x) >= 1e-3 or x == 0 else f"{x:.2e}"

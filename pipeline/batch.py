@@ -615,7 +615,8 @@ def run_task(task: Task) -> dict:
         # Absolute paths from the key: a Dask worker's working directory is not the client's.
         lit_path = task.key["lit"]["path"]
         shadow_path = task.key["shadow"]["path"] if task.shadow_input else None
-        sol = solve(lit_path, shadow_path, task.settings, truth=truth)
+        # One core per worker: --jobs N is the parallelism, not N x the decode threads.
+        sol = solve(lit_path, shadow_path, task.settings, truth=truth, parallel_decode=False)
         result = solution_to_dict(sol)
         if not result.get("direct_sun", True) and not task.allow_no_sun:
             k = result.get("ratio_lit_shadow")

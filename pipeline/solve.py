@@ -78,7 +78,7 @@ def _reconcile_exposures(lit_exp, shadow_exp, lit_path, shadow_path, warnings):
 
 
 def solve(lit_path, shadow_path=None, settings: Settings | None = None, *,
-          truth: dict | None = None) -> Solution:
+          truth: dict | None = None, parallel_decode: bool = True) -> Solution:
     """Run the pipeline on a pair or on one image with two ROIs.
 
     Parameters
@@ -91,6 +91,10 @@ def solve(lit_path, shadow_path=None, settings: Settings | None = None, *,
         :class:`pipeline.config.Settings`; defaults if None.
     truth
         Optional ground-truth dict (a synthetic ``truth.json``) to compare with.
+    parallel_decode
+        Decode the shadow image of a pair on a second thread while the lit
+        one is measured; a batch worker turns it off so that ``--jobs N``
+        means N cores.
 
     Returns
     -------
@@ -142,6 +146,10 @@ def solve(lit_path, shadow_path=None, settings: Settings | None = None, *,
 
     if single:
         return _finish(load(lit_path), None, st, warnings, stats, load, truth)
+    if not parallel_decode:
+        # The shadow image is read only after the lit one is measured: one core, one frame.
+        return _finish(load(lit_path), _Deferred(read, shadow_path), st, warnings, stats, load,
+                       truth, shadow_path)
     # LibRaw's unpack releases the GIL: the shadow file decodes on the other core
     # while the lit one is read and measured.  The pool's exit waits for it, so an
     # error in the lit image never leaves a decoder running.
@@ -154,6 +162,16 @@ def solve(lit_path, shadow_path=None, settings: Settings | None = None, *,
             return _finish(lit_img, pending, st, warnings, stats, load, truth, shadow_path)
         finally:
             pending.cancel()
+
+
+class _Deferred:
+    """A read that happens when its result is asked for (the serial twin of a Future)."""
+
+    def __init__(self, fn, *args):
+        self._fn, self._args = fn, args
+
+    def result(self):
+        return self._fn(*self._args)
 
 
 def _finish(lit_img, pending, st, warnings, stats, load, truth, shadow_path=None) -> Solution:
