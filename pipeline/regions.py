@@ -139,6 +139,22 @@ def block_size_for(shape: tuple[int, int], *, target_blocks: int = 400, minimum:
     return int(min(max(b, minimum), maximum))
 
 
+def _refuse_clipped(image, name, where, n_clipped, n_total, max_clipped_fraction) -> None:
+    """A clipped lit area reads too dark and would bias k low: refuse rather than report it."""
+    frac = n_clipped / n_total
+    if frac > max_clipped_fraction:
+        raise RegionError(
+            f"{name} region ({where}) is {100 * frac:.1f} % clipped (limit "
+            f"{100 * max_clipped_fraction:g} %): the ratio would be biased; shoot with less exposure "
+            f"or choose an unclipped region", path=image.path)
+
+
+def _refuse_empty(image, name, where, excluded) -> None:
+    reasons = ", ".join(f"{v} {k}" for k, v in excluded.items() if v) or "none usable"
+    raise RegionError(f"{name} region ({where}) has no usable samples ({reasons}); choose a "
+                      "region of finite, unclipped pixels above the black level", path=image.path)
+
+
 def measure(image, *, name: str, roi=None, mask: np.ndarray | None = None,
             exposure: Exposure | None = None, clip_threshold: float = 0.98,
             max_clipped_fraction: float = 0.02, block_size: int | None = None) -> RegionStats:
@@ -188,20 +204,13 @@ def measure(image, *, name: str, roi=None, mask: np.ndarray | None = None,
     nonfinite = s.nonfinite & inside
     floor = s.floor & inside & ~nonfinite
     n_clipped = int(clipped.sum())
-    frac = n_clipped / n_total
-    if frac > max_clipped_fraction:
-        raise RegionError(
-            f"{name} region ({where}) is {100 * frac:.1f} % clipped (limit "
-            f"{100 * max_clipped_fraction:g} %): the ratio would be biased; shoot with less exposure "
-            f"or choose an unclipped region", path=image.path)
+    _refuse_clipped(image, name, where, n_clipped, n_total, max_clipped_fraction)
     used = inside & ~(s.clipped | s.floor | s.nonfinite)
     n_used = int(used.sum())
     excluded = {"clipped": n_clipped, "floor": int((floor & ~clipped).sum()),
                 "nonfinite": int(nonfinite.sum())}
     if n_used == 0:
-        reasons = ", ".join(f"{v} {k}" for k, v in excluded.items() if v) or "none usable"
-        raise RegionError(f"{name} region ({where}) has no usable samples ({reasons}); choose a "
-                          "region of finite, unclipped pixels above the black level", path=image.path)
+        _refuse_empty(image, name, where, excluded)
     rgb = s.rgb
     # float64 accumulation: a float32 running sum over millions of samples drifts.
     mean_rgb = np.array([np.sum(rgb[..., c][used], dtype=np.float64) for c in range(3)]) / n_used
@@ -338,18 +347,11 @@ def _measure_raw(image, *, name, rect, mask, exposure, clip_threshold, max_clipp
         if inside is not None:
             used &= inside
         n_at_floor = int((at_floor & used).sum())
-    frac = n_clipped / n_total
-    if frac > max_clipped_fraction:
-        raise RegionError(
-            f"{name} region ({where}) is {100 * frac:.1f} % clipped (limit "
-            f"{100 * max_clipped_fraction:g} %): the ratio would be biased; shoot with less exposure "
-            f"or choose an unclipped region", path=image.path)
+    _refuse_clipped(image, name, where, n_clipped, n_total, max_clipped_fraction)
     n_used = hs * ws if used is None else int(used.sum())
     excluded = {"clipped": n_clipped, "floor": n_floor, "nonfinite": 0}
     if n_used == 0:
-        reasons = ", ".join(f"{v} {k}" for k, v in excluded.items() if v) or "none usable"
-        raise RegionError(f"{name} region ({where}) has no usable samples ({reasons}); choose a "
-                          "region of finite, unclipped pixels above the black level", path=image.path)
+        _refuse_empty(image, name, where, excluded)
     b = block_size or block_size_for((hs, ws))
     nby, nbx = -(-hs // b), -(-ws // b)
     nb = nby * nbx
