@@ -82,10 +82,16 @@ def _sunshade(*args, env=None, **kw) -> subprocess.CompletedProcess:
                           text=True, env=env, timeout=120, **kw)
 
 
+def _interactive_signals():
+    # A shell starts background jobs with SIGINT ignored, and a child inherits that: a test
+    # run from such a job would see Ctrl-C ignored. The batch is started as a terminal would.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _start(*args, env=None) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "pipeline", *map(str, args)], cwd=ROOT, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+                            start_new_session=True, preexec_fn=_interactive_signals)
 
 
 def _wait_rows(path: Path, n: int, proc: subprocess.Popen, limit: float = 60.0) -> int:
