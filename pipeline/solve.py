@@ -316,6 +316,8 @@ def add_parser(subparsers, *, name: str = "solve", parents=()):
     p.add_argument("images", nargs="+", metavar="IMAGE",
                    help="LIT SHADOW (a pair), or one IMAGE with --lit-roi and --shadow-roi")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    p.add_argument("--allow-no-sun", action="store_true",
+                   help="exit 0 when the data show no direct sun (k V <= 1; reported as 0 sr)")
     p.add_argument("--plot", metavar="FILE.png", default=None,
                    help="write a picture of what was measured: false-colour log-luminance with the "
                         "regions outlined, the histogram with the threshold, and the numbers")
@@ -370,4 +372,16 @@ def run(args: argparse.Namespace) -> int:
         from pipeline.plan import timing_report
 
         print(timing_report(plan), file=sys.stderr)
+    if not sol.sun.direct_sun and not args.allow_no_sun:
+        # The result is printed (it says what was measured), but a script must not take
+        # "no direct sun" for an answer: exit 6, as batch's error rows do.
+        import sys
+
+        from pipeline.errors import EXIT_PHYSICS
+
+        print(f"sunshade: error: {sol.lit.path}: no direct sun (k·V = "
+              f"{sol.sun.ratio_lit_shadow * sol.sun.params.sky_view_factor:.4g} <= 1): the shadow is "
+              "not darker than the sky alone explains; check the regions are the same surface in sun "
+              "and in shade, or pass --allow-no-sun", file=sys.stderr)
+        return EXIT_PHYSICS
     return 0

@@ -224,3 +224,13 @@ def test_exif_time_without_zone_is_missing_metadata(tmp_path, capsys):
                     "--utc-offset", "+02:00", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
     assert d["sun_position_source"] == "exif" and 20 < d["sun_zenith_deg"] < 30  # Munich, June noon
+
+
+def test_no_direct_sun_through_the_cli_is_exit_6_with_the_result_printed(tmp_path, capsys):
+    synthetic.make_pair(tmp_path, seed=1, size=SMALL, noise="low")
+    swapped = [str(tmp_path / "shadow.dng"), str(tmp_path / "lit.dng")]
+    code = cli.run(["solve", *swapped, "--json"])
+    cap = capsys.readouterr()
+    assert code == 6 and json.loads(cap.out)["direct_sun"] is False
+    assert "no direct sun" in cap.err and "--allow-no-sun" in cap.err and cap.err.count("\n") == 1
+    assert cli.run(["solve", *swapped, "--json", "--allow-no-sun"]) == 0
