@@ -180,9 +180,12 @@ def make_seeds(outdir) -> dict[str, Path]:
     for i, text in enumerate(_CONFIG_SEEDS):
         seeds[f"toml{i}"] = out / f"seed-{i}.toml"
         seeds[f"toml{i}"].write_bytes(text)
-    argvs = [["solve", str(seeds["dng"]), str(seeds["dng16"]), "--bootstrap", "50", "--json"],
+    # --allow-no-sun: the seed scenes are flat, and a seed must run clean (exit 0) so that
+    # every mutant's outcome is the mutation's.
+    argvs = [["solve", str(seeds["dng"]), str(seeds["dng16"]), "--bootstrap", "50", "--json",
+              "--allow-no-sun"],
              ["solve", str(seeds["exr"]), "--lit-roi", "0,0,32,24", "--shadow-roi", "0,24,32,24",
-              "--bootstrap", "50", "--config", str(seeds["toml0"])]]
+              "--bootstrap", "50", "--config", str(seeds["toml0"]), "--allow-no-sun"]]
     for i, argv in enumerate(argvs):
         seeds[f"argv{i}"] = out / f"seed-argv{i}.json"
         seeds[f"argv{i}"].write_text(json.dumps(argv))

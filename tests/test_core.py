@@ -158,7 +158,7 @@ def test_blackmagic_dng_without_exposure_tags_warns_in_a_pair(capsys, tmp_path):
     other = tmp_path / "same frame.dng"  # a second name: a pair, not one image
     other.symlink_to(p)
     code = cli.run(["solve", p, str(other), "--lit-roi", "100,100,200,200", "--shadow-roi",
-                    "100,100,200,200", "--json", "--bootstrap", "50"])
+                    "100,100,200,200", "--json", "--bootstrap", "50", "--allow-no-sun"])
     out = capsys.readouterr().out
     assert code == 0
     d = json.loads(out)

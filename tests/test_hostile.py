@@ -140,7 +140,8 @@ def test_paths_with_spaces_and_non_ascii_names(tmp_path, capsys, seeds):
     cfg = d / "réglages.toml"
     cfg.write_text("[solve]\nbootstrap = 20\nsun_zenith = 10\n", encoding="utf-8")
     code, out, err = sunshade(capsys, "solve", img, "--lit-roi", "0,0,32,48",
-                              "--shadow-roi", "32,0,32,48", "--config", cfg, "--json")
+                              "--shadow-roi", "32,0,32,48", "--config", cfg, "--json",
+                              "--allow-no-sun")  # a flat seed: the paths are the subject here
     assert code == 0, err
     result = json.loads(out)
     assert result["lit"]["path"] == str(img)
@@ -203,7 +204,7 @@ def test_unreadable_files_exit_3_naming_the_file(tmp_path, capsys, seeds):
 def test_display_content_under_a_linear_name_is_flagged(tmp_path, capsys, seeds):
     renamed = tmp_path / "actually a jpeg.tif"
     shutil.copy(seeds["jpg"], renamed)
-    code, out, err = sunshade(capsys, "solve", renamed, *HALF, "--json")
+    code, out, err = sunshade(capsys, "solve", renamed, *HALF, "--json", "--allow-no-sun")
     assert code == 0, err
     assert any("display-referred" in w for w in json.loads(out)["warnings"])
 
