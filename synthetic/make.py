@@ -138,6 +138,17 @@ def _common_truth(kind, params, camera, noise, seed, meta, formats) -> dict:
     }
 
 
+def _setup(outdir, formats, camera, cfa, bits, params, size, scene_options, datetime_original,
+           offset_time, gps):
+    """The inputs every scene kind shares: folder, formats, camera, scene and capture metadata."""
+    from synthetic import writers
+
+    meta = {"datetime_original": writers._exif_datetime(datetime_original),
+            "offset_time": offset_time, "gps": gps}
+    return (Path(outdir), parse_formats(formats), _camera(camera, cfa, bits),
+            _params(params, size, scene_options), meta)
+
+
 def make_pair(outdir, *, formats=("dng",), camera=DEFAULT_CAMERA, cfa: str | None = None,
               bits: int | None = None, size=None, noise: str = "iso", seed: int = 0,
               exposure=None, shadow_exposure=None, params=None,
@@ -181,12 +192,8 @@ def make_pair(outdir, *, formats=("dng",), camera=DEFAULT_CAMERA, cfa: str | Non
     from synthetic import writers
     from synthetic.scene import render_pair
 
-    outdir = Path(outdir)
-    formats = parse_formats(formats)
-    cam = _camera(camera, cfa, bits)
-    p = _params(params, size, scene_options)
-    meta = {"datetime_original": writers._exif_datetime(datetime_original),
-            "offset_time": offset_time, "gps": gps}
+    outdir, formats, cam, p, meta = _setup(outdir, formats, camera, cfa, bits, params, size,
+                                           scene_options, datetime_original, offset_time, gps)
     result = render_pair(p, cam, np.random.default_rng(seed), exposure=exposure,
                          shadow_exposure=shadow_exposure, noise=noise)
     lit_neutral = cam.neutral(result.lit.light.E_sun_XYZ
@@ -235,12 +242,8 @@ def make_single(outdir, *, formats=("dng",), camera=DEFAULT_CAMERA, cfa: str | N
     from synthetic import writers
     from synthetic.scene import render_single
 
-    outdir = Path(outdir)
-    formats = parse_formats(formats)
-    cam = _camera(camera, cfa, bits)
-    p = _params(params, size, scene_options)
-    meta = {"datetime_original": writers._exif_datetime(datetime_original),
-            "offset_time": offset_time, "gps": gps}
+    outdir, formats, cam, p, meta = _setup(outdir, formats, camera, cfa, bits, params, size,
+                                           scene_options, datetime_original, offset_time, gps)
     result = render_single(p, cam, np.random.default_rng(seed), exposure=exposure, noise=noise)
     frame = result.frame
     neutral = cam.neutral(frame.light.E_sun_XYZ + p.sky_view_factor_lit * frame.light.E_sky_XYZ)
