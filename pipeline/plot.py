@@ -92,6 +92,16 @@ def summary_lines(sol) -> list[str]:
         ]
         if seg.get("global_means_ratio"):
             lines.append(f"global means would give k = {_g(seg['global_means_ratio'], 5)}")
+    colours = (sol.extra or {}).get("colours")
+    if colours:  # --colour: the CCT of each illumination (pipeline.colours)
+        parts = [f"{name} {colours[name]['cct_k']:.0f} K" for name in ("lit", "shadow", "sky", "sun")
+                 if isinstance(colours.get(name), dict) and colours[name].get("cct_k")]
+        if parts:
+            warm = colours.get("sun_warmer_than_sky")
+            lines += ["", "colour temperature: " + ", ".join(parts[:2]),
+                      "   " + ", ".join(parts[2:])
+                      + ("" if warm is None else "; sun warmer than sky" if warm else
+                         "; sun NOT warmer than sky: check the regions")]
     return lines
 
 

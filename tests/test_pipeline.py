@@ -234,3 +234,15 @@ def test_no_direct_sun_through_the_cli_is_exit_6_with_the_result_printed(tmp_pat
     assert code == 6 and json.loads(cap.out)["direct_sun"] is False
     assert "no direct sun" in cap.err and "--allow-no-sun" in cap.err and cap.err.count("\n") == 1
     assert cli.run(["solve", *swapped, "--json", "--allow-no-sun"]) == 0
+
+
+def test_colours_reach_the_plot_text(tmp_path):
+    from pipeline.plot import summary_lines
+
+    synthetic.make_pair(tmp_path, seed=1, size=SMALL, noise="low", sun_cct_k=5200.0, sky_cct_k=14000.0)
+    sol = _solve(tmp_path, colour=True)
+    text = "\n".join(summary_lines(sol))
+    cct = {name: sol.extra["colours"][name]["cct_k"] for name in ("sun", "sky")}
+    assert abs(cct["sun"] - 5200) < 100 and abs(cct["sky"] - 14000) < 100
+    assert f"sun {cct['sun']:.0f} K" in text and f"sky {cct['sky']:.0f} K" in text
+    assert "sun warmer than sky" in text
