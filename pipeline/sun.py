@@ -160,8 +160,7 @@ def _diameter_deg(omega):
     return np.rad2deg(radiometry.solid_angle_to_angular_diameter(om))
 
 
-def infer(lit, shadow, params: SunParams, *, lit_boot=None, shadow_boot=None,
-          ratio_boot=None) -> SunResult:
+def infer(lit, shadow, params: SunParams, *, ratio_boot=None) -> SunResult:
     """Infer the sun's solid angle from two :class:`~pipeline.regions.RegionStats`.
 
     Parameters
@@ -197,10 +196,8 @@ def infer(lit, shadow, params: SunParams, *, lit_boot=None, shadow_boot=None,
     q = (100 * alpha / 2, 100 * (1 - alpha / 2))
     rng = np.random.default_rng(params.seed)
     if ratio_boot is None and params.bootstrap > 0:
-        lb = lit_boot if lit_boot is not None else bootstrap_means(
-            lit.block_sums, lit.block_counts, params.bootstrap, rng)
-        sb = shadow_boot if shadow_boot is not None else bootstrap_means(
-            shadow.block_sums, shadow.block_counts, params.bootstrap, rng)
+        lb = bootstrap_means(lit.block_sums, lit.block_counts, params.bootstrap, rng)
+        sb = bootstrap_means(shadow.block_sums, shadow.block_counts, params.bootstrap, rng)
         ratio_boot = (lb * lit.exposure.scale) / (sb * shadow.exposure.scale)
         n_blocks = (lit.block_counts.size, shadow.block_counts.size)
         method = (f"block bootstrap, {params.bootstrap} resamples of {n_blocks[0]} lit and "
@@ -252,8 +249,8 @@ def infer(lit, shadow, params: SunParams, *, lit_boot=None, shadow_boot=None,
     clip = lambda pair: (max(pair[0], 0.0), max(pair[1], 0.0)) if pair else pair  # noqa: E731
     omega_rep = max(omega, 0.0)
     true_omega = float(radiometry.true_sun_solid_angle())
-    zen_cos = math.cos(math.radians(params.zenith_deg))
-    implied = (k * v - 1.0) * math.pi / (true_omega * zen_cos) if direct else None
+    # The rho the true sun implies: the same formula, solved the other way (one implementation).
+    implied = float(_rho(true_omega, k, params)) if direct else None
     sun_fraction = float(max(1.0 - 1.0 / (k * v), 0.0))
     sun_to_sky = float(max(k * v - 1.0, 0.0))
     if g is not None:
@@ -262,7 +259,6 @@ def infer(lit, shadow, params: SunParams, *, lit_boot=None, shadow_boot=None,
         sun_direct = x * g.cos_incidence
         sun_fraction = sun_direct / (x * g.sun_lit + g.diffuse_lit)
         sun_to_sky = sun_direct / (x * (g.sun_lit - g.cos_incidence) + g.diffuse_lit)
-        implied = float(_rho(true_omega, k, params)) if direct else None
     om_ci_c = clip(om_ci)
     return SunResult(
         ratio_lit_shadow=float(k),
