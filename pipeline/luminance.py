@@ -18,6 +18,7 @@ import numpy as np
 __all__ = [
     "Samples",
     "samples",
+    "cell_samples",
     "rgb_to_xyz_matrix",
     "srgb_decode",
     "camera_to_luminance",
@@ -210,3 +211,69 @@ def _raw_samples(image, x0, y0, w, h, clip_threshold) -> Samples:
         rgb[..., c] = plane
     return Samples(rgb=rgb, clipped=clipped, floor=floor, at_floor=at_floor,
                    nonfinite=np.zeros((hs, ws), dtype=bool), origin=(x0, y0), unit=p)
+
+
+def cell_samples(image, cell: int, *, clip_threshold: float = 0.98) -> Samples:
+    """Mean camera RGB over square cells of ``cell`` × ``cell`` samples of the whole frame.
+
+    The automatic regions of a large frame work on this grid: a cell's mean is
+    the exact mean of its samples (linear statistics), and for RAW it comes from
+    integer per-site block sums of the mosaic, so the frame is read once and no
+    per-sample float plane is made (that plane alone costs more than LibRaw's
+    unpacking at 24 MP).  Rows and columns beyond the last whole cell are left out.
+
+    Parameters
+    ----------
+    image
+        A :class:`pipeline.decode.Image`.
+    cell
+        Side of a cell [samples]; 1 returns :func:`samples` of the whole frame.
+    clip_threshold
+        See :func:`samples` [1].
+
+    Returns
+    -------
+    Samples
+        (h // cell, w // cell) cells with ``unit = image.unit * cell`` [px]; a
+        cell is flagged clipped / floor / at_floor / nonfinite when any of its
+        samples is, so a flagged cell is never measured.
+    """
+    cell = int(cell)
+    if cell < 1:
+        raise ValueError(f"cell side must be an integer >= 1 sample, got {cell}")
+    if cell == 1:
+        return samples(image, None, clip_threshold=clip_threshold)
+    u = image.unit
+    hs, ws = image.height // u, image.width // u
+    hc, wc = hs // cell, ws // cell
+    if image.kind != "raw":
+        s = samples(image, (0, 0, wc * cell, hc * cell), clip_threshold=clip_threshold)
+        rgb = s.rgb.reshape(hc, cell, wc, cell, 3)
+        mean = rgb.sum(axis=(1, 3), dtype=np.float64) / (cell * cell)
+
+        def anyc(m):
+            return m.reshape(hc, cell, wc, cell).any(axis=(1, 3))
+
+        return Samples(rgb=mean.astype(np.float32), clipped=anyc(s.clipped), floor=anyc(s.floor),
+                       at_floor=anyc(s.at_floor), nonfinite=anyc(s.nonfinite) | ~np.isfinite(mean).all(axis=2),
+                       origin=(0, 0), unit=u * cell)
+    from pipeline.regions import _raw_rejection, _site_block_sums
+
+    sub = image.mosaic[:hc * cell * u, :wc * cell * u]
+    sums = _site_block_sums(sub, u, cell)  # (hc, wc, u, u) int64, exact
+    pattern = image.pattern
+    counts = np.bincount(pattern.ravel(), minlength=3)
+    n = cell * cell
+    rgb = np.zeros((hc, wc, 3), dtype=np.float64)
+    for i in range(u):
+        for j in range(u):
+            c = int(pattern[i, j])
+            rgb[..., c] += (sums[..., i, j] - float(image.black[i, j]) * n) / (counts[c] * n)
+    rej = _raw_rejection(image, sub, clip_threshold)
+    if rej is None:
+        none = np.zeros((hc, wc), dtype=bool)
+        clipped = floor = at_floor = none
+    else:
+        clipped, floor, at_floor = (m.reshape(hc, cell, wc, cell).any(axis=(1, 3)) for m in rej)
+    return Samples(rgb=rgb.astype(np.float32), clipped=clipped, floor=floor, at_floor=at_floor,
+                   nonfinite=np.zeros((hc, wc), dtype=bool), origin=(0, 0), unit=u * cell)

@@ -20,7 +20,7 @@ import numpy as np
 from pipeline.errors import RegionError
 from pipeline.exposure import Exposure
 
-__all__ = ["RegionStats", "align_roi", "measure", "block_size_for"]
+__all__ = ["RegionStats", "align_roi", "measure", "measure_samples", "block_size_for"]
 
 
 @dataclass(frozen=True)
@@ -190,14 +190,41 @@ def measure(image, *, name: str, roi=None, mask: np.ndarray | None = None,
         return _measure_raw(image, name=name, rect=rect, mask=mask, exposure=exposure,
                             clip_threshold=clip_threshold,
                             max_clipped_fraction=max_clipped_fraction, block_size=block_size)
-    from pipeline.luminance import camera_to_luminance, samples
+    from pipeline.luminance import samples
 
     s = samples(image, rect, clip_threshold=clip_threshold)
+    where = "whole frame" if rect is None else f"ROI {','.join(map(str, rect))}"
+    return measure_samples(image, s, name=name, mask=mask, exposure=exposure, where=where,
+                           max_clipped_fraction=max_clipped_fraction, block_size=block_size, roi=rect)
+
+
+def measure_samples(image, s, *, name: str, mask: np.ndarray | None = None,
+                    exposure: Exposure | None = None, max_clipped_fraction: float = 0.02,
+                    block_size: int | None = None, where: str = "mask", roi=None) -> RegionStats:
+    """Measure a region of already computed samples (or cells) of an image.
+
+    Parameters
+    ----------
+    image
+        The :class:`pipeline.decode.Image` the samples came from (its matrix,
+        exposure and path).
+    s
+        :class:`pipeline.luminance.Samples`, e.g. the cells of
+        :func:`pipeline.luminance.cell_samples`; counts are in its units.
+    name, mask, exposure, max_clipped_fraction, block_size
+        As for :func:`measure`; ``mask`` is on the grid of ``s``.
+    where
+        How the region is named in messages.
+    roi
+        The ROI recorded in the result [px], if any.
+    """
+    from pipeline.luminance import camera_to_luminance
+
+    rect = roi
     inside = np.ones(s.shape, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
     if inside.shape != s.shape:
         raise ValueError(f"mask shape {inside.shape} != sample grid {s.shape}")
     n_total = int(inside.sum())
-    where = "whole frame" if rect is None else f"ROI {','.join(map(str, rect))}"
     if n_total == 0:
         raise RegionError(f"{name} region ({where}) is empty", path=image.path)
     clipped = s.clipped & inside
@@ -271,8 +298,23 @@ def _site_block_sums(sub: np.ndarray, p: int, b: int) -> np.ndarray:
     # uint32 holds b rows of uint16 exactly for any b < 65537.
     acc = np.uint32 if b <= 65536 else np.uint64
     rows = _group_sum(sub[:hs * p].reshape(hs, p, sub.shape[1]), b, 0, acc)  # (nby, p, w)
-    rows = rows[:, :, :ws * p].reshape(rows.shape[0], p, ws, p)
-    blocks = _group_sum(rows, b, 2, np.int64)  # (nby, p, nbx, p)
+    nby = rows.shape[0]
+    nf = ws // b
+    parts = []
+    if nf:
+        # The column groups interleave the CFA sites; a float64 product with a 0/1
+        # site selector sums them in one BLAS pass (exact: every partial sum is an
+        # integer below 2**53), several times faster than a strided integer reduce.
+        sel = np.zeros((b * p, p))
+        for j in range(p):
+            sel[j::p, j] = 1.0
+        full = rows[:, :, :nf * b * p].reshape(nby, p, nf, b * p).astype(np.float64) @ sel
+        parts.append(full.astype(np.int64))  # (nby, p, nf, p)
+    if nf * b < ws:
+        rest = rows[:, :, nf * b * p:ws * p].reshape(nby, p, ws - nf * b, p).sum(axis=2, keepdims=True,
+                                                                                 dtype=np.int64)
+        parts.append(rest)
+    blocks = parts[0] if len(parts) == 1 else np.concatenate(parts, axis=2)  # (nby, p, nbx, p)
     return blocks.transpose(0, 2, 1, 3)
 
 

@@ -4,8 +4,12 @@ A single photo of sunlit ground with a shadow on it holds both halves of
 Levoy's measurement.  This module finds them and measures them so that the
 ratio compares the same surface in sun and in shade:
 
-1. **Segmentation** on the sample grid (2×2 CFA superpixel for RAW, one
-   pixel for RGB), optionally binned by ``scale``.  Luminance is smoothed in
+1. **Segmentation** on a grid of cells of ``scale`` × ``scale`` samples (a
+   sample is the 2×2 CFA superpixel for RAW, one pixel for RGB); the cell means
+   come straight from integer block sums of the mosaic, and every later step —
+   distances, bands, their means — works on the same cells, so a 24 MP frame
+   costs a 375 000-cell problem (``pipeline.plan.recommended_segment_scale``
+   picks the cell from the benchmark's time-vs-error curve).  Luminance is smoothed in
    *linear* units (so noise does not bias it) and split on log-luminance by
    Otsu's threshold: sun and shade differ by a factor while albedo texture is
    multiplicative, so in log units the two classes are two modes of similar
@@ -57,6 +61,7 @@ __all__ = [
     "paired_bands",
     "pair_blocks",
     "bootstrap_pairs",
+    "student_t_quantile",
     "texture_variance",
     "ratio_replicates",
     "measure_auto",
@@ -74,16 +79,18 @@ _DISC_10_90 = 0.69
 class Segmentation:
     """Where the lit and shadowed parts of one image are and which samples are measured.
 
-    All masks are (h, w) on the image's full sample grid (``unit`` px per sample).
+    All masks are (h, w) on the grid of cells (``unit`` px per cell, ``scale``
+    samples per cell side; rows and columns beyond the last whole cell are not
+    measured).
 
     Attributes
     ----------
     path
         The image file.
     unit
-        Side of a sample [px].
+        Side of a cell [px].
     scale
-        Binning factor of the segmentation grid [samples].
+        Side of a cell [samples].
     threshold_log10
         Otsu threshold on log10 of the camera luminance [log10 DN or file units].
     lit_median_log10, shadow_median_log10
@@ -113,7 +120,8 @@ class Segmentation:
         ``"flag"`` or ``"measured"``.
     excluded
         Sample counts excluded by reason (border, specular, clipped, floor,
-        nonfinite, penumbra, dropped_pairs ...).
+        nonfinite, penumbra ...; a cell excluded excludes all its samples) and
+        pair counts dropped (``pairs_dropped_*``).
     histogram
         (counts, edges) of the smoothed log10 luminance on the segmentation grid.
     log_luminance
@@ -209,25 +217,10 @@ class PairedBands:
 
 # --------------------------------------------------------------------------- helpers
 
-def _bin_sum(a: np.ndarray, s: int) -> np.ndarray:
-    if s == 1:
-        return a.astype(np.float64)
-    hb, wb = a.shape[0] // s, a.shape[1] // s
-    return a[:hb * s, :wb * s].reshape(hb, s, wb, s).sum(axis=(1, 3), dtype=np.float64)
-
-
-def _unbin(m: np.ndarray, s: int, shape: tuple[int, int]) -> np.ndarray:
-    if s == 1:
-        return m
-    up = np.repeat(np.repeat(m, s, axis=0), s, axis=1)
-    # Rows and columns beyond the last whole bin take the edge bin's value.
-    return np.pad(up, ((0, shape[0] - up.shape[0]), (0, shape[1] - up.shape[1])), mode="edge")
-
-
 def _disk(radius: int) -> np.ndarray:
-    from skimage.morphology import disk
+    from pipeline.ndi import disk
 
-    return disk(max(int(radius), 1)).astype(bool)
+    return disk(max(int(radius), 1))
 
 
 def _edge_profile(y, used, signed_px, unit, reach_px):
@@ -307,9 +300,10 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
     image
         A :class:`pipeline.decode.Image` (RAW, linear or display RGB).
     scale
-        Binning factor of the segmentation grid [samples] (1: one sample, i.e.
-        a 2×2 CFA superpixel for Bayer RAW; 2, 4, 8 … coarser).  The masks are
-        always applied on the full sample grid.
+        Side of a cell [samples] (1: one sample, i.e. a 2×2 CFA superpixel
+        for Bayer RAW; 2, 4, 8 … coarser).  Segmentation, distances and band
+        means all work on the cells; a cell with any clipped, floor or
+        non-finite sample is not measured.
     penumbra_margin_px
         Measure only samples at least this far from the shadow edge [px]; None
         measures the edge profile's 10 % and 90 % crossings and clears the
@@ -347,7 +341,7 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
     -------
     seg : Segmentation
     samples : pipeline.luminance.Samples
-        The full-grid samples (reused by the measurement).
+        The cells (reused by the measurement), see :func:`pipeline.luminance.cell_samples`.
 
     Raises
     ------
@@ -356,11 +350,8 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
     UsageError
         A parameter is out of range.
     """
-    from scipy import ndimage
-    from skimage.filters import threshold_otsu
-    from skimage.morphology import remove_small_holes, remove_small_objects
-
-    from pipeline.luminance import camera_to_luminance, samples
+    from pipeline import ndi
+    from pipeline.luminance import camera_to_luminance, cell_samples
 
     scale = int(scale)
     if scale < 1:
@@ -370,42 +361,41 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
     if not band_px > 0:
         raise UsageError(f"band width must be > 0 px, got {band_px!r}")
     path = str(image.path)
-    s = samples(image, None, clip_threshold=clip_threshold)
+    hs, ws = image.height // image.unit, image.width // image.unit
+    if hs // scale < 8 or ws // scale < 8:
+        raise UsageError(f"segment scale {scale} leaves a {ws // scale}x{hs // scale} grid of a "
+                         f"{ws}x{hs}-sample frame; choose a smaller --segment-scale")
+    # Everything below works on cells of scale x scale samples: segmentation,
+    # distances, bands and their means (exact cell means, see cell_samples).
+    s = cell_samples(image, scale, clip_threshold=clip_threshold)
     u = s.unit
     h, w = s.shape
     y = camera_to_luminance(s.rgb, image.camera_to_xyz.astype(np.float32))
     bad = s.clipped | s.floor | s.nonfinite | ~np.isfinite(y)
-    used = ~bad  # samples whose value enters a mean
-
-    # ---- segmentation grid
-    hb, wb = h // scale, w // scale
-    if hb < 8 or wb < 8:
-        raise UsageError(f"segment scale {scale} leaves a {wb}x{hb} grid of a {w}x{h}-sample frame; "
-                         "choose a smaller --segment-scale")
-    n_ok = _bin_sum(used, scale)
-    y_sum = _bin_sum(np.where(used, y, 0.0), scale)
-    n_clip = _bin_sum(s.clipped, scale)
-    cell = scale * scale
-    ok = n_ok >= max(1.0, cell / 2)
-    mean_b = np.where(ok, y_sum / np.maximum(n_ok, 1), 0.0)
-    bright = (n_clip > cell / 2) & ~ok
+    used = ~bad  # cells whose value enters a mean
+    ok = used
+    bright = s.clipped
     if not ok.any():
         raise RegionError("no usable samples (all clipped, at the floor or not finite)", path=path)
+    mean_b = np.where(ok, y, 0.0)
     # Smooth in linear units (unbiased under noise), filling unusable cells
     # from their nearest usable neighbour so they do not drag the edge.
     if (~ok).any():
-        idx = ndimage.distance_transform_edt(~ok, return_distances=False, return_indices=True)
-        filled = mean_b[idx[0], idx[1]]
+        d_fill, idx = ndi.distance_transform(~ok, max_distance=8.0, return_indices=True)
+        near = np.isfinite(d_fill)
+        filled = np.where(near, mean_b[np.maximum(idx[0], 0), np.maximum(idx[1], 0)],
+                          float(np.median(mean_b[ok])))
     else:
         filled = mean_b
-    ys = ndimage.gaussian_filter(filled, sigma=smooth) if smooth > 0 else filled
+    ys = ndi.gaussian_filter(filled, smooth) if smooth > 0 else filled
     positive = ys > 0
     logy = np.where(positive, np.log10(np.where(positive, ys, 1.0)), -np.inf).astype(np.float32)
+    hb, wb = h, w
 
     short = min(image.width, image.height)
     if border_px is None:
         border_px = max(8.0, 0.01 * short)
-    bc = int(math.ceil(border_px / (u * scale)))
+    bc = int(math.ceil(border_px / u))
     inner = np.zeros((hb, wb), dtype=bool)
     inner[bc:hb - bc, bc:wb - bc] = True
     usable = ok & positive & inner
@@ -413,7 +403,7 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
         raise RegionError(f"only {int(usable.sum())} usable cells after excluding a {border_px:g}-px "
                           "border and clipped or dark samples; use a larger image", path=path)
     vals = logy[usable]
-    t = float(threshold_otsu(vals, nbins=256))
+    t = float(ndi.threshold_otsu(vals, nbins=256))
     counts, edges = np.histogram(vals, bins=128)
     below = vals < t
     var_t = float(vals.var())
@@ -426,11 +416,11 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
     # Padding by edge replication keeps a shadow that runs off the frame from
     # being eroded at the frame's edge.
     pad = np.pad(shadow_raw, r + 1, mode="edge")
-    pad = ndimage.binary_closing(ndimage.binary_opening(pad, structure=fp), structure=fp)
+    pad = ndi.binary_closing(ndi.binary_opening(pad, fp), fp)
     sh = pad[r + 1:-(r + 1), r + 1:-(r + 1)]
     min_cells = max(int(min_region_fraction * hb * wb), 4)
-    sh = remove_small_objects(sh, max_size=min_cells - 1)
-    sh = remove_small_holes(sh, max_size=min_cells - 1)
+    sh = ndi.remove_small_objects(sh, max_size=min_cells - 1)
+    sh = ndi.remove_small_holes(sh, max_size=min_cells - 1)
     n_sh, n_lit = int((sh & usable).sum()), int((~sh & usable).sum())
     n_us = int(usable.sum())
     med_sh = float(np.median(logy[sh & usable])) if n_sh else -math.inf
@@ -462,32 +452,40 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
                         f"{100 * min(valley, 1):.0f} % of the smaller peak (need <= {100 * max_valley:g} %); "
                         "the frame looks all lit or all shadow")
 
-    # ---- back on the full sample grid
-    S = _unbin(sh, scale, (h, w))
-    dark_speck = _unbin(shadow_raw & ~sh, scale, (h, w))
-    bright_speck = _unbin(~shadow_raw & sh, scale, (h, w))
+    S = sh
+    dark_speck = shadow_raw & ~sh
+    bright_speck = ~shadow_raw & sh
     lit_cls = ~S & ~dark_speck
-    d_lit, i_lit = ndimage.distance_transform_edt(lit_cls, sampling=u, return_indices=True)
     sh_core = S & ~bright_speck
-    d_sh, i_sh = ndimage.distance_transform_edt(sh_core, sampling=u, return_indices=True)
+    # Distances are needed out to the profile's reach and the bands' far side
+    # only: a bounded transform, recomputed further out if the margins need it.
+    cap = max(128.0, 16.0 * u)
+
+    def distances(max_px):
+        d_l, i_l = ndi.distance_transform(lit_cls, sampling=u, max_distance=max_px, return_indices=True)
+        d_s, i_s = ndi.distance_transform(sh_core, sampling=u, max_distance=max_px, return_indices=True)
+        return d_l, i_l, d_s, i_s
+
+    reach_d = cap + u
+    d_lit, i_lit, d_sh, i_sh = distances(reach_d)
     signed = np.where(lit_cls, d_lit, np.where(sh_core, -d_sh, 0.0))
 
     border = np.ones((h, w), dtype=bool)
-    bs = int(math.ceil(border_px / u))
+    bs = bc
     border[bs:h - bs, bs:w - bs] = False
     lit_level = 10 ** med_lit
     hot = (y > specular_factor * lit_level) & np.isfinite(y)
-    specular = ndimage.binary_dilation(hot, structure=_disk(2)) if hot.any() else hot
+    specular = ndi.binary_dilation(hot, _disk(2)) if hot.any() else hot
     measurable = ~border & ~specular
 
     width = None
     profile = ()
     if penumbra_margin_px is None:
-        reach = max(16.0, 8.0 * u * scale)
+        reach = max(16.0, 8.0 * u)
         # Beyond ~128 px (or 16 cells) the profile is that of other edges in
         # the scene, not of this penumbra.
-        limit = max(min(float(d_lit.max()), float(d_sh.max()), max(128.0, 16.0 * u * scale)), reach)
-        pad = 2.0 * u * scale  # the segmented edge's own jitter
+        limit = max(min(float(d_lit.max()), float(d_sh.max()), cap), reach)
+        pad = 2.0 * u  # the segmented edge's own jitter
         crossings = None
         while True:
             prof = _edge_profile(y, used & measurable & (lit_cls | sh_core), signed, u, reach)
@@ -505,6 +503,9 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
         margin = margin_sh = float(penumbra_margin_px)
         margin_source = "flag"
     band = float(band_px)
+    if max(margin, margin_sh) + band + u > reach_d:
+        reach_d = max(margin, margin_sh) + band + u
+        d_lit, i_lit, d_sh, i_sh = distances(reach_d)
     # A thin shadow (a pole's) cannot hold a full band past the margin: take
     # what its core offers rather than nothing.
     core = float(d_sh[measurable & sh_core].max()) if (measurable & sh_core).any() else 0.0
@@ -528,9 +529,11 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
     tile_map[sh_band_all] = (i_lit[0][rb, cb] // ts) * ntx + i_lit[1][rb, cb] // ts
     nt = (-(-h // ts)) * ntx
 
+    cell_n = scale * scale  # samples per cell: counts below are in samples
+
     def tally(mask):
         ids = tile_map[mask]
-        return np.bincount(ids, minlength=nt)
+        return np.bincount(ids, minlength=nt) * cell_n
 
     lit_tot, sh_tot = tally(lit_band_all), tally(sh_band_all)
     lit_clip, sh_clip = tally(lit_band_all & s.clipped), tally(sh_band_all & s.clipped)
@@ -556,7 +559,8 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
     kept_ids = np.nonzero(keep)[0]
     centres = np.column_stack([(kept_ids % ntx + 0.5) * ts * u, (kept_ids // ntx + 0.5) * ts * u])
 
-    excluded = {
+    # In samples: a cell excluded for a reason excludes all of its samples.
+    excluded = {k: v * cell_n for k, v in {
         "border": int(border.sum()),
         "specular": int((specular & ~border).sum()),
         "clipped": int((s.clipped & ~border & ~specular).sum()),
@@ -566,9 +570,10 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
         "penumbra": int(((lit_cls & (d_lit < margin)) | (sh_core & (d_sh < margin_sh))).sum()),
         "dark_specks": int(dark_speck.sum()),
         "bright_specks": int(bright_speck.sum()),
-        "pairs_dropped_clipped": int(clipped_pair.sum()),
-        "pairs_dropped_one_sided": int(((lit_use > 0) | (sh_use > 0)).sum() - both.sum()),
-    }
+    }.items()}
+    excluded.update(pairs_dropped_clipped=int(clipped_pair.sum()),
+                    pairs_dropped_one_sided=int(((lit_use > 0) | (sh_use > 0)).sum() - both.sum()))
+    excluded["below_noise_floor_cells"] //= cell_n
     seg = Segmentation(
         path=path, unit=u, scale=scale, threshold_log10=t, lit_median_log10=med_lit,
         shadow_median_log10=med_sh, separability=sep, shadow=S, lit=lit_cls, lit_band=lit_band,
@@ -747,8 +752,6 @@ def bootstrap_pairs(pairs: PairedBands, n: int, rng: np.random.Generator, *,
     .. [1] Hesterberg, T. C. "What teachers should know about the bootstrap",
        The American Statistician 69 (4), 371–386 (2015), Section 5.2.
     """
-    from scipy import special
-
     from pipeline.sun import resampled_sums
 
     if n <= 0 or pairs.n == 0:
@@ -765,11 +768,85 @@ def bootstrap_pairs(pairs: PairedBands, n: int, rng: np.random.Generator, *,
     boot = sl / ss
     if expand and nb >= 2:
         q = 0.975
-        # scipy.special's quantiles, not scipy.stats: the latter costs about a second to import.
-        c = math.sqrt(nb / (nb - 1)) * float(special.stdtrit(nb - 1, q) / special.ndtri(q))
+        c = math.sqrt(nb / (nb - 1)) * student_t_quantile(q, nb - 1) / _normal_quantile(q)
         k = wl.sum() / ws.sum()
         boot = k * np.exp(c * np.log(boot / k))
     return boot
+
+
+def _normal_quantile(q: float) -> float:
+    from statistics import NormalDist
+
+    return NormalDist().inv_cdf(q)
+
+
+def student_t_quantile(q: float, df: int) -> float:
+    """Quantile of Student's t distribution with an integer number of degrees of freedom.
+
+    The closed forms of the two-sided probability A(t | ν) (Abramowitz &
+    Stegun 26.7.3 and 26.7.4, finite sums in θ = arctan(t / √ν)) inverted by
+    bisection in θ: stdlib only, because importing scipy for one quantile
+    costs more than the whole automatic measurement of a 24 MP frame.
+
+    Parameters
+    ----------
+    q
+        Probability, 0 < q < 1 [1].
+    df
+        Degrees of freedom, an integer >= 1 [1].
+
+    Returns
+    -------
+    float
+        t with P(T <= t) = q, to about 1e-13 relative (for q within 1e-6 of 1/2,
+        2q - 1 itself has lost digits).
+
+    References
+    ----------
+    .. [1] Abramowitz, M. and Stegun, I. A. *Handbook of Mathematical Functions*,
+       26.7.3–26.7.4 (1964).
+
+    Examples
+    --------
+    >>> round(student_t_quantile(0.975, 10), 6)
+    2.228139
+    """
+    df = int(df)
+    if df < 1 or not 0.0 < q < 1.0:
+        raise ValueError(f"need 0 < q < 1 and an integer df >= 1, got q={q!r}, df={df!r}")
+    if q < 0.5:
+        return -student_t_quantile(1.0 - q, df)
+    if q == 0.5:
+        return 0.0
+    target = 2.0 * q - 1.0  # A(t | df) = P(-t < T < t)
+
+    def two_sided(theta: float) -> float:
+        c2 = math.cos(theta) ** 2
+        if df % 2 == 0:
+            term, total = 1.0, 1.0
+            for k in range(2, df - 1, 2):
+                term *= c2 * (k - 1) / k
+                total += term
+            return math.sin(theta) * total
+        if df == 1:
+            return 2.0 * theta / math.pi
+        term = math.cos(theta)
+        total = term
+        for k in range(3, df - 1, 2):
+            term *= c2 * (k - 1) / k
+            total += term
+        return 2.0 / math.pi * (theta + math.sin(theta) * total)
+
+    lo, hi = 0.0, math.pi / 2
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if mid in (lo, hi):
+            break
+        if two_sided(mid) < target:
+            lo = mid
+        else:
+            hi = mid
+    return math.sqrt(df) * math.tan(0.5 * (lo + hi))
 
 
 def _lagged_sum(a, c_full, full_shape):
@@ -1003,7 +1080,7 @@ def measure_auto(image, settings, *, exposure=None, params=None):
         (see :func:`ratio_replicates`), and ``global_means_ratio``: k from the
         plain means of each whole class beyond the margins, for comparison.
     """
-    from pipeline.regions import measure
+    from pipeline.regions import measure_samples
     from pipeline.sun import infer
 
     st = settings
@@ -1028,12 +1105,11 @@ def measure_auto(image, settings, *, exposure=None, params=None):
     if scatter > 0.15:
         warns.append(f"{name}: the edge pairs disagree (robust sd of their ratios {100 * scatter:.0f} %): "
                      "the edges found are not all the same surface in sun and shade; check --plot")
-    # measure() sees the band samples with their clipped ones, so its counts
+    # measure_samples() sees the band cells with their clipped ones, so its counts
     # and its clipped-fraction rule are those of every other region.
-    common = dict(exposure=exposure, clip_threshold=st.clip_threshold,
-                  max_clipped_fraction=st.max_clipped_fraction)
-    lit0 = measure(image, name="lit", mask=seg.lit_band, **common)
-    sh0 = measure(image, name="shadow", mask=seg.shadow_band, **common)
+    common = dict(exposure=exposure, max_clipped_fraction=st.max_clipped_fraction)
+    lit0 = measure_samples(image, smp, name="lit", mask=seg.lit_band, where="lit bands", **common)
+    sh0 = measure_samples(image, smp, name="shadow", mask=seg.shadow_band, where="shadow bands", **common)
     warns.extend(lit0.warnings)
     warns.extend(sh0.warnings)
     _, _, lrgb, srgb = pairs.weighted_means()
@@ -1088,8 +1164,8 @@ def _seg_extra(seg: Segmentation, pairs: PairedBands, global_k: float | None) ->
         "pairs_rejected_outliers": pairs.rejected_outliers,
         "albedo_gradient_per_px": list(pairs.gradient),
         "shadow_fraction": float(seg.shadow.mean()),
-        "lit_band_samples": int(seg.lit_band.sum()),
-        "shadow_band_samples": int(seg.shadow_band.sum()),
+        "lit_band_samples": int(seg.lit_band.sum()) * seg.scale ** 2,
+        "shadow_band_samples": int(seg.shadow_band.sum()) * seg.scale ** 2,
         "samples_excluded": dict(seg.excluded),
         "global_means_ratio": global_k,
     }
@@ -1181,19 +1257,22 @@ def _set_artifacts(sol, value: dict) -> None:
 
 def _auto_region_mask(image, which: str, st):
     """The measurable part of one image of a pair: the requested class if a shadow is
-    found, otherwise every usable sample away from the border and hot spots."""
-    from scipy import ndimage
+    found, otherwise every usable sample away from the border and hot spots.
 
-    from pipeline.luminance import camera_to_luminance, samples
+    Returns the mask, the :class:`Segmentation` (or None), how the region was
+    chosen, and the samples (or cells) the mask is on.
+    """
+    from pipeline.luminance import camera_to_luminance, cell_samples
+    from pipeline.ndi import binary_dilation
 
     opts = _segment_options(st, image)
     try:
-        seg, _ = segment(image, **opts)
+        seg, smp = segment(image, **opts)
         mask = seg.lit_far if which == "lit" else seg.shadow_far
-        return mask, seg, f"{which} class of a detected shadow edge"
+        return mask, seg, f"{which} class of a detected shadow edge", smp
     except RegionError:
         pass
-    s = samples(image, None, clip_threshold=st.clip_threshold)
+    s = cell_samples(image, opts["scale"], clip_threshold=st.clip_threshold)
     h, w = s.shape
     u = s.unit
     border_px = max(8.0, 0.01 * min(image.width, image.height))
@@ -1204,8 +1283,8 @@ def _auto_region_mask(image, which: str, st):
     good = ~(s.clipped | s.floor | s.nonfinite) & np.isfinite(y)
     if good.any():
         hot = y > 4.0 * np.median(y[good])
-        mask &= ~ndimage.binary_dilation(hot, structure=_disk(2))
-    return mask, None, "whole frame less border and hot spots (one light in the frame)"
+        mask &= ~binary_dilation(hot, _disk(2))
+    return mask, None, "whole frame less border and hot spots (one light in the frame)", s
 
 
 def solve_auto_pair(lit_path, shadow_path, settings=None, *, truth: dict | None = None):
@@ -1223,27 +1302,29 @@ def solve_auto_pair(lit_path, shadow_path, settings=None, *, truth: dict | None 
     """
     from pipeline.config import Settings
     from pipeline.exposure import apply_overrides
-    from pipeline.regions import measure
+    from pipeline.regions import measure_samples
     from pipeline.solve import Solution, _reconcile_exposures, compare_with_truth
     from pipeline.sun import infer
 
     st = settings or Settings()
     warns: list[str] = []
-    common = dict(clip_threshold=st.clip_threshold, max_clipped_fraction=st.max_clipped_fraction)
+    common = dict(max_clipped_fraction=st.max_clipped_fraction)
     img = _read(lit_path, st)
     warns.extend(img.warnings)
     params, model = _sun_model(st, img)
     lit_exp = apply_overrides(img.exposure, st.exposure_overrides("lit"))
-    mask, seg_l, how_l = _auto_region_mask(img, "lit", st)
-    lit_pre = measure(img, name="lit", mask=mask, exposure=lit_exp, **common)
+    mask, seg_l, how_l, smp = _auto_region_mask(img, "lit", st)
+    lit_pre = measure_samples(img, smp, name="lit", mask=mask, exposure=lit_exp, where=how_l, **common)
+    del smp
     kinds0, src0, lit_p = img.kind, img.matrix_source, img.path
     img.release()
     img2 = _read(shadow_path, st)
     warns.extend(img2.warnings)
     sh_exp = apply_overrides(img2.exposure, st.exposure_overrides("shadow"))
     lit_exp2, sh_exp2 = _reconcile_exposures(lit_exp, sh_exp, lit_p, img2.path, warns)
-    mask2, seg_s, how_s = _auto_region_mask(img2, "shadow", st)
-    shadow = measure(img2, name="shadow", mask=mask2, exposure=sh_exp2, **common)
+    mask2, seg_s, how_s, smp2 = _auto_region_mask(img2, "shadow", st)
+    shadow = measure_samples(img2, smp2, name="shadow", mask=mask2, exposure=sh_exp2, where=how_s, **common)
+    del smp2
     kinds1, src1 = img2.kind, img2.matrix_source
     img2.release()
     lit = replace(lit_pre, exposure=lit_exp2, mean_luminance=lit_pre.mean_value * lit_exp2.scale,

@@ -137,13 +137,19 @@ def test_darker_material_is_not_read_as_darker_shadow():
     assert abs(segment._global_ratio(seg, smp, img.camera_to_xyz) / k_true - 1) > 0.03
 
 
-def test_coarse_segmentation_scale_measures_on_the_full_grid():
+def test_coarse_segmentation_scale_measures_on_cells():
+    from pipeline.luminance import samples
+
     img, res = _scene(3, occluder="blob", size=(640, 480), texture_amplitude=0.02)
     k_true = res.truth["ratio_lit_shadow"]
+    full = samples(img).rgb.astype(np.float64)
     for scale in (1, 2, 4):
-        seg, _, pairs = _pairs(img, scale=scale)
-        assert seg.shadow.shape == (240, 320)
-        assert seg.scale == scale
+        seg, smp, pairs = _pairs(img, scale=scale)
+        assert seg.shadow.shape == (240 // scale, 320 // scale) == smp.shape
+        assert seg.scale == scale and seg.unit == 2 * scale
+        # Each cell is the exact mean of its samples.
+        ref = full.reshape(240 // scale, scale, 320 // scale, scale, 3).mean(axis=(1, 3))
+        np.testing.assert_allclose(smp.rgb, ref, rtol=1e-6, atol=1e-3)
         assert abs(pairs.ratio / k_true - 1) < 0.02, (scale, pairs.ratio / k_true)
 
 
