@@ -220,11 +220,23 @@ def _num(v) -> float:
 
 
 def read_metadata(path: str | Path) -> dict[str, Any]:
-    """EXIF and DNG tags through exifread: a flat ``{tag name: values}`` dict.
+    """EXIF and DNG tags, a flat ``{tag name: values}`` dict with exifread's names and values.
+
+    A classic TIFF (DNG, TIFF, TIFF-based RAW) is read by
+    :func:`pipeline.tifftags.read_tags`, which returns only the keys in
+    :data:`pipeline.tifftags.KEYS` (the ones sunshade reads), equal to what
+    exifread gives for them, without importing exifread (~10 ms saved).  Anything
+    else, or a file that reader gives up on (damaged, unmodelled layout), goes
+    through exifread, all of whose tags come back; callers read only ``KEYS``.
 
     Unreadable metadata is not an error here (the decoder decides whether the
     file is usable); an empty dict comes back instead.
     """
+    from pipeline.tifftags import read_tags
+
+    fast = read_tags(path)
+    if fast is not None:
+        return fast
     import exifread
     import logging
 
