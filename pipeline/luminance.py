@@ -257,18 +257,23 @@ def cell_samples(image, cell: int, *, clip_threshold: float = 0.98) -> Samples:
         return Samples(rgb=mean.astype(np.float32), clipped=anyc(s.clipped), floor=anyc(s.floor),
                        at_floor=anyc(s.at_floor), nonfinite=anyc(s.nonfinite) | ~np.isfinite(mean).all(axis=2),
                        origin=(0, 0), unit=u * cell)
-    from pipeline.regions import _raw_rejection, _site_block_sums
+    from pipeline.regions import _raw_rejection, _row_halves, _site_block_sums
 
     sub = image.mosaic[:hc * cell * u, :wc * cell * u]
-    sums = _site_block_sums(sub, u, cell)  # (hc, wc, u, u) int64, exact
+    # (hc, wc, u, u) exact integer sums, the two halves of the frame on two threads.
+    sums = np.concatenate(_row_halves(_site_block_sums, sub, cell * u, u, cell, as_float=True), axis=0)
     pattern = image.pattern
     counts = np.bincount(pattern.ravel(), minlength=3)
     n = cell * cell
-    rgb = np.zeros((hc, wc, 3), dtype=np.float64)
+    # Mean of each colour's sites less black, as one (sites x 3) product.
+    coef = np.zeros((u * u, 3))
+    offset = np.zeros(3)
     for i in range(u):
         for j in range(u):
             c = int(pattern[i, j])
-            rgb[..., c] += (sums[..., i, j] - float(image.black[i, j]) * n) / (counts[c] * n)
+            coef[i * u + j, c] = 1.0 / (counts[c] * n)
+            offset[c] -= float(image.black[i, j]) / counts[c]
+    rgb = sums.reshape(hc, wc, u * u) @ coef + offset
     rej = _raw_rejection(image, sub, clip_threshold)
     if rej is None:
         none = np.zeros((hc, wc), dtype=bool)

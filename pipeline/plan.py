@@ -20,8 +20,10 @@ The rules, and why each holds:
   is linearised, with a warning.
 * **sRGB primaries or a RAW camera matrix → no colour-science**; a named
   colourspace, or ``--colour``, loads it (over a second of import here).
-* **No ``--plot`` → no matplotlib**; **no single-image auto-segmentation →
-  no scipy/scikit-image**.
+* **No ``--plot`` → no matplotlib**; the automatic regions need **no
+  scipy/scikit-image** either: their few image operations (:mod:`pipeline.ndi`)
+  are numpy, because importing scipy.ndimage and scikit-image costs more than
+  the whole measurement of a 24 MP frame.
 * **Sun position given (``--sun-zenith``) → no solar-position library**
   (pvlib); a time and a place (flags, config or EXIF) need it.
 * **Segmentation runs on the coarsest grid whose error stays below a
@@ -64,6 +66,11 @@ HEAVY_MODULES = ("rawpy", "exifread", "OpenImageIO", "colour", "scipy", "skimage
 #: Heavy modules another one imports when it is imported (measured: ``import colour``
 #: loads scipy and matplotlib, scikit-image loads scipy).
 IMPLIED_MODULES = {"colour": ("scipy", "matplotlib"), "skimage": ("scipy",)}
+
+#: RAW formats built on classic TIFF, whose tags :mod:`pipeline.tifftags` reads
+#: without exifread (it falls back to exifread for a header it does not model).
+TIFF_RAW_SUFFIXES = frozenset({".dng", ".nef", ".nrw", ".arw", ".srf", ".sr2", ".cr2", ".pef", ".3fr",
+                               ".erf", ".kdc", ".dcr", ".mos", ".iiq", ".tif", ".tiff"})
 
 #: Products a caller may ask for besides the answer itself.
 PRODUCTS = frozenset({"json", "table", "colour", "plot", "time", "masks", "demosaic"})
@@ -321,8 +328,11 @@ def make_plan(inputs, settings=None, *, requested: Iterable[str] = (),
 
     # Decoding.
     if raw:
+        tiff = all(Path(p).suffix.lower() in TIFF_RAW_SUFFIXES for p, k in zip(paths, kinds) if k == "raw")
         add("decode-raw", True, "LibRaw unpacks the CFA mosaic; statistics read it in place (no copy, "
-            "no float frame)", ("rawpy", "exifread"))
+            "no float frame); tags " + ("by the built-in TIFF reader (pipeline.tifftags)" if tiff else
+                                        "by exifread (not a TIFF-structured RAW)"),
+            ("rawpy",) if tiff else ("rawpy", "exifread"))
     else:
         add("decode-raw", False, "no RAW input")
     if rgb:
@@ -366,9 +376,10 @@ def make_plan(inputs, settings=None, *, requested: Iterable[str] = (),
             f"one image without ROIs: lit/shadow found on {grid}"
             + (" (--segment-scale)" if given else
                f" (default: the benchmark's coarsest grid with >= {SEGMENT_MIN_CELLS:,} "
-               "cells: 4 for 24 MP, 2 for 6 MP, 1 below)"),
-            ("scipy", "skimage"))
-        add("regions", True, "the segmented, paired edge bands are measured on the full sample grid")
+               "cells: 4 for 24 MP, 2 for 6 MP, 1 below); numpy only (pipeline.ndi), no scipy or "
+               "scikit-image"))
+        add("regions", True, "the paired edge bands are measured on the same cells: exact cell means "
+                             "from integer block sums of the mosaic, no full-resolution float plane")
     else:
         why = "ROIs given" if has_rois or st.lit_roi or st.shadow_roi else "a LIT SHADOW pair"
         add("segmentation", False, f"{why}: no automatic regions")

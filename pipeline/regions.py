@@ -13,6 +13,7 @@ over blocks, which respects the spatial correlation of texture and noise.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -292,8 +293,12 @@ def _group_sum(a: np.ndarray, b: int, axis: int, dtype) -> np.ndarray:
     return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=axis)
 
 
-def _site_block_sums(sub: np.ndarray, p: int, b: int) -> np.ndarray:
-    """(nby, nbx, p, p) int64: sum of each CFA site over each block of b×b samples."""
+def _site_block_sums(sub: np.ndarray, p: int, b: int, *, as_float: bool = False) -> np.ndarray:
+    """(nby, nbx, p, p) int64: sum of each CFA site over each block of b×b samples.
+
+    ``as_float`` returns the same (exact, integer-valued) sums as float64, for
+    a caller that goes on in floating point.
+    """
     hs, ws = sub.shape[0] // p, sub.shape[1] // p
     # uint32 holds b rows of uint16 exactly for any b < 65537.
     acc = np.uint32 if b <= 65536 else np.uint64
@@ -302,20 +307,44 @@ def _site_block_sums(sub: np.ndarray, p: int, b: int) -> np.ndarray:
     nf = ws // b
     parts = []
     if nf:
-        # The column groups interleave the CFA sites; a float64 product with a 0/1
+        # The column groups interleave the CFA sites; a float product with a 0/1
         # site selector sums them in one BLAS pass (exact: every partial sum is an
-        # integer below 2**53), several times faster than a strided integer reduce.
-        sel = np.zeros((b * p, p))
+        # integer the float type holds), several times faster than a strided integer reduce.
+        # float32 is exact while every sum stays below 2**24 (b <= 16 for uint16
+        # data) and halves the memory traffic of the product.
+        top = np.iinfo(sub.dtype).max if sub.dtype.kind in "ui" else 2 ** 53
+        ft = np.float32 if b * b * float(top) < 2 ** 24 else np.float64
+        sel = np.zeros((b * p, p), dtype=ft)
         for j in range(p):
             sel[j::p, j] = 1.0
-        full = rows[:, :, :nf * b * p].reshape(nby, p, nf, b * p).astype(np.float64) @ sel
-        parts.append(full.astype(np.int64))  # (nby, p, nf, p)
+        full = rows[:, :, :nf * b * p].reshape(nby, p, nf, b * p).astype(ft) @ sel
+        parts.append(full.astype(np.float64 if as_float else np.int64))  # (nby, p, nf, p)
     if nf * b < ws:
-        rest = rows[:, :, nf * b * p:ws * p].reshape(nby, p, ws - nf * b, p).sum(axis=2, keepdims=True,
-                                                                                 dtype=np.int64)
+        rest = rows[:, :, nf * b * p:ws * p].reshape(nby, p, ws - nf * b, p).sum(
+            axis=2, keepdims=True, dtype=np.float64 if as_float else np.int64)
         parts.append(rest)
     blocks = parts[0] if len(parts) == 1 else np.concatenate(parts, axis=2)  # (nby, p, nbx, p)
     return blocks.transpose(0, 2, 1, 3)
+
+
+def _row_halves(fn, a: np.ndarray, step: int, *args, **kwargs) -> list:
+    """``fn`` on the top and bottom halves of ``a`` (split at a multiple of ``step`` rows),
+    on two threads when the array is large: numpy's reductions release the GIL,
+    and the whole-frame passes are the part of a RAW solve that is ours to make fast."""
+    n = a.shape[0] // step
+    if a.size < 4_000_000 or n < 2 or (os.cpu_count() or 1) < 2:
+        return [fn(a, *args, **kwargs)]
+    cut = (n // 2) * step
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(2) as ex:
+        parts = [ex.submit(fn, a[:cut], *args, **kwargs), ex.submit(fn, a[cut:], *args, **kwargs)]
+        return [f.result() for f in parts]
+
+
+def _max_min(a: np.ndarray) -> tuple[int, int]:
+    parts = _row_halves(lambda x: (int(x.max()), int(x.min())), a, 1)
+    return max(p[0] for p in parts), min(p[1] for p in parts)
 
 
 def _raw_rejection(image, sub: np.ndarray, clip_threshold: float):
@@ -330,8 +359,7 @@ def _raw_rejection(image, sub: np.ndarray, clip_threshold: float):
     white = float(image.white)
     thr = [[math.ceil(float(image.black[i, j]) + clip_threshold * (white - float(image.black[i, j])))
             for j in range(p)] for i in range(p)]
-    hi = int(sub.max())
-    lo = int(sub.min())
+    hi, lo = _max_min(sub)
     may_clip = hi >= min(min(r) for r in thr)
     may_floor = lo == 0
     if not (may_clip or may_floor):

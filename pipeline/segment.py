@@ -217,6 +217,19 @@ class PairedBands:
 
 # --------------------------------------------------------------------------- helpers
 
+def _median(a) -> float:
+    """Median of finite values by partition (np.median imports numpy.ma, ~15 ms, for its NaN check)."""
+    a = np.asarray(a).ravel()
+    n = a.size
+    if n == 0:
+        return math.nan
+    k = n // 2
+    if n % 2:
+        return float(np.partition(a, k)[k])
+    p = np.partition(a, (k - 1, k))
+    return 0.5 * (float(p[k - 1]) + float(p[k]))
+
+
 def _disk(radius: int) -> np.ndarray:
     from pipeline.ndi import disk
 
@@ -241,7 +254,7 @@ def _edge_profile(y, used, signed_px, unit, reach_px):
         a0, a1 = starts[j], starts[j + 1]
         if a1 - a0 >= 8:
             centres.append((b + 0.5) * step)
-            meds.append(float(np.median(v_s[a0:a1])))
+            meds.append(float(_median(v_s[a0:a1])))
     if len(centres) < 6:
         return None
     centres, meds = np.array(centres), np.array(meds)
@@ -249,7 +262,7 @@ def _edge_profile(y, used, signed_px, unit, reach_px):
     far_lit = centres >= reach_px / 2
     if not far_sh.any() or not far_lit.any():
         return None
-    lo, hi = np.median(meds[far_sh]), np.median(meds[far_lit])
+    lo, hi = _median(meds[far_sh]), _median(meds[far_lit])
     if not hi > lo:
         return None
     return centres, (meds - lo) / (hi - lo)
@@ -384,7 +397,7 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
         d_fill, idx = ndi.distance_transform(~ok, max_distance=8.0, return_indices=True)
         near = np.isfinite(d_fill)
         filled = np.where(near, mean_b[np.maximum(idx[0], 0), np.maximum(idx[1], 0)],
-                          float(np.median(mean_b[ok])))
+                          float(_median(mean_b[ok])))
     else:
         filled = mean_b
     ys = ndi.gaussian_filter(filled, smooth) if smooth > 0 else filled
@@ -423,8 +436,8 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
     sh = ndi.remove_small_holes(sh, max_size=min_cells - 1)
     n_sh, n_lit = int((sh & usable).sum()), int((~sh & usable).sum())
     n_us = int(usable.sum())
-    med_sh = float(np.median(logy[sh & usable])) if n_sh else -math.inf
-    med_lit = float(np.median(logy[~sh & usable])) if n_lit else math.inf
+    med_sh = float(_median(logy[sh & usable])) if n_sh else -math.inf
+    med_lit = float(_median(logy[~sh & usable])) if n_lit else math.inf
     contrast = 10 ** (med_lit - med_sh) if n_sh and n_lit else math.inf
 
     if n_sh < min_region_fraction * n_us or n_sh == 0:
@@ -462,13 +475,25 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
     cap = max(128.0, 16.0 * u)
 
     def distances(max_px):
-        d_l, i_l = ndi.distance_transform(lit_cls, sampling=u, max_distance=max_px, return_indices=True)
-        d_s, i_s = ndi.distance_transform(sh_core, sampling=u, max_distance=max_px, return_indices=True)
+        def edt(mask):
+            return ndi.distance_transform(mask, sampling=u, max_distance=max_px, return_indices=True)
+
+        if lit_cls.size >= 100_000 and (os.cpu_count() or 1) >= 2:
+            # Two independent transforms of whole-grid numpy passes: two threads.
+            from concurrent.futures import ThreadPoolExecutor
+
+            with ThreadPoolExecutor(2) as ex:
+                fl, fs = ex.submit(edt, lit_cls), ex.submit(edt, sh_core)
+                (d_l, i_l), (d_s, i_s) = fl.result(), fs.result()
+        else:
+            (d_l, i_l), (d_s, i_s) = edt(lit_cls), edt(sh_core)
         return d_l, i_l, d_s, i_s
 
-    reach_d = cap + u
+    reach0 = max(16.0, 8.0 * u)
+    # One doubling of the reach (the usual case) is covered from the start.
+    reach_d = (min(2 * reach0, cap) + u if penumbra_margin_px is None
+               else float(penumbra_margin_px) + band_px + u)
     d_lit, i_lit, d_sh, i_sh = distances(reach_d)
-    signed = np.where(lit_cls, d_lit, np.where(sh_core, -d_sh, 0.0))
 
     border = np.ones((h, w), dtype=bool)
     bs = bc
@@ -481,13 +506,25 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
     width = None
     profile = ()
     if penumbra_margin_px is None:
-        reach = max(16.0, 8.0 * u)
-        # Beyond ~128 px (or 16 cells) the profile is that of other edges in
-        # the scene, not of this penumbra.
-        limit = max(min(float(d_lit.max()), float(d_sh.max()), cap), reach)
+        reach = reach0
         pad = 2.0 * u  # the segmented edge's own jitter
         crossings = None
+
+        def reach_limit():
+            # Beyond ~128 px (or 16 cells) the profile is that of other edges in
+            # the scene, not of this penumbra; a thin shadow ends it sooner.
+            # (A distance beyond the bounded transform reads inf: it is more
+            # than the reach, which is all the loop below needs to know.)
+            return max(min(float(d_lit.max()), float(d_sh.max()), cap), reach0)
+
+        limit = reach_limit()
         while True:
+            if reach + u > reach_d:
+                reach_d = reach + u
+                d_lit, i_lit, d_sh, i_sh = distances(reach_d)
+                limit = reach_limit()
+                reach = min(reach, limit)
+            signed = np.where(lit_cls, d_lit, np.where(sh_core, -d_sh, 0.0))
             prof = _edge_profile(y, used & measurable & (lit_cls | sh_core), signed, u, reach)
             if prof is None:
                 break
@@ -585,14 +622,19 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
     return seg, s
 
 
-def albedo_trend(seg: Segmentation, samples, camera_to_xyz, *, max_samples: int = 200_000) -> np.ndarray:
+def albedo_trend(seg: Segmentation, samples, camera_to_xyz) -> np.ndarray:
     """Plane fitted to ln L over both classes with a class offset: the frame's albedo gradient.
 
     ``ln L = a + gx x + gy y + Δ [shadow]`` by least squares over the usable
-    samples of both classes beyond the penumbra margin (every n-th sample,
-    at most ``max_samples``).  The light is uniform within each class, so the
-    common slope is the surface's; it is what the two bands of a pair,
-    ``2 (margin + band / 2)`` apart, would otherwise see as darker shadow.
+    cells of both classes beyond the penumbra margin.  The light is uniform
+    within each class, so the common slope is the surface's; it is what the
+    two bands of a pair, ``2 (margin + band / 2)`` apart, would otherwise see
+    as darker shadow.
+
+    The normal equations are assembled from row and column marginals of the
+    grid (x depends on the column only, y on the row only), so no design
+    matrix is built; the coordinates are centred first, which keeps the 4 × 4
+    system well conditioned.
 
     Returns
     -------
@@ -604,18 +646,36 @@ def albedo_trend(seg: Segmentation, samples, camera_to_xyz, *, max_samples: int 
     used = ~(samples.clipped | samples.floor | samples.nonfinite)
     y = camera_to_luminance(samples.rgb, np.asarray(camera_to_xyz, dtype=np.float32))
     sel = (seg.lit_far | seg.shadow_far) & used & (y > 0)
-    rows, cols = np.nonzero(sel)
-    step = max(1, rows.size // max_samples)
-    rows, cols = rows[::step], cols[::step]
-    if rows.size < 100:
+    n = int(sel.sum())
+    if n < 100:
         return np.zeros(2)
     u = seg.unit
-    xs = (cols + 0.5) * u
-    ys = (rows + 0.5) * u
-    xs -= xs.mean()
-    ys -= ys.mean()
-    a = np.column_stack([np.ones_like(xs), xs, ys, seg.shadow_far[rows, cols].astype(np.float64)])
-    coef, *_ = np.linalg.lstsq(a, np.log(y[rows, cols].astype(np.float64)), rcond=None)
+    h, w = sel.shape
+    m = sel.astype(np.float64)
+    sh = (seg.shadow_far & sel).astype(np.float64)
+    ly = np.log(np.where(sel, y, 1.0).astype(np.float64)) * m
+    col_m, row_m = m.sum(axis=0), m.sum(axis=1)
+    xc = (np.arange(w) + 0.5) * u
+    yc = (np.arange(h) + 0.5) * u
+    xc -= (col_m @ xc) / n
+    yc -= (row_m @ yc) / n
+    col_s, row_s = sh.sum(axis=0), sh.sum(axis=1)
+    ns = float(col_s.sum())
+    sx, sy = col_m @ xc, row_m @ yc
+    sxx, syy = col_m @ (xc * xc), row_m @ (yc * yc)
+    sxy = yc @ (m @ xc)
+    sxs, sys_ = col_s @ xc, row_s @ yc
+    ata = np.array([[n, sx, sy, ns],
+                    [sx, sxx, sxy, sxs],
+                    [sy, sxy, syy, sys_],
+                    [ns, sxs, sys_, ns]], dtype=np.float64)
+    rhs = np.array([ly.sum(), ly.sum(axis=0) @ xc, ly.sum(axis=1) @ yc, float((ly * sh).sum())])
+    norm = np.sqrt(np.diag(ata))
+    norm[norm == 0] = 1.0
+    try:
+        coef = np.linalg.solve(ata / np.outer(norm, norm), rhs / norm) / norm
+    except np.linalg.LinAlgError:  # one class only, or a single row or column of cells
+        coef = np.linalg.lstsq(ata, rhs, rcond=None)[0]
     return coef[1:3]
 
 
@@ -686,8 +746,8 @@ def paired_bands(seg: Segmentation, samples, camera_to_xyz, *, detrend: bool = T
     good = (lmean > 0) & (smean > 0)
     lr = np.log(np.where(good, lmean, 1.0) / np.where(good, smean, 1.0))
     if good.sum() >= 5:
-        med = np.median(lr[good])
-        mad = 1.4826 * np.median(np.abs(lr[good] - med))
+        med = _median(lr[good])
+        mad = 1.4826 * _median(np.abs(lr[good] - med))
         # The floor keeps a noise-free scene (MAD near 0) from rejecting pairs
         # that differ only by rounding.
         tol = 5.0 * max(mad, 1e-3)
@@ -849,6 +909,22 @@ def student_t_quantile(q: float, df: int) -> float:
     return math.sqrt(df) * math.tan(0.5 * (lo + hi))
 
 
+def _fft_size(n: int) -> int:
+    """Smallest 2^a 3^b 5^c >= n."""
+    best = 1 << max(int(n) - 1, 0).bit_length()
+    p5 = 1
+    while p5 < best:
+        p35 = p5
+        while p35 < best:
+            m = p35
+            while m < n:
+                m *= 2
+            best = min(best, m)
+            p35 *= 3
+        p5 *= 5
+    return best
+
+
 def _lagged_sum(a, c_full, full_shape):
     """Σ_d autocorr(a)(d) · C(d) for a small window ``a`` and a covariance on a larger FFT grid."""
     hh, ww = a.shape
@@ -905,19 +981,22 @@ def texture_variance(seg: Segmentation, samples, camera_to_xyz, pairs: PairedBan
         keep = (rows < hb * b) & (cols < wb * b)
         return rows[keep], cols[keep], (rows[keep] // b) * wb + cols[keep] // b
 
-    rows, cols, cid = cells(seg.lit_far & used)
-    y = camera_to_luminance(samples.rgb[rows, cols].astype(np.float64), np.asarray(camera_to_xyz, float))
-    pos = y > 0
-    rows, cols, cid, y = rows[pos], cols[pos], cid[pos], y[pos]
-    if y.size < 100:
+    # Whole-grid arithmetic and reshape sums (no index lists of the lit area).
+    y = camera_to_luminance(samples.rgb.astype(np.float64), np.asarray(camera_to_xyz, float))
+    sel = seg.lit_far & used & (y > 0)
+    n_sel = int(sel.sum())
+    if n_sel < 100:
         return {"total": 0.0, "within": 0.0, "between": 0.0, "cell": b}
-    x = np.log(y) - (gx * ((cols + 0.5) * u - cx) + gy * ((rows + 0.5) * u - cy))
-    x -= x.mean()
-    m = np.bincount(cid, minlength=hb * wb).reshape(hb, wb).astype(np.float64)
-    xs = np.bincount(cid, weights=x, minlength=hb * wb).reshape(hb, wb)
+    plane = gx * ((np.arange(w) + 0.5) * u - cx)[None, :] + gy * ((np.arange(h) + 0.5) * u - cy)[:, None]
+    x = np.where(sel, np.log(np.where(sel, y, 1.0)) - plane, 0.0)
+    x = np.where(sel, x - x.sum() / n_sel, 0.0)
+    m = sel[:hb * b, :wb * b].reshape(hb, b, wb, b).sum(axis=(1, 3), dtype=np.float64)
+    xs = x[:hb * b, :wb * b].reshape(hb, b, wb, b).sum(axis=(1, 3))
     occupied = m > 0
     xb = np.where(occupied, xs / np.maximum(m, 1), 0.0)
-    shape = (2 * hb, 2 * wb)
+    # Any size >= 2n - 1 gives the linear (not circular) correlation; a
+    # 5-smooth one keeps pocketfft off its slow prime-length path.
+    shape = (_fft_size(2 * hb), _fft_size(2 * wb))
     fx = np.fft.rfft2(xb, s=shape)
     fm = np.fft.rfft2(occupied.astype(np.float64), s=shape)
     num = np.fft.irfft2(fx * np.conj(fx), s=shape)
@@ -943,18 +1022,21 @@ def texture_variance(seg: Segmentation, samples, camera_to_xyz, pairs: PairedBan
     cb = np.concatenate([p[1] for p in per_pair])
     pb = np.concatenate([p[2] for p in per_pair])
     ob = np.concatenate([p[3] for p in per_pair])
-    order = np.argsort(pb, kind="stable")
-    rb, cb, pb, ob = rb[order], cb[order], pb[order], ob[order]
-    bounds = np.searchsorted(pb, np.arange(pairs.n + 1))
-    within = 0.0
-    for j in range(pairs.n):
-        a0, a1 = bounds[j], bounds[j + 1]
-        if a1 == a0:
-            continue
-        r0, c0 = rb[a0:a1].min(), cb[a0:a1].min()
-        win = np.zeros((rb[a0:a1].max() - r0 + 1, cb[a0:a1].max() - c0 + 1))
-        np.add.at(win, (rb[a0:a1] - r0, cb[a0:a1] - c0), ob[a0:a1])
-        within += _lagged_sum(win, cov, shape)
+    # Each pair with itself: sum over its cells of W_a W_b C(a - b), on the
+    # weights aggregated per (pair, covariance cell) — a few cells per pair.
+    key, inv = np.unique((pb * hb + rb) * wb + cb, return_inverse=True)
+    wk = np.bincount(inv.ravel(), weights=ob, minlength=key.size)
+    pk, rem = np.divmod(key, hb * wb)
+    rk, ck = np.divmod(rem, wb)
+    starts = np.searchsorted(pk, np.arange(pairs.n + 1))
+    size = np.diff(starts)
+    n_of = size[pk]  # cells in the pair of each cell
+    i = np.repeat(np.arange(key.size), n_of)
+    offs = np.arange(i.size) - np.repeat(np.cumsum(n_of) - n_of, n_of)
+    j = starts[pk][i] + offs
+    lag_r = (rk[i] - rk[j]) % shape[0]
+    lag_c = (ck[i] - ck[j]) % shape[1]
+    within = float(np.sum(wk[i] * wk[j] * cov[lag_r, lag_c]))
     return {"total": total, "within": within, "between": max(total - within, 0.0), "cell": b}
 
 
@@ -1101,7 +1183,7 @@ def measure_auto(image, settings, *, exposure=None, params=None):
                      "these look like material edges or a very soft shadow, not one surface in sun "
                      "and shade; check --plot, or give --penumbra-margin or ROIs")
     lr = np.log(pairs.lit_mean / pairs.shadow_mean)
-    scatter = 1.4826 * float(np.median(np.abs(lr - np.median(lr)))) if lr.size >= 3 else 0.0
+    scatter = 1.4826 * float(_median(np.abs(lr - _median(lr)))) if lr.size >= 3 else 0.0
     if scatter > 0.15:
         warns.append(f"{name}: the edge pairs disagree (robust sd of their ratios {100 * scatter:.0f} %): "
                      "the edges found are not all the same surface in sun and shade; check --plot")
@@ -1138,10 +1220,13 @@ def _global_ratio(seg, smp, camera_to_xyz) -> float:
     from pipeline.luminance import camera_to_luminance
 
     used = ~(smp.clipped | smp.floor | smp.nonfinite)
-    m = np.asarray(camera_to_xyz, dtype=np.float64)
-    lrgb = smp.rgb[seg.lit_far & used].astype(np.float64).mean(axis=0)
-    srgb = smp.rgb[seg.shadow_far & used].astype(np.float64).mean(axis=0)
-    return float(camera_to_luminance(lrgb, m) / camera_to_luminance(srgb, m))
+    # Y is linear in RGB: the ratio of mean Y is that of Y of the mean RGB.
+    y = camera_to_luminance(smp.rgb, np.asarray(camera_to_xyz, dtype=np.float32))
+
+    def mean(mask):
+        return float(np.sum(y[mask & used], dtype=np.float64)) / max(int((mask & used).sum()), 1)
+
+    return mean(seg.lit_far) / mean(seg.shadow_far)
 
 
 def _seg_extra(seg: Segmentation, pairs: PairedBands, global_k: float | None) -> dict:
@@ -1282,7 +1367,7 @@ def _auto_region_mask(image, which: str, st):
     y = camera_to_luminance(s.rgb, image.camera_to_xyz.astype(np.float32))
     good = ~(s.clipped | s.floor | s.nonfinite) & np.isfinite(y)
     if good.any():
-        hot = y > 4.0 * np.median(y[good])
+        hot = y > 4.0 * _median(y[good])
         mask &= ~binary_dilation(hot, _disk(2))
     return mask, None, "whole frame less border and hot spots (one light in the frame)", s
 

@@ -93,7 +93,10 @@ def test_plan_raw_pair():
     assert "whole frame" in p.stage("regions").reason
     assert p.runs("solar-position") is None  # depends on the files' EXIF time and GPS
     assert {"OpenImageIO", "colour", "matplotlib", "scipy", "skimage"} <= p.modules_skipped
-    assert {"rawpy", "exifread"} <= p.modules_needed
+    assert "rawpy" in p.modules_needed
+    # DNG tags come from the built-in TIFF reader; exifread only for other RAW containers.
+    assert "exifread" in p.modules_skipped and "tifftags" in p.stage("decode-raw").reason
+    assert "exifread" in _plan(["lit.cr3", "shadow.cr3"]).modules_needed
     assert p.as_dict()["stages"][0]["name"] == "decode-raw"
 
 
@@ -113,7 +116,8 @@ def test_plan_single_raw_auto_segments_on_the_default_grid():
     # Before the header is read the frame size is unknown: the grid is chosen per frame.
     assert p.segment_scale is None and "coarsest grid" in p.stage("segmentation").reason
     assert _plan(["frame.dng"], segment_scale=2).segment_scale == 2
-    assert {"scipy", "skimage"} <= p.modules_needed
+    # The segmentation is numpy only: scipy and scikit-image cost more to import than it takes.
+    assert {"scipy", "skimage"} <= p.modules_skipped
     assert p.runs("demosaic") is False
 
 
@@ -176,7 +180,9 @@ def test_plan_metadata_decides_the_solar_position():
 
 def test_unexpected_modules_reports_a_violation():
     p = _plan(["lit.dng", "shadow.dng"])
-    assert p.unexpected_modules(["numpy", "rawpy", "exifread"]) == []
+    assert p.unexpected_modules(["numpy", "rawpy"]) == []
+    assert p.unexpected_modules(["numpy", "rawpy", "exifread"]) == ["exifread"]
+    assert _plan(["lit.cr3", "shadow.cr3"]).unexpected_modules(["numpy", "rawpy", "exifread"]) == []
     assert p.unexpected_modules(["numpy", "colour.models", "matplotlib.pyplot"]) == ["colour", "matplotlib"]
 
 
@@ -257,7 +263,7 @@ def test_single_auto_follows_the_plan(scenes):
     plan = make_plan([scenes / "single" / "frame.dng"], Settings(), requested={"json"})
     assert plan.runs("segmentation")
     assert plan.unexpected_modules(mods) == []
-    assert "matplotlib" not in mods and "colour" not in mods
+    assert not mods & {"matplotlib", "colour", "scipy", "skimage", "OpenImageIO"}, sorted(mods)
 
 
 def test_explain_prints_the_plan_and_reads_no_pixels(scenes):
@@ -482,3 +488,24 @@ def test_decoded_mosaic_is_read_in_place(scenes):
     assert int(img.mosaic.sum(dtype=np.int64)) == before
     img.release()
     assert img.mosaic is None
+
+
+@pytest.mark.parametrize("p", [2, 6])
+@pytest.mark.parametrize("b", [1, 3, 4, 16, 17, 150])
+def test_site_block_sums_are_exact_near_full_scale(p, b):
+    """The BLAS product that sums the interleaved sites is exact, in float32 (b <= 16) and float64."""
+    from pipeline.regions import _site_block_sums
+
+    rng = np.random.default_rng(b * 10 + p)
+    m = rng.integers(60000, 65536, size=(p * 37 + 1, p * 53 + 3)).astype(np.uint16)
+    hs, ws = m.shape[0] // p, m.shape[1] // p
+    ref = np.zeros((-(-hs // b), -(-ws // b), p, p), dtype=np.int64)
+    for i in range(p):
+        for j in range(p):
+            site = m[i::p, j::p][:hs, :ws].astype(np.int64)
+            for bi in range(ref.shape[0]):
+                for bj in range(ref.shape[1]):
+                    ref[bi, bj, i, j] = site[bi * b:(bi + 1) * b, bj * b:(bj + 1) * b].sum()
+    out = _site_block_sums(m, p, b)
+    assert out.dtype == np.int64
+    np.testing.assert_array_equal(out, ref)

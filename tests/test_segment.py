@@ -412,3 +412,23 @@ def test_real_walkway_photo_is_measured_with_honest_warnings():
     assert seg["class_contrast"] > 2 and seg["pairs"] >= 2
     # Mural, gravel and paving edges are not one surface in sun and shade: the tool says so.
     assert any("material edges" in w or "disagree" in w for w in sol.warnings)
+
+
+@pytest.mark.parametrize("scale", [1, 2])
+def test_albedo_trend_equals_least_squares_on_the_cells(scale):
+    """The marginal-sum normal equations give the least-squares plane (to 1e-10)."""
+    from pipeline import segment
+    from pipeline.luminance import camera_to_luminance
+
+    img, _ = _scene(6, occluder="edge", size=(640, 480), texture_amplitude=0.05, albedo_gradient=0.6)
+    seg, smp, _ = _pairs(img, scale=scale)
+    g = segment.albedo_trend(seg, smp, img.camera_to_xyz)
+    used = ~(smp.clipped | smp.floor | smp.nonfinite)
+    y = camera_to_luminance(smp.rgb, np.asarray(img.camera_to_xyz, dtype=np.float32))
+    rows, cols = np.nonzero((seg.lit_far | seg.shadow_far) & used & (y > 0))
+    xs, ys = (cols + 0.5) * seg.unit, (rows + 0.5) * seg.unit
+    a = np.column_stack([np.ones_like(xs), xs - xs.mean(), ys - ys.mean(),
+                         seg.shadow_far[rows, cols].astype(float)])
+    ref = np.linalg.lstsq(a, np.log(y[rows, cols].astype(float)), rcond=None)[0][1:3]
+    assert abs(ref[0]) > 1e-4  # the scene has a gradient to find
+    np.testing.assert_allclose(g, ref, rtol=1e-10)
