@@ -257,15 +257,14 @@ def cell_samples(image, cell: int, *, clip_threshold: float = 0.98) -> Samples:
         return Samples(rgb=mean.astype(np.float32), clipped=anyc(s.clipped), floor=anyc(s.floor),
                        at_floor=anyc(s.at_floor), nonfinite=anyc(s.nonfinite) | ~np.isfinite(mean).all(axis=2),
                        origin=(0, 0), unit=u * cell)
-    from pipeline.regions import _raw_rejection, _row_halves, _site_block_sums
+    from pipeline.regions import _raw_rejection, _site_block_sums_rows
 
     sub = image.mosaic[:hc * cell * u, :wc * cell * u]
-    # (hc, wc, u, u) exact integer sums, the two halves of the frame on two threads.
-    sums = np.concatenate(_row_halves(_site_block_sums, sub, cell * u, u, cell, as_float=True), axis=0)
     pattern = image.pattern
     counts = np.bincount(pattern.ravel(), minlength=3)
     n = cell * cell
-    # Mean of each colour's sites less black, as one (sites x 3) product.
+    # Mean of each colour's sites less black, as one (sites x 3) product per
+    # chunk of exact integer sums, while the chunk is in cache.
     coef = np.zeros((u * u, 3))
     offset = np.zeros(3)
     for i in range(u):
@@ -273,12 +272,20 @@ def cell_samples(image, cell: int, *, clip_threshold: float = 0.98) -> Samples:
             c = int(pattern[i, j])
             coef[i * u + j, c] = 1.0 / (counts[c] * n)
             offset[c] -= float(image.black[i, j]) / counts[c]
-    rgb = sums.reshape(hc, wc, u * u) @ coef + offset
-    rej = _raw_rejection(image, sub, clip_threshold)
+    rgb = np.empty((hc, wc, 3), dtype=np.float32)
+
+    def colours(r0, r1, sums):
+        flat = sums.transpose(0, 2, 1, 3).reshape((r1 - r0) * wc, u * u)
+        rgb[r0:r1] = (flat @ coef + offset).reshape(r1 - r0, wc, 3)
+
+    extrema: list = []
+    _site_block_sums_rows(sub, u, cell, each=colours, extrema=extrema)
+    hi_lo = (max(e[0] for e in extrema), min(e[1] for e in extrema))
+    rej = _raw_rejection(image, sub, clip_threshold, hi_lo=hi_lo)
     if rej is None:
         none = np.zeros((hc, wc), dtype=bool)
         clipped = floor = at_floor = none
     else:
         clipped, floor, at_floor = (m.reshape(hc, cell, wc, cell).any(axis=(1, 3)) for m in rej)
-    return Samples(rgb=rgb.astype(np.float32), clipped=clipped, floor=floor, at_floor=at_floor,
+    return Samples(rgb=rgb, clipped=clipped, floor=floor, at_floor=at_floor,
                    nonfinite=np.zeros((hc, wc), dtype=bool), origin=(0, 0), unit=u * cell)

@@ -13,11 +13,11 @@ over blocks, which respects the spatial correlation of texture and noise.
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from pipeline.concurrency import parallel as _parallel, threads as _threads
 from pipeline.errors import RegionError
 from pipeline.exposure import Exposure
 
@@ -297,34 +297,72 @@ def _site_block_sums(sub: np.ndarray, p: int, b: int, *, as_float: bool = False)
     """(nby, nbx, p, p) int64: sum of each CFA site over each block of b×b samples.
 
     ``as_float`` returns the same (exact, integer-valued) sums as float64, for
-    a caller that goes on in floating point.
+    a caller that goes on in floating point.  The last block row and column
+    may be short.
+    """
+    blocks = _site_block_sums_rows(sub, p, b).transpose(0, 2, 1, 3)
+    return blocks if as_float else blocks.astype(np.int64)
+
+
+def _site_block_sums_rows(sub: np.ndarray, p: int, b: int, *, each=None,
+                          extrema: list | None = None) -> np.ndarray | None:
+    """:func:`_site_block_sums` in its computed layout, (nby, p, nbx, p) float64:
+    ``[:, i, :, j]`` is site (i, j), a strided view (no transposed copy).
+
+    ``each(r0, r1, sums)``, if given, receives each chunk of block rows
+    r0..r1 as it is computed, (r1 - r0, p, nbx, p), while it is still in
+    cache, and nothing is returned.  ``extrema``, if given, is a list that
+    gets the (max, min) of each chunk of the mosaic, read while it is in cache
+    (for :func:`_raw_rejection`).
     """
     hs, ws = sub.shape[0] // p, sub.shape[1] // p
+    nby, nbx = -(-hs // b), -(-ws // b)
+    nfx = ws // b
     # uint32 holds b rows of uint16 exactly for any b < 65537.
     acc = np.uint32 if b <= 65536 else np.uint64
-    rows = _group_sum(sub[:hs * p].reshape(hs, p, sub.shape[1]), b, 0, acc)  # (nby, p, w)
-    nby = rows.shape[0]
-    nf = ws // b
-    parts = []
-    if nf:
-        # The column groups interleave the CFA sites; a float product with a 0/1
-        # site selector sums them in one BLAS pass (exact: every partial sum is an
-        # integer the float type holds), several times faster than a strided integer reduce.
-        # float32 is exact while every sum stays below 2**24 (b <= 16 for uint16
-        # data) and halves the memory traffic of the product.
-        top = np.iinfo(sub.dtype).max if sub.dtype.kind in "ui" else 2 ** 53
-        ft = np.float32 if b * b * float(top) < 2 ** 24 else np.float64
-        sel = np.zeros((b * p, p), dtype=ft)
-        for j in range(p):
-            sel[j::p, j] = 1.0
-        full = rows[:, :, :nf * b * p].reshape(nby, p, nf, b * p).astype(ft) @ sel
-        parts.append(full.astype(np.float64 if as_float else np.int64))  # (nby, p, nf, p)
-    if nf * b < ws:
-        rest = rows[:, :, nf * b * p:ws * p].reshape(nby, p, ws - nf * b, p).sum(
-            axis=2, keepdims=True, dtype=np.float64 if as_float else np.int64)
-        parts.append(rest)
-    blocks = parts[0] if len(parts) == 1 else np.concatenate(parts, axis=2)  # (nby, p, nbx, p)
-    return blocks.transpose(0, 2, 1, 3)
+    # The column groups interleave the CFA sites; a float product with a 0/1 site
+    # selector sums them in one BLAS pass, several times faster than a strided
+    # integer reduce.  float32 is exact while every sum stays below 2**24 (b <= 16
+    # for uint16 data) and halves the memory traffic; float64 otherwise (exact
+    # below 2**53).
+    top = np.iinfo(sub.dtype).max if sub.dtype.kind in "ui" else 2 ** 53
+    ft = np.float32 if b * b * float(top) < 2 ** 24 else np.float64
+    sel = np.zeros((b * p, p), dtype=ft)
+    for j in range(p):
+        sel[j::p, j] = 1.0
+    out = np.empty((nby, p, nbx, p), dtype=np.float64) if each is None else None
+
+    def block_rows(r0: int, r1: int) -> None:
+        # Sample rows r0*b .. min(r1*b, hs): whole blocks, or the short last one.
+        s0, s1 = r0 * b, min(r1 * b, hs)
+        n = r1 - r0
+        part = sub[s0 * p:s1 * p]
+        k = (s1 - s0) // n  # sample rows per block in this chunk
+        rows = part.reshape(n, k, p, part.shape[1]).sum(axis=1, dtype=acc)  # (n, p, w)
+        if extrema is not None:
+            extrema.append((int(part.max()), int(part.min())))  # list.append is atomic
+        dst = out[r0:r1] if each is None else np.empty((n, p, nbx, p))
+        if nfx:
+            dst[:, :, :nfx, :] = rows[:, :, :nfx * b * p].reshape(n, p, nfx, b * p).astype(ft) @ sel
+        if nfx < nbx:
+            dst[:, :, nfx, :] = rows[:, :, nfx * b * p:ws * p].reshape(n, p, ws - nfx * b, p).sum(
+                axis=2, dtype=np.float64)
+        if each is not None:
+            each(r0, r1, dst)
+
+    # Chunks of about a million values stay in cache; on two threads when the
+    # frame is large (numpy's loops release the GIL).
+    nfy = hs // b
+    step = max(1, 1_000_000 // max(b * p * sub.shape[1], 1))
+    chunks = [(r, min(r + step, nfy)) for r in range(0, nfy, step)]
+    if nfy < nby:
+        chunks.append((nfy, nby))
+    if sub.size >= 4_000_000 and len(chunks) >= 2 and _threads() >= 2:
+        _parallel(*(lambda cs=chunks[k::2]: [block_rows(*c) for c in cs] for k in range(2)))
+    else:
+        for c in chunks:
+            block_rows(*c)
+    return out
 
 
 def _row_halves(fn, a: np.ndarray, step: int, *args, **kwargs) -> list:
@@ -332,14 +370,10 @@ def _row_halves(fn, a: np.ndarray, step: int, *args, **kwargs) -> list:
     on two threads when the array is large: numpy's reductions release the GIL,
     and the whole-frame passes are the part of a RAW solve that is ours to make fast."""
     n = a.shape[0] // step
-    if a.size < 4_000_000 or n < 2 or (os.cpu_count() or 1) < 2:
+    if a.size < 4_000_000 or n < 2 or _threads() < 2:
         return [fn(a, *args, **kwargs)]
     cut = (n // 2) * step
-    from concurrent.futures import ThreadPoolExecutor
-
-    with ThreadPoolExecutor(2) as ex:
-        parts = [ex.submit(fn, a[:cut], *args, **kwargs), ex.submit(fn, a[cut:], *args, **kwargs)]
-        return [f.result() for f in parts]
+    return _parallel(lambda: fn(a[:cut], *args, **kwargs), lambda: fn(a[cut:], *args, **kwargs))
 
 
 def _max_min(a: np.ndarray) -> tuple[int, int]:
@@ -347,19 +381,20 @@ def _max_min(a: np.ndarray) -> tuple[int, int]:
     return max(p[0] for p in parts), min(p[1] for p in parts)
 
 
-def _raw_rejection(image, sub: np.ndarray, clip_threshold: float):
+def _raw_rejection(image, sub: np.ndarray, clip_threshold: float, *, hi_lo=None):
     """Per-sample clipped / floor / at-floor masks, or None when no sample can be rejected.
 
     A site is clipped at or above ``black + clip_threshold · (white − black)``;
     raw values are integers, so the comparison is made against the ceiling of
     that level, exactly as the float comparison of :func:`pipeline.luminance.samples`.
+    ``hi_lo`` is the (max, min) of ``sub`` when the caller has it already.
     """
     p = image.unit
     hs, ws = sub.shape[0] // p, sub.shape[1] // p
     white = float(image.white)
     thr = [[math.ceil(float(image.black[i, j]) + clip_threshold * (white - float(image.black[i, j])))
             for j in range(p)] for i in range(p)]
-    hi, lo = _max_min(sub)
+    hi, lo = _max_min(sub) if hi_lo is None else hi_lo
     may_clip = hi >= min(min(r) for r in thr)
     may_floor = lo == 0
     if not (may_clip or may_floor):

@@ -62,6 +62,7 @@ __all__ = [
     "pair_blocks",
     "bootstrap_pairs",
     "student_t_quantile",
+    "texture_covariance",
     "texture_variance",
     "ratio_replicates",
     "measure_auto",
@@ -268,6 +269,48 @@ def _edge_profile(y, used, signed_px, unit, reach_px):
     return centres, (meds - lo) / (hi - lo)
 
 
+def _edt_near_edges(mask: np.ndarray, unit: float, max_px: float):
+    """:func:`pipeline.ndi.distance_transform` (with indices) computed only where it can be finite.
+
+    A True cell within ``max_px`` of a False one is within ``max_px`` of the
+    mask's boundary, and its nearest False cell is a boundary cell (the first
+    False cell on the straight line to it is at least as near), so the
+    transform of the boundary's bounding box grown by ``max_px`` is exact
+    there; every True cell outside it is farther (inf).  A shadow covering a
+    third of the frame costs a third of the whole-frame transform.  The
+    conventions are the whole transform's: 0 and its own index at a False
+    cell, inf and -1 beyond ``max_px``.
+    """
+    from pipeline import ndi
+
+    h, w = mask.shape
+    edge = np.zeros((h, w), dtype=bool)
+    dy = mask[1:] != mask[:-1]
+    edge[1:] |= dy
+    edge[:-1] |= dy
+    dx = mask[:, 1:] != mask[:, :-1]
+    edge[:, 1:] |= dx
+    edge[:, :-1] |= dx
+    d = np.where(mask, np.inf, 0.0)
+    idx = np.empty((2, h, w), dtype=np.int64)
+    idx[0] = np.where(mask, -1, np.arange(h)[:, None])
+    idx[1] = np.where(mask, -1, np.arange(w)[None, :])
+    rows = np.nonzero(edge.any(axis=1))[0]
+    if rows.size == 0:
+        return d, idx
+    cols = np.nonzero(edge.any(axis=0))[0]
+    grow = int(math.ceil(max_px / unit)) + 1
+    r0, r1 = max(int(rows[0]) - grow, 0), min(int(rows[-1]) + grow + 1, h)
+    c0, c1 = max(int(cols[0]) - grow, 0), min(int(cols[-1]) + grow + 1, w)
+    dc, ic = ndi.distance_transform(mask[r0:r1, c0:c1], sampling=unit, max_distance=max_px,
+                                    return_indices=True)
+    d[r0:r1, c0:c1] = dc
+    ok = ic[0] >= 0
+    idx[0, r0:r1, c0:c1] = np.where(ok, ic[0] + r0, -1)
+    idx[1, r0:r1, c0:c1] = np.where(ok, ic[1] + c0, -1)
+    return d, idx
+
+
 def _crossings_10_90(centres, p):
     """Signed distances of the first crossings of 10 % and 90 % [px], or None."""
     above10 = np.nonzero(p > 0.1)[0]
@@ -365,6 +408,7 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
     """
     from pipeline import ndi
     from pipeline.luminance import camera_to_luminance, cell_samples
+    from pipeline.concurrency import parallel as _parallel, threads as _threads
 
     scale = int(scale)
     if scale < 1:
@@ -476,15 +520,11 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
 
     def distances(max_px):
         def edt(mask):
-            return ndi.distance_transform(mask, sampling=u, max_distance=max_px, return_indices=True)
+            return _edt_near_edges(mask, u, max_px)
 
-        if lit_cls.size >= 100_000 and (os.cpu_count() or 1) >= 2:
+        if lit_cls.size >= 100_000 and _threads() >= 2:
             # Two independent transforms of whole-grid numpy passes: two threads.
-            from concurrent.futures import ThreadPoolExecutor
-
-            with ThreadPoolExecutor(2) as ex:
-                fl, fs = ex.submit(edt, lit_cls), ex.submit(edt, sh_core)
-                (d_l, i_l), (d_s, i_s) = fl.result(), fs.result()
+            (d_l, i_l), (d_s, i_s) = _parallel(lambda: edt(lit_cls), lambda: edt(sh_core))
         else:
             (d_l, i_l), (d_s, i_s) = edt(lit_cls), edt(sh_core)
         return d_l, i_l, d_s, i_s
@@ -518,14 +558,18 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
             return max(min(float(d_lit.max()), float(d_sh.max()), cap), reach0)
 
         limit = reach_limit()
+        in_profile = used & measurable & (lit_cls | sh_core)
+        signed = None
         while True:
             if reach + u > reach_d:
                 reach_d = reach + u
                 d_lit, i_lit, d_sh, i_sh = distances(reach_d)
                 limit = reach_limit()
                 reach = min(reach, limit)
-            signed = np.where(lit_cls, d_lit, np.where(sh_core, -d_sh, 0.0))
-            prof = _edge_profile(y, used & measurable & (lit_cls | sh_core), signed, u, reach)
+                signed = None
+            if signed is None:
+                signed = np.where(lit_cls, d_lit, np.where(sh_core, -d_sh, 0.0))
+            prof = _edge_profile(y, in_profile, signed, u, reach)
             if prof is None:
                 break
             profile = prof
@@ -592,7 +636,8 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
     # Dense pair ids 0..n-1 in tile order.
     remap = np.full(nt, -1, dtype=np.int64)
     remap[np.nonzero(keep)[0]] = np.arange(int(keep.sum()))
-    tile_dense = np.where(kept_tile, remap[np.clip(tile_map, 0, None)], -1).astype(np.int32)
+    tile_dense = np.full((h, w), -1, dtype=np.int32)
+    tile_dense[kept_tile] = remap[tile_map[kept_tile]]
     kept_ids = np.nonzero(keep)[0]
     centres = np.column_stack([(kept_ids % ntx + 0.5) * ts * u, (kept_ids // ntx + 0.5) * ts * u])
 
@@ -937,8 +982,57 @@ def _lagged_sum(a, c_full, full_shape):
                   * c_full[np.ix_(li % full_shape[0], lj % full_shape[1])]).sum())
 
 
+def texture_covariance(seg: Segmentation, samples, camera_to_xyz, gradient, *,
+                       max_grid: int = 256) -> dict | None:
+    """Autocovariance of the detrended ln L of the lit area, by FFT on a coarse grid.
+
+    The first half of :func:`texture_variance`; it needs only the
+    segmentation and the albedo gradient, not the pairs.
+
+    Returns
+    -------
+    dict or None
+        ``cov`` (its FFT grid, lags wrapped), ``shape`` of that grid, ``b``
+        (cells per covariance cell) and the grid size ``hb``, ``wb``; None
+        when fewer than 100 lit cells are usable.
+    """
+    from pipeline.luminance import camera_to_luminance
+
+    h, w = seg.tile.shape
+    u = seg.unit
+    b = max(1, int(math.ceil(max(h, w) / max_grid)))
+    hb, wb = h // b, w // b
+    used = ~(samples.clipped | samples.floor | samples.nonfinite)
+    gx, gy = gradient
+    cx, cy = 0.5 * w * u, 0.5 * h * u
+
+    # Whole-grid arithmetic and reshape sums (no index lists of the lit area).
+    y = camera_to_luminance(samples.rgb.astype(np.float64), np.asarray(camera_to_xyz, float))
+    sel = seg.lit_far & used & (y > 0)
+    n_sel = int(sel.sum())
+    if n_sel < 100:
+        return None
+    plane = gx * ((np.arange(w) + 0.5) * u - cx)[None, :] + gy * ((np.arange(h) + 0.5) * u - cy)[:, None]
+    x = np.where(sel, np.log(np.where(sel, y, 1.0)) - plane, 0.0)
+    x = np.where(sel, x - x.sum() / n_sel, 0.0)
+    m = sel[:hb * b, :wb * b].reshape(hb, b, wb, b).sum(axis=(1, 3), dtype=np.float64)
+    xs = x[:hb * b, :wb * b].reshape(hb, b, wb, b).sum(axis=(1, 3))
+    occupied = m > 0
+    xb = np.where(occupied, xs / np.maximum(m, 1), 0.0)
+    # Any size >= 2n - 1 gives the linear (not circular) correlation; a
+    # 5-smooth one keeps pocketfft off its slow prime-length path.
+    shape = (_fft_size(2 * hb), _fft_size(2 * wb))
+    fx = np.fft.rfft2(xb, s=shape)
+    fm = np.fft.rfft2(occupied.astype(np.float64), s=shape)
+    num = np.fft.irfft2(fx * np.conj(fx), s=shape)
+    den = np.fft.irfft2(fm * np.conj(fm), s=shape)
+    # Lags seen by fewer than 20 cell pairs are too noisy to use.
+    cov = np.where(den > 20, num / np.maximum(den, 1.0), 0.0)
+    return {"cov": cov, "shape": shape, "b": b, "hb": hb, "wb": wb}
+
+
 def texture_variance(seg: Segmentation, samples, camera_to_xyz, pairs: PairedBands, *,
-                     max_grid: int = 256) -> dict:
+                     max_grid: int = 256, covariance: dict | None = None) -> dict:
     """Variance of ln k from albedo texture correlated *between* pairs, which resampling pairs misses.
 
     The pair bootstrap sees each pair's own scatter; texture that is
@@ -960,49 +1054,27 @@ def texture_variance(seg: Segmentation, samples, camera_to_xyz, pairs: PairedBan
         As for :func:`paired_bands`, and its result.
     max_grid
         Longest side of the covariance grid [cells].
+    covariance
+        The result of :func:`texture_covariance` for ``pairs.gradient``, if
+        already computed (e.g. on another thread while the pairs were measured).
 
     Returns
     -------
     dict
         ``total``, ``within`` and ``between`` [ln-units²], ``cell`` [samples].
     """
-    from pipeline.luminance import camera_to_luminance
-
-    h, w = seg.tile.shape
-    u = seg.unit
-    b = max(1, int(math.ceil(max(h, w) / max_grid)))
-    hb, wb = h // b, w // b
+    cv = covariance if covariance is not None else texture_covariance(
+        seg, samples, camera_to_xyz, pairs.gradient, max_grid=max_grid)
+    if cv is None:
+        return {"total": 0.0, "within": 0.0, "between": 0.0,
+                "cell": max(1, int(math.ceil(max(seg.tile.shape) / max_grid)))}
+    cov, shape, b, hb, wb = cv["cov"], cv["shape"], cv["b"], cv["hb"], cv["wb"]
     used = ~(samples.clipped | samples.floor | samples.nonfinite)
-    gx, gy = pairs.gradient
-    cx, cy = 0.5 * w * u, 0.5 * h * u
 
     def cells(mask):
         rows, cols = np.nonzero(mask)
         keep = (rows < hb * b) & (cols < wb * b)
         return rows[keep], cols[keep], (rows[keep] // b) * wb + cols[keep] // b
-
-    # Whole-grid arithmetic and reshape sums (no index lists of the lit area).
-    y = camera_to_luminance(samples.rgb.astype(np.float64), np.asarray(camera_to_xyz, float))
-    sel = seg.lit_far & used & (y > 0)
-    n_sel = int(sel.sum())
-    if n_sel < 100:
-        return {"total": 0.0, "within": 0.0, "between": 0.0, "cell": b}
-    plane = gx * ((np.arange(w) + 0.5) * u - cx)[None, :] + gy * ((np.arange(h) + 0.5) * u - cy)[:, None]
-    x = np.where(sel, np.log(np.where(sel, y, 1.0)) - plane, 0.0)
-    x = np.where(sel, x - x.sum() / n_sel, 0.0)
-    m = sel[:hb * b, :wb * b].reshape(hb, b, wb, b).sum(axis=(1, 3), dtype=np.float64)
-    xs = x[:hb * b, :wb * b].reshape(hb, b, wb, b).sum(axis=(1, 3))
-    occupied = m > 0
-    xb = np.where(occupied, xs / np.maximum(m, 1), 0.0)
-    # Any size >= 2n - 1 gives the linear (not circular) correlation; a
-    # 5-smooth one keeps pocketfft off its slow prime-length path.
-    shape = (_fft_size(2 * hb), _fft_size(2 * wb))
-    fx = np.fft.rfft2(xb, s=shape)
-    fm = np.fft.rfft2(occupied.astype(np.float64), s=shape)
-    num = np.fft.irfft2(fx * np.conj(fx), s=shape)
-    den = np.fft.irfft2(fm * np.conj(fm), s=shape)
-    # Lags seen by fewer than 20 cell pairs are too noisy to use.
-    cov = np.where(den > 20, num / np.maximum(den, 1.0), 0.0)
 
     pair_of_tile = np.full(int(seg.tile.max()) + 1, -1, dtype=np.int64)
     pair_of_tile[pairs.tiles] = np.arange(pairs.n)
@@ -1041,7 +1113,8 @@ def texture_variance(seg: Segmentation, samples, camera_to_xyz, pairs: PairedBan
 
 
 def ratio_replicates(seg: Segmentation, samples, camera_to_xyz, pairs: PairedBands, n: int,
-                     rng: np.random.Generator, *, texture: bool = True) -> tuple[np.ndarray, dict]:
+                     rng: np.random.Generator, *, texture: bool = True,
+                     covariance: dict | None = None) -> tuple[np.ndarray, dict]:
     """Replicates of k for the interval: the pair bootstrap, widened for between-pair texture.
 
     The bootstrap replicates' spread in ln k is scaled by
@@ -1064,7 +1137,7 @@ def ratio_replicates(seg: Segmentation, samples, camera_to_xyz, pairs: PairedBan
     vb = float(np.var(lb))
     info["bootstrap_var_ln_k"] = vb
     if texture and vb > 0:
-        tv = texture_variance(seg, samples, camera_to_xyz, pairs)
+        tv = texture_variance(seg, samples, camera_to_xyz, pairs, covariance=covariance)
         f = math.sqrt((vb + tv["between"]) / vb)
         info.update(texture_var_ln_k=tv["between"], inflation=f)
         boot = k * np.exp(f * lb)
@@ -1168,7 +1241,23 @@ def measure_auto(image, settings, *, exposure=None, params=None):
     st = settings
     warns: list[str] = []
     seg, smp = segment(image, **_segment_options(st, image))
-    pairs = paired_bands(seg, smp, image.camera_to_xyz)
+    from pipeline.concurrency import parallel, threads
+
+    gradient = albedo_trend(seg, smp, image.camera_to_xyz)
+    # The lit area's texture covariance needs only the segmentation and the
+    # gradient: for a large grid it is computed on a second thread while the
+    # pairs and regions are measured.
+    big = seg.tile.size >= 100_000 and threads() >= 2 and st.bootstrap > 0
+    covariance = None
+
+    def pairs_job():
+        return paired_bands(seg, smp, image.camera_to_xyz, gradient=gradient)
+
+    if big:
+        pairs, covariance = parallel(pairs_job, lambda: texture_covariance(
+            seg, smp, image.camera_to_xyz, gradient))
+    else:
+        pairs = pairs_job()
     if pairs.n < 2:
         raise RegionError(f"found a shadow but only {pairs.n} usable edge pair(s) after rejection; "
                           "give ROIs or a larger shadow", path=image.path)
@@ -1190,18 +1279,21 @@ def measure_auto(image, settings, *, exposure=None, params=None):
     # measure_samples() sees the band cells with their clipped ones, so its counts
     # and its clipped-fraction rule are those of every other region.
     common = dict(exposure=exposure, max_clipped_fraction=st.max_clipped_fraction)
+    if params is None:
+        params = _sun_model(st, image)[0]
+    rng = np.random.default_rng([params.seed, 4])
+
     lit0 = measure_samples(image, smp, name="lit", mask=seg.lit_band, where="lit bands", **common)
     sh0 = measure_samples(image, smp, name="shadow", mask=seg.shadow_band, where="shadow bands", **common)
+    global_k = _global_ratio(seg, smp, image.camera_to_xyz)
+    boot, boot_info = (ratio_replicates(seg, smp, image.camera_to_xyz, pairs, params.bootstrap, rng,
+                                        covariance=covariance)
+                       if params.bootstrap > 0 else (None, {}))
     warns.extend(lit0.warnings)
     warns.extend(sh0.warnings)
     _, _, lrgb, srgb = pairs.weighted_means()
     lit = _region_from_pairs(lit0, lrgb, image.camera_to_xyz)
     shadow = _region_from_pairs(sh0, srgb, image.camera_to_xyz)
-    if params is None:
-        params = _sun_model(st, image)[0]
-    rng = np.random.default_rng([params.seed, 4])
-    boot, boot_info = (ratio_replicates(seg, smp, image.camera_to_xyz, pairs, params.bootstrap, rng)
-                       if params.bootstrap > 0 else (None, {}))
     sun = infer(lit, shadow, params, ratio_boot=boot)
     if boot is not None:
         sun = replace(sun, interval_method=(
@@ -1212,7 +1304,7 @@ def measure_auto(image, settings, *, exposure=None, params=None):
             f"{boot_info.get('inflation', 1.0):.2f} for texture correlated between pairs (lit-area "
             "autocovariance)"))
     warns.extend(sun.warnings)
-    boot_info = dict(boot_info, global_means_ratio=_global_ratio(seg, smp, image.camera_to_xyz))
+    boot_info = dict(boot_info, global_means_ratio=global_k)
     return lit, shadow, sun, seg, pairs, warns, boot_info
 
 
@@ -1306,6 +1398,11 @@ def solve_auto(path, settings=None, *, truth: dict | None = None):
     from pipeline.solve import Solution, compare_with_truth
 
     st = settings or Settings()
+    from pipeline.concurrency import preload
+
+    # Imported while LibRaw unpacks the file (it releases the GIL).
+    preload("numpy.random", "numpy.fft", "statistics", "pipeline.ndi", "pipeline.sun",
+            "pipeline.skymodel")
     img = _read(path, st)
     warns = list(img.warnings)
     # Before any pixels are measured: a sun below the horizon fails fast.

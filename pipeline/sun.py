@@ -147,6 +147,30 @@ def _omega(rho, k, p: SunParams):
     return radiometry.sun_solid_angle(rho, k, p.zenith_deg, p.sky_view_factor)
 
 
+def _percentile(a, q) -> np.ndarray:
+    """``np.percentile(a, q)`` (its default linear method, bit for bit) by partition.
+
+    np.percentile sorts through np.unique, whose first call imports numpy.ma
+    (~9 ms): a tenth of the time a whole RAW pair takes above LibRaw's unpack.
+    """
+    a = np.asarray(a, dtype=np.float64).ravel()
+    q = np.asarray(q, dtype=np.float64) / 100.0
+    if a.size == 0:
+        raise ValueError("percentile of an empty array")
+    if np.isnan(a).any():
+        return np.full(q.shape, np.nan)
+    n = a.size
+    virtual = (n - 1) * q
+    lo = np.floor(virtual).astype(np.intp)
+    hi = np.minimum(lo + 1, n - 1)
+    part = np.partition(a, sorted({*lo.tolist(), *hi.tolist()}))
+    x0, x1 = part[lo], part[hi]
+    t = virtual - lo
+    diff = x1 - x0
+    # numpy's _lerp: from the nearer end, so the result is monotone and exact at the ends.
+    return np.where(t >= 0.5, x1 - diff * (1 - t), x0 + diff * t)
+
+
 def _rho(omega, k, p: SunParams):
     if p.geometry is not None:
         from pipeline.skymodel import sun_sky_luminance_ratio_general
@@ -209,17 +233,17 @@ def infer(lit, shadow, params: SunParams, *, ratio_boot=None) -> SunResult:
         method = "none (bootstrap disabled)"
     if ratio_boot is not None and len(ratio_boot):
         ratio_boot = np.asarray(ratio_boot, dtype=np.float64)
-        k_ci = tuple(float(x) for x in np.percentile(ratio_boot, q))
+        k_ci = tuple(float(x) for x in _percentile(ratio_boot, q))
         om_boot = _omega(rho, ratio_boot, params)
-        om_ci = tuple(float(x) for x in np.percentile(om_boot, q))
+        om_ci = tuple(float(x) for x in _percentile(om_boot, q))
         if params.sun_sky_ratio_sigma > 0:
             z = rng.standard_normal(ratio_boot.size)
             # Log-normal: a relative sigma that keeps rho positive.
             rho_draw = rho * np.exp(params.sun_sky_ratio_sigma * z)
             om_rho = _omega(rho_draw, k, params)
             om_tot = _omega(rho_draw, ratio_boot, params)
-            om_ci_rho = tuple(float(x) for x in np.percentile(om_rho, q))
-            om_ci_tot = tuple(float(x) for x in np.percentile(om_tot, q))
+            om_ci_rho = tuple(float(x) for x in _percentile(om_rho, q))
+            om_ci_tot = tuple(float(x) for x in _percentile(om_tot, q))
         else:
             om_ci_rho, om_ci_tot = None, om_ci
     else:

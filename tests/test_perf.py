@@ -509,3 +509,28 @@ def test_site_block_sums_are_exact_near_full_scale(p, b):
     out = _site_block_sums(m, p, b)
     assert out.dtype == np.int64
     np.testing.assert_array_equal(out, ref)
+
+
+def test_percentile_by_partition_equals_numpy_bit_for_bit():
+    """sun._percentile replaces np.percentile (whose np.unique imports numpy.ma) exactly."""
+    from pipeline.sun import _percentile
+
+    rng = np.random.default_rng(0)
+    for n in [*range(1, 40), 1999, 2000, 2001]:
+        a = rng.standard_normal(n) * rng.uniform(0.1, 1e5)
+        for q in ((2.5, 97.5), (0.0, 100.0), (50.0,), (0.5, 99.5)):
+            np.testing.assert_array_equal(_percentile(a, q), np.percentile(a, q))
+    assert np.isnan(_percentile(np.array([1.0, np.nan]), (2.5, 97.5))).all()
+
+
+def test_student_t_quantile_equals_scipy():
+    """segment.student_t_quantile (stdlib) against scipy.special.stdtrit: 1e-12 relative."""
+    special = pytest.importorskip("scipy.special")
+    from pipeline.segment import student_t_quantile
+
+    for df in [*range(1, 40), 99, 100, 399, 400, 1001]:
+        for q in (0.6, 0.9, 0.95, 0.975, 0.995, 0.9995, 0.025):
+            assert student_t_quantile(q, df) == pytest.approx(float(special.stdtrit(df, q)), rel=1e-12)
+    assert student_t_quantile(0.5, 7) == 0.0
+    with pytest.raises(ValueError):
+        student_t_quantile(1.0, 3)

@@ -432,3 +432,29 @@ def test_albedo_trend_equals_least_squares_on_the_cells(scale):
     ref = np.linalg.lstsq(a, np.log(y[rows, cols].astype(float)), rcond=None)[0][1:3]
     assert abs(ref[0]) > 1e-4  # the scene has a gradient to find
     np.testing.assert_allclose(g, ref, rtol=1e-10)
+
+
+@pytest.mark.parametrize("shape", ["blob", "stripe", "none", "all"])
+def test_edt_near_edges_equals_the_whole_frame_transform(shape):
+    """The boundary-box transform gives the whole-grid distances, and valid nearest cells."""
+    from pipeline import ndi, segment
+
+    rng = np.random.default_rng(5)
+    yy, xx = np.mgrid[:300, :400]
+    mask = {"blob": (yy - 150) ** 2 + (xx - 220) ** 2 > 60 ** 2,
+            "stripe": np.abs(xx - 100) > 12,
+            "none": np.ones((300, 400), dtype=bool),
+            "all": np.zeros((300, 400), dtype=bool)}[shape]
+    if shape == "blob":
+        mask &= rng.random(mask.shape) > 0.001  # specks far from the edge grow the box
+    for unit, max_px in ((1.0, 20.0), (8.0, 136.0)):
+        d, idx = segment._edt_near_edges(mask, unit, max_px)
+        ref, ref_idx = ndi.distance_transform(mask, sampling=unit, max_distance=max_px, return_indices=True)
+        np.testing.assert_array_equal(d, ref)
+        np.testing.assert_array_equal(idx[:, ~mask], ref_idx[:, ~mask])  # a False cell: itself
+        np.testing.assert_array_equal(idx[:, ~np.isfinite(d)], -1)
+        fin = np.isfinite(d) & mask
+        r, c = idx[0][fin], idx[1][fin]
+        assert not mask[r, c].any()
+        rr, cc = np.nonzero(fin)
+        np.testing.assert_allclose(np.hypot((rr - r) * unit, (cc - c) * unit), d[fin], rtol=1e-12)

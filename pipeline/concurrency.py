@@ -1,0 +1,76 @@
+"""Two cores, used without ceremony: plain threads for numpy passes and for imports.
+
+numpy's loops and LibRaw's unpack release the GIL, so the whole-frame passes
+of a RAW solve split across two threads, and the modules a solve needs after
+decoding can be imported while LibRaw works.  Plain :mod:`threading`, not
+:mod:`concurrent.futures`: its import (with :mod:`logging`'s) costs ~5 ms of
+a solve that should cost little more than the unpack.
+"""
+
+from __future__ import annotations
+
+import os
+
+__all__ = ["threads", "parallel", "preload"]
+
+
+def threads() -> int:
+    """Cores this process may use [1]."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def parallel(*fns) -> list:
+    """Call each of ``fns`` (no arguments) on its own thread; their results, in order.
+
+    The first function runs on the calling thread; the first exception raised
+    by any of them is re-raised here after all have finished.
+    """
+    import threading
+
+    results: list = [None] * len(fns)
+    errors: list = [None] * len(fns)
+
+    def run(i):
+        try:
+            results[i] = fns[i]()
+        except BaseException as exc:  # re-raised in the caller's thread below
+            errors[i] = exc
+
+    workers = [threading.Thread(target=run, args=(i,), daemon=True) for i in range(1, len(fns))]
+    for t in workers:
+        t.start()
+    run(0)
+    for t in workers:
+        t.join()
+    for exc in errors:
+        if exc is not None:
+            raise exc
+    return results
+
+
+def preload(*modules: str) -> None:
+    """Import ``modules`` on a background thread (e.g. while LibRaw unpacks a file).
+
+    Only modules the caller will import anyway, and only later: an import
+    error is left for that later import to raise, with its own message.
+    """
+    import sys
+    import threading
+
+    todo = [m for m in modules if m not in sys.modules]
+    if not todo or threads() < 2:
+        return
+
+    def run():
+        import importlib
+
+        for name in todo:
+            try:
+                importlib.import_module(name)
+            except Exception:  # the caller's own import reports it
+                pass
+
+    threading.Thread(target=run, name="sunshade-preload", daemon=True).start()
