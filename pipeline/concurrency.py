@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import os
 
-__all__ = ["threads", "parallel", "preload"]
+__all__ = ["threads", "parallel", "background", "preload"]
 
 
 def threads() -> int:
@@ -49,6 +49,35 @@ def parallel(*fns) -> list:
         if exc is not None:
             raise exc
     return results
+
+
+class background:
+    """Start ``fn()`` (no arguments) on a thread now; :meth:`result` waits for it.
+
+    The calling thread goes on with other work meanwhile; ``result`` returns
+    ``fn``'s value or re-raises its exception.
+    """
+
+    def __init__(self, fn):
+        import threading
+
+        self._value = None
+        self._error: BaseException | None = None
+
+        def run():
+            try:
+                self._value = fn()
+            except BaseException as exc:  # re-raised by result()
+                self._error = exc
+
+        self._thread = threading.Thread(target=run, name="sunshade-background", daemon=True)
+        self._thread.start()
+
+    def result(self):
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+        return self._value
 
 
 def preload(*modules: str) -> None:

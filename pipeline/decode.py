@@ -173,7 +173,7 @@ def _check_file(path: Path) -> None:
 
 
 def read_image(path: str | Path, *, max_megapixels: float = 400.0,
-               colourspace: str = "sRGB", tone_curve=None) -> Image:
+               colourspace: str = "sRGB", tone_curve=None, preload: tuple[str, ...] = ()) -> Image:
     """Decode one image file, keeping it linear.
 
     Parameters
@@ -189,6 +189,10 @@ def read_image(path: str | Path, *, max_megapixels: float = 400.0,
     tone_curve
         :class:`pipeline.tone.ToneCurve` that linearises display-referred
         input (JPEG, 8-bit PNG/TIFF); None: the sRGB curve.
+    preload
+        Modules the caller needs next, imported on another thread while
+        LibRaw unpacks a RAW file (it releases the GIL); see
+        :func:`pipeline.concurrency.preload`.
 
     Returns
     -------
@@ -204,7 +208,7 @@ def read_image(path: str | Path, *, max_megapixels: float = 400.0,
     _check_file(p)
     kind = image_kind(p)
     if kind == "raw":
-        return _read_raw(p, max_megapixels=max_megapixels)
+        return _read_raw(p, max_megapixels=max_megapixels, preload=preload)
     return _read_rgb(p, kind=kind, max_megapixels=max_megapixels, colourspace=colourspace,
                      tone_curve=tone_curve)
 
@@ -383,7 +387,7 @@ def _check_dng_strips(tags: dict, path: Path) -> None:
             "re-export the DNG", path=path)
 
 
-def _read_raw(path: Path, *, max_megapixels: float) -> Image:
+def _read_raw(path: Path, *, max_megapixels: float, preload: tuple[str, ...] = ()) -> Image:
     import rawpy
 
     tags = read_metadata(path)
@@ -410,6 +414,10 @@ def _read_raw(path: Path, *, max_megapixels: float) -> Image:
                 f"{max_megapixels:g} MP limit; raise --max-megapixels if the file is genuine", path=path)
         if sizes.width == 0 or sizes.height == 0:
             raise UnreadableFileError("RAW file declares an empty image", path=path)
+        if preload:
+            from pipeline.concurrency import preload as _preload
+
+            _preload(*preload)
         try:
             raw.unpack()
             mosaic = raw.raw_image_visible

@@ -1055,14 +1055,17 @@ def texture_variance(seg: Segmentation, samples, camera_to_xyz, pairs: PairedBan
     max_grid
         Longest side of the covariance grid [cells].
     covariance
-        The result of :func:`texture_covariance` for ``pairs.gradient``, if
-        already computed (e.g. on another thread while the pairs were measured).
+        The result of :func:`texture_covariance` for ``pairs.gradient`` if
+        already computed, or a function returning it (e.g. the ``result`` of a
+        computation running on another thread), called only when needed.
 
     Returns
     -------
     dict
         ``total``, ``within`` and ``between`` [ln-units²], ``cell`` [samples].
     """
+    if callable(covariance):
+        covariance = covariance()
     cv = covariance if covariance is not None else texture_covariance(
         seg, samples, camera_to_xyz, pairs.gradient, max_grid=max_grid)
     if cv is None:
@@ -1170,11 +1173,11 @@ def _region_from_pairs(stats, lmean_rgb, camera_to_xyz):
                    mean_xyz=tuple(float(v) for v in (m @ lmean_rgb) * scale))
 
 
-def _read(path, st):
+def _read(path, st, *, preload=()):
     """Decode as :func:`pipeline.solve.solve` does (tone curve of display input included)."""
     from pipeline.decode import read_image
 
-    opts = {}
+    opts = {"preload": preload}
     if getattr(st, "tone_curve", None) is not None or getattr(st, "response", None) is not None:
         from pipeline.tone import parse_tone_curve
 
@@ -1241,23 +1244,16 @@ def measure_auto(image, settings, *, exposure=None, params=None):
     st = settings
     warns: list[str] = []
     seg, smp = segment(image, **_segment_options(st, image))
-    from pipeline.concurrency import parallel, threads
+    from pipeline.concurrency import background, threads
 
     gradient = albedo_trend(seg, smp, image.camera_to_xyz)
     # The lit area's texture covariance needs only the segmentation and the
     # gradient: for a large grid it is computed on a second thread while the
-    # pairs and regions are measured.
-    big = seg.tile.size >= 100_000 and threads() >= 2 and st.bootstrap > 0
+    # pairs, the regions and the bootstrap are computed on this one.
     covariance = None
-
-    def pairs_job():
-        return paired_bands(seg, smp, image.camera_to_xyz, gradient=gradient)
-
-    if big:
-        pairs, covariance = parallel(pairs_job, lambda: texture_covariance(
-            seg, smp, image.camera_to_xyz, gradient))
-    else:
-        pairs = pairs_job()
+    if seg.tile.size >= 100_000 and threads() >= 2 and st.bootstrap > 0:
+        covariance = background(lambda: texture_covariance(seg, smp, image.camera_to_xyz, gradient)).result
+    pairs = paired_bands(seg, smp, image.camera_to_xyz, gradient=gradient)
     if pairs.n < 2:
         raise RegionError(f"found a shadow but only {pairs.n} usable edge pair(s) after rejection; "
                           "give ROIs or a larger shadow", path=image.path)
@@ -1398,12 +1394,9 @@ def solve_auto(path, settings=None, *, truth: dict | None = None):
     from pipeline.solve import Solution, compare_with_truth
 
     st = settings or Settings()
-    from pipeline.concurrency import preload
-
-    # Imported while LibRaw unpacks the file (it releases the GIL).
-    preload("numpy.random", "numpy.fft", "statistics", "pipeline.ndi", "pipeline.sun",
-            "pipeline.skymodel")
-    img = _read(path, st)
+    # Imported while LibRaw unpacks the file.
+    img = _read(path, st, preload=("numpy.random", "numpy.fft", "statistics", "pipeline.ndi",
+                                   "pipeline.sun", "pipeline.skymodel"))
     warns = list(img.warnings)
     # Before any pixels are measured: a sun below the horizon fails fast.
     params, model = _sun_model(st, img)

@@ -123,11 +123,8 @@ def solve(lit_path, shadow_path=None, settings: Settings | None = None, *,
 
         return segment.solve_auto_pair(lit_path, shadow_path, st, truth=truth)
 
-    from pipeline.concurrency import preload
-
-    # Imported while LibRaw unpacks the first file (it releases the GIL).
-    preload("numpy.random", "pipeline.sun", "pipeline.skymodel")
-    read_opts = {}
+    # Imported while LibRaw unpacks the first file.
+    read_opts = {"preload": ("numpy.random", "pipeline.sun", "pipeline.skymodel")}
     if st.tone_curve is not None or st.response is not None:
         from pipeline.tone import parse_tone_curve
 

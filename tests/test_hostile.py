@@ -221,11 +221,19 @@ def test_unreadable_exit_code_through_the_real_executable(tmp_path, seeds):
     assert r.stdout == ""
 
 
+# VmHWM (this process image's own peak) rather than ru_maxrss: on Linux the
+# latter carries the parent's resident size over fork and exec, so a pytest
+# worker that had grown to 500 MB made a small child read as 500 MB.
 _PEAK_RSS = """
 import resource, sys
 from pipeline.cli import run
 code = run(sys.argv[1:])
-print(code, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss // 1024)
+try:
+    with open("/proc/self/status") as fh:
+        peak = next(int(l.split()[1]) for l in fh if l.startswith("VmHWM:")) // 1024
+except (OSError, StopIteration):
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss // 1024
+print(code, peak)
 """
 
 
