@@ -381,6 +381,31 @@ def _max_min(a: np.ndarray) -> tuple[int, int]:
     return max(p[0] for p in parts), min(p[1] for p in parts)
 
 
+def _zero_only_count(image, sub: np.ndarray, clip_threshold: float, hi_lo, inside) -> int | None:
+    """Samples with a site at 0 when nothing can be clipped and black is 0 everywhere, else None.
+
+    Then zeros are the only rejection-mask entries, and they are kept (counted
+    and warned about): a count is all that is needed, from the per-sample
+    minimum over the sites, without building the three masks (a GoPro's
+    black level of 0 made every frame pay for them).
+    """
+    hi, lo = hi_lo
+    p = image.unit
+    white = float(image.white)
+    black = np.asarray(image.black, dtype=np.float64)
+    thr = min(math.ceil(float(b) + clip_threshold * (white - float(b))) for b in black.ravel())
+    if lo != 0 or hi >= thr or np.any(black > 0):
+        return None
+    hs, ws = sub.shape[0] // p, sub.shape[1] // p
+    low = None
+    for i in range(p):
+        for j in range(p):
+            site = sub[i::p, j::p][:hs, :ws]
+            low = site.copy() if low is None else np.minimum(low, site, out=low)
+    zero = low == 0
+    return int(np.count_nonzero(zero if inside is None else zero & inside))
+
+
 def _raw_rejection(image, sub: np.ndarray, clip_threshold: float, *, hi_lo=None):
     """Per-sample clipped / floor / at-floor masks, or None when no sample can be rejected.
 
@@ -402,16 +427,46 @@ def _raw_rejection(image, sub: np.ndarray, clip_threshold: float, *, hi_lo=None)
     clipped = np.zeros((hs, ws), dtype=bool)
     floor = np.zeros((hs, ws), dtype=bool)
     at_floor = np.zeros((hs, ws), dtype=bool)
-    for i in range(p):
-        for j in range(p):
-            site = sub[i::p, j::p][:hs, :ws]
-            if may_clip and thr[i][j] <= hi:
-                clipped |= site >= thr[i][j]
-            if may_floor:
-                if float(image.black[i, j]) > 0:
-                    floor |= site == 0
-                else:
-                    at_floor |= site == 0
+    sites = [(i, j) for i in range(p) for j in range(p)]
+    clip_sites = [(i, j) for i, j in sites if may_clip and thr[i][j] <= hi]
+    one_thr = len({thr[i][j] for i, j in clip_sites}) == 1
+    floor_sites = [(i, j) for i, j in sites if may_floor and float(image.black[i, j]) > 0]
+    zero_sites = [(i, j) for i, j in sites if may_floor and float(image.black[i, j]) <= 0]
+
+    def extreme(views, fn):
+        out = views[0].copy()
+        for v in views[1:]:
+            fn(out, v, out=out)
+        return out
+
+    def rows(a: int, b: int) -> None:
+        # Sample rows a..b: the per-sample max (min) over the sites, one
+        # comparison each, on a chunk that stays in cache.
+        part = sub[a * p:b * p]
+
+        def view(i, j):
+            return part[i::p, j::p][:, :ws]
+
+        if clip_sites:
+            if one_thr:
+                i, j = clip_sites[0]
+                np.greater_equal(extreme([view(*s) for s in clip_sites], np.maximum), thr[i][j],
+                                 out=clipped[a:b])
+            else:
+                for i, j in clip_sites:
+                    clipped[a:b] |= view(i, j) >= thr[i][j]
+        if floor_sites:
+            np.equal(extreme([view(*s) for s in floor_sites], np.minimum), 0, out=floor[a:b])
+        if zero_sites:
+            np.equal(extreme([view(*s) for s in zero_sites], np.minimum), 0, out=at_floor[a:b])
+
+    step = max(1, 250_000 // max(ws, 1))
+    chunks = [(a, min(a + step, hs)) for a in range(0, hs, step)]
+    if sub.size >= 4_000_000 and len(chunks) >= 2 and _threads() >= 2:
+        _parallel(*(lambda cs=chunks[k::2]: [rows(*c) for c in cs] for k in range(2)))
+    else:
+        for c in chunks:
+            rows(*c)
     return clipped, floor, at_floor
 
 
@@ -435,25 +490,27 @@ def _measure_raw(image, *, name, rect, mask, exposure, clip_threshold, max_clipp
     where = "whole frame" if rect is None else f"ROI {','.join(map(str, rect))}"
     if n_total == 0:
         raise RegionError(f"{name} region ({where}) is empty", path=image.path)
-    rej = _raw_rejection(image, sub, clip_threshold)
+    hi_lo = _max_min(sub)
+    n_at_floor = _zero_only_count(image, sub, clip_threshold, hi_lo, inside)
+    rej = None if n_at_floor is not None else _raw_rejection(image, sub, clip_threshold, hi_lo=hi_lo)
     if rej is None:
         n_clipped = n_floor = 0
         used = inside
-        n_at_floor = 0
+        n_at_floor = n_at_floor or 0
     else:
         clipped, floor, at_floor = rej
-        if inside is not None:
-            clipped_in, floor_in = clipped & inside, floor & inside
-        else:
-            clipped_in, floor_in = clipped, floor
-        n_clipped = int(clipped_in.sum())
-        n_floor = int((floor_in & ~clipped_in).sum())
-        used = ~(clipped | floor)
+        # count_nonzero, and no mask arithmetic for a mask that is empty.
+        any_floor = bool(np.count_nonzero(floor))
+        clipped_in = clipped if inside is None else clipped & inside
+        n_clipped = int(np.count_nonzero(clipped_in))
+        n_floor = int(np.count_nonzero((floor if inside is None else floor & inside) & ~clipped_in)) \
+            if any_floor else 0
+        used = ~(clipped | floor) if any_floor else ~clipped
         if inside is not None:
             used &= inside
-        n_at_floor = int((at_floor & used).sum())
+        n_at_floor = int(np.count_nonzero(at_floor & used)) if np.count_nonzero(at_floor) else 0
     _refuse_clipped(image, name, where, n_clipped, n_total, max_clipped_fraction)
-    n_used = hs * ws if used is None else int(used.sum())
+    n_used = hs * ws if used is None else int(np.count_nonzero(used))
     excluded = {"clipped": n_clipped, "floor": n_floor, "nonfinite": 0}
     if n_used == 0:
         _refuse_empty(image, name, where, excluded)

@@ -534,3 +534,47 @@ def test_student_t_quantile_equals_scipy():
     assert student_t_quantile(0.5, 7) == 0.0
     with pytest.raises(ValueError):
         student_t_quantile(1.0, 3)
+
+
+@pytest.mark.parametrize("with_mask", [False, True])
+def test_black_level_zero_counts_zeros_without_masks(with_mask):
+    """A black level of 0 (GoPro): zeros are kept and counted; the count-only path gives the
+    same statistics and at-floor count as the per-sample masks."""
+    from pipeline import regions
+    from pipeline.regions import measure
+
+    rng = np.random.default_rng(11)
+    mos = rng.poisson(3.0, size=(400, 600)).astype(np.uint16)  # many zeros, nothing clipped
+    img = raw_image(mos, black=0.0, white=4095.0)
+    mask = (rng.random((200, 300)) > 0.3) if with_mask else None
+    r = measure(img, name="shadow", mask=mask)
+    clipped, floor, at_floor = regions._raw_rejection(img, mos, 0.98)
+    inside = np.ones((200, 300), dtype=bool) if mask is None else mask
+    assert not clipped.any() and not floor.any()
+    assert r.at_floor == int((at_floor & inside).sum()) > 0.01 * r.n_used
+    assert r.n_used == int(inside.sum())
+    assert any("reads 0 DN with a black level of 0" in w for w in r.warnings)
+    ref = reference_stats(img, mask=mask)
+    assert r.mean_value == pytest.approx(ref["mean"], rel=1e-12)
+
+
+@pytest.mark.parametrize("black", [((1024, 1000), (1030, 0)), ((0, 0), (0, 0)), ((64, 64), (64, 64))])
+def test_rejection_masks_equal_the_per_site_reference(black):
+    """Chunked, threaded per-sample max/min masks == the per-site comparisons (any black per site)."""
+    from pipeline import regions
+
+    rng = np.random.default_rng(2)
+    mos = rng.integers(0, 16384, size=(2400, 2200)).astype(np.uint16)  # > 4 M values: two threads
+    mos[rng.random(mos.shape) < 0.01] = 0
+    img = raw_image(mos, black=np.asarray(black, dtype=float), white=16383.0)
+    got = regions._raw_rejection(img, mos, 0.9)
+    hs, ws = 1200, 1100
+    ref = [np.zeros((hs, ws), dtype=bool) for _ in range(3)]
+    for i in range(2):
+        for j in range(2):
+            site = mos[i::2, j::2]
+            b = float(black[i][j])
+            ref[0] |= site >= math.ceil(b + 0.9 * (16383 - b))
+            ref[1 if b > 0 else 2] |= site == 0
+    for g, r in zip(got, ref):
+        np.testing.assert_array_equal(g, r)
