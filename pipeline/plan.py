@@ -80,10 +80,14 @@ PRODUCTS = frozenset({"json", "table", "colour", "plot", "time", "masks", "demos
 #: :func:`recommended_segment_scale` for its frame instead.
 SEGMENT_SCALE_DEFAULT = 1
 
-#: Fewest segmentation cells (samples after binning) for a coarser grid: with
-#: 375 000 cells (24 MP at 1/4, 6 MP at 1/2) |ΔΩ/Ω| against the truth stayed
-#: at or below 2e-3 on the benchmark scenes, with 94 000 (1/8, 1/4) it reached
-#: 7e-3 to 1.6e-2: the bands' edges move by more than the penumbra margin allows.
+#: Fewest cells (of ``scale`` x ``scale`` samples) for a coarser grid.  The
+#: segmentation, the distances and the bands all work on the cells; over five
+#: synthetic scenes per size (``benchmarks/bench_segment_seeds.py``) the
+#: error a coarser grid adds to the finest grid's Ω stayed within
+#: :data:`SEGMENT_ERROR_BOUND` with 375 000 cells (24 MP at 1/4, 6 MP at 1/2)
+#: and exceeded it with 94 000 (24 MP at 1/8, 6 MP at 1/4): the penumbra
+#: margin grows by two cells, the bands move away from the edge and fewer
+#: pairs fit, so the interval widens and the texture decorrelates.
 SEGMENT_MIN_CELLS = 300_000
 
 #: Largest acceptable |ΔΩ/Ω| of the automatic regions against a synthetic

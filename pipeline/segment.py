@@ -1322,7 +1322,8 @@ def _seg_extra(seg: Segmentation, pairs: PairedBands, global_k: float | None) ->
         "method": ("Otsu threshold on smoothed log10 luminance; paired edge bands; pair bootstrap "
                    "widened for texture correlated between pairs"),
         "segment_scale": seg.scale,
-        "sample_px": seg.unit,
+        "sample_px": seg.unit // seg.scale,
+        "cell_px": seg.unit,
         "threshold_log10_luminance": seg.threshold_log10,
         "class_contrast": seg.contrast,
         "separability": seg.separability,
