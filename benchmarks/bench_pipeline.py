@@ -448,7 +448,8 @@ def measure_real(path: Path, rounds: int, *, seed: int = 0) -> list[dict]:
     horizon, which is an error, not a benchmark.
     """
     floor = [PY, str(Path(__file__).resolve()), "--worker", "floor-files", str(path)]
-    cmd = [SUNSHADE, "solve", str(path), str(path), "--json", "--sun-zenith", "0"]
+    # The same file as LIT and SHADOW (k = 1): no direct sun, which solve refuses unless told.
+    cmd = [SUNSHADE, "solve", str(path), str(path), "--json", "--sun-zenith", "0", "--allow-no-sun"]
     run_process(floor)
     run_process(cmd)
     rr = []
@@ -633,6 +634,12 @@ def plot_scaling(rows: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
+def _frame_size(scene_name: str) -> tuple[int, int]:
+    """(width, height) from a cached scene's name, e.g. ``single_6000x4000_iso_s1``."""
+    w, h = scene_name.split("_")[1].split("x")
+    return int(w), int(h)
+
+
 def choose_segment_scale(rows: list[dict], bound: float) -> int | None:
     """Coarsest scale whose |ΔΩ/Ω| against the truth is at most ``bound`` on every single scene.
 
@@ -806,8 +813,14 @@ def report(rows, scaling, bound, default_scale, *, replot=False):
     print(fmt_table(rows))
     chosen = choose_segment_scale(rows, bound)
     if chosen is not None:
+        from pipeline.plan import recommended_segment_scale
+
+        defaults = ", ".join(f"{r['size_mp']:g} MP: {recommended_segment_scale(*_frame_size(r['scene']))}"
+                             for r in rows if r["kind"] == "single" and r["strategy"] == "solve-auto")
         print(f"\nsegmentation: coarsest scale with |dO/O| <= {bound:g} against the truth on every "
-              f"single scene: {chosen} (planner default {default_scale})")
+              f"single scene here: {chosen}; planner defaults {defaults}, chosen on the error a coarser "
+              "cell adds over five scenes per size (bench_segment_seeds.py: one scene cannot tell the "
+              "grid's error from its own texture's)")
     print("\ntargets:")
     results = verdicts(rows, scaling)
     for what, ok, detail in results:

@@ -245,7 +245,7 @@ def measure_samples(image, s, *, name: str, mask: np.ndarray | None = None,
     y = camera_to_luminance(rgb, image.camera_to_xyz.astype(np.float32))
     mean_value = float(np.dot(image.camera_to_xyz[1], mean_rgb))
     b = block_size or block_size_for(s.shape)
-    rows, cols = np.nonzero(used)
+    rows, cols = np.divmod(np.flatnonzero(used), used.shape[1])
     nbx = -(-s.shape[1] // b)
     block_id = (rows // b) * nbx + (cols // b)
     sums = np.bincount(block_id, weights=y[used].astype(np.float64))
@@ -531,7 +531,8 @@ def _measure_raw(image, *, name, rect, mask, exposure, clip_threshold, max_clipp
         counts = np.zeros(nb)
         sign, sel = 1.0, used
     if sel is not None and (sign > 0 or n_unused):
-        rows, cols = np.nonzero(sel)
+        # One flat index array and a divmod: cheaper than np.nonzero's two.
+        rows, cols = np.divmod(np.flatnonzero(sel), ws)
         bid = (rows // b) * nbx + (cols // b)
         counts += sign * np.bincount(bid, minlength=nb)
         for i in range(p):

@@ -770,7 +770,7 @@ def paired_bands(seg: Segmentation, samples, camera_to_xyz, *, detrend: bool = T
     def sums(mask):
         m = mask & used
         ids = seg.tile[m]
-        rows, cols = np.nonzero(m)
+        rows, cols = np.divmod(np.flatnonzero(m), m.shape[1])
         f = np.exp(-(g[0] * ((cols + 0.5) * u - cx) + g[1] * ((rows + 0.5) * u - cy)))
         cnt = np.bincount(ids, minlength=n).astype(np.float64)
         rgb_s = np.stack([np.bincount(ids, weights=rgb[..., c][m].astype(np.float64) * f, minlength=n)
@@ -1075,7 +1075,7 @@ def texture_variance(seg: Segmentation, samples, camera_to_xyz, pairs: PairedBan
     used = ~(samples.clipped | samples.floor | samples.nonfinite)
 
     def cells(mask):
-        rows, cols = np.nonzero(mask)
+        rows, cols = np.divmod(np.flatnonzero(mask), mask.shape[1])
         keep = (rows < hb * b) & (cols < wb * b)
         return rows[keep], cols[keep], (rows[keep] // b) * wb + cols[keep] // b
 

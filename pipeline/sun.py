@@ -113,7 +113,8 @@ def resampled_sums(columns, n: int, rng: np.random.Generator) -> list[np.ndarray
     # --bootstrap 1000000 over 400 blocks never allocates gigabytes at once.
     step = max(1, (1 << 22) // max(nb, 1))
     for i in range(0, n, step):
-        idx = rng.integers(0, nb, size=(min(step, n - i), nb))
+        # int32 indices: half the memory traffic of the draw and of the gathers.
+        idx = rng.integers(0, nb, size=(min(step, n - i), nb), dtype=np.int32)
         for c, o in zip(cols, out):
             o[i:i + idx.shape[0]] = c[idx].sum(axis=1)
     return out
