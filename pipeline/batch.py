@@ -615,7 +615,11 @@ def run_task(task: Task) -> dict:
         # Absolute paths from the key: a Dask worker's working directory is not the client's.
         lit_path = task.key["lit"]["path"]
         shadow_path = task.key["shadow"]["path"] if task.shadow_input else None
-        # One core per worker: --jobs N is the parallelism, not N x the decode threads.
+        # One core per worker: --jobs N is the parallelism, not N x the decode threads
+        # or N x the threads of the frame passes.
+        from pipeline.concurrency import limit_threads
+
+        limit_threads(1)
         sol = solve(lit_path, shadow_path, task.settings, truth=truth, parallel_decode=False)
         result = solution_to_dict(sol)
         if not result.get("direct_sun", True) and not task.allow_no_sun:

@@ -11,15 +11,28 @@ from __future__ import annotations
 
 import os
 
-__all__ = ["threads", "parallel", "background", "preload"]
+__all__ = ["threads", "limit_threads", "parallel", "background", "preload"]
+
+_LIMIT: int | None = None
 
 
 def threads() -> int:
-    """Cores this process may use [1]."""
+    """Cores this process may use for one solve's own passes [1] (see :func:`limit_threads`)."""
+    if _LIMIT is not None:
+        return _LIMIT
     try:
         return len(os.sched_getaffinity(0))
     except (AttributeError, OSError):
         return os.cpu_count() or 1
+
+
+def limit_threads(n: int | None) -> None:
+    """Use at most ``n`` threads per solve (None: the machine's cores).
+
+    A batch worker sets 1: ``--jobs N`` is then N cores, not N times two.
+    """
+    global _LIMIT
+    _LIMIT = None if n is None else max(int(n), 1)
 
 
 def parallel(*fns) -> list:
