@@ -92,6 +92,10 @@ class background:
             raise self._error
         return self._value
 
+    def wait(self) -> None:
+        """Wait for the thread to end, without its value or error."""
+        self._thread.join()
+
 
 def preload(*modules: str) -> None:
     """Import ``modules`` on a background thread (e.g. while LibRaw unpacks a file).

@@ -112,7 +112,13 @@ class Samples:
     origin
         (x, y) of the rectangle's top-left corner [px of the file].
     unit
-        Side of a sample [px].
+        Side of a sample [px] (of a cell, for :func:`cell_samples`).
+    per_cell
+        Samples per entry: 1, or the cell's scale² for :func:`cell_samples`.
+    clipped_count, at_floor_count
+        For cells: (h, w) number of clipped / at-floor samples in each cell (the
+        fractions the clipping and floor rules judge are fractions of samples,
+        not of cells); None for samples (the masks are the counts).
     """
 
     rgb: np.ndarray
@@ -122,6 +128,16 @@ class Samples:
     nonfinite: np.ndarray
     origin: tuple[int, int]
     unit: int
+    per_cell: int = 1
+    clipped_count: np.ndarray | None = None
+    at_floor_count: np.ndarray | None = None
+
+    def count(self, which: str, mask: np.ndarray) -> int:
+        """Samples that are ``which`` ("clipped" or "at_floor") under ``mask``."""
+        c = getattr(self, f"{which}_count")
+        if c is None:
+            return int(np.count_nonzero(getattr(self, which) & mask))
+        return int(c[mask].sum())
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -235,8 +251,9 @@ def cell_samples(image, cell: int, *, clip_threshold: float = 0.98) -> Samples:
     -------
     Samples
         (h // cell, w // cell) cells with ``unit = image.unit * cell`` [px]; a
-        cell is flagged clipped / floor / at_floor / nonfinite when any of its
-        samples is, so a flagged cell is never measured.
+        cell is flagged clipped / floor / nonfinite when any of its samples
+        is, and such a cell is never measured; ``at_floor`` cells are kept.
+        ``clipped_count`` and ``at_floor_count`` give the samples per cell.
     """
     cell = int(cell)
     if cell < 1:
@@ -254,9 +271,13 @@ def cell_samples(image, cell: int, *, clip_threshold: float = 0.98) -> Samples:
         def anyc(m):
             return m.reshape(hc, cell, wc, cell).any(axis=(1, 3))
 
+        def countc(m):
+            return m.reshape(hc, cell, wc, cell).sum(axis=(1, 3), dtype=np.int32)
+
         return Samples(rgb=mean.astype(np.float32), clipped=anyc(s.clipped), floor=anyc(s.floor),
                        at_floor=anyc(s.at_floor), nonfinite=anyc(s.nonfinite) | ~np.isfinite(mean).all(axis=2),
-                       origin=(0, 0), unit=u * cell)
+                       origin=(0, 0), unit=u * cell, per_cell=cell * cell,
+                       clipped_count=countc(s.clipped), at_floor_count=countc(s.at_floor))
     from pipeline.regions import _raw_rejection, _site_block_sums_rows
 
     sub = image.mosaic[:hc * cell * u, :wc * cell * u]
@@ -285,7 +306,11 @@ def cell_samples(image, cell: int, *, clip_threshold: float = 0.98) -> Samples:
     if rej is None:
         none = np.zeros((hc, wc), dtype=bool)
         clipped = floor = at_floor = none
+        n_clip = n_zero = np.zeros((hc, wc), dtype=np.int32)
     else:
         clipped, floor, at_floor = (m.reshape(hc, cell, wc, cell).any(axis=(1, 3)) for m in rej)
+        n_clip, n_zero = (m.reshape(hc, cell, wc, cell).sum(axis=(1, 3), dtype=np.int32)
+                          for m in (rej[0], rej[2]))
     return Samples(rgb=rgb, clipped=clipped, floor=floor, at_floor=at_floor,
-                   nonfinite=np.zeros((hc, wc), dtype=bool), origin=(0, 0), unit=u * cell)
+                   nonfinite=np.zeros((hc, wc), dtype=bool), origin=(0, 0), unit=u * cell,
+                   per_cell=cell * cell, clipped_count=n_clip, at_floor_count=n_zero)

@@ -38,13 +38,14 @@ class RegionStats:
         (x, y, w, h) [px] actually measured (aligned to the CFA tile), or None
         for a mask.
     unit
-        Side of a sample [px].
+        Side of a sample [px] (of a cell, for the automatic regions' cells).
     n_total, n_used
-        Samples in the region, samples measured.
+        Samples (cells) in the region, samples (cells) measured.
     excluded
         Samples excluded, by reason (clipped, floor, nonfinite, outside_mask ...).
     at_floor
-        Samples with a site at raw 0 in a file whose black level is 0 (kept).
+        Samples with a site at raw 0 in a file whose black level is 0 (kept); always
+        counted in samples.
     mean_value
         Mean camera luminance of the used samples [DN or file units].
     mean_rgb
@@ -232,7 +233,10 @@ def measure_samples(image, s, *, name: str, mask: np.ndarray | None = None,
     nonfinite = s.nonfinite & inside
     floor = s.floor & inside & ~nonfinite
     n_clipped = int(clipped.sum())
-    _refuse_clipped(image, name, where, n_clipped, n_total, max_clipped_fraction)
+    # The clipped fraction is of samples (a cell with one clipped sample of 16 is
+    # excluded whole, but counts as 1/16 of a cell here).
+    _refuse_clipped(image, name, where, s.count("clipped", inside), n_total * s.per_cell,
+                    max_clipped_fraction)
     used = inside & ~(s.clipped | s.floor | s.nonfinite)
     n_used = int(used.sum())
     excluded = {"clipped": n_clipped, "floor": int((floor & ~clipped).sum()),
@@ -255,10 +259,10 @@ def measure_samples(image, s, *, name: str, mask: np.ndarray | None = None,
     scale = exp.scale
     mean_xyz = image.camera_to_xyz @ mean_rgb * scale
     warnings = []
-    n_at_floor = int((s.at_floor & used).sum())
-    if n_at_floor > 0.01 * n_used:
+    n_at_floor = s.count("at_floor", used)
+    if n_at_floor > 0.01 * n_used * s.per_cell:
         warnings.append(
-            f"{image.path.name}: {100 * n_at_floor / n_used:.1f} % of the {name} region reads 0 DN with a "
+            f"{image.path.name}: {100 * n_at_floor / (n_used * s.per_cell):.1f} % of the {name} region reads 0 DN with a "
             "black level of 0 (noise clipped at the floor): its mean is biased high; expose longer")
     return RegionStats(
         name=name, path=str(image.path), roi=rect, unit=s.unit, n_total=n_total, n_used=n_used,

@@ -436,7 +436,8 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
         raise RegionError("no usable samples (all clipped, at the floor or not finite)", path=path)
     mean_b = np.where(ok, y, 0.0)
     # Smooth in linear units (unbiased under noise), filling unusable cells
-    # from their nearest usable neighbour so they do not drag the edge.
+    # from their nearest usable neighbour (within 8 cells; the median beyond)
+    # so they do not drag the edge.
     if (~ok).any():
         d_fill, idx = ndi.distance_transform(~ok, max_distance=8.0, return_indices=True)
         near = np.isfinite(d_fill)
@@ -617,7 +618,10 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
         return np.bincount(ids, minlength=nt) * cell_n
 
     lit_tot, sh_tot = tally(lit_band_all), tally(sh_band_all)
-    lit_clip, sh_clip = tally(lit_band_all & s.clipped), tally(sh_band_all & s.clipped)
+    # Clipped *samples* per pair (a cell is excluded for one, but counts one).
+    clip_n = s.clipped_count if s.clipped_count is not None else s.clipped.astype(np.int32)
+    lit_clip = np.bincount(tile_map[lit_band_all], weights=clip_n[lit_band_all], minlength=nt)
+    sh_clip = np.bincount(tile_map[sh_band_all], weights=clip_n[sh_band_all], minlength=nt)
     lit_use, sh_use = tally(lit_band_all & used), tally(sh_band_all & used)
     both = (lit_use >= 8) & (sh_use >= 8)
     clipped_pair = both & ((lit_clip > max_clipped_fraction * np.maximum(lit_tot, 1))
@@ -903,8 +907,9 @@ def student_t_quantile(q: float, df: int) -> float:
     Returns
     -------
     float
-        t with P(T <= t) = q, to about 1e-13 relative (for q within 1e-6 of 1/2,
-        2q - 1 itself has lost digits).
+        t with P(T <= t) = q: to about 1e-12 relative for moderate q (0.6–0.9995, the
+        interval's 0.975 included); 1 - q and 2q - 1 lose digits for q near 1/2 or
+        near 0 and 1 (5e-8 at q = 1e-9).
 
     References
     ----------
@@ -1250,13 +1255,26 @@ def measure_auto(image, settings, *, exposure=None, params=None):
     # The lit area's texture covariance needs only the segmentation and the
     # gradient: for a large grid it is computed on a second thread while the
     # pairs, the regions and the bootstrap are computed on this one.
-    covariance = None
-    if seg.tile.size >= 100_000 and threads() >= 2 and st.bootstrap > 0:
-        covariance = background(lambda: texture_covariance(seg, smp, image.camera_to_xyz, gradient)).result
     pairs = paired_bands(seg, smp, image.camera_to_xyz, gradient=gradient)
     if pairs.n < 2:
         raise RegionError(f"found a shadow but only {pairs.n} usable edge pair(s) after rejection; "
                           "give ROIs or a larger shadow", path=image.path)
+    n_boot = params.bootstrap if params is not None else st.bootstrap
+    job = (background(lambda: texture_covariance(seg, smp, image.camera_to_xyz, gradient))
+           if seg.tile.size >= 100_000 and threads() >= 2 and n_boot > 0 else None)
+    try:
+        return _measure_pairs(image, st, seg, smp, pairs, warns, exposure, params,
+                              None if job is None else job.result)
+    finally:
+        if job is not None:
+            job.wait()  # never leave it running past a failure (it would take a core)
+
+
+def _measure_pairs(image, st, seg, smp, pairs, warns, exposure, params, covariance):
+    """The rest of :func:`measure_auto`: regions, bootstrap and the sun, from the pairs."""
+    from pipeline.regions import measure_samples
+    from pipeline.sun import infer
+
     name = Path(seg.path).name
     if pairs.n < 20:
         warns.append(f"{name}: only {pairs.n} edge pairs: the bootstrap interval is "

@@ -458,3 +458,23 @@ def test_edt_near_edges_equals_the_whole_frame_transform(shape):
         assert not mask[r, c].any()
         rr, cc = np.nonzero(fin)
         np.testing.assert_allclose(np.hypot((rr - r) * unit, (cc - c) * unit), d[fin], rtol=1e-12)
+
+
+def test_clipped_fraction_is_of_samples_not_cells():
+    """Sparse glints: a cell with one clipped sample is excluded whole, but the clipped
+    fraction the refusal rule judges is of samples (0.4 % here, under the 2 % limit)."""
+    from pipeline.luminance import cell_samples
+    from pipeline.regions import measure_samples
+
+    img, _ = _scene(3, occluder="blob", size=(640, 480))
+    mos = img.mosaic.copy()
+    rng = np.random.default_rng(1)
+    rows, cols = rng.integers(0, 240, 300) * 2, rng.integers(0, 320, 300) * 2
+    mos[rows, cols] = int(img.white)  # one R site in ~0.4 % of the samples
+    img.mosaic = mos
+    cells = cell_samples(img, 4)
+    assert cells.clipped.mean() > 0.02  # as a fraction of cells it would be refused
+    r = measure_samples(img, cells, name="lit", max_clipped_fraction=0.02)
+    n_clip = cells.count("clipped", np.ones(cells.shape, dtype=bool))
+    assert n_clip == len(set(zip(rows.tolist(), cols.tolist())))
+    assert r.n_used == int((~cells.clipped).sum())
