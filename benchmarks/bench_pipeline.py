@@ -506,8 +506,9 @@ def pair_strategies(d: Path, *, heavy: bool = True) -> list[Strategy]:
 
 def single_strategies(d: Path, default_scale: int) -> list[Strategy]:
     files = scene_files(d)
+    # A headline target: the full number of rounds (the segment-s rows get 3).
     st = [Strategy("solve-auto", [SUNSHADE, "solve", *files, "--json"], kind="cli",
-                   default=False, family="solve CLI", rounds=3)]
+                   default=False, family="solve CLI")]
     st += [Strategy.worker(f"segment-{s}", "segment", d, s, kind="inproc",
                            default=s == default_scale, family="segmentation", rounds=3)
            for s in SEGMENT_SCALES]
@@ -726,7 +727,8 @@ def main(argv=None) -> int:
     ap.add_argument("--no-scaling", action="store_true", help="skip the time-vs-megapixels sweep")
     ap.add_argument("--no-single", action="store_true", help="skip the single-frame segmentation scenes")
     ap.add_argument("--headline", action="store_true",
-                    help="re-measure only the 24 MP noisy pair, the real files and the sweep; other "
+                    help="re-measure only the 24 MP noisy pair and single frame, the real files and the "
+                         "sweep; other "
                          "scenes' rows of the last pipeline.csv are kept")
     ap.add_argument("--replot", action="store_true",
                     help="only redraw the plots and reprint the table from the CSVs of the last run")
@@ -758,7 +760,7 @@ def main(argv=None) -> int:
         singles = [(6000, 4000, "iso"), (3000, 2000, "low")]
         sweep = [(1224, 816), (2100, 1400), (3000, 2000), (4242, 2828), (6000, 4000), (8484, 5656)]
     if args.headline:
-        pairs, singles = [(6000, 4000, "iso")], []
+        pairs, singles = [(6000, 4000, "iso")], [(6000, 4000, "iso")]
     import importlib.util
 
     # find_spec, not an import: the driver must stay small (see scene()).

@@ -1255,14 +1255,14 @@ def measure_auto(image, settings, *, exposure=None, params=None):
     # The lit area's texture covariance needs only the segmentation and the
     # gradient: for a large grid it is computed on a second thread while the
     # pairs, the regions and the bootstrap are computed on this one.
-    pairs = paired_bands(seg, smp, image.camera_to_xyz, gradient=gradient)
-    if pairs.n < 2:
-        raise RegionError(f"found a shadow but only {pairs.n} usable edge pair(s) after rejection; "
-                          "give ROIs or a larger shadow", path=image.path)
     n_boot = params.bootstrap if params is not None else st.bootstrap
     job = (background(lambda: texture_covariance(seg, smp, image.camera_to_xyz, gradient))
            if seg.tile.size >= 100_000 and threads() >= 2 and n_boot > 0 else None)
     try:
+        pairs = paired_bands(seg, smp, image.camera_to_xyz, gradient=gradient)
+        if pairs.n < 2:
+            raise RegionError(f"found a shadow but only {pairs.n} usable edge pair(s) after rejection; "
+                              "give ROIs or a larger shadow", path=image.path)
         return _measure_pairs(image, st, seg, smp, pairs, warns, exposure, params,
                               None if job is None else job.result)
     finally:
