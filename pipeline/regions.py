@@ -434,6 +434,7 @@ def _raw_rejection(image, sub: np.ndarray, clip_threshold: float, *, hi_lo=None)
     sites = [(i, j) for i in range(p) for j in range(p)]
     clip_sites = [(i, j) for i, j in sites if may_clip and thr[i][j] <= hi]
     one_thr = len({thr[i][j] for i, j in clip_sites}) == 1
+    lowest_thr = min((thr[i][j] for i, j in clip_sites), default=0)
     floor_sites = [(i, j) for i, j in sites if may_floor and float(image.black[i, j]) > 0]
     zero_sites = [(i, j) for i, j in sites if may_floor and float(image.black[i, j]) <= 0]
 
@@ -451,7 +452,11 @@ def _raw_rejection(image, sub: np.ndarray, clip_threshold: float, *, hi_lo=None)
         def view(i, j):
             return part[i::p, j::p][:, :ws]
 
-        if clip_sites:
+        # A chunk whose max (min) cannot clip (reach 0) needs no comparison at all:
+        # highlights and zeros are usually in a few places of the frame.
+        if clip_sites and int(part.max()) < lowest_thr:
+            pass
+        elif clip_sites:
             if one_thr:
                 i, j = clip_sites[0]
                 np.greater_equal(extreme([view(*s) for s in clip_sites], np.maximum), thr[i][j],
@@ -459,6 +464,8 @@ def _raw_rejection(image, sub: np.ndarray, clip_threshold: float, *, hi_lo=None)
             else:
                 for i, j in clip_sites:
                     clipped[a:b] |= view(i, j) >= thr[i][j]
+        if (floor_sites or zero_sites) and int(part.min()) > 0:
+            return
         if floor_sites:
             np.equal(extreme([view(*s) for s in floor_sites], np.minimum), 0, out=floor[a:b])
         if zero_sites:
