@@ -369,65 +369,30 @@ def _site_block_sums_rows(sub: np.ndarray, p: int, b: int, *, each=None,
     return out
 
 
-def _row_halves(fn, a: np.ndarray, step: int, *args, **kwargs) -> list:
-    """``fn`` on the top and bottom halves of ``a`` (split at a multiple of ``step`` rows),
-    on two threads when the array is large: numpy's reductions release the GIL,
-    and the whole-frame passes are the part of a RAW solve that is ours to make fast."""
-    n = a.shape[0] // step
-    if a.size < 4_000_000 or n < 2 or _threads() < 2:
-        return [fn(a, *args, **kwargs)]
-    cut = (n // 2) * step
-    return _parallel(lambda: fn(a[:cut], *args, **kwargs), lambda: fn(a[cut:], *args, **kwargs))
-
-
-def _max_min(a: np.ndarray) -> tuple[int, int]:
-    parts = _row_halves(lambda x: (int(x.max()), int(x.min())), a, 1)
-    return max(p[0] for p in parts), min(p[1] for p in parts)
-
-
-def _zero_only_count(image, sub: np.ndarray, clip_threshold: float, hi_lo, inside) -> int | None:
-    """Samples with a site at 0 when nothing can be clipped and black is 0 everywhere, else None.
-
-    Then zeros are the only rejection-mask entries, and they are kept (counted
-    and warned about): a count is all that is needed, from the per-sample
-    minimum over the sites, without building the three masks (a GoPro's
-    black level of 0 made every frame pay for them).
-    """
-    hi, lo = hi_lo
-    p = image.unit
-    white = float(image.white)
-    black = np.asarray(image.black, dtype=np.float64)
-    thr = min(math.ceil(float(b) + clip_threshold * (white - float(b))) for b in black.ravel())
-    if lo != 0 or hi >= thr or np.any(black > 0):
-        return None
-    hs, ws = sub.shape[0] // p, sub.shape[1] // p
-    low = None
-    for i in range(p):
-        for j in range(p):
-            site = sub[i::p, j::p][:hs, :ws]
-            low = site.copy() if low is None else np.minimum(low, site, out=low)
-    zero = low == 0
-    return int(np.count_nonzero(zero if inside is None else zero & inside))
-
-
 def _raw_rejection(image, sub: np.ndarray, clip_threshold: float, *, hi_lo=None):
     """Per-sample clipped / floor / at-floor masks, or None when no sample can be rejected.
 
     A site is clipped at or above ``black + clip_threshold · (white − black)``;
     raw values are integers, so the comparison is made against the ceiling of
     that level, exactly as the float comparison of :func:`pipeline.luminance.samples`.
-    ``hi_lo`` is the (max, min) of ``sub`` when the caller has it already.
+    ``hi_lo`` is the (max, min) of ``sub`` when the caller has it already;
+    without it the chunks' own max and min decide, in the same pass, where a
+    comparison is needed at all.
     """
     p = image.unit
     hs, ws = sub.shape[0] // p, sub.shape[1] // p
     white = float(image.white)
     thr = [[math.ceil(float(image.black[i, j]) + clip_threshold * (white - float(image.black[i, j])))
             for j in range(p)] for i in range(p)]
-    hi, lo = _max_min(sub) if hi_lo is None else hi_lo
+    if hi_lo is None:
+        hi, lo = math.inf, 0
+    else:
+        hi, lo = hi_lo
     may_clip = hi >= min(min(r) for r in thr)
     may_floor = lo == 0
     if not (may_clip or may_floor):
         return None
+    flagged: list = []
     clipped = np.zeros((hs, ws), dtype=bool)
     floor = np.zeros((hs, ws), dtype=bool)
     at_floor = np.zeros((hs, ws), dtype=bool)
@@ -457,6 +422,7 @@ def _raw_rejection(image, sub: np.ndarray, clip_threshold: float, *, hi_lo=None)
         if clip_sites and int(part.max()) < lowest_thr:
             pass
         elif clip_sites:
+            flagged.append(True)  # list.append is atomic
             if one_thr:
                 i, j = clip_sites[0]
                 np.greater_equal(extreme([view(*s) for s in clip_sites], np.maximum), thr[i][j],
@@ -466,6 +432,7 @@ def _raw_rejection(image, sub: np.ndarray, clip_threshold: float, *, hi_lo=None)
                     clipped[a:b] |= view(i, j) >= thr[i][j]
         if (floor_sites or zero_sites) and int(part.min()) > 0:
             return
+        flagged.append(True)
         if floor_sites:
             np.equal(extreme([view(*s) for s in floor_sites], np.minimum), 0, out=floor[a:b])
         if zero_sites:
@@ -478,6 +445,8 @@ def _raw_rejection(image, sub: np.ndarray, clip_threshold: float, *, hi_lo=None)
     else:
         for c in chunks:
             rows(*c)
+    if not flagged:
+        return None
     return clipped, floor, at_floor
 
 
@@ -501,13 +470,10 @@ def _measure_raw(image, *, name, rect, mask, exposure, clip_threshold, max_clipp
     where = "whole frame" if rect is None else f"ROI {','.join(map(str, rect))}"
     if n_total == 0:
         raise RegionError(f"{name} region ({where}) is empty", path=image.path)
-    hi_lo = _max_min(sub)
-    n_at_floor = _zero_only_count(image, sub, clip_threshold, hi_lo, inside)
-    rej = None if n_at_floor is not None else _raw_rejection(image, sub, clip_threshold, hi_lo=hi_lo)
+    rej = _raw_rejection(image, sub, clip_threshold)
     if rej is None:
-        n_clipped = n_floor = 0
+        n_clipped = n_floor = n_at_floor = 0
         used = inside
-        n_at_floor = n_at_floor or 0
     else:
         clipped, floor, at_floor = rej
         # count_nonzero, and no mask arithmetic for a mask that is empty.
