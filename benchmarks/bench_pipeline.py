@@ -17,9 +17,7 @@ and noise levels.  Strategies:
 
 pairs
     ``solve`` (the CLI as a user runs it: ``sunshade solve LIT SHADOW --json``),
-    ``solve --bootstrap 0`` (the pixel pipeline alone), ``solve`` with an
-    index-draw bootstrap (a what-if for :func:`pipeline.sun.bootstrap_means`,
-    same distribution, different random stream), ``libraw-demosaic`` (rawpy
+    ``solve --bootstrap 0`` (the pixel pipeline alone), ``libraw-demosaic`` (rawpy
     ``postprocess`` to linear 16-bit XYZ, AHD, then the mean of Y: what a user
     would otherwise write), ``libraw-half`` (``half_size=True``),
     ``float-demosaic`` (a float64 bilinear demosaic, camera matrix, mean: the
@@ -277,31 +275,6 @@ def w_segment(files, param):
     return {"k": sol.sun.ratio_lit_shadow, "omega_reported": sol.sun.sun_solid_angle_sr}
 
 
-def w_solve_fast_bootstrap(files, param):
-    """What-if: the CLI with an index-draw block bootstrap (same distribution as the
-    multinomial counts of pipeline.sun.bootstrap_means, a different random stream)."""
-    import io
-    from contextlib import redirect_stdout
-
-    import numpy as np
-
-    import pipeline.sun as sun
-    from pipeline.cli import run
-
-    def bootstrap_means(sums, counts, n, rng):
-        idx = rng.integers(0, sums.size, size=(n, sums.size))
-        return sums[idx].sum(axis=1) / counts[idx].sum(axis=1)
-
-    sun.bootstrap_means = bootstrap_means
-    buf = io.StringIO()
-    with redirect_stdout(buf):
-        code = run(["solve", *files, "--json"])
-    if code:
-        raise SystemExit(code)
-    d = json.loads(buf.getvalue())
-    return {"omega_reported": d["sun_solid_angle_sr"], "k": d["ratio_lit_shadow"]}
-
-
 WORKERS = {
     "floor": w_floor,
     "libraw": w_libraw,
@@ -310,7 +283,6 @@ WORKERS = {
     "stride": w_stride,
     "estimator": w_estimator,
     "segment": w_segment,
-    "solve-fast-bootstrap": w_solve_fast_bootstrap,
 }
 
 
@@ -484,8 +456,6 @@ def pair_strategies(d: Path, *, heavy: bool = True) -> list[Strategy]:
     st = [
         Strategy("solve", solve, kind="cli", default=True, family="solve CLI"),
         Strategy("solve --bootstrap 0", solve + ["--bootstrap", "0"], kind="cli", family="solve CLI"),
-        Strategy.worker("solve, index bootstrap (what-if)", "solve-fast-bootstrap", d, kind="cli",
-                        family="solve CLI"),
         Strategy.worker("cfa-mean", "cfa", d, kind="inproc", default=True, family="CFA mean"),
         Strategy.worker("cfa-median", "estimator", d, "median", kind="inproc", family="estimator"),
         Strategy.worker("cfa-trimmed10", "estimator", d, "trimmed", kind="inproc", family="estimator",

@@ -617,14 +617,13 @@ def run_task(task: Task) -> dict:
         shadow_path = task.key["shadow"]["path"] if task.shadow_input else None
         # One core per worker: --jobs N is the parallelism, not N x the decode threads
         # or N x the threads of the frame passes.
-        from pipeline import concurrency
+        from pipeline.concurrency import limit_threads
 
-        before = concurrency._LIMIT
-        concurrency.limit_threads(1)
+        before = limit_threads(1)
         try:
             sol = solve(lit_path, shadow_path, task.settings, truth=truth, parallel_decode=False)
         finally:
-            concurrency.limit_threads(before)
+            limit_threads(before)
         result = solution_to_dict(sol)
         if not result.get("direct_sun", True) and not task.allow_no_sun:
             k = result.get("ratio_lit_shadow")

@@ -26,13 +26,14 @@ def threads() -> int:
         return os.cpu_count() or 1
 
 
-def limit_threads(n: int | None) -> None:
-    """Use at most ``n`` threads per solve (None: the machine's cores).
+def limit_threads(n: int | None) -> int | None:
+    """Use at most ``n`` threads per solve (None: the machine's cores); the previous limit.
 
     A batch worker sets 1: ``--jobs N`` is then N cores, not N times two.
     """
     global _LIMIT
-    _LIMIT = None if n is None else max(int(n), 1)
+    before, _LIMIT = _LIMIT, (None if n is None else max(int(n), 1))
+    return before
 
 
 def parallel(*fns) -> list:

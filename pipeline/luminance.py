@@ -268,16 +268,10 @@ def cell_samples(image, cell: int, *, clip_threshold: float = 0.98) -> Samples:
         rgb = s.rgb.reshape(hc, cell, wc, cell, 3)
         mean = rgb.sum(axis=(1, 3), dtype=np.float64) / (cell * cell)
 
-        def anyc(m):
-            return m.reshape(hc, cell, wc, cell).any(axis=(1, 3))
-
-        def countc(m):
-            return m.reshape(hc, cell, wc, cell).sum(axis=(1, 3), dtype=np.int32)
-
-        return Samples(rgb=mean.astype(np.float32), clipped=anyc(s.clipped), floor=anyc(s.floor),
-                       at_floor=anyc(s.at_floor), nonfinite=anyc(s.nonfinite) | ~np.isfinite(mean).all(axis=2),
-                       origin=(0, 0), unit=u * cell, per_cell=cell * cell,
-                       clipped_count=countc(s.clipped), at_floor_count=countc(s.at_floor))
+        flags = _cell_flags((s.clipped, s.floor, s.at_floor), cell)
+        return Samples(rgb=mean.astype(np.float32), **flags,
+                       nonfinite=_cell_any(s.nonfinite, cell) | ~np.isfinite(mean).all(axis=2),
+                       origin=(0, 0), unit=u * cell, per_cell=cell * cell)
     from pipeline.regions import _raw_rejection, _site_block_sums_rows
 
     sub = image.mosaic[:hc * cell * u, :wc * cell * u]
@@ -305,12 +299,28 @@ def cell_samples(image, cell: int, *, clip_threshold: float = 0.98) -> Samples:
     rej = _raw_rejection(image, sub, clip_threshold, hi_lo=hi_lo)
     if rej is None:
         none = np.zeros((hc, wc), dtype=bool)
-        clipped = floor = at_floor = none
-        n_clip = n_zero = np.zeros((hc, wc), dtype=np.int32)
+        zero = np.zeros((hc, wc), dtype=np.int32)
+        flags = dict(clipped=none, floor=none, at_floor=none, clipped_count=zero, at_floor_count=zero)
     else:
-        clipped, floor, at_floor = (m.reshape(hc, cell, wc, cell).any(axis=(1, 3)) for m in rej)
-        n_clip, n_zero = (m.reshape(hc, cell, wc, cell).sum(axis=(1, 3), dtype=np.int32)
-                          for m in (rej[0], rej[2]))
-    return Samples(rgb=rgb, clipped=clipped, floor=floor, at_floor=at_floor,
-                   nonfinite=np.zeros((hc, wc), dtype=bool), origin=(0, 0), unit=u * cell,
-                   per_cell=cell * cell, clipped_count=n_clip, at_floor_count=n_zero)
+        flags = _cell_flags(rej, cell)
+    return Samples(rgb=rgb, **flags, nonfinite=np.zeros((hc, wc), dtype=bool), origin=(0, 0),
+                   unit=u * cell, per_cell=cell * cell)
+
+
+def _cell_any(mask: np.ndarray, cell: int) -> np.ndarray:
+    h, w = mask.shape[0] // cell, mask.shape[1] // cell
+    return mask[:h * cell, :w * cell].reshape(h, cell, w, cell).any(axis=(1, 3))
+
+
+def _cell_flags(masks, cell: int) -> dict:
+    """Per-cell flags (any sample) and, for clipped and at-floor, sample counts, from the
+    per-sample (clipped, floor, at_floor) masks."""
+    clipped, floor, at_floor = masks
+    h, w = clipped.shape[0] // cell, clipped.shape[1] // cell
+
+    def count(m):
+        return m[:h * cell, :w * cell].reshape(h, cell, w, cell).sum(axis=(1, 3), dtype=np.int32)
+
+    n_clip, n_zero = count(clipped), count(at_floor)
+    return dict(clipped=n_clip > 0, floor=_cell_any(floor, cell), at_floor=n_zero > 0,
+                clipped_count=n_clip, at_floor_count=n_zero)

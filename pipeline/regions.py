@@ -282,30 +282,12 @@ def measure_samples(image, s, *, name: str, mask: np.ndarray | None = None,
 # built only when the frame's min/max say a sample can be rejected at all.
 
 
-def _group_sum(a: np.ndarray, b: int, axis: int, dtype) -> np.ndarray:
-    """Sums of consecutive groups of ``b`` entries along ``axis`` (the last group may be short)."""
-    n = a.shape[axis]
-    nf = n // b
-    lead = (slice(None),) * axis
-    parts = []
-    if nf:
-        full = a[lead + (slice(0, nf * b),)]
-        parts.append(full.reshape(a.shape[:axis] + (nf, b) + a.shape[axis + 1:]).sum(axis=axis + 1,
-                                                                                     dtype=dtype))
-    if nf * b < n:
-        parts.append(a[lead + (slice(nf * b, n),)].sum(axis=axis, keepdims=True, dtype=dtype))
-    return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=axis)
-
-
-def _site_block_sums(sub: np.ndarray, p: int, b: int, *, as_float: bool = False) -> np.ndarray:
+def _site_block_sums(sub: np.ndarray, p: int, b: int) -> np.ndarray:
     """(nby, nbx, p, p) int64: sum of each CFA site over each block of b×b samples.
 
-    ``as_float`` returns the same (exact, integer-valued) sums as float64, for
-    a caller that goes on in floating point.  The last block row and column
-    may be short.
+    The last block row and column may be short.
     """
-    blocks = _site_block_sums_rows(sub, p, b).transpose(0, 2, 1, 3)
-    return blocks if as_float else blocks.astype(np.int64)
+    return _site_block_sums_rows(sub, p, b).transpose(0, 2, 1, 3).astype(np.int64)
 
 
 def _site_block_sums_rows(sub: np.ndarray, p: int, b: int, *, each=None,
@@ -419,9 +401,7 @@ def _raw_rejection(image, sub: np.ndarray, clip_threshold: float, *, hi_lo=None)
 
         # A chunk whose max (min) cannot clip (reach 0) needs no comparison at all:
         # highlights and zeros are usually in a few places of the frame.
-        if clip_sites and int(part.max()) < lowest_thr:
-            pass
-        elif clip_sites:
+        if clip_sites and int(part.max()) >= lowest_thr:
             flagged.append(True)  # list.append is atomic
             if one_thr:
                 i, j = clip_sites[0]
@@ -430,13 +410,12 @@ def _raw_rejection(image, sub: np.ndarray, clip_threshold: float, *, hi_lo=None)
             else:
                 for i, j in clip_sites:
                     clipped[a:b] |= view(i, j) >= thr[i][j]
-        if (floor_sites or zero_sites) and int(part.min()) > 0:
-            return
-        flagged.append(True)
-        if floor_sites:
-            np.equal(extreme([view(*s) for s in floor_sites], np.minimum), 0, out=floor[a:b])
-        if zero_sites:
-            np.equal(extreme([view(*s) for s in zero_sites], np.minimum), 0, out=at_floor[a:b])
+        if (floor_sites or zero_sites) and int(part.min()) == 0:
+            flagged.append(True)
+            if floor_sites:
+                np.equal(extreme([view(*s) for s in floor_sites], np.minimum), 0, out=floor[a:b])
+            if zero_sites:
+                np.equal(extreme([view(*s) for s in zero_sites], np.minimum), 0, out=at_floor[a:b])
 
     step = max(1, 250_000 // max(ws, 1))
     chunks = [(a, min(a + step, hs)) for a in range(0, hs, step)]
@@ -498,7 +477,8 @@ def _measure_raw(image, *, name, rect, mask, exposure, clip_threshold, max_clipp
     if n_unused <= hs * ws // 2:
         # Sum every sample, then take away the few rejected ones (clipped highlights, a mask's
         # outside): the cost stays one pass over the mosaic.
-        sums = _site_block_sums(sub, p, b).reshape(nb, p, p).astype(np.float64)
+        # float64 straight from the exact sums (no int64 round trip).
+        sums = _site_block_sums_rows(sub, p, b).transpose(0, 2, 1, 3).reshape(nb, p, p)
         bh = np.minimum(b, hs - np.arange(nby) * b)
         bw = np.minimum(b, ws - np.arange(nbx) * b)
         counts = np.outer(bh, bw).ravel().astype(np.float64)

@@ -126,7 +126,7 @@ class Segmentation:
     histogram
         (counts, edges) of the smoothed log10 luminance on the segmentation grid.
     log_luminance
-        (hb, wb) float32 smoothed log10 luminance on the segmentation grid (for plots).
+        (h, w) float32 smoothed log10 luminance on the cell grid (for plots).
     profile
         (distance_px, normalised_luminance) of the edge profile (for plots).
     """
@@ -430,33 +430,30 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
     y = camera_to_luminance(s.rgb, image.camera_to_xyz.astype(np.float32))
     bad = s.clipped | s.floor | s.nonfinite | ~np.isfinite(y)
     used = ~bad  # cells whose value enters a mean
-    ok = used
-    bright = s.clipped
-    if not ok.any():
+    if not used.any():
         raise RegionError("no usable samples (all clipped, at the floor or not finite)", path=path)
-    mean_b = np.where(ok, y, 0.0)
+    mean_b = np.where(used, y, 0.0)
     # Smooth in linear units (unbiased under noise), filling unusable cells
     # from their nearest usable neighbour (within 8 cells; the median beyond)
     # so they do not drag the edge.
-    if (~ok).any():
-        d_fill, idx = ndi.distance_transform(~ok, max_distance=8.0, return_indices=True)
+    if bad.any():
+        d_fill, idx = ndi.distance_transform(bad, max_distance=8.0, return_indices=True)
         near = np.isfinite(d_fill)
         filled = np.where(near, mean_b[np.maximum(idx[0], 0), np.maximum(idx[1], 0)],
-                          float(_median(mean_b[ok])))
+                          float(_median(mean_b[used])))
     else:
         filled = mean_b
     ys = ndi.gaussian_filter(filled, smooth) if smooth > 0 else filled
     positive = ys > 0
     logy = np.where(positive, np.log10(np.where(positive, ys, 1.0)), -np.inf).astype(np.float32)
-    hb, wb = h, w
 
     short = min(image.width, image.height)
     if border_px is None:
         border_px = max(8.0, 0.01 * short)
     bc = int(math.ceil(border_px / u))
-    inner = np.zeros((hb, wb), dtype=bool)
-    inner[bc:hb - bc, bc:wb - bc] = True
-    usable = ok & positive & inner
+    inner = np.zeros((h, w), dtype=bool)
+    inner[bc:h - bc, bc:w - bc] = True
+    usable = used & positive & inner
     if usable.sum() < 64:
         raise RegionError(f"only {int(usable.sum())} usable cells after excluding a {border_px:g}-px "
                           "border and clipped or dark samples; use a larger image", path=path)
@@ -468,7 +465,7 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
     sep = (float(below.mean() * (1 - below.mean()) * (vals[below].mean() - vals[~below].mean()) ** 2)
            / var_t) if var_t > 0 and 0 < below.mean() < 1 else 0.0
 
-    shadow_raw = (logy < t) & ~bright
+    shadow_raw = (logy < t) & ~s.clipped  # a clipped cell is bright, whatever its mean
     r = max(1, int(round(smooth)))
     fp = _disk(r)
     # Padding by edge replication keeps a shadow that runs off the frame from
@@ -476,7 +473,7 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
     pad = np.pad(shadow_raw, r + 1, mode="edge")
     pad = ndi.binary_closing(ndi.binary_opening(pad, fp), fp)
     sh = pad[r + 1:-(r + 1), r + 1:-(r + 1)]
-    min_cells = max(int(min_region_fraction * hb * wb), 4)
+    min_cells = max(int(min_region_fraction * h * w), 4)
     sh = ndi.remove_small_objects(sh, max_size=min_cells - 1)
     sh = ndi.remove_small_holes(sh, max_size=min_cells - 1)
     n_sh, n_lit = int((sh & usable).sum()), int((~sh & usable).sum())
@@ -510,11 +507,10 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
                         f"{100 * min(valley, 1):.0f} % of the smaller peak (need <= {100 * max_valley:g} %); "
                         "the frame looks all lit or all shadow")
 
-    S = sh
     dark_speck = shadow_raw & ~sh
     bright_speck = ~shadow_raw & sh
-    lit_cls = ~S & ~dark_speck
-    sh_core = S & ~bright_speck
+    lit_cls = ~sh & ~dark_speck
+    sh_core = sh & ~bright_speck
     # Distances are needed out to the profile's reach and the bands' far side
     # only: a bounded transform, recomputed further out if the margins need it.
     cap = max(128.0, 16.0 * u)
@@ -536,9 +532,7 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
                else float(penumbra_margin_px) + band_px + u)
     d_lit, i_lit, d_sh, i_sh = distances(reach_d)
 
-    border = np.ones((h, w), dtype=bool)
-    bs = bc
-    border[bs:h - bs, bs:w - bs] = False
+    border = ~inner
     lit_level = 10 ** med_lit
     hot = (y > specular_factor * lit_level) & np.isfinite(y)
     specular = ndi.binary_dilation(hot, _disk(2)) if hot.any() else hot
@@ -638,11 +632,11 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
     lit_band = lit_band_all & kept_tile
     sh_band = sh_band_all & kept_tile
     # Dense pair ids 0..n-1 in tile order.
+    kept_ids = np.nonzero(keep)[0]
     remap = np.full(nt, -1, dtype=np.int64)
-    remap[np.nonzero(keep)[0]] = np.arange(int(keep.sum()))
+    remap[kept_ids] = np.arange(kept_ids.size)
     tile_dense = np.full((h, w), -1, dtype=np.int32)
     tile_dense[kept_tile] = remap[tile_map[kept_tile]]
-    kept_ids = np.nonzero(keep)[0]
     centres = np.column_stack([(kept_ids % ntx + 0.5) * ts * u, (kept_ids // ntx + 0.5) * ts * u])
 
     # In samples: a cell excluded for a reason excludes all of its samples.
@@ -652,17 +646,16 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
         "clipped": int((s.clipped & ~border & ~specular).sum()),
         "floor": int((s.floor & ~s.clipped & ~border).sum()),
         "nonfinite": int((s.nonfinite & ~border).sum()),
-        "below_noise_floor_cells": int((ok & ~positive).sum()),
         "penumbra": int(((lit_cls & (d_lit < margin)) | (sh_core & (d_sh < margin_sh))).sum()),
         "dark_specks": int(dark_speck.sum()),
         "bright_specks": int(bright_speck.sum()),
     }.items()}
-    excluded.update(pairs_dropped_clipped=int(clipped_pair.sum()),
+    excluded.update(below_noise_floor_cells=int((used & ~positive).sum()),
+                    pairs_dropped_clipped=int(clipped_pair.sum()),
                     pairs_dropped_one_sided=int(((lit_use > 0) | (sh_use > 0)).sum() - both.sum()))
-    excluded["below_noise_floor_cells"] //= cell_n
     seg = Segmentation(
         path=path, unit=u, scale=scale, threshold_log10=t, lit_median_log10=med_lit,
-        shadow_median_log10=med_sh, separability=sep, shadow=S, lit=lit_cls, lit_band=lit_band,
+        shadow_median_log10=med_sh, separability=sep, shadow=sh, lit=lit_cls, lit_band=lit_band,
         shadow_band=sh_band, lit_far=lit_far, shadow_far=sh_far, tile=tile_dense,
         tile_centres_px=centres, margin_px=margin, shadow_margin_px=margin_sh,
         band_px=band, tile_px=ts * u, border_px=float(border_px), penumbra_width_px=width,
@@ -1243,13 +1236,11 @@ def measure_auto(image, settings, *, exposure=None, params=None):
         (see :func:`ratio_replicates`), and ``global_means_ratio``: k from the
         plain means of each whole class beyond the margins, for comparison.
     """
-    from pipeline.regions import measure_samples
-    from pipeline.sun import infer
+    from pipeline.concurrency import background, threads
 
     st = settings
     warns: list[str] = []
     seg, smp = segment(image, **_segment_options(st, image))
-    from pipeline.concurrency import background, threads
 
     gradient = albedo_trend(seg, smp, image.camera_to_xyz)
     # The lit area's texture covariance needs only the segmentation and the
