@@ -474,11 +474,15 @@ def pair_strategies(d: Path, *, heavy: bool = True) -> list[Strategy]:
     return st
 
 
-def single_strategies(d: Path, default_scale: int) -> list[Strategy]:
+def single_strategies(d: Path) -> list[Strategy]:
+    from pipeline.plan import recommended_segment_scale
+
     files = scene_files(d)
+    # The planner's cell for this frame is the default (what solve-auto runs).
+    default_scale = recommended_segment_scale(*_frame_size(d.name))
     # A headline target: the full number of rounds (the segment-s rows get 3).
     st = [Strategy("solve-auto", [SUNSHADE, "solve", *files, "--json"], kind="cli",
-                   default=False, family="solve CLI")]
+                   default=True, family="solve CLI")]
     st += [Strategy.worker(f"segment-{s}", "segment", d, s, kind="inproc",
                            default=s == default_scale, family="segmentation", rounds=3)
            for s in SEGMENT_SCALES]
@@ -708,13 +712,13 @@ def main(argv=None) -> int:
         name, scene_dir, *rest = args.worker
         worker_main(name, scene_dir, rest[0] if rest else None)
         return 0
-    from pipeline.plan import SEGMENT_ERROR_BOUND, SEGMENT_SCALE_DEFAULT
+    from pipeline.plan import SEGMENT_ERROR_BOUND
 
     if args.replot:
         rows = read_csv(RESULTS / "pipeline.csv")
         scaling = read_csv(RESULTS / "pipeline_scaling.csv") if (RESULTS / "pipeline_scaling.csv").is_file() \
             else []
-        report(rows, scaling, SEGMENT_ERROR_BOUND, SEGMENT_SCALE_DEFAULT, replot=True)
+        report(rows, scaling, SEGMENT_ERROR_BOUND, replot=True)
         return 0
     if args.quick:
         # A debugging run must not overwrite the committed results.
@@ -745,7 +749,7 @@ def main(argv=None) -> int:
         for w, h, noise in singles:
             d = scene("single", w, h, noise)
             print(f"  single {d.name}", file=sys.stderr)
-            rows += measure_scene(d, single_strategies(d, SEGMENT_SCALE_DEFAULT), rounds,
+            rows += measure_scene(d, single_strategies(d), rounds,
                                   log=lambda m: print(m, file=sys.stderr))
     samples = ROOT.parent / "shared" / "samples"
     for f in sorted(samples.glob("*.dng")) if samples.is_dir() and not args.quick else ():
@@ -773,11 +777,11 @@ def main(argv=None) -> int:
                                                   kind="cli")],
                                      max(3, rounds - 2), log=lambda m: None)
         write_csv(RESULTS / "pipeline_scaling.csv", scaling)
-    report(rows, scaling, SEGMENT_ERROR_BOUND, SEGMENT_SCALE_DEFAULT)
+    report(rows, scaling, SEGMENT_ERROR_BOUND)
     return 0
 
 
-def report(rows, scaling, bound, default_scale, *, replot=False):
+def report(rows, scaling, bound, *, replot=False):
     """Plots, the table, the segmentation choice and the PASS/FAIL lines of the targets."""
     if scaling:
         plot_scaling(scaling, RESULTS / "scaling.png")
