@@ -1,11 +1,12 @@
 """sunshade: the sun's solid angle from how dark a shadow is.
 
-The package is split into one module per stage (``decode``, ``exposure``,
-``luminance``, ``regions``, ``radiometry``, ``sun``, ``report``, ``cli``);
-importing :mod:`pipeline` itself stays cheap (no rawpy, OpenImageIO,
-colour-science or scikit-image) so that ``sunshade --help`` starts fast.
+Importing :mod:`sunshade` stays cheap (no rawpy, OpenImageIO, colour-science
+or matplotlib) so that ``sunshade --help`` starts fast.
 """
 
-__all__ = ["__version__"]
+if __name__ != "sunshade":  # the folder is pipeline/, the package sunshade (pyproject.toml)
+    raise ImportError(f"import sunshade, not {__name__} (see pyproject.toml)")
 
-__version__ = "0.1.0"
+from sunshade._version import __version__  # noqa: E402
+
+__all__ = ["__version__"]

@@ -1,8 +1,8 @@
-"""``python -m pipeline`` is the ``sunshade`` command."""
+"""``python -m sunshade`` is the ``sunshade`` command."""
 
 import sys
 
-from pipeline.cli import main
+from sunshade.cli import main
 
 if __name__ == "__main__":
     sys.exit(main())

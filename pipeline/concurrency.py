@@ -11,7 +11,14 @@ from __future__ import annotations
 
 import os
 
-__all__ = ["threads", "limit_threads", "parallel", "background", "preload"]
+__all__ = [
+    "threads",
+    "limit_threads",
+    "parallel",
+    "background",
+    "preload",
+]
+
 
 _LIMIT: int | None = None
 

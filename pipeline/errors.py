@@ -1,6 +1,6 @@
 """The failure taxonomy: every error a user can cause maps to one exit code.
 
-The library raises these; only :mod:`pipeline.cli` turns them into messages
+The library raises these; only :mod:`sunshade.cli` turns them into messages
 and exit codes, so library callers get exceptions, never ``sys.exit``.
 """
 
@@ -25,14 +25,31 @@ __all__ = [
     "PhysicsError",
 ]
 
+
 EXIT_OK = 0
+
+
 EXIT_ROWS_FAILED = 1
+
+
 EXIT_USAGE = 2
+
+
 EXIT_UNREADABLE = 3
+
+
 EXIT_METADATA = 4
+
+
 EXIT_REGION = 5
+
+
 EXIT_PHYSICS = 6
+
+
 EXIT_INTERNAL = 70
+
+
 EXIT_INTERRUPTED = 130
 
 

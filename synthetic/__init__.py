@@ -8,23 +8,26 @@ and what a green-channel method would measure instead).
 
 Submodules
 ----------
-:mod:`synthetic.camera`
+:mod:`sunshade.synthetic.camera`
     ``CameraModel``, ``Exposure``, ``CAMERAS`` presets.
-:mod:`synthetic.scene`
+:mod:`sunshade.synthetic.scene`
     ``SceneParams``, ``render_pair``, ``render_single``.
-:mod:`synthetic.writers`
+:mod:`sunshade.synthetic.writers`
     ``write_dng``, ``write_exr``, ``write_tiff``, ``write_jpeg``.
-:mod:`synthetic.make`
+:mod:`sunshade.synthetic.make`
     ``make_pair``, ``make_single``: files plus ``truth.json``.
-:mod:`synthetic.cli`
-    ``sunshade synth``.
+:mod:`sunshade.synthetic.ibl`, :mod:`sunshade.synthetic.realsky`
+    Scenes lit by a real panorama, and under a real (CIE) sky.
+
+The command ``sunshade synth`` is :mod:`sunshade.cli.synth`.
 
 Importing this package is cheap: the heavy modules load on first use, so
 ``sunshade --help`` does not pay for numpy, OpenImageIO or colour-science.
 
 Examples
 --------
->>> import synthetic, tempfile
+>>> import tempfile
+>>> from sunshade import synthetic
 >>> truth = synthetic.make_pair(tempfile.mkdtemp(), seed=1, size=(64, 48))
 >>> round(truth["ratio_lit_shadow"], 3)
 7.488
@@ -34,11 +37,14 @@ from __future__ import annotations
 
 import importlib
 
+if __name__ != "sunshade.synthetic":  # the folder is synthetic/, the package sunshade.synthetic
+    raise ImportError(f"import sunshade.synthetic, not {__name__} (see pyproject.toml)")
+
 __all__ = ["make_pair", "make_single", "camera", "scene", "writers", "make"]
 
-_LAZY = {"make_pair": ("synthetic.make", "make_pair"),
-         "make_single": ("synthetic.make", "make_single")}
-_SUBMODULES = {"camera", "scene", "writers", "make", "cli"}
+_LAZY = {"make_pair": ("sunshade.synthetic.make", "make_pair"),
+         "make_single": ("sunshade.synthetic.make", "make_single")}
+_SUBMODULES = {"camera", "scene", "writers", "make", "ibl", "realsky"}
 
 
 def __getattr__(name):
@@ -46,8 +52,8 @@ def __getattr__(name):
         module, attr = _LAZY[name]
         return getattr(importlib.import_module(module), attr)
     if name in _SUBMODULES:
-        return importlib.import_module(f"synthetic.{name}")
-    raise AttributeError(f"module 'synthetic' has no attribute {name!r}")
+        return importlib.import_module(f"sunshade.synthetic.{name}")
+    raise AttributeError(f"module 'sunshade.synthetic' has no attribute {name!r}")
 
 
 def __dir__():

@@ -36,23 +36,27 @@ __all__ = [
     "CFA_PATTERNS",
     "NOISE_MODES",
     "SATURATION_LUMINANCE_EXPOSURE",
+    "cfa_site_channels",
     "Exposure",
     "CameraModel",
     "CAMERAS",
     "get_camera",
-    "cfa_site_channels",
 ]
+
 
 #: Supported 2x2 Bayer layouts, read row by row (top-left, top-right, bottom-left, bottom-right).
 CFA_PATTERNS = ("RGGB", "BGGR", "GRBG", "GBRG")
+
 
 #: ``none``: exact (quantisation and clipping only); ``low``: shot and read noise
 #: with the base-ISO gain whatever the ISO; ``iso``: the gain follows the image's ISO.
 NOISE_MODES = ("none", "low", "iso")
 
+
 #: :math:`78/q` with :math:`q = 0.65` [cd s m-2]: the ISO-normalised luminance
 #: exposure :math:`L t S / N^2` at which a camera-native channel saturates.
 SATURATION_LUMINANCE_EXPOSURE = 78.0 / 0.65
+
 
 _CHANNEL_INDEX = {"R": 0, "G": 1, "B": 2}
 

@@ -9,7 +9,7 @@ receives
 
 the sun as a disc of known solid angle :math:`\Omega` sampled by :math:`n`
 equal-area directions :math:`s` (its energy and direction are the
-panorama's sun, measured by :func:`pipeline.sky.measure_sky`), and the sky as
+panorama's sun, measured by :func:`sunshade.app.sky.measure_sky`), and the sky as
 the panorama without the sun, aggregated into blocks :math:`b` whose
 horizontal irradiance :math:`E_b` is the exact sum of their pixels'
 :math:`L\int\cos\theta\,d\omega`.  :math:`v` is 1 when the ray from
@@ -19,7 +19,7 @@ radiance-weighted, :math:`V = \sum_b E_b v / \sum_b E_b` (what the shadow
 method needs under *this* sky), and geometric, the same with a uniform sky's
 weights (what the seed's uniform-sky model assumes).
 
-The ground is seen from straight above by :class:`synthetic.camera.CameraModel`
+The ground is seen from straight above by :class:`sunshade.synthetic.camera.CameraModel`
 (one image pixel per ground cell, north up), recorded as a Bayer mosaic and
 written as a DNG with a ``truth.json`` sidecar.  Occluders are black and the
 ground does not light itself (a plane cannot see itself), so the irradiance
@@ -41,21 +41,33 @@ from pathlib import Path
 
 import numpy as np
 
+from sunshade.app.config import Settings
+from sunshade.app.sky import measure_panorama
+from sunshade.app.solve import solve
+from sunshade.errors import ConfigError, PhysicsError, RegionError, SunshadeError
+from sunshade.image.colorimetry import SRGB_TO_XYZ
+from sunshade.physics.radiometry import true_sun_solid_angle
+from sunshade.physics.skygrid import latlong_band_edges, latlong_grid
+from sunshade.synthetic.camera import Exposure, get_camera
+from sunshade.synthetic.writers import write_dng, write_json
+
 __all__ = [
     "OCCLUDER_KINDS",
     "Occluder",
     "IBLScene",
-    "IBLRender",
     "load_ibl_config",
     "sky_blocks",
     "sun_disc_directions",
     "paint_sun",
     "visibility",
+    "IBLRender",
     "render_ibl",
     "choose_rois",
     "write_ibl",
     "closed_loop",
+    "main",
 ]
+
 
 OCCLUDER_KINDS = ("pole", "wall", "box")
 
@@ -121,9 +133,9 @@ class IBLScene:
     sky_rows
         Zenith bins of the sky above the horizon (4× as many azimuth bins).
     camera
-        :data:`synthetic.camera.CAMERAS` key.
+        :data:`sunshade.synthetic.camera.CAMERAS` key.
     noise
-        :data:`synthetic.camera.NOISE_MODES` entry.
+        :data:`sunshade.synthetic.camera.NOISE_MODES` entry.
     seed
         Noise seed.
     peak_fraction
@@ -172,6 +184,8 @@ class IBLScene:
 
 
 _SCENE_KEYS = {f for f in IBLScene.__dataclass_fields__} - {"occluders"}
+
+
 _OCC_KEYS = set(Occluder.__dataclass_fields__)
 
 
@@ -180,12 +194,10 @@ def load_ibl_config(path) -> IBLScene:
 
     Raises
     ------
-    pipeline.errors.ConfigError
+    sunshade.errors.ConfigError
         Unknown key, wrong type or bad value, naming the key.
     """
     import tomllib
-
-    from pipeline.errors import ConfigError
 
     p = Path(path)
     try:
@@ -222,9 +234,6 @@ def load_ibl_config(path) -> IBLScene:
         raise ConfigError(f"scene: {exc}", path=p) from None
 
 
-# --------------------------------------------------------------------------- light
-
-
 def sky_blocks(rgb, grid, sun_mask, *, rows: int = 24, camera_to_xyz=None):
     """Aggregate the sky (the panorama without the sun) into direction blocks.
 
@@ -233,7 +242,7 @@ def sky_blocks(rgb, grid, sun_mask, *, rows: int = 24, camera_to_xyz=None):
     rgb
         (H, W, 3) linear RGB of the panorama.
     grid
-        Its :class:`pipeline.sky.SkyGrid`.
+        Its :class:`sunshade.physics.skygrid.SkyGrid`.
     sun_mask
         (H, W) bool: the sun's pixels, left out.
     rows
@@ -247,8 +256,6 @@ def sky_blocks(rgb, grid, sun_mask, *, rows: int = 24, camera_to_xyz=None):
         irradiance, ``irradiance_y`` (M,), ``cosine_weight`` (M,) [sr] (a
         uniform sky's weights), for non-empty blocks.
     """
-    from pipeline.decode import SRGB_TO_XYZ
-
     m = np.asarray(SRGB_TO_XYZ if camera_to_xyz is None else camera_to_xyz, dtype=np.float64)
     cw = np.asarray(grid.cosine_weight, dtype=np.float64)
     use = (cw > 0) & ~np.asarray(sun_mask, dtype=bool)
@@ -327,7 +334,7 @@ def paint_sun(image, grid, *, zenith_deg: float, azimuth_deg: float, solid_angle
     image
         (H, W) luminance or (H, W, 3) RGB panorama; a new array is returned.
     grid
-        Its :class:`pipeline.sky.SkyGrid` (``latlong``).
+        Its :class:`sunshade.physics.skygrid.SkyGrid` (``latlong``).
     zenith_deg, azimuth_deg
         The sun's centre [°].
     solid_angle_sr
@@ -335,8 +342,6 @@ def paint_sun(image, grid, *, zenith_deg: float, azimuth_deg: float, solid_angle
     luminance
         Its luminance (a number or an RGB triple) [panorama units].
     """
-    from pipeline.sky import latlong_band_edges
-
     if grid.projection != "latlong":
         raise ValueError("paint_sun needs a latitude-longitude grid")
     out = np.array(image, dtype=np.float64, copy=True)
@@ -372,9 +377,6 @@ def paint_sun(image, grid, *, zenith_deg: float, azimuth_deg: float, solid_angle
         # Renormalised so the painted flux is exactly L·Ω.
         out[i, j] += lum * (om / total) * solid_angle_sr / float(grid.solid_angle[i, j])
     return out
-
-
-# --------------------------------------------------------------------------- geometry
 
 
 def _hits_box(px, py, d, occ: Occluder, length, width):
@@ -483,9 +485,6 @@ def visibility(px, py, directions, occluders) -> np.ndarray:
     return vis
 
 
-# --------------------------------------------------------------------------- render
-
-
 @dataclass
 class IBLRender:
     """A rendered ground under a panorama (float fields, before the camera).
@@ -549,9 +548,9 @@ def render_ibl(rgb, grid, measurement, scene: IBLScene, *, camera_to_xyz=None,
     rgb
         (H, W, 3) linear RGB of the panorama.
     grid
-        Its :class:`pipeline.sky.SkyGrid`.
+        Its :class:`sunshade.physics.skygrid.SkyGrid`.
     measurement
-        :func:`pipeline.sky.measure_sky` of it with ``keep_arrays=True`` and a
+        :func:`sunshade.app.sky.measure_sky` of it with ``keep_arrays=True`` and a
         sun found; the sun's pixels are replaced by a disc of
         ``scene.sun_solid_angle_sr`` with the same energy and direction.
     scene
@@ -561,10 +560,6 @@ def render_ibl(rgb, grid, measurement, scene: IBLScene, *, camera_to_xyz=None,
     -------
     IBLRender
     """
-    from pipeline.decode import SRGB_TO_XYZ
-    from pipeline.errors import PhysicsError
-    from pipeline.radiometry import true_sun_solid_angle
-
     m = np.asarray(SRGB_TO_XYZ if camera_to_xyz is None else camera_to_xyz, dtype=np.float64)
     if not measurement.sun_found or measurement.sun_mask is None:
         raise PhysicsError("the panorama has no sun (or was measured without keep_arrays=True): "
@@ -641,12 +636,10 @@ def choose_rois(render: IBLRender, *, max_px: int | None = None):
 
     Raises
     ------
-    pipeline.errors.RegionError
+    sunshade.errors.RegionError
         The umbra is too small for a 2x2-pixel region at this resolution.
     """
     from scipy import ndimage
-
-    from pipeline.errors import RegionError
 
     max_px = max_px or render.scene.roi_max_px
     umbra = (render.sun_visibility == 0) & ~render.footprint
@@ -696,9 +689,6 @@ def write_ibl(outdir, render: IBLRender, *, stem: str = "render", lit_roi=None, 
         and geometric sky view factors of both ROIs, ρ (both ways), Ω, the
         zenith, the exposure and the camera.
     """
-    from synthetic.camera import Exposure, get_camera
-    from synthetic.writers import write_dng, write_json
-
     scene = render.scene
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
@@ -710,8 +700,6 @@ def write_ibl(outdir, render: IBLRender, *, stem: str = "render", lit_roi=None, 
     native = xyz @ cam.matrix.T
     peak = float(native[~render.footprint].max())
     if not peak > 0:
-        from pipeline.errors import PhysicsError
-
         raise PhysicsError("the rendered ground is black: the panorama gives no light")
     # Exposure puts the brightest channel at peak_fraction of the white level.
     scale = scene.peak_fraction * cam.saturation_luminance_exposure / peak
@@ -811,10 +799,6 @@ def closed_loop(panorama, outdir, *, scene: IBLScene | None = None, bootstrap: i
         ``rho``, ``V``, ``omega_sr`` and ``error_percent`` against the Ω the
         sun was given.
     """
-    from pipeline.config import Settings
-    from pipeline.sky import latlong_grid, measure_panorama
-    from pipeline.solve import solve
-
     scene = scene or IBLScene()
     if measured is None:
         measured = measure_panorama(panorama, threshold=threshold, colourspace=colourspace,
@@ -858,19 +842,17 @@ def closed_loop(panorama, outdir, *, scene: IBLScene | None = None, bootstrap: i
 
 
 def main(argv=None) -> int:
-    """``python -m synthetic.ibl PANORAMA OUTDIR [--config FILE]``: render and close the loop.
+    """``python -m sunshade.synthetic.ibl PANORAMA OUTDIR [--config FILE]``: render and close the loop.
 
     Writes ``OUTDIR/render.dng`` and ``OUTDIR/truth.json`` and prints the Ω
     error of each sky model as JSON.  Errors print one line and return the
-    :mod:`pipeline.errors` exit code.
+    :mod:`sunshade.errors` exit code.
     """
     import argparse
     import json
     import sys
 
-    from pipeline.errors import SunshadeError
-
-    ap = argparse.ArgumentParser(prog="python -m synthetic.ibl",
+    ap = argparse.ArgumentParser(prog="python -m sunshade.synthetic.ibl",
                                  description="Render a ground and an occluder under an HDR panorama "
                                              "to a DNG with truth.json, then solve it with rho from "
                                              "'sunshade sky'.")
@@ -883,14 +865,10 @@ def main(argv=None) -> int:
         scene = load_ibl_config(args.config) if args.config else IBLScene()
         out = closed_loop(args.panorama, args.outdir, scene=scene, rotate_deg=args.rotate)
     except SunshadeError as exc:
-        print(f"synthetic.ibl: error: {exc}", file=sys.stderr)
+        print(f"sunshade.synthetic.ibl: error: {exc}", file=sys.stderr)
         return exc.exit_code
     summary = {"panorama": out["panorama"], "omega_given_sr": out["omega_given_sr"],
                "sky": out["sky"], "models": out["models"],
                "truth": str(Path(args.outdir) / "truth.json")}
     print(json.dumps(summary, indent=2))
     return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -12,7 +12,18 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["FORMATS", "DEFAULT_CAMERA", "make_pair", "make_single", "parse_formats"]
+from sunshade.synthetic import writers
+from sunshade.synthetic.camera import CameraModel, get_camera
+from sunshade.synthetic.scene import SceneParams, render_pair, render_single
+
+__all__ = [
+    "FORMATS",
+    "DEFAULT_CAMERA",
+    "parse_formats",
+    "make_pair",
+    "make_single",
+]
+
 
 #: Output format -> file-name suffix.
 FORMATS = {
@@ -24,7 +35,10 @@ FORMATS = {
     "jpeg": ".jpg",
 }
 
+
 DEFAULT_CAMERA = "canon-eos-5d-mark-ii"
+
+
 _VERSION = "sunshade-synthetic 1"
 
 
@@ -47,15 +61,11 @@ def parse_formats(formats) -> tuple[str, ...]:
 
 
 def _camera(camera, cfa, bits):
-    from synthetic.camera import CameraModel, get_camera
-
     cam = camera if isinstance(camera, CameraModel) else get_camera(camera)
     return cam.with_options(cfa=cfa, bits=bits)
 
 
 def _params(params, size, scene_options):
-    from synthetic.scene import SceneParams
-
     if params is None:
         opts = dict(scene_options)
         if size is not None:
@@ -72,8 +82,6 @@ def _params(params, size, scene_options):
 
 
 def _write_frame(outdir: Path, stem: str, frame, camera, formats, *, neutral, meta) -> dict:
-    from synthetic import writers
-
     files = {}
     attrs = writers.exposure_attributes(frame.exposure, datetime_original=meta["datetime_original"],
                                         offset_time=meta["offset_time"])
@@ -141,8 +149,6 @@ def _common_truth(kind, params, camera, noise, seed, meta, formats) -> dict:
 def _setup(outdir, formats, camera, cfa, bits, params, size, scene_options, datetime_original,
            offset_time, gps):
     """The inputs every scene kind shares: folder, formats, camera, scene and capture metadata."""
-    from synthetic import writers
-
     meta = {"datetime_original": writers._exif_datetime(datetime_original),
             "offset_time": offset_time, "gps": gps}
     return (Path(outdir), parse_formats(formats), _camera(camera, cfa, bits),
@@ -163,7 +169,7 @@ def make_pair(outdir, *, formats=("dng",), camera=DEFAULT_CAMERA, cfa: str | Non
     formats
         Names from :data:`FORMATS` or a comma-separated string.
     camera
-        Preset name in :data:`synthetic.camera.CAMERAS` or a ``CameraModel``.
+        Preset name in :data:`sunshade.synthetic.camera.CAMERAS` or a ``CameraModel``.
     cfa, bits
         Override the camera's CFA layout / bit depth [bit].
     size
@@ -173,15 +179,15 @@ def make_pair(outdir, *, formats=("dng",), camera=DEFAULT_CAMERA, cfa: str | Non
     seed
         Random seed [1]; the output is a deterministic function of it.
     exposure, shadow_exposure
-        :class:`synthetic.camera.Exposure` or dict with ``exposure_time_s``
+        :class:`sunshade.synthetic.camera.Exposure` or dict with ``exposure_time_s``
         [s], ``f_number`` [1], ``iso`` [1]; the shadow image defaults to the
         lit image's settings.
     params
-        A :class:`synthetic.scene.SceneParams`; ``scene_options`` override it.
+        A :class:`sunshade.synthetic.scene.SceneParams`; ``scene_options`` override it.
     datetime_original, offset_time, gps
-        Capture metadata, see :func:`synthetic.writers.write_dng`.
+        Capture metadata, see :func:`sunshade.synthetic.writers.write_dng`.
     **scene_options
-        Fields of :class:`synthetic.scene.SceneParams` (``sun_solid_angle_sr``,
+        Fields of :class:`sunshade.synthetic.scene.SceneParams` (``sun_solid_angle_sr``,
         ``sun_sky_luminance_ratio``, ``sun_zenith_deg``, ``sky_view_factor``, ...).
 
     Returns
@@ -189,9 +195,6 @@ def make_pair(outdir, *, formats=("dng",), camera=DEFAULT_CAMERA, cfa: str | Non
     dict
         The truth, as written to ``outdir/truth.json``.
     """
-    from synthetic import writers
-    from synthetic.scene import render_pair
-
     outdir, formats, cam, p, meta = _setup(outdir, formats, camera, cfa, bits, params, size,
                                            scene_options, datetime_original, offset_time, gps)
     result = render_pair(p, cam, np.random.default_rng(seed), exposure=exposure,
@@ -225,11 +228,11 @@ def make_single(outdir, *, formats=("dng",), camera=DEFAULT_CAMERA, cfa: str | N
     outdir, formats, camera, cfa, bits, size, noise, seed, params, datetime_original, offset_time, gps
         As in :func:`make_pair`.
     exposure
-        :class:`synthetic.camera.Exposure` or dict.
+        :class:`sunshade.synthetic.camera.Exposure` or dict.
     save_visibility
         Also save the float32 sun-visibility map as ``sun_visibility.npy``.
     **scene_options
-        Fields of :class:`synthetic.scene.SceneParams`, notably ``occluder``
+        Fields of :class:`sunshade.synthetic.scene.SceneParams`, notably ``occluder``
         (``"blob"``, ``"pole"``, ``"edge"``), ``penumbra_px`` [px],
         ``albedo_gradient`` [1] and ``patch_albedo_factor`` [1].
 
@@ -239,9 +242,6 @@ def make_single(outdir, *, formats=("dng",), camera=DEFAULT_CAMERA, cfa: str | N
         The truth, as written to ``outdir/truth.json``; ``masks`` names the
         mask files (umbra: sun visibility 0, lit: visibility 1).
     """
-    from synthetic import writers
-    from synthetic.scene import render_single
-
     outdir, formats, cam, p, meta = _setup(outdir, formats, camera, cfa, bits, params, size,
                                            scene_options, datetime_original, offset_time, gps)
     result = render_single(p, cam, np.random.default_rng(seed), exposure=exposure, noise=noise)

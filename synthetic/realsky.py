@@ -1,8 +1,8 @@
 """Scenes under the real sky: a sun anywhere, a tilted surface, a CIE sky, coloured light, a tone-mapped JPEG.
 
-The same textured grey target as :func:`synthetic.scene.render_pair`, fully
+The same textured grey target as :func:`sunshade.synthetic.scene.render_pair`, fully
 lit and fully shadowed, but the illuminances come from the general model of
-:mod:`pipeline.skymodel` (the same integrals the solver uses, so a round trip
+:mod:`sunshade.physics.skymodel` (the same integrals the solver uses, so a round trip
 tests the pipeline, not the quadrature)::
 
     E_lit    = L_sun Omega (cos i + g cos z) + Lbar (D_sky + g D_h)
@@ -13,7 +13,7 @@ the chromaticity of ``sun_cct_k``, the sky light ``sky_cct_k``, and light
 reflected by the grey ground the colour of the global horizontal light.
 
 For display-referred output the linear BT.709 frame is encoded with a
-camera-like tone curve (:func:`pipeline.tone.filmic_encode`: exposure gain,
+camera-like tone curve (:func:`sunshade.physics.tone.filmic_encode`: exposure gain,
 shoulder, sRGB) instead of the plain sRGB curve that a naive decoder assumes.
 """
 
@@ -24,14 +24,30 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["render_realsky_pair", "write_tone_mapped_jpeg", "write_response_file"]
+from sunshade.physics import radiometry
+from sunshade.physics.skymodel import diffuse_factors
+from sunshade.physics.tone import srgb_encode
+from sunshade.synthetic import writers
+from sunshade.synthetic.camera import Exposure, get_camera
+from sunshade.synthetic.scene import (
+    CCT_to_xy,
+    Frame,
+    Illumination,
+    SceneParams,
+    albedo_map,
+    xy_to_XYZ,
+)
+
+__all__ = [
+    "write_tone_mapped_jpeg",
+    "write_response_file",
+    "render_realsky_pair",
+]
 
 
 def write_tone_mapped_jpeg(path, rgb, *, encode, quality: int = 98, attributes: dict | None = None) -> Path:
     """Write 8-bit JPEG from linear RGB [1] through the code-value curve ``encode``."""
     import OpenImageIO as oiio
-
-    from synthetic import writers
 
     rgb = np.asarray(rgb, dtype=np.float64)
     pixels = np.rint(np.clip(encode(np.maximum(rgb, 0.0)), 0.0, 1.0) * 255.0).astype(np.uint8)
@@ -112,13 +128,6 @@ def render_realsky_pair(outdir, *, sun_zenith_deg: float, sun_azimuth_deg: float
         ``sun_sky_luminance_ratio``, ``incidence_deg``, ``geometry`` and the
         illuminances and colours of every component.
     """
-    from pipeline import radiometry
-    from pipeline.skymodel import diffuse_factors
-    from pipeline.tone import srgb_encode
-    from synthetic import writers
-    from synthetic.camera import Exposure, get_camera
-    from synthetic.scene import Frame, Illumination, SceneParams, CCT_to_xy, albedo_map, xy_to_XYZ
-
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     omega = float(radiometry.true_sun_solid_angle(1.0)) if sun_solid_angle_sr is None else float(sun_solid_angle_sr)

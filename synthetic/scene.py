@@ -33,18 +33,21 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from sunshade.physics.radiometry import true_sun_solid_angle
+from sunshade.synthetic.camera import Exposure
+
 __all__ = [
     "OCCLUDERS",
-    "SceneParams",
-    "Illumination",
-    "Frame",
-    "PairRender",
-    "SingleRender",
     "CCT_to_xy",
     "xy_to_XYZ",
     "XYZ_to_xy",
     "XYZ_to_RGB_BT709",
+    "SceneParams",
+    "Illumination",
     "illumination",
+    "Frame",
+    "PairRender",
+    "SingleRender",
     "albedo_map",
     "occluder_polygon",
     "rasterize_polygon",
@@ -53,6 +56,7 @@ __all__ = [
     "render_pair",
     "render_single",
 ]
+
 
 #: Occluder shapes for :func:`render_single`.
 OCCLUDERS = ("blob", "pole", "edge")
@@ -105,8 +109,6 @@ def XYZ_to_RGB_BT709() -> np.ndarray:
 
 
 def _default_sun_solid_angle() -> float:
-    from pipeline.radiometry import true_sun_solid_angle
-
     return float(true_sun_solid_angle(1.0))
 
 
@@ -280,7 +282,7 @@ class Frame:
     light
         :class:`Illumination`.
     exposure
-        :class:`synthetic.camera.Exposure` of this image.
+        :class:`sunshade.synthetic.camera.Exposure` of this image.
     mosaic
         (H, W) uint16 CFA mosaic [DN], set by :func:`render_pair` /
         :func:`render_single`.
@@ -308,7 +310,7 @@ class Frame:
         return alb * (s * k_sun + v * k_sky)
 
     def site_signal(self, camera):
-        """Callable for :meth:`synthetic.camera.CameraModel.expose`."""
+        """Callable for :meth:`sunshade.synthetic.camera.CameraModel.expose`."""
         m = camera.matrix
         S_sun = m @ (self.tint * self.light.E_sun_XYZ)
         S_sky = m @ (self.tint * self.light.E_sky_XYZ)
@@ -687,8 +689,6 @@ def physics_truth(params: SceneParams, light: Illumination, camera, *, sky_view_
 
 
 def _as_exposure(exposure):
-    from synthetic.camera import Exposure
-
     if exposure is None:
         return Exposure()
     if isinstance(exposure, Exposure):
@@ -713,14 +713,14 @@ def render_pair(params: SceneParams, camera, rng=None, *, exposure=None, shadow_
         Scene; the occluder and penumbra are unused (the whole frame is lit
         in ``lit`` and in umbra in ``shadow``).
     camera
-        :class:`synthetic.camera.CameraModel`.
+        :class:`sunshade.synthetic.camera.CameraModel`.
     rng
         numpy Generator or integer seed; results are deterministic given it.
     exposure, shadow_exposure
-        :class:`synthetic.camera.Exposure` (or dict) of the lit and shadow
+        :class:`sunshade.synthetic.camera.Exposure` (or dict) of the lit and shadow
         image; ``shadow_exposure`` defaults to ``exposure``.
     noise
-        One of :data:`synthetic.camera.NOISE_MODES`.
+        One of :data:`sunshade.synthetic.camera.NOISE_MODES`.
 
     Returns
     -------
@@ -755,13 +755,13 @@ def render_single(params: SceneParams, camera, rng=None, *, exposure=None,
         Scene, including ``occluder``, ``penumbra_px``, ``albedo_gradient``
         and ``patch_albedo_factor``.
     camera
-        :class:`synthetic.camera.CameraModel`.
+        :class:`sunshade.synthetic.camera.CameraModel`.
     rng
         numpy Generator or integer seed.
     exposure
-        :class:`synthetic.camera.Exposure` (or dict).
+        :class:`sunshade.synthetic.camera.Exposure` (or dict).
     noise
-        One of :data:`synthetic.camera.NOISE_MODES`.
+        One of :data:`sunshade.synthetic.camera.NOISE_MODES`.
 
     Returns
     -------

@@ -28,17 +28,20 @@ from pathlib import Path
 
 import numpy as np
 
+from sunshade.synthetic.scene import xy_to_XYZ
+
 __all__ = [
     "atomic_path",
     "write_dng",
+    "exposure_attributes",
     "write_exr",
     "write_tiff",
     "write_jpeg",
     "write_mask_png",
     "write_npy",
     "write_json",
-    "exposure_attributes",
 ]
+
 
 _SOFTWARE = "sunshade synthetic"
 
@@ -217,10 +220,10 @@ def write_dng(path, mosaic, camera, exposure, *, as_shot_neutral=None,
     mosaic
         (H, W) uint16 CFA mosaic [DN], black level included.
     camera
-        :class:`synthetic.camera.CameraModel`: CFA, black/white levels and
+        :class:`sunshade.synthetic.camera.CameraModel`: CFA, black/white levels and
         ``ColorMatrix1`` (XYZ -> camera, D65).
     exposure
-        :class:`synthetic.camera.Exposure`, written as ExposureTime (33434),
+        :class:`sunshade.synthetic.camera.Exposure`, written as ExposureTime (33434),
         FNumber (33437) and ISOSpeedRatings (34855) in IFD0.
     as_shot_neutral
         Camera-native neutral of the scene illuminant [1] (max 1), or None
@@ -246,7 +249,6 @@ def write_dng(path, mosaic, camera, exposure, *, as_shot_neutral=None,
     if mosaic.ndim != 2 or mosaic.dtype != np.uint16:
         raise ValueError(f"mosaic must be a 2-D uint16 array, got {mosaic.dtype} {mosaic.shape}")
     if as_shot_neutral is None:
-        from synthetic.scene import xy_to_XYZ  # D65 neutral
         as_shot_neutral = camera.neutral(xy_to_XYZ((0.31270, 0.32900)))
     dt = _exif_datetime(datetime_original)
     black = camera.black_per_site
@@ -307,7 +309,7 @@ def exposure_attributes(exposure, *, datetime_original: str = "2024-06-21 12:00:
     Parameters
     ----------
     exposure
-        :class:`synthetic.camera.Exposure`.
+        :class:`sunshade.synthetic.camera.Exposure`.
     datetime_original, offset_time
         As in :func:`write_dng`.
     """

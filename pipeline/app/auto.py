@@ -1,0 +1,435 @@
+"""Automatic lit/shadow regions in one photo: segmentation, paired edge bands, bootstrap.
+
+A single photo of sunlit ground with a shadow on it holds both halves of
+Levoy's measurement.  This module finds them and measures them so that the
+ratio compares the same surface in sun and in shade:
+
+1. **Segmentation** on a grid of cells of ``scale`` × ``scale`` samples (a
+   sample is the 2×2 CFA superpixel for RAW, one pixel for RGB); the cell means
+   come straight from integer block sums of the mosaic, and every later step —
+   distances, bands, their means — works on the same cells, so a 24 MP frame
+   costs a 375 000-cell problem (``sunshade.app.plan.recommended_segment_scale``
+   picks the cell from the benchmark's time-vs-error curve).  Luminance is smoothed in
+   *linear* units (so noise does not bias it) and split on log-luminance by
+   Otsu's threshold: sun and shade differ by a factor while albedo texture is
+   multiplicative, so in log units the two classes are two modes of similar
+   width and Otsu's between-class-variance criterion places the cut in the
+   valley without any distribution model.  Morphological opening/closing and
+   removal of small components clean the masks.
+2. **Penumbra**: the distance transform of the shadow mask gives each sample
+   its distance to the shadow edge; the mean luminance profile across the
+   edge gives the penumbra's 10–90 % width W, and only samples at least a
+   margin (the disc profile's full width W / 0.69 plus two segmentation
+   cells for the edge's own jitter) from the edge are measured.
+3. **Paired bands**: samples between ``margin`` and ``margin + band`` on
+   either side are grouped by the boundary tile their nearest edge point
+   falls in, so each tile holds a lit and a shadow band of the same patch
+   of ground.  k is the ratio of pair-weighted means; a slow albedo gradient
+   or a different material elsewhere in the frame cancels within each pair.
+4. **Rejection**: clipped samples, the ADC floor, non-finite values, specular
+   hot spots and the frame border are excluded and counted; a pair whose lit
+   or shadow band is more than ``max_clipped_fraction`` clipped is dropped
+   (a partly clipped band reads too dark).
+5. **Uncertainty**: a block bootstrap resamples whole pairs (each a spatial
+   block on both sides of the edge, so each pair's albedo cancellation is
+   kept), and the interval is widened by the variance of texture correlated
+   *between* pairs, estimated from the lit area's autocovariance.
+
+References
+----------
+.. [1] Otsu, N. "A threshold selection method from gray-level histograms",
+   IEEE Trans. Systems, Man, and Cybernetics 9 (1), 62–66 (1979).
+.. [2] Levoy, M. "How dark are outdoor shadows?", Stanford CS178 (2009).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from sunshade.app.config import Settings
+from sunshade.app.plan import recommended_segment_scale
+from sunshade.app.realsky import prepare_run, report_run
+from sunshade.app.result import Solution, compare_with_truth, reconcile_exposures
+from sunshade.app.sun import SunParams, infer
+from sunshade.concurrency import background, threads
+from sunshade.errors import RegionError
+from sunshade.image.colorimetry import camera_to_luminance
+from sunshade.image.exposure import apply_overrides
+from sunshade.image.ndi import binary_dilation
+from sunshade.image.regions import measure_samples
+from sunshade.image.samples import cell_samples
+from sunshade.image.segment.bands import PairedBands, albedo_trend, paired_bands
+from sunshade.image.segment.core import Segmentation, segment
+from sunshade.image.segment.edges import disk_footprint, median
+from sunshade.image.segment.stats import ratio_replicates, texture_covariance
+from sunshade.io.decode import read_image
+from sunshade.io.response import parse_tone_curve
+
+__all__ = [
+    "measure_auto",
+    "solve_auto",
+    "solve_auto_pair",
+]
+
+
+def _segment_options(st, image) -> dict:
+    scale = getattr(st, "segment_scale", None)
+    if not scale:
+        # The coarsest grid that keeps the benchmark's error bound (docs/performance.md).
+
+        scale = recommended_segment_scale(image.width, image.height, image.unit)
+    opts = {"scale": int(scale),
+            "penumbra_margin_px": getattr(st, "penumbra_margin", None),
+            "clip_threshold": st.clip_threshold, "max_clipped_fraction": st.max_clipped_fraction}
+    band = getattr(st, "band_width", None)
+    if band is not None:
+        opts["band_px"] = band
+    return opts
+
+
+def _region_from_pairs(stats, lmean_rgb, camera_to_xyz):
+    """RegionStats whose mean is the pair-weighted mean (so lit/shadow is the paired k)."""
+    m = np.asarray(camera_to_xyz, dtype=np.float64)
+    mean_value = float(m[1] @ lmean_rgb)
+    scale = stats.exposure.scale
+    return replace(stats, mean_value=mean_value, mean_rgb=tuple(float(v) for v in lmean_rgb),
+                   mean_luminance=mean_value * scale,
+                   mean_xyz=tuple(float(v) for v in (m @ lmean_rgb) * scale))
+
+
+def _read(path, st, *, preload=()):
+    """Decode as :func:`sunshade.app.solve.solve` does (tone curve of display input included)."""
+    opts = {"preload": preload}
+    if getattr(st, "tone_curve", None) is not None or getattr(st, "response", None) is not None:
+        opts["tone_curve"] = parse_tone_curve(st.tone_curve, response=st.response)
+    return read_image(path, max_megapixels=st.max_megapixels, colourspace=st.colourspace, **opts)
+
+
+def _sun_model(st, image):
+    """SunParams and the real-sky run model (sun position from EXIF, tilt ...) when available."""
+    base = dict(sun_sky_ratio=st.sun_sky_ratio, sun_sky_ratio_sigma=st.sun_sky_ratio_sigma,
+                sky_view_factor=st.sky_view_factor, bootstrap=st.bootstrap,
+                confidence=st.confidence, seed=st.seed)
+    try:
+        pass
+    except ImportError:
+        return SunParams(zenith_deg=st.sun_zenith, **base), None
+    model = prepare_run(st, getattr(image, "metadata", None), path=image.path)
+    return SunParams(**base, **model.sun_params()), model
+
+
+def _report_model(sol, st, model) -> None:
+    if model is None:
+        return
+
+    extra, rows, notes = report_run(st, model, sol.sun, sol.lit, sol.shadow)
+    sol.extra.update(extra)
+    sol.extra_rows.extend(rows)
+    sol.warnings.extend(notes)
+
+
+def measure_auto(image, settings, *, exposure=None, params=None):
+    """Segment one decoded image and infer the sun from its paired bands.
+
+    Parameters
+    ----------
+    image
+        A :class:`sunshade.io.decode.Image`.
+    settings
+        :class:`sunshade.app.config.Settings`.
+    exposure
+        Exposure to normalise with (default: the image's own; it cancels in k).
+    params
+        :class:`sunshade.app.sun.SunParams`; default from ``settings``.
+
+    Returns
+    -------
+    lit, shadow : sunshade.image.regions.RegionStats
+        Region statistics of the measured bands, with the pair-weighted means.
+    sun : sunshade.app.sun.SunResult
+    seg : Segmentation
+    pairs : PairedBands
+    warnings : list of str
+    info : dict
+        Bootstrap and texture variances of ln k and the widening applied
+        (see :func:`ratio_replicates`), and ``global_means_ratio``: k from the
+        plain means of each whole class beyond the margins, for comparison.
+    """
+    st = settings
+    warns: list[str] = []
+    seg, smp = segment(image, **_segment_options(st, image))
+
+    gradient = albedo_trend(seg, smp, image.camera_to_xyz)
+    # The lit area's texture covariance needs only the segmentation and the
+    # gradient: for a large grid it is computed on a second thread while the
+    # pairs, the regions and the bootstrap are computed on this one.
+    n_boot = params.bootstrap if params is not None else st.bootstrap
+    job = (background(lambda: texture_covariance(seg, smp, image.camera_to_xyz, gradient))
+           if seg.tile.size >= 100_000 and threads() >= 2 and n_boot > 0 else None)
+    try:
+        pairs = paired_bands(seg, smp, image.camera_to_xyz, gradient=gradient)
+        if pairs.n < 2:
+            raise RegionError(f"found a shadow but only {pairs.n} usable edge pair(s) after rejection; "
+                              "give ROIs or a larger shadow", path=image.path)
+        return _measure_pairs(image, st, seg, smp, pairs, warns, exposure, params,
+                              None if job is None else job.result)
+    finally:
+        if job is not None:
+            job.wait()  # never leave it running past a failure (it would take a core)
+
+
+def _measure_pairs(image, st, seg, smp, pairs, warns, exposure, params, covariance):
+    """The rest of :func:`measure_auto`: regions, bootstrap and the sun, from the pairs."""
+    name = Path(seg.path).name
+    if pairs.n < 20:
+        warns.append(f"{name}: only {pairs.n} edge pairs: the bootstrap interval is "
+                     "rough (a longer shadow edge gives a better one)")
+    if seg.margin_source == "measured" and seg.penumbra_width_px is not None and seg.profile and \
+            seg.margin_px > 0.5 * float(np.max(np.abs(seg.profile[0]))):
+        warns.append(f"{name}: the luminance across the detected edges does not level off within "
+                     f"{float(np.max(np.abs(seg.profile[0]))):.0f} px (margin {seg.margin_px:.0f} px): "
+                     "these look like material edges or a very soft shadow, not one surface in sun "
+                     "and shade; check --plot, or give --penumbra-margin or ROIs")
+    lr = np.log(pairs.lit_mean / pairs.shadow_mean)
+    scatter = 1.4826 * float(median(np.abs(lr - median(lr)))) if lr.size >= 3 else 0.0
+    if scatter > 0.15:
+        warns.append(f"{name}: the edge pairs disagree (robust sd of their ratios {100 * scatter:.0f} %): "
+                     "the edges found are not all the same surface in sun and shade; check --plot")
+    # measure_samples() sees the band cells with their clipped ones, so its counts
+    # and its clipped-fraction rule are those of every other region.
+    common = dict(exposure=exposure, max_clipped_fraction=st.max_clipped_fraction)
+    if params is None:
+        params = _sun_model(st, image)[0]
+    rng = np.random.default_rng([params.seed, 4])
+
+    lit0 = measure_samples(image, smp, name="lit", mask=seg.lit_band, where="lit bands", **common)
+    sh0 = measure_samples(image, smp, name="shadow", mask=seg.shadow_band, where="shadow bands", **common)
+    global_k = _global_ratio(seg, smp, image.camera_to_xyz)
+    boot, boot_info = (ratio_replicates(seg, smp, image.camera_to_xyz, pairs, params.bootstrap, rng,
+                                        covariance=covariance)
+                       if params.bootstrap > 0 else (None, {}))
+    warns.extend(lit0.warnings)
+    warns.extend(sh0.warnings)
+    _, _, lrgb, srgb = pairs.weighted_means()
+    lit = _region_from_pairs(lit0, lrgb, image.camera_to_xyz)
+    shadow = _region_from_pairs(sh0, srgb, image.camera_to_xyz)
+    sun = infer(lit, shadow, params, ratio_boot=boot)
+    if boot is not None:
+        sun = replace(sun, interval_method=(
+            f"paired block bootstrap over {pairs.n} edge pairs ({seg.tile_px:g}-px tiles, "
+            f"bands from {seg.margin_px:.1f} (lit) / {seg.shadow_margin_px:.1f} (shadow) px to "
+            f"{seg.band_px:g} px further from the edge), {params.bootstrap} resamples of whole "
+            "pairs, expanded percentile interval, widened x"
+            f"{boot_info.get('inflation', 1.0):.2f} for texture correlated between pairs (lit-area "
+            "autocovariance)"))
+    warns.extend(sun.warnings)
+    boot_info = dict(boot_info, global_means_ratio=global_k)
+    return lit, shadow, sun, seg, pairs, warns, boot_info
+
+
+def _global_ratio(seg, smp, camera_to_xyz) -> float:
+    used = ~(smp.clipped | smp.floor | smp.nonfinite)
+    # Y is linear in RGB: the ratio of mean Y is that of Y of the mean RGB.
+    y = camera_to_luminance(smp.rgb, np.asarray(camera_to_xyz, dtype=np.float32))
+
+    def mean(mask):
+        return float(np.sum(y[mask & used], dtype=np.float64)) / max(int((mask & used).sum()), 1)
+
+    return mean(seg.lit_far) / mean(seg.shadow_far)
+
+
+def _seg_extra(seg: Segmentation, pairs: PairedBands, global_k: float | None) -> dict:
+    return {
+        "method": ("Otsu threshold on smoothed log10 luminance; paired edge bands; pair bootstrap "
+                   "widened for texture correlated between pairs"),
+        "segment_scale": seg.scale,
+        "sample_px": seg.unit // seg.scale,
+        "cell_px": seg.unit,
+        "threshold_log10_luminance": seg.threshold_log10,
+        "class_contrast": seg.contrast,
+        "separability": seg.separability,
+        "penumbra_width_10_90_px": seg.penumbra_width_px,
+        "penumbra_margin_px": seg.margin_px,
+        "penumbra_margin_shadow_px": seg.shadow_margin_px,
+        "penumbra_margin_source": seg.margin_source,
+        "band_px": seg.band_px,
+        "tile_px": seg.tile_px,
+        "border_px": seg.border_px,
+        "pairs": pairs.n,
+        "pairs_rejected_outliers": pairs.rejected_outliers,
+        "albedo_gradient_per_px": list(pairs.gradient),
+        "shadow_fraction": float(seg.shadow.mean()),
+        "lit_band_samples": int(seg.lit_band.sum()) * seg.scale ** 2,
+        "shadow_band_samples": int(seg.shadow_band.sum()) * seg.scale ** 2,
+        "samples_excluded": dict(seg.excluded),
+        "global_means_ratio": global_k,
+    }
+
+
+def _rows(seg, pairs, global_k, k):
+    ex = seg.excluded
+    excl = ", ".join(f"{v} {k_.replace('_', ' ')}" for k_, v in ex.items() if v and not k_.startswith("pairs"))
+    rows = [
+        ("segmentation", f"Otsu on log10 L at {seg.scale}x{seg.scale} samples: threshold "
+                         f"{seg.threshold_log10:.3f}, classes x{seg.contrast:.2f} apart, shadow "
+                         f"{100 * seg.shadow.mean():.1f} % of the frame"),
+        ("penumbra", (f"10-90 % width {seg.penumbra_width_px:.1f} px; " if seg.penumbra_width_px is not None
+                      else "") + f"margin {seg.margin_px:.1f} px lit / {seg.shadow_margin_px:.1f} px "
+                                 f"shadow ({seg.margin_source}), "
+                                 f"bands {seg.band_px:g} px deep"),
+        ("edge pairs", f"{pairs.n} pairs of {seg.tile_px:g}-px tiles ({pairs.rejected_outliers} outliers, "
+                       f"{ex['pairs_dropped_clipped']} clipped dropped)"),
+        ("excluded samples", excl or "none"),
+    ]
+    if global_k is not None and math.isfinite(global_k):
+        rows.append(("global means k", f"{global_k:.5g} (paired bands: {k:.5g}; a difference means "
+                                       "the albedo varies across the frame)"))
+    return rows
+
+
+def solve_auto(path, settings=None, *, truth: dict | None = None):
+    """``sunshade solve IMAGE`` with no ROI: find the regions, measure, infer.
+
+    Parameters
+    ----------
+    path
+        The single image (RAW, EXR, TIFF, JPEG ...).
+    settings
+        :class:`sunshade.app.config.Settings`; defaults if None.
+    truth
+        Optional synthetic ``truth.json`` dict to compare with.
+
+    Returns
+    -------
+    sunshade.app.result.Solution
+        With ``extra["segmentation"]`` (threshold, margin, pairs, exclusion
+        counts, global-means ratio) and the :class:`Segmentation` in
+        ``artifacts["segmentation"]`` for plots and masks.
+
+    Raises
+    ------
+    RegionError
+        No shadow or no lit area large enough, or nothing left to measure.
+    """
+    st = settings or Settings()
+    # Imported while LibRaw unpacks the file.
+    img = _read(path, st, preload=("numpy.random", "numpy.fft", "statistics", "sunshade.image.ndi",
+                                   "sunshade.app.sun", "sunshade.physics.skymodel"))
+    warns = list(img.warnings)
+    # Before any pixels are measured: a sun below the horizon fails fast.
+    params, model = _sun_model(st, img)
+    exp = apply_overrides(img.exposure, st.exposure_overrides("lit"))
+    lit, shadow, sun, seg, pairs, w2, boot_info = measure_auto(img, st, exposure=exp, params=params)
+    warns.extend(w2)
+    global_k = boot_info.pop("global_means_ratio")
+    kind, src = img.kind, img.matrix_source
+    img.release()
+    rows = _rows(seg, pairs, global_k, sun.ratio_lit_shadow)
+    if boot_info.get("texture_var_ln_k") is not None:
+        rows.append(("interval", f"pair bootstrap sd of ln k {math.sqrt(boot_info['bootstrap_var_ln_k']):.4f}"
+                                 f", texture between pairs {math.sqrt(boot_info['texture_var_ln_k']):.4f}: "
+                                 f"widened x{boot_info['inflation']:.2f}"))
+    sol = Solution(lit=lit, shadow=shadow, sun=sun, kinds=(kind, kind), matrix_sources=(src, src),
+                   warnings=warns, settings=st,
+                   extra={"segmentation": dict(_seg_extra(seg, pairs, global_k), **{
+                       "interval_" + key: value for key, value in boot_info.items()})},
+                   extra_rows=rows)
+    _set_artifacts(sol, {"segmentation": seg})
+    _report_model(sol, st, model)
+    if truth is not None:
+        sol.truth = compare_with_truth(sol, truth)
+    return sol
+
+
+def _set_artifacts(sol, value: dict) -> None:
+    if hasattr(sol, "artifacts") and isinstance(getattr(sol, "artifacts"), dict):
+        sol.artifacts.update(value)
+    else:
+        sol.artifacts = dict(value)
+
+
+def _auto_region_mask(image, which: str, st):
+    """The measurable part of one image of a pair: the requested class if a shadow is
+    found, otherwise every usable sample away from the border and hot spots.
+
+    Returns the mask, the :class:`Segmentation` (or None), how the region was
+    chosen, and the samples (or cells) the mask is on.
+    """
+    opts = _segment_options(st, image)
+    try:
+        seg, smp = segment(image, **opts)
+        mask = seg.lit_far if which == "lit" else seg.shadow_far
+        return mask, seg, f"{which} class of a detected shadow edge", smp
+    except RegionError:
+        pass
+    s = cell_samples(image, opts["scale"], clip_threshold=st.clip_threshold)
+    h, w = s.shape
+    u = s.unit
+    border_px = max(8.0, 0.01 * min(image.width, image.height))
+    bs = int(math.ceil(border_px / u))
+    mask = np.zeros((h, w), dtype=bool)
+    mask[bs:h - bs, bs:w - bs] = True
+    y = camera_to_luminance(s.rgb, image.camera_to_xyz.astype(np.float32))
+    good = ~(s.clipped | s.floor | s.nonfinite) & np.isfinite(y)
+    if good.any():
+        hot = y > 4.0 * median(y[good])
+        mask &= ~binary_dilation(hot, disk_footprint(2))
+    return mask, None, "whole frame less border and hot spots (one light in the frame)", s
+
+
+def solve_auto_pair(lit_path, shadow_path, settings=None, *, truth: dict | None = None):
+    """A LIT SHADOW pair with ``--auto-regions``: automatic regions inside each image.
+
+    In the lit image the lit class (or, with no shadow in it, the whole
+    usable frame) is measured; in the shadow image the shadow class (or the
+    whole usable frame).  Border, hot spots, clipped and floor samples are
+    excluded in both.  The two regions are in different frames, so the
+    bootstrap resamples their blocks independently.
+
+    Returns
+    -------
+    sunshade.app.result.Solution
+    """
+    st = settings or Settings()
+    warns: list[str] = []
+    common = dict(max_clipped_fraction=st.max_clipped_fraction)
+    img = _read(lit_path, st)
+    warns.extend(img.warnings)
+    params, model = _sun_model(st, img)
+    lit_exp = apply_overrides(img.exposure, st.exposure_overrides("lit"))
+    mask, seg_l, how_l, smp = _auto_region_mask(img, "lit", st)
+    lit_pre = measure_samples(img, smp, name="lit", mask=mask, exposure=lit_exp, where=how_l, **common)
+    del smp
+    kinds0, src0, lit_p = img.kind, img.matrix_source, img.path
+    img.release()
+    img2 = _read(shadow_path, st)
+    warns.extend(img2.warnings)
+    sh_exp = apply_overrides(img2.exposure, st.exposure_overrides("shadow"))
+    lit_exp2, sh_exp2 = reconcile_exposures(lit_exp, sh_exp, lit_p, img2.path, warns)
+    mask2, seg_s, how_s, smp2 = _auto_region_mask(img2, "shadow", st)
+    shadow = measure_samples(img2, smp2, name="shadow", mask=mask2, exposure=sh_exp2, where=how_s, **common)
+    del smp2
+    kinds1, src1 = img2.kind, img2.matrix_source
+    img2.release()
+    lit = replace(lit_pre, exposure=lit_exp2, mean_luminance=lit_pre.mean_value * lit_exp2.scale,
+                  mean_xyz=tuple(v / lit_exp.scale * lit_exp2.scale for v in lit_pre.mean_xyz))
+    warns.extend(lit.warnings)
+    warns.extend(shadow.warnings)
+    if kinds0 != kinds1:
+        warns.append(f"the lit image is {kinds0} and the shadow image {kinds1}: their units differ "
+                     "unless both were calibrated alike")
+    sun = infer(lit, shadow, params)
+    warns.extend(sun.warnings)
+    sol = Solution(lit=lit, shadow=shadow, sun=sun, kinds=(kinds0, kinds1), matrix_sources=(src0, src1),
+                   warnings=warns, settings=st,
+                   extra={"auto_regions": {"lit": how_l, "shadow": how_s}},
+                   extra_rows=[("auto regions", f"lit image: {how_l}; shadow image: {how_s}")])
+    _set_artifacts(sol, {"pair_masks": (mask, mask2), "pair_segmentations": (seg_l, seg_s)})
+    _report_model(sol, st, model)
+    if truth is not None:
+        sol.truth = compare_with_truth(sol, truth)
+    return sol

@@ -1,0 +1,338 @@
+"""Settings for ``solve`` (and the commands that reuse it), layered as
+defaults → TOML config file → command-line flags.
+
+A config file may hold the keys at top level or under a ``[solve]`` table;
+keys use underscores or hyphens.  Unknown keys, wrong types and out-of-range
+values are a :class:`~sunshade.errors.ConfigError` naming the key (and the
+closest valid key for a typo).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+from sunshade.app.sunpos import parse_location, parse_time, parse_utc_offset
+from sunshade.errors import ConfigError, UsageError
+from sunshade.io.response import parse_tone_curve
+from sunshade.physics.skymodel import parse_sky
+
+__all__ = [
+    "Settings",
+    "SETTING_HELP",
+    "parse_roi",
+    "load_config",
+    "validate_mapping",
+    "merge_settings",
+]
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Every option of ``solve``; field docs double as ``--help`` text."""
+
+    lit_roi: tuple[int, int, int, int] | None = None
+    shadow_roi: tuple[int, int, int, int] | None = None
+    sun_sky_ratio: float = 300_000.0
+    sun_sky_ratio_sigma: float = 0.0
+    sun_zenith: float = 0.0
+    sky_view_factor: float = 1.0
+    exposure_time: float | None = None
+    f_number: float | None = None
+    iso: float | None = None
+    lit_exposure_time: float | None = None
+    lit_f_number: float | None = None
+    lit_iso: float | None = None
+    shadow_exposure_time: float | None = None
+    shadow_f_number: float | None = None
+    shadow_iso: float | None = None
+    colourspace: str = "sRGB"
+    clip_threshold: float = 0.98
+    max_clipped_fraction: float = 0.02
+    bootstrap: int = 2000
+    confidence: float = 0.95
+    seed: int = 0
+    max_megapixels: float = 400.0
+    # Automatic regions in one photo (pipeline/segment.py, docs/segmentation.md).
+    segment_scale: int | None = None
+    penumbra_margin: float | None = None
+    band_width: float = 16.0
+    auto_regions: bool = False
+    # The real sky (pipeline/solar.py, skymodel.py, colours.py, tone.py; docs/physics.md).
+    sun_azimuth: float | None = None
+    time: str | None = None
+    utc_offset: str | None = None
+    location: str | None = None
+    surface_tilt: float = 0.0
+    surface_azimuth: float = 180.0
+    ground_albedo: float = 0.2
+    sky: str = "uniform"
+    sun_solid_angle: float | None = None
+    true_sun: bool = False
+    colour: bool = False
+    tone_curve: str | None = None
+    response: str | None = None
+    #: (setting, "config" | "flag") for every setting that was given, so that
+    #: e.g. a --sun-zenith flag can win over the photo's EXIF time and place.
+    provenance: tuple = field(default=(), compare=False, repr=False, metadata={"internal": True})
+
+    def exposure_overrides(self, which: str) -> dict[str, float]:
+        """Per-image flags win over the shared ones (``lit_iso`` over ``iso``)."""
+        out = {}
+        for name in ("exposure_time", "f_number", "iso"):
+            value = getattr(self, f"{which}_{name}")
+            if value is None:
+                value = getattr(self, name)
+            if value is not None:
+                out[name] = value
+        return out
+
+
+SETTING_HELP = {
+    "lit_roi": "lit region X,Y,W,H [px]",
+    "shadow_roi": "shadow region X,Y,W,H [px]",
+    "sun_sky_ratio": "sun/sky luminance ratio rho = L_sun/L_sky [1] (default 300000)",
+    "sun_sky_ratio_sigma": "relative 1-sigma uncertainty of rho [1], e.g. 0.2",
+    "sun_zenith": "solar zenith angle [deg] (default 0: sun overhead)",
+    "sky_view_factor": "fraction of the sky the shadowed point sees, in (0, 1] (default 1)",
+    "exposure_time": "exposure time [s] for both images (overrides metadata)",
+    "f_number": "f-number N for both images (overrides metadata)",
+    "iso": "ISO speed for both images (overrides metadata)",
+    "colourspace": "RGB colourspace of linear RGB input (default sRGB; e.g. ACEScg, ITU-R BT.2020)",
+    "clip_threshold": "fraction of the white level above which a raw value counts as clipped (default 0.98)",
+    "max_clipped_fraction": "fail when more than this fraction of a region is clipped (default 0.02)",
+    "bootstrap": "bootstrap resamples for the 95%% interval (default 2000)",
+    "confidence": "confidence level of the interval (default 0.95)",
+    "seed": "random seed of the bootstrap (default 0)",
+    "max_megapixels": "refuse frames whose declared size exceeds this [MP] (default 400)",
+    "segment_scale": "automatic regions: segment on N x N bins of the sample grid (2x2 CFA "
+                     "superpixel for RAW) [samples] (default: the coarsest of 1, 2, 4, 8 keeping >= 300000 cells, "
+                     "e.g. 4 for 24 MP); masks are applied at full resolution",
+    "penumbra_margin": "automatic regions: measure only samples at least this far from the shadow "
+                       "edge [px] (default: the measured 10-90%% penumbra width / 0.69 + 2 cells)",
+    "band_width": "automatic regions: depth of the paired lit and shadow bands beyond the margin "
+                  "[px] (default 16)",
+    "auto_regions": "for a LIT SHADOW pair: find the measurable region inside each image "
+                    "(lit class / shadow class, or the frame less border and hot spots)",
+    "sun_azimuth": "solar azimuth [deg] clockwise from north, with --sun-zenith (for a tilted "
+                   "surface or a CIE sky)",
+    "time": "capture time, ISO 8601 with a time zone (e.g. 2024-06-21T15:30+02:00); with "
+            "--location gives the sun's position (pvlib)",
+    "utc_offset": "UTC offset of a time stamp that has none (--time or EXIF), e.g. +02:00 or -7",
+    "location": "capture place LAT,LON[,ALT] [deg, deg, m], north and east positive",
+    "surface_tilt": "tilt of the measured surface from horizontal [deg] (default 0)",
+    "surface_azimuth": "azimuth the surface faces [deg] clockwise from north (default 180: south)",
+    "ground_albedo": "albedo of the ground a tilted surface sees [1] (default 0.2)",
+    "sky": "sky luminance model: uniform (default), cie-1 ... cie-15, cie-clear, cie-overcast, "
+           "cie-polluted, cie-turbid",
+    "sun_solid_angle": "inverse mode: the sun's solid angle [sr]; the photo then gives rho = "
+                       "L_sun/L_sky",
+    "true_sun": "inverse mode with the true sun's solid angle for the photo's date (annual mean "
+                "if the date is unknown)",
+    "colour": "report chromaticity and CCT of lit, shadow, sky-only and sun-only light "
+              "(colour-science)",
+    "tone_curve": "decoding of display-referred input: srgb (default), 'gamma N', linear, "
+                  "filmic, response",
+    "response": "measured camera response file (code value, linear value) for --tone-curve response",
+}
+
+
+_RANGES = {
+    "sun_sky_ratio": (0.0, math.inf, "open"),
+    "sun_sky_ratio_sigma": (0.0, 10.0, "closed"),
+    "sun_zenith": (0.0, 90.0, "right-open"),
+    "sky_view_factor": (0.0, 1.0, "left-open"),
+    "clip_threshold": (0.0, 1.0, "left-open"),
+    "max_clipped_fraction": (0.0, 1.0, "closed"),
+    "bootstrap": (0, 1_000_000, "closed"),
+    "confidence": (0.0, 1.0, "open"),
+    "max_megapixels": (0.0, math.inf, "open"),
+    "segment_scale": (1, 256, "closed"),
+    "penumbra_margin": (0.0, math.inf, "right-open"),
+    "band_width": (0.0, math.inf, "open"),
+    "sun_azimuth": (0.0, 360.0, "right-open"),
+    "surface_tilt": (0.0, 180.0, "closed"),
+    "surface_azimuth": (0.0, 360.0, "right-open"),
+    "ground_albedo": (0.0, 1.0, "closed"),
+    "sun_solid_angle": (0.0, 2 * math.pi, "open"),
+}
+
+
+def _realsky_validator(name):
+    """Validation of the real-sky settings whose values are not plain numbers or strings."""
+
+    def check(value, label, err):
+        try:
+            if name in ("true_sun", "colour"):
+                if not isinstance(value, bool):
+                    raise UsageError(f"{label} must be true or false, got {value!r}")
+                return value
+            if name == "utc_offset":
+                parse_utc_offset(value)
+                return value if isinstance(value, str) else f"{float(value):+g}"
+            if not isinstance(value, str):
+                raise UsageError(f"{label} must be a string, got {value!r}")
+            if name == "location":
+                parse_location(value)
+            elif name == "time":
+                parse_time(value, utc_offset=0, what=label)  # syntax only: the zone may come later
+            elif name == "sky":
+                parse_sky(value)
+            elif name == "tone_curve" and value.strip().lower() != "response":
+                parse_tone_curve(value)
+            return value
+        except UsageError as exc:
+            raise err(exc.message if exc.message.startswith(label) else f"{label}: {exc.message}") from None
+
+    return check
+
+
+_VALIDATORS = {n: _realsky_validator(n) for n in
+               ("true_sun", "colour", "utc_offset", "location", "time", "sky", "tone_curve")}
+
+
+def _check_bool(value, label, err):
+    if not isinstance(value, bool):
+        raise err(f"{label} must be true or false, got {value!r}")
+    return value
+
+
+_VALIDATORS["auto_regions"] = _check_bool
+
+
+# Wider than any camera, narrow enough that N²/(t·S) stays far inside a float:
+# fuzzing found --shadow-iso 1e-300 overflowing to an infinite luminance.
+_EXPOSURE_RANGES = {"exposure_time": (1e-9, 1e6, "closed"), "f_number": (0.1, 1e4, "closed"),
+                    "iso": (1e-3, 1e9, "closed")}
+
+
+def parse_roi(text: Any, *, name: str = "roi") -> tuple[int, int, int, int]:
+    """Parse ``"X,Y,W,H"`` (or a 4-sequence) into four ints [px]; W, H > 0."""
+    if isinstance(text, str):
+        parts = [p.strip() for p in text.replace(" ", ",").split(",") if p.strip()]
+    elif isinstance(text, (list, tuple)):
+        parts = list(text)
+    else:
+        raise UsageError(f"{name} must be X,Y,W,H in pixels, got {text!r}")
+    try:
+        values = tuple(int(str(p)) for p in parts)
+    except ValueError:
+        raise UsageError(f"{name} must be four integers X,Y,W,H in pixels, got {text!r}") from None
+    if len(values) != 4:
+        raise UsageError(f"{name} must be four integers X,Y,W,H in pixels, got {text!r}")
+    x, y, w, h = values
+    if x < 0 or y < 0:
+        raise UsageError(f"{name} origin must be >= 0, got X={x}, Y={y}")
+    if w <= 0 or h <= 0:
+        raise UsageError(f"{name} must have a positive size, got W={w}, H={h}")
+    return values
+
+
+def _coerce(name: str, value: Any, *, source: str) -> Any:
+    fdef = {f.name: f for f in fields(Settings)}[name]
+    typ = fdef.type
+    err = ConfigError if source != "flag" else UsageError
+    label = f"'{name}'" if source != "flag" else "--" + name.replace("_", "-")
+    if name.endswith("_roi"):
+        if value is None:
+            return None
+        try:
+            return parse_roi(value, name=label)
+        except UsageError as exc:
+            raise err(exc.message) from None
+    if name in _VALIDATORS and value is not None:
+        return _VALIDATORS[name](value, label, err)
+    if value is None:
+        if "None" in str(typ):
+            return None
+        raise err(f"{label} must not be empty")
+    if "str" in str(typ) and not isinstance(value, str):
+        raise err(f"{label} must be a string, got {value!r}")
+    if "int" in str(typ) and "float" not in str(typ):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise err(f"{label} must be an integer, got {value!r}")
+    elif "float" in str(typ):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise err(f"{label} must be a number, got {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise err(f"{label} must be finite, got {value!r}")
+    if name in _RANGES:
+        lo, hi, kind = _RANGES[name]
+        ok_lo = value > lo if kind in ("open", "left-open") else value >= lo
+        ok_hi = value < hi if kind in ("open", "right-open") else value <= hi
+        if not (ok_lo and ok_hi):
+            lb = "(" if kind in ("open", "left-open") else "["
+            rb = ")" if kind in ("open", "right-open") else "]"
+            raise err(f"{label} must be in {lb}{lo:g}, {hi:g}{rb}, got {value!r}")
+    return value
+
+
+def load_config(path: str | Path) -> dict[str, Any]:
+    """Read a TOML settings file into a validated ``{field: value}`` dict.
+
+    Raises
+    ------
+    ConfigError
+        For a missing or malformed file, an unknown key or a bad value.
+    """
+    import tomllib
+
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError("config file not found; give the path of a TOML file "
+                          "(examples in configs/)", path=p) from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"not valid TOML ({exc}); fix the syntax", path=p) from None
+    except OSError as exc:
+        raise ConfigError(f"cannot read config ({exc.strerror})", path=p) from None
+    except ValueError:  # a NUL byte in the name (found by fuzzing)
+        raise ConfigError("config file name contains a NUL byte; check the path",
+                          path=str(p).replace("\0", "\\0")) from None
+    table = dict(data.get("solve", {})) if isinstance(data.get("solve"), dict) else {}
+    for key, value in data.items():
+        if key == "solve" or isinstance(value, dict):
+            continue  # other commands' tables are theirs to validate
+        table.setdefault(key, value)
+    return validate_mapping(table, source=str(p))
+
+
+def validate_mapping(table: dict[str, Any], *, source: str) -> dict[str, Any]:
+    names = [f.name for f in fields(Settings) if not f.metadata.get("internal")]
+    out = {}
+    for raw_key, value in table.items():
+        key = str(raw_key).replace("-", "_")
+        if key not in names:
+            close = difflib.get_close_matches(key, names, n=1)
+            hint = f"; did you mean '{close[0]}'?" if close else f"; valid keys: {', '.join(names)}"
+            raise ConfigError(f"unknown key '{raw_key}'{hint}", path=source)
+        try:
+            out[key] = _coerce(key, value, source="config")
+        except ConfigError as exc:
+            raise ConfigError(exc.message, path=source) from None
+    return out
+
+
+def merge_settings(*, config: dict[str, Any] | None = None,
+                   flags: dict[str, Any] | None = None) -> Settings:
+    """Defaults, then the config file's values, then the flags that were given."""
+    values: dict[str, Any] = {}
+    values.update(config or {})
+    given = {key: "config" for key in (config or {})}
+    for key, value in (flags or {}).items():
+        if key == "provenance":
+            continue
+        if value is not None:
+            values[key] = _coerce(key, value, source="flag")
+            given[key] = "flag"
+    values["provenance"] = tuple(sorted(given.items()))
+    try:
+        return dataclasses.replace(Settings(), **values)
+    except TypeError as exc:  # pragma: no cover - guarded by validate_mapping
+        raise ConfigError(str(exc)) from None

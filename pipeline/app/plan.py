@@ -1,0 +1,470 @@
+"""The planner: decide per run what to compute, and say why.
+
+A run of ``sunshade solve`` pays for what the scene and the question need
+and nothing else.  :func:`make_plan` looks only at the command line — the
+inputs' file types, the ROIs and the settings, and the products asked for
+(``--json``, ``--colour``, ``--plot``, ``--timing``) — never at pixels, and
+returns a :class:`Plan`: every stage the pipeline knows, each marked *run*,
+*skip* or *if* (decided once the file's header is read), with the reason and
+the heavy modules the stage imports.  ``sunshade solve --explain`` prints it.
+
+The rules, and why each holds:
+
+* **ROIs given → only ROI pixels are touched.**  Region statistics are sums
+  over the region; nothing outside it can change them.
+* **RAW → CFA-domain sums, never a demosaic.**  Luminance is linear in the
+  raw values, so the mean of Y over a region is Y of the region's mean
+  camera RGB; per-site integer sums of the uint16 mosaic give it exactly (the
+  benchmark checks a full rawpy demosaic agrees to 1e-4 relative in Ω).
+* **Linear input → no transfer function**; display input (JPEG, 8-bit PNG)
+  is linearised, with a warning.
+* **sRGB primaries or a RAW camera matrix → no colour-science**; a named
+  colourspace, or ``--colour``, loads it (over a second of import here).
+* **No ``--plot`` → no matplotlib**; the automatic regions need **no
+  scipy/scikit-image** either: their few image operations (:mod:`sunshade.image.ndi`)
+  are numpy, because importing scipy.ndimage and scikit-image costs more than
+  the whole measurement of a 24 MP frame.
+* **Sun position given (``--sun-zenith``) → no solar-position library**
+  (pvlib); a time and a place (flags, config or EXIF) need it.
+* **Segmentation runs on the coarsest grid whose error stays below a
+  stated bound** (see :data:`SEGMENT_SCALE_DEFAULT` and
+  ``docs/performance.md``).
+
+The plan is checked against reality: :meth:`Plan.unexpected_modules` lists
+the heavy modules the plan said the run would not need but that were
+imported (``--timing`` prints the check, and ``tests/test_perf.py`` asserts it
+is empty for each kind of input).
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterable, Mapping
+
+from sunshade.app.config import Settings
+from sunshade.errors import UsageError
+from sunshade.io.decode import image_kind
+
+__all__ = [
+    "HEAVY_MODULES",
+    "IMPLIED_MODULES",
+    "TIFF_RAW_SUFFIXES",
+    "PRODUCTS",
+    "SEGMENT_SCALE_DEFAULT",
+    "SEGMENT_MIN_CELLS",
+    "SEGMENT_ERROR_BOUND",
+    "Stage",
+    "Plan",
+    "recommended_segment_scale",
+    "make_plan",
+    "requested_from_args",
+]
+
+
+#: Third-party modules that cost noticeable start-up time or memory, by the
+#: name :data:`sys.modules` knows them under.
+HEAVY_MODULES = ("rawpy", "exifread", "OpenImageIO", "colour", "scipy", "skimage", "matplotlib",
+                 "pvlib")
+
+
+#: Heavy modules another one imports when it is imported (measured: ``import colour``
+#: loads scipy and matplotlib, scikit-image loads scipy).
+IMPLIED_MODULES = {"colour": ("scipy", "matplotlib"), "skimage": ("scipy",)}
+
+
+#: RAW formats built on classic TIFF, whose tags :mod:`sunshade.io.tifftags` reads
+#: without exifread (it falls back to exifread for a header it does not model).
+TIFF_RAW_SUFFIXES = frozenset({".dng", ".nef", ".nrw", ".arw", ".srf", ".sr2", ".cr2", ".pef", ".3fr",
+                               ".erf", ".kdc", ".dcr", ".mos", ".iiq", ".tif", ".tiff"})
+
+
+#: Products a caller may ask for besides the answer itself.
+PRODUCTS = frozenset({"json", "table", "colour", "plot", "time", "masks", "demosaic"})
+
+
+#: Segmentation grid binning [samples] of :func:`sunshade.image.segment.core.segment` when
+#: called directly; a run with no ``segment_scale`` uses
+#: :func:`recommended_segment_scale` for its frame instead.
+SEGMENT_SCALE_DEFAULT = 1
+
+
+#: Fewest cells (of ``scale`` x ``scale`` samples) for a coarser grid.  The
+#: segmentation, the distances and the bands all work on the cells; over five
+#: synthetic scenes per size (``benchmarks/bench_segment_seeds.py``) the
+#: error a coarser grid adds to the finest grid's Ω stayed within
+#: :data:`SEGMENT_ERROR_BOUND` with 375 000 cells (24 MP at 1/4, 6 MP at 1/2)
+#: and exceeded it with 94 000 (24 MP at 1/8, 6 MP at 1/4): the penumbra
+#: margin grows by two cells, the bands move away from the edge and fewer
+#: pairs fit, so the interval widens and the texture decorrelates.
+SEGMENT_MIN_CELLS = 300_000
+
+
+#: Largest acceptable |ΔΩ/Ω| of the automatic regions against a synthetic
+#: scene's known Ω, on every benchmark scene [1]: well inside the ±20 % that
+#: ρ's own uncertainty puts on Ω, and above the noise of a 1 MP frame's bands.
+SEGMENT_ERROR_BOUND = 1e-2
+
+
+_SRGB_NAMES = ("srgb", "rec709", "rec.709", "itu-rbt.709", "bt709", "linearsrgb", "lin_rec709")
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One stage of a run.
+
+    Attributes
+    ----------
+    name
+        Short stage name, e.g. ``"decode-raw"``.
+    run
+        True (runs), False (skipped) or None (decided once the file's header
+        has been read, e.g. the solar position from EXIF time and GPS).
+    reason
+        Why, in one line.
+    modules
+        Heavy modules (:data:`HEAVY_MODULES`) the stage imports when it runs.
+    """
+
+    name: str
+    run: bool | None
+    reason: str
+    modules: tuple[str, ...] = ()
+
+    @property
+    def status(self) -> str:
+        return {True: "run", False: "skip", None: "if"}[self.run]
+
+
+@dataclass(frozen=True)
+class Plan:
+    """What a run computes and skips.
+
+    Attributes
+    ----------
+    inputs
+        ((path, kind), ...) with kind ``"raw"``, ``"linear"`` or ``"display"``.
+    mode
+        ``"pair"``, ``"single-roi"`` (one image, two ROIs) or ``"single-auto"``
+        (one image, segmented).
+    stages
+        Every stage, in pipeline order.
+    segment_scale
+        Binning of the segmentation grid [samples], or None without segmentation.
+    requested
+        The products asked for.
+    """
+
+    inputs: tuple[tuple[str, str], ...]
+    mode: str
+    stages: tuple[Stage, ...]
+    segment_scale: int | None = None
+    requested: frozenset = field(default_factory=frozenset)
+
+    def stage(self, name: str) -> Stage:
+        for s in self.stages:
+            if s.name == name:
+                return s
+        raise KeyError(f"no stage {name!r}; stages are {', '.join(s.name for s in self.stages)}")
+
+    def runs(self, name: str) -> bool | None:
+        """True / False / None (decided later) for the stage ``name``."""
+        return self.stage(name).run
+
+    @property
+    def modules_needed(self) -> frozenset:
+        """Heavy modules of the stages that run or may run."""
+        return frozenset(m for s in self.stages if s.run is not False for m in s.modules)
+
+    @property
+    def modules_skipped(self) -> frozenset:
+        """Heavy modules the run does not need: no stage that runs (or may run) imports them."""
+        return frozenset(HEAVY_MODULES) - self.modules_needed
+
+    def unexpected_modules(self, loaded: Iterable[str] | None = None) -> list[str]:
+        """Heavy modules the plan skipped that are loaded all the same.
+
+        Parameters
+        ----------
+        loaded
+            Module names (default: :data:`sys.modules`).
+
+        Returns
+        -------
+        list of str
+            Sorted; empty when the run followed the plan.
+        """
+        names = set(sys.modules if loaded is None else loaded)
+        tops = {n.split(".")[0] for n in names}
+        return sorted(m for m in self.modules_skipped if m in tops)
+
+    def as_dict(self) -> dict:
+        return {
+            "inputs": [{"path": p, "kind": k} for p, k in self.inputs],
+            "mode": self.mode,
+            "segment_scale": self.segment_scale,
+            "requested": sorted(self.requested),
+            "stages": [{"name": s.name, "status": s.status, "reason": s.reason,
+                        "modules": list(s.modules)} for s in self.stages],
+            "modules_not_imported": sorted(self.modules_skipped),
+        }
+
+    def explain(self) -> str:
+        """The plan as the text ``sunshade solve --explain`` prints."""
+        names = ", ".join(f"{Path(p).name} [{k}]" for p, k in self.inputs)
+        lines = [f"plan: {self.mode}, {len(self.inputs)} input(s): {names}"]
+        width = max(len(s.name) for s in self.stages)
+        for s in self.stages:
+            mods = f"  ({', '.join(s.modules)})" if s.modules and s.run is not False else ""
+            lines.append(f"  {s.status:<4}  {s.name:<{width}}  {s.reason}{mods}")
+        skipped = sorted(self.modules_skipped)
+        lines.append("not imported: " + (", ".join(skipped) if skipped else "(none)"))
+        return "\n".join(lines)
+
+
+def recommended_segment_scale(width: int, height: int, unit: int = 2, *,
+                              min_cells: int = SEGMENT_MIN_CELLS) -> int:
+    """Coarsest power-of-two segmentation binning that keeps ``min_cells`` cells.
+
+    The benchmark's time-vs-error curve (docs/performance.md): the error of
+    the automatic regions depends on how many cells the segmentation grid
+    has, not on the binning factor, so the factor that is safe grows with the
+    frame: 1 for a 1 MP frame, 2 for 6 MP, 4 for 24 MP (Bayer).
+
+    Parameters
+    ----------
+    width, height
+        Frame size [px].
+    unit
+        Side of a sample [px] (2 for Bayer RAW, 1 for RGB images).
+    min_cells
+        Fewest cells of the binned grid [1].
+
+    Returns
+    -------
+    int
+        1, 2, 4 or 8.
+
+    Examples
+    --------
+    >>> recommended_segment_scale(6000, 4000), recommended_segment_scale(3000, 2000)
+    (4, 2)
+    >>> recommended_segment_scale(1200, 800)
+    1
+    """
+    samples = (width // unit) * (height // unit)
+    scale = 1
+    while scale < 8 and samples / (2 * scale) ** 2 >= min_cells:
+        scale *= 2
+    return scale
+
+
+def _given(settings, name: str, prov: Mapping[str, str]) -> str | None:
+    """"flag" / "config" when ``name`` was given, else None.
+
+    Settings built by :func:`sunshade.app.config.merge_settings` say where each
+    value came from; for settings built in code, a value other than the
+    default counts as given.
+    """
+    value = getattr(settings, name, None)
+    if value is None:
+        return None
+    if name in prov:
+        return prov[name]
+    return "flag" if value != getattr(Settings(), name, None) else None
+
+
+def make_plan(inputs, settings=None, *, requested: Iterable[str] = (),
+              metadata: Mapping | None = None) -> Plan:
+    """Decide which stages a ``solve`` run needs.
+
+    Parameters
+    ----------
+    inputs
+        One or two image paths (LIT [SHADOW]); only their names are used.
+    settings
+        :class:`sunshade.app.config.Settings` (defaults if None).
+    requested
+        Products asked for, from :data:`PRODUCTS`: ``"json"``, ``"table"``,
+        ``"colour"``, ``"plot"``, ``"time"``, ``"masks"``, ``"demosaic"`` (a
+        per-pixel colour product).
+    metadata
+        The lit image's metadata (:attr:`sunshade.io.decode.Image.metadata`) when
+        already read; without it, stages that depend on the file's EXIF are
+        marked *if*.
+
+    Returns
+    -------
+    Plan
+
+    Raises
+    ------
+    sunshade.errors.UsageError
+        No input, more than two, an unsupported file type or an unknown product.
+
+    Examples
+    --------
+    >>> p = make_plan(["lit.dng", "shadow.dng"])
+    >>> p.runs("demosaic"), p.runs("decode-raw"), "colour" in p.modules_skipped
+    (False, True, True)
+    """
+    st = settings if settings is not None else Settings()
+    paths = [str(p) for p in inputs]
+    if not 1 <= len(paths) <= 2:
+        raise UsageError(f"solve takes one or two images, got {len(paths)}")
+    req = frozenset(requested)
+    unknown = req - PRODUCTS
+    if unknown:
+        raise UsageError(f"unknown product(s) {', '.join(sorted(unknown))}; "
+                         f"choose from {', '.join(sorted(PRODUCTS))}")
+    if getattr(st, "colour", False):
+        req = req | {"colour"}
+    kinds = [image_kind(p) for p in paths]
+    prov = dict(getattr(st, "provenance", ()) or ())
+    single = len(paths) == 1
+    has_rois = st.lit_roi is not None and st.shadow_roi is not None
+    mode = ("single-roi" if has_rois else "single-auto") if single else "pair"
+    raw = "raw" in kinds
+    rgb = [k for k in kinds if k != "raw"]
+    display = "display" in kinds
+    stages: list[Stage] = []
+
+    def add(name, run, reason, modules=()):
+        full = list(modules)
+        for m in modules:
+            full += [d for d in IMPLIED_MODULES.get(m, ()) if d not in full]
+        stages.append(Stage(name, run, reason, tuple(full)))
+
+    # Decoding.
+    if raw:
+        tiff = all(Path(p).suffix.lower() in TIFF_RAW_SUFFIXES for p, k in zip(paths, kinds) if k == "raw")
+        add("decode-raw", True, "LibRaw unpacks the CFA mosaic; statistics read it in place (no copy, "
+            "no float frame); tags " + ("by the built-in TIFF reader (sunshade.io.tifftags)" if tiff else
+                                        "by exifread (not a TIFF-structured RAW)"),
+            ("rawpy",) if tiff else ("rawpy", "exifread"))
+    else:
+        add("decode-raw", False, "no RAW input")
+    if rgb:
+        add("decode-rgb", True, f"{'/'.join(sorted(set(rgb)))} RGB read by OpenImageIO as float32",
+            ("OpenImageIO",))
+    else:
+        add("decode-rgb", False, "RAW input only: OpenImageIO not needed")
+    if "demosaic" in req and raw:
+        add("demosaic", True, "a per-pixel colour product was asked for", ("rawpy",))
+    elif raw:
+        add("demosaic", False, "region means are linear: CFA-domain per-site sums give the same Y "
+            "(no interpolated pixels needed)")
+    else:
+        add("demosaic", False, "no RAW input")
+    if display:
+        add("transfer-function", True, "display-referred input: decoded to linear (approximate: a "
+            "camera's tone curve is not sRGB)")
+    else:
+        add("transfer-function", False, "input is linear (RAW or scene-linear): no transfer function")
+    cs = str(getattr(st, "colourspace", "sRGB")).replace(" ", "").lower()
+    if rgb and cs not in _SRGB_NAMES:
+        add("colourspace", True, f"RGB primaries '{st.colourspace}' looked up in colour-science",
+            ("colour",))
+    elif rgb:
+        add("colourspace", False, "sRGB/BT.709 primaries: built-in matrix, colour-science not needed")
+    else:
+        add("colourspace", False, "RAW: the camera's own matrix (DNG ColorMatrix or LibRaw)")
+
+    # Regions.
+    scale = None
+    if mode == "single-auto":
+        scale = getattr(st, "segment_scale", None)
+        given = _given(st, "segment_scale", prov) is not None
+        if not scale:
+            md = metadata or {}
+            w, h = md.get("width"), md.get("height")
+            scale = recommended_segment_scale(w, h, md.get("unit", 2)) if w and h else None
+        grid = f"a 1/{scale} grid of samples" if scale else "the coarsest grid the frame allows"
+        add("segmentation", True,
+            f"one image without ROIs: lit/shadow found on {grid}"
+            + (" (--segment-scale)" if given else
+               f" (default: the benchmark's coarsest grid with >= {SEGMENT_MIN_CELLS:,} "
+               "cells: 4 for 24 MP, 2 for 6 MP, 1 below); numpy only (sunshade.image.ndi), no scipy or "
+               "scikit-image"))
+        add("regions", True, "the paired edge bands are measured on the same cells: exact cell means "
+                             "from integer block sums of the mosaic, no full-resolution float plane")
+    else:
+        why = "ROIs given" if has_rois or st.lit_roi or st.shadow_roi else "a LIT SHADOW pair"
+        add("segmentation", False, f"{why}: no automatic regions")
+        if st.lit_roi is not None or st.shadow_roi is not None:
+            rois = ", ".join(f"{n} {','.join(map(str, r))}" for n, r in
+                             (("lit", st.lit_roi), ("shadow", st.shadow_roi)) if r is not None)
+            touched = f"only the ROI pixels are read ({rois})"
+            if not single and (st.lit_roi is None or st.shadow_roi is None):
+                touched += "; the other image's whole frame"
+        else:
+            touched = "the whole frame of each image"
+        how = ("integer per-site sums of the uint16 mosaic, rejection masks only if min/max reach "
+               "the clip level or 0" if raw and not rgb else
+               "float64 sums with clipping/non-finite masks" if not raw else
+               "CFA-domain integer sums (RAW) and float64 sums (RGB)")
+        add("regions", True, f"{touched}: {how}")
+
+    # The sun's position and the sky.
+    z_src = _given(st, "sun_zenith", prov)
+    t_src, l_src = _given(st, "time", prov), _given(st, "location", prov)
+    if z_src == "flag":
+        add("solar-position", False, "sun position given (--sun-zenith): no solar-position library")
+    elif "flag" in (t_src, l_src) or (z_src != "config" and "config" in (t_src, l_src)):
+        add("solar-position", True, "time and place given: NREL SPA (pvlib)", ("pvlib",))
+    elif z_src == "config":
+        add("solar-position", False, "sun position given in the config: no solar-position library")
+    elif metadata is not None:
+        has = ("gps_latitude_deg" in metadata and "datetime_original" in metadata) or \
+              ("exr_latitude" in metadata and "exr_longitude" in metadata)
+        if has:
+            add("solar-position", True, "the file's EXIF time and GPS give the position (pvlib)",
+                ("pvlib",))
+        else:
+            add("solar-position", False, "no time and place anywhere: the sun at the zenith (seed's default)")
+    else:
+        add("solar-position", None, "only if the file's EXIF has a time and GPS (else the sun at the "
+            "zenith); --sun-zenith skips it", ("pvlib",))
+    sky = str(getattr(st, "sky", "uniform") or "uniform").lower()
+    tilt = float(getattr(st, "surface_tilt", 0.0) or 0.0)
+    if sky != "uniform" or tilt != 0.0:
+        add("sky-model", True, f"{sky} sky, surface tilt {tilt:g}°: sky integrals by cubature")
+    else:
+        add("sky-model", False, "uniform sky on a horizontal surface: closed form E_sky = pi L_sky")
+
+    # Inference and outputs.
+    if st.bootstrap > 0:
+        add("bootstrap", True, f"{st.bootstrap} block-bootstrap resamples for the "
+            f"{100 * st.confidence:g} % interval (cost independent of the pixel count)")
+    else:
+        add("bootstrap", False, "--bootstrap 0: no interval")
+    if "colour" in req:
+        add("colour", True, "--colour: chromaticity and CCT of the light (colour-science)", ("colour",))
+    else:
+        add("colour", False, "no --colour: colour-science not imported")
+    if "plot" in req or "masks" in req:
+        add("plot", True, "--plot/masks asked for: figures and mask PNGs (matplotlib)", ("matplotlib",))
+    else:
+        add("plot", False, "no --plot: matplotlib not imported")
+    if "time" in req:
+        add("timing", True, "--timing: wall time, CPU time, peak memory and the plan check on stderr")
+    else:
+        add("timing", False, "no --timing")
+    add("report", True, "JSON object" if "json" in req else "table")
+    return Plan(inputs=tuple(zip(paths, kinds)), mode=mode, stages=tuple(stages),
+                segment_scale=scale, requested=req)
+
+
+def requested_from_args(args) -> frozenset:
+    """The products a parsed ``solve`` command line asks for (see :data:`PRODUCTS`)."""
+    req = {"json" if getattr(args, "json", False) else "table"}
+    if getattr(args, "timing", False):
+        req.add("time")
+    if getattr(args, "colour", None):
+        req.add("colour")
+    if getattr(args, "plot", None):
+        req.add("plot")
+    if getattr(args, "save_masks", None) or getattr(args, "masks", None):
+        req.add("masks")
+    return frozenset(req)

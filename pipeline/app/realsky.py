@@ -1,0 +1,252 @@
+"""sunshade.app.realsky."""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+from datetime import datetime
+
+from sunshade.app import sunpos
+from sunshade.errors import MetadataError, PhysicsError
+from sunshade.physics import colours, radiometry, solar
+from sunshade.physics.skymodel import (
+    Geometry,
+    diffuse_factors,
+    parse_sky,
+    sun_solid_angle_general,
+)
+
+__all__ = [
+    "RunModel",
+    "prepare_run",
+    "DISPLAY_BIAS_NOTE",
+    "report_run",
+]
+
+
+@dataclass(frozen=True)
+class RunModel:
+    """What :func:`prepare_run` decided for one ``solve`` run.
+
+    Attributes
+    ----------
+    position
+        :class:`sunshade.app.sunpos.SunPosition`.
+    geometry
+        :class:`Geometry`, or None for the seed's world (horizontal, uniform sky).
+    sun_solid_angle_sr
+        Ω [sr] of the inverse mode, or None.
+    sun_solid_angle_source
+        ``"flag"``, ``"true sun on <date> (<d> AU)"``, ``"true sun, annual mean (1 AU)"`` or None.
+    warnings
+        Messages for the result.
+    """
+
+    position: object
+    geometry: Geometry | None
+    sun_solid_angle_sr: float | None
+    sun_solid_angle_source: str | None
+    warnings: tuple[str, ...] = ()
+
+    def sun_params(self) -> dict:
+        """Keyword arguments for :class:`sunshade.app.sun.SunParams`."""
+        out = {"zenith_deg": float(self.position.zenith_deg)}
+        if self.geometry is not None:
+            out["geometry"] = self.geometry
+        if self.sun_solid_angle_sr is not None:
+            out["sun_solid_angle_sr"] = float(self.sun_solid_angle_sr)
+        return out
+
+
+def prepare_run(settings, metadata=None, *, path=None) -> RunModel:
+    """Sun position, geometry and inverse-mode Ω for a run's settings and the lit image's metadata.
+
+    pvlib is imported only when a position (or a date's Earth–Sun distance)
+    has to be computed.
+
+    Raises
+    ------
+    PhysicsError, UsageError
+        As :func:`sunshade.app.sunpos.resolve_sun_position` and :func:`diffuse_factors`.
+    """
+    notes: list[str] = []
+    pos = sunpos.resolve_sun_position(settings, metadata, provenance=dict(settings.provenance), path=path)
+    seed_world = (settings.surface_tilt == 0.0 and parse_sky(settings.sky) is None)
+    geometry = None
+    if not seed_world:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            geometry = diffuse_factors(pos.zenith_deg, pos.azimuth_deg, sky=settings.sky,
+                                       surface_tilt_deg=settings.surface_tilt,
+                                       surface_azimuth_deg=settings.surface_azimuth,
+                                       sky_view_factor=settings.sky_view_factor,
+                                       ground_albedo=settings.ground_albedo)
+        notes += [str(w.message) for w in caught]
+    elif not pos.zenith_deg < 90.0:
+        raise PhysicsError(f"the sun is below the horizon (zenith {pos.zenith_deg:.2f}°)")
+    omega = source = None
+    if settings.sun_solid_angle is not None:
+        omega, source = float(settings.sun_solid_angle), "flag"
+    elif settings.true_sun:
+        when = None
+        if pos.time is not None:
+            when = pos.time
+            d = pos.earth_sun_distance_au
+        else:
+            f_time, f_offset, _ = sunpos.time_place_from_metadata(metadata or {})
+            text = settings.time or f_time
+            if text is not None:
+                # The distance changes by < 1e-6 AU an hour: a missing zone does not matter here.
+                t = sunpos.parse_time(text, utc_offset=settings.utc_offset or f_offset or 0)
+                when, d = t.isoformat(), solar.earth_sun_distance_au(t)
+        if when is None:
+            omega, source = float(radiometry.true_sun_solid_angle(1.0)), "true sun, annual mean (1 AU)"
+        else:
+            omega = float(radiometry.true_sun_solid_angle(d))
+            source = f"true sun on {when[:10]} ({d:.6f} AU)"
+    return RunModel(pos, geometry, omega, source, tuple(notes))
+
+
+#: Bias of a camera-like tone-mapped JPEG read with the sRGB curve, measured by
+#: ``tests/test_realsky.py::test_jpeg_bias_in_k_and_omega`` (docs/physics.md).
+DISPLAY_BIAS_NOTE = ("a camera-like tone curve (gain, shoulder) read as sRGB made k 31 % and Omega "
+                     "36 % too small in the synthetic test (the shadow looks far brighter than it "
+                     "is); a plain sRGB JPEG was biased +2 % by 8-bit quantisation of the shadow; a "
+                     "measured response (--tone-curve response --response FILE) brought it to 0.1 %")
+
+
+def report_run(settings, model: RunModel, sun, lit, shadow, *, kinds=()) -> tuple[dict, list, list]:
+    """JSON keys, table rows and warnings of the real-sky parts of a result.
+
+    Parameters
+    ----------
+    settings
+        :class:`sunshade.app.config.Settings`.
+    model
+        :class:`RunModel` from :func:`prepare_run`.
+    sun
+        :class:`sunshade.app.sun.SunResult`.
+    lit, shadow
+        :class:`sunshade.image.regions.RegionStats` (``mean_xyz`` exposure-normalised).
+    kinds
+        The images' kinds (``"raw"``, ``"linear"``, ``"display"``).
+
+    Returns
+    -------
+    tuple
+        ``(extra, rows, warnings)`` for :class:`sunshade.app.result.Solution`.
+    """
+    pos, g = model.position, model.geometry
+    notes: list[str] = list(model.warnings)
+    rows: list[tuple[str, str]] = []
+    az = pos.azimuth_deg
+    extra: dict = {
+        "sun_azimuth_deg": az,
+        "sun_position_source": pos.source,
+        "sun_position": pos.as_dict(),
+        "model": "seed: horizontal surface, uniform sky" if g is None else "general (docs/physics.md)",
+    }
+    if g is not None:
+        extra["geometry"] = g.as_dict()
+    rows.append(("sun position", f"zenith {pos.zenith_deg:.3f}°"
+                 + (f", azimuth {az:.3f}°" if az is not None else "") + f" (from {pos.source}"
+                 + (f": {pos.time} at {pos.latitude_deg:.4f}, {pos.longitude_deg:.4f}" if pos.time else "")
+                 + ")"))
+    if g is not None:
+        rows.append(("surface and sky", f"tilt {g.surface_tilt_deg:g}°, azimuth {g.surface_azimuth_deg:g}°, "
+                     f"incidence {g.incidence_deg:.2f}°; sky {g.sky} (D_lit {g.diffuse_lit:.4g}, "
+                     f"D_shadow {g.diffuse_shadow:.4g} sr, mean/zenith {g.sky_mean_over_zenith:.4g})"))
+    if model.sun_solid_angle_sr is not None:
+        om = model.sun_solid_angle_sr
+        ci = sun.sun_sky_luminance_ratio_ci
+        extra.update({
+            "mode": "inverse",
+            "sun_sky_luminance_ratio": sun.sun_sky_luminance_ratio,
+            "sun_sky_luminance_ratio_ci95": list(ci) if ci else None,
+            "sun_sky_luminance_ratio_assumed_for_omega": None,
+            "sun_solid_angle_sr": om,
+            "sun_solid_angle_ci95_sr": [om, om],
+            "sun_solid_angle_ci95_total_sr": [om, om],
+            "sun_solid_angle_ci95_rho_sr": None,
+            "sun_solid_angle_source": model.sun_solid_angle_source,
+        })
+
+        diameter = math.degrees(float(radiometry.solid_angle_to_angular_diameter(om)))
+        extra["sun_angular_diameter_deg"] = diameter
+        extra["sun_angular_diameter_ci95_deg"] = [diameter, diameter]
+        rows.append(("rho = L_sun/L_sky", f"{sun.sun_sky_luminance_ratio:.5g}   95 % "
+                     f"[{ci[0]:.5g}, {ci[1]:.5g}]   (Omega = {om:.5g} sr, {model.sun_solid_angle_source}; "
+                     "the seed says 300000)"))
+    else:
+        extra["mode"] = "solid_angle"
+    if "display" in tuple(kinds):
+        curve = settings.tone_curve or ("response" if settings.response else "srgb")
+        extra["display_referred"] = {"tone_curve": curve, "response": settings.response,
+                                     "bias": DISPLAY_BIAS_NOTE}
+        rows.append(("tone curve", f"{curve}: {DISPLAY_BIAS_NOTE}"))
+    if settings.colour:
+        d_lit = g.diffuse_lit if g is not None else math.pi
+        d_sh = g.diffuse_shadow if g is not None else math.pi * settings.sky_view_factor
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            col = colours.illumination_colours(lit.mean_xyz, shadow.mean_xyz, diffuse_lit=d_lit,
+                                               diffuse_shadow=d_sh)
+        notes += col["warnings"] + [str(w.message) for w in caught]
+        extra["colours"] = col
+        parts = [f"{name} {col[name]['cct_k']:.0f} K" for name in ("lit", "shadow", "sky", "sun")
+                 if col.get(name)]
+        rows.append(("colour temperature", ", ".join(parts)))
+    if pos.has_time_and_place:
+        extra["clear_sky_check"] = _clear_sky_check(pos, g, sun, settings, notes)
+        c = extra["clear_sky_check"]
+        if c and c.get("predicted_diffuse_fraction") is not None:
+            rows.append(("clear-sky check", f"sky share of horizontal illuminance: measured "
+                         f"{100 * c['measured_diffuse_fraction']:.1f} %, clear-sky model "
+                         f"{100 * c['predicted_diffuse_fraction']:.1f} % (Ineichen, TL "
+                         f"{c['linke_turbidity']:.2f}): {c['verdict']}"))
+    return extra, rows, notes
+
+
+def _clear_sky_check(pos, g, sun, settings, notes, *, clear_range=(0.7, 1.5)) -> dict | None:
+    """The photo's horizontal sky share next to the Ineichen clear sky's DHI/GHI.
+
+    ``clear_range`` [1]: the measured/predicted ratio taken as "consistent
+    with a clear sky" (the visible sky share runs above the broadband one;
+    below the range the regions or V are suspect, above it the day was hazy
+    or cloudy).
+    """
+    try:
+        cs = solar.clear_sky_diffuse_fraction(datetime.fromisoformat(pos.time), pos.latitude_deg, pos.longitude_deg,
+                                              pos.altitude_m or 0.0)
+    except MetadataError as exc:
+        notes.append(f"clear-sky check skipped: {exc.message}")
+        return None
+    cos_z = math.cos(math.radians(pos.zenith_deg))
+    k = sun.ratio_lit_shadow
+    if g is None:
+        d_h = math.pi
+        x = max((k * settings.sky_view_factor - 1.0) * math.pi / cos_z, 0.0)
+    else:
+        d_h = g.sky_diffuse_horizontal
+        x = max(float(sun_solid_angle_general(1.0, k, g)), 0.0)
+    measured = d_h / (x * cos_z + d_h)
+    pred = cs["diffuse_fraction"]
+    out = dict(cs)
+    ratio = measured / pred if pred else None
+    if ratio is None:
+        verdict = None
+    elif ratio < clear_range[0]:
+        verdict = ("less sky light than a clear sky gives: check the sky view factor and that the "
+                   "shadowed region sees the sky")
+    elif ratio <= clear_range[1]:
+        verdict = "consistent with a clear sky"
+    else:
+        verdict = "more sky light than a clear sky gives: haze or cloud"
+    out.update({"measured_diffuse_fraction": measured, "predicted_diffuse_fraction": pred,
+                "measured_over_predicted": ratio, "verdict": verdict,
+                "note": "measured: the photo's sky share of the illuminance a horizontal surface "
+                        "would get (luminance, visible); predicted: DHI/GHI of a clear sky "
+                        "(broadband), which is a little lower than the visible share on a clear "
+                        "day; a ratio well above 1.5 means haze or cloud"})
+    return out

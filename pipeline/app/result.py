@@ -1,0 +1,128 @@
+"""The result of ``solve``: :class:`Solution`, its JSON object, and its comparison with a known truth."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from sunshade._version import __version__
+from sunshade.app.config import Settings
+from sunshade.image.exposure import Exposure
+from sunshade.io.rows import json_safe
+
+__all__ = ["JSON_KEYS", "Solution", "solution_to_dict", "reconcile_exposures", "compare_with_truth"]
+
+#: Keys every ``solve --json`` object has (checked by the schema test).
+JSON_KEYS = (
+    "ratio_lit_shadow", "ratio_lit_shadow_ci95", "sun_fraction", "sun_to_sky_irradiance",
+    "sun_solid_angle_sr", "sun_solid_angle_ci95_sr", "sun_angular_diameter_deg",
+    "sun_angular_diameter_ci95_deg", "direct_sun", "sun_resolved", "interval_method",
+    "sun_sky_luminance_ratio", "sun_zenith_deg", "sky_view_factor", "true_sun",
+    "lit", "shadow", "warnings", "version",
+)
+
+
+def solution_to_dict(sol) -> dict[str, Any]:
+    """The JSON object of ``solve --json`` for a :class:`sunshade.app.result.Solution`."""
+    s = sol.sun
+    p = s.params
+    out: dict[str, Any] = {
+        "ratio_lit_shadow": s.ratio_lit_shadow,
+        "ratio_lit_shadow_ci95": list(s.ratio_lit_shadow_ci),
+        "sun_fraction": s.sun_fraction,
+        "sun_to_sky_irradiance": s.sun_to_sky_irradiance,
+        "sun_solid_angle_sr": s.sun_solid_angle_sr,
+        "sun_solid_angle_ci95_sr": list(s.sun_solid_angle_ci_sr),
+        "sun_solid_angle_ci95_rho_sr": (list(s.sun_solid_angle_ci_rho_sr)
+                                        if s.sun_solid_angle_ci_rho_sr else None),
+        "sun_solid_angle_ci95_total_sr": list(s.sun_solid_angle_ci_total_sr),
+        "sun_angular_diameter_deg": s.sun_angular_diameter_deg,
+        "sun_angular_diameter_ci95_deg": list(s.sun_angular_diameter_ci_deg),
+        "direct_sun": s.direct_sun,
+        "sun_resolved": s.resolved,
+        "interval_method": s.interval_method,
+        "confidence": p.confidence,
+        "sun_sky_luminance_ratio": p.sun_sky_ratio,
+        "sun_sky_luminance_ratio_sigma": p.sun_sky_ratio_sigma,
+        "sun_zenith_deg": p.zenith_deg,
+        "sky_view_factor": p.sky_view_factor,
+        "true_sun": {
+            "solid_angle_sr": s.true_sun_solid_angle_sr,
+            "angular_diameter_deg": s.true_sun_angular_diameter_deg,
+            "measured_over_true": s.sun_solid_angle_sr / s.true_sun_solid_angle_sr,
+            "implied_sun_sky_luminance_ratio": s.implied_sun_sky_ratio,
+        },
+        "lit": dict(sol.lit.as_dict(), kind=sol.kinds[0], colour_matrix=sol.matrix_sources[0]),
+        "shadow": dict(sol.shadow.as_dict(), kind=sol.kinds[1], colour_matrix=sol.matrix_sources[1]),
+        "warnings": list(sol.warnings),
+        "version": __version__,
+    }
+    if sol.truth is not None:
+        out["truth"] = sol.truth
+    out.update(sol.extra)
+    return json_safe(out)
+
+
+@dataclass
+class Solution:
+    """Everything ``solve`` measured and inferred."""
+
+    lit: Any
+    shadow: Any
+    sun: Any
+    kinds: tuple[str, str]
+    matrix_sources: tuple[str, str]
+    warnings: list[str]
+    settings: Settings
+    truth: dict | None = None
+    extra: dict = field(default_factory=dict)
+    extra_rows: list = field(default_factory=list)
+    #: In-memory outputs for plots and mask files (never in the JSON), e.g. the
+    #: :class:`sunshade.image.segment.core.Segmentation` of automatic regions.
+    artifacts: dict = field(default_factory=dict, repr=False)
+
+
+def reconcile_exposures(lit_exp, shadow_exp, lit_path, shadow_path, warnings):
+    """A value missing in either image is dropped from both, with a warning.
+
+    Using it on one side only would scale one image by, say, its ISO and the
+    other by 1.  Dropping it assumes the missing setting was equal in both —
+    which the warning says.
+    """
+    names = {"exposure_time": ("exposure time", "--exposure-time"),
+             "f_number": ("f-number", "--f-number"), "iso": ("ISO", "--iso")}
+    same_file = lit_path == shadow_path
+    lit_vals = {n: getattr(lit_exp, n) for n in names}
+    sh_vals = {n: getattr(shadow_exp, n) for n in names}
+    dropped: dict[tuple[str, ...], list[str]] = {}
+    for n in names:
+        if lit_vals[n] is None or sh_vals[n] is None:
+            which = tuple(str(p) for p, v in ((lit_path, lit_vals[n]), (shadow_path, sh_vals[n]))
+                          if v is None)
+            dropped.setdefault(which, []).append(n)
+            lit_vals[n] = sh_vals[n] = None
+    if not same_file:
+        for which, missing in dropped.items():
+            labels = ", ".join(names[n][0] for n in missing)
+            flags = "/".join(names[n][1] for n in missing)
+            warnings.append(f"{' and '.join(which)}: no {labels} in the metadata and no {flags}: "
+                            "assumed equal in both images")
+    lit_new = Exposure(**lit_vals, sources=dict(lit_exp.sources))
+    sh_new = Exposure(**sh_vals, sources=dict(shadow_exp.sources))
+    return lit_new, sh_new
+
+
+def compare_with_truth(sol: Solution, truth: dict) -> dict:
+    """Errors of the result against a synthetic scene's ``truth.json``."""
+    out = {k: truth[k] for k in ("sun_solid_angle_sr", "ratio_lit_shadow", "sun_sky_luminance_ratio",
+                                 "sun_zenith_deg", "sky_view_factor") if k in truth}
+    om = truth.get("sun_solid_angle_sr")
+    if om:
+        out["sun_solid_angle_error_percent"] = 100 * (sol.sun.sun_solid_angle_sr / om - 1)
+        lo, hi = sol.sun.sun_solid_angle_ci_sr
+        out["truth_inside_ci95"] = bool(lo <= om <= hi) if math.isfinite(lo) else None
+    k = truth.get("ratio_lit_shadow")
+    if k:
+        out["ratio_lit_shadow_error_percent"] = 100 * (sol.sun.ratio_lit_shadow / k - 1)
+    return out

@@ -1,0 +1,175 @@
+"""``sunshade solve``: decode → exposure → luminance → regions → sun → report.
+
+Two ways in:
+
+* a pair ``sunshade solve LIT SHADOW``: the same target photographed in sun
+  and in shadow (whole frames by default, ``--lit-roi``/``--shadow-roi`` to
+  crop each);
+* one image with ``--lit-roi X,Y,W,H --shadow-roi X,Y,W,H``.
+
+Each image is decoded, measured and released before the next is read, so a
+pair of 24 MP frames never holds more than one frame's buffers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+from sunshade.app import auto as segment
+from sunshade.app.config import Settings
+from sunshade.app.realsky import prepare_run, report_run
+from sunshade.app.result import Solution, compare_with_truth, reconcile_exposures
+from sunshade.app.sun import SunParams, infer
+from sunshade.errors import UsageError
+from sunshade.image.exposure import apply_overrides
+from sunshade.image.regions import measure
+from sunshade.io.decode import read_image
+from sunshade.io.response import parse_tone_curve
+
+__all__ = [
+    "Solution",
+    "reconcile_exposures",
+    "solve",
+    "compare_with_truth",
+]
+
+
+
+def solve(lit_path, shadow_path=None, settings: Settings | None = None, *,
+          truth: dict | None = None, parallel_decode: bool = True) -> Solution:
+    """Run the pipeline on a pair or on one image with two ROIs.
+
+    Parameters
+    ----------
+    lit_path
+        The lit image (or the single image).
+    shadow_path
+        The shadow image, or None for a single image.
+    settings
+        :class:`sunshade.app.config.Settings`; defaults if None.
+    truth
+        Optional ground-truth dict (a synthetic ``truth.json``) to compare with.
+    parallel_decode
+        Decode the shadow image of a pair on a second thread while the lit
+        one is measured; a batch worker turns it off so that ``--jobs N``
+        means N cores.
+
+    Returns
+    -------
+    Solution
+
+    Raises
+    ------
+    sunshade.errors.SunshadeError
+        Any problem with the input, with a one-line message.
+    """
+    st = settings or Settings()
+    warnings: list[str] = []
+    single = shadow_path is None
+    if single and (st.lit_roi is None or st.shadow_roi is None):
+        try:
+            pass
+        except ModuleNotFoundError:
+            raise UsageError("one image needs --lit-roi X,Y,W,H and --shadow-roi X,Y,W,H "
+                             "(or give a LIT SHADOW pair)") from None
+        return segment.solve_auto(lit_path, st, truth=truth)
+    if not single and st.auto_regions and st.lit_roi is None and st.shadow_roi is None:
+        return segment.solve_auto_pair(lit_path, shadow_path, st, truth=truth)
+
+    # Imported while LibRaw unpacks the first file.
+    read_opts = {"preload": ("numpy.random", "sunshade.app.sun", "sunshade.physics.skymodel")}
+    if st.tone_curve is not None or st.response is not None:
+        read_opts["tone_curve"] = parse_tone_curve(st.tone_curve, response=st.response)
+
+    def read(path):
+        return read_image(path, max_megapixels=st.max_megapixels, colourspace=st.colourspace,
+                          **read_opts)
+
+    def load(path, pending=None):
+        img = pending.result() if pending is not None else read(path)
+        warnings.extend(img.warnings)
+        return img
+
+    def stats(img, name, roi, exposure):
+        r = measure(img, name=name, roi=roi, exposure=exposure, clip_threshold=st.clip_threshold,
+                    max_clipped_fraction=st.max_clipped_fraction)
+        warnings.extend(r.warnings)
+        return r
+
+    if single:
+        return _finish(load(lit_path), None, st, warnings, stats, load, truth)
+    if not parallel_decode:
+        # The shadow image is read only after the lit one is measured: one core, one frame.
+        return _finish(load(lit_path), _Deferred(read, shadow_path), st, warnings, stats, load,
+                       truth, shadow_path)
+    # LibRaw's unpack releases the GIL: the shadow file decodes on the other core
+    # while the lit one is read and measured.  The pool's exit waits for it, so an
+    # error in the lit image never leaves a decoder running.
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="sunshade-decode") as pool:
+        pending = pool.submit(read, shadow_path)
+        try:
+            lit_img = load(lit_path)
+            return _finish(lit_img, pending, st, warnings, stats, load, truth, shadow_path)
+        finally:
+            pending.cancel()
+
+
+class _Deferred:
+    """A read that happens when its result is asked for (the serial twin of a Future)."""
+
+    def __init__(self, fn, *args):
+        self._fn, self._args = fn, args
+
+    def result(self):
+        return self._fn(*self._args)
+
+
+def _finish(lit_img, pending, st, warnings, stats, load, truth, shadow_path=None) -> Solution:
+    """Everything after the lit image is decoded (``pending``: the shadow image's read)."""
+    single = pending is None
+
+    # Before any pixels are measured: a sun below the horizon fails fast.
+    real_sky = prepare_run(st, getattr(lit_img, "metadata", None), path=lit_img.path)
+    lit_exp = apply_overrides(lit_img.exposure, st.exposure_overrides("lit"))
+    if single:
+        sh_exp = lit_exp
+        lit = stats(lit_img, "lit", st.lit_roi, lit_exp)
+        shadow = stats(lit_img, "shadow", st.shadow_roi, sh_exp)
+        sh_img = lit_img  # one image: its exposure cancels in the ratio
+    else:
+        lit_pre = stats(lit_img, "lit", st.lit_roi, lit_exp)
+        kinds0, src0 = lit_img.kind, lit_img.matrix_source
+        lit_img.release()
+        sh_img = load(shadow_path, pending)
+        sh_exp = apply_overrides(sh_img.exposure, st.exposure_overrides("shadow"))
+        lit_exp2, sh_exp2 = reconcile_exposures(lit_exp, sh_exp, lit_img.path, sh_img.path, warnings)
+        shadow = stats(sh_img, "shadow", st.shadow_roi, sh_exp2)
+        lit = replace(lit_pre, exposure=lit_exp2,
+                      mean_luminance=lit_pre.mean_value * lit_exp2.scale,
+                      mean_xyz=tuple(v / lit_exp.scale * lit_exp2.scale for v in lit_pre.mean_xyz))
+        if kinds0 != sh_img.kind:
+            warnings.append(f"the lit image is {kinds0} and the shadow image {sh_img.kind}: their "
+                            "units differ unless both were calibrated alike")
+        lit_img_kind, lit_src = kinds0, src0
+        sh_img.release()
+    params = SunParams(sun_sky_ratio=st.sun_sky_ratio, sun_sky_ratio_sigma=st.sun_sky_ratio_sigma,
+                       sky_view_factor=st.sky_view_factor,
+                       bootstrap=st.bootstrap, confidence=st.confidence, seed=st.seed,
+                       **real_sky.sun_params())
+    sun = infer(lit, shadow, params)
+    warnings.extend(sun.warnings)
+    if single:
+        lit_img_kind, lit_src = lit_img.kind, lit_img.matrix_source
+    sol = Solution(lit=lit, shadow=shadow, sun=sun, kinds=(lit_img_kind, sh_img.kind),
+                   matrix_sources=(lit_src, sh_img.matrix_source), warnings=warnings, settings=st)
+    extra, rows, notes = report_run(st, real_sky, sun, lit, shadow, kinds=sol.kinds)
+    sol.extra.update(extra)
+    sol.extra_rows.extend(rows)
+    sol.warnings.extend(notes)
+    if truth is not None:
+        sol.truth = compare_with_truth(sol, truth)
+    return sol
+
+

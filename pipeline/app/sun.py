@@ -1,0 +1,262 @@
+"""Sun: from the lit and shadow statistics to the sun's solid angle.
+
+k = E_lit / E_shadow is the ratio of the regions' exposure-normalised mean
+luminances (a Lambertian surface's luminance is albedo · E / π, so for the
+same surface the luminance ratio is the illuminance ratio).  Ω follows from
+:func:`sunshade.physics.radiometry.sun_solid_angle` — the one implementation the lab
+uses too.  The interval comes from a block bootstrap: whole blocks of samples
+are resampled, so spatially correlated texture and noise widen it honestly.
+An uncertain ρ (log-normal, relative σ) gives a separate interval and a
+combined one.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sunshade.errors import PhysicsError
+from sunshade.image.resample import bootstrap_means
+from sunshade.physics import radiometry
+from sunshade.physics.skymodel import (
+    sun_sky_luminance_ratio_general,
+    sun_solid_angle_general,
+)
+
+__all__ = [
+    "SunParams",
+    "SunResult",
+    "infer",
+]
+
+
+@dataclass(frozen=True)
+class SunParams:
+    """The model's inputs besides the photo.
+
+    Attributes
+    ----------
+    sun_sky_ratio
+        ρ = L_sun / L_sky [1].
+    sun_sky_ratio_sigma
+        Relative 1-σ uncertainty of ρ [1] (0: exact).
+    zenith_deg
+        Solar zenith [°], in [0, 90).
+    sky_view_factor
+        V of the shadowed point [1], in (0, 1].
+    bootstrap
+        Number of bootstrap resamples (0: no interval).
+    confidence
+        Confidence level of the intervals.
+    seed
+        Seed of the bootstrap's random generator.
+    geometry
+        :class:`sunshade.physics.skymodel.Geometry` of a tilted surface, a CIE sky or
+        ground-reflected light; None (default) is the seed's world and keeps
+        its formula bit for bit.
+    sun_solid_angle_sr
+        Inverse mode: the sun's solid angle Ω [sr]; the result then also
+        gives ρ = L_sun / L_sky with its interval.
+    """
+
+    sun_sky_ratio: float = radiometry.DEFAULT_SUN_SKY_LUMINANCE_RATIO
+    sun_sky_ratio_sigma: float = 0.0
+    zenith_deg: float = 0.0
+    sky_view_factor: float = 1.0
+    bootstrap: int = 2000
+    confidence: float = 0.95
+    seed: int = 0
+    geometry: object = None
+    sun_solid_angle_sr: float | None = None
+
+
+@dataclass(frozen=True)
+class SunResult:
+    ratio_lit_shadow: float
+    ratio_lit_shadow_ci: tuple[float, float]
+    sun_fraction: float
+    sun_to_sky_irradiance: float
+    sun_solid_angle_sr: float
+    sun_solid_angle_ci_sr: tuple[float, float]
+    sun_solid_angle_ci_rho_sr: tuple[float, float] | None
+    sun_solid_angle_ci_total_sr: tuple[float, float]
+    sun_angular_diameter_deg: float
+    sun_angular_diameter_ci_deg: tuple[float, float]
+    direct_sun: bool
+    resolved: bool
+    interval_method: str
+    true_sun_solid_angle_sr: float
+    true_sun_angular_diameter_deg: float
+    implied_sun_sky_ratio: float | None
+    params: SunParams
+    warnings: tuple[str, ...] = field(default=())
+    sun_sky_luminance_ratio: float | None = None
+    sun_sky_luminance_ratio_ci: tuple[float, float] | None = None
+
+
+def _omega(rho, k, p: SunParams):
+    if p.geometry is not None:
+        return sun_solid_angle_general(rho, k, p.geometry)
+    return radiometry.sun_solid_angle(rho, k, p.zenith_deg, p.sky_view_factor)
+
+
+def _percentile(a, q) -> np.ndarray:
+    """``np.percentile(a, q)`` (its default linear method, bit for bit) by partition.
+
+    np.percentile sorts through np.unique, whose first call imports numpy.ma
+    (~9 ms): a tenth of the time a whole RAW pair takes above LibRaw's unpack.
+    """
+    a = np.asarray(a, dtype=np.float64).ravel()
+    q = np.asarray(q, dtype=np.float64) / 100.0
+    if a.size == 0:
+        raise ValueError("percentile of an empty array")
+    if np.isnan(a).any():
+        return np.full(q.shape, np.nan)
+    n = a.size
+    virtual = (n - 1) * q
+    lo = np.floor(virtual).astype(np.intp)
+    hi = np.minimum(lo + 1, n - 1)
+    part = np.partition(a, sorted({*lo.tolist(), *hi.tolist()}))
+    x0, x1 = part[lo], part[hi]
+    t = virtual - lo
+    diff = x1 - x0
+    # numpy's _lerp: from the nearer end, so the result is monotone and exact at the ends.
+    return np.where(t >= 0.5, x1 - diff * (1 - t), x0 + diff * t)
+
+
+def _rho(omega, k, p: SunParams):
+    if p.geometry is not None:
+        return sun_sky_luminance_ratio_general(omega, k, p.geometry)
+    return radiometry.sun_sky_luminance_ratio(omega, k, p.zenith_deg, p.sky_view_factor)
+
+
+def _diameter_deg(omega):
+    om = np.clip(np.asarray(omega, dtype=np.float64), 0.0, 4 * np.pi)
+    return np.rad2deg(radiometry.solid_angle_to_angular_diameter(om))
+
+
+def infer(lit, shadow, params: SunParams, *, ratio_boot=None) -> SunResult:
+    """Infer the sun's solid angle from two :class:`~sunshade.image.regions.RegionStats`.
+
+    Parameters
+    ----------
+    lit, shadow
+        Region statistics (``mean_luminance`` is exposure-normalised).
+    params
+        :class:`SunParams`.
+    ratio_boot
+        Optional precomputed bootstrap replicates of k (e.g. a paired
+        bootstrap over matched bands); otherwise lit and shadow blocks are
+        resampled independently.
+
+    Raises
+    ------
+    PhysicsError
+        If the shadow is not darker than zero or the zenith is out of range.
+    """
+    if not (0.0 <= params.zenith_deg < 90.0):
+        raise PhysicsError(f"solar zenith {params.zenith_deg:g}° is not above the horizon: "
+                           "the sun must be up for a shadow; check --sun-zenith or the time and place")
+    if not (shadow.mean_luminance > 0 and math.isfinite(shadow.mean_luminance)):
+        raise PhysicsError(f"shadow region's mean luminance is {shadow.mean_luminance:g}: not above "
+                           "black, so the ratio is undefined; expose the shadow longer")
+    if not (lit.mean_luminance > 0 and math.isfinite(lit.mean_luminance)):
+        raise PhysicsError(f"lit region's mean luminance is {lit.mean_luminance:g}: not above black")
+    k = lit.mean_luminance / shadow.mean_luminance
+    v = params.sky_view_factor
+    rho = params.sun_sky_ratio
+    omega = float(_omega(rho, k, params))
+    warnings = []
+    alpha = 1.0 - params.confidence
+    q = (100 * alpha / 2, 100 * (1 - alpha / 2))
+    rng = np.random.default_rng(params.seed)
+    if ratio_boot is None and params.bootstrap > 0:
+        lb = bootstrap_means(lit.block_sums, lit.block_counts, params.bootstrap, rng)
+        sb = bootstrap_means(shadow.block_sums, shadow.block_counts, params.bootstrap, rng)
+        ratio_boot = (lb * lit.exposure.scale) / (sb * shadow.exposure.scale)
+        n_blocks = (lit.block_counts.size, shadow.block_counts.size)
+        method = (f"block bootstrap, {params.bootstrap} resamples of {n_blocks[0]} lit and "
+                  f"{n_blocks[1]} shadow blocks ({lit.block_size}x{lit.block_size} and "
+                  f"{shadow.block_size}x{shadow.block_size} samples), percentile interval")
+    elif ratio_boot is not None:
+        method = f"paired block bootstrap, {len(ratio_boot)} resamples, percentile interval"
+    else:
+        method = "none (bootstrap disabled)"
+    if ratio_boot is not None and len(ratio_boot):
+        ratio_boot = np.asarray(ratio_boot, dtype=np.float64)
+        k_ci = tuple(float(x) for x in _percentile(ratio_boot, q))
+        om_boot = _omega(rho, ratio_boot, params)
+        om_ci = tuple(float(x) for x in _percentile(om_boot, q))
+        if params.sun_sky_ratio_sigma > 0:
+            z = rng.standard_normal(ratio_boot.size)
+            # Log-normal: a relative sigma that keeps rho positive.
+            rho_draw = rho * np.exp(params.sun_sky_ratio_sigma * z)
+            om_rho = _omega(rho_draw, k, params)
+            om_tot = _omega(rho_draw, ratio_boot, params)
+            om_ci_rho = tuple(float(x) for x in _percentile(om_rho, q))
+            om_ci_tot = tuple(float(x) for x in _percentile(om_tot, q))
+        else:
+            om_ci_rho, om_ci_tot = None, om_ci
+    else:
+        k_ci = (math.nan, math.nan)
+        om_ci = om_ci_tot = (math.nan, math.nan)
+        om_ci_rho = None
+    rho_meas = rho_meas_ci = None
+    if params.sun_solid_angle_sr is not None:
+        rho_meas = float(_rho(params.sun_solid_angle_sr, k, params))
+        if ratio_boot is not None and len(ratio_boot):
+            rho_meas_ci = tuple(float(x) for x in np.nanpercentile(
+                _rho(params.sun_solid_angle_sr, ratio_boot, params), q))
+        else:
+            rho_meas_ci = (math.nan, math.nan)
+    g = params.geometry
+    direct = k * v > 1.0 if g is None else k * g.diffuse_shadow > g.diffuse_lit
+    if not direct:
+        warnings.append(
+            f"no direct sun: k·V = {k * v:.4g} <= 1, the lit region is not brighter than the sky alone "
+            "explains; the sun's solid angle is reported as 0 (check the regions are the same "
+            "surface in sun and in shadow)")
+    resolved = direct and om_ci[0] > 0 if math.isfinite(om_ci[0]) else direct
+    if direct and not resolved:
+        warnings.append(
+            f"the sun is not resolved: the {100 * params.confidence:g} % interval of the solid angle "
+            "includes 0 (k is too close to 1/V for the data's noise); the upper bound is meaningful")
+    clip = lambda pair: (max(pair[0], 0.0), max(pair[1], 0.0)) if pair else pair  # noqa: E731
+    omega_rep = max(omega, 0.0)
+    true_omega = float(radiometry.true_sun_solid_angle())
+    # The rho the true sun implies: the same formula, solved the other way (one implementation).
+    implied = float(_rho(true_omega, k, params)) if direct else None
+    sun_fraction = float(max(1.0 - 1.0 / (k * v), 0.0))
+    sun_to_sky = float(max(k * v - 1.0, 0.0))
+    if g is not None:
+        # rho*Omega is what k measures; the shares follow from it without rho.
+        x = max(float(_omega(1.0, k, params)), 0.0) if direct else 0.0
+        sun_direct = x * g.cos_incidence
+        sun_fraction = sun_direct / (x * g.sun_lit + g.diffuse_lit)
+        sun_to_sky = sun_direct / (x * (g.sun_lit - g.cos_incidence) + g.diffuse_lit)
+    om_ci_c = clip(om_ci)
+    return SunResult(
+        ratio_lit_shadow=float(k),
+        ratio_lit_shadow_ci=k_ci,
+        sun_fraction=sun_fraction,
+        sun_to_sky_irradiance=sun_to_sky,
+        sun_solid_angle_sr=omega_rep,
+        sun_solid_angle_ci_sr=om_ci_c,
+        sun_solid_angle_ci_rho_sr=clip(om_ci_rho),
+        sun_solid_angle_ci_total_sr=clip(om_ci_tot),
+        sun_angular_diameter_deg=float(_diameter_deg(omega_rep)),
+        sun_angular_diameter_ci_deg=tuple(float(_diameter_deg(x)) if math.isfinite(x) else math.nan
+                                          for x in om_ci_c),
+        direct_sun=bool(direct),
+        resolved=bool(resolved),
+        interval_method=method,
+        true_sun_solid_angle_sr=true_omega,
+        true_sun_angular_diameter_deg=float(_diameter_deg(true_omega)),
+        implied_sun_sky_ratio=implied,
+        params=params,
+        warnings=tuple(warnings),
+        sun_sky_luminance_ratio=rho_meas,
+        sun_sky_luminance_ratio_ci=rho_meas_ci,
+    )

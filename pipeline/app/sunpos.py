@@ -1,0 +1,345 @@
+"""sunshade.app.sunpos."""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import asdict, dataclass
+from datetime import datetime, timedelta, timezone
+
+from sunshade.errors import MetadataError, PhysicsError, UsageError
+from sunshade.physics.solar import (
+    apparent_elevation_deg,
+    earth_sun_distance_au,
+    solar_position,
+)
+
+__all__ = [
+    "parse_utc_offset",
+    "parse_time",
+    "parse_location",
+    "time_place_from_metadata",
+    "resolve_sun_position",
+    "SunPosition",
+]
+
+
+def parse_utc_offset(value) -> timedelta:
+    """A UTC offset from ``"+02:00"``, ``"-0700"``, ``"UTC+2"``, ``"Z"`` or hours (``-7``, ``5.5``).
+
+    Parameters
+    ----------
+    value
+        Text or a number of hours [h].
+
+    Returns
+    -------
+    datetime.timedelta
+        Local time minus UTC, within ±14 h.
+
+    Raises
+    ------
+    UsageError
+        For anything else.
+
+    Examples
+    --------
+    >>> parse_utc_offset("+05:30")
+    datetime.timedelta(seconds=19800)
+    >>> parse_utc_offset(-7) == -timedelta(hours=7)
+    True
+    """
+    if isinstance(value, bool):
+        raise UsageError(f"--utc-offset must be like +02:00 or -7, got {value!r}")
+    if isinstance(value, (int, float)):
+        hours = float(value)
+    else:
+        text = str(value).strip().upper().replace("UTC", "").replace("GMT", "")
+        if text in ("", "Z"):
+            return timedelta(0)
+        m = re.fullmatch(r"([+-])(\d{1,2}):?(\d{2})", text)
+        if m:
+            sign = -1 if m.group(1) == "-" else 1
+            hours = sign * (int(m.group(2)) + int(m.group(3)) / 60)
+        else:
+            try:
+                hours = float(text)
+            except ValueError:
+                raise UsageError(f"--utc-offset must be like +02:00, -0700, UTC+2 or -7 (hours), "
+                                 f"got {value!r}") from None
+    if not (math.isfinite(hours) and -14.0 <= hours <= 14.0):
+        raise UsageError(f"--utc-offset must be within ±14 h, got {value!r}")
+    return timedelta(minutes=round(hours * 60))
+
+
+def parse_time(text, *, utc_offset=None, what: str = "--time") -> datetime:
+    """An aware datetime from ISO 8601 (or EXIF ``YYYY:MM:DD HH:MM:SS``) text.
+
+    Parameters
+    ----------
+    text
+        ``2024-06-21T15:30:00+02:00``, ``2024-06-21 13:30Z``, ``2016:01:01 23:07:27`` ...
+    utc_offset
+        Offset (anything :func:`parse_utc_offset` takes) for a time stamp
+        without one; ignored when the text has its own.
+    what
+        Where the text came from, for messages.
+
+    Returns
+    -------
+    datetime.datetime
+        Time-zone aware.
+
+    Raises
+    ------
+    UsageError
+        Unparseable text, or no time zone and no ``utc_offset``.
+
+    Examples
+    --------
+    >>> parse_time("2024-06-21T15:30+02:00").isoformat()
+    '2024-06-21T15:30:00+02:00'
+    >>> parse_time("2016:01:01 23:07:27", utc_offset="-08:00").isoformat()
+    '2016-01-01T23:07:27-08:00'
+    """
+    raw = str(text).strip()
+    m = _EXIF_DATE.match(raw)
+    norm = f"{m.group(1)}-{m.group(2)}-{m.group(3)}{m.group(4) or ''}" if m else raw
+    try:
+        when = datetime.fromisoformat(norm)
+    except ValueError:
+        raise UsageError(f"{what}: cannot read the time {raw!r}; use ISO 8601 with a time zone, "
+                         "e.g. 2024-06-21T15:30:00+02:00") from None
+    if when.tzinfo is None:
+        if utc_offset is None:
+            raise UsageError(f"{what}: the time {raw!r} has no time zone, so the sun's position is "
+                             "unknown by up to hours; add one (e.g. +02:00 or Z) or give "
+                             "--utc-offset")
+        when = when.replace(tzinfo=timezone(parse_utc_offset(utc_offset)))
+    return when
+
+
+def parse_location(text) -> tuple[float, float, float]:
+    """``"LAT,LON[,ALT]"`` (or a 2/3-sequence) → (latitude [°], longitude [°], altitude [m]).
+
+    Latitude north-positive in [-90, 90], longitude east-positive in [-180, 180],
+    altitude above sea level (default 0).
+
+    Raises
+    ------
+    UsageError
+        Wrong count, non-numbers or out of range.
+
+    Examples
+    --------
+    >>> parse_location("37.93,-122.58,716")
+    (37.93, -122.58, 716.0)
+    """
+    if isinstance(text, str):
+        parts = [p for p in re.split(r"[,\s]+", text.strip()) if p]
+    elif isinstance(text, (list, tuple)):
+        parts = list(text)
+    else:
+        raise UsageError(f"--location must be LAT,LON[,ALT], got {text!r}")
+    try:
+        values = [float(p) for p in parts]
+    except (TypeError, ValueError):
+        raise UsageError(f"--location must be numbers LAT,LON[,ALT] (degrees, metres), got {text!r}") from None
+    if len(values) not in (2, 3) or not all(math.isfinite(v) for v in values):
+        raise UsageError(f"--location must be LAT,LON[,ALT], got {text!r}")
+    lat, lon = values[0], values[1]
+    alt = values[2] if len(values) == 3 else 0.0
+    if not -90.0 <= lat <= 90.0:
+        raise UsageError(f"--location latitude must be in [-90, 90]°, got {lat!r}")
+    if not -180.0 <= lon <= 180.0:
+        raise UsageError(f"--location longitude must be in [-180, 180]° (east positive), got {lon!r}")
+    if not -500.0 <= alt <= 9000.0:
+        raise UsageError(f"--location altitude must be in [-500, 9000] m, got {alt!r}")
+    return lat, lon, alt
+
+
+def time_place_from_metadata(metadata: dict, *, utc_offset=None):
+    """Capture time and place from an image's metadata (EXIF or OpenEXR header).
+
+    Parameters
+    ----------
+    metadata
+        :attr:`sunshade.io.decode.Image.metadata`.
+    utc_offset
+        Offset for a time stamp without one (``--utc-offset``).
+
+    Returns
+    -------
+    tuple
+        ``(time_text_or_None, time_offset_or_None, (lat, lon, alt) or None)``:
+        the time is returned unparsed with the offset the file states, so the
+        caller decides whether a missing zone is an error.
+    """
+    md = metadata or {}
+    when = md.get("datetime_original")
+    offset = md.get("offset_time_original")
+    if offset is None and md.get("exr_utcOffset") is not None:
+        # OpenEXR: UTC = local + utcOffset, so local - UTC = -utcOffset.
+        offset = -float(md["exr_utcOffset"]) / 3600.0
+    lat = md.get("gps_latitude_deg", md.get("exr_latitude"))
+    lon = md.get("gps_longitude_deg", md.get("exr_longitude"))
+    alt = md.get("gps_altitude_m", md.get("exr_altitude"))
+    place = None
+    if lat is not None and lon is not None:
+        place = (float(lat), float(lon), float(alt) if alt is not None else 0.0)
+    return when, offset, place
+
+
+def resolve_sun_position(settings, metadata: dict | None = None, *, provenance: dict | None = None,
+                         path=None) -> SunPosition:
+    """The sun's position for a run: flags, then config, then the file, then the zenith.
+
+    Parameters
+    ----------
+    settings
+        :class:`sunshade.app.config.Settings` (``sun_zenith``, ``sun_azimuth``,
+        ``time``, ``utc_offset``, ``location``).
+    metadata
+        The lit image's metadata, or None.
+    provenance
+        ``{setting: "flag" | "config"}`` for the settings that were given
+        (:attr:`sunshade.app.config.Settings.provenance`); settings not in it are
+        defaults.
+    path
+        The image, for messages.
+
+    Returns
+    -------
+    SunPosition
+
+    Raises
+    ------
+    PhysicsError
+        The time and place put the sun at or below the horizon.
+    UsageError
+        A ``--time`` without a time zone and no ``--utc-offset``; only one of
+        time and place given and the other not in the file.
+    MetadataError
+        The file's EXIF time has no time zone and no ``--utc-offset`` is given.
+    """
+    prov = dict(provenance or {})
+
+    def src(name):
+        return prov.get(name) if getattr(settings, name, None) is not None else None
+
+    if src("sun_zenith") == "flag":
+        return SunPosition(float(settings.sun_zenith), settings.sun_azimuth, "flag")
+    f_time, f_offset, f_place = time_place_from_metadata(metadata or {})
+    tp = (src("time"), src("location"))
+    if "flag" in tp or (src("sun_zenith") != "config" and "config" in tp):
+        time_text = settings.time if tp[0] else f_time
+        place = parse_location(settings.location) if tp[1] else f_place
+        if time_text is None or place is None:
+            missing = "--time" if time_text is None else "--location"
+            raise UsageError(f"{missing} is needed too: the sun's position needs both the time and "
+                             "the place, and the file does not have it")
+        offset = settings.utc_offset
+        if not tp[0] and offset is None:
+            offset = f_offset
+        when = parse_time(time_text, utc_offset=offset,
+                          what="--time" if tp[0] else f"{path or 'image'} EXIF")
+        source = ("exif" if None in tp else "time+location" if "flag" in tp else "config")
+        return _computed(when, place, source, path)
+    if src("sun_zenith") == "config":
+        return SunPosition(float(settings.sun_zenith), settings.sun_azimuth, "config")
+    if f_time is not None and f_place is not None:
+        offset = f_offset if f_offset is not None else settings.utc_offset
+        if offset is None:
+            _below_for_every_plausible_zone(f_time, f_place, path)
+            # The file lacks what the computation needs: metadata missing (exit 4),
+            # as opposed to a --time flag given without a zone (a usage error).
+            raise MetadataError(
+                f"{path or 'the image'}: EXIF DateTimeOriginal {f_time!r} has no time zone "
+                f"(no OffsetTimeOriginal), so the sun's position from its GPS "
+                f"({f_place[0]:.4f}, {f_place[1]:.4f}) is unknown by hours; give --utc-offset "
+                f"(the longitude suggests about {round(f_place[1] / 15):+d} h) or --sun-zenith")
+        when = parse_time(f_time, utc_offset=offset, what=f"{path or 'image'} EXIF")
+        return _computed(when, f_place, "exif", path)
+    return SunPosition(float(settings.sun_zenith), settings.sun_azimuth, "default")
+
+
+def _below_for_every_plausible_zone(time_text, place, path, *, zone_spread_h=3):
+    """PhysicsError if a zone-less time puts the sun below the horizon in every plausible zone.
+
+    Civil time zones lie within a few hours of the longitude's nominal one
+    (lon/15 h; daylight saving and political zones add up to about 3 h), so
+    when the sun is down for all of them the clock, not the zone, is wrong —
+    which the user needs to hear rather than a request for --utc-offset.
+    """
+    lat, lon, alt = place
+    nominal = round(lon / 15.0)
+    offsets = range(nominal - zone_spread_h, nominal + zone_spread_h + 1)
+    naive = parse_time(time_text, utc_offset=0, what="EXIF").replace(tzinfo=None)
+    elev = apparent_elevation_deg([(naive - timedelta(hours=h)).replace(tzinfo=timezone.utc)
+                                   for h in offsets], lat, lon, alt)
+    if (elev <= 0).all():
+        raise PhysicsError(
+            f"{path or 'the image'}: the sun is below the horizon at EXIF DateTimeOriginal "
+            f"{time_text!r} at GPS ({lat:.4f}°, {lon:.4f}°, {alt:.0f} m) for every time zone from "
+            f"UTC{offsets[0]:+d} to UTC{offsets[-1]:+d} (elevation {elev.min():.1f}° to "
+            f"{elev.max():.1f}°): the camera's clock is wrong; give --sun-zenith, or --time with "
+            "the real capture time")
+
+
+def _computed(when, place, source, path) -> SunPosition:
+    lat, lon, alt = place
+    pos = solar_position(when, lat, lon, alt)
+    zen = pos["apparent_zenith_deg"]
+    if not zen < 90.0:
+        where = f"{path}: " if path and source == "exif" else ""
+        raise PhysicsError(
+            f"{where}the sun is below the horizon at {when.isoformat()} at "
+            f"({lat:.4f}°, {lon:.4f}°, {alt:.0f} m) from {source}: apparent zenith {zen:.2f}° "
+            f"(elevation {pos['apparent_elevation_deg']:.2f}°), so there is no direct sun and "
+            "the zenith correction 1/cos would be negative; check the camera's clock and time "
+            "zone, or give --sun-zenith")
+    return SunPosition(zen, pos["azimuth_deg"], source, when.isoformat(), lat, lon, alt,
+                       pos["zenith_deg"], earth_sun_distance_au(when))
+
+
+_EXIF_DATE = re.compile(r"^(\d{4}):(\d{2}):(\d{2})([ T].*)?$")
+
+
+@dataclass(frozen=True)
+class SunPosition:
+    """Where the sun was, and where that answer came from.
+
+    Attributes
+    ----------
+    zenith_deg
+        Apparent solar zenith [°] (refraction-corrected when computed).
+    azimuth_deg
+        Solar azimuth [°] clockwise from north, or None when only a zenith was given.
+    source
+        ``"flag"``, ``"time+location"``, ``"config"``, ``"exif"`` or ``"default"``.
+    time
+        ISO 8601 time with its UTC offset, or None.
+    latitude_deg, longitude_deg, altitude_m
+        Place [°, °, m] or None.
+    true_zenith_deg
+        Geometric zenith without refraction [°], or None.
+    earth_sun_distance_au
+        Earth–Sun distance at ``time`` [AU], or None.
+    """
+
+    zenith_deg: float
+    azimuth_deg: float | None
+    source: str
+    time: str | None = None
+    latitude_deg: float | None = None
+    longitude_deg: float | None = None
+    altitude_m: float | None = None
+    true_zenith_deg: float | None = None
+    earth_sun_distance_au: float | None = None
+
+    @property
+    def has_time_and_place(self) -> bool:
+        return self.time is not None and self.latitude_deg is not None
+
+    def as_dict(self) -> dict:
+        return asdict(self)

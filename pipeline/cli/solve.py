@@ -1,0 +1,159 @@
+"""sunshade.cli.solve."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from dataclasses import fields
+from pathlib import Path
+
+from sunshade.app.config import SETTING_HELP, Settings, load_config, merge_settings
+from sunshade.app.plan import make_plan, requested_from_args
+from sunshade.app.result import solution_to_dict
+from sunshade.app.solve import solve
+from sunshade.errors import EXIT_PHYSICS, UsageError
+from sunshade.io.rows import dumps
+from sunshade.report.masks import save_masks
+from sunshade.report.plots import plot_solution
+from sunshade.report.tables import format_table, timing_report
+
+__all__ = [
+    "add_solve_options",
+    "settings_from_args",
+    "add_parser",
+    "run",
+]
+
+
+_FLAG_TYPES = {f.name: f.type for f in fields(Settings)}
+
+
+def add_solve_options(parser: argparse.ArgumentParser) -> None:
+    """The options of ``solve``, shared by ``batch``: every default is None so
+    that only the flags actually given override the config file."""
+    g = parser.add_argument_group("model")
+    for name in ("sun_sky_ratio", "sun_sky_ratio_sigma", "sun_zenith", "sky_view_factor"):
+        g.add_argument("--" + name.replace("_", "-"), dest=name, type=float, default=None,
+                       metavar="X", help=SETTING_HELP[name])
+    g = parser.add_argument_group("regions")
+    g.add_argument("--lit-roi", dest="lit_roi", default=None, metavar="X,Y,W,H", help=SETTING_HELP["lit_roi"])
+    g.add_argument("--shadow-roi", dest="shadow_roi", default=None, metavar="X,Y,W,H",
+                   help=SETTING_HELP["shadow_roi"])
+    g.add_argument("--clip-threshold", dest="clip_threshold", type=float, default=None, metavar="F",
+                   help=SETTING_HELP["clip_threshold"])
+    g.add_argument("--max-clipped-fraction", dest="max_clipped_fraction", type=float, default=None,
+                   metavar="F", help=SETTING_HELP["max_clipped_fraction"])
+    g = parser.add_argument_group("exposure (override or supply the metadata)")
+    for prefix in ("", "lit_", "shadow_"):
+        for name, mv in (("exposure_time", "S"), ("f_number", "N"), ("iso", "ISO")):
+            key = prefix + name
+            g.add_argument("--" + key.replace("_", "-"), dest=key, type=float, default=None, metavar=mv,
+                           help=SETTING_HELP.get(key, f"{name.replace('_', ' ')} of the {prefix[:-1]} image"))
+    g = parser.add_argument_group("the real sky (docs/physics.md)")
+    for name, mv in (("sun_azimuth", "DEG"), ("surface_tilt", "DEG"), ("surface_azimuth", "DEG"),
+                     ("ground_albedo", "A"), ("sun_solid_angle", "SR")):
+        g.add_argument("--" + name.replace("_", "-"), dest=name, type=float, default=None, metavar=mv,
+                       help=SETTING_HELP[name])
+    for name, mv in (("time", "ISO8601"), ("utc_offset", "OFFSET"), ("location", "LAT,LON[,ALT]"),
+                     ("sky", "NAME"), ("tone_curve", "CURVE"), ("response", "FILE")):
+        g.add_argument("--" + name.replace("_", "-"), dest=name, default=None, metavar=mv,
+                       help=SETTING_HELP[name])
+    g.add_argument("--true-sun", dest="true_sun", action="store_true", default=None,
+                   help=SETTING_HELP["true_sun"])
+    g.add_argument("--colour", "--color", dest="colour", action="store_true", default=None,
+                   help=SETTING_HELP["colour"])
+    g = parser.add_argument_group("automatic regions (one photo without ROIs; docs/segmentation.md)")
+    g.add_argument("--segment-scale", dest="segment_scale", type=int, default=None, metavar="N",
+                   help=SETTING_HELP["segment_scale"])
+    g.add_argument("--penumbra-margin", dest="penumbra_margin", type=float, default=None, metavar="PX",
+                   help=SETTING_HELP["penumbra_margin"])
+    g.add_argument("--band-width", dest="band_width", type=float, default=None, metavar="PX",
+                   help=SETTING_HELP["band_width"])
+    g.add_argument("--auto-regions", dest="auto_regions", action="store_const", const=True, default=None,
+                   help=SETTING_HELP["auto_regions"])
+    g = parser.add_argument_group("input and statistics")
+    g.add_argument("--colourspace", "--colorspace", dest="colourspace", default=None, metavar="NAME",
+                   help=SETTING_HELP["colourspace"])
+    g.add_argument("--bootstrap", dest="bootstrap", type=int, default=None, metavar="N",
+                   help=SETTING_HELP["bootstrap"])
+    g.add_argument("--confidence", dest="confidence", type=float, default=None, metavar="P",
+                   help=SETTING_HELP["confidence"])
+    g.add_argument("--seed", dest="seed", type=int, default=None, metavar="N", help=SETTING_HELP["seed"])
+    g.add_argument("--max-megapixels", dest="max_megapixels", type=float, default=None, metavar="MP",
+                   help=SETTING_HELP["max_megapixels"])
+    parser.add_argument("--config", default=None, metavar="FILE",
+                        help="TOML file of settings (see configs/); flags win over it")
+
+
+def settings_from_args(args: argparse.Namespace) -> Settings:
+    config = load_config(args.config) if getattr(args, "config", None) else {}
+    flags = {f.name: getattr(args, f.name, None) for f in fields(Settings)}
+    return merge_settings(config=config, flags=flags)
+
+
+def add_parser(subparsers, *, name: str = "solve", parents=()):
+    p = subparsers.add_parser(
+        name, parents=list(parents), help="infer the sun's solid angle from a lit/shadow pair or one photo",
+        description="Infer the sun's solid angle from the lit/shadow illuminance ratio "
+                    "(Levoy's exercise): Omega = (k V - 1) pi / (rho cos zenith).")
+    p.add_argument("images", nargs="+", metavar="IMAGE",
+                   help="LIT SHADOW (a pair), or one IMAGE with --lit-roi and --shadow-roi")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    p.add_argument("--allow-no-sun", action="store_true",
+                   help="exit 0 when the data show no direct sun (k V <= 1; reported as 0 sr)")
+    p.add_argument("--plot", metavar="FILE.png", default=None,
+                   help="write a picture of what was measured: false-colour log-luminance with the "
+                        "regions outlined, the histogram with the threshold, and the numbers")
+    p.add_argument("--save-masks", dest="save_masks", metavar="DIR", default=None,
+                   help="write the lit/shadow masks (detected and measured) as PNGs into DIR")
+    p.add_argument("--truth", metavar="FILE", default=None,
+                   help="a synthetic scene's truth.json to compare the answer with")
+    p.add_argument("--explain", action="store_true",
+                   help="print the plan (which stages run, which are skipped, and why) and exit "
+                        "without reading any pixels")
+    p.add_argument("--timing", action="store_true",
+                   help="print wall time, CPU time, peak memory and the plan check on stderr")
+    add_solve_options(p)
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    if len(args.images) > 2:
+        raise UsageError(f"solve takes one or two images, got {len(args.images)}; "
+                         "use 'sunshade batch' for many")
+    settings = settings_from_args(args)
+
+    plan = make_plan(args.images, settings, requested=requested_from_args(args))
+    if getattr(args, "explain", False):
+        print(plan.explain())
+        return 0
+    truth = None
+    if args.truth:
+        try:
+            truth = json.loads(Path(args.truth).read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise UsageError(f"{args.truth}: cannot read the truth file ({exc})") from None
+    lit = args.images[0]
+    shadow = args.images[1] if len(args.images) == 2 else None
+    sol = solve(lit, shadow, settings, truth=truth)
+    if getattr(args, "plot", None):
+        plot_solution(sol, args.plot)
+    if getattr(args, "save_masks", None):
+        save_masks(sol, args.save_masks)
+    print(dumps(solution_to_dict(sol)) if args.json else format_table(sol))
+    if getattr(args, "timing", False):
+        import sys
+
+        print(timing_report(plan), file=sys.stderr)
+    if not sol.sun.direct_sun and not args.allow_no_sun:
+        # The result is printed (it says what was measured), but a script must not take
+        # "no direct sun" for an answer: exit 6, as batch's error rows do.
+        import sys
+
+        print(f"sunshade: error: {sol.lit.path}: no direct sun (k·V = "
+              f"{sol.sun.ratio_lit_shadow * sol.sun.params.sky_view_factor:.4g} <= 1): the shadow is "
+              "not darker than the sky alone explains; check the regions are the same surface in sun "
+              "and in shade, or pass --allow-no-sun", file=sys.stderr)
+        return EXIT_PHYSICS
+    return 0

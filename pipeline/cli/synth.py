@@ -1,0 +1,268 @@
+"""``sunshade synth``: write a synthetic scene with a known answer.
+
+Only the standard library is imported at module level so that building the
+``sunshade`` parser stays fast; numpy, tifffile, OpenImageIO and
+colour-science load inside :func:`run`.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from sunshade.errors import UsageError
+from sunshade.synthetic.make import make_pair, make_single
+
+__all__ = [
+    "add_parser",
+    "run",
+]
+
+
+_CAMERA_NAMES = ("canon-eos-5d-mark-ii", "nikon-d3", "gopro-hero6", "generic-16bit")
+
+
+#: SceneParams field -> the flag that sets it, so validation errors name the flag.
+_FIELD_FLAGS = {
+    "size": "--size",
+    "sun_solid_angle_sr": "--sun-solid-angle",
+    "sun_sky_luminance_ratio": "--sun-sky-ratio",
+    "sun_zenith_deg": "--sun-zenith",
+    "sky_luminance_cd_m2": "--sky-luminance",
+    "sun_cct_k": "--sun-cct",
+    "sky_cct_k": "--sky-cct",
+    "sky_view_factor_lit": "--sky-view-factor-lit",
+    "sky_view_factor": "--sky-view-factor",
+    "albedo_gradient": "--albedo-gradient",
+    "albedo_tint": "--albedo-tint",
+    "albedo": "--albedo",
+    "texture_amplitude": "--texture",
+    "patch_albedo_factor": "--patch",
+    "occluder": "--occluder",
+    "penumbra_px": "--penumbra",
+    "exposure_time_s": "--exposure-time",
+    "f_number": "--f-number",
+    "iso": "--iso",
+}
+
+
+def add_parser(subparsers, name: str = "synth", parents=()):
+    """Register ``sunshade synth`` on ``subparsers``; returns the sub-parser."""
+    p = subparsers.add_parser(
+        name, parents=list(parents),
+        help="write a synthetic lit/shadow pair or shadowed frame with its truth.json",
+        description="Render a textured Lambertian ground under a sun and a uniform sky through "
+                    "a model RAW camera, and write DNG/EXR/TIFF/JPEG files plus truth.json with "
+                    "the known answer (k, the sun's solid angle, and what a green-channel method "
+                    "would measure instead).",
+    )
+    p.add_argument("outdir", metavar="OUTDIR", help="output folder (created)")
+    g = p.add_argument_group("output")
+    g.add_argument("--kind", default="pair", metavar="pair|single",
+                   help="pair: lit.* and shadow.* of the same target; single: frame.* with a "
+                        "cast shadow and truth masks (default: pair)")
+    g.add_argument("--formats", default="dng", metavar="LIST",
+                   help="comma-separated: dng, exr, exr-half, tiff, tiff-float, jpeg (default: dng)")
+    g.add_argument("--size", default="640x480", metavar="WxH",
+                   help="image size in pixels, both even (default: 640x480; 6000x4000 is 24 MP)")
+    g.add_argument("--seed", type=int, default=0, metavar="N", help="random seed (default: 0)")
+    c = p.add_argument_group("camera")
+    c.add_argument("--camera", default="canon-eos-5d-mark-ii", metavar="NAME",
+                   help="camera preset: " + ", ".join(_CAMERA_NAMES) + " (default: canon-eos-5d-mark-ii)")
+    c.add_argument("--cfa", default=None, metavar="RGGB",
+                   help="CFA layout RGGB, BGGR, GRBG or GBRG (default: the camera's)")
+    c.add_argument("--bits", type=int, default=None, metavar="N",
+                   help="bit depth 12, 14 or 16 (default: the camera's)")
+    c.add_argument("--noise", default="iso", metavar="none|low|iso",
+                   help="none: exact; low: shot+read noise at base-ISO gain; iso: gain follows ISO "
+                        "(default: iso)")
+    c.add_argument("--exposure-time", type=float, default=1 / 500, metavar="S",
+                   help="lit (or single) image shutter time [s] (default: 1/500)")
+    c.add_argument("--f-number", type=float, default=8.0, metavar="N", help="f-number (default: 8)")
+    c.add_argument("--iso", type=float, default=100.0, metavar="N", help="ISO (default: 100)")
+    c.add_argument("--shadow-exposure-time", type=float, default=None, metavar="S",
+                   help="shadow image shutter time [s] (default: as the lit image)")
+    c.add_argument("--shadow-f-number", type=float, default=None, metavar="N")
+    c.add_argument("--shadow-iso", type=float, default=None, metavar="N")
+    c.add_argument("--datetime", default="2024-06-21 12:00:00", metavar="'YYYY-MM-DD HH:MM:SS'",
+                   help="DateTimeOriginal (default: 2024-06-21 12:00:00)")
+    c.add_argument("--utc-offset", default="+00:00", metavar="+HH:MM",
+                   help="OffsetTimeOriginal (default: +00:00)")
+    c.add_argument("--gps", default=None, metavar="LAT,LON[,ALT]",
+                   help="write a GPS IFD (degrees north/east, metres)")
+    s = p.add_argument_group("scene")
+    s.add_argument("--sun-solid-angle", type=float, default=None, metavar="SR",
+                   help="sun's solid angle [sr] (default: the true sun, 6.79e-5)")
+    s.add_argument("--sun-sky-ratio", type=float, default=300000.0, metavar="R",
+                   help="L_sun / L_sky (default: 300000)")
+    s.add_argument("--sun-zenith", type=float, default=0.0, metavar="DEG",
+                   help="solar zenith angle [deg] (default: 0, the sun overhead as in the seed exercise; `sunshade solve` assumes 0 unless told)")
+    s.add_argument("--sky-view-factor", type=float, default=1.0, metavar="V",
+                   help="sky view factor in the shadow (default: 1)")
+    s.add_argument("--sky-view-factor-lit", type=float, default=1.0, metavar="V",
+                   help="sky view factor at lit points (default: 1)")
+    s.add_argument("--sky-luminance", type=float, default=5000.0, metavar="CD_M2",
+                   help="sky luminance [cd/m2] (default: 5000)")
+    s.add_argument("--sun-cct", type=float, default=5500.0, metavar="K", help="sun CCT [K] (default: 5500)")
+    s.add_argument("--sky-cct", type=float, default=12000.0, metavar="K", help="sky CCT [K] (default: 12000)")
+    s.add_argument("--albedo", type=float, default=0.18, metavar="A", help="mean albedo (default: 0.18)")
+    s.add_argument("--albedo-tint", default=None, metavar="X,Z",
+                   help="albedo X and Z multipliers relative to Y (default: 1,1 = grey)")
+    s.add_argument("--texture", type=float, default=0.12, metavar="X",
+                   help="relative std of the albedo texture (default: 0.12)")
+    s.add_argument("--albedo-gradient", type=float, default=0.1, metavar="X",
+                   help="relative albedo change across the frame (default: 0.1)")
+    s.add_argument("--patch", type=float, default=None, metavar="FACTOR",
+                   help="add a darker material patch with this albedo factor, e.g. 0.5 (single)")
+    s.add_argument("--occluder", default="blob", metavar="blob|pole|edge",
+                   help="shadow caster for --kind single (default: blob)")
+    s.add_argument("--penumbra", type=float, default=8.0, metavar="PX",
+                   help="penumbra width [px] for --kind single (default: 8)")
+    p.set_defaults(func=run)
+    return p
+
+
+def _size(text: str) -> tuple[int, int]:
+    m = re.fullmatch(r"\s*(\d+)\s*[xX×]\s*(\d+)\s*", str(text))
+    if not m:
+        raise UsageError(f"--size must look like 640x480 (width x height), got {text!r}")
+    w, h = int(m.group(1)), int(m.group(2))
+    if w < 32 or h < 32 or w % 2 or h % 2 or w * h > 120_000_000:
+        raise UsageError(f"--size must be even width and height >= 32 and at most 120 MP, got {text!r}")
+    return w, h
+
+
+def _floats(text, flag, n_min, n_max):
+    try:
+        values = [float(v) for v in str(text).split(",")]
+    except ValueError:
+        raise UsageError(f"{flag} must be comma-separated numbers, got {text!r}") from None
+    if not n_min <= len(values) <= n_max:
+        raise UsageError(f"{flag} needs {n_min}–{n_max} numbers, got {text!r}")
+    return values
+
+
+def _flagged(exc: Exception) -> UsageError:
+    """Turn a library ValueError into a UsageError that names the flag."""
+    msg = str(exc)
+    for field_name, flag in _FIELD_FLAGS.items():
+        if re.match(rf"{field_name}\b", msg):
+            return UsageError(f"{flag}: {msg[len(field_name):].strip()}")
+    return UsageError(msg)
+
+
+def _options(args) -> dict:
+    kind = str(args.kind).lower()
+    if kind not in ("pair", "single"):
+        raise UsageError(f"--kind must be pair or single, got {args.kind!r}")
+    noise = str(args.noise).lower()
+    if noise not in ("none", "low", "iso"):
+        raise UsageError(f"--noise must be none, low or iso, got {args.noise!r}")
+    cfa = None if args.cfa is None else str(args.cfa).upper()
+    if cfa is not None and cfa not in ("RGGB", "BGGR", "GRBG", "GBRG"):
+        raise UsageError(f"--cfa must be RGGB, BGGR, GRBG or GBRG, got {args.cfa!r}")
+    if args.bits is not None and args.bits not in (12, 14, 16):
+        raise UsageError(f"--bits must be 12, 14 or 16, got {args.bits!r}")
+    camera = str(args.camera).lower()
+    if camera not in _CAMERA_NAMES:
+        raise UsageError(f"--camera must be one of {', '.join(_CAMERA_NAMES)}, got {args.camera!r}")
+    occluder = str(args.occluder).lower()
+    if occluder not in ("blob", "pole", "edge"):
+        raise UsageError(f"--occluder must be blob, pole or edge, got {args.occluder!r}")
+    gps = None
+    if args.gps is not None:
+        v = _floats(args.gps, "--gps", 2, 3)
+        if not (-90 <= v[0] <= 90 and -180 <= v[1] <= 180):
+            raise UsageError(f"--gps latitude must be in [-90, 90] and longitude in [-180, 180], got {args.gps!r}")
+        gps = {"latitude": v[0], "longitude": v[1], "altitude": v[2] if len(v) > 2 else 0.0}
+    if not re.fullmatch(r"[+-]\d\d:\d\d", str(args.utc_offset)):
+        raise UsageError(f"--utc-offset must look like +02:00, got {args.utc_offset!r}")
+    if not re.fullmatch(r"\d{4}[-:]\d\d[-:]\d\d[ T]\d\d:\d\d:\d\d", str(args.datetime).strip()):
+        raise UsageError(f"--datetime must look like '2024-06-21 12:00:00', got {args.datetime!r}")
+    formats = [f for f in str(args.formats).replace(" ", "").lower().split(",") if f]
+    known = ("dng", "exr", "exr-half", "tiff", "tiff-float", "jpeg", "jpg", "tif")
+    bad = [f for f in formats if f not in known]
+    if bad or not formats:
+        raise UsageError(f"--formats: unknown format {', '.join(bad) or '(none given)'}; "
+                         "choose from dng, exr, exr-half, tiff, tiff-float, jpeg")
+    for flag, value in (("--exposure-time", args.exposure_time), ("--f-number", args.f_number),
+                        ("--iso", args.iso), ("--shadow-exposure-time", args.shadow_exposure_time),
+                        ("--shadow-f-number", args.shadow_f_number), ("--shadow-iso", args.shadow_iso)):
+        if value is not None and not (value > 0 and value < float("inf")):
+            raise UsageError(f"{flag} must be a number > 0, got {value!r}")
+    scene = {
+        "sun_sky_luminance_ratio": args.sun_sky_ratio,
+        "sun_zenith_deg": args.sun_zenith,
+        "sky_view_factor": args.sky_view_factor,
+        "sky_view_factor_lit": args.sky_view_factor_lit,
+        "sky_luminance_cd_m2": args.sky_luminance,
+        "sun_cct_k": args.sun_cct,
+        "sky_cct_k": args.sky_cct,
+        "albedo": args.albedo,
+        "texture_amplitude": args.texture,
+        "albedo_gradient": args.albedo_gradient,
+        "patch_albedo_factor": args.patch,
+        "occluder": occluder,
+        "penumbra_px": args.penumbra,
+    }
+    if args.sun_solid_angle is not None:
+        scene["sun_solid_angle_sr"] = args.sun_solid_angle
+    if args.albedo_tint is not None:
+        scene["albedo_tint"] = tuple(_floats(args.albedo_tint, "--albedo-tint", 2, 2))
+    exposure = {"exposure_time_s": args.exposure_time, "f_number": args.f_number, "iso": args.iso}
+    shadow = {
+        "exposure_time_s": args.shadow_exposure_time if args.shadow_exposure_time is not None
+        else args.exposure_time,
+        "f_number": args.shadow_f_number if args.shadow_f_number is not None else args.f_number,
+        "iso": args.shadow_iso if args.shadow_iso is not None else args.iso,
+    }
+    if kind == "single" and shadow != exposure:
+        raise UsageError("--shadow-exposure-time/--shadow-f-number/--shadow-iso apply to --kind pair only")
+    common = dict(formats=",".join(formats), camera=camera, cfa=cfa, bits=args.bits,
+                  size=_size(args.size), noise=noise, seed=args.seed,
+                  datetime_original=str(args.datetime).strip(), offset_time=str(args.utc_offset),
+                  gps=gps, exposure=exposure, **scene)
+    if kind == "pair":
+        common["shadow_exposure"] = shadow
+    return kind, common
+
+
+def _fmt_exposure(d: dict) -> str:
+    t = d["exposure_time_s"]
+    ts = f"1/{round(1 / t):g}" if t < 1 and abs(1 / t - round(1 / t)) < 1e-6 else f"{t:g}"
+    return f"{ts} s, f/{d['f_number']:g}, ISO {d['iso']:g}"
+
+
+def run(args) -> int:
+    """Write the scene described by ``args``; print files and the key truth numbers."""
+    kind, options = _options(args)
+    outdir = Path(args.outdir)
+    if outdir.exists() and not outdir.is_dir():
+        raise UsageError(f"OUTDIR {outdir} exists and is not a folder")
+
+    try:
+        truth = (make_pair if kind == "pair" else make_single)(outdir, **options)
+    except ValueError as exc:
+        raise _flagged(exc) from None
+    except OSError as exc:
+        raise UsageError(f"OUTDIR {outdir}: cannot write: {exc}") from None
+
+    print(f"sunshade synth: wrote {len(truth['files'])} files to {outdir}/:")
+    for name in truth["files"]:
+        print(f"  {outdir / name}")
+    k, kg = truth["ratio_lit_shadow"], truth["ratio_lit_shadow_green"]
+    print(f"truth: k = E_lit/E_shadow = {k:.4f}  (green channel would give {kg:.4f}, "
+          f"{100 * (kg / k - 1):+.1f} %)")
+    print(f"       Omega = {truth['sun_solid_angle_sr']:.4e} sr, rho = {truth['sun_sky_luminance_ratio']:g}, "
+          f"zenith = {truth['sun_zenith_deg']:g} deg, V = {truth['sky_view_factor']:g}, "
+          f"sun fraction = {truth['sun_fraction']:.3f}")
+    print(f"       sun {truth['sun_cct_k']:g} K, sky {truth['sky_cct_k']:g} K; camera "
+          f"{truth['camera']['name']} {truth['camera']['cfa']} {truth['camera']['bits']}-bit, "
+          f"noise {truth['noise']['mode']}, seed {truth['seed']}")
+    for name, img in truth["images"].items():
+        clip = f", {100 * img['clipped_fraction']:.2f} % clipped" if img["clipped_fraction"] else ""
+        print(f"       {name}: {_fmt_exposure(img)}{clip}")
+    if kind == "single":
+        print(f"       umbra {100 * truth['umbra_fraction']:.1f} %, lit {100 * truth['lit_fraction']:.1f} % "
+              f"of the frame, penumbra {truth['penumbra_px']:g} px ({truth['occluder']})")
+    return 0

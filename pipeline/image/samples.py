@@ -1,0 +1,259 @@
+"""Luminance: camera (or file) RGB → CIE Y, on the sample grid.
+
+A *sample* is the unit every later stage works on: one CFA repeat tile of a
+RAW file (2×2 for Bayer: R, the mean of the two G, B; 6×6 for X-Trans), or
+one pixel of an RGB image.  Because Y is a linear function of camera RGB, the
+mean of Y over a region equals Y of the mean RGB, so no demosaic is needed
+for a region statistic.  Luminance is the Y row of the camera's own
+camera→XYZ matrix: the green channel, or an RGB average, weighs the bluer sky
+and the yellower sun differently from the eye and gives a wrong ratio.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sunshade.image.blocks import raw_rejection, site_block_sums_rows
+
+__all__ = [
+    "Samples",
+    "samples",
+    "cell_samples",
+]
+
+
+@dataclass
+class Samples:
+    """A rectangle of the sample grid with its rejection masks.
+
+    Attributes
+    ----------
+    rgb
+        (h, w, 3) float32 camera RGB: black-subtracted DN for RAW (negative
+        values kept: clipping them at zero would bias a dark shadow's mean),
+        linear values for RGB images.
+    clipped
+        (h, w) bool: a site/channel at or above the clipping level.
+    floor
+        (h, w) bool: a site at the ADC floor (raw value 0 with a black level
+        above 0; an 8-bit 0) — excluded.
+    at_floor
+        (h, w) bool: a site at raw 0 in a file whose black level is 0, where
+        the floor cannot be told from signal: counted, kept, warned about.
+    nonfinite
+        (h, w) bool: NaN or infinite values.
+    origin
+        (x, y) of the rectangle's top-left corner [px of the file].
+    unit
+        Side of a sample [px] (of a cell, for :func:`cell_samples`).
+    per_cell
+        Samples per entry: 1, or the cell's scale² for :func:`cell_samples`.
+    clipped_count, at_floor_count
+        For cells: (h, w) number of clipped / at-floor samples in each cell (the
+        fractions the clipping and floor rules judge are fractions of samples,
+        not of cells); None for samples (the masks are the counts).
+    """
+
+    rgb: np.ndarray
+    clipped: np.ndarray
+    floor: np.ndarray
+    at_floor: np.ndarray
+    nonfinite: np.ndarray
+    origin: tuple[int, int]
+    unit: int
+    per_cell: int = 1
+    clipped_count: np.ndarray | None = None
+    at_floor_count: np.ndarray | None = None
+
+    def count(self, which: str, mask: np.ndarray) -> int:
+        """Samples that are ``which`` ("clipped" or "at_floor") under ``mask``."""
+        c = getattr(self, f"{which}_count")
+        if c is None:
+            return int(np.count_nonzero(getattr(self, which) & mask))
+        return int(c[mask].sum())
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.rgb.shape[:2]
+
+    @property
+    def rejected(self) -> np.ndarray:
+        return self.clipped | self.floor | self.nonfinite
+
+
+def samples(image, rect: tuple[int, int, int, int] | None = None, *,
+            clip_threshold: float = 0.98) -> Samples:
+    """Camera RGB on the sample grid for a rectangle of an image.
+
+    Parameters
+    ----------
+    image
+        A :class:`sunshade.io.decode.Image`.
+    rect
+        (x, y, w, h) [px], already aligned to the CFA tile (see
+        :func:`sunshade.image.regions.align_roi`); None for the whole frame.
+    clip_threshold
+        A raw value at or above ``black + clip_threshold · (white − black)``
+        counts as clipped [1]; for integer RGB files, a value at or above
+        ``clip_threshold`` of full scale.
+
+    Returns
+    -------
+    Samples
+        Only the rectangle's pixels are read.
+    """
+    u = image.unit
+    if rect is None:
+        rect = (0, 0, (image.width // u) * u, (image.height // u) * u)
+    x0, y0, w, h = rect
+    if image.kind == "raw":
+        return _raw_samples(image, x0, y0, w, h, clip_threshold)
+    rgb = image.rgb[y0:y0 + h, x0:x0 + w]
+    nonfinite = ~np.isfinite(rgb).all(axis=2)
+    if image.clip_level is not None:
+        clipped = (rgb >= clip_threshold * image.clip_level).any(axis=2)
+        floor = (rgb <= 0).any(axis=2) & ~nonfinite
+    else:
+        clipped = np.zeros(rgb.shape[:2], dtype=bool)
+        floor = np.zeros(rgb.shape[:2], dtype=bool)
+    return Samples(rgb=rgb, clipped=clipped, floor=floor,
+                   at_floor=np.zeros(rgb.shape[:2], dtype=bool), nonfinite=nonfinite,
+                   origin=(x0, y0), unit=1)
+
+
+def _raw_samples(image, x0, y0, w, h, clip_threshold) -> Samples:
+    p = image.unit
+    sub = image.mosaic[y0:y0 + h, x0:x0 + w]
+    hs, ws = h // p, w // p
+
+    rgb = np.empty((hs, ws, 3), dtype=np.float32)
+    # Rejection masks from integer comparisons, and none at all when the region's
+    # min/max show that nothing is clipped or at 0.
+    rej = raw_rejection(image, sub[:hs * p, :ws * p], clip_threshold)
+    if rej is None:
+        clipped = np.zeros((hs, ws), dtype=bool)
+        floor = np.zeros((hs, ws), dtype=bool)
+        at_floor = np.zeros((hs, ws), dtype=bool)
+    else:
+        clipped, floor, at_floor = rej
+    pattern = image.pattern
+    counts = np.bincount(pattern.ravel(), minlength=3)
+    # Each colour is accumulated in a contiguous float32 plane, in the same order and
+    # with the same float32 roundings as an in-place sum into the interleaved array,
+    # and written into it once.
+    plane = np.empty((hs, ws), dtype=np.float32)
+    term = np.empty((hs, ws), dtype=np.float32)
+    for c in range(3):
+        first = True
+        for i in range(p):
+            for j in range(p):
+                if int(pattern[i, j]) != c:
+                    continue
+                site = sub[i::p, j::p][:hs, :ws]
+                out = plane if first else term
+                np.subtract(site, np.float32(image.black[i, j]), out=out, dtype=np.float32)
+                out *= np.float32(1.0 / counts[c])
+                if not first:
+                    plane += term
+                first = False
+        rgb[..., c] = plane
+    return Samples(rgb=rgb, clipped=clipped, floor=floor, at_floor=at_floor,
+                   nonfinite=np.zeros((hs, ws), dtype=bool), origin=(x0, y0), unit=p)
+
+
+def cell_samples(image, cell: int, *, clip_threshold: float = 0.98) -> Samples:
+    """Mean camera RGB over square cells of ``cell`` × ``cell`` samples of the whole frame.
+
+    The automatic regions of a large frame work on this grid: a cell's mean is
+    the exact mean of its samples (linear statistics), and for RAW it comes from
+    integer per-site block sums of the mosaic, so the frame is read once and no
+    per-sample float plane is made (that plane alone costs more than LibRaw's
+    unpacking at 24 MP).  Rows and columns beyond the last whole cell are left out.
+
+    Parameters
+    ----------
+    image
+        A :class:`sunshade.io.decode.Image`.
+    cell
+        Side of a cell [samples]; 1 returns :func:`samples` of the whole frame.
+    clip_threshold
+        See :func:`samples` [1].
+
+    Returns
+    -------
+    Samples
+        (h // cell, w // cell) cells with ``unit = image.unit * cell`` [px]; a
+        cell is flagged clipped / floor / nonfinite when any of its samples
+        is, and such a cell is never measured; ``at_floor`` cells are kept.
+        ``clipped_count`` and ``at_floor_count`` give the samples per cell.
+    """
+    cell = int(cell)
+    if cell < 1:
+        raise ValueError(f"cell side must be an integer >= 1 sample, got {cell}")
+    if cell == 1:
+        return samples(image, None, clip_threshold=clip_threshold)
+    u = image.unit
+    hs, ws = image.height // u, image.width // u
+    hc, wc = hs // cell, ws // cell
+    if image.kind != "raw":
+        s = samples(image, (0, 0, wc * cell, hc * cell), clip_threshold=clip_threshold)
+        rgb = s.rgb.reshape(hc, cell, wc, cell, 3)
+        mean = rgb.sum(axis=(1, 3), dtype=np.float64) / (cell * cell)
+
+        flags = _cell_flags((s.clipped, s.floor, s.at_floor), cell)
+        return Samples(rgb=mean.astype(np.float32), **flags,
+                       nonfinite=_cell_any(s.nonfinite, cell) | ~np.isfinite(mean).all(axis=2),
+                       origin=(0, 0), unit=u * cell, per_cell=cell * cell)
+
+    sub = image.mosaic[:hc * cell * u, :wc * cell * u]
+    pattern = image.pattern
+    counts = np.bincount(pattern.ravel(), minlength=3)
+    n = cell * cell
+    # Mean of each colour's sites less black, as one (sites x 3) product per
+    # chunk of exact integer sums, while the chunk is in cache.
+    coef = np.zeros((u * u, 3))
+    offset = np.zeros(3)
+    for i in range(u):
+        for j in range(u):
+            c = int(pattern[i, j])
+            coef[i * u + j, c] = 1.0 / (counts[c] * n)
+            offset[c] -= float(image.black[i, j]) / counts[c]
+    rgb = np.empty((hc, wc, 3), dtype=np.float32)
+
+    def colours(r0, r1, sums):
+        flat = sums.transpose(0, 2, 1, 3).reshape((r1 - r0) * wc, u * u)
+        rgb[r0:r1] = (flat @ coef + offset).reshape(r1 - r0, wc, 3)
+
+    extrema: list = []
+    site_block_sums_rows(sub, u, cell, each=colours, extrema=extrema)
+    hi_lo = (max(e[0] for e in extrema), min(e[1] for e in extrema))
+    rej = raw_rejection(image, sub, clip_threshold, hi_lo=hi_lo)
+    if rej is None:
+        none = np.zeros((hc, wc), dtype=bool)
+        zero = np.zeros((hc, wc), dtype=np.int32)
+        flags = dict(clipped=none, floor=none, at_floor=none, clipped_count=zero, at_floor_count=zero)
+    else:
+        flags = _cell_flags(rej, cell)
+    return Samples(rgb=rgb, **flags, nonfinite=np.zeros((hc, wc), dtype=bool), origin=(0, 0),
+                   unit=u * cell, per_cell=cell * cell)
+
+
+def _cell_any(mask: np.ndarray, cell: int) -> np.ndarray:
+    h, w = mask.shape[0] // cell, mask.shape[1] // cell
+    return mask[:h * cell, :w * cell].reshape(h, cell, w, cell).any(axis=(1, 3))
+
+
+def _cell_flags(masks, cell: int) -> dict:
+    """Per-cell flags (any sample) and, for clipped and at-floor, sample counts, from the
+    per-sample (clipped, floor, at_floor) masks."""
+    clipped, floor, at_floor = masks
+    h, w = clipped.shape[0] // cell, clipped.shape[1] // cell
+
+    def count(m):
+        return m[:h * cell, :w * cell].reshape(h, cell, w, cell).sum(axis=(1, 3), dtype=np.int32)
+
+    n_clip, n_zero = count(clipped), count(at_floor)
+    return dict(clipped=n_clip > 0, floor=_cell_any(floor, cell), at_floor=n_zero > 0,
+                clipped_count=n_clip, at_floor_count=n_zero)

@@ -1,0 +1,139 @@
+"""sunshade.image.segment.edges."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sunshade.image import ndi
+from sunshade.image.ndi import disk
+
+__all__ = [
+    "median",
+    "disk_footprint",
+    "edge_profile",
+    "edt_near_edges",
+    "crossings_10_90",
+    "penumbra_margins",
+]
+
+
+def median(a) -> float:
+    """Median of finite values by partition (np.median imports numpy.ma, ~15 ms, for its NaN check)."""
+    a = np.asarray(a).ravel()
+    n = a.size
+    if n == 0:
+        return math.nan
+    k = n // 2
+    if n % 2:
+        return float(np.partition(a, k)[k])
+    p = np.partition(a, (k - 1, k))
+    return 0.5 * (float(p[k - 1]) + float(p[k]))
+
+
+def disk_footprint(radius: int) -> np.ndarray:
+    return disk(max(int(radius), 1))
+
+
+def edge_profile(y, used, signed_px, unit, reach_px):
+    """Median luminance vs signed distance to the edge, normalised 0 (shadow) to 1 (lit)."""
+    step = float(unit)
+    sel = used & (np.abs(signed_px) <= reach_px)
+    d = signed_px[sel]
+    v = y[sel]
+    if d.size == 0:
+        return None
+    idx = np.floor(d / step).astype(np.int64)
+    lo_i, hi_i = int(idx.min()), int(idx.max())
+    order = np.argsort(idx, kind="stable")
+    idx_s, v_s = idx[order], v[order]
+    starts = np.searchsorted(idx_s, np.arange(lo_i, hi_i + 2))
+    centres, meds = [], []
+    for j, b in enumerate(range(lo_i, hi_i + 1)):
+        a0, a1 = starts[j], starts[j + 1]
+        if a1 - a0 >= 8:
+            centres.append((b + 0.5) * step)
+            meds.append(float(median(v_s[a0:a1])))
+    if len(centres) < 6:
+        return None
+    centres, meds = np.array(centres), np.array(meds)
+    far_sh = centres <= -reach_px / 2
+    far_lit = centres >= reach_px / 2
+    if not far_sh.any() or not far_lit.any():
+        return None
+    lo, hi = median(meds[far_sh]), median(meds[far_lit])
+    if not hi > lo:
+        return None
+    return centres, (meds - lo) / (hi - lo)
+
+
+def edt_near_edges(mask: np.ndarray, unit: float, max_px: float):
+    """:func:`sunshade.image.ndi.distance_transform` (with indices) computed only where it can be finite.
+
+    A True cell within ``max_px`` of a False one is within ``max_px`` of the
+    mask's boundary, and its nearest False cell is a boundary cell (the first
+    False cell on the straight line to it is at least as near), so the
+    transform of the boundary's bounding box grown by ``max_px`` is exact
+    there; every True cell outside it is farther (inf).  A shadow covering a
+    third of the frame costs a third of the whole-frame transform.  The
+    conventions are the whole transform's: 0 and its own index at a False
+    cell, inf and -1 beyond ``max_px``.
+    """
+    h, w = mask.shape
+    edge = np.zeros((h, w), dtype=bool)
+    dy = mask[1:] != mask[:-1]
+    edge[1:] |= dy
+    edge[:-1] |= dy
+    dx = mask[:, 1:] != mask[:, :-1]
+    edge[:, 1:] |= dx
+    edge[:, :-1] |= dx
+    d = np.where(mask, np.inf, 0.0)
+    idx = np.empty((2, h, w), dtype=np.int64)
+    idx[0] = np.where(mask, -1, np.arange(h)[:, None])
+    idx[1] = np.where(mask, -1, np.arange(w)[None, :])
+    rows = np.nonzero(edge.any(axis=1))[0]
+    if rows.size == 0:
+        return d, idx
+    cols = np.nonzero(edge.any(axis=0))[0]
+    grow = int(math.ceil(max_px / unit)) + 1
+    r0, r1 = max(int(rows[0]) - grow, 0), min(int(rows[-1]) + grow + 1, h)
+    c0, c1 = max(int(cols[0]) - grow, 0), min(int(cols[-1]) + grow + 1, w)
+    dc, ic = ndi.distance_transform(mask[r0:r1, c0:c1], sampling=unit, max_distance=max_px,
+                                    return_indices=True)
+    d[r0:r1, c0:c1] = dc
+    ok = ic[0] >= 0
+    idx[0, r0:r1, c0:c1] = np.where(ok, ic[0] + r0, -1)
+    idx[1, r0:r1, c0:c1] = np.where(ok, ic[1] + c0, -1)
+    return d, idx
+
+
+def crossings_10_90(centres, p):
+    """Signed distances of the first crossings of 10 % and 90 % [px], or None."""
+    above10 = np.nonzero(p > 0.1)[0]
+    above90 = np.nonzero(p > 0.9)[0]
+    if above10.size == 0 or above90.size == 0:
+        return None
+    d10, d90 = float(centres[above10[0]]), float(centres[above90[0]])
+    return d10, max(d90, d10)
+
+
+def penumbra_margins(crossings, pad):
+    """(lit, shadow) margins [px] clearing a disc-edge penumbra centred between the crossings.
+
+    A disc's edge profile rises from 10 % to 90 % over 0.69 of its full
+    width w, symmetrically about its midpoint; the detected edge sits where
+    the light is the geometric mean of sun and shade, inside the dark half,
+    so the lit side needs more margin than the shadow side.
+    """
+    if crossings is None:
+        return pad, pad
+    d10, d90 = crossings
+    half = 0.5 * (d90 - d10) / DISC_10_90
+    mid = 0.5 * (d10 + d90)
+    return max(mid + half, 0.0) + pad, max(half - mid, 0.0) + pad
+
+
+#: 10–90 % width of a disc's edge profile over its full width: a shadow's
+#: penumbra of full width w rises from 10 % to 90 % over 0.69 w.
+DISC_10_90 = 0.69

@@ -1,0 +1,173 @@
+"""Writing outputs safely: atomically, never over an input, only where asked.
+
+Every file the tool writes (reports, masks, plots, batch tables) goes through
+these helpers so that
+
+* a reader never sees half a file, and an interrupted or crashed run leaves
+  the previous version of an output intact: data go to a temporary file in
+  the destination folder, are flushed to disk, and :func:`os.replace` moves
+  them over the target (atomic on POSIX and on Windows within one volume);
+* an output path that names one of the run's input images is refused before
+  anything is written (``--out lit.dng`` must not destroy the photograph);
+* masks and plots land under the chosen output folder, never beside it
+  through ``..`` or an absolute name.
+
+Examples
+--------
+>>> import tempfile, pathlib
+>>> d = pathlib.Path(tempfile.mkdtemp())
+>>> atomic_write_text(d / "r.json", "{}\\n").read_text()
+'{}\\n'
+>>> with atomic_path(d / "m.png") as tmp:
+...     _ = tmp.write_bytes(b"png")
+>>> (d / "m.png").read_bytes()
+b'png'
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from pathlib import Path
+from typing import Iterable, Iterator
+
+from sunshade.errors import UsageError
+
+__all__ = [
+    "ensure_not_input",
+    "ensure_under",
+    "atomic_path",
+    "atomic_write_bytes",
+    "atomic_write_text",
+]
+
+
+def _umask() -> int:
+    # mkstemp creates 0600 files; outputs should get the permissions a plain
+    # open() would give.  Reading the mask from /proc avoids os.umask's
+    # set-and-restore, which races with other threads creating files.
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    old = os.umask(0o022)
+    os.umask(old)
+    return old
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except OSError:  # one of them does not exist (yet): compare the names
+        return os.path.abspath(a) == os.path.abspath(b)
+
+
+def ensure_not_input(path, inputs: Iterable = ()) -> Path:
+    """Refuse an output path that is (or links to) one of the inputs.
+
+    Parameters
+    ----------
+    path
+        The output file about to be written.
+    inputs
+        The run's input files.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    Raises
+    ------
+    UsageError
+        If ``path`` is the same file as an input (hard or symbolic link included).
+    """
+    p = Path(path)
+    for inp in inputs:
+        if inp is not None and _same_file(p, Path(inp)):
+            raise UsageError(f"output {p} is one of the input files; refusing to overwrite it: "
+                             "choose another output path or folder")
+    return p
+
+
+def ensure_under(path, root) -> Path:
+    """Resolve ``path`` inside the output folder ``root``; refuse one that escapes it.
+
+    Relative paths are taken relative to ``root``.  Used for masks and plots,
+    whose names may come from input file names.
+
+    Raises
+    ------
+    UsageError
+        If the resolved path is not inside ``root``.
+    """
+    r = Path(root).resolve()
+    p = Path(path)
+    full = (p if p.is_absolute() else r / p).resolve()
+    if full != r and r not in full.parents:
+        raise UsageError(f"output {path} would be written outside the output folder {r}; "
+                         "give a name inside it")
+    return full
+
+
+@contextlib.contextmanager
+def atomic_path(path, *, suffix: str | None = None, inputs: Iterable = ()) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; on success move it over ``path``.
+
+    On any exception (including KeyboardInterrupt) the temporary file is
+    removed and ``path`` is left as it was.
+
+    Parameters
+    ----------
+    path
+        Final destination; its folder is created if needed.
+    suffix
+        Suffix of the temporary name (default ``path``'s own), for writers
+        that choose the format from the extension.
+    inputs
+        Input files that must not be overwritten (see :func:`ensure_not_input`).
+
+    Raises
+    ------
+    UsageError
+        ``path`` is an input, or its folder cannot be created or written.
+    """
+    path = ensure_not_input(path, inputs)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix or path.suffix,
+                                   dir=path.parent)
+    except OSError as exc:
+        raise UsageError(f"cannot write {path} ({exc.strerror or exc}); check the output folder "
+                         "exists and is writable") from None
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.chmod(tmp, 0o666 & ~_umask())
+        # Flush the data before the rename: after a power cut the name must not
+        # point at an empty file.
+        with open(tmp, "rb+") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_write_bytes(path, data: bytes, *, inputs: Iterable = ()) -> Path:
+    """Write ``data`` to ``path`` atomically; returns ``path``."""
+    path = Path(path)
+    with atomic_path(path, inputs=inputs) as tmp:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+    return path
+
+
+def atomic_write_text(path, text: str, *, encoding: str = "utf-8", inputs: Iterable = ()) -> Path:
+    """Write ``text`` to ``path`` atomically; returns ``path``."""
+    return atomic_write_bytes(path, text.encode(encoding), inputs=inputs)

@@ -1,0 +1,59 @@
+"""sunshade.io.panorama."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from sunshade.io.decode import read_image
+
+__all__ = [
+    "read_panorama",
+]
+
+
+_HALF_MAX = 65504.0
+
+
+def read_panorama(path, *, colourspace: str = "sRGB", max_megapixels: float = 400.0):
+    """Read a panorama's level-0 RGB and the header facts the sky needs.
+
+    Parameters
+    ----------
+    path
+        HDR, EXR (a mip-mapped environment map is read at level 0), TIFF or PFM.
+    colourspace
+        RGB colourspace of the file (colour-science name; "sRGB" = BT.709).
+
+    Returns
+    -------
+    tuple
+        (:class:`sunshade.io.decode.Image`, dict with ``format`` (pixel type),
+        ``up_direction`` ("y", "z" or None), ``format_max`` (largest value the
+        pixel type holds, None for 32-bit float / RGBE), ``texture_format``).
+    """
+    img = read_image(path, max_megapixels=max_megapixels, colourspace=colourspace)
+    info = {"format": None, "up_direction": None, "format_max": None, "texture_format": None}
+    try:
+        import OpenImageIO as oiio
+
+        inp = oiio.ImageInput.open(str(path))
+        if inp is not None:
+            try:
+                spec = inp.spec()
+                info["format"] = str(spec.format)
+                up = spec.getattribute("oiio:updirection")
+                info["up_direction"] = str(up).lower() if up else None
+                tf = spec.getattribute("textureformat")
+                info["texture_format"] = str(tf) if tf else None
+            finally:
+                inp.close()
+    except ImportError:  # read_image already needed OpenImageIO; keep the header optional
+        pass
+    if img.clip_level is not None:
+        info["format_max"] = float(img.clip_level)
+    elif info["format"] == "half":
+        info["format_max"] = _HALF_MAX
+    if img.kind == "display":
+        img.warnings.append(f"{Path(path).name} is display-referred: a panorama for sky radiometry "
+                            "must be scene-linear HDR (EXR or Radiance HDR)")
+    return img, info

@@ -1,0 +1,118 @@
+"""sunshade.io.response."""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+
+from sunshade.errors import UsageError
+from sunshade.physics.tone import ToneCurve, filmic_decode, srgb_decode
+
+__all__ = [
+    "read_response",
+    "parse_tone_curve",
+]
+
+
+def read_response(path) -> tuple[np.ndarray, np.ndarray]:
+    """Read a measured response: two columns, code value and relative linear value.
+
+    Code values may be 0-1, 0-255 or 0-65535 (scaled by the largest power-of-two
+    range that holds them); lines starting with ``#`` and a header line are
+    skipped; commas, semicolons or whitespace separate the columns.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        Codes [1] in [0, 1], strictly increasing, and linear values [1]
+        normalised so that the last is 1.
+
+    Raises
+    ------
+    UsageError
+        Unreadable file, fewer than two rows, or a response that is not
+        increasing.
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise UsageError(f"{p}: cannot read the response file ({exc.strerror})") from None
+    rows = []
+    for line in text.splitlines():
+        line = line.split("#", 1)[0].strip()
+        if not line:
+            continue
+        parts = [x for x in re.split(r"[,;\s]+", line) if x]
+        try:
+            rows.append((float(parts[0]), float(parts[1])))
+        except (ValueError, IndexError):
+            if rows:
+                raise UsageError(f"{p}: cannot read the line {line!r}; need two numbers "
+                                 "(code value, linear value)") from None
+    if len(rows) < 2:
+        raise UsageError(f"{p}: a response needs at least two rows of 'code, linear value'")
+    arr = np.asarray(rows, dtype=np.float64)
+    codes, lin = arr[:, 0], arr[:, 1]
+    if not (np.all(np.isfinite(arr)) and np.all(np.diff(codes) > 0) and np.all(np.diff(lin) > 0)):
+        raise UsageError(f"{p}: code values and linear values must both be finite and strictly "
+                         "increasing (a camera response is monotonic)")
+    top = codes[-1]
+    scale = 1.0 if top <= 1.0 else 255.0 if top <= 255.0 else 65535.0
+    if codes[0] < 0 or top > scale:
+        raise UsageError(f"{p}: code values must lie in 0-1, 0-255 or 0-65535")
+    return codes / scale, lin / lin[-1]
+
+
+def parse_tone_curve(spec, *, response=None) -> ToneCurve:
+    """A :class:`ToneCurve` from ``--tone-curve`` (and ``--response``).
+
+    Parameters
+    ----------
+    spec
+        ``"srgb"``, ``"gamma N"`` (N in [1, 5]), ``"linear"``, ``"filmic"``
+        or ``"response"``; None with a ``response`` file means ``"response"``.
+    response
+        Path of a measured response (for ``"response"``).
+
+    Raises
+    ------
+    UsageError
+        For an unknown name, a bad gamma or a missing response file.
+
+    Examples
+    --------
+    >>> parse_tone_curve("gamma 2.2").name
+    'gamma 2.2'
+    >>> float(parse_tone_curve("gamma:2")(0.5))
+    0.25
+    """
+    name = "response" if spec is None and response is not None else str(spec or "srgb").strip().lower()
+    if name in ("srgb", "s-rgb", "iec 61966-2-1"):
+        return ToneCurve("srgb", srgb_decode)
+    if name == "linear":
+        return ToneCurve("linear", lambda v: np.clip(np.asarray(v, dtype=np.float64), 0.0, 1.0))
+    if name == "filmic":
+        return ToneCurve("filmic", filmic_decode)
+    m = re.fullmatch(r"gamma[\s:=_-]*([0-9.]+)", name)
+    if m:
+        try:
+            g = float(m.group(1))
+        except ValueError:
+            g = math.nan
+        if not (1.0 <= g <= 5.0):
+            raise UsageError(f"--tone-curve gamma must be in [1, 5], got {m.group(1)!r}")
+        return ToneCurve(f"gamma {g:g}",
+                         lambda v: np.power(np.clip(np.asarray(v, dtype=np.float64), 0.0, 1.0), g))
+    if name == "response":
+        if response is None:
+            raise UsageError("--tone-curve response needs --response FILE (code value, linear value)")
+        codes, lin = read_response(response)
+        return ToneCurve(f"response {Path(response).name}",
+                         lambda v: np.interp(np.clip(np.asarray(v, dtype=np.float64), 0.0, 1.0),
+                                             codes, lin))
+    raise UsageError(f"unknown --tone-curve {spec!r}: use srgb, 'gamma N', linear, filmic or "
+                     "response (with --response FILE)")

@@ -1,0 +1,302 @@
+"""sunshade.physics.skygrid."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sunshade.errors import UsageError
+
+__all__ = [
+    "PROJECTIONS",
+    "latlong_band_edges",
+    "latlong_solid_angles",
+    "latlong_cosine_weights",
+    "SkyGrid",
+    "latlong_grid",
+    "fisheye_grid",
+]
+
+
+#: ``latlong`` (equirectangular) and the fisheye projections r(θ).
+PROJECTIONS = ("latlong", "equidistant", "equisolid", "stereographic")
+
+
+def latlong_band_edges(height: int) -> np.ndarray:
+    """Zenith angles of the row edges of a latitude-longitude panorama [rad].
+
+    Parameters
+    ----------
+    height
+        Number of rows :math:`H` [px], ≥ 1.
+
+    Returns
+    -------
+    numpy.ndarray
+        (H + 1,) float64, :math:`\\theta_i = i\\pi/H`, 0 (zenith) to π (nadir).
+    """
+    if int(height) != height or height < 1:
+        raise ValueError(f"height must be a positive integer, got {height!r}")
+    return np.arange(int(height) + 1, dtype=np.float64) * (np.pi / int(height))
+
+
+def _cos_difference(a, b):
+    # cos a − cos b = 2 sin((a+b)/2) sin((b−a)/2): no cancellation for thin bands.
+    return 2.0 * np.sin(0.5 * (a + b)) * np.sin(0.5 * (b - a))
+
+
+def _sin2_difference(a, b):
+    # sin²b − sin²a = sin(b−a) sin(b+a).
+    return np.sin(b - a) * np.sin(b + a)
+
+
+def latlong_solid_angles(height: int, width: int, *, upper_only: bool = False) -> np.ndarray:
+    r"""Exact solid angle of one pixel of each row [sr].
+
+    :math:`\Omega_{row} = \Delta\phi\,(\cos\theta_t - \cos\theta_b)` with
+    :math:`\Delta\phi = 2\pi/W`: the band integral of :math:`\sin\theta\,
+    d\theta\,d\phi`, so the rows sum to :math:`4\pi` (and the upper rows to
+    :math:`2\pi`) to rounding error at any resolution.
+
+    Parameters
+    ----------
+    height, width
+        Panorama size [px].
+    upper_only
+        Keep only the part of each row above the horizon (a row that
+        straddles it, for an odd height, counts its upper half).
+
+    Returns
+    -------
+    numpy.ndarray
+        (H,) float64 [sr].
+
+    Examples
+    --------
+    >>> float(latlong_solid_angles(7, 14).sum() * 14 / (4 * np.pi))
+    1.0
+    """
+    edges = latlong_band_edges(height)
+    top, bottom = edges[:-1], edges[1:]
+    if upper_only:
+        top, bottom = np.minimum(top, np.pi / 2), np.minimum(bottom, np.pi / 2)
+    return (2.0 * np.pi / width) * _cos_difference(top, bottom)
+
+
+def latlong_cosine_weights(height: int, width: int) -> np.ndarray:
+    r"""Exact :math:`\int_{pixel}\cos\theta\,d\omega` of one pixel of each row [sr].
+
+    :math:`\Delta\phi\,(\sin^2\theta_b - \sin^2\theta_t)/2` over the part of
+    the row above the horizon (0 below): the irradiance a pixel of luminance
+    :math:`L` gives a horizontal plane is :math:`L` times this weight, and a
+    uniform sky gives exactly :math:`\pi L`.
+
+    Parameters
+    ----------
+    height, width
+        Panorama size [px].
+
+    Returns
+    -------
+    numpy.ndarray
+        (H,) float64 [sr].
+
+    Examples
+    --------
+    >>> float(latlong_cosine_weights(16, 32).sum() * 32 / np.pi)
+    1.0
+    """
+    edges = np.minimum(latlong_band_edges(height), np.pi / 2)
+    return (np.pi / width) * _sin2_difference(edges[:-1], edges[1:])
+
+
+def _enu(zenith, azimuth):
+    s = np.sin(zenith)
+    return np.stack([s * np.sin(azimuth), s * np.cos(azimuth), np.cos(zenith)], axis=-1)
+
+
+@dataclass(frozen=True)
+class SkyGrid:
+    """Per-pixel geometry of a panorama.
+
+    Attributes
+    ----------
+    projection
+        One of :data:`PROJECTIONS`.
+    zenith, azimuth
+        (H, W) direction of each pixel centre [rad] (azimuth clockwise from
+        the azimuth origin seen from above; NaN outside a fisheye's circle).
+    solid_angle
+        (H, W) solid angle of each pixel [sr].
+    upper_solid_angle
+        (H, W) part of it above the horizon [sr].
+    cosine_weight
+        (H, W) :math:`\\int\\max(\\cos\\theta, 0)\\,d\\omega` over the pixel [sr].
+    rotate_deg
+        Azimuth of the azimuth origin [°].
+    fov_deg
+        Fisheye field of view [°] (360 for a latitude-longitude panorama).
+    """
+
+    projection: str
+    zenith: np.ndarray
+    azimuth: np.ndarray
+    solid_angle: np.ndarray
+    upper_solid_angle: np.ndarray
+    cosine_weight: np.ndarray
+    rotate_deg: float = 0.0
+    fov_deg: float = 360.0
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.solid_angle.shape
+
+    @property
+    def directions(self) -> np.ndarray:
+        """(H, W, 3) unit vectors (east, north, up) of the pixel centres."""
+        return _enu(self.zenith, self.azimuth)
+
+    def directions_at(self, mask) -> np.ndarray:
+        """(n, 3) unit vectors of the pixels where ``mask`` is True (no full-frame array)."""
+        return _enu(np.asarray(self.zenith)[mask], np.asarray(self.azimuth)[mask])
+
+    @property
+    def pixel_pitch_rad(self) -> float:
+        """Angular size of a pixel near the horizon / image centre [rad]."""
+        if self.projection == "latlong":
+            return float(np.pi / self.shape[0])
+        return float(np.deg2rad(self.fov_deg) / min(self.shape))
+
+
+def latlong_grid(height: int, width: int, *, rotate_deg: float = 0.0) -> SkyGrid:
+    """The :class:`SkyGrid` of a latitude-longitude panorama.
+
+    Parameters
+    ----------
+    height, width
+        Size [px]; any aspect is accepted (2:1 is the usual one).
+    rotate_deg
+        Azimuth of the centre column [°] (its compass bearing, for compass
+        azimuths).
+    """
+    edges = latlong_band_edges(height)
+    zen_row = 0.5 * (edges[:-1] + edges[1:])
+    az_col = np.deg2rad(rotate_deg) + (np.arange(width) + 0.5) * (2 * np.pi / width) - np.pi
+    az_col = np.mod(az_col, 2 * np.pi)
+    shape = (height, width)
+
+    def rows(v):
+        return np.broadcast_to(np.asarray(v, dtype=np.float64)[:, None], shape)
+
+    return SkyGrid(
+        projection="latlong",
+        zenith=rows(zen_row),
+        azimuth=np.broadcast_to(az_col[None, :], shape),
+        solid_angle=rows(latlong_solid_angles(height, width)),
+        upper_solid_angle=rows(latlong_solid_angles(height, width, upper_only=True)),
+        cosine_weight=rows(latlong_cosine_weights(height, width)),
+        rotate_deg=float(rotate_deg),
+    )
+
+
+def _fisheye_theta(r, projection, R, half_fov):
+    """Zenith angle of radius r [px] and the Jacobian dω/dA [sr px⁻²]."""
+    if projection == "equidistant":
+        f = R / half_fov
+        theta = r / f
+        with np.errstate(invalid="ignore", divide="ignore"):
+            jac = np.where(theta > 1e-12, np.sin(theta) / np.where(theta > 0, theta, 1.0), 1.0) / f ** 2
+    elif projection == "equisolid":
+        f = R / (2 * np.sin(half_fov / 2))
+        theta = 2 * np.arcsin(np.clip(r / (2 * f), 0.0, 1.0))
+        jac = np.full_like(theta, 1.0 / f ** 2)  # equal-area: dω = dA / f²
+    elif projection == "stereographic":
+        f = R / (2 * np.tan(half_fov / 2))
+        theta = 2 * np.arctan(r / (2 * f))
+        jac = np.cos(theta / 2) ** 4 / f ** 2
+    else:
+        raise UsageError(f"unknown projection {projection!r}; choose one of {', '.join(PROJECTIONS)}")
+    return theta, jac
+
+
+def fisheye_grid(height: int, width: int, *, projection: str, fov_deg: float = 180.0,
+                 rotate_deg: float = 0.0, nodes: int = 6, edge_subdivisions: int = 48) -> SkyGrid:
+    r"""The :class:`SkyGrid` of a zenith-looking fisheye image.
+
+    The image circle is inscribed in the frame (radius :math:`R` = half the
+    shorter side, centred) and spans ``fov_deg``.  Each pixel's solid angle
+    is :math:`\iint_{pixel} d\omega/dA\,dA` with the projection's Jacobian
+    (equidistant :math:`\sin\theta/(\theta f^2)`, equisolid :math:`1/f^2`,
+    stereographic :math:`\cos^4(\theta/2)/f^2`), by ``nodes``² Gauss-Legendre
+    points inside the circle and a ``edge_subdivisions``² midpoint grid on
+    the pixels the circle cuts.
+
+    Parameters
+    ----------
+    height, width
+        Frame size [px].
+    projection
+        ``equidistant`` (r = fθ), ``equisolid`` (r = 2f sin θ/2) or
+        ``stereographic`` (r = 2f tan θ/2).
+    fov_deg
+        Full field of view across the image circle [°], in (0, 360).
+    rotate_deg
+        Azimuth of the top of the frame [°].
+    """
+    if projection not in PROJECTIONS[1:]:
+        raise UsageError(f"--projection {projection!r} is not a fisheye projection; choose one of "
+                         f"{', '.join(PROJECTIONS[1:])}")
+    if not (0 < fov_deg < 360) or (projection == "stereographic" and fov_deg >= 360):
+        raise UsageError(f"--fov must be in (0, 360) degrees, got {fov_deg:g}")
+    if projection == "equisolid" and fov_deg > 359:
+        raise UsageError("--fov of an equisolid fisheye must be below 360 degrees")
+    R = min(height, width) / 2.0
+    cx, cy = width / 2.0, height / 2.0
+    half = np.deg2rad(fov_deg) / 2
+    shape = (height, width)
+    x = np.arange(width) + 0.5 - cx
+    y = np.arange(height) + 0.5 - cy
+    X, Y = np.meshgrid(x, y)
+    rc = np.hypot(X, Y)
+    zen, _ = _fisheye_theta(np.minimum(rc, R), projection, R, half)
+    az = np.mod(np.arctan2(-X, -Y) + np.deg2rad(rotate_deg), 2 * np.pi)
+    # Pixels wholly inside / cut by the circle: corner radii bound the pixel's radii.
+    ax, ay = np.abs(X), np.abs(Y)
+    r_near = np.hypot(np.maximum(ax - 0.5, 0), np.maximum(ay - 0.5, 0))
+    r_far = np.hypot(ax + 0.5, ay + 0.5)
+    full = r_far <= R
+    cut = (r_near < R) & ~full
+    # A cut pixel whose centre lies outside the circle looks along the rim.
+    zen = np.where(full | cut, zen, np.nan)
+    az = np.where(full | cut, az, np.nan)
+    omega = np.zeros(shape)
+    upper = np.zeros(shape)
+    cosw = np.zeros(shape)
+
+    def integrate(mask, offs, wts, clip):
+        idx = np.nonzero(mask)
+        if idx[0].size == 0:
+            return
+        for start in range(0, idx[0].size, 20000):
+            ii, jj = idx[0][start:start + 20000], idx[1][start:start + 20000]
+            px = X[ii, jj][:, None, None] + offs[None, :, None]
+            py = Y[ii, jj][:, None, None] + offs[None, None, :]
+            r = np.hypot(px, py)
+            theta, jac = _fisheye_theta(np.minimum(r, R), projection, R, half)
+            w = jac * wts[None, :, None] * wts[None, None, :]
+            if clip:
+                w = np.where(r <= R, w, 0.0)
+            above = theta < np.pi / 2
+            omega[ii, jj] = w.sum(axis=(1, 2))
+            upper[ii, jj] = np.where(above, w, 0.0).sum(axis=(1, 2))
+            cosw[ii, jj] = np.where(above, w * np.cos(theta), 0.0).sum(axis=(1, 2))
+
+    g, gw = np.polynomial.legendre.leggauss(int(nodes))
+    integrate(full, 0.5 * g, 0.5 * gw, clip=False)
+    m = int(edge_subdivisions)
+    mid = (np.arange(m) + 0.5) / m - 0.5
+    integrate(cut, mid, np.full(m, 1.0 / m), clip=True)
+    return SkyGrid(projection=projection, zenith=zen, azimuth=az, solid_angle=omega,
+                   upper_solid_angle=upper, cosine_weight=cosw, rotate_deg=float(rotate_deg),
+                   fov_deg=float(fov_deg))
