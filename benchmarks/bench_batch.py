@@ -47,7 +47,7 @@ TARGET = 1.7
 
 
 def make_folder(root: Path) -> Path:
-    import synthetic
+    from sunshade import synthetic
 
     src = root / "src"
     for i in range(N_RENDER):
@@ -68,7 +68,7 @@ def run_once(shots: Path, out: Path, extra: list[str]) -> tuple[float, float, fl
     """Wall time [s] of one run, the sum of the inputs' own times [s], and the load average before it."""
     import json
 
-    cmd = [sys.executable, "-m", "pipeline", "batch", str(shots), "--out", str(out), "--overwrite", "-q", *extra]
+    cmd = [sys.executable, "-m", "sunshade", "batch", str(shots), "--out", str(out), "--overwrite", "-q", *extra]
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)

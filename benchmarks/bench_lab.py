@@ -4,7 +4,7 @@ Two measurements, standalone (``.venv/bin/python benchmarks/bench_lab.py``,
 well under a minute on one core):
 
 1. Stability: the worst error of each stable closed form of
-   :mod:`pipeline.radiometry` and of its textbook ("naive") form, against
+   :mod:`sunshade.physics.radiometry` and of its textbook ("naive") form, against
    mpmath at 50 digits, over log-uniform inputs spanning the issue's ranges,
    in float64 and float32 (float32 arithmetic for float32 inputs).  Written to
    ``benchmarks/results/stability.csv`` and, as a table, ``docs/stability.md``.
@@ -29,8 +29,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from pipeline import lab  # noqa: E402
-from pipeline import radiometry as rm  # noqa: E402
+from sunshade.app.lab import EXERCISES, LabSettings, run_table
+from sunshade.physics import radiometry as rm
+from sunshade.report.tables import _fmt_params
 
 RESULTS = ROOT / "benchmarks" / "results"
 DOCS = ROOT / "docs" / "stability.md"
@@ -194,19 +195,19 @@ INTEGRALS = [
 def measure_integrators():
     rows = []
     for label, ex_id, params in INTEGRALS:
-        ex = lab.EXERCISES[ex_id]
+        ex = EXERCISES[ex_id]
         p = {**ex.defaults, **params}
         closed = ex.closed(p)
         expected = closed + (ex.offset(p, closed) if ex.offset else 0.0)
         for rtol in (1e-6, 1e-8, 1e-10, 1e-12):
-            s = lab.LabSettings(rtol=rtol)
+            s = LabSettings(rtol=rtol)
             t, res = _time(lambda: ex.numerical(p, "quadrature", s))
             rows.append(dict(integral=label, method="quadrature", setting=f"rtol={rtol:g}",
                              seconds=t, evaluations=res.n_evaluations,
                              actual_rel_error=abs(res.value - expected) / abs(closed),
                              estimated_rel_error=res.error / abs(closed)))
         for n in (256, 1024, 4096, 16384):
-            s = lab.LabSettings(qmc_n=n)
+            s = LabSettings(qmc_n=n)
             t, res = _time(lambda: ex.numerical(p, "qmc", s))
             rows.append(dict(integral=label, method="qmc", setting=f"n={n}x{s.qmc_replicates}",
                              seconds=t, evaluations=res.n_evaluations,
@@ -283,9 +284,9 @@ def main():
     for r in stab:
         print(f"{r['function']:34s} {r['dtype']:8s} stable {r['stable_max_ulp']:6.2f} ulp "
               f"(rel {r['stable_max_rel']:.1e})   naive rel {r['naive_max_rel']:.1e}")
-    lab.run_table()  # warm up: scipy's import is not the table's cost
+    run_table()  # warm up: scipy's import is not the table's cost
     t1 = time.perf_counter()
-    rows = lab.run_table()
+    rows = run_table()
     table_seconds = time.perf_counter() - t1
     slowest = max(rows, key=lambda r: r.seconds)
     assert all(r.agrees for r in rows), [r.id for r in rows if not r.agrees]
@@ -294,7 +295,7 @@ def main():
     for r in integ:
         print(f"{r['integral']:28s} {r['method']:10s} {r['setting']:12s} {r['seconds'] * 1e3:8.2f} ms "
               f"actual {r['actual_rel_error']:.1e} estimated {r['estimated_rel_error']:.1e}")
-    write_docs(stab, table_seconds, (f"{slowest.id} {lab._fmt_params(slowest.params)}", slowest.seconds))
+    write_docs(stab, table_seconds, (f"{slowest.id} {_fmt_params(slowest.params)}", slowest.seconds))
     print(f"lab table: {table_seconds:.2f} s; benchmark total {time.perf_counter() - t0:.1f} s")
 
 

@@ -55,6 +55,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from sunshade.app.auto import solve_auto
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
@@ -70,7 +72,7 @@ TARGET_DEMOSAIC_AGREEMENT = 1e-4
 TARGET_MEMORY_RATIO = 3.0
 
 #: The segmentation scales compared; the planner's default is the coarsest
-#: whose |ΔΩ/Ω| against the truth stays within pipeline.plan.SEGMENT_ERROR_BOUND.
+#: whose |ΔΩ/Ω| against the truth stays within SEGMENT_ERROR_BOUND.
 SEGMENT_SCALES = (1, 2, 4, 8)
 STRIDES = (2, 4, 8)
 
@@ -95,7 +97,7 @@ def scene(kind: str, width: int, height: int, noise: str, seed: int = 1) -> Path
     d = CACHE / f"{kind}_{width}x{height}_{noise}_s{seed}"
     if not (d / "truth.json").is_file():
         t0 = time.perf_counter()
-        code = (f"import synthetic; synthetic.{'make_pair' if kind == 'pair' else 'make_single'}("
+        code = (f"from sunshade import synthetic; synthetic.{'make_pair' if kind == 'pair' else 'make_single'}("
                 f"{str(d)!r}, size=({width}, {height}), noise={noise!r}, seed={seed})")
         subprocess.run([PY, "-c", code], cwd=str(ROOT), check=True)
         print(f"  generated {d.name} in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
@@ -120,7 +122,7 @@ def _truth(d):
 
 
 def _omega(truth, k):
-    from pipeline import radiometry
+    from sunshade.physics import radiometry
 
     return float(radiometry.sun_solid_angle(truth["sun_sky_luminance_ratio"], k,
                                             truth["sun_zenith_deg"], truth["sky_view_factor"]))
@@ -138,8 +140,8 @@ def w_floor(files, param):
 
 
 def _exposure_scale(path):
-    from pipeline.decode import read_metadata
-    from pipeline.exposure import exposure_from_exif
+    from sunshade.image.exposure import exposure_from_exif
+    from sunshade.io.exif import read_metadata
 
     return exposure_from_exif(read_metadata(path)).scale
 
@@ -186,7 +188,7 @@ def _bilinear_y(img):
 
 
 def w_float_demosaic(files, param):
-    from pipeline.decode import read_image
+    from sunshade.io.decode import read_image
 
     means = []
     for f in files:
@@ -197,9 +199,9 @@ def w_float_demosaic(files, param):
 
 
 def w_cfa(files, param):
-    """The pipeline's region statistics (pipeline.regions.measure), whole frames."""
-    from pipeline.decode import read_image
-    from pipeline.regions import measure
+    """The pipeline's region statistics (measure), whole frames."""
+    from sunshade.image.regions import measure
+    from sunshade.io.decode import read_image
 
     means = []
     for f in files:
@@ -227,7 +229,7 @@ def _superpixel_y(img, stride=1):
 
 def w_stride(files, param):
     """CFA means of every s-th superpixel in each direction."""
-    from pipeline.decode import read_image
+    from sunshade.io.decode import read_image
 
     s = int(param)
     means = []
@@ -242,7 +244,7 @@ def w_estimator(files, param):
     """Median or 10 %-trimmed mean of the superpixel luminance instead of the mean."""
     import numpy as np
 
-    from pipeline.decode import read_image
+    from sunshade.io.decode import read_image
 
     vals = []
     for f in files:
@@ -263,15 +265,14 @@ def w_segment(files, param):
     """The automatic regions of one frame on a 1/s segmentation grid."""
     from dataclasses import dataclass
 
-    from pipeline import segment
-    from pipeline.config import Settings
+    from sunshade.app.config import Settings
 
     @dataclass(frozen=True)
     class _Scaled(Settings):
         segment_scale: int = 1
 
     st = Settings() if param in (None, "", "default") else _Scaled(segment_scale=int(param))
-    sol = segment.solve_auto(files[0], st)
+    sol = solve_auto(files[0], st)
     return {"k": sol.sun.ratio_lit_shadow, "omega_reported": sol.sun.sun_solid_angle_sr}
 
 
@@ -475,7 +476,7 @@ def pair_strategies(d: Path, *, heavy: bool = True) -> list[Strategy]:
 
 
 def single_strategies(d: Path) -> list[Strategy]:
-    from pipeline.plan import recommended_segment_scale
+    from sunshade.app.plan import recommended_segment_scale
 
     files = scene_files(d)
     # The planner's cell for this frame is the default (what solve-auto runs).
@@ -712,7 +713,7 @@ def main(argv=None) -> int:
         name, scene_dir, *rest = args.worker
         worker_main(name, scene_dir, rest[0] if rest else None)
         return 0
-    from pipeline.plan import SEGMENT_ERROR_BOUND
+    from sunshade.app.plan import SEGMENT_ERROR_BOUND
 
     if args.replot:
         rows = read_csv(RESULTS / "pipeline.csv")
@@ -738,7 +739,7 @@ def main(argv=None) -> int:
     import importlib.util
 
     # find_spec, not an import: the driver must stay small (see scene()).
-    have_segment = importlib.util.find_spec("pipeline.segment") is not None and not args.no_single
+    have_segment = importlib.util.find_spec("sunshade.app.auto") is not None and not args.no_single
     rows: list[dict] = []
     print(f"bench_pipeline: {rounds} rounds; every run is timed next to a floor run", file=sys.stderr)
     for w, h, noise in pairs:
@@ -789,7 +790,7 @@ def report(rows, scaling, bound, *, replot=False):
     print(fmt_table(rows))
     chosen = choose_segment_scale(rows, bound)
     if chosen is not None:
-        from pipeline.plan import recommended_segment_scale
+        from sunshade.app.plan import recommended_segment_scale
 
         defaults = ", ".join(f"{r['size_mp']:g} MP: {recommended_segment_scale(*_frame_size(r['scene']))}"
                              for r in rows if r["kind"] == "single" and r["strategy"] == "solve-auto")

@@ -9,7 +9,7 @@ reports, over the seeds:
 
 * ``added_err_max`` / ``added_err_rms``: |Ω_s / Ω_1 − 1|, the error the
   coarser grid adds to the same scene's finest-grid answer — the quantity
-  :data:`pipeline.plan.SEGMENT_ERROR_BOUND` bounds;
+  :data:`SEGMENT_ERROR_BOUND` bounds;
 * ``truth_err_rms``: |Ω_s / Ω_true − 1|;
 * ``ci_half_width``: the mean 95 % half-width (relative), and ``coverage``:
   how many of the intervals hold the truth;
@@ -47,7 +47,7 @@ SCALES = (1, 2, 4, 8)
 def scene(w: int, h: int, seed: int) -> Path:
     d = CACHE / f"single_{w}x{h}_iso_s{seed}"
     if not (d / "truth.json").is_file():
-        code = f"import synthetic; synthetic.make_single({str(d)!r}, size=({w}, {h}), noise='iso', seed={seed})"
+        code = f"from sunshade import synthetic; synthetic.make_single({str(d)!r}, size=({w}, {h}), noise='iso', seed={seed})"
         subprocess.run([PY, "-c", code], cwd=str(ROOT), check=True)
     return d
 
@@ -57,8 +57,8 @@ def solve_all(d: Path) -> list[dict]:
     code = (
         "import json, sys, time\n"
         "from dataclasses import dataclass\n"
-        "from pipeline import segment\n"
-        "from pipeline.config import Settings\n"
+        "from sunshade.app import auto as segment\n"
+        "from sunshade.app.config import Settings\n"
         "@dataclass(frozen=True)\n"
         "class S(Settings):\n"
         "    segment_scale: int = 1\n"
@@ -81,7 +81,7 @@ def main(argv=None) -> int:
     ap.add_argument("--sizes", nargs="+", default=["6000x4000", "3000x2000"])
     args = ap.parse_args(argv)
     sys.path.insert(0, str(ROOT))
-    from pipeline.plan import SEGMENT_ERROR_BOUND, recommended_segment_scale
+    from sunshade.app.plan import SEGMENT_ERROR_BOUND, recommended_segment_scale
 
     rows, ok = [], True
     for size in args.sizes:

@@ -5,7 +5,7 @@ present, and a synthetic CIE clear sky always) and each IBL scene of
 ``configs/ibl-*.toml`` (box, wall, pole), the ground is rendered under the
 panorama's light with the sun given the true solar Ω, recorded through the
 camera model to a DNG, and solved under each sky model of
-:func:`synthetic.ibl.closed_loop`:
+:func:`sunshade.synthetic.ibl.closed_loop`:
 
 * ``seed``: ρ = 300000, V = 1;
 * ``uniform_sky_v1``: ρ measured with the mean sky luminance, V = 1;
@@ -33,8 +33,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from pipeline import sky  # noqa: E402
-from synthetic.ibl import closed_loop, load_ibl_config, paint_sun  # noqa: E402
+from sunshade.app.sky import cie_clear_sky_luminance, measure_panorama
+from sunshade.physics.skygrid import latlong_grid
+from sunshade.synthetic.ibl import closed_loop, load_ibl_config, paint_sun
 
 RESULTS = ROOT / "benchmarks" / "results"
 SAMPLES = ROOT.parent / "shared" / "samples"
@@ -49,15 +50,15 @@ FIELDS = ("panorama", "scene", "model", "rho", "V", "k", "omega_sr", "omega_give
 
 def clear_sky_panorama(path: Path, rows: int = 256) -> Path:
     """A CIE clear sky with a true-size sun (zenith 45°, azimuth 150°) as an EXR."""
-    from pipeline.decode import SRGB_TO_XYZ
-    from pipeline.radiometry import true_sun_solid_angle
-    from synthetic.writers import write_exr
+    from sunshade.image.colorimetry import SRGB_TO_XYZ
+    from sunshade.physics.radiometry import true_sun_solid_angle
+    from sunshade.synthetic.writers import write_exr
 
     sz, saz = math.radians(45.0), math.radians(150.0)
     sd = np.array([math.sin(sz) * math.sin(saz), math.sin(sz) * math.cos(saz), math.cos(sz)])
-    grid = sky.latlong_grid(rows, 2 * rows)
+    grid = latlong_grid(rows, 2 * rows)
     gamma = np.arccos(np.clip(grid.directions @ sd, -1, 1))
-    lum = sky.cie_clear_sky_luminance(grid.zenith, gamma, sz, zenith_luminance=5000.0)
+    lum = cie_clear_sky_luminance(grid.zenith, gamma, sz, zenith_luminance=5000.0)
     lum = np.where(grid.zenith < np.pi / 2, lum, 500.0)
     blue = np.array([0.75, 1.0, 1.35])
     rgb = lum[..., None] * blue / (blue @ SRGB_TO_XYZ[1])
@@ -77,7 +78,7 @@ def main() -> int:
         panoramas = [(p, SAMPLES / p) for p in PANORAMAS if (SAMPLES / p).is_file()]
         panoramas.append(("cie-clear-sky (synthetic)", clear_sky_panorama(tmp / "clear.exr")))
         for label, path in panoramas:
-            measured = sky.measure_panorama(path, keep_arrays=True, return_rgb=True)
+            measured = measure_panorama(path, keep_arrays=True, return_rgb=True)
             for scene_name in SCENES:
                 scene = load_ibl_config(ROOT / "configs" / f"ibl-{scene_name}.toml")
                 t0 = time.perf_counter()

@@ -872,3 +872,7 @@ def main(argv=None) -> int:
                "truth": str(Path(args.outdir) / "truth.json")}
     print(json.dumps(summary, indent=2))
     return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -29,7 +29,7 @@ def sample(name: str) -> Path:
 @pytest.fixture(scope="session")
 def demo_pair(tmp_path_factory):
     """A small noisy synthetic DNG pair with its truth (the `make demo` scene)."""
-    import synthetic
+    from sunshade import synthetic
 
     out = tmp_path_factory.mktemp("demo")
     truth = synthetic.make_pair(out, seed=1)

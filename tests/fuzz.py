@@ -4,9 +4,9 @@ from the C decoders.
 ``python -m tests.fuzz --seconds 600`` (``make fuzz``) mutates small synthetic
 seed files — DNG, OpenEXR (float and half), TIFF (uint16, float32 with NaN and
 Inf), JPEG, TOML configs, and ``sunshade solve`` argument lists over those
-images — and runs each mutant through :func:`pipeline.decode.read_image` plus
-a whole-frame :func:`pipeline.regions.measure`, through
-:func:`pipeline.config.load_config`, or through :func:`pipeline.cli.run`
+images — and runs each mutant through :func:`read_image` plus
+a whole-frame :func:`measure`, through
+:func:`sunshade.app.config.load_config`, or through :func:`sunshade.cli.run`
 (where any exit code but 70 is fine, with one line on stderr).
 
 LibRaw and OpenImageIO are C/C++: a mutant can crash or hang them, so the
@@ -16,7 +16,7 @@ child runs under ``RLIMIT_AS`` (memory) and is killed after a timeout.  Each
 outcome is classified:
 
 ``ok``       decoded and measured;
-``error``    a clean :class:`~pipeline.errors.SunshadeError` (what we want for bad input);
+``error``    a clean :class:`~sunshade.errors.SunshadeError` (what we want for bad input);
 ``bug``      any other Python exception, or a message that is not one line: our code is wrong;
 ``crash``    the child died from a signal (LibRaw/OIIO memory-safety bug, or C++ abort on OOM);
 ``hang``     the child exceeded the timeout.
@@ -138,8 +138,14 @@ def make_seeds(outdir) -> dict[str, Path]:
     rng = np.random.default_rng(1)
     seeds = {}
     try:
-        from synthetic.camera import Exposure, get_camera
-        from synthetic.writers import write_dng, write_exr, write_jpeg, write_tiff, exposure_attributes
+        from sunshade.synthetic.camera import Exposure, get_camera
+        from sunshade.synthetic.writers import (
+            exposure_attributes,
+            write_dng,
+            write_exr,
+            write_jpeg,
+            write_tiff,
+        )
     except ImportError:  # the synthetic package is optional for the fuzzer
         write_dng = None
     if write_dng is not None:
@@ -574,20 +580,20 @@ def _run_target(target: str, path: str) -> dict:
     """Run one input in this (child) process; return its classified outcome."""
     import traceback
 
-    from pipeline.errors import SunshadeError
+    from sunshade.errors import SunshadeError
 
     try:
         if target.startswith("test-") and os.environ.get("SUNSHADE_FUZZ_TEST_HOOKS"):
             _test_hook(target)
         elif target == "config":
-            from pipeline.config import load_config, merge_settings
+            from sunshade.app.config import load_config, merge_settings
 
             merge_settings(config=load_config(path))
         elif target == "argv":
             return _run_cli(json.loads(Path(path).read_text()))
         else:
-            from pipeline.decode import read_image
-            from pipeline.regions import measure
+            from sunshade.image.regions import measure
+            from sunshade.io.decode import read_image
 
             img = read_image(path, max_megapixels=FUZZ_MAX_MEGAPIXELS)
             measure(img, name="lit")
@@ -601,7 +607,7 @@ def _run_target(target: str, path: str) -> dict:
                 "signature": type(exc).__name__}
     except BaseException as exc:  # noqa: BLE001 - anything else is a bug to record
         frames = traceback.extract_tb(exc.__traceback__)
-        ours = [f for f in frames if "/pipeline/" in f.filename] or frames
+        ours = [f for f in frames if "/pipeline/" in f.filename or "/synthetic/" in f.filename] or frames
         where = f"{Path(ours[-1].filename).name}:{ours[-1].lineno}" if ours else "?"
         last = f"{Path(frames[-1].filename).name}:{frames[-1].lineno}" if frames else "?"
         return {"status": "bug", "detail": f"{type(exc).__name__}: {exc}"[:500] + f" at {where} ({last})",
@@ -614,7 +620,7 @@ def _run_cli(argv: list[str]) -> dict:
     import contextlib
     import io
 
-    from pipeline.cli import run
+    from sunshade.cli import run
 
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
@@ -653,6 +659,9 @@ def _vm_bytes() -> int:
 
 def worker_main(memory_mb: int, timeout_s: float, *, preload: bool = True) -> int:
     """Fork server: JSON lines in (``{"target", "path"}``), JSON lines out."""
+    # What the targets import lazily (colour-science for display input, pvlib and
+    # pandas for the sun's position) costs seconds per child unless loaded here.
+    import importlib
     import resource
 
     # Import (never use) the decoders before forking, so each child starts in
@@ -663,20 +672,15 @@ def worker_main(memory_mb: int, timeout_s: float, *, preload: bool = True) -> in
     import rawpy  # noqa: F401
     import tifffile  # noqa: F401
 
-    import pipeline.cli  # noqa: F401
-    import pipeline.config  # noqa: F401
-    import pipeline.decode  # noqa: F401
-    import pipeline.report  # noqa: F401
-    import pipeline.solve  # noqa: F401
-    import pipeline.sun  # noqa: F401
-    import pipeline.luminance  # noqa: F401
-    import pipeline.regions  # noqa: F401
+    import sunshade.app.config  # noqa: F401
+    import sunshade.app.solve  # noqa: F401  # noqa: F401
+    import sunshade.app.sun  # noqa: F401
+    import sunshade.cli  # noqa: F401
+    import sunshade.image.regions  # noqa: F401
+    import sunshade.image.samples  # noqa: F401
+    import sunshade.io.decode  # noqa: F401
 
-    # What the targets import lazily (colour-science for display input, pvlib and
-    # pandas for the sun's position) costs seconds per child unless loaded here.
-    import importlib
-
-    for name in ("colour", "pvlib", "pipeline.solar", "pipeline.skymodel") if preload else ():
+    for name in ("colour", "pvlib", "sunshade.physics.solar", "sunshade.physics.skymodel") if preload else ():
         try:
             importlib.import_module(name)
         except ImportError:

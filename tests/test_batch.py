@@ -20,23 +20,24 @@ from pathlib import Path
 
 import pytest
 
-from pipeline import batch
-from pipeline.batch import read_rows
-from pipeline.cli import run as cli
+from sunshade.app.batch.worker import CRASH_HOOK_ENV, DELAY_HOOK_ENV
+from sunshade.app.batch.tasks import pair_files
+from sunshade.cli import run as cli
+from sunshade.io.rows import CSV_COLUMNS, key_string, read_rows
 
 ROOT = Path(__file__).resolve().parent.parent
 SIZE = (128, 96)
 ZENITH = 30.0
 N_GOOD = 46
 # Single frames need automatic regions (pipeline/segment.py); until then the folder is all pairs.
-N_SINGLE = 4 if importlib.util.find_spec("pipeline.segment") is not None else 0
+N_SINGLE = 4 if importlib.util.find_spec("sunshade.app.auto") is not None else 0
 BROKEN = {"broken_truncated": "unreadable", "broken_text": "unreadable", "broken_clipped": "region",
           "broken_noshadow": "physics"}
 COMMON = ["--sun-zenith", str(ZENITH), "--bootstrap", "200"]
 
 
 def _make_folder(root: Path, n_good: int, n_single: int = 0) -> Path:
-    import synthetic
+    from sunshade import synthetic
 
     root.mkdir(parents=True, exist_ok=True)
     for i in range(n_good - n_single):
@@ -78,7 +79,7 @@ def small(folder50, tmp_path) -> Path:
 
 
 def _sunshade(*args, env=None, **kw) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "pipeline", *map(str, args)], cwd=ROOT, capture_output=True,
+    return subprocess.run([sys.executable, "-m", "sunshade", *map(str, args)], cwd=ROOT, capture_output=True,
                           text=True, env=env, timeout=120, **kw)
 
 
@@ -89,7 +90,7 @@ def _interactive_signals():
 
 
 def _start(*args, env=None) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "pipeline", *map(str, args)], cwd=ROOT, env=env,
+    return subprocess.Popen([sys.executable, "-m", "sunshade", *map(str, args)], cwd=ROOT, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True, preexec_fn=_interactive_signals)
 
@@ -117,7 +118,7 @@ def _reap(proc: subprocess.Popen) -> None:
 
 
 def _keys(rows) -> list[str]:
-    return [batch.key_string(r["key"]) for r in rows]
+    return [key_string(r["key"]) for r in rows]
 
 
 def _folder_of(row) -> str:
@@ -153,9 +154,9 @@ def test_fifty_inputs_through_the_cli(folder50, tmp_path):
     if singles:
         # Automatic regions are segment.py's to get right (its own tests); here a single frame
         # must come out of the batch exactly as 'sunshade solve IMAGE' gives it.
-        from pipeline.config import merge_settings
-        from pipeline.report import solution_to_dict
-        from pipeline.solve import solve
+        from sunshade.app.config import merge_settings
+        from sunshade.app.result import solution_to_dict
+        from sunshade.app.solve import solve
 
         flags = merge_settings(flags={"sun_zenith": ZENITH, "bootstrap": 200})
         for r in singles:
@@ -182,9 +183,9 @@ def test_fifty_inputs_through_the_cli(folder50, tmp_path):
 
 
 def test_rows_equal_the_library_solve(folder50, tmp_path):
-    from pipeline.config import merge_settings
-    from pipeline.report import solution_to_dict
-    from pipeline.solve import solve
+    from sunshade.app.config import merge_settings
+    from sunshade.app.result import solution_to_dict
+    from sunshade.app.solve import solve
 
     out = tmp_path / "r.jsonl"
     pair = folder50 / "frame_005"
@@ -201,7 +202,7 @@ def test_rows_equal_the_library_solve(folder50, tmp_path):
 
 def test_a_worker_killed_by_a_signal_costs_one_row(small, tmp_path):
     out = tmp_path / "r.jsonl"
-    env = dict(os.environ, **{batch.CRASH_HOOK_ENV: "frame_003"})
+    env = dict(os.environ, **{CRASH_HOOK_ENV: "frame_003"})
     proc = _sunshade("batch", small, "--out", out, "--jobs", 2, "-q", *COMMON, env=env)
     assert proc.returncode == 1, proc.stderr
     rows = read_rows(out)
@@ -215,7 +216,7 @@ def test_a_worker_killed_by_a_signal_costs_one_row(small, tmp_path):
 
 def test_timeout_gives_an_error_row_and_moves_on(folder50, tmp_path):
     out = tmp_path / "r.jsonl"
-    env = dict(os.environ, **{batch.DELAY_HOOK_ENV: "30"})
+    env = dict(os.environ, **{DELAY_HOOK_ENV: "30"})
     proc = _sunshade("batch", folder50 / "frame_030", "--out", out, "--timeout", 1.5, "-q", *COMMON, env=env)
     assert proc.returncode == 1, proc.stderr
     (row,) = read_rows(out)
@@ -224,7 +225,7 @@ def test_timeout_gives_an_error_row_and_moves_on(folder50, tmp_path):
 
 def test_resume_after_sigkill_finishes_without_redoing(small, tmp_path):
     out = tmp_path / "r.jsonl"
-    env = dict(os.environ, **{batch.DELAY_HOOK_ENV: "0.25"})
+    env = dict(os.environ, **{DELAY_HOOK_ENV: "0.25"})
     proc = _start("batch", small, "--out", out, "--jobs", 1, "-q", *COMMON, env=env)
     try:
         _wait_rows(out, 4, proc)
@@ -251,7 +252,7 @@ def test_resume_after_sigkill_finishes_without_redoing(small, tmp_path):
 
 def test_ctrl_c_stops_cleanly_with_rows_on_disk(small, tmp_path):
     out = tmp_path / "r.jsonl"
-    env = dict(os.environ, **{batch.DELAY_HOOK_ENV: "0.25"})
+    env = dict(os.environ, **{DELAY_HOOK_ENV: "0.25"})
     proc = _start("batch", small, "--out", out, "--jobs", 2, "--progress", "log", *COMMON, env=env)
     try:
         _wait_rows(out, 3, proc)
@@ -273,7 +274,7 @@ def test_ctrl_c_stops_cleanly_with_rows_on_disk(small, tmp_path):
 
 def test_sigterm_is_a_clean_stop_too(small, tmp_path):
     out = tmp_path / "r.jsonl"
-    env = dict(os.environ, **{batch.DELAY_HOOK_ENV: "0.25"})
+    env = dict(os.environ, **{DELAY_HOOK_ENV: "0.25"})
     proc = _start("batch", small, "--out", out, "--jobs", 1, "-q", *COMMON, env=env)
     try:
         _wait_rows(out, 2, proc)
@@ -301,7 +302,7 @@ def test_dask_local_cluster_equals_the_process_pool(small, tmp_path):
     assert code == 1
 
     def by_key(path):
-        return {batch.key_string(r["key"]): r for r in read_rows(path)}
+        return {key_string(r["key"]): r for r in read_rows(path)}
 
     a, b = by_key(local), by_key(remote)
     assert len(a) == 14 and a.keys() == b.keys()
@@ -317,7 +318,7 @@ def test_dask_decoder_crash_costs_one_row(folder50, tmp_path, monkeypatch):
 
     inputs = [str(folder50 / f"frame_{i:03d}") for i in (20, 21, 22)]
     out = tmp_path / "dask.jsonl"
-    monkeypatch.setenv(batch.CRASH_HOOK_ENV, "frame_021")  # the nannies start workers with this environment
+    monkeypatch.setenv(CRASH_HOOK_ENV, "frame_021")  # the nannies start workers with this environment
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None,
                                   silence_logs=logging.CRITICAL) as cluster:
         before = set(cluster.scheduler_info["workers"])
@@ -340,7 +341,7 @@ def test_pairing_convention(tmp_path):
     (tmp_path / "a_truth.json").write_text("{}")
     paths = [tmp_path / n for n in names]
     got = {lit.name: (sh.name if sh else None, truth.name if truth else None, problem is not None)
-           for lit, sh, truth, problem in batch.pair_files(paths)}
+           for lit, sh, truth, problem in pair_files(paths)}
     assert got == {"a_lit.dng": ("a_shadow.dng", "a_truth.json", False),
                    "b-lit.exr": ("b-shadow.exr", None, False),
                    "sunlit.dng": (None, None, False),  # a single frame: 'lit' is part of a word
@@ -413,17 +414,17 @@ def test_csv_output_and_resume_after_a_torn_last_row(small, tmp_path):
     again = read_rows(out)
     assert len(again) == 14 and sorted(r["key"] for r in again) == sorted(r["key"] for r in rows)
     assert again[-1]["key"] == last  # the torn row was dropped and its input redone
-    assert out.read_text().splitlines()[0] == ",".join(batch.CSV_COLUMNS)
+    assert out.read_text().splitlines()[0] == ",".join(CSV_COLUMNS)
 
 
 def test_retry_failed_redoes_only_error_rows(small, tmp_path):
     out = tmp_path / "r.jsonl"
-    env = dict(os.environ, **{batch.CRASH_HOOK_ENV: "frame_002"})
+    env = dict(os.environ, **{CRASH_HOOK_ENV: "frame_002"})
     assert _sunshade("batch", small, "--out", out, "-j", 2, "-q", *COMMON, env=env).returncode == 1
     proc = _sunshade("batch", small, "--out", out, "--resume", "--retry-failed", "-q", *COMMON)
     rows = read_rows(out)
     assert len(rows) == 14 + 5  # the crashed pair and the four broken inputs, again
-    latest = {batch.key_string(r["key"]): r for r in rows}
+    latest = {key_string(r["key"]): r for r in rows}
     assert sum(r["ok"] for r in latest.values()) == 10 and proc.returncode == 1
     s = json.loads(_sunshade("summarize", out, "--json").stdout)
     assert (s["rows"], s["ok"], s["failed"]) == (14, 10, 4)
@@ -440,7 +441,8 @@ def test_all_good_rows_exit_zero_and_summary(folder50, tmp_path, capsys):
 def test_time_and_solar_zenith_from_exif(tmp_path):
     pvlib = pytest.importorskip("pvlib")
     import pandas as pd
-    import synthetic
+
+    from sunshade import synthetic
 
     synthetic.make_pair(tmp_path / "gps", seed=3, size=SIZE, datetime_original="2024-06-21 09:30:00",
                         offset_time="-07:00", gps={"latitude": 37.43, "longitude": -122.17, "altitude": 30.0})
@@ -486,7 +488,7 @@ def test_summarize_finds_the_outlier(tmp_path, capsys):
 
 
 def test_batch_module_is_light():
-    code = ("import sys, pipeline.batch, pipeline.timeseries\n"
+    code = ("import sys, sunshade.app.batch.run, sunshade.app.timeseries\n"
             "heavy = {'numpy', 'rawpy', 'OpenImageIO', 'colour', 'skimage', 'matplotlib', 'dask',"
             " 'distributed', 'rich', 'pandas', 'pvlib'}\n"
             "print(sorted(heavy & set(sys.modules)))\n")

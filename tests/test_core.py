@@ -9,13 +9,12 @@ import sys
 
 import numpy as np
 import pytest
-
 from conftest import ROOT, sample
-from pipeline import cli
-from pipeline.config import Settings, load_config, merge_settings, parse_roi
-from pipeline.errors import ConfigError, UsageError
-from pipeline.exposure import Exposure, apply_overrides, exposure_from_exif
 
+from sunshade import cli
+from sunshade.app.config import load_config, merge_settings, parse_roi
+from sunshade.errors import ConfigError, UsageError
+from sunshade.image.exposure import Exposure, apply_overrides, exposure_from_exif
 
 # --------------------------------------------------------------------- config
 
@@ -99,14 +98,14 @@ def test_equal_settings_cancel():
 def test_srgb_matrix_matches_colour_science():
     import colour
 
-    from pipeline.decode import SRGB_TO_XYZ
+    from sunshade.image.colorimetry import SRGB_TO_XYZ
 
     np.testing.assert_allclose(SRGB_TO_XYZ, colour.RGB_COLOURSPACES["sRGB"].matrix_RGB_to_XYZ,
                                rtol=0, atol=1e-12)
 
 
 def test_other_colourspace_from_colour_science():
-    from pipeline.luminance import rgb_to_xyz_matrix
+    from sunshade.image.colorimetry import rgb_to_xyz_matrix
 
     m, src = rgb_to_xyz_matrix("ACEScg")
     assert m[1].sum() == pytest.approx(1.0, abs=1e-6) and "ACEScg" in src
@@ -119,7 +118,7 @@ def test_other_colourspace_from_colour_science():
 
 @pytest.mark.samples
 def test_gopro_dng_decodes_linear_with_dng_matrix():
-    from pipeline.decode import read_image
+    from sunshade.io.decode import read_image
 
     img = read_image(sample("gopro-hero6-walkway.dng"))
     assert img.kind == "raw" and img.unit == 2
@@ -141,7 +140,8 @@ def test_gopro_matrix_agrees_with_libraw_color_matrix():
     luminance weights (up to scale) as the DNG's own ColorMatrix interpolated to D65."""
     import rawpy
 
-    from pipeline.decode import SRGB_TO_XYZ, read_image
+    from sunshade.image.colorimetry import SRGB_TO_XYZ
+    from sunshade.io.decode import read_image
 
     img = read_image(sample("gopro-hero6-walkway.dng"))
     with rawpy.imread(str(sample("gopro-hero6-walkway.dng"))) as raw:
@@ -169,7 +169,7 @@ def test_blackmagic_dng_without_exposure_tags_warns_in_a_pair(capsys, tmp_path):
 
 @pytest.mark.samples
 def test_mipmapped_exr_reads_level_zero():
-    from pipeline.decode import read_image
+    from sunshade.io.decode import read_image
 
     img = read_image(sample("kerner-parking-latlong.exr"))
     assert (img.width, img.height) == (1024, 512) and img.rgb.shape == (512, 1024, 3)
@@ -178,7 +178,7 @@ def test_mipmapped_exr_reads_level_zero():
 
 @pytest.mark.samples
 def test_exr_header_location_is_kept():
-    from pipeline.decode import read_image
+    from sunshade.io.decode import read_image
 
     img = read_image(sample("mt-tam-west.exr"))
     assert img.metadata["exr_latitude"] == pytest.approx(37.929, abs=1e-3)
@@ -231,7 +231,7 @@ def test_version_and_help(capsys):
 
 
 def test_debug_shows_traceback(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "pipeline", "solve", str(tmp_path / "x.dng"),
+    r = subprocess.run([sys.executable, "-m", "sunshade", "solve", str(tmp_path / "x.dng"),
                         str(tmp_path / "y.dng"), "--debug"], capture_output=True, text=True, cwd=ROOT)
     assert r.returncode != 0 and "Traceback" in r.stderr
 
@@ -239,8 +239,8 @@ def test_debug_shows_traceback(tmp_path):
 def test_light_imports():
     """`sunshade --help` and `sunshade lab` must not import the heavy libraries."""
     heavy = ["rawpy", "OpenImageIO", "colour", "skimage", "matplotlib", "pvlib", "dask", "tifffile"]
-    code = ("import sys, pipeline.cli as c\n"
-            "c.build_parser()\n"
+    code = ("import sys, sunshade.cli as c\n"
+            "c.build_parser(full=True)\n"
             f"print([m for m in {heavy!r} if m in sys.modules])\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0, r.stderr

@@ -19,9 +19,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipeline import cli
-from pipeline.errors import (EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_PHYSICS, EXIT_REGION,
-                             EXIT_UNREADABLE, EXIT_USAGE)
+from sunshade import cli
+from sunshade.app.batch.worker import CRASH_HOOK_ENV
+from sunshade.errors import (
+    EXIT_INTERNAL,
+    EXIT_INTERRUPTED,
+    EXIT_PHYSICS,
+    EXIT_REGION,
+    EXIT_UNREADABLE,
+    EXIT_USAGE,
+)
+from sunshade.io.rows import read_rows
 
 try:
     from tests import fuzz
@@ -213,7 +221,7 @@ def test_unreadable_exit_code_through_the_real_executable(tmp_path, seeds):
     bad = tmp_path / "half copied.dng"
     bad.write_bytes(seeds["dng"].read_bytes()[:3000])
     exe = Path(sys.executable).with_name("sunshade")
-    argv = [str(exe)] if exe.exists() else [sys.executable, "-m", "pipeline"]
+    argv = [str(exe)] if exe.exists() else [sys.executable, "-m", "sunshade"]
     r = subprocess.run(argv + ["solve", str(bad), str(bad)], capture_output=True, text=True,
                        timeout=120)
     assert r.returncode == EXIT_UNREADABLE
@@ -226,7 +234,7 @@ def test_unreadable_exit_code_through_the_real_executable(tmp_path, seeds):
 # worker that had grown to 500 MB made a small child read as 500 MB.
 _PEAK_RSS = """
 import resource, sys
-from pipeline.cli import run
+from sunshade.cli import run
 code = run(sys.argv[1:])
 try:
     with open("/proc/self/status") as fh:
@@ -334,12 +342,10 @@ def test_black_shadow_is_a_physics_error(tmp_path, capsys):
 
 
 def test_internal_error_is_one_line_and_debug_shows_the_traceback(monkeypatch, capsys, seeds):
-    import pipeline.solve
-
     def broken(*a, **k):
         raise ZeroDivisionError("float division by zero")
 
-    monkeypatch.setattr(pipeline.solve, "solve", broken)
+    monkeypatch.setattr("sunshade.cli.solve.solve", broken)
     code, out, err = sunshade(capsys, "solve", seeds["dng"], seeds["dng"])
     assert code == EXIT_INTERNAL
     assert "Traceback" not in err and len(err.strip().splitlines()) == 1
@@ -349,12 +355,10 @@ def test_internal_error_is_one_line_and_debug_shows_the_traceback(monkeypatch, c
 
 
 def test_interrupt_exits_130(monkeypatch, capsys, seeds):
-    import pipeline.solve
-
     def interrupted(*a, **k):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(pipeline.solve, "solve", interrupted)
+    monkeypatch.setattr("sunshade.cli.solve.solve", interrupted)
     code, out, err = sunshade(capsys, "solve", seeds["dng"], seeds["dng"])
     assert code == EXIT_INTERRUPTED
     assert err.strip() == "sunshade: interrupted"
@@ -422,7 +426,7 @@ def test_fuzz_regressions_stay_fixed():
 
 
 def test_atomic_write_keeps_the_old_file_on_failure(tmp_path):
-    from pipeline.io import atomic_path, atomic_write_text
+    from sunshade.io.atomic import atomic_path, atomic_write_text
 
     out = atomic_write_text(tmp_path / "out" / "result.json", '{"omega": 6.8e-05}\n')
     assert out.read_text() == '{"omega": 6.8e-05}\n'
@@ -435,7 +439,7 @@ def test_atomic_write_keeps_the_old_file_on_failure(tmp_path):
 
 
 def test_atomic_write_gives_normal_permissions(tmp_path):
-    from pipeline.io import atomic_write_bytes
+    from sunshade.io.atomic import atomic_write_bytes
 
     old = os.umask(0o022)
     try:
@@ -446,8 +450,8 @@ def test_atomic_write_gives_normal_permissions(tmp_path):
 
 
 def test_outputs_never_overwrite_an_input(tmp_path, seeds):
-    from pipeline.errors import UsageError
-    from pipeline.io import atomic_write_text, ensure_not_input
+    from sunshade.errors import UsageError
+    from sunshade.io.atomic import atomic_write_text, ensure_not_input
 
     img = tmp_path / "lit.dng"
     shutil.copy(seeds["dng"], img)
@@ -462,8 +466,8 @@ def test_outputs_never_overwrite_an_input(tmp_path, seeds):
 
 
 def test_masks_and_plots_stay_under_the_output_folder(tmp_path):
-    from pipeline.errors import UsageError
-    from pipeline.io import ensure_under
+    from sunshade.errors import UsageError
+    from sunshade.io.atomic import ensure_under
 
     out = tmp_path / "out"
     out.mkdir()
@@ -480,8 +484,7 @@ def test_hostile_files_and_a_decoder_crash_in_batch_cost_only_their_rows(tmp_pat
     """One folder as it comes off a bad SD card: a good pair, a pair whose decoder
     dies from a signal (batch's crash hook, standing in for LibRaw segfaulting), a
     1e9-pixel header, a DNG renamed .exr and the fuzz regression EXR."""
-    import synthetic
-    from pipeline import batch
+    from sunshade import synthetic
 
     shot = tmp_path / "shot"
     synthetic.make_pair(shot, seed=3, size=(128, 96), sun_zenith_deg=30.0)
@@ -495,13 +498,13 @@ def test_hostile_files_and_a_decoder_crash_in_batch_cost_only_their_rows(tmp_pat
         shutil.copy(seeds["dng"], card / f"renamed_{side}.exr")
         shutil.copy(REGRESSIONS / "exr-undecodable-channel-name.exr", card / f"fuzzed_{side}.exr")
     out = tmp_path / "rows.jsonl"
-    env = dict(os.environ, **{batch.CRASH_HOOK_ENV: "crashme"})
-    r = subprocess.run([sys.executable, "-m", "pipeline", "batch", str(card), "--out", str(out),
+    env = dict(os.environ, **{CRASH_HOOK_ENV: "crashme"})
+    r = subprocess.run([sys.executable, "-m", "sunshade", "batch", str(card), "--out", str(out),
                         "--jobs", "2", "-q", "--sun-zenith", "30", "--bootstrap", "50"],
                        capture_output=True, text=True, env=env, timeout=300, cwd=ROOT)
     assert r.returncode == 1, r.stderr
     assert "Traceback" not in r.stderr
-    rows = {Path(row["input"]).name.split("_")[0]: row for row in batch.read_rows(out)}
+    rows = {Path(row["input"]).name.split("_")[0]: row for row in read_rows(out)}
     assert sorted(rows) == ["crashme", "fuzzed", "good", "huge", "renamed"]
     assert rows["good"]["ok"] and rows["good"]["sun_solid_angle_sr"] > 0
     assert rows["crashme"]["error_kind"] == "crashed" and "SIGSEGV" in rows["crashme"]["error"]

@@ -11,23 +11,23 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-import pipeline.radiometry as rm
-from pipeline import lab
-from pipeline.cli import run
-from pipeline.errors import UsageError
+import sunshade.physics.radiometry as rm
+from sunshade.app.lab import DEFAULT_ROWS, EXERCISES, FLOOR, QMC_Z, evaluate, parse_params, run_table
+from sunshade.cli import run
+from sunshade.errors import UsageError
 
 REQUIRED_KEYS = {"id", "params", "closed_form", "numerical", "rel_error", "units"}
 
 
 @pytest.fixture(scope="module")
 def table():
-    return lab.run_table()
+    return run_table()
 
 
 def test_every_exercise_of_the_seed_is_in_the_table(table):
     ids = {r.id for r in table}
-    assert ids == set(lab.EXERCISES)
-    assert {e.seed_exercise for e in lab.EXERCISES.values()} == {1, 2, 3, 4, 5, 6}
+    assert ids == set(EXERCISES)
+    assert {e.seed_exercise for e in EXERCISES.values()} == {1, 2, 3, 4, 5, 6}
     for required in ("sphere_area", "spherical_cap_area", "spherical_wedge_area",
                      "plane_solid_angle", "sphere_solid_angle", "isotropic_point_flux",
                      "cosine_spot_flux", "linear_spot_flux", "point_source_irradiance",
@@ -44,8 +44,8 @@ def test_closed_form_and_both_integrators_agree(table):
     for r in table:
         assert r.agrees, r
         expected = r.closed_form + r.offset
-        assert abs(r.numerical - expected) <= r.numerical_error + lab.FLOOR * abs(r.closed_form), r
-        assert abs(r.qmc - expected) <= lab.QMC_Z * r.qmc_stderr + lab.FLOOR * abs(r.closed_form), r
+        assert abs(r.numerical - expected) <= r.numerical_error + FLOOR * abs(r.closed_form), r
+        assert abs(r.qmc - expected) <= QMC_Z * r.qmc_stderr + FLOOR * abs(r.closed_form), r
         assert r.numerical_error >= 0 and r.qmc_stderr >= 0
 
 
@@ -93,15 +93,15 @@ def test_rows_are_fast(table):
 
 
 def test_a_wrong_closed_form_is_caught(monkeypatch):
-    ex = lab.EXERCISES["spherical_cap_area"]
+    ex = EXERCISES["spherical_cap_area"]
     wrong = replace(ex, closed_form=lambda theta0: rm.spherical_cap_area(theta0) * (1 + 1e-7))
-    monkeypatch.setitem(lab.EXERCISES, "spherical_cap_area", wrong)
-    assert not lab.evaluate("spherical_cap_area").agrees
+    monkeypatch.setitem(EXERCISES, "spherical_cap_area", wrong)
+    assert not evaluate("spherical_cap_area").agrees
     # The naive form is caught too, in the sun regime.
     naive = replace(ex, closed_form=lambda theta0: np.float32(2 * np.pi) * (
         np.float32(1) - np.cos(np.float32(theta0))))
-    monkeypatch.setitem(lab.EXERCISES, "spherical_cap_area", naive)
-    assert not lab.evaluate("spherical_cap_area", {"theta0": 4.65e-3}).agrees
+    monkeypatch.setitem(EXERCISES, "spherical_cap_area", naive)
+    assert not evaluate("spherical_cap_area", {"theta0": 4.65e-3}).agrees
 
 
 def test_cli_table(capsys):
@@ -109,15 +109,15 @@ def test_cli_table(capsys):
     out = capsys.readouterr().out
     for word in ("exercise", "parameters", "closed form", "numerical", "rel diff", "units"):
         assert word in out
-    for i in lab.EXERCISES:
+    for i in EXERCISES:
         assert i in out
-    assert f"{len(lab.DEFAULT_ROWS)}/{len(lab.DEFAULT_ROWS)} rows agree" in out
+    assert f"{len(DEFAULT_ROWS)}/{len(DEFAULT_ROWS)} rows agree" in out
 
 
 def test_cli_json(capsys):
     assert run(["lab", "--json"]) == 0
     rows = json.loads(capsys.readouterr().out)
-    assert isinstance(rows, list) and len(rows) == len(lab.DEFAULT_ROWS)
+    assert isinstance(rows, list) and len(rows) == len(DEFAULT_ROWS)
     for row in rows:
         assert REQUIRED_KEYS <= set(row)
         assert isinstance(row["params"], dict)
@@ -160,16 +160,16 @@ def test_cli_usage_errors(capsys, argv, message):
 
 def test_library_usage_error_type():
     with pytest.raises(UsageError, match="valid exercises"):
-        lab.evaluate("cap")
+        evaluate("cap")
     with pytest.raises(UsageError, match="valid parameters: r"):
-        lab.evaluate("sphere_area", {"radius": 2})
-    assert lab.parse_params(["theta0=2pi/4", "theta0=1e-3"], "spherical_cap_area") == {"theta0": 1e-3}
-    assert lab.parse_params(["theta0=2pi/4"], "spherical_cap_area")["theta0"] == pytest.approx(math.pi / 2)
+        evaluate("sphere_area", {"radius": 2})
+    assert parse_params(["theta0=2pi/4", "theta0=1e-3"], "spherical_cap_area") == {"theta0": 1e-3}
+    assert parse_params(["theta0=2pi/4"], "spherical_cap_area")["theta0"] == pytest.approx(math.pi / 2)
 
 
 def test_cli_reports_disagreement_with_exit_1(monkeypatch, capsys):
-    ex = lab.EXERCISES["sphere_area"]
-    monkeypatch.setitem(lab.EXERCISES, "sphere_area",
+    ex = EXERCISES["sphere_area"]
+    monkeypatch.setitem(EXERCISES, "sphere_area",
                         replace(ex, closed_form=lambda r: 4.1 * math.pi * r * r))
     assert run(["lab", "sphere_area"]) == 1
     captured = capsys.readouterr()
@@ -177,11 +177,11 @@ def test_cli_reports_disagreement_with_exit_1(monkeypatch, capsys):
 
 
 def test_lab_imports_no_heavy_modules():
-    code = ("import sys, pipeline.cli, pipeline.lab\n"
+    code = ("import sys, sunshade.cli, sunshade.app.lab\n"
             "heavy = [m for m in ('rawpy', 'OpenImageIO', 'colour', 'skimage', 'matplotlib', 'scipy')"
             " if m in sys.modules]\n"
             "print(heavy)\n"
-            "pipeline.cli.run(['lab', 'sphere_area'])\n"
+            "sunshade.cli.run(['lab', 'sphere_area'])\n"
             "print([m for m in ('rawpy', 'OpenImageIO', 'colour', 'skimage', 'matplotlib')"
             " if m in sys.modules])\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

@@ -1,4 +1,4 @@
-"""pipeline.ndi against the scipy / scikit-image functions it replaces.
+"""sunshade.image.ndi against the scipy / scikit-image functions it replaces.
 
 Every primitive is compared with the original on random and structured
 inputs: exact equality for the boolean and integer results, 1e-12 for the
@@ -18,7 +18,7 @@ from skimage import filters as sfilters
 from skimage import measure as smeasure
 from skimage import morphology as smorph
 
-from pipeline import ndi
+from sunshade.image import ndi
 
 RNG_SEED = 20240611
 
@@ -54,7 +54,7 @@ def _random_masks():
 # --------------------------------------------------------------------------- import
 
 def test_import_loads_neither_scipy_nor_skimage():
-    code = ("import sys, pipeline.ndi; "
+    code = ("import sys, sunshade.image.ndi; "
             "bad = [m for m in sys.modules if m.startswith(('scipy', 'skimage'))]; "
             "assert not bad, bad")
     subprocess.run([sys.executable, "-c", code], check=True)

@@ -21,9 +21,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipeline.config import Settings
-from pipeline.errors import RegionError, UsageError
-from pipeline.plan import HEAVY_MODULES, make_plan
+from sunshade.app.config import Settings
+from sunshade.app.plan import HEAVY_MODULES, make_plan
+from sunshade.errors import RegionError, UsageError
+from sunshade.image.blocks import raw_rejection
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -33,9 +34,9 @@ Y_ROW = M[1]
 
 
 def raw_image(mosaic, *, black=1024.0, white=16383.0, pattern=((0, 1), (1, 2)), name="x.dng"):
-    """A decoded RAW :class:`pipeline.decode.Image` around a given mosaic."""
-    from pipeline.decode import Image
-    from pipeline.exposure import Exposure
+    """A decoded RAW :class:`Image` around a given mosaic."""
+    from sunshade.image.exposure import Exposure
+    from sunshade.io.decode import Image
 
     pat = np.asarray(pattern, dtype=np.int8)
     p = pat.shape[0]
@@ -48,7 +49,7 @@ def raw_image(mosaic, *, black=1024.0, white=16383.0, pattern=((0, 1), (1, 2)), 
 
 def reference_stats(img, *, clip_threshold=0.98, mask=None, block=None):
     """Independent float64 reference: per-sample Y of every usable superpixel, its mean and block sums."""
-    from pipeline.regions import block_size_for
+    from sunshade.image.regions import block_size_for
 
     p = img.unit
     hs, ws = img.height // p, img.width // p
@@ -122,7 +123,7 @@ def test_plan_single_raw_auto_segments_on_the_default_grid():
 
 
 def test_recommended_segment_scale_keeps_enough_cells():
-    from pipeline.plan import SEGMENT_MIN_CELLS, recommended_segment_scale
+    from sunshade.app.plan import SEGMENT_MIN_CELLS, recommended_segment_scale
 
     assert [recommended_segment_scale(w, h) for w, h in ((640, 480), (3000, 2000), (6000, 4000),
                                                           (12000, 8000), (24000, 16000))] == [1, 2, 4, 8, 8]
@@ -189,7 +190,7 @@ def test_unexpected_modules_reports_a_violation():
 # --------------------------------------------------------------------------- the plan, followed
 
 _RUNNER = ("import json, sys\n"
-           "from pipeline.cli import run\n"
+           "from sunshade.cli import run\n"
            "code = run(sys.argv[1:])\n"
            "sys.stdout.flush()\n"
            "print('@@MODULES@@' + json.dumps(sorted({m.split('.')[0] for m in sys.modules})), "
@@ -210,7 +211,7 @@ def run_cli(*argv, timeout=120):
 
 @pytest.fixture(scope="module")
 def scenes(tmp_path_factory):
-    import synthetic
+    from sunshade import synthetic
 
     out = tmp_path_factory.mktemp("perf")
     synthetic.make_pair(out / "pair", formats="dng,exr,jpeg", noise="low", seed=3, size=(256, 192))
@@ -232,7 +233,7 @@ def test_run_follows_the_plan(scenes, case):
     }[case]
     code, out, err, mods = run_cli(*argv)
     assert code == 0, err
-    from pipeline.config import merge_settings
+    from sunshade.app.config import merge_settings
 
     flags = {"sun_zenith": 20.0 if case == "raw-rois" else (0.0 if "--sun-zenith" in argv else None)}
     if case == "raw-rois":
@@ -243,9 +244,9 @@ def test_run_follows_the_plan(scenes, case):
                      requested=requested)
     assert plan.unexpected_modules(mods) == [], (plan.explain(), sorted(mods & set(HEAVY_MODULES)))
     # The plan is not vacuous: what it says is skipped includes the expensive libraries
-    # (colour-science, which a JPEG's sRGB decoding loads, imports matplotlib itself).
-    assert "skimage" in plan.modules_skipped
-    assert ("matplotlib" in plan.modules_skipped) == (case != "jpeg-pair")
+    # (a JPEG's sRGB decoding is numpy's, so colour-science and matplotlib stay out).
+    assert {"skimage", "matplotlib", "colour"} <= plan.modules_skipped
+    assert "colour" not in mods and "matplotlib" not in mods
     if case.startswith("raw"):
         assert "OpenImageIO" not in mods and "colour" not in mods
     if case == "exr-pair":
@@ -257,7 +258,7 @@ def test_run_follows_the_plan(scenes, case):
 
 
 def test_single_auto_follows_the_plan(scenes):
-    pytest.importorskip("pipeline.segment")
+    pytest.importorskip("sunshade.app.auto")
     code, out, err, mods = run_cli("solve", scenes / "single" / "frame.dng", "--json", "--sun-zenith", "0")
     assert code == 0, err
     plan = make_plan([scenes / "single" / "frame.dng"], Settings(), requested={"json"})
@@ -294,7 +295,7 @@ def test_start_up_imports_no_heavy_module(argv):
 @pytest.mark.parametrize("defect", ["none", "clipped", "floor", "mask"])
 def test_integer_statistics_equal_the_float64_reference(pattern, defect):
     """Bound: 1e-12 relative for the mean, the RGB means and every bootstrap block sum."""
-    from pipeline.regions import measure
+    from sunshade.image.regions import measure
 
     rng = np.random.default_rng(7)
     p = len(pattern)
@@ -318,7 +319,7 @@ def test_integer_statistics_equal_the_float64_reference(pattern, defect):
 
 
 def test_roi_statistics_ignore_everything_outside_the_roi():
-    from pipeline.regions import measure
+    from sunshade.image.regions import measure
 
     mos = np.zeros((200, 300), dtype=np.uint16)  # floor everywhere ...
     mos[40:120, 60:200] = 3000  # ... but a clean patch
@@ -337,7 +338,7 @@ def test_dark_shadow_a_few_dn_above_black_is_unbiased():
     Bound: the mean is within 5 standard errors of 2 DN (negative values kept), while
     clipping at black would bias it by E[max(X, 0)] − μ = 0.45 DN (checked to 0.02 DN).
     """
-    from pipeline.regions import measure
+    from sunshade.image.regions import measure
 
     rng = np.random.default_rng(11)
     h, w = 1000, 1000
@@ -363,7 +364,7 @@ def test_dark_shadow_a_few_dn_above_black_is_unbiased():
 
 
 def test_negative_mean_is_kept_not_clipped():
-    from pipeline.regions import measure
+    from sunshade.image.regions import measure
 
     mos = np.full((64, 64), 1020, dtype=np.uint16)  # 4 DN below black 1024
     r = measure(raw_image(mos), name="shadow")
@@ -372,7 +373,7 @@ def test_negative_mean_is_kept_not_clipped():
 
 def test_near_saturated_region_counts_its_clipped_samples():
     """Sites at 97.9 % of the range are used, at 98 % are clipped; > 2 % clipped fails."""
-    from pipeline.regions import measure
+    from sunshade.image.regions import measure
 
     black, white = 512.0, 16383.0
     thr = black + 0.98 * (white - black)
@@ -389,7 +390,7 @@ def test_near_saturated_region_counts_its_clipped_samples():
 def test_sums_do_not_overflow_16_32_bit_or_float32():
     """36 M sites at 65534 DN: the frame's sum (2.4e12) overflows uint32 and float32's 24-bit
     mantissa; the statistics must be exact (bound 1e-15 relative)."""
-    from pipeline.regions import measure
+    from sunshade.image.regions import measure
 
     mos = np.full((6000, 6000), 65534, dtype=np.uint16)
     img = raw_image(mos, black=0.0, white=65535.0)
@@ -405,8 +406,8 @@ def test_sums_do_not_overflow_16_32_bit_or_float32():
 
 def _stats(name, mean, blocks=400, rel_noise=1e-3, seed=0):
     """RegionStats with a given mean luminance and per-block scatter."""
-    from pipeline.exposure import Exposure
-    from pipeline.regions import RegionStats
+    from sunshade.image.exposure import Exposure
+    from sunshade.image.regions import RegionStats
 
     rng = np.random.default_rng(seed)
     counts = np.full(blocks, 100.0)
@@ -421,8 +422,8 @@ def _stats(name, mean, blocks=400, rel_noise=1e-3, seed=0):
 def test_k_to_one_reports_an_absolute_interval_and_an_unresolved_sun():
     """k = 1 within noise: Ω's relative error is unbounded, so the answer is an absolute
     interval [0, hi] in sr with hi ≈ π (k_hi − 1) / ρ, and the sun is flagged unresolved."""
-    from pipeline.radiometry import sun_solid_angle
-    from pipeline.sun import SunParams, infer
+    from sunshade.app.sun import SunParams, infer
+    from sunshade.physics.radiometry import sun_solid_angle
 
     lit, shadow = _stats("lit", 1000.0, seed=1), _stats("shadow", 1000.0, seed=2)
     res = infer(lit, shadow, SunParams(bootstrap=2000, seed=3))
@@ -436,8 +437,8 @@ def test_k_to_one_reports_an_absolute_interval_and_an_unresolved_sun():
 
 def test_k_very_large_tiny_sky_is_stable():
     """k = 1e4 (a shadow lit by a tiny sky): Ω = (k − 1) π / ρ to 1e-12, interval finite."""
-    from pipeline.regions import measure
-    from pipeline.sun import SunParams, infer
+    from sunshade.app.sun import SunParams, infer
+    from sunshade.image.regions import measure
 
     black = 1024
     lit = raw_image(np.full((400, 400), black + 12000, dtype=np.uint16), white=65535.0)
@@ -456,10 +457,9 @@ def test_float32_exr_input_accumulates_in_float64(tmp_path):
     """float32 EXR values of 1e33: a float32 sum over the frame overflows to inf; the region
     mean must equal the float64 mean of the file's values (bound 1e-12 relative)."""
     pytest.importorskip("OpenImageIO")
-    from synthetic import writers
-
-    from pipeline.decode import read_image
-    from pipeline.regions import measure
+    from sunshade.image.regions import measure
+    from sunshade.io.decode import read_image
+    from sunshade.synthetic import writers
 
     rng = np.random.default_rng(5)
     rgb = (1e33 * (1 + rng.random((600, 800, 3)))).astype(np.float32)
@@ -479,7 +479,7 @@ def test_decoded_mosaic_is_read_in_place(scenes):
     """No copy of raw_image_visible: the mosaic is LibRaw's buffer, kept alive by its base."""
     import gc
 
-    from pipeline.decode import read_image
+    from sunshade.io.decode import read_image
 
     img = read_image(scenes / "pair" / "lit.dng")
     assert not img.mosaic.flags.owndata
@@ -494,7 +494,7 @@ def test_decoded_mosaic_is_read_in_place(scenes):
 @pytest.mark.parametrize("b", [1, 3, 4, 16, 17, 150])
 def test_site_block_sums_are_exact_near_full_scale(p, b):
     """The BLAS product that sums the interleaved sites is exact, in float32 (b <= 16) and float64."""
-    from pipeline.regions import _site_block_sums
+    from sunshade.image.blocks import site_block_sums
 
     rng = np.random.default_rng(b * 10 + p)
     m = rng.integers(60000, 65536, size=(p * 37 + 1, p * 53 + 3)).astype(np.uint16)
@@ -506,14 +506,14 @@ def test_site_block_sums_are_exact_near_full_scale(p, b):
             for bi in range(ref.shape[0]):
                 for bj in range(ref.shape[1]):
                     ref[bi, bj, i, j] = site[bi * b:(bi + 1) * b, bj * b:(bj + 1) * b].sum()
-    out = _site_block_sums(m, p, b)
+    out = site_block_sums(m, p, b)
     assert out.dtype == np.int64
     np.testing.assert_array_equal(out, ref)
 
 
 def test_percentile_by_partition_equals_numpy_bit_for_bit():
     """sun._percentile replaces np.percentile (whose np.unique imports numpy.ma) exactly."""
-    from pipeline.sun import _percentile
+    from sunshade.app.sun import _percentile
 
     rng = np.random.default_rng(0)
     for n in [*range(1, 40), 1999, 2000, 2001]:
@@ -526,7 +526,7 @@ def test_percentile_by_partition_equals_numpy_bit_for_bit():
 def test_student_t_quantile_equals_scipy():
     """segment.student_t_quantile (stdlib) against scipy.special.stdtrit: 1e-12 relative."""
     special = pytest.importorskip("scipy.special")
-    from pipeline.segment import student_t_quantile
+    from sunshade.image.segment.stats import student_t_quantile
 
     for df in [*range(1, 40), 99, 100, 399, 400, 1001]:
         for q in (0.6, 0.9, 0.95, 0.975, 0.995, 0.9995, 0.025):
@@ -540,15 +540,14 @@ def test_student_t_quantile_equals_scipy():
 def test_black_level_zero_counts_zeros_without_masks(with_mask):
     """A black level of 0 (GoPro): zeros are kept and counted; the count-only path gives the
     same statistics and at-floor count as the per-sample masks."""
-    from pipeline import regions
-    from pipeline.regions import measure
+    from sunshade.image.regions import measure
 
     rng = np.random.default_rng(11)
     mos = rng.poisson(3.0, size=(400, 600)).astype(np.uint16)  # many zeros, nothing clipped
     img = raw_image(mos, black=0.0, white=4095.0)
     mask = (rng.random((200, 300)) > 0.3) if with_mask else None
     r = measure(img, name="shadow", mask=mask)
-    clipped, floor, at_floor = regions._raw_rejection(img, mos, 0.98)
+    clipped, floor, at_floor = raw_rejection(img, mos, 0.98)
     inside = np.ones((200, 300), dtype=bool) if mask is None else mask
     assert not clipped.any() and not floor.any()
     assert r.at_floor == int((at_floor & inside).sum()) > 0.01 * r.n_used
@@ -561,13 +560,12 @@ def test_black_level_zero_counts_zeros_without_masks(with_mask):
 @pytest.mark.parametrize("black", [((1024, 1000), (1030, 0)), ((0, 0), (0, 0)), ((64, 64), (64, 64))])
 def test_rejection_masks_equal_the_per_site_reference(black):
     """Chunked, threaded per-sample max/min masks == the per-site comparisons (any black per site)."""
-    from pipeline import regions
 
     rng = np.random.default_rng(2)
     mos = rng.integers(0, 16384, size=(2400, 2200)).astype(np.uint16)  # > 4 M values: two threads
     mos[rng.random(mos.shape) < 0.01] = 0
     img = raw_image(mos, black=np.asarray(black, dtype=float), white=16383.0)
-    got = regions._raw_rejection(img, mos, 0.9)
+    got = raw_rejection(img, mos, 0.9)
     hs, ws = 1200, 1100
     ref = [np.zeros((hs, ws), dtype=bool) for _ in range(3)]
     for i in range(2):

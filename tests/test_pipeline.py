@@ -8,11 +8,11 @@ import json
 import numpy as np
 import pytest
 
-import synthetic
-from pipeline import cli
-from pipeline.config import Settings
-from pipeline.report import JSON_KEYS, solution_to_dict
-from pipeline.solve import solve
+from sunshade import synthetic
+from sunshade import cli
+from sunshade.app.config import Settings
+from sunshade.app.result import JSON_KEYS, solution_to_dict
+from sunshade.app.solve import solve
 
 SMALL = (128, 96)
 
@@ -237,7 +237,7 @@ def test_no_direct_sun_through_the_cli_is_exit_6_with_the_result_printed(tmp_pat
 
 
 def test_colours_reach_the_plot_text(tmp_path):
-    from pipeline.plot import summary_lines
+    from sunshade.report.plots import summary_lines
 
     synthetic.make_pair(tmp_path, seed=1, size=SMALL, noise="low", sun_cct_k=5200.0, sky_cct_k=14000.0)
     sol = _solve(tmp_path, colour=True)

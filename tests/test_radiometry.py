@@ -1,4 +1,4 @@
-"""Closed forms of pipeline.radiometry: reference values, edges, dtypes, NaN, stability vs mpmath."""
+"""Closed forms of sunshade.physics.radiometry: reference values, edges, dtypes, NaN, stability vs mpmath."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import pipeline.integrate
-import pipeline.radiometry as rm
+import sunshade.physics.integrate as qi
+import sunshade.physics.radiometry as rm
 
 PI = np.pi
 ULP_BOUND = 8  # the issue's bound, float64 and float32 alike
@@ -364,44 +364,44 @@ def test_sampled_lambertian_flux():
 # --------------------------------------------------------------------------
 
 def test_integrator_reproduces_known_integrals():
-    r = rm.integrate_hemisphere(lambda t, p: 1 + 2 * np.cos(t))
+    r = qi.integrate_hemisphere(lambda t, p: 1 + 2 * np.cos(t))
     assert r.value == pytest.approx(PI + 4 * PI / 3, rel=1e-12)
     assert r.method == "quadrature" and r.error < 1e-9 and r.n_evaluations > 0
-    r = rm.integrate_sphere(lambda t, p: np.cos(p) ** 2 * np.cos(t) ** 2)
+    r = qi.integrate_sphere(lambda t, p: np.cos(p) ** 2 * np.cos(t) ** 2)
     assert r.value == pytest.approx(2 * PI / 3, rel=1e-12)  # (2/3) * pi
-    r = rm.integrate_hemisphere(lambda t, p: np.ones_like(t), weight="none")
+    r = qi.integrate_hemisphere(lambda t, p: np.ones_like(t), weight="none")
     assert r.value == pytest.approx(2 * PI, rel=1e-13)
 
 
 def test_integrator_tilted_receiver_under_uniform_sky():
     # Sky view factor of a plane tilted by beta: (1 + cos beta) / 2.
     beta = 0.7
-    r = rm.integrate_hemisphere(lambda t, p: np.ones_like(t), normal=(beta, 0.3), rtol=1e-8)
+    r = qi.integrate_hemisphere(lambda t, p: np.ones_like(t), normal=(beta, 0.3), rtol=1e-8)
     assert r.value == pytest.approx(PI * (1 + math.cos(beta)) / 2, rel=1e-7)
 
 
 def test_integrator_vector_valued_and_callable_weight():
     def spectral(t, p):
         return np.stack([np.ones_like(t), np.cos(t)], axis=-1)
-    r = rm.integrate_hemisphere(spectral)
+    r = qi.integrate_hemisphere(spectral)
     np.testing.assert_allclose(r.value, [PI, 2 * PI / 3], rtol=1e-12)
-    q = rm.integrate_hemisphere(spectral, method="qmc")
+    q = qi.integrate_hemisphere(spectral, method="qmc")
     assert np.all(np.abs(q.value - [PI, 2 * PI / 3]) <= 4 * q.error)
-    w = rm.integrate_hemisphere(lambda t, p: np.ones_like(t), weight=lambda t, p: np.cos(t) ** 2)
+    w = qi.integrate_hemisphere(lambda t, p: np.ones_like(t), weight=lambda t, p: np.cos(t) ** 2)
     assert w.value == pytest.approx(2 * PI / 3, rel=1e-12)
 
 
 def test_integrator_breaks_for_discontinuities():
     edge = 0.3
     f = lambda t, p: (t <= edge).astype(float)  # noqa: E731
-    r = rm.integrate_sphere(f, zenith_breaks=(edge,))
+    r = qi.integrate_sphere(f, zenith_breaks=(edge,))
     assert r.value == pytest.approx(2 * PI * (1 - math.cos(edge)), rel=1e-12)
 
 
 def test_integrator_qmc_standard_error_is_honest():
     f = lambda t, p: np.exp(-t) * (1 + np.cos(p))  # noqa: E731
-    exact = rm.integrate_hemisphere(f).value
-    errs = [(rm.integrate_hemisphere(f, method="qmc", seed=s, n=1024, replicates=8))
+    exact = qi.integrate_hemisphere(f).value
+    errs = [(qi.integrate_hemisphere(f, method="qmc", seed=s, n=1024, replicates=8))
             for s in range(5)]
     z = [abs(e.value - exact) / e.error for e in errs]
     assert max(z) < 5 and all(e.error > 0 for e in errs)
@@ -417,10 +417,10 @@ def test_integrator_qmc_standard_error_is_honest():
 ])
 def test_integrator_rejects_bad_options(kwargs, match):
     with pytest.raises(ValueError, match=match):
-        rm.integrate_sphere(lambda t, p: np.ones_like(t), **kwargs)
+        qi.integrate_sphere(lambda t, p: np.ones_like(t), **kwargs)
 
 
 def test_doctests():
-    for module in (rm, pipeline.integrate):
+    for module in (rm, qi):
         result = doctest.testmod(module, optionflags=doctest.ELLIPSIS)
         assert result.attempted > 0 and result.failed == 0, module.__name__

@@ -1,6 +1,6 @@
-"""Automatic lit/shadow regions (pipeline.segment) and the picture (pipeline.plot).
+"""Automatic lit/shadow regions (sunshade.app.auto) and the picture (sunshade.report.plots).
 
-Most scenes are rendered in memory (synthetic.scene.render_single) and wrapped
+Most scenes are rendered in memory (sunshade.synthetic.scene.render_single) and wrapped
 as a decoded RAW image, so a hundred scenes cost no file I/O; the CLI and the
 file formats are exercised through real files written by synthetic.make_single.
 """
@@ -15,8 +15,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipeline.config import Settings
-from pipeline.errors import RegionError, UsageError
+from sunshade.app.auto import _global_ratio, solve_auto
+from sunshade.app.config import Settings
+from sunshade.errors import RegionError, UsageError
+from sunshade.image.segment.bands import albedo_trend, paired_bands
+from sunshade.image.segment.core import segment
+from sunshade.image.segment.edges import edt_near_edges
+from sunshade.image.segment.stats import bootstrap_pairs, ratio_replicates
 
 ROOT = Path(__file__).resolve().parent.parent
 SAMPLES = ROOT.parent / "shared" / "samples"
@@ -25,9 +30,9 @@ SAMPLES = ROOT.parent / "shared" / "samples"
 # --------------------------------------------------------------------------- helpers
 
 def _as_image(mosaic, camera, exposure, name="scene.dng"):
-    """A decoded-RAW :class:`pipeline.decode.Image` of a synthetic mosaic."""
-    from pipeline.decode import Image
-    from pipeline.exposure import Exposure
+    """A decoded-RAW :class:`Image` of a synthetic mosaic."""
+    from sunshade.image.exposure import Exposure
+    from sunshade.io.decode import Image
 
     return Image(path=Path(name), kind="raw", format="dng", width=mosaic.shape[1], height=mosaic.shape[0],
                  unit=2, camera_to_xyz=np.linalg.inv(camera.matrix), matrix_source="synthetic",
@@ -39,8 +44,8 @@ def _as_image(mosaic, camera, exposure, name="scene.dng"):
 
 def _scene(seed, *, bits=14, noise="low", iso=100.0, camera="canon-eos-5d-mark-ii", **params):
     """(image, render) of one single-frame scene; the exposure keeps the DN level fixed across ISO."""
-    from synthetic.camera import Exposure, get_camera
-    from synthetic.scene import SceneParams, render_single
+    from sunshade.synthetic.camera import Exposure, get_camera
+    from sunshade.synthetic.scene import SceneParams, render_single
 
     cam = get_camera(camera).with_options(bits=bits)
     exp = Exposure(exposure_time_s=(1 / 500) * 100 / iso, f_number=8.0, iso=iso)
@@ -54,16 +59,15 @@ def _omega(k, truth):
 
 
 def _pairs(img, **opts):
-    from pipeline import segment
 
-    seg, smp = segment.segment(img, **opts)
-    return seg, smp, segment.paired_bands(seg, smp, img.camera_to_xyz)
+    seg, smp = segment(img, **opts)
+    return seg, smp, paired_bands(seg, smp, img.camera_to_xyz)
 
 
 @pytest.fixture(scope="module")
 def single_dng(tmp_path_factory):
     """One low-noise single frame on disk (DNG, EXR, TIFF, JPEG) with its truth."""
-    import synthetic
+    from sunshade import synthetic
 
     out = tmp_path_factory.mktemp("single")
     truth = synthetic.make_single(out, formats=("dng", "exr", "tiff", "jpeg"), seed=5, noise="low",
@@ -113,15 +117,14 @@ def test_measured_penumbra_width_follows_the_disc_profile():
 
 
 def test_paired_bands_beat_global_means_under_an_albedo_gradient():
-    from pipeline import segment
 
     img, res = _scene(7, occluder="edge", size=(640, 480), albedo_gradient=0.6, texture_amplitude=0.02,
                       penumbra_px=4)
     seg, smp, pairs = _pairs(img)
     k_true = res.truth["ratio_lit_shadow"]
     paired = pairs.ratio / k_true - 1
-    global_ = segment._global_ratio(seg, smp, img.camera_to_xyz) / k_true - 1
-    plain = segment.paired_bands(seg, smp, img.camera_to_xyz, detrend=False).ratio / k_true - 1
+    global_ = _global_ratio(seg, smp, img.camera_to_xyz) / k_true - 1
+    plain = paired_bands(seg, smp, img.camera_to_xyz, detrend=False).ratio / k_true - 1
     assert abs(paired) < 0.02, paired
     assert abs(plain) < 0.03, plain
     assert abs(global_) > 10 * abs(paired), (paired, global_)
@@ -130,15 +133,14 @@ def test_paired_bands_beat_global_means_under_an_albedo_gradient():
 def test_darker_material_is_not_read_as_darker_shadow():
     img, res = _scene(11, occluder="blob", size=(640, 480), patch_albedo_factor=0.5, texture_amplitude=0.02)
     seg, smp, pairs = _pairs(img)
-    from pipeline import segment
 
     k_true = res.truth["ratio_lit_shadow"]
     assert abs(pairs.ratio / k_true - 1) < 0.02
-    assert abs(segment._global_ratio(seg, smp, img.camera_to_xyz) / k_true - 1) > 0.03
+    assert abs(_global_ratio(seg, smp, img.camera_to_xyz) / k_true - 1) > 0.03
 
 
 def test_coarse_segmentation_scale_measures_on_cells():
-    from pipeline.luminance import samples
+    from sunshade.image.samples import samples
 
     img, res = _scene(3, occluder="blob", size=(640, 480), texture_amplitude=0.02)
     k_true = res.truth["ratio_lit_shadow"]
@@ -177,8 +179,8 @@ def test_masks_match_the_known_shadow_map_away_from_the_penumbra(occluder, penum
 # --------------------------------------------------------------------------- failures
 
 def _pair_frames(seed=0):
-    from synthetic.camera import get_camera
-    from synthetic.scene import SceneParams, render_pair
+    from sunshade.synthetic.camera import get_camera
+    from sunshade.synthetic.scene import SceneParams, render_pair
 
     cam = get_camera("canon-eos-5d-mark-ii")
     res = render_pair(SceneParams(size=(320, 240), albedo_gradient=0.3), cam, seed, noise="low")
@@ -188,12 +190,11 @@ def _pair_frames(seed=0):
 
 @pytest.mark.parametrize("which", ["lit", "shadow"])
 def test_frames_without_a_shadow_edge_fail_clearly(which):
-    from pipeline import segment
 
     lit, shadow = _pair_frames()
     img = lit if which == "lit" else shadow
     with pytest.raises(RegionError) as info:
-        segment.segment(img)
+        segment(img)
     msg = str(info.value)
     assert msg.startswith(f"all_{which}.dng: no shadow found automatically")
     assert "all lit or all shadow" in msg and "--lit-roi" in msg
@@ -201,27 +202,24 @@ def test_frames_without_a_shadow_edge_fail_clearly(which):
 
 
 def test_shadow_too_small_for_the_margin_fails_clearly():
-    from pipeline import segment
 
     img, _ = _scene(4, occluder="pole", size=(320, 240), penumbra_px=2)
     with pytest.raises(RegionError, match="too small or too thin for the margin"):
-        segment.segment(img, penumbra_margin_px=60)
+        segment(img, penumbra_margin_px=60)
 
 
 def test_bad_segmentation_options_are_usage_errors():
-    from pipeline import segment
 
     img, _ = _scene(4, occluder="blob", size=(320, 240))
     with pytest.raises(UsageError, match="segment scale must be an integer >= 1"):
-        segment.segment(img, scale=0)
+        segment(img, scale=0)
     with pytest.raises(UsageError, match="choose a smaller --segment-scale"):
-        segment.segment(img, scale=64)
+        segment(img, scale=64)
     with pytest.raises(UsageError, match="penumbra margin must be >= 0"):
-        segment.segment(img, penumbra_margin_px=-1)
+        segment(img, penumbra_margin_px=-1)
 
 
 def test_rejections_are_counted():
-    from pipeline import segment
 
     img, _ = _scene(9, occluder="blob", size=(480, 360), texture_amplitude=0.02)
     m = img.mosaic.copy()
@@ -229,7 +227,7 @@ def test_rejections_are_counted():
     m[20:36, 20:36] = np.minimum(m[20:36, 20:36].astype(np.int64) * 6, 15600).astype(np.uint16)
     m[300:312, 400:412] = 15600
     img.mosaic = m
-    seg, _ = segment.segment(img)
+    seg, _ = segment(img)
     ex = seg.excluded
     assert ex["specular"] > 0 and ex["border"] > 0 and ex["penumbra"] > 0
     rim = int(np.ceil(seg.border_px / seg.unit))
@@ -245,7 +243,6 @@ def test_rejections_are_counted():
 def test_interval_coverage_is_calibrated():
     """160 small noisy scenes (ISO 400-6400): the 95 % interval of k (hence of Omega, a
     monotonic function of k) covers the truth 90-99 % of the time."""
-    from pipeline import segment
 
     hits, n = 0, 0
     for seed in range(160):
@@ -255,7 +252,7 @@ def test_interval_coverage_is_calibrated():
                           texture_amplitude=0.02, penumbra_px=(2, 6, 12)[seed % 3],
                           albedo_gradient=0.2)
         seg, smp, pairs = _pairs(img)
-        boot, _ = segment.ratio_replicates(seg, smp, img.camera_to_xyz, pairs, 300,
+        boot, _ = ratio_replicates(seg, smp, img.camera_to_xyz, pairs, 300,
                                            np.random.default_rng(seed))
         lo, hi = np.percentile(boot, [2.5, 97.5])
         hits += bool(lo <= res.truth["ratio_lit_shadow"] <= hi)
@@ -266,11 +263,10 @@ def test_interval_coverage_is_calibrated():
 
 
 def test_solve_auto_reports_data_and_rho_intervals(single_dng):
-    from pipeline import segment
 
     out, truth = single_dng
     st = Settings(bootstrap=400, sun_sky_ratio_sigma=0.2)
-    sol = segment.solve_auto(out / "frame.dng", st, truth=truth)
+    sol = solve_auto(out / "frame.dng", st, truth=truth)
     s = sol.sun
     assert s.sun_solid_angle_ci_sr[0] < s.sun_solid_angle_sr < s.sun_solid_angle_ci_sr[1]
     lo_r, hi_r = s.sun_solid_angle_ci_rho_sr
@@ -290,25 +286,23 @@ def test_solve_auto_reports_data_and_rho_intervals(single_dng):
 
 
 def test_texture_correlated_between_pairs_widens_the_interval():
-    from pipeline import segment
 
     factors = {}
     for tex in (0.0, 0.12):
         img, _ = _scene(23, occluder="blob", size=(480, 360), texture_amplitude=tex)
         seg, smp, pairs = _pairs(img)
-        _, info = segment.ratio_replicates(seg, smp, img.camera_to_xyz, pairs, 300, np.random.default_rng(0))
+        _, info = ratio_replicates(seg, smp, img.camera_to_xyz, pairs, 300, np.random.default_rng(0))
         factors[tex] = info["inflation"]
     assert factors[0.0] < 1.15 and factors[0.12] > 1.5, factors
 
 
 def test_noisier_scene_gives_a_wider_interval():
-    from pipeline import segment
 
     widths = []
     for iso in (100, 6400):
         img, _ = _scene(21, occluder="blob", noise="iso", iso=iso, size=(480, 360), texture_amplitude=0.02)
         _, _, pairs = _pairs(img)
-        b = segment.bootstrap_pairs(pairs, 400, np.random.default_rng(0))
+        b = bootstrap_pairs(pairs, 400, np.random.default_rng(0))
         widths.append(np.subtract(*np.percentile(b, [97.5, 2.5])) / pairs.ratio)
     assert widths[1] > 2 * widths[0], widths
 
@@ -318,7 +312,7 @@ def test_noisier_scene_gives_a_wider_interval():
 def test_cli_single_frame_plot_masks_and_json(single_dng, tmp_path, capsys):
     import matplotlib.image as mpimg
 
-    from pipeline.cli import run
+    from sunshade.cli import run
 
     out, truth = single_dng
     png = tmp_path / "out.png"
@@ -348,10 +342,9 @@ def test_cli_single_frame_plot_masks_and_json(single_dng, tmp_path, capsys):
 
 @pytest.mark.parametrize("fmt,tol", [("exr", 0.02), ("tif", 0.02), ("jpg", 0.15)])
 def test_every_input_format_works(single_dng, fmt, tol):
-    from pipeline import segment
 
     out, truth = single_dng
-    sol = segment.solve_auto(out / f"frame.{fmt}", Settings(bootstrap=200), truth=truth)
+    sol = solve_auto(out / f"frame.{fmt}", Settings(bootstrap=200), truth=truth)
     assert abs(sol.truth["sun_solid_angle_error_percent"]) < 100 * tol
     assert sol.kinds[0] == ("display" if fmt == "jpg" else "linear")
     if fmt == "jpg":
@@ -359,9 +352,9 @@ def test_every_input_format_works(single_dng, fmt, tol):
 
 
 def test_pair_with_auto_regions_and_its_plot(tmp_path):
-    import synthetic
-    from pipeline.plot import plot_solution
-    from pipeline.solve import solve
+    from sunshade import synthetic
+    from sunshade.app.solve import solve
+    from sunshade.report.plots import plot_solution
 
     truth = synthetic.make_pair(tmp_path, seed=2, noise="low", size=(320, 240))
     sol = solve(tmp_path / "lit.dng", tmp_path / "shadow.dng", Settings(auto_regions=True, bootstrap=200),
@@ -374,9 +367,9 @@ def test_pair_with_auto_regions_and_its_plot(tmp_path):
 
 
 def test_plot_of_an_roi_solution(single_dng, tmp_path):
-    from pipeline.plot import plot_solution
-    from pipeline.segment import save_masks
-    from pipeline.solve import solve
+    from sunshade.app.solve import solve
+    from sunshade.report.masks import save_masks
+    from sunshade.report.plots import plot_solution
 
     out, _ = single_dng
     sol = solve(out / "frame.dng", None, Settings(lit_roi=(10, 10, 100, 80), shadow_roi=(300, 220, 40, 40),
@@ -390,7 +383,7 @@ def test_plot_of_an_roi_solution(single_dng, tmp_path):
 
 
 def test_heavy_imports_stay_lazy():
-    code = ("import sys, pipeline.segment, pipeline.plot, pipeline.cli; "
+    code = ("import sys, sunshade.app.auto, sunshade.report.plots, sunshade.cli; "
             "print(sorted(m for m in sys.modules if m.split('.')[0] in "
             "('skimage', 'matplotlib', 'rawpy', 'OpenImageIO', 'colour') or m == 'scipy.ndimage'))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
@@ -402,11 +395,10 @@ def test_real_walkway_photo_is_measured_with_honest_warnings():
     p = SAMPLES / "gopro-hero6-walkway.dng"
     if not p.is_file():
         pytest.skip("../shared/samples/gopro-hero6-walkway.dng is not present")
-    from pipeline import segment
-    from pipeline.config import merge_settings
+    from sunshade.app.config import merge_settings
 
     # The EXIF clock is wrong (sun below the horizon), so the zenith is given as a flag.
-    sol = segment.solve_auto(p, merge_settings(flags={"sun_zenith": 30.0, "bootstrap": 200,
+    sol = solve_auto(p, merge_settings(flags={"sun_zenith": 30.0, "bootstrap": 200,
                                                       "segment_scale": 2}))
     seg = sol.extra["segmentation"]
     assert seg["class_contrast"] > 2 and seg["pairs"] >= 2
@@ -417,12 +409,11 @@ def test_real_walkway_photo_is_measured_with_honest_warnings():
 @pytest.mark.parametrize("scale", [1, 2])
 def test_albedo_trend_equals_least_squares_on_the_cells(scale):
     """The marginal-sum normal equations give the least-squares plane (to 1e-10)."""
-    from pipeline import segment
-    from pipeline.luminance import camera_to_luminance
+    from sunshade.image.colorimetry import camera_to_luminance
 
     img, _ = _scene(6, occluder="edge", size=(640, 480), texture_amplitude=0.05, albedo_gradient=0.6)
     seg, smp, _ = _pairs(img, scale=scale)
-    g = segment.albedo_trend(seg, smp, img.camera_to_xyz)
+    g = albedo_trend(seg, smp, img.camera_to_xyz)
     used = ~(smp.clipped | smp.floor | smp.nonfinite)
     y = camera_to_luminance(smp.rgb, np.asarray(img.camera_to_xyz, dtype=np.float32))
     rows, cols = np.nonzero((seg.lit_far | seg.shadow_far) & used & (y > 0))
@@ -437,7 +428,7 @@ def test_albedo_trend_equals_least_squares_on_the_cells(scale):
 @pytest.mark.parametrize("shape", ["blob", "stripe", "none", "all"])
 def test_edt_near_edges_equals_the_whole_frame_transform(shape):
     """The boundary-box transform gives the whole-grid distances, and valid nearest cells."""
-    from pipeline import ndi, segment
+    from sunshade.image import ndi
 
     rng = np.random.default_rng(5)
     yy, xx = np.mgrid[:300, :400]
@@ -448,7 +439,7 @@ def test_edt_near_edges_equals_the_whole_frame_transform(shape):
     if shape == "blob":
         mask &= rng.random(mask.shape) > 0.001  # specks far from the edge grow the box
     for unit, max_px in ((1.0, 20.0), (8.0, 136.0)):
-        d, idx = segment._edt_near_edges(mask, unit, max_px)
+        d, idx = edt_near_edges(mask, unit, max_px)
         ref, ref_idx = ndi.distance_transform(mask, sampling=unit, max_distance=max_px, return_indices=True)
         np.testing.assert_array_equal(d, ref)
         np.testing.assert_array_equal(idx[:, ~mask], ref_idx[:, ~mask])  # a False cell: itself
@@ -463,8 +454,8 @@ def test_edt_near_edges_equals_the_whole_frame_transform(shape):
 def test_clipped_fraction_is_of_samples_not_cells():
     """Sparse glints: a cell with one clipped sample is excluded whole, but the clipped
     fraction the refusal rule judges is of samples (0.4 % here, under the 2 % limit)."""
-    from pipeline.luminance import cell_samples
-    from pipeline.regions import measure_samples
+    from sunshade.image.regions import measure_samples
+    from sunshade.image.samples import cell_samples
 
     img, _ = _scene(3, occluder="blob", size=(640, 480))
     mos = img.mosaic.copy()

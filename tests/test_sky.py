@@ -14,14 +14,20 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import ROOT, sample
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pipeline import sky
-from pipeline.errors import EXIT_UNREADABLE, EXIT_USAGE, ConfigError, PhysicsError
-from pipeline.radiometry import true_sun_solid_angle
-
-from conftest import ROOT, sample
+from sunshade.app.sky import JSON_KEYS, cie_clear_sky_luminance, measure_panorama, measure_sky
+from sunshade.errors import EXIT_UNREADABLE, EXIT_USAGE, ConfigError, PhysicsError
+from sunshade.physics.radiometry import true_sun_solid_angle
+from sunshade.physics.skygrid import (
+    fisheye_grid,
+    latlong_band_edges,
+    latlong_cosine_weights,
+    latlong_grid,
+    latlong_solid_angles,
+)
 
 OMEGA_SUN = float(true_sun_solid_angle())
 
@@ -32,14 +38,14 @@ OMEGA_SUN = float(true_sun_solid_angle())
 @pytest.mark.parametrize("rows", [8, 9, 16, 17, 1024])
 def test_latlong_uniform_sky_is_exact(rows):
     h, w = rows, 2 * rows
-    om = sky.latlong_solid_angles(h, w)
-    up = sky.latlong_solid_angles(h, w, upper_only=True)
-    cw = sky.latlong_cosine_weights(h, w)
+    om = latlong_solid_angles(h, w)
+    up = latlong_solid_angles(h, w, upper_only=True)
+    cw = latlong_cosine_weights(h, w)
     assert om.sum() * w == pytest.approx(4 * np.pi, rel=1e-12, abs=0)
     assert up.sum() * w == pytest.approx(2 * np.pi, rel=1e-12, abs=0)
     assert cw.sum() * w == pytest.approx(np.pi, rel=1e-12, abs=0)
-    grid = sky.latlong_grid(h, w)
-    m = sky.measure_sky(np.full((h, w), 2.5), grid)
+    grid = latlong_grid(h, w)
+    m = measure_sky(np.full((h, w), 2.5), grid)
     assert not m.sun_found
     assert m.total_irradiance_horizontal == pytest.approx(2.5 * np.pi, rel=1e-12, abs=0)
     assert m.sky_mean_luminance == pytest.approx(2.5, rel=1e-12, abs=0)
@@ -49,10 +55,10 @@ def test_latlong_uniform_sky_is_exact(rows):
 @settings(max_examples=60, deadline=None)
 @given(h=st.integers(1, 20000), w=st.integers(1, 64))
 def test_any_resolution_is_exact(h, w):
-    assert sky.latlong_solid_angles(h, w).sum() * w == pytest.approx(4 * np.pi, rel=1e-12, abs=0)
-    assert sky.latlong_solid_angles(h, w, upper_only=True).sum() * w == pytest.approx(
+    assert latlong_solid_angles(h, w).sum() * w == pytest.approx(4 * np.pi, rel=1e-12, abs=0)
+    assert latlong_solid_angles(h, w, upper_only=True).sum() * w == pytest.approx(
         2 * np.pi, rel=1e-12, abs=0)
-    assert sky.latlong_cosine_weights(h, w).sum() * w == pytest.approx(np.pi, rel=1e-12, abs=0)
+    assert latlong_cosine_weights(h, w).sum() * w == pytest.approx(np.pi, rel=1e-12, abs=0)
 
 
 def test_endpoint_and_midpoint_grids_are_not_exact_at_16_rows():
@@ -64,7 +70,7 @@ def test_endpoint_and_midpoint_grids_are_not_exact_at_16_rows():
     # Midpoint rule: cos θ sin θ Δθ Δφ at the pixel centre.
     tc = (np.arange(h // 2) + 0.5) * np.pi / h
     midpoint = 2 * np.pi * np.sum(np.cos(tc) * np.sin(tc)) * np.pi / h
-    ours = sky.latlong_cosine_weights(h, 2 * h).sum() * 2 * h
+    ours = latlong_cosine_weights(h, 2 * h).sum() * 2 * h
     assert abs(endpoint / np.pi - 1) > 1e-3
     assert abs(midpoint / np.pi - 1) > 1e-3
     assert abs(ours / np.pi - 1) < 1e-13
@@ -72,7 +78,7 @@ def test_endpoint_and_midpoint_grids_are_not_exact_at_16_rows():
 
 def test_thin_bands_do_not_cancel():
     # Rows a millionth of a radian tall: the product form keeps full precision.
-    om = sky.latlong_solid_angles(3_000_000, 2)
+    om = latlong_solid_angles(3_000_000, 2)
     assert om[0] > 0 and np.all(np.isfinite(om))
     assert om.sum() * 2 == pytest.approx(4 * np.pi, rel=1e-11)
 
@@ -81,19 +87,19 @@ def test_thin_bands_do_not_cancel():
 def test_cosine_sky_flux_exact_and_irradiance_second_order(rows):
     """L = L0 cos θ stored as band averages: the flux πL0 is exact; E converges as h²."""
     L0 = 3.0
-    edges = sky.latlong_band_edges(rows)
+    edges = latlong_band_edges(rows)
     t, b = np.minimum(edges[:-1], np.pi / 2), np.minimum(edges[1:], np.pi / 2)
     with np.errstate(invalid="ignore", divide="ignore"):
         avg = np.where(b > t, L0 * 0.5 * (np.sin(b) ** 2 - np.sin(t) ** 2) / (np.cos(t) - np.cos(b)), 0.0)
     img = np.broadcast_to(avg[:, None], (rows, 2 * rows)).copy()
-    m = sky.measure_sky(img, sky.latlong_grid(rows, 2 * rows))
+    m = measure_sky(img, latlong_grid(rows, 2 * rows))
     assert m.sky_mean_luminance * 2 * np.pi == pytest.approx(np.pi * L0, rel=1e-12)
     err = m.total_irradiance_horizontal / (2 * np.pi * L0 / 3) - 1
     if rows < 1024:
         # The same image on a 4x finer grid (values repeated): the exact weights
         # of the sub-bands add up to the coarse ones, so the answer is unchanged.
         fine = np.repeat(np.repeat(img, 4, axis=0), 4, axis=1)
-        m4 = sky.measure_sky(fine, sky.latlong_grid(4 * rows, 8 * rows))
+        m4 = measure_sky(fine, latlong_grid(4 * rows, 8 * rows))
         assert m4.total_irradiance_horizontal == pytest.approx(m.total_irradiance_horizontal, rel=1e-12)
     assert abs(err) < 2.0 / rows ** 2
 
@@ -107,7 +113,7 @@ def _cie_reference(sun_zenith, sun_azimuth):
     def f(th, ph):
         d = np.array([math.sin(th) * math.sin(ph), math.sin(th) * math.cos(ph), math.cos(th)])
         g = math.acos(max(-1.0, min(1.0, float(d @ sd))))
-        return float(sky.cie_clear_sky_luminance(th, g, sun_zenith)) * math.cos(th) * math.sin(th)
+        return float(cie_clear_sky_luminance(th, g, sun_zenith)) * math.cos(th) * math.sin(th)
 
     val, _ = integrate.dblquad(f, sun_azimuth - math.pi, sun_azimuth + math.pi, 0, math.pi / 2,
                                epsabs=1e-11, epsrel=1e-11)
@@ -115,9 +121,9 @@ def _cie_reference(sun_zenith, sun_azimuth):
 
 
 def _cie_image(rows, sun_zenith, sd):
-    g = sky.latlong_grid(rows, 2 * rows)
+    g = latlong_grid(rows, 2 * rows)
     gamma = np.arccos(np.clip(g.directions @ sd, -1, 1))
-    return sky.cie_clear_sky_luminance(g.zenith, gamma, sun_zenith), g
+    return cie_clear_sky_luminance(g.zenith, gamma, sun_zenith), g
 
 
 @pytest.mark.slow
@@ -127,7 +133,7 @@ def test_cie_clear_sky_converges_at_second_order():
     errs = []
     for rows in (64, 256, 1024):
         img, g = _cie_image(rows, sz, sd)
-        m = sky.measure_sky(img, g, threshold=1e6)
+        m = measure_sky(img, g, threshold=1e6)
         errs.append(abs(m.total_irradiance_horizontal / ref - 1))
     assert errs[-1] < 1e-6
     assert errs[0] / errs[1] > 8 and errs[1] / errs[2] > 8
@@ -136,10 +142,10 @@ def test_cie_clear_sky_converges_at_second_order():
 @pytest.mark.parametrize("projection", ["equidistant", "equisolid", "stereographic"])
 @pytest.mark.parametrize("n", [63, 128])
 def test_fisheye_solid_angles(projection, n):
-    g = sky.fisheye_grid(n, n, projection=projection, fov_deg=180)
+    g = fisheye_grid(n, n, projection=projection, fov_deg=180)
     assert g.upper_solid_angle.sum() == pytest.approx(2 * np.pi, rel=3e-5)
     assert g.cosine_weight.sum() == pytest.approx(np.pi, rel=1e-6)
-    m = sky.measure_sky(np.ones((n, n)), g)
+    m = measure_sky(np.ones((n, n)), g)
     assert m.total_irradiance_horizontal == pytest.approx(np.pi, rel=1e-6)
     # Centre pixel looks at the zenith; the top edge of the circle at azimuth 0.
     assert g.zenith[n // 2, n // 2] < np.deg2rad(180 / n * 1.5)
@@ -148,9 +154,9 @@ def test_fisheye_solid_angles(projection, n):
 
 
 def test_fisheye_narrow_field_reports_coverage():
-    g = sky.fisheye_grid(64, 96, projection="equisolid", fov_deg=120)
+    g = fisheye_grid(64, 96, projection="equisolid", fov_deg=120)
     assert g.solid_angle.sum() == pytest.approx(2 * np.pi * (1 - math.cos(math.radians(60))), rel=3e-5)
-    m = sky.measure_sky(np.ones(g.shape), g)
+    m = measure_sky(np.ones(g.shape), g)
     assert m.hemisphere_coverage == pytest.approx(0.5, rel=1e-4)
     assert any("covers" in w for w in m.warnings)
 
@@ -160,13 +166,13 @@ def test_fisheye_narrow_field_reports_coverage():
 
 def _synthetic_panorama(rows=256, *, sun_zenith_deg=40.0, sun_azimuth_deg=120.0, omega=OMEGA_SUN,
                         sun_over_zenith=2e5, rotate_deg=0.0):
-    from synthetic.ibl import paint_sun
+    from sunshade.synthetic.ibl import paint_sun
 
     sz, saz = math.radians(sun_zenith_deg), math.radians(sun_azimuth_deg)
     sd = np.array([math.sin(sz) * math.sin(saz), math.sin(sz) * math.cos(saz), math.cos(sz)])
-    grid = sky.latlong_grid(rows, 2 * rows, rotate_deg=rotate_deg)
+    grid = latlong_grid(rows, 2 * rows, rotate_deg=rotate_deg)
     gamma = np.arccos(np.clip(grid.directions @ sd, -1, 1))
-    lum = sky.cie_clear_sky_luminance(grid.zenith, gamma, sz, zenith_luminance=1.0)
+    lum = cie_clear_sky_luminance(grid.zenith, gamma, sz, zenith_luminance=1.0)
     lum = np.where(grid.zenith < np.pi / 2, lum, 0.05)  # a dark ground below the horizon
     colour = np.array([0.8, 1.0, 1.3])
     rgb = lum[..., None] * colour / (colour @ _srgb_y())
@@ -178,14 +184,14 @@ def _synthetic_panorama(rows=256, *, sun_zenith_deg=40.0, sun_azimuth_deg=120.0,
 
 
 def _srgb_y():
-    from pipeline.decode import SRGB_TO_XYZ
+    from sunshade.image.colorimetry import SRGB_TO_XYZ
 
     return SRGB_TO_XYZ[1]
 
 
 def test_synthetic_sun_recovered():
     pano, sky_only, grid, l_sun = _synthetic_panorama()
-    m = sky.measure_sky(pano, grid, keep_arrays=True)
+    m = measure_sky(pano, grid, keep_arrays=True)
     assert m.sun_found and not m.sun_clipped
     pitch = 180 / grid.shape[0]
     assert m.sun_zenith_deg == pytest.approx(40.0, abs=pitch / 2)
@@ -213,7 +219,7 @@ def test_large_sun_apparent_solid_angle_is_an_upper_bound_that_tightens():
     excess = []
     for rows in (256, 512):
         pano, _, grid, l_sun = _synthetic_panorama(rows=rows, omega=omega, sun_over_zenith=1e4)
-        m = sky.measure_sky(pano, grid, threshold=100)
+        m = measure_sky(pano, grid, threshold=100)
         assert m.sun_apparent_solid_angle_sr >= omega
         assert m.sun_irradiance_normal == pytest.approx(l_sun * omega, rel=2e-3)
         excess.append(m.sun_apparent_solid_angle_sr - omega)
@@ -223,50 +229,50 @@ def test_large_sun_apparent_solid_angle_is_an_upper_bound_that_tightens():
 
 def test_sun_across_the_seam_and_rotation():
     pano, _, grid, _ = _synthetic_panorama(sun_azimuth_deg=180.0, rotate_deg=0.0)
-    m = sky.measure_sky(pano, grid)
+    m = measure_sky(pano, grid)
     assert m.sun_found
     assert min(abs(m.sun_azimuth_deg - 180.0), abs(m.sun_azimuth_deg + 180.0)) < 1.0
     # Rotating the azimuth origin moves the answer, not the pixels' meaning.
     pano2, _, grid2, _ = _synthetic_panorama(sun_azimuth_deg=200.0, rotate_deg=30.0)
-    m2 = sky.measure_sky(pano2, grid2)
+    m2 = measure_sky(pano2, grid2)
     assert m2.sun_azimuth_deg == pytest.approx(200.0, abs=1.0)
     assert m2.sun_centroid_px[0] == pytest.approx((200 - 30 + 180) / 360 * grid2.shape[1], abs=1.0)
 
 
 def test_clipped_sun_detected_and_filled():
     pano, _, grid, _ = _synthetic_panorama(sun_over_zenith=2e5)
-    truth = sky.measure_sky(pano, grid)
+    truth = measure_sky(pano, grid)
     peak = pano.max()
     clipped = np.minimum(pano, 0.02 * peak)
-    m = sky.measure_sky(clipped, grid)
+    m = measure_sky(clipped, grid)
     assert m.sun_clipped and any("flat top" in r for r in m.clip_reasons)
     assert m.sun_irradiance_horizontal < truth.sun_irradiance_horizontal
     assert any("measured-illuminance" in w for w in m.warnings)
-    filled = sky.measure_sky(clipped, grid, measured_illuminance=truth.total_irradiance_horizontal)
+    filled = measure_sky(clipped, grid, measured_illuminance=truth.total_irradiance_horizontal)
     assert filled.total_irradiance_horizontal == pytest.approx(truth.total_irradiance_horizontal, rel=1e-12)
     assert filled.sun_irradiance_horizontal == pytest.approx(truth.sun_irradiance_horizontal, rel=1e-9)
     assert filled.sun_fill_factor > 1
     with pytest.raises(PhysicsError, match="below what the panorama"):
-        sky.measure_sky(clipped, grid, measured_illuminance=1e-3 * truth.sky_irradiance_horizontal)
+        measure_sky(clipped, grid, measured_illuminance=1e-3 * truth.sky_irradiance_horizontal)
 
 
 def test_clip_at_format_maximum():
     pano, _, grid, _ = _synthetic_panorama()
     top = float(pano.max())
-    m = sky.measure_sky(pano, grid, format_max=top)
+    m = measure_sky(pano, grid, format_max=top)
     assert m.sun_clipped and any("file's maximum" in r for r in m.clip_reasons)
 
 
 def test_dark_panorama_is_a_physics_error():
     with pytest.raises(PhysicsError, match="black"):
-        sky.measure_sky(np.zeros((8, 16)), sky.latlong_grid(8, 16))
+        measure_sky(np.zeros((8, 16)), latlong_grid(8, 16))
 
 
 def test_no_compact_sun_is_reported():
     # A bright band across the sky is not a sun, however bright.
     img = np.ones((64, 128))
     img[10:14, :] = 1e5
-    m = sky.measure_sky(img, sky.latlong_grid(64, 128))
+    m = measure_sky(img, latlong_grid(64, 128))
     assert not m.sun_found and m.sun_sky_luminance_ratio is None
     assert any("not compact" in w for w in m.warnings)
 
@@ -278,7 +284,7 @@ def test_no_compact_sun_is_reported():
 @pytest.mark.parametrize("name, elevation", [("rooitou-park-sky-1k.hdr", (5, 20)),
                                              ("kerner-parking-latlong.exr", (10, 35))])
 def test_real_panoramas(name, elevation):
-    m = sky.measure_panorama(sample(name))
+    m = measure_panorama(sample(name))
     assert m.shape == (512, 1024)  # the EXR's MIP level 0, not a reduced level
     assert m.sun_found
     assert elevation[0] < 90 - m.sun_zenith_deg < elevation[1]
@@ -292,10 +298,10 @@ def test_real_panoramas(name, elevation):
 
 @pytest.mark.samples
 def test_kerner_sun_core_is_flagged_and_up_direction_read():
-    m = sky.measure_panorama(sample("kerner-parking-latlong.exr"))
+    m = measure_panorama(sample("kerner-parking-latlong.exr"))
     assert m.up == "y"  # from the file's oiio:updirection
     assert m.sun_clipped and any("desaturated" in r for r in m.clip_reasons)
-    mz = sky.measure_panorama(sample("kerner-parking-latlong.exr"), up="z")
+    mz = measure_panorama(sample("kerner-parking-latlong.exr"), up="z")
     x, y, z = m.sun_direction_file
     assert mz.sun_direction_file == pytest.approx((x, -z, y))
     # y-up: the sun is above the horizon, so +y.
@@ -304,19 +310,19 @@ def test_kerner_sun_core_is_flagged_and_up_direction_read():
 
 @pytest.mark.samples
 def test_rooitou_unclipped():
-    m = sky.measure_panorama(sample("rooitou-park-sky-1k.hdr"))
+    m = measure_panorama(sample("rooitou-park-sky-1k.hdr"))
     assert not m.sun_clipped
 
 
 @pytest.mark.samples
 def test_cli_json_and_plot(tmp_path, capsys):
-    from pipeline.cli import run
+    from sunshade.cli import run
 
     out = tmp_path / "sky.png"
     code = run(["sky", str(sample("rooitou-park-sky-1k.hdr")), "--json", "--plot", str(out)])
     assert code == 0
     d = json.loads(capsys.readouterr().out)
-    for key in sky.JSON_KEYS:
+    for key in JSON_KEYS:
         assert key in d
     assert d["sun_sky_luminance_ratio"] > 1e4
     assert out.stat().st_size > 10_000
@@ -327,7 +333,7 @@ def test_cli_json_and_plot(tmp_path, capsys):
 
 
 def test_cli_errors(tmp_path, capsys):
-    from pipeline.cli import run
+    from sunshade.cli import run
 
     assert run(["sky", str(tmp_path / "missing.hdr")]) == EXIT_UNREADABLE
     assert "not found" in capsys.readouterr().err
@@ -339,11 +345,11 @@ def test_cli_errors(tmp_path, capsys):
 
 def test_fisheye_cli_on_written_file(tmp_path, capsys):
     """A fisheye written to disk goes through the reader and the projection flags."""
-    from pipeline.cli import run
-    from synthetic.writers import write_exr
+    from sunshade.cli import run
+    from sunshade.synthetic.writers import write_exr
 
     n = 96
-    g = sky.fisheye_grid(n, n, projection="equidistant", fov_deg=180)
+    g = fisheye_grid(n, n, projection="equidistant", fov_deg=180)
     img = np.where(np.isfinite(g.zenith), 1.0, 0.0)
     sz = math.radians(30)
     centre = np.argmin(np.where(np.isfinite(g.zenith), np.abs(g.zenith - sz) + np.abs(
@@ -364,7 +370,7 @@ def test_fisheye_cli_on_written_file(tmp_path, capsys):
 
 
 def test_import_stays_light():
-    code = ("import sys, pipeline.sky, pipeline.cli; heavy = [m for m in ('OpenImageIO', 'colour', "
+    code = ("import sys, sunshade.app.sky, sunshade.cli; heavy = [m for m in ('OpenImageIO', 'colour', "
             "'matplotlib', 'rawpy', 'skimage') if m in sys.modules]; print(heavy)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
                          check=True).stdout.strip()
@@ -376,10 +382,10 @@ def test_import_stays_light():
 
 def test_visibility_wall_matches_the_view_factor():
     """Next to a long wall, V of a horizontal point is (1 + d/√(d² + h²))/2."""
-    from synthetic.ibl import Occluder, sky_blocks, visibility
+    from sunshade.synthetic.ibl import Occluder, sky_blocks, visibility
 
     rows = 256
-    grid = sky.latlong_grid(rows, 2 * rows)
+    grid = latlong_grid(rows, 2 * rows)
     blocks = sky_blocks(np.ones((rows, 2 * rows, 3)), grid, np.zeros(grid.shape, bool), rows=64)
     wall = Occluder(kind="wall", x=0.0, y=0.0, height=2.0, length=2000.0, width=0.1, yaw_deg=0.0)
     for d in (0.5, 2.0, 6.0):
@@ -389,7 +395,7 @@ def test_visibility_wall_matches_the_view_factor():
 
 
 def test_pole_and_box_block_the_expected_rays():
-    from synthetic.ibl import Occluder, visibility
+    from sunshade.synthetic.ibl import Occluder, visibility
 
     up45 = np.array([[0.0, math.sqrt(0.5), math.sqrt(0.5)]])  # toward north, 45° up
     pole = Occluder(kind="pole", x=0.0, y=2.0, height=3.0, radius=0.2)
@@ -402,7 +408,7 @@ def test_pole_and_box_block_the_expected_rays():
 
 
 def test_sun_disc_samples_are_equal_area():
-    from synthetic.ibl import sun_disc_directions
+    from sunshade.synthetic.ibl import sun_disc_directions
 
     d = np.array([0.3, 0.4, math.sqrt(1 - 0.25)])
     s = sun_disc_directions(d, OMEGA_SUN, 61)
@@ -413,7 +419,7 @@ def test_sun_disc_samples_are_equal_area():
 
 
 def test_ibl_configs_load_and_reject_unknown_keys(tmp_path):
-    from synthetic.ibl import load_ibl_config
+    from sunshade.synthetic.ibl import load_ibl_config
 
     kinds = set()
     for name in ("ibl-box.toml", "ibl-wall.toml", "ibl-pole.toml"):
@@ -430,7 +436,7 @@ def test_ibl_configs_load_and_reject_unknown_keys(tmp_path):
 
 
 def _small_scene(**kw):
-    from synthetic.ibl import IBLScene, Occluder
+    from sunshade.synthetic.ibl import IBLScene, Occluder
 
     opts = dict(occluders=(Occluder(kind="box", height=1.5, length=2.0, width=2.0),),
                 size_px=(96, 96), ground_size_m=(16.0, 16.0), sky_rows=16, sun_samples=37,
@@ -441,10 +447,10 @@ def _small_scene(**kw):
 
 def test_ibl_render_energy_and_truth(tmp_path):
     """Unoccluded ground gets exactly the panorama's E_sky plus the disc's E_sun."""
-    from synthetic.ibl import render_ibl, write_ibl
+    from sunshade.synthetic.ibl import render_ibl, write_ibl
 
     pano, _, grid, _ = _synthetic_panorama(rows=128, sun_zenith_deg=55.0)
-    m = sky.measure_sky(pano, grid, keep_arrays=True)
+    m = measure_sky(pano, grid, keep_arrays=True)
     r = render_ibl(pano, grid, m, _small_scene())
     assert r.sky_irradiance == pytest.approx(m.sky_irradiance_horizontal, rel=1e-12)
     # E_sun,h = E_sun,n cos θz for the energy centroid (exact up to the disc's curvature).
@@ -463,8 +469,8 @@ def test_ibl_render_energy_and_truth(tmp_path):
 
 def test_closed_loop_synthetic_sky(tmp_path):
     """Render → DNG → solve with ρ from sky recovers Ω within 2 % (no samples needed)."""
-    from synthetic.ibl import closed_loop
-    from synthetic.writers import write_exr
+    from sunshade.synthetic.ibl import closed_loop
+    from sunshade.synthetic.writers import write_exr
 
     pano, _, _, _ = _synthetic_panorama(rows=128, sun_zenith_deg=50.0, sun_azimuth_deg=210.0)
     path = tmp_path / "clear.exr"
@@ -478,7 +484,7 @@ def test_closed_loop_synthetic_sky(tmp_path):
 @pytest.mark.samples
 @pytest.mark.parametrize("name", ["rooitou-park-sky-1k.hdr", "kerner-parking-latlong.exr"])
 def test_closed_loop_real_sky(tmp_path, name):
-    from synthetic.ibl import closed_loop
+    from sunshade.synthetic.ibl import closed_loop
 
     r = closed_loop(sample(name), tmp_path, scene=_small_scene(size_px=(128, 128)), bootstrap=50)
     assert abs(r["models"]["sky_distribution"]["error_percent"]) < 2.0

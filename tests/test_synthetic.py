@@ -11,12 +11,13 @@ import sys
 import numpy as np
 import pytest
 
-import synthetic
-from synthetic import camera as cam_mod
-from synthetic import scene as scene_mod
-from synthetic import writers
-from synthetic.camera import CAMERAS, CFA_PATTERNS, CameraModel, Exposure, get_camera
-from synthetic.scene import SceneParams, render_pair, render_single
+import sunshade.cli.synth
+from sunshade import synthetic
+from sunshade.synthetic import camera as cam_mod
+from sunshade.synthetic import scene as scene_mod
+from sunshade.synthetic import writers
+from sunshade.synthetic.camera import CAMERAS, CFA_PATTERNS, CameraModel, Exposure, get_camera
+from sunshade.synthetic.scene import SceneParams, render_pair, render_single
 
 SMALL = (96, 64)
 M5D2 = np.array([[4716, 603, -830], [-7798, 15474, 2480], [-1496, 1937, 6651]]) / 1e4
@@ -47,7 +48,7 @@ def luminance(cam_rgb, camera):
 
 # ------------------------------------------------------------------ physics of the truth
 def test_truth_physics_closed_forms():
-    from pipeline.radiometry import sun_solid_angle
+    from sunshade.physics.radiometry import sun_solid_angle
 
     p = SceneParams(size=SMALL, sun_solid_angle_sr=6.8e-5, sun_sky_luminance_ratio=250000,
                     sun_zenith_deg=40.0, sky_view_factor=0.8, sky_luminance_cd_m2=4000)
@@ -82,7 +83,7 @@ def test_illuminant_colours_are_daylight_and_differ():
 
 
 def test_green_channel_ratio_is_visibly_wrong_and_recorded():
-    from pipeline.radiometry import sun_solid_angle
+    from sunshade.physics.radiometry import sun_solid_angle
 
     cam = get_camera("canon-eos-5d-mark-ii")
     p = SceneParams(size=SMALL)
@@ -143,7 +144,7 @@ def test_clipping_at_white_level_is_recorded(tmp_path):
 
 # ------------------------------------------------------------------ camera model
 def test_camera_presets_and_options():
-    assert set(CAMERAS) == set(synthetic.cli._CAMERA_NAMES)
+    assert set(CAMERAS) == set(sunshade.cli.synth._CAMERA_NAMES)
     c = get_camera("canon-eos-5d-mark-ii")
     np.testing.assert_allclose(c.matrix, M5D2)
     c12 = c.with_options(bits=12, cfa="gbrg")
@@ -492,7 +493,7 @@ def test_scene_params_validation(kwargs, match):
 
 # ------------------------------------------------------------------ CLI
 def test_cli_pair_and_single(tmp_path, capsys):
-    from pipeline import cli
+    from sunshade import cli
 
     rc = cli.run(["synth", str(tmp_path / "p"), "--seed", "1", "--size", "64x48", "--noise", "none",
                   "--shadow-exposure-time", "0.008", "--cfa", "GRBG", "--bits", "12"])
@@ -520,14 +521,14 @@ def test_cli_pair_and_single(tmp_path, capsys):
     (["--penumbra", "-1"], "--penumbra"),
 ])
 def test_cli_usage_errors_name_the_flag(tmp_path, capsys, argv, flag):
-    from pipeline import cli
-    from pipeline.errors import UsageError
+    from sunshade import cli
+    from sunshade.errors import UsageError
 
     rc = cli.run(["synth", str(tmp_path / "x"), "--size", "64x48", *argv] if argv[0] != "--size"
                  else ["synth", str(tmp_path / "x"), *argv])
     assert rc == 2
     assert flag in capsys.readouterr().err
-    parser = cli.build_parser()
+    parser = cli.build_parser("synth")
     args = parser.parse_args(["synth", str(tmp_path / "y"), "--size", "64x48", *argv]
                              if argv[0] != "--size" else ["synth", str(tmp_path / "y"), *argv])
     with pytest.raises(UsageError, match=flag):
@@ -536,8 +537,11 @@ def test_cli_usage_errors_name_the_flag(tmp_path, capsys, argv, flag):
 
 
 def test_cli_import_is_light():
-    code = ("import sys, synthetic.cli, synthetic; "
+    """``sunshade --help`` lists ``synth`` without importing it; ``synth --help`` loads no decoder."""
+    code = ("import sys, sunshade.synthetic, sunshade.cli as c; c.build_parser(); "
             "heavy = [m for m in ('numpy', 'OpenImageIO', 'colour', 'tifffile', 'rawpy', 'scipy') "
+            "if m in sys.modules]; c.build_parser('synth'); "
+            "heavy += [m for m in ('OpenImageIO', 'colour', 'tifffile', 'rawpy', 'scipy') "
             "if m in sys.modules]; print(heavy)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"

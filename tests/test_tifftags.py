@@ -1,4 +1,4 @@
-"""pipeline.tifftags: the stdlib TIFF/DNG tag reader behind read_metadata.
+"""sunshade.io.tifftags: the stdlib TIFF/DNG tag reader behind read_metadata.
 
 Its contract is exifread's output for the keys sunshade reads
 (``tifftags.KEYS``): the same keys, numerically equal values (equal strings),
@@ -10,19 +10,19 @@ read_metadata never raises and, on a DNG, never imports exifread.
 from __future__ import annotations
 
 import math
-from fractions import Fraction
 import random
 import struct
 import subprocess
 import sys
+from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from pipeline import tifftags
-from pipeline.decode import read_metadata
-from pipeline.tifftags import KEYS, ZeroDenominator, read_tags
+from sunshade.io import tifftags
+from sunshade.io.exif import read_metadata
+from sunshade.io.tifftags import KEYS, ZeroDenominator, read_tags
 
 try:
     from tests import fuzz
@@ -107,8 +107,8 @@ def _mosaic(h=12, w=16, seed=0):
 @pytest.mark.parametrize("gps", [None, {"latitude": -33.9, "longitude": -118.4, "altitude": -3.5},
                                  {"latitude": 51.48, "longitude": 0.0}])
 def test_synthetic_dngs_match_exifread(tmp_path, monkeypatch, camera, cfa, gps):
-    from synthetic.camera import Exposure, get_camera
-    from synthetic.writers import write_dng
+    from sunshade.synthetic.camera import Exposure, get_camera
+    from sunshade.synthetic.writers import write_dng
 
     cam = get_camera(camera).with_options(cfa=cfa)
     exp = Exposure(exposure_time_s=1 / 320, f_number=5.6, iso=400)
@@ -120,7 +120,7 @@ def test_synthetic_dngs_match_exifread(tmp_path, monkeypatch, camera, cfa, gps):
 
 
 def test_generated_pair_in_every_format(tmp_path, monkeypatch):
-    import synthetic
+    from sunshade import synthetic
 
     synthetic.make_pair(tmp_path, formats="dng,tiff,tiff-float,jpeg,exr", noise="none", seed=2,
                         size=(48, 32), gps={"latitude": 37.4, "longitude": -122.2, "altitude": 30})
@@ -150,12 +150,12 @@ def test_real_sample_dngs_match_exifread(monkeypatch, name):
 
 
 def test_read_metadata_on_a_dng_does_not_import_exifread(tmp_path):
-    from synthetic.camera import Exposure, get_camera
-    from synthetic.writers import write_dng
+    from sunshade.synthetic.camera import Exposure, get_camera
+    from sunshade.synthetic.writers import write_dng
 
     p = write_dng(tmp_path / "x.dng", _mosaic(), get_camera("nikon-d3"), Exposure(),
                   gps={"latitude": 1.0, "longitude": 2.0})
-    code = ("import sys; from pipeline.decode import read_metadata; "
+    code = ("import sys; from sunshade.io.decode import read_metadata; "
             f"t = read_metadata({str(p)!r}); assert t['Image Make'] == 'NIKON CORPORATION', t; "
             "print('exifread' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
@@ -281,11 +281,11 @@ def test_handcrafted_tiff_matches_exifread(tmp_path, monkeypatch, endian, varian
 
 
 def test_zero_denominators_read_as_missing(tmp_path):
-    from pipeline.decode import _capture_metadata
-    from pipeline.exposure import exposure_from_exif
+    from sunshade.image.exposure import exposure_from_exif
+    from sunshade.io.exif import capture_metadata
 
     tags = read_tags(handcrafted(tmp_path / "h.tif", ">"))
-    meta = _capture_metadata(tags)
+    meta = capture_metadata(tags)
     # latitude 33 52' 12.34" S, longitude has a 0/0 seconds field: no position at all
     assert "gps_latitude_deg" not in meta and meta["make"] == "Big Endian Optics"
     assert exposure_from_exif(tags).exposure_time == 1 / 4000
@@ -294,8 +294,8 @@ def test_zero_denominators_read_as_missing(tmp_path):
 # --------------------------------------------------------------------------- damaged files
 
 def _seed_dng(tmp_path) -> Path:
-    from synthetic.camera import Exposure, get_camera
-    from synthetic.writers import write_dng
+    from sunshade.synthetic.camera import Exposure, get_camera
+    from sunshade.synthetic.writers import write_dng
 
     return write_dng(tmp_path / "seed.dng", _mosaic(8, 8), get_camera("canon-eos-5d-mark-ii"),
                      Exposure(), gps={"latitude": 51.48, "longitude": -0.1, "altitude": 12})

@@ -18,8 +18,7 @@ from typing import Any
 
 from sunshade.app.sunpos import parse_location, parse_time, parse_utc_offset
 from sunshade.errors import ConfigError, UsageError
-from sunshade.io.response import parse_tone_curve
-from sunshade.physics.skymodel import parse_sky
+from sunshade.physics.catalog import parse_sky, parse_tone_spec
 
 __all__ = [
     "Settings",
@@ -182,11 +181,13 @@ def _realsky_validator(name):
                 parse_time(value, utc_offset=0, what=label)  # syntax only: the zone may come later
             elif name == "sky":
                 parse_sky(value)
-            elif name == "tone_curve" and value.strip().lower() != "response":
-                parse_tone_curve(value)
+            elif name == "tone_curve":
+                parse_tone_spec(value)
             return value
         except UsageError as exc:
             raise err(exc.message if exc.message.startswith(label) else f"{label}: {exc.message}") from None
+        except ValueError as exc:
+            raise err(f"{label}: {exc}") from None
 
     return check
 
@@ -208,6 +209,8 @@ _VALIDATORS["auto_regions"] = _check_bool
 # fuzzing found --shadow-iso 1e-300 overflowing to an infinite luminance.
 _EXPOSURE_RANGES = {"exposure_time": (1e-9, 1e6, "closed"), "f_number": (0.1, 1e4, "closed"),
                     "iso": (1e-3, 1e9, "closed")}
+_RANGES.update({prefix + name: bounds for name, bounds in _EXPOSURE_RANGES.items()
+                for prefix in ("", "lit_", "shadow_")})
 
 
 def parse_roi(text: Any, *, name: str = "roi") -> tuple[int, int, int, int]:

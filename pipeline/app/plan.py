@@ -45,7 +45,7 @@ from typing import Iterable, Mapping
 
 from sunshade.app.config import Settings
 from sunshade.errors import UsageError
-from sunshade.io.decode import image_kind
+from sunshade.io.formats import image_kind
 
 __all__ = [
     "HEAVY_MODULES",

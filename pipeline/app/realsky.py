@@ -10,10 +10,10 @@ from datetime import datetime
 from sunshade.app import sunpos
 from sunshade.errors import MetadataError, PhysicsError
 from sunshade.physics import colours, radiometry, solar
+from sunshade.physics.catalog import parse_sky
 from sunshade.physics.skymodel import (
     Geometry,
     diffuse_factors,
-    parse_sky,
     sun_solid_angle_general,
 )
 

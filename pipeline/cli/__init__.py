@@ -2,10 +2,10 @@
 
 ``run(argv) -> int`` builds the parser, dispatches to the command module's
 ``run(args)``, and maps :class:`sunshade.errors.SunshadeError` subclasses to
-their exit codes with a one-line message on stderr.  Command modules are
-imported only to build their sub-parser and must keep heavy imports (rawpy,
-OpenImageIO, colour-science, scikit-image, matplotlib) inside functions, so
-``sunshade --help`` and ``sunshade lab`` start fast.
+their exit codes with a one-line message on stderr.  One module per
+sub-command (:data:`COMMANDS`), each with ``add_parser(subparsers, *, name,
+parents)`` and ``run(args) -> int``; a run imports only its own command's
+module, and ``sunshade --help`` imports none of them.
 """
 
 from __future__ import annotations
@@ -14,26 +14,36 @@ import argparse
 import importlib
 import sys
 import warnings
+from typing import NamedTuple
 
 from sunshade._version import __version__
 from sunshade.errors import EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_USAGE, SunshadeError
 
 __all__ = [
-    "COMMAND_MODULES",
+    "COMMANDS",
+    "Command",
     "build_parser",
     "run",
     "main",
 ]
 
 
-#: Sub-command name -> module providing ``add_parser(subparsers, parents)`` and ``run(args)``.
-COMMAND_MODULES = {
-    "solve": "sunshade.cli.solve",
-    "synth": "sunshade.cli.synth",
-    "lab": "sunshade.cli.lab",
-    "sky": "sunshade.cli.sky",
-    "batch": "sunshade.cli.batch",
-    "summarize": "sunshade.cli.batch",
+class Command(NamedTuple):
+    """A sub-command: the module with ``add_parser`` and ``run``, and its one-line summary."""
+
+    module: str
+    summary: str
+
+
+#: Every sub-command, in the order ``sunshade --help`` lists them.
+COMMANDS = {
+    "solve": Command("sunshade.cli.solve", "infer the sun's solid angle from a lit/shadow pair or one photo"),
+    "synth": Command("sunshade.cli.synth",
+                     "write a synthetic lit/shadow pair or shadowed frame with its truth.json"),
+    "lab": Command("sunshade.cli.lab", "the seed's radiometry exercises: closed form vs numerical integration"),
+    "sky": Command("sunshade.cli.sky", "measure the sun and the sky (E_sun, E_sky, rho) from an HDR panorama"),
+    "batch": Command("sunshade.cli.batch", "solve a folder, glob or manifest of photos into a table"),
+    "summarize": Command("sunshade.cli.summarize", "statistics of a batch results file"),
 }
 
 
@@ -55,12 +65,12 @@ def _common() -> argparse.ArgumentParser:
     return common
 
 
-def build_parser(only: str | None = None) -> argparse.ArgumentParser:
-    """The full parser, or (``only``) the parser of one sub-command.
+def build_parser(only: str | None = None, *, full: bool = False) -> argparse.ArgumentParser:
+    """The parser with one sub-command's options (``only``), every one's (``full``), or none.
 
-    Building every sub-parser imports every command module; a run of one
-    command needs only its own, which keeps ``sunshade solve`` start-up to
-    the modules it uses.
+    A run needs its own command's parser only, so ``sunshade solve`` imports
+    just :mod:`sunshade.cli.solve`; without ``only`` or ``full`` each command
+    is listed with its summary (``sunshade --help``) and no module is imported.
     """
     parser = _Parser(
         prog="sunshade",
@@ -70,20 +80,11 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"sunshade {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    loaded = {}
-    for name, modname in COMMAND_MODULES.items():
-        if only is not None and name != only:
-            continue
-        module = loaded.get(modname)
-        if module is None:
-            try:
-                module = importlib.import_module(modname)
-            except ModuleNotFoundError as exc:  # a command still being written
-                if exc.name == modname:
-                    continue
-                raise
-            loaded[modname] = module
-        module.add_parser(sub, name=name, parents=[_common()])
+    for name, command in COMMANDS.items():
+        if full or name == only:
+            importlib.import_module(command.module).add_parser(sub, name=name, parents=[_common()])
+        else:
+            sub.add_parser(name, help=command.summary, add_help=False)
     return parser
 
 
@@ -107,7 +108,7 @@ def _run(argv, debug) -> int:
     try:
         # The first positional word is the command (the global options take no value).
         command = next((a for a in argv if not a.startswith("-")), None)
-        parser = build_parser(command if command in COMMAND_MODULES else None)
+        parser = build_parser(command if command in COMMANDS else None)
         try:
             args = parser.parse_args(argv)
         except _ArgparseError as exc:

@@ -1,4 +1,4 @@
-"""sunshade.cli.batch."""
+"""``sunshade batch``: a folder, glob or manifest of photos solved into one table (docs/batch.md)."""
 
 from __future__ import annotations
 
@@ -7,37 +7,21 @@ import sys
 from pathlib import Path
 
 from sunshade.app.batch.run import run_batch
-from sunshade.app.timeseries import summarize_rows
+from sunshade.cli import COMMANDS
 from sunshade.cli.solve import add_solve_options, settings_from_args
-from sunshade.errors import EXIT_OK, UsageError
-from sunshade.io.rows import FORMATS, dumps, output_format, read_rows
+from sunshade.errors import UsageError
+from sunshade.io.rows import FORMATS, output_format, read_rows
 from sunshade.report.plots import plot_rows
-from sunshade.report.tables import format_summary
 
 __all__ = [
     "add_parser",
     "run",
-    "run_summarize",
 ]
 
 
 def add_parser(subparsers, *, name: str = "batch", parents=()):
-    """Add ``batch`` or ``summarize`` (the CLI registers this module under both names)."""
-    if name == "summarize":
-        p = subparsers.add_parser(
-            name, parents=list(parents), help="statistics of a batch results file",
-            description="Per-run statistics of 'sunshade batch' results: rows, failures by kind, median "
-                        "solid angle, its robust spread, and the outliers.")
-        p.add_argument("results", nargs="+", metavar="RESULTS", help="a .jsonl or .csv file from sunshade batch")
-        p.add_argument("--json", action="store_true", help="print one JSON object instead of the text")
-        p.add_argument("--plot", metavar="FILE.png", default=None, help="also draw the time series")
-        p.add_argument("--outlier-z", type=float, default=3.5, metavar="Z",
-                       help="modified z-score above which a row is an outlier (default 3.5)")
-        p.set_defaults(func=run_summarize)
-        return p
-
     p = subparsers.add_parser(
-        name, parents=list(parents), help="solve a folder, glob or manifest of photos into a table",
+        name, parents=list(parents), help=COMMANDS[name].summary,
         description="Solve many lit/shadow pairs or single frames in parallel, appending one row per input "
                     "to a JSON-lines or CSV file as each finishes. Bad files become error rows; --resume "
                     "continues a stopped run. Pairs in folders: NAME_lit.EXT with NAME_shadow.EXT, or "
@@ -96,25 +80,3 @@ def run(args: argparse.Namespace) -> int:
                   title=f"sunshade batch: {out.name}")
     print(summary.format(), file=sys.stderr, flush=True)
     return summary.exit_code
-
-
-def run_summarize(args: argparse.Namespace) -> int:
-    """``sunshade summarize``: per-file statistics; returns 0."""
-    if not args.outlier_z > 0:
-        raise UsageError(f"--outlier-z must be > 0, got {args.outlier_z:g}")
-    summaries, all_rows = [], []
-    for path in args.results:
-        damaged: list[int] = []
-        rows = read_rows(path, damaged=damaged)
-        all_rows.extend(rows)
-        s = summarize_rows(rows, outlier_z=args.outlier_z)
-        s["file"] = str(path)
-        s["damaged_lines"] = len(damaged)
-        summaries.append(s)
-    if args.json:
-        print(dumps(summaries[0] if len(summaries) == 1 else summaries))
-    else:
-        print("\n\n".join(format_summary(s) for s in summaries))
-    if args.plot:
-        plot_rows(all_rows, args.plot, title="sunshade: " + ", ".join(Path(p).name for p in args.results))
-    return EXIT_OK

@@ -6,6 +6,7 @@ import json
 import math
 
 from sunshade.app.lab import EXERCISES, LabSettings, evaluate, parse_params, run_table
+from sunshade.cli import COMMANDS
 from sunshade.errors import EXIT_ROWS_FAILED, UsageError
 from sunshade.report.tables import format_lab_table
 
@@ -19,7 +20,7 @@ def add_parser(subparsers, name="lab", parents=()):
     """Register ``sunshade lab`` on an argparse sub-parser set."""
     p = subparsers.add_parser(
         name, parents=list(parents),
-        help="the seed's radiometry exercises: closed form vs numerical integration",
+        help=COMMANDS[name].summary,
         description="Evaluate every exercise of the radiometry lab (or one, with EXERCISE and "
                     "--param) in closed form and by numerical integration (adaptive cubature "
                     "and quasi-Monte Carlo). Exercise ids: " + ", ".join(EXERCISES) + ".")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from sunshade.app.sky import measure_panorama, measurement_to_dict
+from sunshade.cli import COMMANDS
 from sunshade.errors import UsageError
 from sunshade.io.rows import dumps
 from sunshade.physics.skygrid import PROJECTIONS
@@ -20,7 +21,7 @@ __all__ = [
 def add_parser(subparsers, *, name: str = "sky", parents=()):
     p = subparsers.add_parser(
         name, parents=list(parents),
-        help="measure the sun and the sky (E_sun, E_sky, rho) from an HDR panorama",
+        help=COMMANDS[name].summary,
         description="Measure the sun and sky from a calibrated HDR panorama: the sun's direction, "
                     "E_sun and E_sky on a horizontal plane with exact per-pixel solid angles, and "
                     "rho = L_sun/L_sky for 'sunshade solve --sun-sky-ratio'.")

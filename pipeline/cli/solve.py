@@ -11,6 +11,7 @@ from sunshade.app.config import SETTING_HELP, Settings, load_config, merge_setti
 from sunshade.app.plan import make_plan, requested_from_args
 from sunshade.app.result import solution_to_dict
 from sunshade.app.solve import solve
+from sunshade.cli import COMMANDS
 from sunshade.errors import EXIT_PHYSICS, UsageError
 from sunshade.io.rows import dumps
 from sunshade.report.masks import save_masks
@@ -93,7 +94,7 @@ def settings_from_args(args: argparse.Namespace) -> Settings:
 
 def add_parser(subparsers, *, name: str = "solve", parents=()):
     p = subparsers.add_parser(
-        name, parents=list(parents), help="infer the sun's solid angle from a lit/shadow pair or one photo",
+        name, parents=list(parents), help=COMMANDS[name].summary,
         description="Infer the sun's solid angle from the lit/shadow illuminance ratio "
                     "(Levoy's exercise): Omega = (k V - 1) pi / (rho cos zenith).")
     p.add_argument("images", nargs="+", metavar="IMAGE",

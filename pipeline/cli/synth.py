@@ -10,6 +10,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+from sunshade.cli import COMMANDS
 from sunshade.errors import UsageError
 from sunshade.synthetic.make import make_pair, make_single
 
@@ -50,7 +51,7 @@ def add_parser(subparsers, name: str = "synth", parents=()):
     """Register ``sunshade synth`` on ``subparsers``; returns the sub-parser."""
     p = subparsers.add_parser(
         name, parents=list(parents),
-        help="write a synthetic lit/shadow pair or shadowed frame with its truth.json",
+        help=COMMANDS[name].summary,
         description="Render a textured Lambertian ground under a sun and a uniform sky through "
                     "a model RAW camera, and write DNG/EXR/TIFF/JPEG files plus truth.json with "
                     "the known answer (k, the sun's solid angle, and what a green-channel method "

@@ -34,29 +34,16 @@ from sunshade.errors import UnreadableFileError
 from sunshade.image.colorimetry import SRGB_TO_XYZ, rgb_to_xyz_matrix
 from sunshade.image.exposure import Exposure, exposure_from_exif
 from sunshade.io.exif import as_float, capture_metadata, read_metadata, tag_numbers
+from sunshade.io.formats import image_kind
 from sunshade.physics.tone import srgb_decode
 
 __all__ = [
-    "RAW_EXTENSIONS",
-    "LINEAR_EXTENSIONS",
-    "DISPLAY_EXTENSIONS",
     "Image",
     "image_kind",
     "read_image",
     "dng_xyz_to_camera",
 ]
 
-
-RAW_EXTENSIONS = frozenset(
-    ".dng .cr2 .cr3 .crw .nef .nrw .arw .srf .sr2 .raf .orf .rw2 .pef .ptx .srw .x3f "
-    ".3fr .fff .iiq .erf .mos .mrw .kdc .dcr .rwl .raw .mef .gpr".split()
-)
-
-
-LINEAR_EXTENSIONS = frozenset(".exr .hdr .pic .pfm .tif .tiff".split())
-
-
-DISPLAY_EXTENSIONS = frozenset(".jpg .jpeg .png .webp .bmp .gif".split())
 
 
 # DNG CalibrationIlluminant codes (EXIF LightSource) -> correlated colour temperature [K].
@@ -141,19 +128,6 @@ class Image:
         self.mosaic = None
         self.rgb = None
 
-
-def image_kind(path: str | Path) -> str:
-    """``"raw"``, ``"linear"`` or ``"display"`` from the file name's extension."""
-    ext = Path(path).suffix.lower()
-    if ext in RAW_EXTENSIONS:
-        return "raw"
-    if ext in LINEAR_EXTENSIONS:
-        return "linear"
-    if ext in DISPLAY_EXTENSIONS:
-        return "display"
-    raise UnreadableFileError(
-        f"unsupported file type '{ext or '(none)'}': give a camera RAW file (DNG, CR2, NEF, ARW ...), "
-        "a scene-linear image (EXR, HDR, TIFF, PFM) or a JPEG/PNG", path=path)
 
 
 def _check_file(path: Path) -> None:

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import math
 import re
 from pathlib import Path
 
 import numpy as np
 
 from sunshade.errors import UsageError
+from sunshade.physics.catalog import parse_tone_spec
 from sunshade.physics.tone import ToneCurve, filmic_decode, srgb_decode
 
 __all__ = [
@@ -90,29 +90,23 @@ def parse_tone_curve(spec, *, response=None) -> ToneCurve:
     >>> float(parse_tone_curve("gamma:2")(0.5))
     0.25
     """
-    name = "response" if spec is None and response is not None else str(spec or "srgb").strip().lower()
-    if name in ("srgb", "s-rgb", "iec 61966-2-1"):
+    if spec is None and response is not None:
+        spec = "response"
+    try:
+        kind, gamma = parse_tone_spec(spec)
+    except ValueError as exc:
+        raise UsageError(f"--tone-curve: {exc}") from None
+    if kind == "srgb":
         return ToneCurve("srgb", srgb_decode)
-    if name == "linear":
+    if kind == "linear":
         return ToneCurve("linear", lambda v: np.clip(np.asarray(v, dtype=np.float64), 0.0, 1.0))
-    if name == "filmic":
+    if kind == "filmic":
         return ToneCurve("filmic", filmic_decode)
-    m = re.fullmatch(r"gamma[\s:=_-]*([0-9.]+)", name)
-    if m:
-        try:
-            g = float(m.group(1))
-        except ValueError:
-            g = math.nan
-        if not (1.0 <= g <= 5.0):
-            raise UsageError(f"--tone-curve gamma must be in [1, 5], got {m.group(1)!r}")
-        return ToneCurve(f"gamma {g:g}",
-                         lambda v: np.power(np.clip(np.asarray(v, dtype=np.float64), 0.0, 1.0), g))
-    if name == "response":
-        if response is None:
-            raise UsageError("--tone-curve response needs --response FILE (code value, linear value)")
-        codes, lin = read_response(response)
-        return ToneCurve(f"response {Path(response).name}",
-                         lambda v: np.interp(np.clip(np.asarray(v, dtype=np.float64), 0.0, 1.0),
-                                             codes, lin))
-    raise UsageError(f"unknown --tone-curve {spec!r}: use srgb, 'gamma N', linear, filmic or "
-                     "response (with --response FILE)")
+    if kind == "gamma":
+        return ToneCurve(f"gamma {gamma:g}",
+                         lambda v: np.power(np.clip(np.asarray(v, dtype=np.float64), 0.0, 1.0), gamma))
+    if response is None:
+        raise UsageError("--tone-curve response needs --response FILE (code value, linear value)")
+    codes, lin = read_response(response)
+    return ToneCurve(f"response {Path(response).name}",
+                     lambda v: np.interp(np.clip(np.asarray(v, dtype=np.float64), 0.0, 1.0), codes, lin))

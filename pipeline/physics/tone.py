@@ -36,7 +36,6 @@ from typing import Callable
 import numpy as np
 
 __all__ = [
-    "TONE_CURVES",
     "FILMIC_WHITE",
     "srgb_encode",
     "srgb_decode",
@@ -45,8 +44,6 @@ __all__ = [
     "ToneCurve",
 ]
 
-
-TONE_CURVES = ("srgb", "gamma N", "linear", "filmic", "response")
 
 
 #: Default white point of :func:`filmic_encode` (scene value mapped to code 1) [1].

@@ -57,7 +57,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable
 
-from sunshade.app.batch.runner import DaskRunner, ProcessPool
+from sunshade.app.batch.pool import DaskRunner, ProcessPool
 from sunshade.app.batch.tasks import key_string, plan_tasks
 from sunshade.app.config import Settings
 from sunshade.errors import EXIT_INTERRUPTED, EXIT_OK, EXIT_ROWS_FAILED, UsageError

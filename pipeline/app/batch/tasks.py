@@ -14,7 +14,7 @@ from typing import Iterable
 
 from sunshade.app.config import Settings, validate_mapping
 from sunshade.errors import ConfigError, UsageError
-from sunshade.io.decode import DISPLAY_EXTENSIONS, LINEAR_EXTENSIONS, RAW_EXTENSIONS
+from sunshade.io.formats import DISPLAY_EXTENSIONS, LINEAR_EXTENSIONS, RAW_EXTENSIONS
 from sunshade.io.rows import file_key, key_string
 
 __all__ = [
@@ -24,6 +24,7 @@ __all__ = [
     "pair_files",
     "read_manifest",
     "plan_tasks",
+    "error_row",
 ]
 
 
@@ -363,3 +364,14 @@ def plan_tasks(inputs: Iterable[str], *, settings: Settings | None = None, recur
                           allow_no_sun=allow_no_sun,
                           plan_error=("usage", it["problem"]) if it["problem"] else None))
     return tasks, duplicates
+
+
+def error_row(task: Task, kind: str, message: str, exit_code: int, **extra) -> dict:
+    row = {"input": task.input, "shadow_input": task.shadow_input, "ok": False, "error": message,
+           "error_kind": kind, "exit_code": int(exit_code)}
+    if task.label is not None:
+        row["label"] = task.label
+    row.update(extra)
+    row["index"] = task.index
+    row["key"] = task.key
+    return row

@@ -1,0 +1,191 @@
+"""A batch worker: one task in, one row out (runs in the worker process, never in the parent)."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import re
+import signal
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from sunshade.app import sunpos
+from sunshade.app.batch.pool import THREAD_VARS
+from sunshade.app.batch.tasks import Task, error_row
+from sunshade.app.result import solution_to_dict
+from sunshade.app.solve import solve
+from sunshade.concurrency import limit_threads
+from sunshade.errors import (
+    EXIT_INTERNAL,
+    EXIT_PHYSICS,
+    EXIT_USAGE,
+    SunshadeError,
+)
+from sunshade.io.exif import capture_time
+from sunshade.io.rows import json_safe, one_line
+from sunshade.physics import solar
+
+__all__ = [
+    "CRASH_HOOK_ENV",
+    "DELAY_HOOK_ENV",
+    "run_task",
+    "worker_main",
+    "helper_main",
+]
+
+
+CRASH_HOOK_ENV = "SUNSHADE_BATCH_TEST_CRASH"
+
+
+DELAY_HOOK_ENV = "SUNSHADE_BATCH_TEST_DELAY"
+
+
+
+def _solar_zenith_deg(when: str | None, place: dict) -> float | None:
+    """Solar zenith [°] at a capture time and GPS position, if pvlib is installed.
+
+    Only times with a UTC offset are used: a bare local time could be off by
+    hours, and a wrong zenith is worse than none.
+    """
+    if not when or "latitude_deg" not in place or not re.search(r"[+-]\d{2}:\d{2}$", when):
+        return None
+
+    try:
+        pos = solar.solar_position(sunpos.parse_time(when, what="EXIF"), place["latitude_deg"],
+                                   place["longitude_deg"], place.get("altitude_m", 0.0))
+    except SunshadeError:  # pvlib not installed, or an unreadable time: no zenith column
+        return None
+    return pos["apparent_zenith_deg"]
+
+
+
+def run_task(task: Task) -> dict:
+    """Solve one input and return its row; never raises for a bad input.
+
+    Parameters
+    ----------
+    task
+        A :class:`Task` from :func:`plan_tasks`.
+
+    Returns
+    -------
+    dict
+        A good row (``ok`` true, the ``solve --json`` object plus ``input``,
+        ``shadow_input``, ``time``, ``index``, ``key``, ``elapsed_s``) or an
+        error row (``ok`` false, ``error``, ``error_kind``, ``exit_code``).
+    """
+    t0 = time.perf_counter()
+    if task.plan_error is not None:
+        kind, message = task.plan_error
+        return error_row(task, kind, f"{task.input}: {message}", EXIT_USAGE, elapsed_s=0.0)
+    hook = os.environ.get(CRASH_HOOK_ENV)
+    if hook and hook in task.input:
+        os.kill(os.getpid(), signal.SIGSEGV)
+    delay = os.environ.get(DELAY_HOOK_ENV)
+    if delay:
+        time.sleep(float(delay))
+    try:
+        truth = None
+        if task.truth:
+            with contextlib.suppress(OSError, ValueError):
+                truth = json.loads(Path(task.truth).read_text(encoding="utf-8"))
+        # Absolute paths from the key: a Dask worker's working directory is not the client's.
+        lit_path = task.key["lit"]["path"]
+        shadow_path = task.key["shadow"]["path"] if task.shadow_input else None
+        # One core per worker: --jobs N is the parallelism, not N x the decode threads
+        # or N x the threads of the frame passes.
+
+        before = limit_threads(1)
+        try:
+            sol = solve(lit_path, shadow_path, task.settings, truth=truth, parallel_decode=False)
+        finally:
+            limit_threads(before)
+        result = solution_to_dict(sol)
+        if not result.get("direct_sun", True) and not task.allow_no_sun:
+            k = result.get("ratio_lit_shadow")
+            return error_row(
+                task, "physics",
+                f"{task.input}: no direct sun (k = {k:.4g}): the shadow is not darker than the sky alone "
+                "explains, so there is no shadow to measure (cloud over the sun, or the regions are not "
+                "sun and shade); --allow-no-sun keeps such rows", EXIT_PHYSICS,
+                ratio_lit_shadow=k, elapsed_s=time.perf_counter() - t0)
+    except SunshadeError as exc:
+        return error_row(task, exc.kind, one_line(str(exc)), exc.exit_code,
+                          elapsed_s=time.perf_counter() - t0)
+    except MemoryError:
+        return error_row(task, "internal", f"{task.input}: out of memory; lower --jobs or "
+                          "--max-megapixels", EXIT_INTERNAL, elapsed_s=time.perf_counter() - t0)
+    except Exception as exc:  # a bug must cost one row, not the run
+        return error_row(task, "internal", f"{task.input}: internal error: {type(exc).__name__}: "
+                          f"{one_line(str(exc))} (please report it)", EXIT_INTERNAL,
+                          elapsed_s=time.perf_counter() - t0)
+    meta: dict = {}
+    with contextlib.suppress(Exception):  # the time is for the plot; a solved input stays solved
+        meta = capture_time(lit_path)
+    row: dict[str, Any] = {"input": task.input, "shadow_input": task.shadow_input, "ok": True,
+                           "time": meta.get("time")}
+    if task.label is not None:
+        row["label"] = task.label
+    if "latitude_deg" in meta:
+        row["gps"] = {k: meta[k] for k in ("latitude_deg", "longitude_deg", "altitude_m") if k in meta}
+    pos = result.get("sun_position") if isinstance(result.get("sun_position"), dict) else {}
+    if pos.get("source") == "exif" and pos.get("zenith_deg") is not None:
+        row["exif_solar_zenith_deg"] = pos["zenith_deg"]  # solve already placed the sun from EXIF
+    else:
+        with contextlib.suppress(Exception):  # the zenith is a bonus for the plot, never a failure
+            row["exif_solar_zenith_deg"] = _solar_zenith_deg(meta.get("time"), meta)
+    if row["time"] is None and pos.get("time"):
+        row["time"] = pos["time"]
+    row.update(result)
+    row["index"] = task.index
+    row["key"] = task.key
+    row["elapsed_s"] = time.perf_counter() - t0
+    return json_safe(row)
+
+
+
+def worker_main(conn) -> None:
+    """A pool worker: run the tasks the parent sends, one at a time, until told to stop."""
+    # Ctrl-C reaches the whole process group; the parent decides how to stop.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    for var in THREAD_VARS:
+        # N workers on N cores: BLAS/OpenMP threads inside each would oversubscribe them.
+        os.environ.setdefault(var, "1")
+    while True:
+        try:
+            task = conn.recv()
+        except (EOFError, OSError):
+            return  # the parent is gone
+        if task is None:
+            return
+        row = run_task(task)
+        try:
+            conn.send(row)
+        except (OSError, ValueError):
+            return
+
+
+
+def helper_main() -> None:
+    """The helper process behind :func:`run_task_isolated`: length-prefixed pickles on stdin/stdout."""
+    import pickle
+    import struct
+
+    proto = os.fdopen(os.dup(1), "wb")
+    os.dup2(2, 1)  # anything a library prints goes to stderr, never into the protocol
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    inp = sys.stdin.buffer
+    while True:
+        head = inp.read(8)
+        if len(head) < 8:
+            return  # the Dask worker is gone
+        task = pickle.loads(inp.read(struct.unpack("<Q", head)[0]))
+        data = pickle.dumps(run_task(task))
+        proto.write(struct.pack("<Q", len(data)) + data)
+        proto.flush()
+
+
+
