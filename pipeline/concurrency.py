@@ -17,6 +17,7 @@ __all__ = [
     "parallel",
     "background",
     "preload",
+    "LIBRARY_THREAD_VARS",
 ]
 
 
@@ -128,3 +129,8 @@ def preload(*modules: str) -> None:
                 pass
 
     threading.Thread(target=run, name="sunshade-preload", daemon=True).start()
+
+
+#: Environment variables that set BLAS/OpenMP thread pools: pinned to 1 in a batch
+#: worker, since N workers on N cores with threads inside each would oversubscribe them.
+LIBRARY_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")

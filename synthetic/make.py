@@ -149,7 +149,7 @@ def _common_truth(kind, params, camera, noise, seed, meta, formats) -> dict:
 def _setup(outdir, formats, camera, cfa, bits, params, size, scene_options, datetime_original,
            offset_time, gps):
     """The inputs every scene kind shares: folder, formats, camera, scene and capture metadata."""
-    meta = {"datetime_original": writers._exif_datetime(datetime_original),
+    meta = {"datetime_original": writers.exif_datetime(datetime_original),
             "offset_time": offset_time, "gps": gps}
     return (Path(outdir), parse_formats(formats), _camera(camera, cfa, bits),
             _params(params, size, scene_options), meta)

@@ -53,7 +53,7 @@ def write_tone_mapped_jpeg(path, rgb, *, encode, quality: int = 98, attributes: 
     pixels = np.rint(np.clip(encode(np.maximum(rgb, 0.0)), 0.0, 1.0) * 255.0).astype(np.uint8)
     attrs = {"Compression": f"jpeg:{int(quality)}", "oiio:ColorSpace": "sRGB"}
     attrs.update(attributes or {})
-    return writers._oiio_write(Path(path), pixels, "jpeg", oiio.UINT8, attrs)
+    return writers.oiio_write(Path(path), pixels, "jpeg", oiio.UINT8, attrs)
 
 
 def write_response_file(path, encode, *, n: int = 256) -> Path:

@@ -40,6 +40,8 @@ __all__ = [
     "write_mask_png",
     "write_npy",
     "write_json",
+    "exif_datetime",
+    "oiio_write",
 ]
 
 
@@ -104,7 +106,7 @@ def _rational_flat(values, den=1_000_000) -> list[int]:
     return out
 
 
-def _exif_datetime(dt: str) -> str:
+def exif_datetime(dt: str) -> str:
     """Accept ISO 8601 or Exif ``YYYY:MM:DD HH:MM:SS``; return the Exif form."""
     s = str(dt).strip().replace("T", " ")
     if len(s) >= 19 and s[4] == "-" and s[7] == "-":
@@ -250,7 +252,7 @@ def write_dng(path, mosaic, camera, exposure, *, as_shot_neutral=None,
         raise ValueError(f"mosaic must be a 2-D uint16 array, got {mosaic.dtype} {mosaic.shape}")
     if as_shot_neutral is None:
         as_shot_neutral = camera.neutral(xy_to_XYZ((0.31270, 0.32900)))
-    dt = _exif_datetime(datetime_original)
+    dt = exif_datetime(datetime_original)
     black = camera.black_per_site
     per_site = len(set(black)) > 1
     if unique_camera_model is None:
@@ -317,14 +319,14 @@ def exposure_attributes(exposure, *, datetime_original: str = "2024-06-21 12:00:
         "ExposureTime": float(exposure.exposure_time_s),
         "FNumber": float(exposure.f_number),
         "Exif:ISOSpeedRatings": int(round(exposure.iso)),
-        "Exif:DateTimeOriginal": _exif_datetime(datetime_original),
+        "Exif:DateTimeOriginal": exif_datetime(datetime_original),
         "Exif:OffsetTimeOriginal": str(offset_time),
-        "DateTime": _exif_datetime(datetime_original),
+        "DateTime": exif_datetime(datetime_original),
         "Software": _SOFTWARE,
     }
 
 
-def _oiio_write(path, pixels, fmt: str, type_desc, attributes: dict | None) -> Path:
+def oiio_write(path, pixels, fmt: str, type_desc, attributes: dict | None) -> Path:
     import OpenImageIO as oiio
 
     if pixels.ndim == 2:  # OpenImageIO's Python binding misreads 2-D arrays
@@ -379,7 +381,7 @@ def write_exr(path, rgb, *, half: bool = False, attributes: dict | None = None) 
     rgb = _check_rgb(rgb).astype(np.float16 if half else np.float32, copy=False)
     attrs = {"compression": "zip", "oiio:ColorSpace": "lin_rec709"}
     attrs.update(attributes or {})
-    return _oiio_write(path, rgb, "openexr", oiio.HALF if half else oiio.FLOAT, attrs)
+    return oiio_write(path, rgb, "openexr", oiio.HALF if half else oiio.FLOAT, attrs)
 
 
 def write_tiff(path, rgb, *, dtype: str = "uint16", attributes: dict | None = None) -> Path:
@@ -411,7 +413,7 @@ def write_tiff(path, rgb, *, dtype: str = "uint16", attributes: dict | None = No
         raise ValueError(f"dtype must be 'uint16' or 'float32', got {dtype!r}")
     attrs = {"compression": "zip", "oiio:ColorSpace": "lin_rec709"}
     attrs.update(attributes or {})
-    return _oiio_write(path, pixels, "tiff", type_desc, attrs)
+    return oiio_write(path, pixels, "tiff", type_desc, attrs)
 
 
 def write_jpeg(path, rgb, *, quality: int = 95, attributes: dict | None = None) -> Path:
@@ -437,7 +439,7 @@ def write_jpeg(path, rgb, *, quality: int = 95, attributes: dict | None = None) 
     pixels = np.rint(encoded * 255.0).astype(np.uint8)
     attrs = {"Compression": f"jpeg:{int(quality)}", "oiio:ColorSpace": "sRGB"}
     attrs.update(attributes or {})
-    return _oiio_write(path, pixels, "jpeg", oiio.UINT8, attrs)
+    return oiio_write(path, pixels, "jpeg", oiio.UINT8, attrs)
 
 
 def write_mask_png(path, mask) -> Path:
@@ -453,7 +455,7 @@ def write_mask_png(path, mask) -> Path:
     import OpenImageIO as oiio
 
     pixels = np.where(np.asarray(mask, dtype=bool), np.uint8(255), np.uint8(0))
-    return _oiio_write(path, pixels, "png", oiio.UINT8, None)
+    return oiio_write(path, pixels, "png", oiio.UINT8, None)
 
 
 def write_npy(path, array) -> Path:

@@ -15,10 +15,9 @@ import time
 from typing import Iterator
 
 from sunshade.app.batch.tasks import Task, error_row
+from sunshade.concurrency import LIBRARY_THREAD_VARS
 from sunshade.errors import EXIT_INTERNAL, UsageError
 from sunshade.io.rows import one_line
-
-THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 def signal_name(code: int | None) -> str:
@@ -156,7 +155,7 @@ class _Helper:
 
         if self.proc is None or self.proc.poll() is not None:
             env = dict(os.environ)
-            for var in THREAD_VARS:
+            for var in LIBRARY_THREAD_VARS:
                 env.setdefault(var, "1")
             self.proc = subprocess.Popen(
                 [sys.executable, "-c", "from sunshade.app.batch.worker import helper_main; helper_main()"],
@@ -268,6 +267,6 @@ class DaskRunner:
 
 def _worker_entry(conn) -> None:
     """The target of a pool process: the worker's imports happen in the child, never in the parent."""
-    from sunshade.app.batch.worker import worker_main  # lazy: keeps the scheduling parent light
+    from sunshade.app.batch.worker import worker_main  # lazy: the scheduling parent stays light
 
     worker_main(conn)
