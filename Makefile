@@ -35,7 +35,7 @@ bench: $(TSTAMP)
 	$(PY) benchmarks/run.py
 
 fuzz: $(TSTAMP)
-	$(PY) -m tests.fuzz --seconds 600
+	$(PY) tools/fuzz.py --seconds 600
 
 clean:
 	rm -rf $(VENV) $(DEMO) build *.egg-info .pytest_cache .hypothesis

@@ -31,12 +31,10 @@ from sunshade.errors import (
 )
 from sunshade.io.rows import read_rows
 
-try:
-    from tests import fuzz
-except ImportError:  # pytest run from another folder: tests/ itself is on sys.path
-    import fuzz
-
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tools"))
+import fuzz  # noqa: E402  (tools/fuzz.py: the seeds and the structure-aware file patching)
+
 REGRESSIONS = ROOT / "tests" / "data" / "fuzz-regressions"
 
 

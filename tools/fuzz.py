@@ -1,7 +1,7 @@
 """Fuzz the file readers, the config loader and the command line, isolated
 from the C decoders.
 
-``python -m tests.fuzz --seconds 600`` (``make fuzz``) mutates small synthetic
+``python tools/fuzz.py --seconds 600`` (``make fuzz``) mutates small synthetic
 seed files — DNG, OpenEXR (float and half), TIFF (uint16, float32 with NaN and
 Inf), JPEG, TOML configs, and ``sunshade solve`` argument lists over those
 images — and runs each mutant through :func:`read_image` plus
@@ -54,7 +54,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-REGRESSIONS = HERE / "data" / "fuzz-regressions"
+ROOT = HERE.parent
+REGRESSIONS = ROOT / "tests" / "data" / "fuzz-regressions"
 
 #: The decode target refuses frames over this many megapixels, so a mutated
 #: header can never make a child allocate more than ~50 MB of pixels.
@@ -756,7 +757,7 @@ class ForkServer:
             [sys.executable, str(Path(__file__).resolve()), "--worker",
              "--memory-mb", str(self.memory_mb), "--timeout", str(self.timeout_s)]
             + ([] if self.preload else ["--no-preload"]),
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env, cwd=str(HERE.parent))
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env, cwd=str(ROOT))
 
     def run(self, path, target: str = "image") -> Outcome:
         if self.proc is None or self.proc.poll() is not None:
@@ -889,7 +890,7 @@ def replay(paths, *, memory_mb: int = DEFAULT_MEMORY_MB, timeout_s: float = DEFA
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m tests.fuzz", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python tools/fuzz.py", description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=60.0, help="how long to fuzz [s]")
     ap.add_argument("--max-inputs", type=int, default=None, help="stop after this many inputs")
     ap.add_argument("--seed", type=int, default=0, help="random seed of the mutation engine")
@@ -918,7 +919,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    if __package__ in (None, ""):
-        # Run as a script (the fork server): make `tests` importable like `-m`.
-        sys.path.insert(0, str(HERE.parent))
     sys.exit(main())
