@@ -1,4 +1,14 @@
-"""sunshade.app.realsky."""
+"""The real sky around one solve: sun position, tilted surface, CIE sky, ground, the true sun.
+
+:func:`prepare_run` turns the settings and the photo's metadata into a
+:class:`RunModel` before any pixel is measured (so a sun below the horizon
+fails fast): where the sun is (:mod:`sunshade.app.sunpos`), and the diffuse
+factors of a tilted surface under a uniform or CIE sky
+(:mod:`sunshade.physics.skymodel`).  :func:`report_run` adds what the model
+says about the measured k: the JSON keys and table rows of the sun position,
+the general model, the inverse mode (Ω given → ρ), the colours of the light
+and the clear-sky comparison (docs/physics.md).
+"""
 
 from __future__ import annotations
 

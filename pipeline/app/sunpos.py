@@ -1,4 +1,11 @@
-"""sunshade.app.sunpos."""
+"""Where the sun was for a run: the flags, the config, the photo's EXIF time and GPS, or the zenith.
+
+The user's text (``--time``, ``--utc-offset``, ``--location``) is parsed
+here, with messages that name the flag; the solar position itself is NREL's
+SPA in :mod:`sunshade.physics.solar`.  :func:`resolve_sun_position` applies
+the order of trust and names the source of the answer in
+:class:`SunPosition` (``sun_position_source`` in the JSON).
+"""
 
 from __future__ import annotations
 

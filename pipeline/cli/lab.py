@@ -1,4 +1,4 @@
-"""sunshade.cli.lab."""
+"""``sunshade lab``: the radiometry lab's exercises, closed form beside numerical integration."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""sunshade.cli.sky."""
+"""``sunshade sky``: the sun and the sky measured from an HDR panorama (docs/sky.md)."""
 
 from __future__ import annotations
 

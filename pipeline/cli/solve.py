@@ -1,4 +1,9 @@
-"""sunshade.cli.solve."""
+"""``sunshade solve``: the sun's solid angle from a lit/shadow pair or one photo.
+
+The options of ``solve`` are shared with ``batch`` (:func:`add_solve_options`);
+every default is None so that only the flags actually given override the
+config file (:func:`settings_from_args`: defaults → config → flags).
+"""
 
 from __future__ import annotations
 

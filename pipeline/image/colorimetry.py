@@ -1,4 +1,11 @@
-"""sunshade.image.colorimetry."""
+"""Colorimetry: camera or file RGB → CIE XYZ, and luminance as the Y row of that matrix.
+
+Luminance is the Y row of the camera's own camera→XYZ matrix: the green
+channel, or an RGB average, weighs the bluer sky and the yellower sun
+differently from the eye and gives a wrong ratio.  Linear sRGB/BT.709 input
+uses a built-in matrix (:data:`SRGB_TO_XYZ`), so it never pays for importing
+colour-science; any other named colourspace is looked up there.
+"""
 
 from __future__ import annotations
 

@@ -1,4 +1,8 @@
-"""sunshade.image.resample."""
+"""Bootstrap resampling of block sums: the interval of k that respects spatial correlation.
+
+Whole blocks (or whole edge pairs) are drawn with replacement, so texture
+and noise correlated within a block stay together in every replicate.
+"""
 
 from __future__ import annotations
 

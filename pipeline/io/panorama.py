@@ -1,4 +1,8 @@
-"""sunshade.io.panorama."""
+"""Reading an HDR panorama (latitude-longitude or fisheye) into scene-linear RGB through OpenImageIO.
+
+Multi-resolution (mip-mapped) OpenEXR files are read at level 0; half-float
+files are checked for values at the format's maximum (a clipped sun).
+"""
 
 from __future__ import annotations
 

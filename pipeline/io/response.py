@@ -1,4 +1,11 @@
-"""sunshade.io.response."""
+"""Tone curves from the user's words: ``--tone-curve`` and a measured ``--response FILE``.
+
+The curve grammar is :func:`sunshade.physics.catalog.parse_tone_spec` and
+the curves themselves :mod:`sunshade.physics.tone`; this module reads the
+response table (two columns: code value, relative linear value) and builds
+the :class:`~sunshade.physics.tone.ToneCurve` a display-referred image is
+decoded with.
+"""
 
 from __future__ import annotations
 

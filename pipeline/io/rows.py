@@ -1,4 +1,12 @@
-"""sunshade.io.rows."""
+"""Result rows: strict JSON, the JSON-lines and CSV schema, and the append-only results file.
+
+One JSON cleaner (:func:`json_safe`: NaN and inf as null, numpy values as
+plain numbers) serves ``solve --json``, ``sky --json`` and the batch rows.
+:class:`RowWriter` appends one fsynced line per row under an advisory lock,
+repairs a partial last line, and reads back what is there for ``--resume``
+(:func:`read_rows`); :func:`file_key` and :func:`key_string` identify an
+input across runs.
+"""
 
 from __future__ import annotations
 

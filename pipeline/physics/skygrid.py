@@ -1,4 +1,14 @@
-"""sunshade.physics.skygrid."""
+r"""Sky grids: the direction, exact solid angle and cosine weight of every panorama pixel.
+
+A latitude-longitude row between zenith angles :math:`\theta_t` and
+:math:`\theta_b` holds, per pixel, :math:`\Omega = \Delta\phi(\cos\theta_t
+- \cos\theta_b)` and :math:`\int\cos\theta\,d\omega = \Delta\phi
+(\sin^2\theta_b - \sin^2\theta_t)/2` (band integrals in product form, which
+do not cancel), so a uniform sky gives :math:`\pi L` on a horizontal plane at
+any resolution.  A fisheye pixel's solid angle is the integral of its
+projection's Jacobian over the pixel (:data:`PROJECTIONS`).  Conventions are
+those of :mod:`sunshade.app.sky` (docs/sky.md).
+"""
 
 from __future__ import annotations
 

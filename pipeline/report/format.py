@@ -1,4 +1,4 @@
-"""sunshade.report.format."""
+"""One number formatter for every table and plot label: ``n/a`` for a missing or non-finite value."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""sunshade.report.masks."""
+"""``--save-masks DIR``: the measured regions of an automatic solve as PNG masks at full resolution."""
 
 from __future__ import annotations
 

@@ -1,4 +1,8 @@
-"""sunshade.report.tables."""
+"""The human-readable results: the tables of ``solve``, ``sky``, ``lab``, ``summarize`` and ``--timing``.
+
+Every number goes through :func:`sunshade.report.format.g`, so a missing or
+non-finite value prints as ``n/a`` everywhere.
+"""
 
 from __future__ import annotations
 

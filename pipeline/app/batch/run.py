@@ -1,4 +1,4 @@
-"""``sunshade batch`` and ``sunshade summarize``: many photos in, one table out.
+"""Running a batch: resume, progress, the summary; many photos in, one table out.
 
 A run turns folders, globs and manifest CSVs into a list of :class:`Task`
 (a lit/shadow pair or one image, with its own :class:`~sunshade.app.config.Settings`),

@@ -1,4 +1,11 @@
-"""sunshade.app.batch.tasks."""
+"""What a batch will do: inputs (folders, globs, files, manifest CSVs) paired into :class:`Task` s.
+
+Folder and glob inputs are paired by name (:func:`pair_files`); manifest
+rows carry their own settings, validated like a config file; every task has
+a key (path, size and modification time of its files, and a manifest row's
+settings) so that ``--resume`` can tell what is already done.  Light on
+purpose: the batch's scheduling parent imports this, never the decoders.
+"""
 
 from __future__ import annotations
 
