@@ -18,6 +18,8 @@ __all__ = [
     "background",
     "preload",
     "LIBRARY_THREAD_VARS",
+    "TWO_THREAD_MIN_CELLS",
+    "TWO_THREAD_MIN_SAMPLES",
 ]
 
 
@@ -134,3 +136,20 @@ def preload(*modules: str) -> None:
 #: Environment variables that set BLAS/OpenMP thread pools: pinned to 1 in a batch
 #: worker, since N workers on N cores with threads inside each would oversubscribe them.
 LIBRARY_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+#: Whole-grid numpy passes on the segmentation's cells (the two classes' distance
+#: transforms, the lit area's texture covariance) go to a second thread from this
+#: many cells on [cells].  The value was set by hand when these passes were
+#: threaded (no sweep is recorded); a check on a loaded 2-core machine (two
+#: transforms of a 100 000-cell grid: 185 ms in turn, 98 ms on two threads; a
+#: thread's start and join: 0.5 ms) says it could be lower, so read it as a floor
+#: against threading small grids (the 640×480 test scenes have 76 800 cells), not
+#: as a break-even point.
+TWO_THREAD_MIN_CELLS = 100_000
+
+#: Chunked passes over a RAW mosaic (per-site block sums, the rejection's
+#: max/min) are split across two threads from this many samples on [samples],
+#: about a 4 MP frame (a pass there costs some 10 ms, many times a thread's start
+#: and join).  Set by hand when these passes were threaded; no sweep is recorded.
+TWO_THREAD_MIN_SAMPLES = 4_000_000

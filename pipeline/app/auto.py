@@ -55,16 +55,18 @@ from sunshade.app.plan import recommended_segment_scale
 from sunshade.app.realsky import prepare_run, report_run
 from sunshade.app.result import Solution, compare_with_truth, reconcile_exposures
 from sunshade.app.sun import SunParams, infer
-from sunshade.concurrency import background, threads
+from sunshade.concurrency import TWO_THREAD_MIN_CELLS, background, threads
 from sunshade.errors import RegionError
 from sunshade.image.colorimetry import camera_to_luminance
 from sunshade.image.exposure import apply_overrides
 from sunshade.image.ndi import binary_dilation
 from sunshade.image.regions import measure_samples
+from sunshade.image.robust import MAD_TO_SIGMA, median
 from sunshade.image.samples import cell_samples
 from sunshade.image.segment.bands import PairedBands, albedo_trend, paired_bands
 from sunshade.image.segment.core import Segmentation, segment
-from sunshade.image.segment.edges import disk_footprint, median
+from sunshade.image.segment.edges import disk_footprint
+from sunshade.image.segment.exclusions import SPECULAR_FACTOR, frame_border_px
 from sunshade.image.segment.stats import ratio_replicates, texture_covariance
 from sunshade.io.decode import read_image
 from sunshade.io.response import parse_tone_curve
@@ -169,7 +171,7 @@ def measure_auto(image, settings, *, exposure=None, params=None):
     # pairs, the regions and the bootstrap are computed on this one.
     n_boot = params.bootstrap if params is not None else st.bootstrap
     job = (background(lambda: texture_covariance(seg, smp, image.camera_to_xyz, gradient))
-           if seg.tile.size >= 100_000 and threads() >= 2 and n_boot > 0 else None)
+           if seg.tile.size >= TWO_THREAD_MIN_CELLS and threads() >= 2 and n_boot > 0 else None)
     try:
         pairs = paired_bands(seg, smp, image.camera_to_xyz, gradient=gradient)
         if pairs.n < 2:
@@ -195,7 +197,7 @@ def _measure_pairs(image, st, seg, smp, pairs, warns, exposure, params, covarian
                      "these look like material edges or a very soft shadow, not one surface in sun "
                      "and shade; check --plot, or give --penumbra-margin or ROIs")
     lr = np.log(pairs.lit_mean / pairs.shadow_mean)
-    scatter = 1.4826 * float(median(np.abs(lr - median(lr)))) if lr.size >= 3 else 0.0
+    scatter = MAD_TO_SIGMA * float(median(np.abs(lr - median(lr)))) if lr.size >= 3 else 0.0
     if scatter > 0.15:
         warns.append(f"{name}: the edge pairs disagree (robust sd of their ratios {100 * scatter:.0f} %): "
                      "the edges found are not all the same surface in sun and shade; check --plot")
@@ -369,14 +371,14 @@ def _auto_region_mask(image, which: str, st):
     s = cell_samples(image, opts["scale"], clip_threshold=st.clip_threshold)
     h, w = s.shape
     u = s.unit
-    border_px = max(8.0, 0.01 * min(image.width, image.height))
+    border_px = frame_border_px(image.width, image.height)
     bs = int(math.ceil(border_px / u))
     mask = np.zeros((h, w), dtype=bool)
     mask[bs:h - bs, bs:w - bs] = True
     y = camera_to_luminance(s.rgb, image.camera_to_xyz.astype(np.float32))
     good = ~(s.clipped | s.floor | s.nonfinite) & np.isfinite(y)
     if good.any():
-        hot = y > 4.0 * median(y[good])
+        hot = y > SPECULAR_FACTOR * median(y[good])
         mask &= ~binary_dilation(hot, disk_footprint(2))
     return mask, None, "whole frame less border and hot spots (one light in the frame)", s
 

@@ -6,8 +6,9 @@ after :func:`latest_rows` keeps the last row of each input (a ``--resume
 file).
 
 The spread of the solid angle is robust: :math:`1.4826\\,\\mathrm{MAD}`
-estimates the standard deviation of normal data and ignores a few wild rows,
-and an outlier is a row whose modified z-score
+(:data:`sunshade.image.robust.MAD_TO_SIGMA` times the median absolute
+deviation) estimates the standard deviation of normal data and ignores a few
+wild rows, and an outlier is a row whose modified z-score
 :math:`0.6745\\,|\\Omega - \\tilde\\Omega| / \\mathrm{MAD}` exceeds 3.5 [1]_.
 
 References
@@ -21,6 +22,7 @@ from __future__ import annotations
 from datetime import datetime, timezone
 from typing import Any
 
+from sunshade.image.robust import MAD_TO_SIGMA
 from sunshade.io.rows import finite_number, flatten_row
 
 __all__ = [
@@ -82,8 +84,8 @@ def summarize_rows(rows, *, outlier_z: float = 3.5) -> dict[str, Any]:
     dict
         ``rows``, ``ok``, ``failed``, ``failures_by_kind``; over the good
         rows: ``sun_solid_angle_sr`` (``median``, ``robust_sigma`` =
-        1.4826 MAD, ``relative_spread`` = robust_sigma / median, ``iqr``,
-        ``min``, ``max``), ``median_ci95_width_sr``, ``median_sun_fraction``,
+        :data:`~sunshade.image.robust.MAD_TO_SIGMA` × MAD, ``relative_spread``
+        = robust_sigma / median, ``iqr``, ``min``, ``max``), ``median_ci95_width_sr``, ``median_sun_fraction``,
         ``median_ratio_lit_shadow``, ``time_first``/``time_last``,
         ``outliers`` (input, Ω [sr], z) and, where truths are known,
         ``median_abs_error_percent``.
@@ -108,8 +110,8 @@ def summarize_rows(rows, *, outlier_z: float = 3.5) -> dict[str, Any]:
         mad = float(np.median(np.abs(om - med)))
         q25, q75 = (float(x) for x in np.percentile(om, [25, 75]))
         out["sun_solid_angle_sr"] = {
-            "median": med, "robust_sigma": 1.4826 * mad,
-            "relative_spread": 1.4826 * mad / med if med > 0 else None,
+            "median": med, "robust_sigma": MAD_TO_SIGMA * mad,
+            "relative_spread": MAD_TO_SIGMA * mad / med if med > 0 else None,
             "iqr": [q25, q75], "min": float(om.min()), "max": float(om.max()), "n": int(om.size)}
         widths = [(finite_number(r.get("sun_solid_angle_ci95_hi_sr")), finite_number(r.get("sun_solid_angle_ci95_lo_sr")))
                   for r, _ in om_rows]

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 
+from sunshade.concurrency import TWO_THREAD_MIN_SAMPLES
 from sunshade.concurrency import parallel as _parallel
 from sunshade.concurrency import threads as _threads
 
@@ -77,7 +78,7 @@ def site_block_sums_rows(sub: np.ndarray, p: int, b: int, *, each=None,
     chunks = [(r, min(r + step, nfy)) for r in range(0, nfy, step)]
     if nfy < nby:
         chunks.append((nfy, nby))
-    if sub.size >= 4_000_000 and len(chunks) >= 2 and _threads() >= 2:
+    if sub.size >= TWO_THREAD_MIN_SAMPLES and len(chunks) >= 2 and _threads() >= 2:
         _parallel(*(lambda cs=chunks[k::2]: [block_rows(*c) for c in cs] for k in range(2)))
     else:
         for c in chunks:
@@ -153,7 +154,7 @@ def raw_rejection(image, sub: np.ndarray, clip_threshold: float, *, hi_lo=None):
 
     step = max(1, 250_000 // max(ws, 1))
     chunks = [(a, min(a + step, hs)) for a in range(0, hs, step)]
-    if sub.size >= 4_000_000 and len(chunks) >= 2 and _threads() >= 2:
+    if sub.size >= TWO_THREAD_MIN_SAMPLES and len(chunks) >= 2 and _threads() >= 2:
         _parallel(*(lambda cs=chunks[k::2]: [rows(*c) for c in cs] for k in range(2)))
     else:
         for c in chunks:

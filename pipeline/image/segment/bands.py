@@ -1,4 +1,9 @@
-"""sunshade.image.segment.bands."""
+"""What is measured on a segmentation: per-pair band means, the albedo plane, blocks of pairs.
+
+:func:`paired_bands` sums each pair's lit and shadow band (divided by the
+albedo plane of :func:`albedo_trend`) and drops outlier pairs;
+:func:`pair_blocks` groups pairs into spatial blocks for the bootstrap.
+"""
 
 from __future__ import annotations
 
@@ -7,8 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from sunshade.image.colorimetry import camera_to_luminance
+from sunshade.image.robust import MAD_TO_SIGMA, median
 from sunshade.image.segment.core import Segmentation
-from sunshade.image.segment.edges import median
 
 __all__ = [
     "PairedBands",
@@ -135,8 +140,9 @@ def paired_bands(seg: Segmentation, samples, camera_to_xyz, *, detrend: bool = T
     across the edge, which the plane removes to first order
     (docs/segmentation.md has the measured effect).
     Pairs whose log-ratio lies more than 5 robust standard deviations
-    (1.4826 × MAD) from the median are dropped: a different material on one
-    side of the edge, not the light, made them differ.
+    (:data:`~sunshade.image.robust.MAD_TO_SIGMA` × MAD) from the median are
+    dropped: a different material on one side of the edge, not the light,
+    made them differ.
 
     Parameters
     ----------
@@ -191,7 +197,7 @@ def paired_bands(seg: Segmentation, samples, camera_to_xyz, *, detrend: bool = T
     lr = np.log(np.where(good, lmean, 1.0) / np.where(good, smean, 1.0))
     if good.sum() >= 5:
         med = median(lr[good])
-        mad = 1.4826 * median(np.abs(lr[good] - med))
+        mad = MAD_TO_SIGMA * median(np.abs(lr[good] - med))
         # The floor keeps a noise-free scene (MAD near 0) from rejecting pairs
         # that differ only by rounding.
         tol = 5.0 * max(mad, 1e-3)

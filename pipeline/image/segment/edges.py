@@ -1,4 +1,8 @@
-"""sunshade.image.segment.edges."""
+"""Edge primitives of the segmentation: footprints, bounded distances, the edge profile, penumbra margins.
+
+Nothing here knows about classes or pairs: :mod:`sunshade.image.segment.margins`
+and the cleaning of :mod:`sunshade.image.segment.classes` build on it.
+"""
 
 from __future__ import annotations
 
@@ -8,9 +12,9 @@ import numpy as np
 
 from sunshade.image import ndi
 from sunshade.image.ndi import disk
+from sunshade.image.robust import median
 
 __all__ = [
-    "median",
     "disk_footprint",
     "edge_profile",
     "edt_near_edges",
@@ -19,25 +23,34 @@ __all__ = [
 ]
 
 
-def median(a) -> float:
-    """Median of finite values by partition (np.median imports numpy.ma, ~15 ms, for its NaN check)."""
-    a = np.asarray(a).ravel()
-    n = a.size
-    if n == 0:
-        return math.nan
-    k = n // 2
-    if n % 2:
-        return float(np.partition(a, k)[k])
-    p = np.partition(a, (k - 1, k))
-    return 0.5 * (float(p[k - 1]) + float(p[k]))
-
-
 def disk_footprint(radius: int) -> np.ndarray:
+    """Disc structuring element of ``radius`` (at least 1) [cells], as :func:`sunshade.image.ndi.disk`."""
     return disk(max(int(radius), 1))
 
 
 def edge_profile(y, used, signed_px, unit, reach_px):
-    """Median luminance vs signed distance to the edge, normalised 0 (shadow) to 1 (lit)."""
+    """Median luminance vs signed distance to the edge, normalised 0 (shadow) to 1 (lit).
+
+    Parameters
+    ----------
+    y : numpy.ndarray
+        (h, w) luminance of the cells [DN or file units].
+    used : numpy.ndarray
+        (h, w) cells that enter the profile [bool].
+    signed_px : numpy.ndarray
+        (h, w) distance to the edge, + on the lit side, - on the shadow side [px].
+    unit : float
+        Bin width: the side of a cell [px].
+    reach_px : float
+        Cells up to this distance enter [px]; the outer halves of the reach on
+        each side give the 0 and 1 levels.
+
+    Returns
+    -------
+    tuple or None
+        (bin centres [px], normalised median luminance [1]); None with fewer
+        than 6 bins of 8 cells, no bin in either outer half, or no step up.
+    """
     step = float(unit)
     sel = used & (np.abs(signed_px) <= reach_px)
     d = signed_px[sel]
@@ -79,6 +92,22 @@ def edt_near_edges(mask: np.ndarray, unit: float, max_px: float):
     third of the frame costs a third of the whole-frame transform.  The
     conventions are the whole transform's: 0 and its own index at a False
     cell, inf and -1 beyond ``max_px``.
+
+    Parameters
+    ----------
+    mask : numpy.ndarray
+        (h, w) the class whose cells get a distance [bool].
+    unit : float
+        Side of a cell [px].
+    max_px : float
+        Distance out to which the transform is exact [px].
+
+    Returns
+    -------
+    d : numpy.ndarray
+        (h, w) distance to the nearest False cell [px].
+    idx : numpy.ndarray
+        (2, h, w) int64 row and column of that cell [cells].
     """
     h, w = mask.shape
     edge = np.zeros((h, w), dtype=bool)
@@ -109,7 +138,15 @@ def edt_near_edges(mask: np.ndarray, unit: float, max_px: float):
 
 
 def crossings_10_90(centres, p):
-    """Signed distances of the first crossings of 10 % and 90 % [px], or None."""
+    """Signed distances of the first crossings of 10 % and 90 % [px], or None.
+
+    Parameters
+    ----------
+    centres : numpy.ndarray
+        (n,) bin centres of an :func:`edge_profile` [px].
+    p : numpy.ndarray
+        (n,) its normalised luminance [1].
+    """
     above10 = np.nonzero(p > 0.1)[0]
     above90 = np.nonzero(p > 0.9)[0]
     if above10.size == 0 or above90.size == 0:
@@ -125,6 +162,13 @@ def penumbra_margins(crossings, pad):
     width w, symmetrically about its midpoint; the detected edge sits where
     the light is the geometric mean of sun and shade, inside the dark half,
     so the lit side needs more margin than the shadow side.
+
+    Parameters
+    ----------
+    crossings : tuple of float or None
+        (d10, d90) from :func:`crossings_10_90` [px]; None gives ``pad`` on both sides.
+    pad : float
+        Added to each side: the segmented edge's own jitter [px].
     """
     if crossings is None:
         return pad, pad

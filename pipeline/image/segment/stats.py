@@ -1,4 +1,10 @@
-"""sunshade.image.segment.stats."""
+"""The interval of k from the pairs: block bootstrap, Student-t quantile, texture between pairs.
+
+:func:`ratio_replicates` is the entry point: the pair bootstrap of
+:func:`bootstrap_pairs`, widened by the variance of texture correlated
+between pairs (:func:`texture_variance`, from the lit area's autocovariance,
+:func:`texture_covariance`).
+"""
 
 from __future__ import annotations
 

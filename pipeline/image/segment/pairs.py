@@ -1,0 +1,200 @@
+"""Step 5 of the segmentation: the bands on each side of the edge, paired by edge tile.
+
+Cells between a side's margin and margin + band are keyed by the tile of
+their nearest edge point; a tile with enough usable cells on both sides, and
+neither side too clipped, is a pair: the same patch of ground in sun and in
+shade, a few tens of pixels apart.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sunshade.errors import RegionError
+from sunshade.image.segment.classes import Classes
+from sunshade.image.segment.margins import Distances, Margins
+
+__all__ = [
+    "Pairs",
+    "paired_tiles",
+]
+
+
+@dataclass(frozen=True)
+class Pairs:
+    """The measured bands and the pair each of their cells belongs to.
+
+    Attributes
+    ----------
+    lit_far, shadow_far
+        (h, w) measurable cells of each class at least its side's margin from the edge.
+    lit_band, shadow_band
+        (h, w) the cells of those within the band depth, in a kept pair.
+    tile
+        (h, w) int32 dense pair index of each band cell, -1 elsewhere.
+    tile_centres_px
+        (n, 2) (x, y) centre of each pair's edge tile [px].
+    tile_px
+        Side of a pair tile [px] (a whole number of cells).
+    dropped_clipped, dropped_one_sided
+        Pairs dropped as clipped, and tiles with band cells on one side only [pairs].
+    """
+
+    lit_far: np.ndarray = field(repr=False)
+    shadow_far: np.ndarray = field(repr=False)
+    lit_band: np.ndarray = field(repr=False)
+    shadow_band: np.ndarray = field(repr=False)
+    tile: np.ndarray = field(repr=False)
+    tile_centres_px: np.ndarray = field(repr=False)
+    tile_px: float
+    dropped_clipped: int
+    dropped_one_sided: int
+
+
+def paired_tiles(path: str, cells, used: np.ndarray, cls: Classes, dist: Distances, margins: Margins,
+                 measurable: np.ndarray, *, tile_px: float, max_clipped_fraction: float) -> Pairs:
+    """Step 5: the band cells of each side, grouped into pairs by edge tile.
+
+    Parameters
+    ----------
+    path : str
+        The image file [path].
+    cells : sunshade.image.samples.Samples
+        The cells (their clipped flags and counts, ``unit`` [px] and ``per_cell`` [samples]).
+    used : numpy.ndarray
+        (h, w) cells whose value enters a mean [bool].
+    cls, dist, margins : Classes, Distances, Margins
+        From steps 2 and 4.
+    measurable : numpy.ndarray
+        (h, w) cells neither in the border nor specular [bool].
+    tile_px : float
+        Side of a pair tile along the edge [px], rounded to whole cells.
+    max_clipped_fraction : float
+        A pair whose lit or shadow band has more than this fraction of its
+        samples clipped is dropped [1].
+
+    Raises
+    ------
+    RegionError
+        No pair is kept.
+    """
+    u = cells.unit
+    ts = max(int(round(tile_px / u)), 1)
+    m_lit, m_sh, band = margins.lit_px, margins.shadow_px, margins.band_px
+    lit_far = cls.lit & (dist.lit_px >= m_lit) & measurable
+    sh_far = cls.shadow_core & (dist.shadow_px >= m_sh) & measurable
+    lit_band_all = lit_far & (dist.lit_px < m_lit + band)
+    sh_band_all = sh_far & (dist.shadow_px < m_sh + band)
+    tile_map, ntx, nt = _tile_keys(lit_band_all, sh_band_all, dist, ts)
+    keep, n_clipped, n_one_sided = _kept_pairs(tile_map, nt, lit_band_all, sh_band_all, used, cells,
+                                               max_clipped_fraction)
+    if not keep.any():
+        why = (f"{n_clipped} pairs were dropped as clipped (expose less)" if n_clipped
+               else f"no edge tile has both a lit band {m_lit:.0f}-{m_lit + band:.0f} px and a shadow "
+                    f"band {m_sh:.0f}-{m_sh + band:.0f} px from the edge (the shadow is too "
+                    "small or too thin for the margin)")
+        raise RegionError(f"found a shadow ({100 * cls.n_shadow / cls.n_usable:.1f} % of the frame, "
+                          f"x{cls.contrast:.2f} darker) but {why}; give --penumbra-margin smaller or ROIs",
+                          path=path)
+    kept_tile = keep[np.clip(tile_map, 0, None)] & (tile_map >= 0)
+    # Dense pair ids 0..n-1 in tile order.
+    kept_ids = np.nonzero(keep)[0]
+    remap = np.full(nt, -1, dtype=np.int64)
+    remap[kept_ids] = np.arange(kept_ids.size)
+    tile_dense = np.full(tile_map.shape, -1, dtype=np.int32)
+    tile_dense[kept_tile] = remap[tile_map[kept_tile]]
+    centres = np.column_stack([(kept_ids % ntx + 0.5) * ts * u, (kept_ids // ntx + 0.5) * ts * u])
+    return Pairs(lit_far=lit_far, shadow_far=sh_far, lit_band=lit_band_all & kept_tile,
+                 shadow_band=sh_band_all & kept_tile, tile=tile_dense, tile_centres_px=centres,
+                 tile_px=ts * u, dropped_clipped=n_clipped, dropped_one_sided=n_one_sided)
+
+
+def _tile_keys(lit_band: np.ndarray, sh_band: np.ndarray, dist: Distances, ts: int):
+    """Tile index of each band cell's edge point, -1 off the bands.
+
+    Parameters
+    ----------
+    lit_band, sh_band : numpy.ndarray
+        (h, w) band cells before pairing [bool].
+    dist : Distances
+        Their nearest cells across the edge.
+    ts : int
+        Side of a tile [cells].
+
+    Returns
+    -------
+    tile_map : numpy.ndarray
+        (h, w) int64 tile index [tiles].
+    ntx, nt : int
+        Tiles per row and in all [tiles].
+    """
+    h, w = lit_band.shape
+    i_lit, i_sh = dist.lit_nearest, dist.shadow_nearest
+    ntx = -(-w // ts)
+    tile_map = np.full((h, w), -1, dtype=np.int64)
+    tile_map[lit_band] = (i_lit[0][lit_band] // ts) * ntx + i_lit[1][lit_band] // ts
+    # A shadow sample's nearest lit sample is taken on to *its* nearest dark
+    # sample, so both sides of a pair are keyed by the same edge point (the
+    # two nearest points lie on opposite sides of a tile edge otherwise).
+    rb, cb = i_sh[0][sh_band], i_sh[1][sh_band]
+    tile_map[sh_band] = (i_lit[0][rb, cb] // ts) * ntx + i_lit[1][rb, cb] // ts
+    return tile_map, ntx, (-(-h // ts)) * ntx
+
+
+def _kept_pairs(tile_map: np.ndarray, nt: int, lit_band: np.ndarray, sh_band: np.ndarray,
+                used: np.ndarray, cells, max_clipped_fraction: float):
+    """Which tiles are kept pairs: at least 8 usable samples a side, neither side too clipped.
+
+    Parameters
+    ----------
+    tile_map : numpy.ndarray
+        (h, w) int64 tile index of each band cell [tiles].
+    nt : int
+        Number of tiles [tiles].
+    lit_band, sh_band, used : numpy.ndarray
+        (h, w) band cells before pairing, and the cells whose value enters a mean [bool].
+    cells : sunshade.image.samples.Samples
+        Their clipped flags and per-cell clipped counts.
+    max_clipped_fraction : float
+        See :func:`paired_tiles` [1].
+
+    Returns
+    -------
+    keep : numpy.ndarray
+        (nt,) kept tiles [bool].
+    n_clipped, n_one_sided : int
+        Tiles dropped as clipped, and tiles with usable band samples on one side only [pairs].
+    """
+    cell_n = cells.per_cell  # samples per cell: the counts below are in samples
+    lit_tot = _samples_per_tile(tile_map, lit_band, nt, cell_n)
+    sh_tot = _samples_per_tile(tile_map, sh_band, nt, cell_n)
+    # Clipped *samples* per pair (a cell is excluded for one, but counts one).
+    clip_n = cells.clipped_count if cells.clipped_count is not None else cells.clipped.astype(np.int32)
+    lit_clip = np.bincount(tile_map[lit_band], weights=clip_n[lit_band], minlength=nt)
+    sh_clip = np.bincount(tile_map[sh_band], weights=clip_n[sh_band], minlength=nt)
+    lit_use = _samples_per_tile(tile_map, lit_band & used, nt, cell_n)
+    sh_use = _samples_per_tile(tile_map, sh_band & used, nt, cell_n)
+    both = (lit_use >= 8) & (sh_use >= 8)
+    clipped_pair = both & ((lit_clip > max_clipped_fraction * np.maximum(lit_tot, 1))
+                           | (sh_clip > max_clipped_fraction * np.maximum(sh_tot, 1)))
+    n_one_sided = int(((lit_use > 0) | (sh_use > 0)).sum() - both.sum())
+    return both & ~clipped_pair, int(clipped_pair.sum()), n_one_sided
+
+
+def _samples_per_tile(tile_map: np.ndarray, mask: np.ndarray, nt: int, cell_n: int) -> np.ndarray:
+    """(nt,) samples of ``mask`` in each tile [samples].
+
+    Parameters
+    ----------
+    tile_map : numpy.ndarray
+        (h, w) int64 tile index, >= 0 on ``mask`` [tiles].
+    mask : numpy.ndarray
+        (h, w) cells to count [bool].
+    nt : int
+        Number of tiles [tiles].
+    cell_n : int
+        Samples per cell [samples].
+    """
+    return np.bincount(tile_map[mask], minlength=nt) * cell_n
