@@ -33,8 +33,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from sunshade.app.sky import cie_clear_sky_luminance, measure_panorama
+from sunshade.app.sky import measure_panorama
 from sunshade.physics.skygrid import latlong_grid
+from sunshade.physics.skymodel import cie_relative_luminance
 from sunshade.synthetic.ibl import closed_loop, load_ibl_config, paint_sun
 
 RESULTS = ROOT / "benchmarks" / "results"
@@ -55,10 +56,8 @@ def clear_sky_panorama(path: Path, rows: int = 256) -> Path:
     from sunshade.synthetic.writers import write_exr
 
     sz, saz = math.radians(45.0), math.radians(150.0)
-    sd = np.array([math.sin(sz) * math.sin(saz), math.sin(sz) * math.cos(saz), math.cos(sz)])
     grid = latlong_grid(rows, 2 * rows)
-    gamma = np.arccos(np.clip(grid.directions @ sd, -1, 1))
-    lum = cie_clear_sky_luminance(grid.zenith, gamma, sz, zenith_luminance=5000.0)
+    lum = 5000.0 * cie_relative_luminance(grid.zenith, grid.azimuth, sz, saz, 12)  # type 12: clear
     lum = np.where(grid.zenith < np.pi / 2, lum, 500.0)
     blue = np.array([0.75, 1.0, 1.35])
     rgb = lum[..., None] * blue / (blue @ SRGB_TO_XYZ[1])

@@ -18,7 +18,7 @@ from conftest import ROOT, sample
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sunshade.app.sky import JSON_KEYS, cie_clear_sky_luminance, measure_panorama, measure_sky
+from sunshade.app.sky import JSON_KEYS, measure_panorama, measure_sky
 from sunshade.errors import EXIT_UNREADABLE, EXIT_USAGE, ConfigError, PhysicsError
 from sunshade.physics.radiometry import true_sun_solid_angle
 from sunshade.physics.skygrid import (
@@ -28,6 +28,7 @@ from sunshade.physics.skygrid import (
     latlong_grid,
     latlong_solid_angles,
 )
+from sunshade.physics.skymodel import cie_relative_luminance
 
 OMEGA_SUN = float(true_sun_solid_angle())
 
@@ -104,35 +105,33 @@ def test_cosine_sky_flux_exact_and_irradiance_second_order(rows):
     assert abs(err) < 2.0 / rows ** 2
 
 
+CIE_CLEAR = 12  # CIE S 011 type 12: the standard clear sky
+
+
 def _cie_reference(sun_zenith, sun_azimuth):
     from scipy import integrate
 
-    sd = np.array([math.sin(sun_zenith) * math.sin(sun_azimuth),
-                   math.sin(sun_zenith) * math.cos(sun_azimuth), math.cos(sun_zenith)])
-
     def f(th, ph):
-        d = np.array([math.sin(th) * math.sin(ph), math.sin(th) * math.cos(ph), math.cos(th)])
-        g = math.acos(max(-1.0, min(1.0, float(d @ sd))))
-        return float(cie_clear_sky_luminance(th, g, sun_zenith)) * math.cos(th) * math.sin(th)
+        lum = float(cie_relative_luminance(th, ph, sun_zenith, sun_azimuth, CIE_CLEAR))
+        return lum * math.cos(th) * math.sin(th)
 
     val, _ = integrate.dblquad(f, sun_azimuth - math.pi, sun_azimuth + math.pi, 0, math.pi / 2,
                                epsabs=1e-11, epsrel=1e-11)
-    return val, sd
+    return val
 
 
-def _cie_image(rows, sun_zenith, sd):
+def _cie_image(rows, sun_zenith, sun_azimuth):
     g = latlong_grid(rows, 2 * rows)
-    gamma = np.arccos(np.clip(g.directions @ sd, -1, 1))
-    return cie_clear_sky_luminance(g.zenith, gamma, sun_zenith), g
+    return cie_relative_luminance(g.zenith, g.azimuth, sun_zenith, sun_azimuth, CIE_CLEAR), g
 
 
 @pytest.mark.slow
 def test_cie_clear_sky_converges_at_second_order():
     sz, saz = math.radians(50), math.radians(100)
-    ref, sd = _cie_reference(sz, saz)
+    ref = _cie_reference(sz, saz)
     errs = []
     for rows in (64, 256, 1024):
-        img, g = _cie_image(rows, sz, sd)
+        img, g = _cie_image(rows, sz, saz)
         m = measure_sky(img, g, threshold=1e6)
         errs.append(abs(m.total_irradiance_horizontal / ref - 1))
     assert errs[-1] < 1e-6
@@ -169,10 +168,8 @@ def _synthetic_panorama(rows=256, *, sun_zenith_deg=40.0, sun_azimuth_deg=120.0,
     from sunshade.synthetic.ibl import paint_sun
 
     sz, saz = math.radians(sun_zenith_deg), math.radians(sun_azimuth_deg)
-    sd = np.array([math.sin(sz) * math.sin(saz), math.sin(sz) * math.cos(saz), math.cos(sz)])
     grid = latlong_grid(rows, 2 * rows, rotate_deg=rotate_deg)
-    gamma = np.arccos(np.clip(grid.directions @ sd, -1, 1))
-    lum = cie_clear_sky_luminance(grid.zenith, gamma, sz, zenith_luminance=1.0)
+    lum = cie_relative_luminance(grid.zenith, grid.azimuth, sz, saz, CIE_CLEAR)  # zenith luminance 1
     lum = np.where(grid.zenith < np.pi / 2, lum, 0.05)  # a dark ground below the horizon
     colour = np.array([0.8, 1.0, 1.3])
     rgb = lum[..., None] * colour / (colour @ _srgb_y())

@@ -49,14 +49,15 @@ References
    luminance data acquisition system", Lighting Res. Technol. 38 (2006):
    calibrating a fisheye luminance map against a measured illuminance.
 .. [4] CIE S 011/E:2003, Spatial distribution of daylight — CIE standard
-   general sky (the clear sky of :func:`cie_clear_sky_luminance`).
+   general sky (the clear sky of the tests and benchmarks:
+   :func:`sunshade.physics.skymodel.cie_relative_luminance`, type 12).
 .. [5] OpenEXR, ``ImfEnvmap.h``: latitude-longitude map directions.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -70,8 +71,17 @@ from sunshade.physics.skygrid import PROJECTIONS, SkyGrid, fisheye_grid, latlong
 
 __all__ = [
     "JSON_KEYS",
-    "cie_clear_sky_luminance",
     "SkyMeasurement",
+    "SkyLuminance",
+    "SunRegion",
+    "SunFill",
+    "SunFlux",
+    "SunSkyIntegrals",
+    "sky_luminance",
+    "detect_sun",
+    "fill_clipped_sun",
+    "sun_flux",
+    "integrate_sun_and_sky",
     "measure_sky",
     "measure_panorama",
     "measurement_to_dict",
@@ -86,48 +96,6 @@ JSON_KEYS = (
     "sun_sky_luminance_ratio", "sun_sky_luminance_ratio_apparent",
     "sun_sky_luminance_ratio_equivalent", "sun_apparent_solid_angle_sr", "sun_clipped",
 )
-
-
-def cie_clear_sky_luminance(zenith, gamma, sun_zenith, *, zenith_luminance: float = 1.0):
-    r"""CIE standard clear sky (type 12): relative luminance of a sky element.
-
-    .. math:: L = L_z \frac{(0.91 + 10 e^{-3\gamma} + 0.45\cos^2\gamma)
-              (1 - e^{-0.32/\cos\theta})}{(0.91 + 10 e^{-3\theta_s} +
-              0.45\cos^2\theta_s)(1 - e^{-0.32})}
-
-    Parameters
-    ----------
-    zenith
-        Zenith angle of the element [rad], below π/2 (0 returned at and below
-        the horizon).
-    gamma
-        Angle between the element and the sun [rad].
-    sun_zenith
-        Solar zenith angle [rad].
-    zenith_luminance
-        :math:`L_z` [cd m⁻²].
-
-    Returns
-    -------
-    numpy.ndarray
-        Luminance [cd m⁻²].
-
-    Examples
-    --------
-    >>> float(cie_clear_sky_luminance(0.3, 0.3, 0.3) / cie_clear_sky_luminance(0.0, 0.3, 0.3))
-    1.0
-    """
-    zenith = np.asarray(zenith, dtype=np.float64)
-    gamma = np.asarray(gamma, dtype=np.float64)
-
-    def indicatrix(g):
-        return 0.91 + 10.0 * np.exp(-3.0 * g) + 0.45 * np.cos(g) ** 2
-
-    c = np.cos(zenith)
-    with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
-        gradation = np.where(c > 0, -np.expm1(-0.32 / np.where(c > 0, c, 1.0)), 0.0)
-    norm = indicatrix(sun_zenith) * -math.expm1(-0.32)
-    return zenith_luminance * indicatrix(gamma) * gradation / norm
 
 
 @dataclass(frozen=True)
@@ -241,44 +209,68 @@ def _clip_reasons(rgb_region, y_region, format_max, sky_neutral_fraction, *, fla
     return reasons
 
 
-def measure_sky(rgb, grid: SkyGrid, *, camera_to_xyz=None, threshold: float = 1000.0,
-                max_sun_radius_deg: float = 5.0, measured_illuminance: float | None = None,
-                format_max: float | None = None, up: str = "y", colourspace: str = "sRGB",
-                path=None, keep_arrays: bool = False) -> SkyMeasurement:
-    r"""Split a panorama into sun and sky and integrate both exactly.
+# --------------------------------------------------------------------------- step 1: luminance
+
+
+@dataclass(frozen=True, eq=False)
+class SkyLuminance:
+    """Step 1 of :func:`measure_sky`: the panorama as CIE Y with its grid's weights.
+
+    Attributes
+    ----------
+    luminance
+        (H, W) CIE Y [panorama units]; non-finite pixels are 0.
+    rgb
+        The (H, W, 3) RGB it came from [panorama units], or None for a
+        luminance input (clip detection looks at the channels).
+    solid_angle_sr, upper_solid_angle_sr, cosine_weight_sr
+        (H, W) float64 solid angle of each pixel, its part above the horizon
+        and :math:`\\int\\max(\\cos\\theta, 0)\\,d\\omega` over it [sr].
+    upper
+        (H, W) pixels with a part above the horizon [bool].
+    hemisphere_coverage
+        Share of the upper hemisphere's 2π sr the image holds [1].
+    total_irradiance_horizontal
+        :math:`\\int L\\cos\\theta\\,d\\omega` over the image [panorama units × sr].
+    warnings
+        Non-finite and negative pixels, a partial hemisphere.
+    """
+
+    luminance: np.ndarray
+    rgb: np.ndarray | None
+    solid_angle_sr: np.ndarray
+    upper_solid_angle_sr: np.ndarray
+    cosine_weight_sr: np.ndarray
+    upper: np.ndarray
+    hemisphere_coverage: float
+    total_irradiance_horizontal: float
+    warnings: tuple[str, ...] = ()
+
+
+def sky_luminance(rgb, grid: SkyGrid, *, camera_to_xyz=None) -> SkyLuminance:
+    """CIE Y of a panorama on the upper hemisphere (step 1 of :func:`measure_sky`).
 
     Parameters
     ----------
     rgb
-        (H, W, 3) scene-linear RGB, or (H, W) luminance [panorama units].
+        (H, W, 3) scene-linear RGB, or (H, W) luminance [panorama units];
+        float16 is read as it is (an overflowed half-float sun is inf, and
+        so non-finite).
     grid
         Its :class:`SkyGrid`.
     camera_to_xyz
-        (3, 3) RGB→XYZ matrix (default linear sRGB/BT.709).
-    threshold
-        A pixel can be sun when its luminance exceeds ``threshold`` times the
-        solid-angle-weighted median luminance of the upper hemisphere [1].
-    max_sun_radius_deg
-        The sun region must lie within this angle of its centroid [°]
-        (at least three pixel pitches); a larger bright region is a cloud or
-        a reflection, not the sun.
-    measured_illuminance
-        Horizontal illuminance measured at the panorama's centre [lx]; the
-        sun's disc (its pixels at ≥ 50 % of the peak) is scaled so the
-        hemisphere integrates to it (for a clipped sun; the panorama must be
-        calibrated in cd m⁻²).
-    format_max
-        Largest value the file's pixel type holds (clip detection).
+        (3, 3) RGB→XYZ matrix [1] (default linear sRGB/BT.709); only its Y row is used.
 
     Returns
     -------
-    SkyMeasurement
+    SkyLuminance
 
     Raises
     ------
+    UsageError
+        The image and the grid differ in size.
     PhysicsError
-        The upper hemisphere is dark, or the measured illuminance is below
-        what the sky alone already gives.
+        The upper hemisphere is dark.
     """
     m = np.asarray(SRGB_TO_XYZ if camera_to_xyz is None else camera_to_xyz, dtype=np.float64)
     rgb = np.asarray(rgb)
@@ -313,152 +305,477 @@ def measure_sky(rgb, grid: SkyGrid, *, camera_to_xyz=None, threshold: float = 10
     if coverage < 0.999:
         warnings.append(f"the image covers {100 * coverage:.1f} % of the upper hemisphere's solid "
                         "angle: the sky outside the field of view is missing from E_sky")
-    ref = _weighted_median(lum[upper], om_up[upper])
+    return SkyLuminance(luminance=lum, rgb=rgb3, solid_angle_sr=om, upper_solid_angle_sr=om_up,
+                        cosine_weight_sr=cw, upper=upper, hemisphere_coverage=coverage,
+                        total_irradiance_horizontal=float(np.sum(lum * cw)), warnings=tuple(warnings))
+
+
+# --------------------------------------------------------------------------- step 2: the sun
+
+
+@dataclass(frozen=True, eq=False)
+class SunRegion:
+    """Step 2 of :func:`measure_sky`: the sun's pixels, or none.
+
+    Attributes
+    ----------
+    sky_median_luminance
+        Solid-angle-weighted median luminance of the upper hemisphere
+        [panorama units] (the mean of its lit part when that median is 0).
+    mask
+        (H, W) the sun's pixels [bool]; all False without a sun.
+    direction_enu
+        (3,) unit vector (east, north, up) of the region's flux centroid [1], or None.
+    radius_deg
+        Largest angle of a sun pixel from that direction [°], or None.
+    warnings
+        Why no sun was found, or which brighter regions were passed over.
+    """
+
+    sky_median_luminance: float
+    mask: np.ndarray
+    direction_enu: np.ndarray | None = None
+    radius_deg: float | None = None
+    warnings: tuple[str, ...] = ()
+
+    @property
+    def found(self) -> bool:
+        return self.direction_enu is not None
+
+    @property
+    def zenith_deg(self) -> float | None:
+        if self.direction_enu is None:
+            return None
+        return float(np.rad2deg(np.arccos(np.clip(self.direction_enu[2], -1, 1))))
+
+    @property
+    def azimuth_deg(self) -> float | None:
+        """Clockwise from north seen from above [°], in [0, 360)."""
+        if self.direction_enu is None:
+            return None
+        d = self.direction_enu
+        return float(np.mod(np.rad2deg(np.arctan2(d[0], d[1])), 360.0))
+
+
+def _brightest_compact_region(cand, lum, om, grid: SkyGrid, limit_deg: float):
+    """(rank, mask, direction, radius [°]) of the brightest candidate region within
+    ``limit_deg`` of its flux centroid, or None; rank counts the brighter ones passed over."""
+    from scipy import ndimage
+
+    labels, _ = _label(cand, grid.projection == "latlong")
+    ids = np.unique(labels[cand])
+    peaks = dict(zip(ids.tolist(), np.atleast_1d(ndimage.maximum(lum, labels, ids)).tolist()))
+    # The few brightest candidates: a sun is among them or there is none.
+    for rank, i in enumerate(sorted(peaks, key=peaks.get, reverse=True)[:20]):
+        region = labels == i
+        wts = (lum * om)[region]
+        dr = grid.directions_at(region)
+        d = (dr * wts[:, None]).sum(axis=0)
+        norm = np.linalg.norm(d)
+        if not norm > 0:
+            continue
+        d = d / norm
+        ang = np.rad2deg(np.arccos(np.clip(dr @ d, -1.0, 1.0)))
+        if ang.max() <= limit_deg:
+            return rank, region, d, float(ang.max())
+    return None
+
+
+def detect_sun(sky: SkyLuminance, grid: SkyGrid, *, threshold: float = 1000.0,
+               max_sun_radius_deg: float = 5.0) -> SunRegion:
+    """The sun: the brightest compact region far above the sky's median (step 2).
+
+    Parameters
+    ----------
+    sky
+        :func:`sky_luminance` of the panorama.
+    grid
+        Its :class:`SkyGrid`.
+    threshold
+        A pixel can be sun when its luminance exceeds ``threshold`` times the
+        solid-angle-weighted median luminance of the upper hemisphere [1].
+    max_sun_radius_deg
+        The sun region must lie within this angle of its centroid [°] (at
+        least three pixel pitches); a larger bright region is a cloud or a
+        reflection, not the sun.
+
+    Returns
+    -------
+    SunRegion
+    """
+    lum, upper = sky.luminance, sky.upper
+    ref = _weighted_median(lum[upper], sky.upper_solid_angle_sr[upper])
     if not ref > 0:
         ref = float(np.mean(lum[upper][lum[upper] > 0]))
-    total = float(np.sum(lum * cw))
-
-    # ---- sun detection
-    wrap = grid.projection == "latlong"
     cand = upper & (lum > threshold * ref)
-    sun_mask = np.zeros(lum.shape, dtype=bool)
-    sun_dir = None
-    radius = None
-    if cand.any():
-        from scipy import ndimage
+    no_sun = np.zeros(lum.shape, dtype=bool)
+    if not cand.any():
+        return SunRegion(ref, no_sun, warnings=(
+            f"no pixel of the upper hemisphere exceeds {threshold:g} x the sky's median "
+            f"luminance ({ref:.4g}): no direct sun in this panorama",))
+    limit = max(float(max_sun_radius_deg), 3 * np.rad2deg(grid.pixel_pitch_rad))
+    best = _brightest_compact_region(cand, lum, sky.solid_angle_sr, grid, limit)
+    if best is None:
+        return SunRegion(ref, no_sun, warnings=(
+            f"the bright regions above {threshold:g} x the sky's median are not compact "
+            f"(wider than {limit:.3g}°): no sun found (overcast, or lower --threshold?)",))
+    rank, region, direction, radius = best
+    passed = (f"{rank} brighter region(s) above the threshold are not compact "
+              f"(wider than {limit:.3g}° around their centre) and were taken as sky",)
+    return SunRegion(ref, region, direction, radius, passed if rank else ())
 
-        labels, n = _label(cand, wrap)
-        ids = np.unique(labels[cand])
-        peaks = dict(zip(ids.tolist(), np.atleast_1d(ndimage.maximum(lum, labels, ids)).tolist()))
-        limit = max(float(max_sun_radius_deg), 3 * np.rad2deg(grid.pixel_pitch_rad))
-        # The few brightest candidates: a sun is among them or there is none.
-        for rank, i in enumerate(sorted(peaks, key=peaks.get, reverse=True)[:20]):
-            region = labels == i
-            wts = (lum * om)[region]
-            dr = grid.directions_at(region)
-            d = (dr * wts[:, None]).sum(axis=0)
-            norm = np.linalg.norm(d)
-            if not norm > 0:
-                continue
-            d = d / norm
-            ang = np.rad2deg(np.arccos(np.clip(dr @ d, -1.0, 1.0)))
-            if ang.max() <= limit:
-                sun_mask, sun_dir, radius = region, d, float(ang.max())
-                if rank:
-                    warnings.append(f"{rank} brighter region(s) above the threshold are not compact "
-                                    f"(wider than {limit:.3g}° around their centre) and were taken as sky")
-                break
-        else:
-            warnings.append(f"the bright regions above {threshold:g} x the sky's median are not compact "
-                            f"(wider than {limit:.3g}°): no sun found (overcast, or lower --threshold?)")
-    else:
-        warnings.append(f"no pixel of the upper hemisphere exceeds {threshold:g} x the sky's median "
-                        f"luminance ({ref:.4g}): no direct sun in this panorama")
-    found = sun_dir is not None
 
-    # ---- clipping and the measured-illuminance fill
-    reasons: list[str] = []
-    fill = None
-    if found and rgb3 is not None:
-        sky_px = upper & ~sun_mask
-        rs = rgb3[sky_px]
-        sky_neutral = float(np.mean((rs[:, 0] == rs[:, 1]) & (rs[:, 1] == rs[:, 2]))) if rs.size else 1.0
-        reasons = _clip_reasons(rgb3[sun_mask].astype(np.float64), lum[sun_mask], format_max, sky_neutral)
-    elif found:
-        vals = lum[sun_mask]
+# --------------------------------------------------------------------------- step 3: a clipped sun
+
+
+@dataclass(frozen=True, eq=False)
+class SunFill:
+    """Step 3 of :func:`measure_sky`: clipping flags and the measured-illuminance fill.
+
+    Attributes
+    ----------
+    luminance
+        (H, W) luminance after the fill [panorama units] (step 1's array when
+        nothing was filled).
+    total_irradiance_horizontal
+        Its :math:`\\int L\\cos\\theta\\,d\\omega` [panorama units × sr].
+    clip_reasons
+        Why the sun looks clipped; empty when it does not.
+    fill_factor
+        Factor on the disc's pixels [1], or None without ``measured_illuminance``.
+    warnings
+        A clipped sun left unfilled, or a fill that lowers the disc.
+    """
+
+    luminance: np.ndarray
+    total_irradiance_horizontal: float
+    clip_reasons: tuple[str, ...] = ()
+    fill_factor: float | None = None
+    warnings: tuple[str, ...] = ()
+
+    @property
+    def clipped(self) -> bool:
+        return bool(self.clip_reasons)
+
+
+def _sun_clip_reasons(sky: SkyLuminance, sun: SunRegion, format_max) -> list[str]:
+    if not sun.found:
+        return []
+    lum, mask = sky.luminance, sun.mask
+    if sky.rgb is None:
+        # Luminance alone has no channels to compare: only a flat top shows.
+        vals = lum[mask]
         flat = int(np.count_nonzero(vals >= (1 - 2e-3) * vals.max()))
-        if flat >= 3:
-            reasons.append(f"flat top: {flat} pixels within 0.2 % of the peak")
-    clipped = bool(reasons)
-    if measured_illuminance is not None:
-        if not (measured_illuminance > 0 and math.isfinite(measured_illuminance)):
-            raise UsageError(f"--measured-illuminance must be a positive number of lux, got "
-                             f"{measured_illuminance!r}")
-        if not found:
-            raise PhysicsError("--measured-illuminance fills the sun's disc, but no sun was found "
-                               "in the panorama")
-        disc = sun_mask & (lum >= 0.5 * lum[sun_mask].max())
-        e_disc = float(np.sum((lum * cw)[disc]))
-        fill = 1.0 + (measured_illuminance - total) / e_disc
-        if not fill > 0:
-            raise PhysicsError(
-                f"the measured illuminance {measured_illuminance:g} lx is below what the panorama's sky "
-                f"already gives without the sun's disc ({total - e_disc:.6g}): the panorama is not "
-                "calibrated in cd/m^2 or the measurement is of another moment")
-        if fill < 1:
-            warnings.append(f"--measured-illuminance lowers the sun's disc (x{fill:.4g}): the panorama "
-                            "reads more than the meter; check its calibration")
-        lum = np.where(disc, lum * fill, lum)
-        total = float(np.sum(lum * cw))
-    elif clipped:
-        warnings.append("the sun looks clipped (" + "; ".join(reasons) + "): E_sun and rho are lower "
-                        "bounds; give --measured-illuminance LUX (a meter reading at the camera) "
-                        "to fill the sun's disc")
+        return [f"flat top: {flat} pixels within 0.2 % of the peak"] if flat >= 3 else []
+    rs = sky.rgb[sky.upper & ~mask]
+    sky_neutral = float(np.mean((rs[:, 0] == rs[:, 1]) & (rs[:, 1] == rs[:, 2]))) if rs.size else 1.0
+    return _clip_reasons(sky.rgb[mask].astype(np.float64), lum[mask], format_max, sky_neutral)
 
-    # ---- integrals
-    sky_px = upper & ~sun_mask
-    e_sky = float(np.sum((lum * cw)[sky_px]))
-    om_sky = float(np.sum(om_up[sky_px]))
-    l_mean = float(np.sum((lum * om_up)[sky_px]) / om_sky) if om_sky > 0 else math.nan
+
+def fill_clipped_sun(sky: SkyLuminance, sun: SunRegion, *, measured_illuminance: float | None = None,
+                     format_max: float | None = None) -> SunFill:
+    """Flag a clipped sun and, given a meter reading, fill its disc (step 3).
+
+    Parameters
+    ----------
+    sky
+        :func:`sky_luminance` of the panorama.
+    sun
+        :func:`detect_sun` of it.
+    measured_illuminance
+        Horizontal illuminance measured at the panorama's centre [lx]; the
+        sun's disc (its pixels at ≥ 50 % of the peak) is scaled so the
+        hemisphere integrates to it (the panorama must be in cd m⁻²).
+    format_max
+        Largest value the file's pixel type holds [panorama units] (clip detection).
+
+    Returns
+    -------
+    SunFill
+
+    Raises
+    ------
+    UsageError
+        ``measured_illuminance`` is not a positive number.
+    PhysicsError
+        No sun to fill, or the measured illuminance is below what the sky
+        alone already gives.
+    """
+    reasons = tuple(_sun_clip_reasons(sky, sun, format_max))
+    lum, total = sky.luminance, sky.total_irradiance_horizontal
+    if measured_illuminance is None:
+        unfilled = ("the sun looks clipped (" + "; ".join(reasons) + "): E_sun and rho are lower "
+                    "bounds; give --measured-illuminance LUX (a meter reading at the camera) "
+                    "to fill the sun's disc",)
+        return SunFill(lum, total, reasons, None, unfilled if reasons else ())
+    if not (measured_illuminance > 0 and math.isfinite(measured_illuminance)):
+        raise UsageError(f"--measured-illuminance must be a positive number of lux, got "
+                         f"{measured_illuminance!r}")
+    if not sun.found:
+        raise PhysicsError("--measured-illuminance fills the sun's disc, but no sun was found "
+                           "in the panorama")
+    cw = sky.cosine_weight_sr
+    disc = sun.mask & (lum >= 0.5 * lum[sun.mask].max())
+    e_disc = float(np.sum((lum * cw)[disc]))
+    fill = 1.0 + (measured_illuminance - total) / e_disc
+    if not fill > 0:
+        raise PhysicsError(
+            f"the measured illuminance {measured_illuminance:g} lx is below what the panorama's sky "
+            f"already gives without the sun's disc ({total - e_disc:.6g}): the panorama is not "
+            "calibrated in cd/m^2 or the measurement is of another moment")
+    lowered = (f"--measured-illuminance lowers the sun's disc (x{fill:.4g}): the panorama "
+               "reads more than the meter; check its calibration",)
+    lum = np.where(disc, lum * fill, lum)
+    return SunFill(lum, float(np.sum(lum * cw)), reasons, fill, lowered if fill < 1 else ())
+
+
+# --------------------------------------------------------------------------- step 4: integrals
+
+
+@dataclass(frozen=True)
+class SunFlux:
+    """The sun's pixels integrated (zeros and None without a sun).
+
+    Attributes
+    ----------
+    irradiance_horizontal, irradiance_normal
+        Its irradiance on a horizontal plane and normal to its direction
+        [panorama units × sr].
+    apparent_solid_angle_sr
+        Solid angle of its pixels [sr].
+    peak_luminance
+        Brightest pixel [panorama units].
+    centroid_px
+        (x, y) flux-weighted centre in the image [px], pixel edges at integers.
+    warnings
+        A sun at the horizon, or of only one or two pixels.
+    """
+
+    irradiance_horizontal: float = 0.0
+    irradiance_normal: float = 0.0
+    apparent_solid_angle_sr: float = 0.0
+    peak_luminance: float | None = None
+    centroid_px: tuple[float, float] | None = None
+    warnings: tuple[str, ...] = ()
+
+
+def _flux_centroid_px(mask, lum, om, wrap: bool) -> tuple[float, float]:
+    ii, jj = np.nonzero(mask)
+    w = lum[mask] * om[mask]
+    cy = float(np.sum(ii * w) / w.sum()) + 0.5
+    if wrap:
+        # A circular mean: a sun on the 0/360° seam has pixels at both edges.
+        ang = 2 * np.pi * (jj + 0.5) / lum.shape[1]
+        cx = float(np.mod(np.arctan2(np.sum(np.sin(ang) * w), np.sum(np.cos(ang) * w)), 2 * np.pi)
+                   / (2 * np.pi) * lum.shape[1])
+    else:
+        cx = float(np.sum(jj * w) / w.sum()) + 0.5
+    return cx, cy
+
+
+def sun_flux(sun: SunRegion, lum, sky: SkyLuminance, grid: SkyGrid) -> SunFlux:
+    """Integrate the sun's pixels of ``lum`` (the luminance after :func:`fill_clipped_sun`).
+
+    Parameters
+    ----------
+    sun
+        :func:`detect_sun`'s region.
+    lum
+        (H, W) luminance [panorama units].
+    sky
+        :func:`sky_luminance` (the grid's weights).
+    grid
+        The :class:`SkyGrid`.
+
+    Returns
+    -------
+    SunFlux
+    """
+    if not sun.found:
+        return SunFlux()
+    mask, om = sun.mask, sky.solid_angle_sr
+    cosg = np.clip(grid.directions_at(mask) @ sun.direction_enu, 0.0, 1.0)
+    warnings = []
+    if sun.zenith_deg > 89.0:
+        warnings.append(f"the sun is at the horizon (zenith {sun.zenith_deg:.2f}°): the shadow method's "
+                        "cos(zenith) makes Omega ill-conditioned")
+    if np.sum(mask) <= 2:
+        warnings.append("the sun covers only 1-2 pixels: its direction is quantised to the pixel grid")
+    return SunFlux(
+        irradiance_horizontal=float(np.sum((lum * sky.cosine_weight_sr)[mask])),
+        irradiance_normal=float(np.sum((lum * om)[mask] * cosg)),
+        apparent_solid_angle_sr=float(np.sum(om[mask])),
+        peak_luminance=float(lum[mask].max()),
+        centroid_px=_flux_centroid_px(mask, lum, om, grid.projection == "latlong"),
+        warnings=tuple(warnings))
+
+
+@dataclass(frozen=True)
+class SunSkyIntegrals:
+    """Step 4 of :func:`measure_sky`: the hemisphere split into sun and sky, and ρ.
+
+    Attributes
+    ----------
+    sun
+        The sun's :class:`SunFlux`.
+    sky_irradiance_horizontal
+        The upper hemisphere without the sun, on a horizontal plane [panorama units × sr].
+    sky_solid_angle_sr
+        Its solid angle [sr].
+    sky_mean_luminance
+        Its mean luminance [panorama units] (NaN for no solid angle).
+    sky_equivalent_luminance
+        :math:`E_{sky}/\\pi`: the uniform sky of the same irradiance [panorama units].
+    true_sun_solid_angle_sr
+        The sun's true solid angle [sr].
+    sun_luminance, sun_luminance_apparent
+        Normal irradiance over the true Ω and over the region's Ω [panorama units], or None.
+    rho, rho_apparent, rho_equivalent
+        :math:`L_{sun}/\\bar L_{sky}`, with the apparent disc, and over
+        :math:`E_{sky}/\\pi` [1] (see :func:`measurement_to_dict`), or None.
+    sun_fraction
+        :math:`E_{sun}/E_{total}` on a horizontal plane [1].
+    energy_budget_residual
+        :math:`(E_{sun} + E_{sky} - E_{total})/E_{total}` [1].
+    """
+
+    sun: SunFlux
+    sky_irradiance_horizontal: float
+    sky_solid_angle_sr: float
+    sky_mean_luminance: float
+    sky_equivalent_luminance: float
+    true_sun_solid_angle_sr: float
+    sun_luminance: float | None
+    sun_luminance_apparent: float | None
+    rho: float | None
+    rho_apparent: float | None
+    rho_equivalent: float | None
+    sun_fraction: float
+    energy_budget_residual: float
+
+
+def integrate_sun_and_sky(sky: SkyLuminance, sun: SunRegion, fill: SunFill,
+                          grid: SkyGrid) -> SunSkyIntegrals:
+    """E_sun, E_sky, the sun's share and ρ three ways (step 4 of :func:`measure_sky`).
+
+    Parameters
+    ----------
+    sky, sun, fill
+        Steps 1-3 (:func:`sky_luminance`, :func:`detect_sun`, :func:`fill_clipped_sun`).
+    grid
+        The :class:`SkyGrid`.
+
+    Returns
+    -------
+    SunSkyIntegrals
+    """
+    lum, total = fill.luminance, fill.total_irradiance_horizontal
+    sky_px = sky.upper & ~sun.mask
+    e_sky = float(np.sum((lum * sky.cosine_weight_sr)[sky_px]))
+    om_sky = float(np.sum(sky.upper_solid_angle_sr[sky_px]))
+    l_mean = float(np.sum((lum * sky.upper_solid_angle_sr)[sky_px]) / om_sky) if om_sky > 0 else math.nan
     l_eq = e_sky / math.pi
     omega_true = float(true_sun_solid_angle())
-    if found:
-        e_sun_h = float(np.sum((lum * cw)[sun_mask]))
-        cosg = np.clip(grid.directions_at(sun_mask) @ sun_dir, 0.0, 1.0)
-        e_sun_n = float(np.sum((lum * om)[sun_mask] * cosg))
-        om_app = float(np.sum(om[sun_mask]))
-        l_sun = e_sun_n / omega_true
-        l_sun_app = e_sun_n / om_app
-        zen = float(np.rad2deg(np.arccos(np.clip(sun_dir[2], -1, 1))))
-        az = float(np.mod(np.rad2deg(np.arctan2(sun_dir[0], sun_dir[1])), 360.0))
-        if zen > 89.0:
-            warnings.append(f"the sun is at the horizon (zenith {zen:.2f}°): the shadow method's "
-                            "cos(zenith) makes Omega ill-conditioned")
-        ii, jj = np.nonzero(sun_mask)
-        w = lum[sun_mask] * om[sun_mask]
-        cy = float(np.sum(ii * w) / w.sum()) + 0.5
-        if wrap:
-            ang = 2 * np.pi * (jj + 0.5) / lum.shape[1]
-            cx = float(np.mod(np.arctan2(np.sum(np.sin(ang) * w), np.sum(np.cos(ang) * w)), 2 * np.pi)
-                       / (2 * np.pi) * lum.shape[1])
-        else:
-            cx = float(np.sum(jj * w) / w.sum()) + 0.5
+    flux = sun_flux(sun, lum, sky, grid)
+    l_sun = l_sun_app = rho = rho_app = rho_eq = None
+    if sun.found:
+        l_sun = flux.irradiance_normal / omega_true
+        l_sun_app = flux.irradiance_normal / flux.apparent_solid_angle_sr
         rho = l_sun / l_mean if l_mean > 0 else None
         rho_app = l_sun_app / l_mean if l_mean > 0 else None
         rho_eq = l_sun / l_eq if l_eq > 0 else None
-        d_file = _file_direction(sun_dir, grid.rotate_deg, up) if grid.projection == "latlong" else None
-        peak = float(lum[sun_mask].max())
-        if np.sum(sun_mask) <= 2:
-            warnings.append("the sun covers only 1-2 pixels: its direction is quantised to the pixel grid")
-    else:
-        e_sun_h = e_sun_n = om_app = 0.0
-        l_sun = l_sun_app = rho = rho_app = rho_eq = None
-        zen = az = None
-        cx = cy = None
-        d_file = None
-        peak = None
+    e_sun_h = flux.irradiance_horizontal
     residual = (e_sun_h + e_sky - total) / total if total else 0.0
+    return SunSkyIntegrals(
+        sun=flux, sky_irradiance_horizontal=e_sky, sky_solid_angle_sr=om_sky, sky_mean_luminance=l_mean,
+        sky_equivalent_luminance=l_eq, true_sun_solid_angle_sr=omega_true, sun_luminance=l_sun,
+        sun_luminance_apparent=l_sun_app, rho=rho, rho_apparent=rho_app, rho_equivalent=rho_eq,
+        sun_fraction=e_sun_h / total if total else math.nan, energy_budget_residual=float(residual))
+
+
+# --------------------------------------------------------------------------- the four steps
+
+
+def measure_sky(rgb, grid: SkyGrid, *, camera_to_xyz=None, threshold: float = 1000.0,
+                max_sun_radius_deg: float = 5.0, measured_illuminance: float | None = None,
+                format_max: float | None = None, up: str = "y", colourspace: str = "sRGB",
+                path=None, keep_arrays: bool = False) -> SkyMeasurement:
+    r"""Split a panorama into sun and sky and integrate both exactly.
+
+    The steps: :func:`sky_luminance`, :func:`detect_sun`,
+    :func:`fill_clipped_sun`, :func:`integrate_sun_and_sky`.
+
+    Parameters
+    ----------
+    rgb
+        (H, W, 3) scene-linear RGB, or (H, W) luminance [panorama units].
+    grid
+        Its :class:`SkyGrid`.
+    camera_to_xyz
+        (3, 3) RGB→XYZ matrix [1] (default linear sRGB/BT.709).
+    threshold
+        A pixel can be sun when its luminance exceeds ``threshold`` times the
+        solid-angle-weighted median luminance of the upper hemisphere [1].
+    max_sun_radius_deg
+        The sun region must lie within this angle of its centroid [°]
+        (at least three pixel pitches); a larger bright region is a cloud or
+        a reflection, not the sun.
+    measured_illuminance
+        Horizontal illuminance measured at the panorama's centre [lx]; the
+        sun's disc (its pixels at ≥ 50 % of the peak) is scaled so the
+        hemisphere integrates to it (for a clipped sun; the panorama must be
+        calibrated in cd m⁻²).
+    format_max
+        Largest value the file's pixel type holds [panorama units] (clip detection).
+    up
+        "y" or "z": the frame of ``sun_direction_file`` [-].
+    colourspace
+        Name of the RGB colourspace, recorded [-].
+    path
+        The file, recorded [-].
+    keep_arrays
+        Keep the sun mask and the (filled) luminance in the result [-].
+
+    Returns
+    -------
+    SkyMeasurement
+
+    Raises
+    ------
+    PhysicsError
+        The upper hemisphere is dark, or the measured illuminance is below
+        what the sky alone already gives.
+    """
+    sky = sky_luminance(rgb, grid, camera_to_xyz=camera_to_xyz)
+    sun = detect_sun(sky, grid, threshold=threshold, max_sun_radius_deg=max_sun_radius_deg)
+    fill = fill_clipped_sun(sky, sun, measured_illuminance=measured_illuminance, format_max=format_max)
+    parts = integrate_sun_and_sky(sky, sun, fill, grid)
+    flux, d = parts.sun, sun.direction_enu
     return SkyMeasurement(
-        path=None if path is None else str(path), projection=grid.projection, shape=lum.shape,
+        path=None if path is None else str(path), projection=grid.projection, shape=fill.luminance.shape,
         colourspace=colourspace, up=up, rotate_deg=grid.rotate_deg, fov_deg=grid.fov_deg,
-        threshold=float(threshold), sky_reference_luminance=ref,
-        total_irradiance_horizontal=total, sun_found=found,
-        sun_zenith_deg=zen, sun_azimuth_deg=az,
-        sun_direction_enu=None if sun_dir is None else tuple(float(v) for v in sun_dir),
-        sun_direction_file=d_file,
-        sun_irradiance_horizontal=e_sun_h, sun_irradiance_normal=e_sun_n,
-        sun_apparent_solid_angle_sr=om_app, sun_region_radius_deg=radius,
-        sun_pixels=int(sun_mask.sum()), sun_peak_luminance=peak,
-        sun_centroid_px=None if cx is None else (cx, cy),
-        sky_irradiance_horizontal=e_sky, sky_solid_angle_sr=om_sky, sky_mean_luminance=l_mean,
-        sky_equivalent_luminance=l_eq, sun_fraction=e_sun_h / total if total else math.nan,
-        true_sun_solid_angle_sr=omega_true, sun_luminance=l_sun, sun_luminance_apparent=l_sun_app,
-        sun_sky_luminance_ratio=rho, sun_sky_luminance_ratio_apparent=rho_app,
-        sun_sky_luminance_ratio_equivalent=rho_eq, sun_clipped=clipped, clip_reasons=tuple(reasons),
-        measured_illuminance=measured_illuminance, sun_fill_factor=fill,
-        hemisphere_coverage=coverage, energy_budget_residual=float(residual),
-        warnings=tuple(warnings),
-        sun_mask=sun_mask if keep_arrays else None, luminance=lum if keep_arrays else None,
+        threshold=float(threshold), sky_reference_luminance=sun.sky_median_luminance,
+        total_irradiance_horizontal=fill.total_irradiance_horizontal, sun_found=sun.found,
+        sun_zenith_deg=sun.zenith_deg, sun_azimuth_deg=sun.azimuth_deg,
+        sun_direction_enu=None if d is None else tuple(float(v) for v in d),
+        sun_direction_file=(_file_direction(d, grid.rotate_deg, up)
+                            if d is not None and grid.projection == "latlong" else None),
+        sun_irradiance_horizontal=flux.irradiance_horizontal, sun_irradiance_normal=flux.irradiance_normal,
+        sun_apparent_solid_angle_sr=flux.apparent_solid_angle_sr, sun_region_radius_deg=sun.radius_deg,
+        sun_pixels=int(sun.mask.sum()), sun_peak_luminance=flux.peak_luminance,
+        sun_centroid_px=flux.centroid_px,
+        sky_irradiance_horizontal=parts.sky_irradiance_horizontal,
+        sky_solid_angle_sr=parts.sky_solid_angle_sr, sky_mean_luminance=parts.sky_mean_luminance,
+        sky_equivalent_luminance=parts.sky_equivalent_luminance, sun_fraction=parts.sun_fraction,
+        true_sun_solid_angle_sr=parts.true_sun_solid_angle_sr, sun_luminance=parts.sun_luminance,
+        sun_luminance_apparent=parts.sun_luminance_apparent, sun_sky_luminance_ratio=parts.rho,
+        sun_sky_luminance_ratio_apparent=parts.rho_apparent,
+        sun_sky_luminance_ratio_equivalent=parts.rho_equivalent, sun_clipped=fill.clipped,
+        clip_reasons=fill.clip_reasons, measured_illuminance=measured_illuminance,
+        sun_fill_factor=fill.fill_factor, hemisphere_coverage=sky.hemisphere_coverage,
+        energy_budget_residual=parts.energy_budget_residual,
+        warnings=sky.warnings + sun.warnings + fill.warnings + flux.warnings,
+        sun_mask=sun.mask if keep_arrays else None, luminance=fill.luminance if keep_arrays else None,
     )
 
 
@@ -472,6 +789,17 @@ def _file_direction(enu, rotate_deg, up):
     if up == "z":
         return (float(x), float(-z), float(y))
     return (float(x), float(y), float(z))
+
+
+def _panorama_grid(img, projection: str, fov_deg: float, rotate_deg: float) -> SkyGrid:
+    """The grid of a read panorama; a latitude-longitude map that is not 2:1 adds a warning to ``img``."""
+    h, w = img.height, img.width
+    if projection != "latlong":
+        return fisheye_grid(h, w, projection=projection, fov_deg=fov_deg, rotate_deg=rotate_deg)
+    if w != 2 * h:
+        img.warnings.append(f"a latitude-longitude panorama is normally 2:1; this one is {w}x{h} "
+                            "(rows are still taken as equal zenith bands, columns as equal azimuth)")
+    return latlong_grid(h, w, rotate_deg=rotate_deg)
 
 
 def measure_panorama(path, *, projection: str = "latlong", fov_deg: float = 180.0,
@@ -495,9 +823,15 @@ def measure_panorama(path, *, projection: str = "latlong", fov_deg: float = 180.
     rotate_deg
         Azimuth of the centre column (latitude-longitude) or of the top of the
         frame (fisheye) [°].
+    colourspace
+        RGB colourspace of the file [-] (default sRGB/BT.709).
+    threshold, max_sun_radius_deg, measured_illuminance, keep_arrays
+        As :func:`measure_sky` [1], [°], [lx], [-].
+    max_megapixels
+        Refuse larger frames [MP].
     return_rgb
         Also return the (H, W, 3) RGB and the RGB→XYZ matrix (for plotting and
-        rendering).
+        rendering) [-].
 
     Returns
     -------
@@ -506,25 +840,16 @@ def measure_panorama(path, *, projection: str = "latlong", fov_deg: float = 180.
     if projection not in PROJECTIONS:
         raise UsageError(f"--projection must be one of {', '.join(PROJECTIONS)}, got {projection!r}")
     img, info = read_panorama(path, colourspace=colourspace, max_megapixels=max_megapixels)
-    h, w = img.height, img.width
     if up is None:
         up = info["up_direction"] if info["up_direction"] in ("y", "z") else "y"
     if up not in ("y", "z"):
         raise UsageError(f"--up must be y or z, got {up!r}")
-    if projection == "latlong":
-        if w != 2 * h:
-            img.warnings.append(f"a latitude-longitude panorama is normally 2:1; this one is {w}x{h} "
-                                "(rows are still taken as equal zenith bands, columns as equal azimuth)")
-        grid = latlong_grid(h, w, rotate_deg=rotate_deg)
-    else:
-        grid = fisheye_grid(h, w, projection=projection, fov_deg=fov_deg, rotate_deg=rotate_deg)
+    grid = _panorama_grid(img, projection, fov_deg, rotate_deg)
     meas = measure_sky(img.rgb, grid, camera_to_xyz=img.camera_to_xyz, threshold=threshold,
                        max_sun_radius_deg=max_sun_radius_deg,
                        measured_illuminance=measured_illuminance, format_max=info["format_max"],
                        up=up, colourspace=colourspace, path=path, keep_arrays=keep_arrays)
     if img.warnings:
-        from dataclasses import replace
-
         meas = replace(meas, warnings=tuple(img.warnings) + meas.warnings)
     if return_rgb:
         return meas, img.rgb, img.camera_to_xyz
