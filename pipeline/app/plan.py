@@ -57,7 +57,9 @@ __all__ = [
     "SEGMENT_ERROR_BOUND",
     "Stage",
     "Plan",
+    "PlanRequest",
     "recommended_segment_scale",
+    "plan_request",
     "make_plan",
     "requested_from_args",
 ]
@@ -275,6 +277,261 @@ def _given(settings, name: str, prov: Mapping[str, str]) -> str | None:
     return "flag" if value != getattr(Settings(), name, None) else None
 
 
+def _stage(name: str, run: bool | None, reason: str, modules=()) -> Stage:
+    """A :class:`Stage` whose modules include the ones they import (:data:`IMPLIED_MODULES`)."""
+    full = list(modules)
+    for m in modules:
+        full += [d for d in IMPLIED_MODULES.get(m, ()) if d not in full]
+    return Stage(name, run, reason, tuple(full))
+
+
+@dataclass(frozen=True)
+class PlanRequest:
+    """What :func:`make_plan` decides from: the command line, checked.
+
+    Attributes
+    ----------
+    paths
+        The input paths [-].
+    kinds
+        Their kinds, ``"raw"``, ``"linear"`` or ``"display"`` [-].
+    settings
+        :class:`sunshade.app.config.Settings`.
+    requested
+        The products asked for (``--colour`` included) [-].
+    provenance
+        Setting name → ``"flag"`` / ``"config"`` where the settings say [-].
+    metadata
+        The lit image's metadata when already read, else None.
+    """
+
+    paths: tuple[str, ...]
+    kinds: tuple[str, ...]
+    settings: Settings
+    requested: frozenset
+    provenance: Mapping[str, str]
+    metadata: Mapping | None = None
+
+    @property
+    def single(self) -> bool:
+        return len(self.paths) == 1
+
+    @property
+    def has_rois(self) -> bool:
+        return self.settings.lit_roi is not None and self.settings.shadow_roi is not None
+
+    @property
+    def mode(self) -> str:
+        if not self.single:
+            return "pair"
+        return "single-roi" if self.has_rois else "single-auto"
+
+    @property
+    def raw(self) -> bool:
+        return "raw" in self.kinds
+
+    @property
+    def rgb(self) -> tuple[str, ...]:
+        """The kinds of the inputs that are not RAW."""
+        return tuple(k for k in self.kinds if k != "raw")
+
+    @property
+    def display(self) -> bool:
+        return "display" in self.kinds
+
+
+def plan_request(inputs, settings=None, *, requested: Iterable[str] = (),
+                 metadata: Mapping | None = None) -> PlanRequest:
+    """Check :func:`make_plan`'s arguments and classify the inputs.
+
+    Parameters
+    ----------
+    inputs, settings, requested, metadata
+        As :func:`make_plan` [-].
+
+    Returns
+    -------
+    PlanRequest
+
+    Raises
+    ------
+    sunshade.errors.UsageError
+        No input, more than two, an unknown product or an unsupported file type.
+    """
+    st = settings if settings is not None else Settings()
+    paths = tuple(str(p) for p in inputs)
+    if not 1 <= len(paths) <= 2:
+        raise UsageError(f"solve takes one or two images, got {len(paths)}")
+    req = frozenset(requested)
+    unknown = req - PRODUCTS
+    if unknown:
+        raise UsageError(f"unknown product(s) {', '.join(sorted(unknown))}; "
+                         f"choose from {', '.join(sorted(PRODUCTS))}")
+    if getattr(st, "colour", False):
+        req = req | {"colour"}
+    kinds = tuple(image_kind(p) for p in paths)
+    return PlanRequest(paths=paths, kinds=kinds, settings=st, requested=req,
+                       provenance=dict(getattr(st, "provenance", ()) or ()), metadata=metadata)
+
+
+def _decode_stages(r: PlanRequest) -> list[Stage]:
+    stages = []
+    if r.raw:
+        tiff = all(Path(p).suffix.lower() in TIFF_RAW_SUFFIXES
+                   for p, k in zip(r.paths, r.kinds) if k == "raw")
+        stages.append(_stage(
+            "decode-raw", True, "LibRaw unpacks the CFA mosaic; statistics read it in place (no copy, "
+            "no float frame); tags " + ("by the built-in TIFF reader (sunshade.io.tifftags)" if tiff else
+                                        "by exifread (not a TIFF-structured RAW)"),
+            ("rawpy",) if tiff else ("rawpy", "exifread")))
+    else:
+        stages.append(_stage("decode-raw", False, "no RAW input"))
+    if r.rgb:
+        stages.append(_stage("decode-rgb", True, f"{'/'.join(sorted(set(r.rgb)))} RGB read by OpenImageIO "
+                             "as float32", ("OpenImageIO",)))
+    else:
+        stages.append(_stage("decode-rgb", False, "RAW input only: OpenImageIO not needed"))
+    return stages
+
+
+def _colour_stages(r: PlanRequest) -> list[Stage]:
+    """Demosaic, transfer function and colourspace: what turns the decoded values into Y."""
+    stages = []
+    if "demosaic" in r.requested and r.raw:
+        stages.append(_stage("demosaic", True, "a per-pixel colour product was asked for", ("rawpy",)))
+    elif r.raw:
+        stages.append(_stage("demosaic", False, "region means are linear: CFA-domain per-site sums give "
+                             "the same Y (no interpolated pixels needed)"))
+    else:
+        stages.append(_stage("demosaic", False, "no RAW input"))
+    if r.display:
+        stages.append(_stage("transfer-function", True, "display-referred input: decoded to linear "
+                             "(approximate: a camera's tone curve is not sRGB)"))
+    else:
+        stages.append(_stage("transfer-function", False, "input is linear (RAW or scene-linear): no "
+                             "transfer function"))
+    st = r.settings
+    cs = str(getattr(st, "colourspace", "sRGB")).replace(" ", "").lower()
+    if r.rgb and cs not in _SRGB_NAMES:
+        stages.append(_stage("colourspace", True, f"RGB primaries '{st.colourspace}' looked up in "
+                             "colour-science", ("colour",)))
+    elif r.rgb:
+        stages.append(_stage("colourspace", False, "sRGB/BT.709 primaries: built-in matrix, "
+                             "colour-science not needed"))
+    else:
+        stages.append(_stage("colourspace", False, "RAW: the camera's own matrix (DNG ColorMatrix or "
+                             "LibRaw)"))
+    return stages
+
+
+def _auto_region_stages(r: PlanRequest) -> tuple[list[Stage], int | None]:
+    """One image without ROIs: segmentation, on the grid its size allows, and its bands."""
+    st = r.settings
+    scale = getattr(st, "segment_scale", None)
+    given = _given(st, "segment_scale", r.provenance) is not None
+    if not scale:
+        md = r.metadata or {}
+        w, h = md.get("width"), md.get("height")
+        # Without the header's size the scale is chosen when the frame is read.
+        scale = recommended_segment_scale(w, h, md.get("unit", 2)) if w and h else None
+    grid = f"a 1/{scale} grid of samples" if scale else "the coarsest grid the frame allows"
+    return [
+        _stage("segmentation", True,
+               f"one image without ROIs: lit/shadow found on {grid}"
+               + (" (--segment-scale)" if given else
+                  f" (default: the benchmark's coarsest grid with >= {SEGMENT_MIN_CELLS:,} "
+                  "cells: 4 for 24 MP, 2 for 6 MP, 1 below); numpy only (sunshade.image.ndi), no scipy or "
+                  "scikit-image")),
+        _stage("regions", True, "the paired edge bands are measured on the same cells: exact cell means "
+                                "from integer block sums of the mosaic, no full-resolution float plane"),
+    ], scale
+
+
+def _given_region_stages(r: PlanRequest) -> list[Stage]:
+    """ROIs or a pair: the regions are given, and only their pixels are read."""
+    st = r.settings
+    why = "ROIs given" if r.has_rois or st.lit_roi or st.shadow_roi else "a LIT SHADOW pair"
+    if st.lit_roi is not None or st.shadow_roi is not None:
+        rois = ", ".join(f"{n} {','.join(map(str, roi))}" for n, roi in
+                         (("lit", st.lit_roi), ("shadow", st.shadow_roi)) if roi is not None)
+        touched = f"only the ROI pixels are read ({rois})"
+        if not r.single and (st.lit_roi is None or st.shadow_roi is None):
+            touched += "; the other image's whole frame"
+    else:
+        touched = "the whole frame of each image"
+    how = ("integer per-site sums of the uint16 mosaic, rejection masks only if min/max reach "
+           "the clip level or 0" if r.raw and not r.rgb else
+           "float64 sums with clipping/non-finite masks" if not r.raw else
+           "CFA-domain integer sums (RAW) and float64 sums (RGB)")
+    return [_stage("segmentation", False, f"{why}: no automatic regions"),
+            _stage("regions", True, f"{touched}: {how}")]
+
+
+def _region_stages(r: PlanRequest) -> tuple[list[Stage], int | None]:
+    """The regions' stages and the segmentation's binning [samples] (None without segmentation)."""
+    if r.mode == "single-auto":
+        return _auto_region_stages(r)
+    return _given_region_stages(r), None
+
+
+def _solar_position_stage(r: PlanRequest) -> Stage:
+    """A flag beats the config and both beat the file's EXIF; from the same source a zenith beats a time."""
+    st, prov, md = r.settings, r.provenance, r.metadata
+    z_src = _given(st, "sun_zenith", prov)
+    t_src, l_src = _given(st, "time", prov), _given(st, "location", prov)
+    if z_src == "flag":
+        return _stage("solar-position", False, "sun position given (--sun-zenith): no solar-position library")
+    if "flag" in (t_src, l_src) or (z_src != "config" and "config" in (t_src, l_src)):
+        return _stage("solar-position", True, "time and place given: NREL SPA (pvlib)", ("pvlib",))
+    if z_src == "config":
+        return _stage("solar-position", False, "sun position given in the config: no solar-position library")
+    if md is None:
+        return _stage("solar-position", None, "only if the file's EXIF has a time and GPS (else the sun "
+                      "at the zenith); --sun-zenith skips it", ("pvlib",))
+    has = ("gps_latitude_deg" in md and "datetime_original" in md) or \
+          ("exr_latitude" in md and "exr_longitude" in md)
+    if has:
+        return _stage("solar-position", True, "the file's EXIF time and GPS give the position (pvlib)",
+                      ("pvlib",))
+    return _stage("solar-position", False,
+                  "no time and place anywhere: the sun at the zenith (seed's default)")
+
+
+def _sun_stages(r: PlanRequest) -> list[Stage]:
+    """The sun's position and the sky model."""
+    st = r.settings
+    sky = str(getattr(st, "sky", "uniform") or "uniform").lower()
+    tilt = float(getattr(st, "surface_tilt", 0.0) or 0.0)
+    if sky != "uniform" or tilt != 0.0:
+        model = _stage("sky-model", True, f"{sky} sky, surface tilt {tilt:g}°: sky integrals by cubature")
+    else:
+        model = _stage("sky-model", False,
+                       "uniform sky on a horizontal surface: closed form E_sky = pi L_sky")
+    return [_solar_position_stage(r), model]
+
+
+def _statistics_stages(r: PlanRequest) -> list[Stage]:
+    st = r.settings
+    if st.bootstrap > 0:
+        return [_stage("bootstrap", True, f"{st.bootstrap} block-bootstrap resamples for the "
+                       f"{100 * st.confidence:g} % interval (cost independent of the pixel count)")]
+    return [_stage("bootstrap", False, "--bootstrap 0: no interval")]
+
+
+def _product_stages(r: PlanRequest) -> list[Stage]:
+    """What is made besides the answer: colour, figures, timing, and the report itself."""
+    req = r.requested
+    return [
+        _stage("colour", True, "--colour: chromaticity and CCT of the light (colour-science)", ("colour",))
+        if "colour" in req else _stage("colour", False, "no --colour: colour-science not imported"),
+        _stage("plot", True, "--plot/masks asked for: figures and mask PNGs (matplotlib)", ("matplotlib",))
+        if "plot" in req or "masks" in req else _stage("plot", False, "no --plot: matplotlib not imported"),
+        _stage("timing", True, "--timing: wall time, CPU time, peak memory and the plan check on stderr")
+        if "time" in req else _stage("timing", False, "no --timing"),
+        _stage("report", True, "JSON object" if "json" in req else "table"),
+    ]
+
+
 def make_plan(inputs, settings=None, *, requested: Iterable[str] = (),
               metadata: Mapping | None = None) -> Plan:
     """Decide which stages a ``solve`` run needs.
@@ -309,151 +566,12 @@ def make_plan(inputs, settings=None, *, requested: Iterable[str] = (),
     >>> p.runs("demosaic"), p.runs("decode-raw"), "colour" in p.modules_skipped
     (False, True, True)
     """
-    st = settings if settings is not None else Settings()
-    paths = [str(p) for p in inputs]
-    if not 1 <= len(paths) <= 2:
-        raise UsageError(f"solve takes one or two images, got {len(paths)}")
-    req = frozenset(requested)
-    unknown = req - PRODUCTS
-    if unknown:
-        raise UsageError(f"unknown product(s) {', '.join(sorted(unknown))}; "
-                         f"choose from {', '.join(sorted(PRODUCTS))}")
-    if getattr(st, "colour", False):
-        req = req | {"colour"}
-    kinds = [image_kind(p) for p in paths]
-    prov = dict(getattr(st, "provenance", ()) or ())
-    single = len(paths) == 1
-    has_rois = st.lit_roi is not None and st.shadow_roi is not None
-    mode = ("single-roi" if has_rois else "single-auto") if single else "pair"
-    raw = "raw" in kinds
-    rgb = [k for k in kinds if k != "raw"]
-    display = "display" in kinds
-    stages: list[Stage] = []
-
-    def add(name, run, reason, modules=()):
-        full = list(modules)
-        for m in modules:
-            full += [d for d in IMPLIED_MODULES.get(m, ()) if d not in full]
-        stages.append(Stage(name, run, reason, tuple(full)))
-
-    # Decoding.
-    if raw:
-        tiff = all(Path(p).suffix.lower() in TIFF_RAW_SUFFIXES for p, k in zip(paths, kinds) if k == "raw")
-        add("decode-raw", True, "LibRaw unpacks the CFA mosaic; statistics read it in place (no copy, "
-            "no float frame); tags " + ("by the built-in TIFF reader (sunshade.io.tifftags)" if tiff else
-                                        "by exifread (not a TIFF-structured RAW)"),
-            ("rawpy",) if tiff else ("rawpy", "exifread"))
-    else:
-        add("decode-raw", False, "no RAW input")
-    if rgb:
-        add("decode-rgb", True, f"{'/'.join(sorted(set(rgb)))} RGB read by OpenImageIO as float32",
-            ("OpenImageIO",))
-    else:
-        add("decode-rgb", False, "RAW input only: OpenImageIO not needed")
-    if "demosaic" in req and raw:
-        add("demosaic", True, "a per-pixel colour product was asked for", ("rawpy",))
-    elif raw:
-        add("demosaic", False, "region means are linear: CFA-domain per-site sums give the same Y "
-            "(no interpolated pixels needed)")
-    else:
-        add("demosaic", False, "no RAW input")
-    if display:
-        add("transfer-function", True, "display-referred input: decoded to linear (approximate: a "
-            "camera's tone curve is not sRGB)")
-    else:
-        add("transfer-function", False, "input is linear (RAW or scene-linear): no transfer function")
-    cs = str(getattr(st, "colourspace", "sRGB")).replace(" ", "").lower()
-    if rgb and cs not in _SRGB_NAMES:
-        add("colourspace", True, f"RGB primaries '{st.colourspace}' looked up in colour-science",
-            ("colour",))
-    elif rgb:
-        add("colourspace", False, "sRGB/BT.709 primaries: built-in matrix, colour-science not needed")
-    else:
-        add("colourspace", False, "RAW: the camera's own matrix (DNG ColorMatrix or LibRaw)")
-
-    # Regions.
-    scale = None
-    if mode == "single-auto":
-        scale = getattr(st, "segment_scale", None)
-        given = _given(st, "segment_scale", prov) is not None
-        if not scale:
-            md = metadata or {}
-            w, h = md.get("width"), md.get("height")
-            scale = recommended_segment_scale(w, h, md.get("unit", 2)) if w and h else None
-        grid = f"a 1/{scale} grid of samples" if scale else "the coarsest grid the frame allows"
-        add("segmentation", True,
-            f"one image without ROIs: lit/shadow found on {grid}"
-            + (" (--segment-scale)" if given else
-               f" (default: the benchmark's coarsest grid with >= {SEGMENT_MIN_CELLS:,} "
-               "cells: 4 for 24 MP, 2 for 6 MP, 1 below); numpy only (sunshade.image.ndi), no scipy or "
-               "scikit-image"))
-        add("regions", True, "the paired edge bands are measured on the same cells: exact cell means "
-                             "from integer block sums of the mosaic, no full-resolution float plane")
-    else:
-        why = "ROIs given" if has_rois or st.lit_roi or st.shadow_roi else "a LIT SHADOW pair"
-        add("segmentation", False, f"{why}: no automatic regions")
-        if st.lit_roi is not None or st.shadow_roi is not None:
-            rois = ", ".join(f"{n} {','.join(map(str, r))}" for n, r in
-                             (("lit", st.lit_roi), ("shadow", st.shadow_roi)) if r is not None)
-            touched = f"only the ROI pixels are read ({rois})"
-            if not single and (st.lit_roi is None or st.shadow_roi is None):
-                touched += "; the other image's whole frame"
-        else:
-            touched = "the whole frame of each image"
-        how = ("integer per-site sums of the uint16 mosaic, rejection masks only if min/max reach "
-               "the clip level or 0" if raw and not rgb else
-               "float64 sums with clipping/non-finite masks" if not raw else
-               "CFA-domain integer sums (RAW) and float64 sums (RGB)")
-        add("regions", True, f"{touched}: {how}")
-
-    # The sun's position and the sky.
-    z_src = _given(st, "sun_zenith", prov)
-    t_src, l_src = _given(st, "time", prov), _given(st, "location", prov)
-    if z_src == "flag":
-        add("solar-position", False, "sun position given (--sun-zenith): no solar-position library")
-    elif "flag" in (t_src, l_src) or (z_src != "config" and "config" in (t_src, l_src)):
-        add("solar-position", True, "time and place given: NREL SPA (pvlib)", ("pvlib",))
-    elif z_src == "config":
-        add("solar-position", False, "sun position given in the config: no solar-position library")
-    elif metadata is not None:
-        has = ("gps_latitude_deg" in metadata and "datetime_original" in metadata) or \
-              ("exr_latitude" in metadata and "exr_longitude" in metadata)
-        if has:
-            add("solar-position", True, "the file's EXIF time and GPS give the position (pvlib)",
-                ("pvlib",))
-        else:
-            add("solar-position", False, "no time and place anywhere: the sun at the zenith (seed's default)")
-    else:
-        add("solar-position", None, "only if the file's EXIF has a time and GPS (else the sun at the "
-            "zenith); --sun-zenith skips it", ("pvlib",))
-    sky = str(getattr(st, "sky", "uniform") or "uniform").lower()
-    tilt = float(getattr(st, "surface_tilt", 0.0) or 0.0)
-    if sky != "uniform" or tilt != 0.0:
-        add("sky-model", True, f"{sky} sky, surface tilt {tilt:g}°: sky integrals by cubature")
-    else:
-        add("sky-model", False, "uniform sky on a horizontal surface: closed form E_sky = pi L_sky")
-
-    # Inference and outputs.
-    if st.bootstrap > 0:
-        add("bootstrap", True, f"{st.bootstrap} block-bootstrap resamples for the "
-            f"{100 * st.confidence:g} % interval (cost independent of the pixel count)")
-    else:
-        add("bootstrap", False, "--bootstrap 0: no interval")
-    if "colour" in req:
-        add("colour", True, "--colour: chromaticity and CCT of the light (colour-science)", ("colour",))
-    else:
-        add("colour", False, "no --colour: colour-science not imported")
-    if "plot" in req or "masks" in req:
-        add("plot", True, "--plot/masks asked for: figures and mask PNGs (matplotlib)", ("matplotlib",))
-    else:
-        add("plot", False, "no --plot: matplotlib not imported")
-    if "time" in req:
-        add("timing", True, "--timing: wall time, CPU time, peak memory and the plan check on stderr")
-    else:
-        add("timing", False, "no --timing")
-    add("report", True, "JSON object" if "json" in req else "table")
-    return Plan(inputs=tuple(zip(paths, kinds)), mode=mode, stages=tuple(stages),
-                segment_scale=scale, requested=req)
+    r = plan_request(inputs, settings, requested=requested, metadata=metadata)
+    regions, scale = _region_stages(r)
+    stages = (*_decode_stages(r), *_colour_stages(r), *regions, *_sun_stages(r),
+              *_statistics_stages(r), *_product_stages(r))
+    return Plan(inputs=tuple(zip(r.paths, r.kinds)), mode=r.mode, stages=stages,
+                segment_scale=scale, requested=r.requested)
 
 
 def requested_from_args(args) -> frozenset:
