@@ -28,6 +28,12 @@ from sunshade.physics.skymodel import (
 __all__ = [
     "SunParams",
     "SunResult",
+    "LitShadowRatio",
+    "OmegaIntervals",
+    "SunVerdict",
+    "lit_shadow_ratio",
+    "omega_intervals",
+    "sun_verdict",
     "infer",
 ]
 
@@ -137,25 +143,12 @@ def _diameter_deg(omega):
     return np.rad2deg(radiometry.solid_angle_to_angular_diameter(om))
 
 
-def infer(lit, shadow, params: SunParams, *, ratio_boot=None) -> SunResult:
-    """Infer the sun's solid angle from two :class:`~sunshade.image.regions.RegionStats`.
+def _clip_ci(pair):
+    """An interval with both ends at least 0 (None stays None)."""
+    return (max(pair[0], 0.0), max(pair[1], 0.0)) if pair else pair
 
-    Parameters
-    ----------
-    lit, shadow
-        Region statistics (``mean_luminance`` is exposure-normalised).
-    params
-        :class:`SunParams`.
-    ratio_boot
-        Optional precomputed bootstrap replicates of k (e.g. a paired
-        bootstrap over matched bands); otherwise lit and shadow blocks are
-        resampled independently.
 
-    Raises
-    ------
-    PhysicsError
-        If the shadow is not darker than zero or the zenith is out of range.
-    """
+def _check_inputs(lit, shadow, params: SunParams) -> None:
     if not (0.0 <= params.zenith_deg < 90.0):
         raise PhysicsError(f"solar zenith {params.zenith_deg:g}° is not above the horizon: "
                            "the sun must be up for a shadow; check --sun-zenith or the time and place")
@@ -164,14 +157,51 @@ def infer(lit, shadow, params: SunParams, *, ratio_boot=None) -> SunResult:
                            "black, so the ratio is undefined; expose the shadow longer")
     if not (lit.mean_luminance > 0 and math.isfinite(lit.mean_luminance)):
         raise PhysicsError(f"lit region's mean luminance is {lit.mean_luminance:g}: not above black")
+
+
+@dataclass(frozen=True, eq=False)
+class LitShadowRatio:
+    """k = E_lit / E_shadow and its bootstrap (step 1 of :func:`infer`).
+
+    Attributes
+    ----------
+    k
+        The ratio of the regions' exposure-normalised mean luminances [1].
+    replicates
+        Its bootstrap replicates [1] (float64), or None without any.
+    interval
+        The percentile interval of ``replicates`` [1] (NaN without them).
+    method
+        How the interval was made, for the report.
+    """
+
+    k: float
+    replicates: np.ndarray | None
+    interval: tuple[float, float]
+    method: str
+
+
+def lit_shadow_ratio(lit, shadow, params: SunParams, rng, q, *, ratio_boot=None) -> LitShadowRatio:
+    """k and its interval: a block bootstrap of both regions, or the caller's replicates.
+
+    Parameters
+    ----------
+    lit, shadow
+        :class:`~sunshade.image.regions.RegionStats` [exposure-normalised luminance].
+    params
+        :class:`SunParams` (``bootstrap`` resamples) [-].
+    rng
+        :class:`numpy.random.Generator`; the lit blocks draw first, then the shadow's [-].
+    q
+        The interval's two percentiles [%].
+    ratio_boot
+        Precomputed replicates of k [1] (e.g. a paired bootstrap over matched bands).
+
+    Returns
+    -------
+    LitShadowRatio
+    """
     k = lit.mean_luminance / shadow.mean_luminance
-    v = params.sky_view_factor
-    rho = params.sun_sky_ratio
-    omega = float(_omega(rho, k, params))
-    warnings = []
-    alpha = 1.0 - params.confidence
-    q = (100 * alpha / 2, 100 * (1 - alpha / 2))
-    rng = np.random.default_rng(params.seed)
     if ratio_boot is None and params.bootstrap > 0:
         lb = bootstrap_means(lit.block_sums, lit.block_counts, params.bootstrap, rng)
         sb = bootstrap_means(shadow.block_sums, shadow.block_counts, params.bootstrap, rng)
@@ -184,47 +214,142 @@ def infer(lit, shadow, params: SunParams, *, ratio_boot=None) -> SunResult:
         method = f"paired block bootstrap, {len(ratio_boot)} resamples, percentile interval"
     else:
         method = "none (bootstrap disabled)"
-    if ratio_boot is not None and len(ratio_boot):
-        ratio_boot = np.asarray(ratio_boot, dtype=np.float64)
-        k_ci = tuple(float(x) for x in _percentile(ratio_boot, q))
-        om_boot = _omega(rho, ratio_boot, params)
-        om_ci = tuple(float(x) for x in _percentile(om_boot, q))
-        if params.sun_sky_ratio_sigma > 0:
-            z = rng.standard_normal(ratio_boot.size)
-            # Log-normal: a relative sigma that keeps rho positive.
-            rho_draw = rho * np.exp(params.sun_sky_ratio_sigma * z)
-            om_rho = _omega(rho_draw, k, params)
-            om_tot = _omega(rho_draw, ratio_boot, params)
-            om_ci_rho = tuple(float(x) for x in _percentile(om_rho, q))
-            om_ci_tot = tuple(float(x) for x in _percentile(om_tot, q))
-        else:
-            om_ci_rho, om_ci_tot = None, om_ci
-    else:
-        k_ci = (math.nan, math.nan)
-        om_ci = om_ci_tot = (math.nan, math.nan)
-        om_ci_rho = None
-    rho_meas = rho_meas_ci = None
-    if params.sun_solid_angle_sr is not None:
-        rho_meas = float(_rho(params.sun_solid_angle_sr, k, params))
-        if ratio_boot is not None and len(ratio_boot):
-            rho_meas_ci = tuple(float(x) for x in np.nanpercentile(
-                _rho(params.sun_solid_angle_sr, ratio_boot, params), q))
-        else:
-            rho_meas_ci = (math.nan, math.nan)
-    g = params.geometry
-    direct = k * v > 1.0 if g is None else k * g.diffuse_shadow > g.diffuse_lit
+    if ratio_boot is None or not len(ratio_boot):
+        return LitShadowRatio(k, None, (math.nan, math.nan), method)
+    ratio_boot = np.asarray(ratio_boot, dtype=np.float64)
+    return LitShadowRatio(k, ratio_boot, tuple(float(x) for x in _percentile(ratio_boot, q)), method)
+
+
+@dataclass(frozen=True)
+class OmegaIntervals:
+    """Ω and its intervals (step 2 of :func:`infer`), before clipping at 0.
+
+    Attributes
+    ----------
+    omega_sr
+        Ω from k and ρ [sr]; negative without a direct sun.
+    ci_sr
+        From k's replicates alone [sr] (NaN without them).
+    ci_rho_sr
+        From ρ's uncertainty alone [sr], or None when ρ is exact.
+    ci_total_sr
+        From both [sr].
+    """
+
+    omega_sr: float
+    ci_sr: tuple[float, float]
+    ci_rho_sr: tuple[float, float] | None
+    ci_total_sr: tuple[float, float]
+
+
+def omega_intervals(ratio: LitShadowRatio, params: SunParams, rng, q) -> OmegaIntervals:
+    """Ω from k, with intervals from k's replicates and from ρ's (log-normal) uncertainty.
+
+    Parameters
+    ----------
+    ratio
+        :func:`lit_shadow_ratio`'s k.
+    params
+        :class:`SunParams` (ρ and its relative σ) [-].
+    rng
+        The generator :func:`lit_shadow_ratio` drew from: ρ's draws come after [-].
+    q
+        The intervals' two percentiles [%].
+
+    Returns
+    -------
+    OmegaIntervals
+    """
+    rho, k, boot = params.sun_sky_ratio, ratio.k, ratio.replicates
+    omega = float(_omega(rho, k, params))
+    if boot is None:
+        nan = (math.nan, math.nan)
+        return OmegaIntervals(omega, nan, None, nan)
+    om_ci = tuple(float(x) for x in _percentile(_omega(rho, boot, params), q))
+    if not params.sun_sky_ratio_sigma > 0:
+        return OmegaIntervals(omega, om_ci, None, om_ci)
+    z = rng.standard_normal(boot.size)
+    # Log-normal: a relative sigma that keeps rho positive.
+    rho_draw = rho * np.exp(params.sun_sky_ratio_sigma * z)
+    om_ci_rho = tuple(float(x) for x in _percentile(_omega(rho_draw, k, params), q))
+    om_ci_tot = tuple(float(x) for x in _percentile(_omega(rho_draw, boot, params), q))
+    return OmegaIntervals(omega, om_ci, om_ci_rho, om_ci_tot)
+
+
+def _rho_for_given_omega(ratio: LitShadowRatio, params: SunParams, q):
+    """Inverse mode: ρ and its interval for the given Ω (None, None without one)."""
+    if params.sun_solid_angle_sr is None:
+        return None, None
+    rho = float(_rho(params.sun_solid_angle_sr, ratio.k, params))
+    if ratio.replicates is None:
+        return rho, (math.nan, math.nan)
+    return rho, tuple(float(x) for x in np.nanpercentile(
+        _rho(params.sun_solid_angle_sr, ratio.replicates, params), q))
+
+
+@dataclass(frozen=True)
+class SunVerdict:
+    """Step 3 of :func:`infer`: is there a direct sun, is it resolved, and against the true sun.
+
+    Attributes
+    ----------
+    direct
+        k says the lit region gets more than the sky [-].
+    resolved
+        ... and the interval of Ω excludes 0 [-].
+    true_omega_sr
+        The true sun's solid angle [sr].
+    implied_sun_sky_ratio
+        The ρ the true sun implies with this k [1], or None without a direct sun.
+    sun_fraction, sun_to_sky
+        The sun's share of the lit irradiance and its ratio to the sky's [1].
+    warnings
+        No direct sun, or one not resolved.
+    """
+
+    direct: bool
+    resolved: bool
+    true_omega_sr: float
+    implied_sun_sky_ratio: float | None
+    sun_fraction: float
+    sun_to_sky: float
+    warnings: tuple[str, ...] = ()
+
+
+def _sun_warnings(k: float, params: SunParams, direct: bool, resolved: bool) -> tuple[str, ...]:
+    warnings = []
     if not direct:
         warnings.append(
-            f"no direct sun: k·V = {k * v:.4g} <= 1, the lit region is not brighter than the sky alone "
-            "explains; the sun's solid angle is reported as 0 (check the regions are the same "
-            "surface in sun and in shadow)")
-    resolved = direct and om_ci[0] > 0 if math.isfinite(om_ci[0]) else direct
+            f"no direct sun: k·V = {k * params.sky_view_factor:.4g} <= 1, the lit region is not brighter "
+            "than the sky alone explains; the sun's solid angle is reported as 0 (check the regions are "
+            "the same surface in sun and in shadow)")
     if direct and not resolved:
         warnings.append(
             f"the sun is not resolved: the {100 * params.confidence:g} % interval of the solid angle "
             "includes 0 (k is too close to 1/V for the data's noise); the upper bound is meaningful")
-    clip = lambda pair: (max(pair[0], 0.0), max(pair[1], 0.0)) if pair else pair  # noqa: E731
-    omega_rep = max(omega, 0.0)
+    return tuple(warnings)
+
+
+def sun_verdict(k: float, omega: OmegaIntervals, params: SunParams) -> SunVerdict:
+    """Direct sun or not, resolved or not, the ρ the true sun implies, and the energy shares.
+
+    Parameters
+    ----------
+    k
+        E_lit / E_shadow [1].
+    omega
+        :func:`omega_intervals` [sr].
+    params
+        :class:`SunParams` [-].
+
+    Returns
+    -------
+    SunVerdict
+    """
+    g, v = params.geometry, params.sky_view_factor
+    direct = k * v > 1.0 if g is None else k * g.diffuse_shadow > g.diffuse_lit
+    lower = omega.ci_sr[0]
+    resolved = direct and lower > 0 if math.isfinite(lower) else direct
     true_omega = float(radiometry.true_sun_solid_angle())
     # The rho the true sun implies: the same formula, solved the other way (one implementation).
     implied = float(_rho(true_omega, k, params)) if direct else None
@@ -236,27 +361,64 @@ def infer(lit, shadow, params: SunParams, *, ratio_boot=None) -> SunResult:
         sun_direct = x * g.cos_incidence
         sun_fraction = sun_direct / (x * g.sun_lit + g.diffuse_lit)
         sun_to_sky = sun_direct / (x * (g.sun_lit - g.cos_incidence) + g.diffuse_lit)
-    om_ci_c = clip(om_ci)
+    return SunVerdict(bool(direct), bool(resolved), true_omega, implied, sun_fraction, sun_to_sky,
+                      _sun_warnings(k, params, direct, resolved))
+
+
+def infer(lit, shadow, params: SunParams, *, ratio_boot=None) -> SunResult:
+    """Infer the sun's solid angle from two :class:`~sunshade.image.regions.RegionStats`.
+
+    The steps: :func:`lit_shadow_ratio` (k and its bootstrap),
+    :func:`omega_intervals` (Ω and ρ's uncertainty), the inverse mode's ρ,
+    :func:`sun_verdict` (direct and resolved, the true sun, warnings).
+
+    Parameters
+    ----------
+    lit, shadow
+        Region statistics (``mean_luminance`` is exposure-normalised).
+    params
+        :class:`SunParams`.
+    ratio_boot
+        Optional precomputed bootstrap replicates of k [1] (e.g. a paired
+        bootstrap over matched bands); otherwise lit and shadow blocks are
+        resampled independently.
+
+    Raises
+    ------
+    PhysicsError
+        If the shadow is not darker than zero or the zenith is out of range.
+    """
+    _check_inputs(lit, shadow, params)
+    alpha = 1.0 - params.confidence
+    q = (100 * alpha / 2, 100 * (1 - alpha / 2))
+    # One generator for every draw, in a fixed order: the same seed gives the same intervals.
+    rng = np.random.default_rng(params.seed)
+    ratio = lit_shadow_ratio(lit, shadow, params, rng, q, ratio_boot=ratio_boot)
+    omega = omega_intervals(ratio, params, rng, q)
+    rho_meas, rho_meas_ci = _rho_for_given_omega(ratio, params, q)
+    verdict = sun_verdict(ratio.k, omega, params)
+    omega_rep = max(omega.omega_sr, 0.0)
+    om_ci = _clip_ci(omega.ci_sr)
     return SunResult(
-        ratio_lit_shadow=float(k),
-        ratio_lit_shadow_ci=k_ci,
-        sun_fraction=sun_fraction,
-        sun_to_sky_irradiance=sun_to_sky,
+        ratio_lit_shadow=float(ratio.k),
+        ratio_lit_shadow_ci=ratio.interval,
+        sun_fraction=verdict.sun_fraction,
+        sun_to_sky_irradiance=verdict.sun_to_sky,
         sun_solid_angle_sr=omega_rep,
-        sun_solid_angle_ci_sr=om_ci_c,
-        sun_solid_angle_ci_rho_sr=clip(om_ci_rho),
-        sun_solid_angle_ci_total_sr=clip(om_ci_tot),
+        sun_solid_angle_ci_sr=om_ci,
+        sun_solid_angle_ci_rho_sr=_clip_ci(omega.ci_rho_sr),
+        sun_solid_angle_ci_total_sr=_clip_ci(omega.ci_total_sr),
         sun_angular_diameter_deg=float(_diameter_deg(omega_rep)),
         sun_angular_diameter_ci_deg=tuple(float(_diameter_deg(x)) if math.isfinite(x) else math.nan
-                                          for x in om_ci_c),
-        direct_sun=bool(direct),
-        resolved=bool(resolved),
-        interval_method=method,
-        true_sun_solid_angle_sr=true_omega,
-        true_sun_angular_diameter_deg=float(_diameter_deg(true_omega)),
-        implied_sun_sky_ratio=implied,
+                                          for x in om_ci),
+        direct_sun=verdict.direct,
+        resolved=verdict.resolved,
+        interval_method=ratio.method,
+        true_sun_solid_angle_sr=verdict.true_omega_sr,
+        true_sun_angular_diameter_deg=float(_diameter_deg(verdict.true_omega_sr)),
+        implied_sun_sky_ratio=verdict.implied_sun_sky_ratio,
         params=params,
-        warnings=tuple(warnings),
+        warnings=verdict.warnings,
         sun_sky_luminance_ratio=rho_meas,
         sun_sky_luminance_ratio_ci=rho_meas_ci,
     )
