@@ -342,30 +342,27 @@ def plot_solution(sol, path) -> Path:
     return out
 
 
-def plot_measurement(m: SkyMeasurement, rgb, path, *, camera_to_xyz=None) -> Path:
-    """Write a PNG: the tone-mapped panorama with the sun found, and a zoom on it.
-
-    Parameters
-    ----------
-    m
-        A measurement made with ``keep_arrays=True``.
-    rgb
-        (H, W, 3) linear RGB of the panorama.
-    path
-        Destination ``.png``.
-    """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    rgb = np.asarray(rgb, dtype=np.float64)
-    ref = max(m.sky_reference_luminance, 1e-12)
-    x = np.clip(rgb * (0.25 / ref), 0, None)
+def _tone_mapped(rgb, sky_median_luminance: float) -> np.ndarray:
+    """Display RGB in [0, 1]: the sky's median at 0.25 before a Reinhard curve and a 2.2 gamma."""
+    x = np.clip(np.asarray(rgb, dtype=np.float64) * (0.25 / sky_median_luminance), 0, None)
     x = x / (1.0 + x)  # Reinhard: the sun stays white, the sky keeps detail
-    disp = np.clip(x, 0, 1) ** (1 / 2.2)
+    return np.clip(x, 0, 1) ** (1 / 2.2)
+
+
+def _sky_title(m: SkyMeasurement) -> str:
+    title = f"{Path(m.path).name if m.path else 'panorama'}: "
+    if not m.sun_found:
+        return title + "no sun found"
+    title += (f"sun share {100 * m.sun_fraction:.1f} %, rho = {m.sun_sky_luminance_ratio:.4g} "
+              f"(true Omega), {m.sun_sky_luminance_ratio_apparent:.4g} (apparent)")
+    return title + ("  [sun clipped]" if m.sun_clipped else "")
+
+
+def _panorama_panel(fig, m: SkyMeasurement, disp) -> None:
+    """The whole panorama: the horizon and compass lines (or the fisheye's circle) and the sun."""
+    from matplotlib.patches import Circle
+
     h, w = m.shape
-    fig = plt.figure(figsize=(12, 7.2), dpi=100)
     ax = fig.add_axes([0.04, 0.33, 0.92, 0.6])
     ax.imshow(disp, interpolation="bilinear")
     if m.projection == "latlong":
@@ -376,42 +373,38 @@ def plot_measurement(m: SkyMeasurement, rgb, path, *, camera_to_xyz=None) -> Pat
             ax.axvline(col, color="w", lw=0.5, ls=":", alpha=0.5)
             ax.text(col + 3, h - 6, f"az {deg}°", color="w", fontsize=7)
     else:
-        from matplotlib.patches import Circle
-
         ax.add_patch(Circle((w / 2, h / 2), min(w, h) / 2, fill=False, ec="w", lw=0.8, ls="--"))
-    title = f"{Path(m.path).name if m.path else 'panorama'}: "
     if m.sun_found:
         cx, cy = m.sun_centroid_px
         ax.contour(m.sun_mask.astype(float), levels=[0.5], colors="red", linewidths=1.0)
         r = max(4.0, 0.03 * w)
-        ax.add_patch(plt.Circle((cx, cy), r, fill=False, ec="red", lw=1.5))
+        ax.add_patch(Circle((cx, cy), r, fill=False, ec="red", lw=1.5))
         ax.plot([cx - 2 * r, cx - r], [cy, cy], "r-", [cx + r, cx + 2 * r], [cy, cy], "r-", lw=1)
         ax.plot([cx, cx], [cy - 2 * r, cy - r], "r-", [cx, cx], [cy + r, cy + 2 * r], "r-", lw=1)
         ax.annotate(f"sun: elevation {90 - m.sun_zenith_deg:.1f}°, azimuth {m.sun_azimuth_deg:.1f}°",
                     (cx, cy), xytext=(cx + 2.5 * r, cy - 2.5 * r), color="yellow", fontsize=10,
                     ha="left" if cx < 0.7 * w else "right", arrowprops=dict(arrowstyle="-", color="yellow"))
-        title += (f"sun share {100 * m.sun_fraction:.1f} %, rho = {m.sun_sky_luminance_ratio:.4g} "
-                  f"(true Omega), {m.sun_sky_luminance_ratio_apparent:.4g} (apparent)")
-        if m.sun_clipped:
-            title += "  [sun clipped]"
-    else:
-        title += "no sun found"
-    ax.set_title(title, fontsize=11)
+    ax.set_title(_sky_title(m), fontsize=11)
     ax.set_xlim(-0.5, w - 0.5)
     ax.set_ylim(h - 0.5, -0.5)
     ax.set_xticks([])
     ax.set_yticks([])
-    # Zoom on the sun in log luminance, where the pixels and the threshold show.
+
+
+def _sun_zoom_panel(fig, m: SkyMeasurement, sky_median_luminance: float) -> None:
+    """Zoom on the sun in log luminance, where the pixels and the threshold show."""
     ax2 = fig.add_axes([0.06, 0.04, 0.25, 0.25])
-    lum = m.luminance
     if m.sun_found:
+        h, w = m.shape
+        cx, cy = m.sun_centroid_px
         half = 12
         ci, cj = int(cy), int(cx)
         rows_ = np.clip(np.arange(ci - half, ci + half + 1), 0, h - 1)
         cols_ = np.arange(cj - half, cj + half + 1)
         cols_ = np.mod(cols_, w) if m.projection == "latlong" else np.clip(cols_, 0, w - 1)
-        crop = lum[np.ix_(rows_, cols_)]
-        im = ax2.imshow(np.log10(np.clip(crop, ref * 1e-2, None)), cmap="magma", interpolation="nearest")
+        crop = m.luminance[np.ix_(rows_, cols_)]
+        im = ax2.imshow(np.log10(np.clip(crop, sky_median_luminance * 1e-2, None)), cmap="magma",
+                        interpolation="nearest")
         ax2.contour(m.sun_mask[np.ix_(rows_, cols_)].astype(float), levels=[0.5], colors="cyan",
                     linewidths=1.0)
         fig.colorbar(im, ax=ax2, fraction=0.046, pad=0.02, label="log10 luminance")
@@ -420,6 +413,9 @@ def plot_measurement(m: SkyMeasurement, rgb, path, *, camera_to_xyz=None) -> Pat
         ax2.axis("off")
     ax2.set_xticks([])
     ax2.set_yticks([])
+
+
+def _sky_numbers_panel(fig, m: SkyMeasurement) -> None:
     ax3 = fig.add_axes([0.40, 0.04, 0.56, 0.25])
     ax3.axis("off")
     lines = [
@@ -434,6 +430,31 @@ def plot_measurement(m: SkyMeasurement, rgb, path, *, camera_to_xyz=None) -> Pat
         lines.append("clipped: " + "; ".join(m.clip_reasons))
     ax3.text(0, 1, "\n".join(lines), va="top", fontsize=9.5, family="monospace")
 
+
+def plot_measurement(m: SkyMeasurement, rgb, path, *, camera_to_xyz=None) -> Path:
+    """Write a PNG: the tone-mapped panorama with the sun found, and a zoom on it.
+
+    Parameters
+    ----------
+    m
+        A measurement made with ``keep_arrays=True``.
+    rgb
+        (H, W, 3) linear RGB of the panorama [panorama units].
+    path
+        Destination ``.png``.
+    camera_to_xyz
+        Unused [-] (the panorama is shown in its own RGB).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ref = max(m.sky_reference_luminance, 1e-12)
+    fig = plt.figure(figsize=(12, 7.2), dpi=100)
+    _panorama_panel(fig, m, _tone_mapped(rgb, ref))
+    _sun_zoom_panel(fig, m, ref)
+    _sky_numbers_panel(fig, m)
     path = Path(path)
     try:
         # Atomic: an interrupted run must not leave half a PNG over the last good plot.
