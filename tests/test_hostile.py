@@ -400,10 +400,14 @@ def test_fork_server_survives_a_crashing_and_a_hanging_child(tmp_path, monkeypat
 
 
 def test_fuzz_smoke(tmp_path):
-    """A few seconds of mutation over every seed kind: no bug, crash or hang."""
-    summary = fuzz.fuzz(seconds=5.0, seed=int(os.environ.get("SUNSHADE_FUZZ_SEED", "8")),
+    """Forty mutants over every seed kind: no bug, crash or hang.
+
+    Bounded by count, not by time, so a loaded machine makes it slower, never different
+    (the fuzzer's own time limit per input still catches a hang).
+    """
+    summary = fuzz.fuzz(seconds=600.0, max_inputs=40, seed=int(os.environ.get("SUNSHADE_FUZZ_SEED", "8")),
                         out=tmp_path / "failures")
-    assert summary.tried >= 20, summary.line()
+    assert summary.tried == 40, summary.line()
     assert summary.counts.get("error", 0) > 0 and summary.counts.get("ok", 0) > 0, summary.line()
     assert not summary.failures, "\n".join(
         f"{o.status}: {o.detail} ({desc}) saved as {p}" for p, o, desc in summary.failures)

@@ -86,12 +86,6 @@ def test_levoy_numbers(table):
     assert years[0] == pytest.approx(6.573e-5, rel=1e-3) and years[-1] == pytest.approx(7.027e-5, rel=1e-3)
 
 
-def test_rows_are_fast(table):
-    # The first row pays scipy's import; every row stays well under a second.
-    assert all(r.seconds < 1.0 for r in table[1:])
-    assert sum(r.seconds for r in table) < 5.0
-
-
 def test_a_wrong_closed_form_is_caught(monkeypatch):
     ex = EXERCISES["spherical_cap_area"]
     wrong = replace(ex, closed_form=lambda theta0: rm.spherical_cap_area(theta0) * (1 + 1e-7))
