@@ -9,7 +9,8 @@ and what a green-channel method would measure instead).
 Submodules
 ----------
 :mod:`sunshade.synthetic.camera`
-    ``CameraModel``, ``Exposure``, ``CAMERAS`` presets.
+    ``CameraModel``, ``CAMERAS`` presets, ``DEFAULT_EXPOSURE`` (exposures are
+    :class:`sunshade.image.exposure.Exposure`, the pipeline's own).
 :mod:`sunshade.synthetic.scene`
     ``SceneParams``, ``render_pair``, ``render_single``.
 :mod:`sunshade.synthetic.writers`

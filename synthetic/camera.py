@@ -32,12 +32,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from sunshade.image.exposure import Exposure
+
 __all__ = [
     "CFA_PATTERNS",
     "NOISE_MODES",
     "SATURATION_LUMINANCE_EXPOSURE",
     "cfa_site_channels",
-    "Exposure",
+    "DEFAULT_EXPOSURE",
+    "exposure_truth",
     "CameraModel",
     "CAMERAS",
     "get_camera",
@@ -86,38 +89,28 @@ def cfa_site_channels(cfa: str) -> tuple[int, int, int, int]:
     return tuple(_CHANNEL_INDEX[c] for c in cfa)
 
 
-@dataclass(frozen=True)
-class Exposure:
-    """Exposure settings of one image.
+#: The exposure of a synthetic image whose settings are not given: 1/500 s,
+#: f/8, ISO 100 (a grey card in full sun then sits at about 15 % of full scale).
+DEFAULT_EXPOSURE = Exposure(exposure_time_s=1.0 / 500.0, f_number=8.0, iso=100.0)
+
+
+def exposure_truth(exposure: Exposure) -> dict:
+    """An image's exposure as ``truth.json`` records it.
 
     Parameters
     ----------
-    exposure_time_s
-        Shutter time :math:`t` [s], > 0.
-    f_number
-        Aperture :math:`N` [1], > 0.
-    iso
-        ISO speed :math:`S` [1], > 0.
+    exposure
+        A complete :class:`sunshade.image.exposure.Exposure` (t [s], N [1], S [1]).
+
+    Returns
+    -------
+    dict
+        ``exposure_time_s`` [s], ``f_number`` [1], ``iso`` [1] and
+        ``exposure_scale_s`` = t · S / N² [s]
+        (:attr:`~sunshade.image.exposure.Exposure.luminance_exposure_s`).
     """
-
-    exposure_time_s: float = 1.0 / 500.0
-    f_number: float = 8.0
-    iso: float = 100.0
-
-    def __post_init__(self):
-        for name in ("exposure_time_s", "f_number", "iso"):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-
-    @property
-    def scale(self) -> float:
-        """:math:`t S / N^2` [s]: what recorded values are proportional to, times luminance."""
-        return self.exposure_time_s * self.iso / self.f_number ** 2
-
-    def as_dict(self) -> dict:
-        return {"exposure_time_s": float(self.exposure_time_s), "f_number": float(self.f_number),
-                "iso": float(self.iso), "exposure_scale_s": float(self.scale)}
+    return {"exposure_time_s": float(exposure.exposure_time_s), "f_number": float(exposure.f_number),
+            "iso": float(exposure.iso), "exposure_scale_s": float(exposure.luminance_exposure_s)}
 
 
 @dataclass(frozen=True)
@@ -264,7 +257,7 @@ class CameraModel:
 
     def dn_per_signal(self, exposure: Exposure) -> float:
         """DN above black per unit camera-native signal [DN per cd m-2]."""
-        return (self.white_level - max(self.black_per_site)) * exposure.scale \
+        return (self.white_level - max(self.black_per_site)) * exposure.luminance_exposure_s \
             / self.saturation_luminance_exposure
 
     # -- imaging -------------------------------------------------------------

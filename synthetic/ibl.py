@@ -46,9 +46,10 @@ from sunshade.app.sky import measure_panorama
 from sunshade.app.solve import solve
 from sunshade.errors import ConfigError, PhysicsError, RegionError, SunshadeError
 from sunshade.image.colorimetry import SRGB_TO_XYZ
+from sunshade.image.exposure import Exposure
 from sunshade.physics.radiometry import true_sun_solid_angle
 from sunshade.physics.skygrid import latlong_band_edges, latlong_grid
-from sunshade.synthetic.camera import Exposure, get_camera
+from sunshade.synthetic.camera import exposure_truth, get_camera
 from sunshade.synthetic.writers import write_dng, write_json
 
 __all__ = [
@@ -752,7 +753,7 @@ def write_ibl(outdir, render: IBLRender, *, stem: str = "render", lit_roi=None, 
         "omega_from_render_sr": (k * v_sh - 1) * math.pi / (rho_eq * cosz),
         "scene": scene.as_dict(),
         "camera": cam.as_dict(),
-        "exposure": exposure.as_dict(),
+        "exposure": exposure_truth(exposure),
         "noise": scene.noise,
         "seed": scene.seed,
         "sky_blocks": render.extra.get("sky_blocks"),

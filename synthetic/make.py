@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from sunshade.synthetic import writers
-from sunshade.synthetic.camera import CameraModel, get_camera
+from sunshade.synthetic.camera import CameraModel, exposure_truth, get_camera
 from sunshade.synthetic.scene import SceneParams, render_pair, render_single
 
 __all__ = [
@@ -115,7 +115,7 @@ def _image_truth(frame, camera, noise, neutral, files) -> dict:
     e = frame.exposure
     mosaic = frame.mosaic
     return {
-        **e.as_dict(),
+        **exposure_truth(e),
         "as_shot_neutral": [float(v) for v in neutral],
         "dn_per_camera_signal": camera.dn_per_signal(e),
         "electrons_per_dn": None if noise == "none" else camera.electrons_per_dn(e.iso, noise),
@@ -179,7 +179,7 @@ def make_pair(outdir, *, formats=("dng",), camera=DEFAULT_CAMERA, cfa: str | Non
     seed
         Random seed [1]; the output is a deterministic function of it.
     exposure, shadow_exposure
-        :class:`sunshade.synthetic.camera.Exposure` or dict with ``exposure_time_s``
+        :class:`sunshade.image.exposure.Exposure` or dict with ``exposure_time_s``
         [s], ``f_number`` [1], ``iso`` [1]; the shadow image defaults to the
         lit image's settings.
     params
@@ -228,7 +228,7 @@ def make_single(outdir, *, formats=("dng",), camera=DEFAULT_CAMERA, cfa: str | N
     outdir, formats, camera, cfa, bits, size, noise, seed, params, datetime_original, offset_time, gps
         As in :func:`make_pair`.
     exposure
-        :class:`sunshade.synthetic.camera.Exposure` or dict.
+        :class:`sunshade.image.exposure.Exposure` or dict.
     save_visibility
         Also save the float32 sun-visibility map as ``sun_visibility.npy``.
     **scene_options

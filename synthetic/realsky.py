@@ -24,11 +24,12 @@ from pathlib import Path
 
 import numpy as np
 
+from sunshade.image.exposure import Exposure
 from sunshade.physics import radiometry
 from sunshade.physics.skymodel import diffuse_factors
 from sunshade.physics.tone import srgb_encode
 from sunshade.synthetic import writers
-from sunshade.synthetic.camera import Exposure, get_camera
+from sunshade.synthetic.camera import exposure_truth, get_camera
 from sunshade.synthetic.scene import (
     CCT_to_xy,
     Frame,
@@ -195,5 +196,5 @@ def render_realsky_pair(outdir, *, sun_zenith_deg: float, sun_azimuth_deg: float
         "lit_XYZ": [float(v) for v in sun_direct + diffuse_lit],
         "shadow_XYZ": [float(v) for v in diffuse_shadow],
         "sky_on_lit_XYZ": [float(v) for v in sky_xyz],
-        "exposure": exposure.as_dict(),
+        "exposure": exposure_truth(exposure),
     }

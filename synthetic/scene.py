@@ -29,12 +29,13 @@ References
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
+from sunshade.image.exposure import Exposure
 from sunshade.physics.radiometry import true_sun_solid_angle
-from sunshade.synthetic.camera import Exposure
+from sunshade.synthetic.camera import DEFAULT_EXPOSURE
 
 __all__ = [
     "OCCLUDERS",
@@ -282,7 +283,7 @@ class Frame:
     light
         :class:`Illumination`.
     exposure
-        :class:`sunshade.synthetic.camera.Exposure` of this image.
+        :class:`sunshade.image.exposure.Exposure` of this image.
     mosaic
         (H, W) uint16 CFA mosaic [DN], set by :func:`render_pair` /
         :func:`render_single`.
@@ -293,7 +294,7 @@ class Frame:
     sky_view: np.ndarray | float
     tint: np.ndarray
     light: Illumination
-    exposure: object
+    exposure: Exposure
     mosaic: np.ndarray | None = None
 
     def _plane(self, a, dy=None, dx=None):
@@ -330,7 +331,7 @@ class Frame:
         values stay proportional to luminance * t * ISO / N^2.
         """
         to_rgb = XYZ_to_RGB_BT709()
-        f = self.exposure.scale / camera.saturation_luminance_exposure
+        f = self.exposure.luminance_exposure_s / camera.saturation_luminance_exposure
         sun = f * (to_rgb @ (self.tint * self.light.E_sun_XYZ))
         sky = f * (to_rgb @ (self.tint * self.light.E_sky_XYZ))
         return np.stack([self._signal(sun[i], sky[i]) for i in range(3)], axis=-1)
@@ -688,12 +689,18 @@ def physics_truth(params: SceneParams, light: Illumination, camera, *, sky_view_
     }
 
 
-def _as_exposure(exposure):
+def _as_exposure(exposure) -> Exposure:
+    """A complete exposure: the values not given are :data:`DEFAULT_EXPOSURE`'s.
+
+    ``exposure`` is None, an :class:`~sunshade.image.exposure.Exposure` or a
+    dict of its fields (t [s], N [1], S [1]).
+    """
     if exposure is None:
-        return Exposure()
-    if isinstance(exposure, Exposure):
-        return exposure
-    return Exposure(**dict(exposure))
+        return DEFAULT_EXPOSURE
+    given = exposure if isinstance(exposure, Exposure) else Exposure(**dict(exposure))
+    if not given.missing:
+        return given
+    return replace(given, **{name: getattr(DEFAULT_EXPOSURE, name) for name in given.missing})
 
 
 def _generators(rng, n):
@@ -717,7 +724,7 @@ def render_pair(params: SceneParams, camera, rng=None, *, exposure=None, shadow_
     rng
         numpy Generator or integer seed; results are deterministic given it.
     exposure, shadow_exposure
-        :class:`sunshade.synthetic.camera.Exposure` (or dict) of the lit and shadow
+        :class:`sunshade.image.exposure.Exposure` (or dict) of the lit and shadow
         image; ``shadow_exposure`` defaults to ``exposure``.
     noise
         One of :data:`sunshade.synthetic.camera.NOISE_MODES`.
@@ -759,7 +766,7 @@ def render_single(params: SceneParams, camera, rng=None, *, exposure=None,
     rng
         numpy Generator or integer seed.
     exposure
-        :class:`sunshade.synthetic.camera.Exposure` (or dict).
+        :class:`sunshade.image.exposure.Exposure` (or dict).
     noise
         One of :data:`sunshade.synthetic.camera.NOISE_MODES`.
 

@@ -225,7 +225,7 @@ def write_dng(path, mosaic, camera, exposure, *, as_shot_neutral=None,
         :class:`sunshade.synthetic.camera.CameraModel`: CFA, black/white levels and
         ``ColorMatrix1`` (XYZ -> camera, D65).
     exposure
-        :class:`sunshade.synthetic.camera.Exposure`, written as ExposureTime (33434),
+        :class:`sunshade.image.exposure.Exposure`, written as ExposureTime (33434),
         FNumber (33437) and ISOSpeedRatings (34855) in IFD0.
     as_shot_neutral
         Camera-native neutral of the scene illuminant [1] (max 1), or None
@@ -311,7 +311,7 @@ def exposure_attributes(exposure, *, datetime_original: str = "2024-06-21 12:00:
     Parameters
     ----------
     exposure
-        :class:`sunshade.synthetic.camera.Exposure`.
+        :class:`sunshade.image.exposure.Exposure`.
     datetime_original, offset_time
         As in :func:`write_dng`.
     """

@@ -138,7 +138,7 @@ def make_seeds(outdir) -> dict[str, Path]:
     rng = np.random.default_rng(1)
     seeds = {}
     try:
-        from sunshade.synthetic.camera import Exposure, get_camera
+        from sunshade.synthetic.camera import DEFAULT_EXPOSURE, get_camera
         from sunshade.synthetic.writers import (
             exposure_attributes,
             write_dng,
@@ -149,7 +149,7 @@ def make_seeds(outdir) -> dict[str, Path]:
     except ImportError:  # the synthetic package is optional for the fuzzer
         write_dng = None
     if write_dng is not None:
-        exp = Exposure()
+        exp = DEFAULT_EXPOSURE
         attrs = exposure_attributes(exp)
         for role, name in (("dng", "canon-eos-5d-mark-ii"), ("dng16", "generic-16bit")):
             cam = get_camera(name)

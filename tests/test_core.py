@@ -70,9 +70,26 @@ def test_exposure_scale_and_sources():
     e = exposure_from_exif({"EXIF ExposureTime": [0.01], "EXIF FNumber": [8.0],
                             "EXIF ISOSpeedRatings": [200]})
     assert e.scale == pytest.approx(64 / (0.01 * 200))
-    assert e.sources == {"exposure_time": "exif", "f_number": "exif", "iso": "exif"}
+    assert e.sources == {"exposure_time_s": "exif", "f_number": "exif", "iso": "exif"}
     e2 = apply_overrides(e, {"iso": 400.0})
     assert e2.iso == 400.0 and e2.sources["iso"] == "flag"
+    # The JSON keeps its keys: the settings' names under "sources".
+    d = e2.as_dict()
+    assert d["exposure_time_s"] == 0.01 and d["scale"] == pytest.approx(64 / (0.01 * 400))
+    assert d["sources"] == {"exposure_time": "exif", "f_number": "exif", "iso": "flag"}
+
+
+def test_exposure_validates_given_values_and_has_one_scale():
+    for bad in (0.0, -1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="f_number must be a finite number > 0"):
+            Exposure(exposure_time_s=0.01, f_number=bad, iso=100.0)
+    assert Exposure().missing == ["exposure_time_s", "f_number", "iso"]
+    e = Exposure(exposure_time_s=1 / 250, f_number=5.6, iso=320)
+    # scale turns a raw value into luminance; luminance_exposure_s is its reciprocal
+    # (what the synthetic camera multiplies luminance by), computed directly.
+    assert e.scale == pytest.approx(5.6 ** 2 / (320 / 250))
+    assert e.luminance_exposure_s == (1 / 250) * 320 / 5.6 ** 2
+    assert e.scale * e.luminance_exposure_s == pytest.approx(1.0, rel=1e-15)
 
 
 def test_libraw_iso_zero_is_missing():
@@ -83,7 +100,7 @@ def test_libraw_iso_zero_is_missing():
 
     e = exposure_from_exif({}, libraw_other=Other())
     assert e.iso is None and e.sources["iso"] == "missing"
-    assert e.exposure_time == 0.004 and e.sources["exposure_time"] == "libraw"
+    assert e.exposure_time_s == 0.004 and e.sources["exposure_time_s"] == "libraw"
 
 
 def test_equal_settings_cancel():
@@ -130,7 +147,7 @@ def test_gopro_dng_decodes_linear_with_dng_matrix():
     # the Y row of camera->XYZ weights green most, and is positive overall.
     assert img.luminance_row[1] > 0 and img.luminance_row.sum() > 0
     e = img.exposure
-    assert (e.exposure_time, e.f_number, e.iso) == (pytest.approx(1 / 455), pytest.approx(2.8), 100)
+    assert (e.exposure_time_s, e.f_number, e.iso) == (pytest.approx(1 / 455), pytest.approx(2.8), 100)
     assert img.metadata["gps_altitude_below_sea_level"] is True
 
 

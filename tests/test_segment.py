@@ -31,12 +31,11 @@ SAMPLES = ROOT.parent / "shared" / "samples"
 
 def _as_image(mosaic, camera, exposure, name="scene.dng"):
     """A decoded-RAW :class:`Image` of a synthetic mosaic."""
-    from sunshade.image.exposure import Exposure
     from sunshade.io.decode import Image
 
     return Image(path=Path(name), kind="raw", format="dng", width=mosaic.shape[1], height=mosaic.shape[0],
                  unit=2, camera_to_xyz=np.linalg.inv(camera.matrix), matrix_source="synthetic",
-                 exposure=Exposure(exposure.exposure_time_s, exposure.f_number, exposure.iso),
+                 exposure=exposure,
                  mosaic=mosaic, pattern=np.array(camera.site_channels).reshape(2, 2),
                  black=np.array(camera.black_per_site, dtype=float).reshape(2, 2),
                  white=float(camera.white_level))
@@ -44,7 +43,8 @@ def _as_image(mosaic, camera, exposure, name="scene.dng"):
 
 def _scene(seed, *, bits=14, noise="low", iso=100.0, camera="canon-eos-5d-mark-ii", **params):
     """(image, render) of one single-frame scene; the exposure keeps the DN level fixed across ISO."""
-    from sunshade.synthetic.camera import Exposure, get_camera
+    from sunshade.image.exposure import Exposure
+    from sunshade.synthetic.camera import get_camera
     from sunshade.synthetic.scene import SceneParams, render_single
 
     cam = get_camera(camera).with_options(bits=bits)

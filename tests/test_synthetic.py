@@ -13,10 +13,11 @@ import pytest
 
 import sunshade.cli.synth
 from sunshade import synthetic
+from sunshade.image.exposure import Exposure
 from sunshade.synthetic import camera as cam_mod
 from sunshade.synthetic import scene as scene_mod
 from sunshade.synthetic import writers
-from sunshade.synthetic.camera import CAMERAS, CFA_PATTERNS, CameraModel, Exposure, get_camera
+from sunshade.synthetic.camera import CAMERAS, CFA_PATTERNS, DEFAULT_EXPOSURE, CameraModel, get_camera
 from sunshade.synthetic.scene import SceneParams, render_pair, render_single
 
 SMALL = (96, 64)
@@ -114,7 +115,7 @@ def test_pair_mosaic_reproduces_k_and_green_ratio(cfa):
 def test_exposure_scaling_and_default_level():
     cam = get_camera("canon-eos-5d-mark-ii")
     p = SceneParams(size=SMALL, texture_amplitude=0.0, albedo_gradient=0.0)
-    e1 = Exposure()
+    e1 = DEFAULT_EXPOSURE
     e2 = Exposure(exposure_time_s=e1.exposure_time_s * 2, f_number=e1.f_number * 2, iso=e1.iso * 8)
     r = render_pair(p, cam, 0, exposure=e1, shadow_exposure=e2, noise="none")
     dn_lit = r.lit.mosaic.astype(float) - 1024
@@ -127,7 +128,7 @@ def test_exposure_scaling_and_default_level():
     sh2 = r.shadow.mosaic.astype(float) - 1024
     assert sh2.mean() / sh1.mean() == pytest.approx(4.0, rel=2e-3)
     # The calibration: camera-native channel c at L t S / N^2 = 120 cd s m-2 is the white level.
-    assert cam.dn_per_signal(e1) == pytest.approx((cam.white_level - 1024) * e1.scale / 120.0)
+    assert cam.dn_per_signal(e1) == pytest.approx((cam.white_level - 1024) * e1.luminance_exposure_s / 120.0)
 
 
 def test_clipping_at_white_level_is_recorded(tmp_path):
@@ -161,6 +162,7 @@ def test_camera_presets_and_options():
         get_camera("leica")
     with pytest.raises(ValueError, match="iso must be"):
         Exposure(iso=0)
+    assert DEFAULT_EXPOSURE == Exposure(exposure_time_s=1 / 500, f_number=8.0, iso=100.0)
 
 
 def test_noise_statistics_follow_the_gain():
@@ -258,7 +260,7 @@ def test_rawpy_rgb_xyz_matrix_is_libraw_table_not_the_dng(tmp_path):
     mosaic = np.full((32, 32), 3000, np.uint16)
     canon_body = dataclasses.replace(get_camera("canon-eos-5d-mark-ii"), XYZ_to_camera=nikon.XYZ_to_camera)
     for cam, table in ((canon_body, M5D2), (get_camera("generic-16bit"), np.zeros((3, 3)))):
-        path = writers.write_dng(tmp_path / f"{cam.name}.dng", mosaic, cam, Exposure())
+        path = writers.write_dng(tmp_path / f"{cam.name}.dng", mosaic, cam, DEFAULT_EXPOSURE)
         with rawpy.imread(str(path)) as raw:
             np.testing.assert_allclose(raw.rgb_xyz_matrix[:3], table, atol=1e-4)
             cam_rgb = cam.matrix @ LIBRAW_XYZ_RGB
@@ -359,7 +361,7 @@ def test_exr_and_tiff_values(all_formats):
         assert spec.format.basetype == __import__("OpenImageIO").UINT16
         np.testing.assert_allclose(t16, np.clip(expected, 0, 1), atol=0.51 / 65535)
         # Normalised by exposure, luminance ratios are the truth's k.
-        ys[name] = float((exr.reshape(-1, 3) @ to_y).mean()) / frame.exposure.scale
+        ys[name] = float((exr.reshape(-1, 3) @ to_y).mean()) / frame.exposure.luminance_exposure_s
     assert ys["lit"] / ys["shadow"] == pytest.approx(truth["ratio_lit_shadow"], rel=1e-5)
 
 
@@ -405,7 +407,7 @@ def test_atomic_write_leaves_nothing_on_failure(tmp_path):
     assert target.stat().st_mode & 0o044  # readable by others, not mkstemp's 0600
     target.unlink()
     with pytest.raises(ValueError, match="uint16"):
-        writers.write_dng(tmp_path / "a.dng", np.zeros((4, 4), np.float32), get_camera("nikon-d3"), Exposure())
+        writers.write_dng(tmp_path / "a.dng", np.zeros((4, 4), np.float32), get_camera("nikon-d3"), DEFAULT_EXPOSURE)
     assert list(tmp_path.iterdir()) == []
 
 

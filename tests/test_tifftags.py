@@ -107,7 +107,8 @@ def _mosaic(h=12, w=16, seed=0):
 @pytest.mark.parametrize("gps", [None, {"latitude": -33.9, "longitude": -118.4, "altitude": -3.5},
                                  {"latitude": 51.48, "longitude": 0.0}])
 def test_synthetic_dngs_match_exifread(tmp_path, monkeypatch, camera, cfa, gps):
-    from sunshade.synthetic.camera import Exposure, get_camera
+    from sunshade.image.exposure import Exposure
+    from sunshade.synthetic.camera import get_camera
     from sunshade.synthetic.writers import write_dng
 
     cam = get_camera(camera).with_options(cfa=cfa)
@@ -150,10 +151,10 @@ def test_real_sample_dngs_match_exifread(monkeypatch, name):
 
 
 def test_read_metadata_on_a_dng_does_not_import_exifread(tmp_path):
-    from sunshade.synthetic.camera import Exposure, get_camera
+    from sunshade.synthetic.camera import DEFAULT_EXPOSURE, get_camera
     from sunshade.synthetic.writers import write_dng
 
-    p = write_dng(tmp_path / "x.dng", _mosaic(), get_camera("nikon-d3"), Exposure(),
+    p = write_dng(tmp_path / "x.dng", _mosaic(), get_camera("nikon-d3"), DEFAULT_EXPOSURE,
                   gps={"latitude": 1.0, "longitude": 2.0})
     code = ("import sys; from sunshade.io.decode import read_metadata; "
             f"t = read_metadata({str(p)!r}); assert t['Image Make'] == 'NIKON CORPORATION', t; "
@@ -288,17 +289,17 @@ def test_zero_denominators_read_as_missing(tmp_path):
     meta = capture_metadata(tags)
     # latitude 33 52' 12.34" S, longitude has a 0/0 seconds field: no position at all
     assert "gps_latitude_deg" not in meta and meta["make"] == "Big Endian Optics"
-    assert exposure_from_exif(tags).exposure_time == 1 / 4000
+    assert exposure_from_exif(tags).exposure_time_s == 1 / 4000
 
 
 # --------------------------------------------------------------------------- damaged files
 
 def _seed_dng(tmp_path) -> Path:
-    from sunshade.synthetic.camera import Exposure, get_camera
+    from sunshade.synthetic.camera import DEFAULT_EXPOSURE, get_camera
     from sunshade.synthetic.writers import write_dng
 
     return write_dng(tmp_path / "seed.dng", _mosaic(8, 8), get_camera("canon-eos-5d-mark-ii"),
-                     Exposure(), gps={"latitude": 51.48, "longitude": -0.1, "altitude": 12})
+                     DEFAULT_EXPOSURE, gps={"latitude": 51.48, "longitude": -0.1, "altitude": 12})
 
 
 def _check_damaged(path: Path, monkeypatch, what: str, *, fallback: bool = True) -> bool:

@@ -18,6 +18,7 @@ from typing import Any
 
 from sunshade.app.sunpos import parse_location, parse_time, parse_utc_offset
 from sunshade.errors import ConfigError, UsageError
+from sunshade.image.exposure import SETTING_NAMES
 from sunshade.physics.catalog import parse_sky, parse_tone_spec
 
 __all__ = [
@@ -80,14 +81,28 @@ class Settings:
     provenance: tuple = field(default=(), compare=False, repr=False, metadata={"internal": True})
 
     def exposure_overrides(self, which: str) -> dict[str, float]:
-        """Per-image flags win over the shared ones (``lit_iso`` over ``iso``)."""
+        """The exposure values the flags and config give one image.
+
+        Per-image settings win over the shared ones (``lit_iso`` over ``iso``).
+
+        Parameters
+        ----------
+        which
+            ``"lit"`` or ``"shadow"`` [text].
+
+        Returns
+        -------
+        dict
+            :class:`sunshade.image.exposure.Exposure` field name → value [s, 1, 1],
+            for :func:`sunshade.image.exposure.apply_overrides`.
+        """
         out = {}
-        for name in ("exposure_time", "f_number", "iso"):
-            value = getattr(self, f"{which}_{name}")
+        for field_name, setting in SETTING_NAMES.items():
+            value = getattr(self, f"{which}_{setting}")
             if value is None:
-                value = getattr(self, name)
+                value = getattr(self, setting)
             if value is not None:
-                out[name] = value
+                out[field_name] = value
         return out
 
 

@@ -8,7 +8,7 @@ from typing import Any
 
 from sunshade._version import __version__
 from sunshade.app.config import Settings
-from sunshade.image.exposure import Exposure
+from sunshade.image.exposure import SETTING_NAMES, Exposure
 from sunshade.io.rows import json_safe
 
 __all__ = ["JSON_KEYS", "Solution", "solution_to_dict", "reconcile_exposures", "compare_with_truth"]
@@ -89,9 +89,24 @@ def reconcile_exposures(lit_exp, shadow_exp, lit_path, shadow_path, warnings):
     Using it on one side only would scale one image by, say, its ISO and the
     other by 1.  Dropping it assumes the missing setting was equal in both —
     which the warning says.
+
+    Parameters
+    ----------
+    lit_exp, shadow_exp
+        :class:`sunshade.image.exposure.Exposure` of each image, flags applied.
+    lit_path, shadow_path
+        The image files [file paths], for the warning.
+    warnings
+        List the warning is appended to [text].
+
+    Returns
+    -------
+    tuple of Exposure
+        The lit and shadow exposures with the one-sided values dropped.
     """
-    names = {"exposure_time": ("exposure time", "--exposure-time"),
-             "f_number": ("f-number", "--f-number"), "iso": ("ISO", "--iso")}
+    # Field -> (what the warning calls it, the flag that supplies it: the setting's name).
+    names = {n: (label, "--" + SETTING_NAMES[n].replace("_", "-"))
+             for n, label in (("exposure_time_s", "exposure time"), ("f_number", "f-number"), ("iso", "ISO"))}
     same_file = lit_path == shadow_path
     lit_vals = {n: getattr(lit_exp, n) for n in names}
     sh_vals = {n: getattr(shadow_exp, n) for n in names}

@@ -12,6 +12,7 @@ from pathlib import Path
 
 from sunshade.cli import COMMANDS
 from sunshade.errors import UsageError
+from sunshade.image.exposure import Exposure
 from sunshade.synthetic.make import make_pair, make_single
 
 __all__ = [
@@ -210,13 +211,13 @@ def _options(args) -> dict:
         scene["sun_solid_angle_sr"] = args.sun_solid_angle
     if args.albedo_tint is not None:
         scene["albedo_tint"] = tuple(_floats(args.albedo_tint, "--albedo-tint", 2, 2))
-    exposure = {"exposure_time_s": args.exposure_time, "f_number": args.f_number, "iso": args.iso}
-    shadow = {
-        "exposure_time_s": args.shadow_exposure_time if args.shadow_exposure_time is not None
+    exposure = Exposure(exposure_time_s=args.exposure_time, f_number=args.f_number, iso=args.iso)
+    shadow = Exposure(
+        exposure_time_s=args.shadow_exposure_time if args.shadow_exposure_time is not None
         else args.exposure_time,
-        "f_number": args.shadow_f_number if args.shadow_f_number is not None else args.f_number,
-        "iso": args.shadow_iso if args.shadow_iso is not None else args.iso,
-    }
+        f_number=args.shadow_f_number if args.shadow_f_number is not None else args.f_number,
+        iso=args.shadow_iso if args.shadow_iso is not None else args.iso,
+    )
     if kind == "single" and shadow != exposure:
         raise UsageError("--shadow-exposure-time/--shadow-f-number/--shadow-iso apply to --kind pair only")
     common = dict(formats=",".join(formats), camera=camera, cfa=cfa, bits=args.bits,
