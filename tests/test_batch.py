@@ -457,6 +457,44 @@ def test_time_and_solar_zenith_from_exif(tmp_path):
     assert row["gps"]["latitude_deg"] == pytest.approx(37.43, abs=1e-4)
 
 
+def test_gps_below_sea_level_is_a_negative_altitude_in_the_row(tmp_path):
+    """Regression: the row's GPS once dropped GPSAltitudeRef, so -12 m read as +12 m."""
+    from sunshade import synthetic
+
+    synthetic.make_pair(tmp_path / "dead-sea", seed=3, size=SIZE, datetime_original="2024-06-21 09:30:00",
+                        offset_time="+03:00", gps={"latitude": 31.5, "longitude": 35.5, "altitude": -12.0})
+    out = tmp_path / "r.jsonl"
+    assert cli(["batch", str(tmp_path / "dead-sea"), "--out", str(out), "-j", "1", "-q", *COMMON]) == 0
+    (row,) = read_rows(out)
+    assert row["time"] == "2024-06-21T09:30:00+03:00"
+    assert row["gps"] == {"latitude_deg": pytest.approx(31.5, abs=1e-6),
+                          "longitude_deg": pytest.approx(35.5, abs=1e-6), "altitude_m": -12.0}
+
+
+def test_capture_columns_of_the_real_samples(samples_dir):
+    """The GoPro's GPSAltitudeRef says below sea level; the EXR's header has a zone and a place.
+
+    The row columns read EXIF only (``header=False``), as they always have;
+    the sun's position also reads the OpenEXR header.
+    """
+    from sunshade.app.sunpos import capture_time_place, time_place_from_metadata
+    from sunshade.io.decode import read_capture_metadata
+
+    gopro = read_capture_metadata(samples_dir / "gopro-hero6-walkway.dng")
+    row = capture_time_place(gopro, header=False)
+    assert row.iso_time == "2016-01-01T23:07:27"  # no OffsetTimeOriginal in the file
+    assert row.gps() == {"latitude_deg": pytest.approx(33.126891), "longitude_deg": pytest.approx(-117.326646),
+                         "altitude_m": pytest.approx(-14.287)}
+    assert capture_time_place(gopro) == row
+    exr = read_capture_metadata(samples_dir / "mt-tam-west.exr")
+    row = capture_time_place(exr, header=False)
+    assert (row.iso_time, row.gps()) == ("2002-06-23T16:00:00", {})
+    sun = capture_time_place(exr)
+    assert sun.iso_time == "2002-06-23T16:00:00-07:00"
+    assert sun.place == (pytest.approx(37.929, abs=1e-3), pytest.approx(-122.579, abs=1e-3), 716.0)
+    assert time_place_from_metadata(exr) == ("2002:06:23 16:00:00", -7.0, sun.place)
+
+
 # --------------------------------------------------------------------------- statistics
 
 

@@ -18,6 +18,8 @@ __all__ = [
     "parse_utc_offset",
     "parse_time",
     "parse_location",
+    "CaptureTimePlace",
+    "capture_time_place",
     "time_place_from_metadata",
     "resolve_sun_position",
     "SunPosition",
@@ -158,6 +160,109 @@ def parse_location(text) -> tuple[float, float, float]:
     return lat, lon, alt
 
 
+@dataclass(frozen=True)
+class CaptureTimePlace:
+    """When and where a photograph was taken, as its metadata state it.
+
+    Parameters
+    ----------
+    time_text
+        Capture time as the file writes it [text], e.g. EXIF
+        ``"2016:01:01 23:07:27"``, or None.
+    utc_offset
+        Local time minus UTC of ``time_text``: EXIF ``OffsetTimeOriginal``
+        text (``"-08:00"``), or hours [h] from an OpenEXR ``utcOffset``, or
+        None when the file does not say.
+    latitude_deg, longitude_deg
+        Position [°], north and east positive, or None.
+    altitude_m
+        Altitude [m] above sea level (negative below), or None when not
+        recorded.
+    """
+
+    time_text: str | None = None
+    utc_offset: str | float | None = None
+    latitude_deg: float | None = None
+    longitude_deg: float | None = None
+    altitude_m: float | None = None
+
+    @property
+    def place(self) -> tuple[float, float, float] | None:
+        """(latitude [°], longitude [°], altitude [m]), a missing altitude as 0; None without a position."""
+        if self.latitude_deg is None or self.longitude_deg is None:
+            return None
+        alt = float(self.altitude_m) if self.altitude_m is not None else 0.0
+        return float(self.latitude_deg), float(self.longitude_deg), alt
+
+    @property
+    def iso_time(self) -> str | None:
+        """``time_text`` as ISO 8601 ``YYYY-MM-DDTHH:MM:SS``, with ``±HH:MM`` where the offset is known.
+
+        None when there is no time or it is not a date (a camera with an
+        unset clock writes ``0000:00:00 00:00:00``).  Unlike
+        :func:`parse_time` this never raises: it is for tables, not for the
+        sun's position.
+        """
+        m = _CAPTURE_TIME.match(str(self.time_text)) if self.time_text else None
+        if not m or m.group(1) == "0000":
+            return None
+        iso = "{}-{}-{}T{}:{}:{}".format(*m.groups())
+        offset = self.utc_offset
+        if isinstance(offset, (int, float)) and math.isfinite(offset):
+            minutes = round(offset * 60)
+            offset = f"{'-' if minutes < 0 else '+'}{abs(minutes) // 60:02d}:{abs(minutes) % 60:02d}"
+        if isinstance(offset, str) and _OFFSET_TEXT.match(offset.strip()):
+            iso += offset.strip()
+        return iso
+
+    def gps(self) -> dict[str, float]:
+        """``latitude_deg``, ``longitude_deg`` [°] and, when recorded, ``altitude_m`` [m]; empty without a position."""
+        if self.place is None:
+            return {}
+        out = {"latitude_deg": self.latitude_deg, "longitude_deg": self.longitude_deg}
+        # An unreadable altitude (a 0/0 rational) is left out, not written as NaN.
+        if self.altitude_m is not None and math.isfinite(self.altitude_m):
+            out["altitude_m"] = self.altitude_m
+        return out
+
+
+_CAPTURE_TIME = re.compile(r"^\s*(\d{4})[:\-](\d{2})[:\-](\d{2})[ T](\d{2}):(\d{2}):(\d{2})")
+_OFFSET_TEXT = re.compile(r"^[+-]\d{2}:\d{2}$")
+
+
+def capture_time_place(metadata: dict, *, header: bool = True) -> CaptureTimePlace:
+    """The one reading of an image's capture time and place from its metadata.
+
+    Parameters
+    ----------
+    metadata
+        :attr:`sunshade.io.decode.Image.metadata`, or
+        :func:`sunshade.io.decode.read_capture_metadata` of the file.
+    header
+        Fall back to the OpenEXR header's ``utcOffset``, ``latitude``,
+        ``longitude`` and ``altitude`` where the EXIF fields are absent [bool]
+        (the sun's position does); False: EXIF alone (the batch table's
+        ``time`` and ``gps`` columns, which have always reported EXIF only).
+
+    Returns
+    -------
+    CaptureTimePlace
+    """
+    md = metadata or {}
+    offset = md.get("offset_time_original")
+    if offset is None and header and md.get("exr_utcOffset") is not None:
+        # OpenEXR: UTC = local + utcOffset, so local - UTC = -utcOffset.
+        offset = -float(md["exr_utcOffset"]) / 3600.0
+
+    def either(gps_key, exr_key):
+        return md.get(gps_key, md.get(exr_key) if header else None)
+
+    return CaptureTimePlace(md.get("datetime_original"), offset,
+                            either("gps_latitude_deg", "exr_latitude"),
+                            either("gps_longitude_deg", "exr_longitude"),
+                            either("gps_altitude_m", "exr_altitude"))
+
+
 def time_place_from_metadata(metadata: dict, *, utc_offset=None):
     """Capture time and place from an image's metadata (EXIF or OpenEXR header).
 
@@ -173,21 +278,11 @@ def time_place_from_metadata(metadata: dict, *, utc_offset=None):
     tuple
         ``(time_text_or_None, time_offset_or_None, (lat, lon, alt) or None)``:
         the time is returned unparsed with the offset the file states, so the
-        caller decides whether a missing zone is an error.
+        caller decides whether a missing zone is an error; see
+        :func:`capture_time_place`.
     """
-    md = metadata or {}
-    when = md.get("datetime_original")
-    offset = md.get("offset_time_original")
-    if offset is None and md.get("exr_utcOffset") is not None:
-        # OpenEXR: UTC = local + utcOffset, so local - UTC = -utcOffset.
-        offset = -float(md["exr_utcOffset"]) / 3600.0
-    lat = md.get("gps_latitude_deg", md.get("exr_latitude"))
-    lon = md.get("gps_longitude_deg", md.get("exr_longitude"))
-    alt = md.get("gps_altitude_m", md.get("exr_altitude"))
-    place = None
-    if lat is not None and lon is not None:
-        place = (float(lat), float(lon), float(alt) if alt is not None else 0.0)
-    return when, offset, place
+    capture = capture_time_place(metadata)
+    return capture.time_text, capture.utc_offset, capture.place
 
 
 def resolve_sun_position(settings, metadata: dict | None = None, *, provenance: dict | None = None,

@@ -41,6 +41,7 @@ __all__ = [
     "Image",
     "image_kind",
     "read_image",
+    "read_capture_metadata",
     "dng_xyz_to_camera",
 ]
 
@@ -494,13 +495,63 @@ def _read_rgb(path: Path, *, kind: str, max_megapixels: float, colourspace: str,
 
     camera_to_xyz, source = rgb_to_xyz_matrix(colourspace)
     exposure = exposure_from_exif(_oiio_exif(attrs))
+    metadata = _header_metadata(attrs)
+    return Image(path=path, kind=kind, format=path.suffix.lower().lstrip("."), width=w, height=h,
+                 unit=1, camera_to_xyz=camera_to_xyz, matrix_source=source, exposure=exposure,
+                 metadata=metadata, rgb=rgb, clip_level=clip_level, warnings=warnings)
+
+
+def _header_metadata(attrs: dict) -> dict[str, Any]:
+    """:attr:`Image.metadata` from an OpenImageIO header: EXIF-style fields
+    (:func:`sunshade.io.exif.capture_metadata`) plus the OpenEXR standard
+    attributes ``latitude``, ``longitude`` [°], ``altitude`` [m] and
+    ``utcOffset`` [s] as ``exr_*``."""
     metadata = capture_metadata(_oiio_exif(attrs))
     for key in ("latitude", "longitude", "altitude", "utcOffset"):
         if key in attrs:
             metadata[f"exr_{key}"] = as_float(attrs[key])
-    return Image(path=path, kind=kind, format=path.suffix.lower().lstrip("."), width=w, height=h,
-                 unit=1, camera_to_xyz=camera_to_xyz, matrix_source=source, exposure=exposure,
-                 metadata=metadata, rgb=rgb, clip_level=clip_level, warnings=warnings)
+    return metadata
+
+
+#: Files whose capture metadata are header attributes OpenImageIO reads, not
+#: TIFF/EXIF tags.
+_HEADER_SUFFIXES = (".exr", ".hdr", ".pic", ".pfm")
+
+
+def read_capture_metadata(path: str | Path) -> dict[str, Any]:
+    """Capture time, place, make and model of an image file, without decoding its pixels.
+
+    RAW, TIFF and JPEG files: their EXIF/TIFF tags
+    (:func:`sunshade.io.exif.read_metadata`, then
+    :func:`sunshade.io.exif.capture_metadata`, as :func:`read_image` reads
+    RAW files).  OpenEXR, Radiance HDR and PFM: the header attributes, as
+    :func:`read_image` reads them (``exr_latitude`` ... included).
+
+    Parameters
+    ----------
+    path
+        The image file [file path].
+
+    Returns
+    -------
+    dict
+        The :attr:`Image.metadata` fields; empty when the file or its header
+        cannot be read (the caller treats metadata as optional).
+    """
+    p = Path(path)
+    if p.suffix.lower() not in _HEADER_SUFFIXES:
+        return capture_metadata(read_metadata(p))
+    import OpenImageIO as oiio
+
+    inp = oiio.ImageInput.open(str(p))
+    if inp is None:
+        oiio.geterror()  # read, so that OpenImageIO does not print it at exit
+        return {}
+    try:
+        attrs = _oiio_attributes(inp.spec())
+    finally:
+        inp.close()
+    return _header_metadata(attrs)
 
 
 def _oiio_exif(attrs: dict) -> dict:

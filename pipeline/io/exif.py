@@ -1,10 +1,11 @@
-"""sunshade.io.exif."""
+"""EXIF and DNG tags: reading them (:func:`read_metadata`) and the one parser of
+the capture metadata in them (:func:`capture_metadata`: make, model, capture
+time and its UTC offset, GPS position) that decoding and the batch table share.
+"""
 
 from __future__ import annotations
 
-import contextlib
 import math
-import re
 from pathlib import Path
 from typing import Any
 
@@ -13,7 +14,6 @@ from sunshade.io.tifftags import read_tags
 __all__ = [
     "read_metadata",
     "tag_numbers",
-    "capture_time",
     "as_float",
     "capture_metadata",
 ]
@@ -71,6 +71,25 @@ def tag_numbers(tags: dict, key: str) -> list[float] | None:
 
 
 def capture_metadata(tags: dict) -> dict[str, Any]:
+    """Make, model, capture time and GPS position from exifread-style tags.
+
+    Parameters
+    ----------
+    tags
+        ``{exifread tag name: values}`` [as stored], from :func:`read_metadata`
+        (or OpenImageIO attributes under those names).
+
+    Returns
+    -------
+    dict
+        The keys present of ``make``, ``model`` [text], ``datetime_original``
+        (EXIF ``YYYY:MM:DD HH:MM:SS`` as written) and ``offset_time_original``
+        (``±HH:MM``) [text], ``gps_latitude_deg`` and ``gps_longitude_deg``
+        [°, north and east positive], ``gps_altitude_m`` [m, negative below sea
+        level when ``GPSAltitudeRef`` is 1] and ``gps_altitude_below_sea_level``
+        [bool].  :func:`sunshade.app.sunpos.capture_time_place` turns them into
+        a time and a place.
+    """
     def text(key):
         v = tags.get(key)
         if v is None:
@@ -108,77 +127,3 @@ def _gps_degrees(tags, key, ref_key, negative) -> float | None:
     ref = tags.get(ref_key)
     ref = ref if isinstance(ref, str) else (ref[0] if isinstance(ref, list) and ref else "")
     return -deg if str(ref).upper().startswith(negative) else deg
-
-
-def _exif_time(date: str | None, offset: str | None) -> str | None:
-    if not date:
-        return None
-    m = re.match(r"^\s*(\d{4})[:\-](\d{2})[:\-](\d{2})[ T](\d{2}):(\d{2}):(\d{2})", str(date))
-    if not m or m.group(1) == "0000":
-        return None
-    iso = "{}-{}-{}T{}:{}:{}".format(*m.groups())
-    if offset and re.match(r"^[+-]\d{2}:\d{2}$", str(offset).strip()):
-        iso += str(offset).strip()
-    return iso
-
-
-def capture_time(path) -> dict:
-    """Capture time and place of an image from its metadata, for the time series.
-
-    Parameters
-    ----------
-    path
-        An image file.
-
-    Returns
-    -------
-    dict
-        ``time`` (ISO 8601, with the UTC offset where the file records one,
-        or None) and, where the file has GPS, ``latitude_deg`` and
-        ``longitude_deg`` [°, north/east positive] and ``altitude_m`` [m].
-    """
-    ext = Path(path).suffix.lower()
-    date = offset = None
-    out: dict[str, Any] = {}
-    if ext in (".exr", ".hdr", ".pic", ".pfm"):
-        with contextlib.suppress(Exception):
-            import OpenImageIO as oiio
-
-            inp = oiio.ImageInput.open(str(path))
-            if inp:
-                spec = inp.spec()
-                date = spec.getattribute("Exif:DateTimeOriginal") or spec.getattribute("DateTime")
-                offset = spec.getattribute("Exif:OffsetTimeOriginal")
-                inp.close()
-    else:
-        tags = read_metadata(path)
-
-        def text(key):
-            v = tags.get(key)
-            if v is None:
-                return None
-            if isinstance(v, list):
-                v = "".join(chr(x) if isinstance(x, int) else str(x) for x in v)
-            return str(v).strip().strip("\x00") or None
-
-        date = text("EXIF DateTimeOriginal") or text("Image DateTimeOriginal") or text("Image DateTime")
-        offset = text("EXIF OffsetTimeOriginal") or text("EXIF OffsetTime")
-
-        def deg(key, ref_key, negative):
-            v = tags.get(key)
-            try:
-                d, m_, s = (float(x) for x in v[:3])
-            except (TypeError, ValueError, ZeroDivisionError, IndexError):
-                return None
-            ref = text(ref_key) or ""
-            val = d + m_ / 60 + s / 3600
-            return -val if ref.upper().startswith(negative) else val
-
-        lat = deg("GPS GPSLatitude", "GPS GPSLatitudeRef", "S")
-        lon = deg("GPS GPSLongitude", "GPS GPSLongitudeRef", "W")
-        if lat is not None and lon is not None and math.isfinite(lat) and math.isfinite(lon):
-            out["latitude_deg"], out["longitude_deg"] = lat, lon
-            with contextlib.suppress(TypeError, ValueError, ZeroDivisionError, IndexError):
-                out["altitude_m"] = float(tags.get("GPS GPSAltitude")[0])
-    out["time"] = _exif_time(date, offset)
-    return out

@@ -23,7 +23,7 @@ from sunshade.errors import (
     EXIT_USAGE,
     SunshadeError,
 )
-from sunshade.io.exif import capture_time
+from sunshade.io.decode import read_capture_metadata
 from sunshade.io.rows import json_safe, one_line
 from sunshade.physics import solar
 
@@ -48,6 +48,14 @@ def _solar_zenith_deg(when: str | None, place: dict) -> float | None:
 
     Only times with a UTC offset are used: a bare local time could be off by
     hours, and a wrong zenith is worse than none.
+
+    Parameters
+    ----------
+    when
+        ISO 8601 capture time [text], or None.
+    place
+        :meth:`sunshade.app.sunpos.CaptureTimePlace.gps`: ``latitude_deg``,
+        ``longitude_deg`` [°] and maybe ``altitude_m`` [m].
     """
     if not when or "latitude_deg" not in place or not re.search(r"[+-]\d{2}:\d{2}$", when):
         return None
@@ -58,6 +66,16 @@ def _solar_zenith_deg(when: str | None, place: dict) -> float | None:
     except SunshadeError:  # pvlib not installed, or an unreadable time: no zenith column
         return None
     return pos["apparent_zenith_deg"]
+
+
+def _capture(path) -> tuple[str | None, dict]:
+    """The row's capture time (ISO 8601 text or None) and GPS columns of an image.
+
+    EXIF only (``header=False``): the ``time`` and ``gps`` columns have always
+    reported what the camera wrote, not an OpenEXR header's zone or place.
+    """
+    capture = sunpos.capture_time_place(read_capture_metadata(path), header=False)
+    return capture.iso_time, capture.gps()
 
 
 
@@ -121,21 +139,21 @@ def run_task(task: Task) -> dict:
         return error_row(task, "internal", f"{task.input}: internal error: {type(exc).__name__}: "
                           f"{one_line(str(exc))} (please report it)", EXIT_INTERNAL,
                           elapsed_s=time.perf_counter() - t0)
-    meta: dict = {}
+    when, gps = None, {}
     with contextlib.suppress(Exception):  # the time is for the plot; a solved input stays solved
-        meta = capture_time(lit_path)
+        when, gps = _capture(lit_path)
     row: dict[str, Any] = {"input": task.input, "shadow_input": task.shadow_input, "ok": True,
-                           "time": meta.get("time")}
+                           "time": when}
     if task.label is not None:
         row["label"] = task.label
-    if "latitude_deg" in meta:
-        row["gps"] = {k: meta[k] for k in ("latitude_deg", "longitude_deg", "altitude_m") if k in meta}
+    if gps:
+        row["gps"] = gps
     pos = result.get("sun_position") if isinstance(result.get("sun_position"), dict) else {}
     if pos.get("source") == "exif" and pos.get("zenith_deg") is not None:
         row["exif_solar_zenith_deg"] = pos["zenith_deg"]  # solve already placed the sun from EXIF
     else:
         with contextlib.suppress(Exception):  # the zenith is a bonus for the plot, never a failure
-            row["exif_solar_zenith_deg"] = _solar_zenith_deg(meta.get("time"), meta)
+            row["exif_solar_zenith_deg"] = _solar_zenith_deg(when, gps)
     if row["time"] is None and pos.get("time"):
         row["time"] = pos["time"]
     row.update(result)
