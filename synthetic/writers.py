@@ -1,8 +1,11 @@
 """Writers for the synthetic images: DNG, OpenEXR, TIFF, JPEG, PNG masks, JSON.
 
-Every writer is atomic: it writes a temporary file in the destination folder
-and :func:`os.replace` s it over the target, so a reader never sees half a
-file and an interrupted run leaves no truncated output.
+Every writer is atomic (:func:`sunshade.io.atomic.atomic_path`, the one the
+commands use): it writes a temporary file in the destination folder and
+:func:`os.replace` s it over the target, so a reader never sees half a file
+and an interrupted run leaves no truncated output.  A folder that cannot be
+written raises the ``OSError`` itself (``usage_error=False``), which
+``sunshade synth`` reports with the OUTDIR it was given.
 
 The DNG is the layout of the GoPro sample (the CFA mosaic in IFD0,
 uncompressed, one strip) with the tags LibRaw needs to decode it and the
@@ -18,20 +21,18 @@ References
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 import struct
-import tempfile
 from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
 
+from sunshade.io.atomic import atomic_path
 from sunshade.synthetic.scene import xy_to_XYZ
 
 __all__ = [
-    "atomic_path",
     "write_dng",
     "exposure_attributes",
     "write_exr",
@@ -46,36 +47,6 @@ __all__ = [
 
 
 _SOFTWARE = "sunshade synthetic"
-
-
-@contextlib.contextmanager
-def atomic_path(path, suffix: str | None = None):
-    """Yield a temporary path beside ``path``; on success move it over ``path``.
-
-    Parameters
-    ----------
-    path
-        Final destination.
-    suffix
-        Suffix of the temporary name (default: ``path``'s own), so writers that
-        choose a format from the extension still see the right one.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix or path.suffix,
-                               dir=path.parent)
-    os.close(fd)
-    try:
-        yield Path(tmp)
-        # mkstemp makes the file private (0600); give it the mode a plain open() would.
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
 
 
 def _rational(value, max_den=1_000_000) -> tuple[int, int]:
@@ -295,7 +266,7 @@ def write_dng(path, mosaic, camera, exposure, *, as_shot_neutral=None,
         tags.append((_PLACEHOLDER[code], "I", 1, 0, True))
     tags.sort(key=lambda t: t[0])
     path = Path(path)
-    with atomic_path(path) as tmp:
+    with atomic_path(path, usage_error=False) as tmp:
         tifffile.imwrite(
             tmp, mosaic, photometric=tifffile.PHOTOMETRIC.CFA, subfiletype=0,
             compression=None, software=_SOFTWARE, metadata=None, extratags=tags,
@@ -340,7 +311,7 @@ def oiio_write(path, pixels, fmt: str, type_desc, attributes: dict | None) -> Pa
     for key, value in (attributes or {}).items():
         spec.attribute(key, value)
     path = Path(path)
-    with atomic_path(path) as tmp:
+    with atomic_path(path, usage_error=False) as tmp:
         out = oiio.ImageOutput.create(fmt)
         if out is None:
             raise OSError(f"{path}: OpenImageIO has no {fmt} writer: {oiio.geterror()}")
@@ -461,7 +432,7 @@ def write_mask_png(path, mask) -> Path:
 def write_npy(path, array) -> Path:
     """Save an array as ``.npy`` atomically."""
     path = Path(path)
-    with atomic_path(path) as tmp:
+    with atomic_path(path, usage_error=False) as tmp:
         with open(tmp, "wb") as fh:
             np.save(fh, np.asarray(array), allow_pickle=False)
     return path
@@ -470,7 +441,7 @@ def write_npy(path, array) -> Path:
 def write_json(path, obj) -> Path:
     """Write ``obj`` as indented JSON atomically."""
     path = Path(path)
-    with atomic_path(path) as tmp:
+    with atomic_path(path, usage_error=False) as tmp:
         with open(tmp, "w", encoding="utf-8") as fh:
             json.dump(obj, fh, indent=2, sort_keys=False, allow_nan=False)
             fh.write("\n")

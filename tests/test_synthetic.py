@@ -14,6 +14,7 @@ import pytest
 import sunshade.cli.synth
 from sunshade import synthetic
 from sunshade.image.exposure import Exposure
+from sunshade.io.atomic import atomic_path
 from sunshade.synthetic import camera as cam_mod
 from sunshade.synthetic import scene as scene_mod
 from sunshade.synthetic import writers
@@ -399,7 +400,7 @@ def test_truth_json_contents(all_formats):
 def test_atomic_write_leaves_nothing_on_failure(tmp_path):
     target = tmp_path / "a.json"
     with pytest.raises(RuntimeError):
-        with writers.atomic_path(target) as tmp:
+        with atomic_path(target) as tmp:
             tmp.write_text("partial")
             raise RuntimeError("boom")
     assert list(tmp_path.iterdir()) == []
@@ -409,6 +410,10 @@ def test_atomic_write_leaves_nothing_on_failure(tmp_path):
     with pytest.raises(ValueError, match="uint16"):
         writers.write_dng(tmp_path / "a.dng", np.zeros((4, 4), np.float32), get_camera("nikon-d3"), DEFAULT_EXPOSURE)
     assert list(tmp_path.iterdir()) == []
+    # A folder that cannot be made is the OSError itself, for `sunshade synth` to word.
+    (tmp_path / "file").write_text("")
+    with pytest.raises(OSError):
+        writers.write_json(tmp_path / "file" / "a.json", {"a": 1})
 
 
 # ------------------------------------------------------------------ single frame and masks

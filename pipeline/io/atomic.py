@@ -115,26 +115,40 @@ def ensure_under(path, root) -> Path:
 
 
 @contextlib.contextmanager
-def atomic_path(path, *, suffix: str | None = None, inputs: Iterable = ()) -> Iterator[Path]:
+def atomic_path(path, *, suffix: str | None = None, inputs: Iterable = (),
+                usage_error: bool = True) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; on success move it over ``path``.
 
-    On any exception (including KeyboardInterrupt) the temporary file is
-    removed and ``path`` is left as it was.
+    The temporary file is created private (``mkstemp``) in ``path``'s folder,
+    so the final :func:`os.replace` never crosses a file system; before the
+    move it gets the mode a plain ``open()`` would have given and its data are
+    flushed to disk.  On any exception (including KeyboardInterrupt) the
+    temporary file is removed and ``path`` is left as it was.
 
     Parameters
     ----------
     path
-        Final destination; its folder is created if needed.
+        Final destination [file path]; its folder is created if needed.
     suffix
-        Suffix of the temporary name (default ``path``'s own), for writers
-        that choose the format from the extension.
+        Suffix of the temporary name [text] (default ``path``'s own), for
+        writers that choose the format from the extension.
     inputs
-        Input files that must not be overwritten (see :func:`ensure_not_input`).
+        Input files that must not be overwritten [file paths] (see
+        :func:`ensure_not_input`).
+    usage_error
+        Report a folder that cannot be created or written as a
+        :class:`~sunshade.errors.UsageError` with advice (the commands'
+        outputs) [bool]; False lets the ``OSError`` through, for library
+        writers whose caller words the message (:mod:`sunshade.synthetic`,
+        whose ``sunshade synth`` names the OUTDIR).
 
     Raises
     ------
     UsageError
-        ``path`` is an input, or its folder cannot be created or written.
+        ``path`` is an input, or (``usage_error``) its folder cannot be
+        created or written.
+    OSError
+        Without ``usage_error``: the folder cannot be created or written.
     """
     path = ensure_not_input(path, inputs)
     try:
@@ -142,6 +156,8 @@ def atomic_path(path, *, suffix: str | None = None, inputs: Iterable = ()) -> It
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix or path.suffix,
                                    dir=path.parent)
     except OSError as exc:
+        if not usage_error:
+            raise
         raise UsageError(f"cannot write {path} ({exc.strerror or exc}); check the output folder "
                          "exists and is writable") from None
     os.close(fd)
