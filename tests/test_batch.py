@@ -20,8 +20,8 @@ from pathlib import Path
 
 import pytest
 
-from sunshade.app.batch.worker import CRASH_HOOK_ENV, DELAY_HOOK_ENV
 from sunshade.app.batch.tasks import pair_files
+from sunshade.app.batch.worker import CRASH_HOOK_ENV, DELAY_HOOK_ENV
 from sunshade.cli import run as cli
 from sunshade.io.rows import CSV_COLUMNS, key_string, read_rows
 
