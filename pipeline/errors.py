@@ -2,9 +2,41 @@
 
 The library raises these; only :mod:`sunshade.cli` turns them into messages
 and exit codes, so library callers get exceptions, never ``sys.exit``.
+
+Who raises what
+---------------
+* The **pure layers** (:mod:`sunshade.physics`, :mod:`sunshade.image`:
+  computation over numbers and arrays) never name a command-line flag and
+  import only :class:`RegionError` and :class:`PhysicsError` from here.
+
+  - A *data-dependent refusal* — a region with no usable samples, no shadow
+    found, a clipped region, the sun below the horizon, tristimulus values
+    without a positive luminance — raises one of those two, with a message
+    naming parameters and quantities (and the image's ``path``, which is
+    data).  Both are also :class:`ValueError`, so a library caller may catch
+    that.
+  - A *parameter error* (an out-of-range argument, an unknown projection or
+    colourspace name, a segment scale the frame cannot hold) raises plain
+    :class:`ValueError` or :class:`TypeError`, naming the parameter.  A
+    missing optional dependency (pvlib) is an :class:`ImportError`.
+
+* The **app layer** (:mod:`sunshade.app`, and :mod:`sunshade.io` for what it
+  reads) knows the flags.  It validates a user-controlled value before
+  handing it down, or converts the pure layer's exception *at that one call
+  site* — never around a broad block, so a ``ValueError`` from a bug still
+  surfaces as an internal error (exit 70).  Where a refusal needs the user's
+  next step it adds the flag hint (:meth:`SunshadeError.with_hint`; e.g. "give
+  --lit-roi X,Y,W,H and --shadow-roi X,Y,W,H" in :mod:`sunshade.app.auto`),
+  and a pure layer's parameter error becomes a :class:`UsageError` naming the
+  flag (:func:`usage_error`), an ImportError a :class:`MetadataError`.
+
+* The **CLI** (:mod:`sunshade.cli`) maps every :class:`SunshadeError` to its
+  exit code with one line on stderr.
 """
 
 from __future__ import annotations
+
+from collections.abc import Mapping
 
 __all__ = [
     "EXIT_OK",
@@ -23,6 +55,7 @@ __all__ = [
     "MetadataError",
     "RegionError",
     "PhysicsError",
+    "usage_error",
 ]
 
 
@@ -75,6 +108,17 @@ class SunshadeError(Exception):
     def __str__(self) -> str:
         return f"{self.path}: {self.message}" if self.path else self.message
 
+    def with_hint(self, hint: str) -> SunshadeError:
+        """The same error (class and path) with ``hint`` appended to the message.
+
+        Parameters
+        ----------
+        hint
+            What the user can do, as the app words it, e.g. ``"; give
+            --lit-roi X,Y,W,H ..."`` [text]; appended as it is.
+        """
+        return type(self)(f"{self.message}{hint}", path=self.path)
+
 
 class UsageError(SunshadeError):
     """A flag or argument is missing, malformed or out of range."""
@@ -103,15 +147,48 @@ class MetadataError(SunshadeError):
     kind = "metadata"
 
 
-class RegionError(SunshadeError):
-    """A region is empty, outside the frame, clipped, or not found."""
+class RegionError(SunshadeError, ValueError):
+    """A region is empty, outside the frame, clipped, or not found (a ValueError too)."""
 
     exit_code = EXIT_REGION
     kind = "region"
 
 
-class PhysicsError(SunshadeError):
-    """The inputs leave the model's valid range (no direct sun, sun below the horizon ...)."""
+class PhysicsError(SunshadeError, ValueError):
+    """The inputs leave the model's valid range (no direct sun, sun below the horizon ...); a ValueError too."""
 
     exit_code = EXIT_PHYSICS
     kind = "physics"
+
+
+def usage_error(exc: Exception, flags: Mapping[str, str]) -> UsageError:
+    """A pure layer's parameter error as the :class:`UsageError` the command line reports.
+
+    The pure layers start such a message with the parameter's name
+    (``"fov_deg must be in (0, 360) degrees, got 400"``); the app knows which
+    flag sets it (``{"fov_deg": "--fov"}``), and the user reads ``"--fov must
+    be in (0, 360) degrees, got 400"``.
+
+    Parameters
+    ----------
+    exc
+        The ValueError or TypeError [-].
+    flags
+        Parameter name → the flag that sets it [text].
+
+    Returns
+    -------
+    UsageError
+        The message with its leading parameter name replaced by the flag, or
+        unchanged when it starts with none of them.
+
+    Examples
+    --------
+    >>> str(usage_error(ValueError("fov_deg must be positive"), {"fov_deg": "--fov"}))
+    '--fov must be positive'
+    """
+    message = str(exc)
+    for name, flag in flags.items():
+        if message.startswith(name) and not message[len(name):len(name) + 1].isidentifier():
+            return UsageError(flag + message[len(name):])
+    return UsageError(message)

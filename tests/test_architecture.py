@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import ast
 import os
+import re
 import subprocess
 import sys
 import tomllib
@@ -236,3 +237,53 @@ def test_only_sunshade_is_an_import_name(folder, tmp_path):
     r = subprocess.run([sys.executable, "-c", "import sunshade, sunshade.synthetic; print(sunshade.__version__)"],
                        cwd=tmp_path, capture_output=True, text=True)
     assert r.returncode == 0 and r.stdout.strip(), r.stderr
+
+
+#: The only names of :mod:`sunshade.errors` a pure layer may raise: data-dependent refusals
+#: (both are ValueErrors too).  Parameter errors there are plain ValueError/TypeError.
+PURE_ERRORS = {"RegionError", "PhysicsError"}
+
+_FLAG = re.compile(r"(?<![\w-])--[A-Za-z]")
+
+
+def _pure_modules():
+    return {m: imp for m, imp in IMPORTS.items() if m.split(".")[1:2] and m.split(".")[1] in PURE}
+
+
+def test_pure_layers_import_only_the_data_errors():
+    wrong = []
+    for m, imp in _pure_modules().items():
+        for node in ast.walk(imp.tree):
+            if isinstance(node, ast.ImportFrom) and node.module == "sunshade.errors":
+                wrong += [f"{_where(m, node.lineno)}: {a.name}" for a in node.names
+                          if a.name not in PURE_ERRORS]
+            elif isinstance(node, ast.Import):
+                wrong += [f"{_where(m, node.lineno)}: import {a.name}" for a in node.names
+                          if a.name == "sunshade.errors"]
+    assert not wrong, ("pure layers raise ValueError/TypeError for bad parameters and only "
+                       f"{sorted(PURE_ERRORS)} for data they refuse:\n" + "\n".join(wrong))
+
+
+def _docstring_ids(tree) -> set[int]:
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
+            body = node.body
+            if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant):
+                out.add(id(body[0].value))
+        # A bare string statement (an attribute's doc) is documentation too.
+        if isinstance(node, ast.Expr) and isinstance(node.value, (ast.Constant, ast.JoinedStr)):
+            out.add(id(node.value))
+    return out
+
+
+def test_pure_layers_name_no_command_line_flag():
+    found = []
+    for m, imp in _pure_modules().items():
+        docs = _docstring_ids(imp.tree)
+        for node in ast.walk(imp.tree):
+            if (isinstance(node, ast.Constant) and isinstance(node.value, str) and id(node) not in docs
+                    and _FLAG.search(node.value)):
+                found.append(f"{_where(m, node.lineno)}: {node.value!r}")
+    assert not found, ("flags belong to the CLI and the app; a pure layer names its parameters:\n"
+                       + "\n".join(found))

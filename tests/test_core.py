@@ -126,7 +126,7 @@ def test_other_colourspace_from_colour_science():
 
     m, src = rgb_to_xyz_matrix("ACEScg")
     assert m[1].sum() == pytest.approx(1.0, abs=1e-6) and "ACEScg" in src
-    with pytest.raises(UsageError, match="unknown colourspace"):
+    with pytest.raises(ValueError, match="unknown colourspace"):
         rgb_to_xyz_matrix("NoSuchSpace")
 
 

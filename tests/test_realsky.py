@@ -316,7 +316,7 @@ def test_infer_keeps_the_seed_path_bit_for_bit():
 def test_surface_facing_away_is_a_physics_error():
     with pytest.raises(PhysicsError, match="faces away from the sun"):
         diffuse_factors(40.0, 180.0, surface_tilt_deg=90.0, surface_azimuth_deg=0.0)
-    with pytest.raises(UsageError, match="azimuth"):
+    with pytest.raises(ValueError, match="sun_azimuth_deg"):
         diffuse_factors(40.0, None, surface_tilt_deg=30.0)
     with warnings.catch_warnings(record=True) as w:
         warnings.simplefilter("always")

@@ -197,8 +197,8 @@ def test_frames_without_a_shadow_edge_fail_clearly(which):
         segment(img)
     msg = str(info.value)
     assert msg.startswith(f"all_{which}.dng: no shadow found automatically")
-    assert "all lit or all shadow" in msg and "--lit-roi" in msg
-    assert info.value.exit_code == 5
+    assert "all lit or all shadow" in msg and "--" not in msg  # the flags are the app's to name
+    assert info.value.exit_code == 5 and isinstance(info.value, ValueError)
 
 
 def test_shadow_too_small_for_the_margin_fails_clearly():
@@ -208,14 +208,14 @@ def test_shadow_too_small_for_the_margin_fails_clearly():
         segment(img, penumbra_margin_px=60)
 
 
-def test_bad_segmentation_options_are_usage_errors():
+def test_bad_segmentation_options_are_value_errors():
 
     img, _ = _scene(4, occluder="blob", size=(320, 240))
-    with pytest.raises(UsageError, match="segment scale must be an integer >= 1"):
+    with pytest.raises(ValueError, match="segment scale must be an integer >= 1"):
         segment(img, scale=0)
-    with pytest.raises(UsageError, match="choose a smaller --segment-scale"):
+    with pytest.raises(ValueError, match="segment scale 64 leaves a 2x1 grid"):
         segment(img, scale=64)
-    with pytest.raises(UsageError, match="penumbra margin must be >= 0"):
+    with pytest.raises(ValueError, match="penumbra margin must be >= 0"):
         segment(img, penumbra_margin_px=-1)
 
 

@@ -56,7 +56,7 @@ from sunshade.app.realsky import prepare_run, report_run
 from sunshade.app.result import Solution, compare_with_truth, reconcile_exposures
 from sunshade.app.sun import SunParams, infer
 from sunshade.concurrency import TWO_THREAD_MIN_CELLS, background, threads
-from sunshade.errors import RegionError
+from sunshade.errors import RegionError, UsageError
 from sunshade.image.colorimetry import camera_to_luminance
 from sunshade.image.exposure import apply_overrides
 from sunshade.image.ndi import binary_dilation
@@ -64,9 +64,11 @@ from sunshade.image.regions import measure_samples
 from sunshade.image.robust import MAD_TO_SIGMA, median
 from sunshade.image.samples import cell_samples
 from sunshade.image.segment.bands import PairedBands, albedo_trend, paired_bands
-from sunshade.image.segment.core import Segmentation, segment
+from sunshade.image.segment.classes import NoShadowError
+from sunshade.image.segment.core import Segmentation, check_grid, segment
 from sunshade.image.segment.edges import disk_footprint
 from sunshade.image.segment.exclusions import SPECULAR_FACTOR, frame_border_px
+from sunshade.image.segment.pairs import NoEdgePairsError
 from sunshade.image.segment.stats import ratio_replicates, texture_covariance
 from sunshade.io.decode import read_image
 from sunshade.io.response import parse_tone_curve
@@ -84,6 +86,11 @@ def _segment_options(st, image) -> dict:
         # The coarsest grid that keeps the benchmark's error bound (docs/performance.md).
 
         scale = recommended_segment_scale(image.width, image.height, image.unit)
+    if int(scale) >= 1:  # below 1 the settings' range check has already refused it
+        try:
+            check_grid(image.width, image.height, image.unit, int(scale))
+        except ValueError as exc:
+            raise UsageError(f"{exc}; choose a smaller --segment-scale") from None
     opts = {"scale": int(scale),
             "penumbra_margin_px": getattr(st, "penumbra_margin", None),
             "clip_threshold": st.clip_threshold, "max_clipped_fraction": st.max_clipped_fraction}
@@ -91,6 +98,22 @@ def _segment_options(st, image) -> dict:
     if band is not None:
         opts["band_px"] = band
     return opts
+
+
+#: What the user can do when the frame shows no shadow, or no edge pair survives.
+_NO_SHADOW_HINT = ("; give --lit-roi X,Y,W,H and --shadow-roi X,Y,W,H, or photograph sunlit ground "
+                   "with a shadow on it")
+_NO_PAIRS_HINT = "; give --penumbra-margin smaller or ROIs"
+
+
+def _segment(image, opts: dict):
+    """:func:`segment`, with the regions' refusals saying which flags to give instead."""
+    try:
+        return segment(image, **opts)
+    except NoShadowError as exc:
+        raise exc.with_hint(_NO_SHADOW_HINT) from exc
+    except NoEdgePairsError as exc:
+        raise exc.with_hint(_NO_PAIRS_HINT) from exc
 
 
 def _region_from_pairs(stats, lmean_rgb, camera_to_xyz):
@@ -163,7 +186,7 @@ def measure_auto(image, settings, *, exposure=None, params=None):
     """
     st = settings
     warns: list[str] = []
-    seg, smp = segment(image, **_segment_options(st, image))
+    seg, smp = _segment(image, _segment_options(st, image))
 
     gradient = albedo_trend(seg, smp, image.camera_to_xyz)
     # The lit area's texture covariance needs only the segmentation and the

@@ -18,12 +18,14 @@ from dataclasses import dataclass
 from datetime import datetime
 
 from sunshade.app import sunpos
-from sunshade.errors import MetadataError, PhysicsError
+from sunshade.errors import PhysicsError, UsageError
 from sunshade.physics import colours, radiometry, solar
 from sunshade.physics.catalog import parse_sky
 from sunshade.physics.skymodel import (
     Geometry,
+    SurfaceFacesAwayError,
     diffuse_factors,
+    needs_sun_azimuth,
     sun_solid_angle_general,
 )
 
@@ -69,6 +71,10 @@ class RunModel:
         return out
 
 
+_NEEDS_AZIMUTH = ("a tilted surface or a CIE sky needs the sun's azimuth: give --sun-azimuth with "
+                  "--sun-zenith, or --time and --location (or a photo with EXIF time and GPS)")
+
+
 def prepare_run(settings, metadata=None, *, path=None) -> RunModel:
     """Sun position, geometry and inverse-mode Ω for a run's settings and the lit image's metadata.
 
@@ -85,13 +91,18 @@ def prepare_run(settings, metadata=None, *, path=None) -> RunModel:
     seed_world = (settings.surface_tilt == 0.0 and parse_sky(settings.sky) is None)
     geometry = None
     if not seed_world:
+        if pos.azimuth_deg is None and needs_sun_azimuth(pos.zenith_deg, settings.sky, settings.surface_tilt):
+            raise UsageError(_NEEDS_AZIMUTH)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            geometry = diffuse_factors(pos.zenith_deg, pos.azimuth_deg, sky=settings.sky,
-                                       surface_tilt_deg=settings.surface_tilt,
-                                       surface_azimuth_deg=settings.surface_azimuth,
-                                       sky_view_factor=settings.sky_view_factor,
-                                       ground_albedo=settings.ground_albedo)
+            try:
+                geometry = diffuse_factors(pos.zenith_deg, pos.azimuth_deg, sky=settings.sky,
+                                           surface_tilt_deg=settings.surface_tilt,
+                                           surface_azimuth_deg=settings.surface_azimuth,
+                                           sky_view_factor=settings.sky_view_factor,
+                                           ground_albedo=settings.ground_albedo)
+            except SurfaceFacesAwayError as exc:
+                raise exc.with_hint("; check --surface-azimuth (clockwise from north)") from exc
         notes += [str(w.message) for w in caught]
     elif not pos.zenith_deg < 90.0:
         raise PhysicsError(f"the sun is below the horizon (zenith {pos.zenith_deg:.2f}°)")
@@ -109,7 +120,9 @@ def prepare_run(settings, metadata=None, *, path=None) -> RunModel:
             if text is not None:
                 # The distance changes by < 1e-6 AU an hour: a missing zone does not matter here.
                 t = sunpos.parse_time(text, utc_offset=settings.utc_offset or f_offset or 0)
-                when, d = t.isoformat(), solar.earth_sun_distance_au(t)
+                with sunpos.pvlib_required():
+                    d = solar.earth_sun_distance_au(t)
+                when = t.isoformat()
         if when is None:
             omega, source = float(radiometry.true_sun_solid_angle(1.0)), "true sun, annual mean (1 AU)"
         else:
@@ -229,8 +242,8 @@ def _clear_sky_check(pos, g, sun, settings, notes, *, clear_range=(0.7, 1.5)) ->
     try:
         cs = solar.clear_sky_diffuse_fraction(datetime.fromisoformat(pos.time), pos.latitude_deg, pos.longitude_deg,
                                               pos.altitude_m or 0.0)
-    except MetadataError as exc:
-        notes.append(f"clear-sky check skipped: {exc.message}")
+    except ImportError as exc:  # pvlib is optional: the check is a bonus, never a failure
+        notes.append(f"clear-sky check skipped: {exc}")
         return None
     cos_z = math.cos(math.radians(pos.zenith_deg))
     k = sun.ratio_lit_shadow

@@ -62,12 +62,12 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from sunshade._version import __version__
-from sunshade.errors import PhysicsError, UsageError
+from sunshade.errors import PhysicsError, UsageError, usage_error
 from sunshade.image.colorimetry import SRGB_TO_XYZ
 from sunshade.io.panorama import read_panorama
 from sunshade.io.rows import json_safe
 from sunshade.physics.radiometry import true_sun_solid_angle
-from sunshade.physics.skygrid import PROJECTIONS, SkyGrid, fisheye_grid, latlong_grid
+from sunshade.physics.skygrid import PROJECTIONS, SkyGrid, check_fisheye, fisheye_grid, latlong_grid
 
 __all__ = [
     "JSON_KEYS",
@@ -791,10 +791,18 @@ def _file_direction(enu, rotate_deg, up):
     return (float(x), float(y), float(z))
 
 
+#: The parameters of :func:`check_fisheye` and the ``sunshade sky`` flags that set them.
+_FISHEYE_FLAGS = {"projection": "--projection", "fov_deg": "--fov"}
+
+
 def _panorama_grid(img, projection: str, fov_deg: float, rotate_deg: float) -> SkyGrid:
     """The grid of a read panorama; a latitude-longitude map that is not 2:1 adds a warning to ``img``."""
     h, w = img.height, img.width
     if projection != "latlong":
+        try:
+            check_fisheye(projection, fov_deg)
+        except ValueError as exc:
+            raise usage_error(exc, _FISHEYE_FLAGS) from None
         return fisheye_grid(h, w, projection=projection, fov_deg=fov_deg, rotate_deg=rotate_deg)
     if w != 2 * h:
         img.warnings.append(f"a latitude-longitude panorama is normally 2:1; this one is {w}x{h} "

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from datetime import datetime, timedelta, timezone
 
@@ -30,7 +32,22 @@ __all__ = [
     "time_place_from_metadata",
     "resolve_sun_position",
     "SunPosition",
+    "pvlib_required",
 ]
+
+
+@contextmanager
+def pvlib_required() -> Iterator[None]:
+    """Run a solar-position computation; pvlib missing is metadata the user can give instead.
+
+    :mod:`sunshade.physics.solar` raises an ImportError without pvlib; the
+    command line reports it as a :class:`MetadataError` (exit 4) that says
+    which flag makes pvlib unnecessary.
+    """
+    try:
+        yield
+    except ImportError as exc:
+        raise MetadataError(f"{exc}; or give --sun-zenith") from None
 
 
 def parse_utc_offset(value) -> timedelta:
@@ -377,8 +394,9 @@ def _below_for_every_plausible_zone(time_text, place, path, *, zone_spread_h=3):
     nominal = round(lon / 15.0)
     offsets = range(nominal - zone_spread_h, nominal + zone_spread_h + 1)
     naive = parse_time(time_text, utc_offset=0, what="EXIF").replace(tzinfo=None)
-    elev = apparent_elevation_deg([(naive - timedelta(hours=h)).replace(tzinfo=timezone.utc)
-                                   for h in offsets], lat, lon, alt)
+    with pvlib_required():
+        elev = apparent_elevation_deg([(naive - timedelta(hours=h)).replace(tzinfo=timezone.utc)
+                                       for h in offsets], lat, lon, alt)
     if (elev <= 0).all():
         raise PhysicsError(
             f"{path or 'the image'}: the sun is below the horizon at EXIF DateTimeOriginal "
@@ -390,7 +408,9 @@ def _below_for_every_plausible_zone(time_text, place, path, *, zone_spread_h=3):
 
 def _computed(when, place, source, path) -> SunPosition:
     lat, lon, alt = place
-    pos = solar_position(when, lat, lon, alt)
+    with pvlib_required():
+        pos = solar_position(when, lat, lon, alt)
+        distance_au = earth_sun_distance_au(when)
     zen = pos["apparent_zenith_deg"]
     if not zen < 90.0:
         where = f"{path}: " if path and source == "exif" else ""
@@ -401,7 +421,7 @@ def _computed(when, place, source, path) -> SunPosition:
             "the zenith correction 1/cos would be negative; check the camera's clock and time "
             "zone, or give --sun-zenith")
     return SunPosition(zen, pos["azimuth_deg"], source, when.isoformat(), lat, lon, alt,
-                       pos["zenith_deg"], earth_sun_distance_au(when))
+                       pos["zenith_deg"], distance_au)
 
 
 _EXIF_DATE = re.compile(r"^(\d{4}):(\d{2}):(\d{2})([ T].*)?$")

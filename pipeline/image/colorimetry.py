@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from sunshade.errors import UsageError
-
 __all__ = [
     "rgb_to_xyz_matrix",
     "camera_to_luminance",
@@ -26,6 +24,23 @@ def rgb_to_xyz_matrix(colourspace: str = "sRGB") -> tuple[np.ndarray, str]:
     "sRGB" (and its aliases) is answered from a constant without importing
     colour-science; any other name is looked up in colour-science's
     ``RGB_COLOURSPACES`` (e.g. "ACEScg", "ITU-R BT.2020", "Display P3").
+
+    Parameters
+    ----------
+    colourspace
+        The colourspace's name [text].
+
+    Returns
+    -------
+    matrix : numpy.ndarray
+        (3, 3) RGB→XYZ [1].
+    source : str
+        Where the matrix comes from [text].
+
+    Raises
+    ------
+    ValueError
+        A name colour-science does not know.
     """
     if colourspace.replace(" ", "").lower() in ("srgb", "rec709", "rec.709", "itu-rbt.709", "bt709",
                                                 "linearsrgb", "lin_rec709"):
@@ -36,7 +51,7 @@ def rgb_to_xyz_matrix(colourspace: str = "sRGB") -> tuple[np.ndarray, str]:
         space = colour.RGB_COLOURSPACES[colourspace]
     except KeyError:
         names = sorted(k for k in colour.RGB_COLOURSPACES.keys() if k[:1].isalpha())
-        raise UsageError(f"unknown colourspace '{colourspace}'; choose one of colour-science's "
+        raise ValueError(f"unknown colourspace '{colourspace}'; choose one of colour-science's "
                          f"RGB_COLOURSPACES, e.g. sRGB, ACEScg, ITU-R BT.2020 "
                          f"({len(names)} names)") from None
     return np.asarray(space.matrix_RGB_to_XYZ, dtype=np.float64), f"{space.name} (colour-science)"

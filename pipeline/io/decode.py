@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from sunshade.concurrency import preload as _preload
-from sunshade.errors import UnreadableFileError
+from sunshade.errors import UnreadableFileError, UsageError
 from sunshade.image.colorimetry import SRGB_TO_XYZ, rgb_to_xyz_matrix
 from sunshade.image.exposure import Exposure, exposure_from_exif
 from sunshade.io.exif import as_float, capture_metadata, read_metadata, tag_numbers
@@ -493,7 +493,10 @@ def _read_rgb(path: Path, *, kind: str, max_megapixels: float, colourspace: str,
             "linearised with the sRGB curve, but a camera's tone curve differs, so the ratio is "
             "approximate (typically shadows read too bright); use the RAW file")
 
-    camera_to_xyz, source = rgb_to_xyz_matrix(colourspace)
+    try:
+        camera_to_xyz, source = rgb_to_xyz_matrix(colourspace)
+    except ValueError as exc:  # a name colour-science does not know: the --colourspace the user gave
+        raise UsageError(str(exc)) from None
     exposure = exposure_from_exif(_oiio_exif(attrs))
     metadata = _header_metadata(attrs)
     return Image(path=path, kind=kind, format=path.suffix.lower().lstrip("."), width=w, height=h,

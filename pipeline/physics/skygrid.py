@@ -16,8 +16,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sunshade.errors import UsageError
-
 __all__ = [
     "PROJECTIONS",
     "latlong_band_edges",
@@ -25,6 +23,7 @@ __all__ = [
     "latlong_cosine_weights",
     "SkyGrid",
     "latlong_grid",
+    "check_fisheye",
     "fisheye_grid",
 ]
 
@@ -226,8 +225,34 @@ def _fisheye_theta(r, projection, R, half_fov):
         theta = 2 * np.arctan(r / (2 * f))
         jac = np.cos(theta / 2) ** 4 / f ** 2
     else:
-        raise UsageError(f"unknown projection {projection!r}; choose one of {', '.join(PROJECTIONS)}")
+        raise ValueError(f"projection {projection!r} is unknown; choose one of {', '.join(PROJECTIONS)}")
     return theta, jac
+
+
+def check_fisheye(projection: str, fov_deg: float) -> None:
+    """Refuse a fisheye projection or field of view :func:`fisheye_grid` cannot map.
+
+    Parameters
+    ----------
+    projection
+        ``equidistant``, ``equisolid`` or ``stereographic`` [text].
+    fov_deg
+        Full field of view across the image circle [°].
+
+    Raises
+    ------
+    ValueError
+        Not a fisheye projection, a field of view outside (0, 360)°, or an
+        equisolid one above 359° (its image circle's rim would be the nadir);
+        the message starts with the parameter's name.
+    """
+    if projection not in PROJECTIONS[1:]:
+        raise ValueError(f"projection {projection!r} is not a fisheye projection; choose one of "
+                         f"{', '.join(PROJECTIONS[1:])}")
+    if not (0 < fov_deg < 360) or (projection == "stereographic" and fov_deg >= 360):
+        raise ValueError(f"fov_deg must be in (0, 360) degrees, got {fov_deg:g}")
+    if projection == "equisolid" and fov_deg > 359:
+        raise ValueError("fov_deg of an equisolid fisheye must be below 360 degrees")
 
 
 def fisheye_grid(height: int, width: int, *, projection: str, fov_deg: float = 180.0,
@@ -254,13 +279,7 @@ def fisheye_grid(height: int, width: int, *, projection: str, fov_deg: float = 1
     rotate_deg
         Azimuth of the top of the frame [°].
     """
-    if projection not in PROJECTIONS[1:]:
-        raise UsageError(f"--projection {projection!r} is not a fisheye projection; choose one of "
-                         f"{', '.join(PROJECTIONS[1:])}")
-    if not (0 < fov_deg < 360) or (projection == "stereographic" and fov_deg >= 360):
-        raise UsageError(f"--fov must be in (0, 360) degrees, got {fov_deg:g}")
-    if projection == "equisolid" and fov_deg > 359:
-        raise UsageError("--fov of an equisolid fisheye must be below 360 degrees")
+    check_fisheye(projection, fov_deg)
     R = min(height, width) / 2.0
     cx, cy = width / 2.0, height / 2.0
     half = np.deg2rad(fov_deg) / 2

@@ -55,7 +55,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from sunshade.errors import PhysicsError, UsageError
+from sunshade.errors import PhysicsError
 from sunshade.physics.catalog import CIE_SKY_PARAMETERS, parse_sky
 from sunshade.physics.integrate import integrate_hemisphere
 
@@ -68,6 +68,8 @@ __all__ = [
     "sky_integrals",
     "cos_incidence",
     "Geometry",
+    "SurfaceFacesAwayError",
+    "needs_sun_azimuth",
     "diffuse_factors",
     "sun_solid_angle_general",
     "sun_sky_luminance_ratio_general",
@@ -333,6 +335,40 @@ class Geometry:
         return asdict(self)
 
 
+class SurfaceFacesAwayError(PhysicsError):
+    """The measured surface faces away from the sun: its 'lit' region gets no direct sun.
+
+    A :class:`PhysicsError` of its own so that the app can add what to check
+    (the surface azimuth flag) without catching a sun below the horizon too.
+    """
+
+
+def needs_sun_azimuth(sun_zenith_deg, sky="uniform", surface_tilt_deg=0.0) -> bool:
+    """Whether :func:`diffuse_factors` needs the sun's azimuth for this sun, sky and surface.
+
+    Parameters
+    ----------
+    sun_zenith_deg
+        Solar zenith [°].
+    sky
+        Sky name, as :func:`diffuse_factors` takes it [text].
+    surface_tilt_deg
+        Tilt of the surface from horizontal [°].
+
+    Returns
+    -------
+    bool
+        True for a tilted surface, or a CIE sky with the sun off the zenith:
+        both depend on where the sun is around the horizon.
+
+    Examples
+    --------
+    >>> needs_sun_azimuth(30.0), needs_sun_azimuth(30.0, "cie-clear"), needs_sun_azimuth(0.0, "cie-clear")
+    (False, True, False)
+    """
+    return surface_tilt_deg != 0.0 or (parse_sky(sky) is not None and sun_zenith_deg > 0.0)
+
+
 def diffuse_factors(sun_zenith_deg, sun_azimuth_deg=None, *, sky="uniform", surface_tilt_deg=0.0,
                     surface_azimuth_deg=180.0, sky_view_factor=1.0, ground_albedo=0.2,
                     min_cos_incidence=0.0, grazing_cos_incidence=0.1, rtol=1e-7) -> Geometry:
@@ -372,9 +408,12 @@ def diffuse_factors(sun_zenith_deg, sun_azimuth_deg=None, *, sky="uniform", surf
     Raises
     ------
     PhysicsError
-        The sun is below the horizon or the surface faces away from it.
-    UsageError
-        An unknown sky, or a tilted surface / CIE sky without the sun's azimuth.
+        The sun is below the horizon, or (:class:`SurfaceFacesAwayError`)
+        the surface faces away from it.
+    ValueError
+        An unknown sky, a tilt, albedo or sky view factor out of range, or a
+        tilted surface / CIE sky without the sun's azimuth
+        (:func:`needs_sun_azimuth`).
 
     Examples
     --------
@@ -390,25 +429,24 @@ def diffuse_factors(sun_zenith_deg, sun_azimuth_deg=None, *, sky="uniform", surf
                            "direct sun and no shadow to measure; check the time, the time zone "
                            "and the place")
     if not (0.0 <= surface_tilt_deg <= 180.0):
-        raise UsageError(f"surface tilt must be in [0, 180]°, got {surface_tilt_deg!r}")
+        raise ValueError(f"surface_tilt_deg must be in [0, 180]°, got {surface_tilt_deg!r}")
     if not (0.0 <= ground_albedo <= 1.0):
-        raise UsageError(f"ground albedo must be in [0, 1], got {ground_albedo!r}")
+        raise ValueError(f"ground_albedo must be in [0, 1], got {ground_albedo!r}")
     if not (0.0 < sky_view_factor <= 1.0):
-        raise UsageError(f"sky view factor must be in (0, 1], got {sky_view_factor!r}")
-    need_azimuth = surface_tilt_deg != 0.0 or (cie is not None and sun_zenith_deg > 0.0)
-    if need_azimuth and sun_azimuth_deg is None:
-        raise UsageError("a tilted surface or a CIE sky needs the sun's azimuth: give --sun-azimuth "
-                         "with --sun-zenith, or --time and --location (or a photo with EXIF time and GPS)")
+        raise ValueError(f"sky_view_factor must be in (0, 1], got {sky_view_factor!r}")
+    if sun_azimuth_deg is None and needs_sun_azimuth(sun_zenith_deg, sky, surface_tilt_deg):
+        raise ValueError("sun_azimuth_deg is needed: a tilted surface or a CIE sky depends on the "
+                         "sun's azimuth")
     az = 180.0 if sun_azimuth_deg is None else float(sun_azimuth_deg)
     beta = math.radians(surface_tilt_deg)
     cos_z = math.cos(math.radians(sun_zenith_deg))
     ci_raw = float(cos_incidence(sun_zenith_deg, az, surface_tilt_deg, surface_azimuth_deg))
     if ci_raw <= min_cos_incidence:
-        raise PhysicsError(
+        raise SurfaceFacesAwayError(
             f"the surface faces away from the sun: angle of incidence "
             f"{math.degrees(math.acos(ci_raw)):.1f}° >= 90° (sun zenith {sun_zenith_deg:.1f}°, "
             f"azimuth {az:.1f}°; surface tilt {surface_tilt_deg:g}°, azimuth {surface_azimuth_deg:g}°), "
-            "so the 'lit' region gets no direct sun; check --surface-azimuth (clockwise from north)")
+            "so the 'lit' region gets no direct sun")
     ci = max(ci_raw, 0.0)
     if ci < grazing_cos_incidence:
         warnings.warn(f"grazing incidence (cos i = {ci:.3f} < {grazing_cos_incidence:g}): the solid "

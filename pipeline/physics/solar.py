@@ -39,9 +39,8 @@ from __future__ import annotations
 
 from datetime import datetime
 
-from sunshade.errors import MetadataError, UsageError
-
 __all__ = [
+    "PVLIB_MISSING",
     "solar_position",
     "earth_sun_distance_au",
     "clear_sky_diffuse_fraction",
@@ -49,14 +48,16 @@ __all__ = [
 ]
 
 
+#: The message of the ImportError raised when pvlib (an optional extra) is missing.
+PVLIB_MISSING = "computing the sun's position needs pvlib (pip install 'sunshade[solar]')"
+
 
 def _pvlib():
     try:
         import pandas as pd
         from pvlib import solarposition
     except ImportError:
-        raise MetadataError("computing the sun's position needs pvlib (pip install 'sunshade[solar]'); "
-                            "or give --sun-zenith") from None
+        raise ModuleNotFoundError(PVLIB_MISSING, name="pvlib") from None
     return pd, solarposition
 
 
@@ -87,6 +88,13 @@ def solar_position(when: datetime, latitude_deg, longitude_deg, altitude_m=0.0, 
         ``apparent_zenith_deg``, ``zenith_deg``, ``azimuth_deg`` (clockwise
         from north), ``apparent_elevation_deg`` [°].
 
+    Raises
+    ------
+    ValueError
+        ``when`` has no time zone.
+    ModuleNotFoundError
+        pvlib is not installed (:data:`PVLIB_MISSING`).
+
     Examples
     --------
     NREL SPA paper's test case (2003-10-17 12:30:30 at -7 h, Golden CO):
@@ -98,7 +106,7 @@ def solar_position(when: datetime, latitude_deg, longitude_deg, altitude_m=0.0, 
     (50.1116, 194.3402)
     """
     if when.tzinfo is None:
-        raise UsageError("solar_position needs a time-zone aware time")
+        raise ValueError("when must be a time-zone aware datetime")
     _, solarposition = _pvlib()
     pos = solarposition.get_solarposition(_index(when), float(latitude_deg), float(longitude_deg),
                                           altitude=float(altitude_m), method="nrel_numpy",
@@ -180,7 +188,8 @@ def clear_sky_diffuse_fraction(when, latitude_deg, longitude_deg, altitude_m=0.0
         from pvlib import clearsky
         from pvlib.location import Location
     except ImportError:
-        raise MetadataError("the clear-sky check needs pvlib (pip install 'sunshade[solar]')") from None
+        raise ModuleNotFoundError("the clear-sky check needs pvlib (pip install 'sunshade[solar]')",
+                                  name="pvlib") from None
     import warnings
 
     times = _index(when)

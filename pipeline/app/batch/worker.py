@@ -63,7 +63,7 @@ def _solar_zenith_deg(when: str | None, place: dict) -> float | None:
     try:
         pos = solar.solar_position(sunpos.parse_time(when, what="EXIF"), place["latitude_deg"],
                                    place["longitude_deg"], place.get("altitude_m", 0.0))
-    except SunshadeError:  # pvlib not installed, or an unreadable time: no zenith column
+    except (SunshadeError, ImportError, ValueError):  # an unreadable time, or no pvlib: no zenith column
         return None
     return pos["apparent_zenith_deg"]
 

@@ -24,6 +24,7 @@ from sunshade.image.robust import median
 from sunshade.image.segment.edges import disk_footprint
 
 __all__ = [
+    "NoShadowError",
     "LogLuminance",
     "Classes",
     "log_luminance",
@@ -31,6 +32,14 @@ __all__ = [
     "check_split",
     "histogram_valley",
 ]
+
+
+class NoShadowError(RegionError):
+    """The frame shows no sun/shade split to segment (all lit, all shadow, or no valley).
+
+    Its own class so that the app can say what to do instead (give the
+    regions) without catching every other region error too.
+    """
 
 
 @dataclass(frozen=True)
@@ -112,7 +121,7 @@ class Classes:
 
 
 def _fail_no_shadow(path: str, what: str):
-    """Raise the :class:`RegionError` of a frame with no usable shadow, saying ``what`` was found.
+    """Raise the :class:`NoShadowError` of a frame with no usable shadow, saying ``what`` was found.
 
     Parameters
     ----------
@@ -121,8 +130,7 @@ def _fail_no_shadow(path: str, what: str):
     what : str
         What the frame looked like [text].
     """
-    raise RegionError(f"no shadow found automatically: {what}; give --lit-roi X,Y,W,H and "
-                      "--shadow-roi X,Y,W,H, or photograph sunlit ground with a shadow on it", path=path)
+    raise NoShadowError(f"no shadow found automatically: {what}", path=path)
 
 
 def log_luminance(image, cells, *, border_px: float, smooth: float) -> LogLuminance:
@@ -291,7 +299,7 @@ def check_split(path: str, lum: LogLuminance, cls: Classes, *, min_region_fracti
 
     Raises
     ------
-    RegionError
+    NoShadowError
         The frame looks all lit, all shadow, or shows no sun/shade split.
     """
     n_sh, n_lit, n_us = cls.n_shadow, cls.n_lit, cls.n_usable

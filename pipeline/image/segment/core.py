@@ -13,7 +13,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sunshade.errors import UsageError
 from sunshade.image.samples import cell_samples
 from sunshade.image.segment.classes import check_split, clean_classes, log_luminance
 from sunshade.image.segment.exclusions import SPECULAR_FACTOR, excluded_counts, frame_border_px, specular_mask
@@ -23,6 +22,7 @@ from sunshade.image.segment.pairs import paired_tiles
 __all__ = [
     "Segmentation",
     "segment",
+    "check_grid",
 ]
 
 
@@ -173,9 +173,11 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
     Raises
     ------
     RegionError
-        No shadow (or no lit area) large enough, or no pair survives the rejection.
-    UsageError
-        A parameter is out of range.
+        No shadow (or no lit area) large enough (:class:`NoShadowError`), or
+        no pair survives the rejection (:class:`NoEdgePairsError`).
+    ValueError
+        A parameter is out of range, or the cells leave a grid under 8 × 8
+        (:func:`check_grid`).
     """
     scale = _checked_scale(image, scale, penumbra_margin_px, band_px)
     path = str(image.path)
@@ -218,24 +220,52 @@ def _checked_scale(image, scale, penumbra_margin_px, band_px) -> int:
     scale : int
         Side of a cell [samples].
     penumbra_margin_px : float or None
-        The flag's margin [px].
+        The given margin [px].
     band_px : float
         Band depth [px].
 
     Raises
     ------
-    UsageError
+    ValueError
         An option is out of range, or the cells leave a grid under 8 × 8.
     """
     scale = int(scale)
-    if scale < 1:
-        raise UsageError(f"segment scale must be an integer >= 1 (binning of the sample grid), got {scale}")
     if penumbra_margin_px is not None and not penumbra_margin_px >= 0:
-        raise UsageError(f"penumbra margin must be >= 0 px, got {penumbra_margin_px!r}")
+        raise ValueError(f"penumbra margin must be >= 0 px, got {penumbra_margin_px!r}")
     if not band_px > 0:
-        raise UsageError(f"band width must be > 0 px, got {band_px!r}")
-    hs, ws = image.height // image.unit, image.width // image.unit
-    if hs // scale < 8 or ws // scale < 8:
-        raise UsageError(f"segment scale {scale} leaves a {ws // scale}x{hs // scale} grid of a "
-                         f"{ws}x{hs}-sample frame; choose a smaller --segment-scale")
+        raise ValueError(f"band width must be > 0 px, got {band_px!r}")
+    check_grid(image.width, image.height, image.unit, scale)
     return scale
+
+
+def check_grid(width_px: int, height_px: int, unit_px: int, scale: int) -> None:
+    """Refuse cells so large that the frame holds fewer than 8 × 8 of them.
+
+    Parameters
+    ----------
+    width_px, height_px
+        Frame size [px].
+    unit_px
+        Side of a sample [px] (2 for a Bayer superpixel, 1 for RGB).
+    scale
+        Side of a cell [samples].
+
+    Raises
+    ------
+    ValueError
+        ``scale`` is below 1, or the grid would be under 8 × 8 cells (the
+        message says the grid and the frame it came from).
+
+    Examples
+    --------
+    >>> check_grid(640, 480, 2, 64)
+    Traceback (most recent call last):
+    ...
+    ValueError: segment scale 64 leaves a 5x3 grid of a 320x240-sample frame
+    """
+    if scale < 1:
+        raise ValueError(f"segment scale must be an integer >= 1 (binning of the sample grid), got {scale}")
+    hs, ws = height_px // unit_px, width_px // unit_px
+    if hs // scale < 8 or ws // scale < 8:
+        raise ValueError(f"segment scale {scale} leaves a {ws // scale}x{hs // scale} grid of a "
+                         f"{ws}x{hs}-sample frame")

@@ -17,9 +17,18 @@ from sunshade.image.segment.classes import Classes
 from sunshade.image.segment.margins import Distances, Margins
 
 __all__ = [
+    "NoEdgePairsError",
     "Pairs",
     "paired_tiles",
 ]
+
+
+class NoEdgePairsError(RegionError):
+    """A shadow was found but no edge tile keeps both a lit and a shadow band.
+
+    Its own class so that the app can name what to change (the penumbra
+    margin, or regions given by hand).
+    """
 
 
 @dataclass(frozen=True)
@@ -77,7 +86,7 @@ def paired_tiles(path: str, cells, used: np.ndarray, cls: Classes, dist: Distanc
 
     Raises
     ------
-    RegionError
+    NoEdgePairsError
         No pair is kept.
     """
     u = cells.unit
@@ -95,9 +104,8 @@ def paired_tiles(path: str, cells, used: np.ndarray, cls: Classes, dist: Distanc
                else f"no edge tile has both a lit band {m_lit:.0f}-{m_lit + band:.0f} px and a shadow "
                     f"band {m_sh:.0f}-{m_sh + band:.0f} px from the edge (the shadow is too "
                     "small or too thin for the margin)")
-        raise RegionError(f"found a shadow ({100 * cls.n_shadow / cls.n_usable:.1f} % of the frame, "
-                          f"x{cls.contrast:.2f} darker) but {why}; give --penumbra-margin smaller or ROIs",
-                          path=path)
+        raise NoEdgePairsError(f"found a shadow ({100 * cls.n_shadow / cls.n_usable:.1f} % of the frame, "
+                               f"x{cls.contrast:.2f} darker) but {why}", path=path)
     kept_tile = keep[np.clip(tile_map, 0, None)] & (tile_map >= 0)
     # Dense pair ids 0..n-1 in tile order.
     kept_ids = np.nonzero(keep)[0]
