@@ -832,7 +832,7 @@ def closed_loop(panorama, outdir, *, scene: IBLScene | None = None, bootstrap: i
     dng = Path(outdir) / truth["files"]["dng"]
     for name, (rho, v) in models.items():
         st = Settings(lit_roi=tuple(truth["lit_roi"]), shadow_roi=tuple(truth["shadow_roi"]),
-                      sun_sky_ratio=float(rho), sun_zenith=float(meas.sun_zenith_deg),
+                      sun_sky_ratio=float(rho), sun_zenith_deg=float(meas.sun_zenith_deg),
                       sky_view_factor=float(min(v, 1.0)), bootstrap=bootstrap)
         sol = solve(dng, None, st)
         om = sol.sun.sun_solid_angle_sr

@@ -23,7 +23,7 @@ def test_settings_layering_defaults_config_flags(tmp_path):
     cfg = tmp_path / "c.toml"
     cfg.write_text("[solve]\nsun_zenith = 30.0\nsun-sky-ratio = 250000\n")
     st = merge_settings(config=load_config(cfg), flags={"sun_zenith": 10.0, "iso": None})
-    assert st.sun_zenith == 10.0  # flag wins
+    assert st.sun_zenith_deg == 10.0  # flag wins
     assert st.sun_sky_ratio == 250000.0  # config wins over default
     assert st.sky_view_factor == 1.0  # default
 
@@ -52,7 +52,7 @@ def test_config_bad_values(tmp_path, text, match):
 
 def test_shipped_levoy_config_is_the_seed():
     st = merge_settings(config=load_config(ROOT / "configs" / "levoy.toml"))
-    assert (st.sun_sky_ratio, st.sun_zenith, st.sky_view_factor) == (300000.0, 0.0, 1.0)
+    assert (st.sun_sky_ratio, st.sun_zenith_deg, st.sky_view_factor) == (300000.0, 0.0, 1.0)
 
 
 def test_parse_roi():

@@ -102,7 +102,7 @@ def test_plan_raw_pair():
 
 
 def test_plan_raw_with_rois_touches_only_the_rois():
-    p = _plan(["frame.dng"], lit_roi=(0, 0, 100, 80), shadow_roi=(200, 0, 100, 80), sun_zenith=30.0)
+    p = _plan(["frame.dng"], lit_roi=(0, 0, 100, 80), shadow_roi=(200, 0, 100, 80), sun_zenith_deg=30.0)
     assert p.mode == "single-roi"
     assert p.runs("segmentation") is False
     reason = p.stage("regions").reason

@@ -25,7 +25,7 @@ def _solve(folder, ext=".dng", **settings):
 @pytest.mark.parametrize("cfa", ["RGGB", "BGGR", "GRBG", "GBRG"])
 def test_round_trip_each_cfa_low_noise(tmp_path, cfa):
     truth = synthetic.make_pair(tmp_path, cfa=cfa, noise="low", seed=3, size=SMALL)
-    sol = _solve(tmp_path, sun_zenith=truth["sun_zenith_deg"])
+    sol = _solve(tmp_path, sun_zenith_deg=truth["sun_zenith_deg"])
     err = sol.sun.sun_solid_angle_sr / truth["sun_solid_angle_sr"] - 1
     assert abs(err) < 0.005, (cfa, err)
     lo, hi = sol.sun.sun_solid_angle_ci_sr
@@ -36,7 +36,7 @@ def test_round_trip_each_cfa_low_noise(tmp_path, cfa):
 def test_round_trip_noisy_truth_inside_interval(tmp_path, seed):
     truth = synthetic.make_pair(tmp_path, noise="iso", seed=seed, size=(96, 64),
                                 exposure={"exposure_time_s": 1 / 2000, "f_number": 8, "iso": 1600})
-    sol = _solve(tmp_path, sun_zenith=truth["sun_zenith_deg"])
+    sol = _solve(tmp_path, sun_zenith_deg=truth["sun_zenith_deg"])
     lo, hi = sol.sun.sun_solid_angle_ci_sr
     assert lo <= truth["sun_solid_angle_sr"] <= hi
     assert hi > lo > 0
@@ -69,7 +69,7 @@ def test_exposure_flags_override_metadata(tmp_path):
                                       ("exr-half", ".half.exr")])
 def test_round_trip_linear_formats(tmp_path, fmt, ext):
     truth = synthetic.make_pair(tmp_path, formats=fmt, noise="none", seed=4, size=SMALL)
-    sol = _solve(tmp_path, ext=ext, sun_zenith=truth["sun_zenith_deg"])
+    sol = _solve(tmp_path, ext=ext, sun_zenith_deg=truth["sun_zenith_deg"])
     assert sol.kinds == ("linear", "linear")
     err = sol.sun.sun_solid_angle_sr / truth["sun_solid_angle_sr"] - 1
     assert abs(err) < 0.005, (fmt, err)
@@ -78,7 +78,7 @@ def test_round_trip_linear_formats(tmp_path, fmt, ext):
 
 def test_jpeg_is_flagged_as_approximate(tmp_path):
     truth = synthetic.make_pair(tmp_path, formats="jpeg", noise="none", seed=4, size=SMALL)
-    sol = _solve(tmp_path, ext=".jpg", sun_zenith=truth["sun_zenith_deg"])
+    sol = _solve(tmp_path, ext=".jpg", sun_zenith_deg=truth["sun_zenith_deg"])
     assert sol.kinds == ("display", "display")
     assert sum("display-referred" in w for w in sol.warnings) == 2
 
@@ -107,7 +107,7 @@ def test_cfa_means_equal_full_demosaic(tmp_path):
 
 def test_green_channel_is_wrong_luminance_is_right(tmp_path):
     truth = synthetic.make_pair(tmp_path, noise="low", seed=9, size=SMALL)
-    sol = _solve(tmp_path, sun_zenith=truth["sun_zenith_deg"])
+    sol = _solve(tmp_path, sun_zenith_deg=truth["sun_zenith_deg"])
     k_true = truth["ratio_lit_shadow"]
     k_green = (sol.lit.mean_rgb[1] * sol.lit.exposure.scale) / (sol.shadow.mean_rgb[1] * sol.shadow.exposure.scale)
     k_rgb_avg = (np.mean(sol.lit.mean_rgb) * sol.lit.exposure.scale) / (
@@ -129,7 +129,7 @@ def test_single_image_with_two_rois(tmp_path):
     sh_roi = f"{int(np.percentile(xs, 35))},{int(np.percentile(ys, 35))},20,20"
     lit_roi = f"{int(np.percentile(xl, 35))},{int(np.percentile(yl, 35))},20,20"
     st = Settings(lit_roi=tuple(map(int, lit_roi.split(","))), shadow_roi=tuple(map(int, sh_roi.split(","))),
-                  sun_zenith=truth["sun_zenith_deg"])
+                  sun_zenith_deg=truth["sun_zenith_deg"])
     x, y, w, h = st.shadow_roi
     assert umbra[y:y + h, x:x + w].all() and lit[st.lit_roi[1]:st.lit_roi[1] + 20, st.lit_roi[0]:st.lit_roi[0] + 20].all()
     sol = solve(tmp_path / "frame.dng", None, st)

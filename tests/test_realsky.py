@@ -485,10 +485,10 @@ def test_shipped_configs_load(name):
     if "time" in cfg:
         pos = resolve_sun_position(st, None, provenance=dict(st.provenance))
         assert pos.source == "config" and 0 < pos.zenith_deg < 90
-        if st.surface_tilt:
+        if st.surface_tilt_deg:
             g = diffuse_factors(pos.zenith_deg, pos.azimuth_deg, sky=st.sky,
-                                         surface_tilt_deg=st.surface_tilt, surface_azimuth_deg=st.surface_azimuth,
-                                         ground_albedo=st.ground_albedo)
+                                surface_tilt_deg=st.surface_tilt_deg, surface_azimuth_deg=st.surface_azimuth_deg,
+                                ground_albedo=st.ground_albedo)
             assert 0 < g.cos_incidence <= 1
 
 

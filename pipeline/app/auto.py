@@ -92,9 +92,9 @@ def _segment_options(st, image) -> dict:
         except ValueError as exc:
             raise UsageError(f"{exc}; choose a smaller --segment-scale") from None
     opts = {"scale": int(scale),
-            "penumbra_margin_px": getattr(st, "penumbra_margin", None),
+            "penumbra_margin_px": getattr(st, "penumbra_margin_px", None),
             "clip_threshold": st.clip_threshold, "max_clipped_fraction": st.max_clipped_fraction}
-    band = getattr(st, "band_width", None)
+    band = getattr(st, "band_width_px", None)
     if band is not None:
         opts["band_px"] = band
     return opts
@@ -142,7 +142,7 @@ def _sun_model(st, image):
     try:
         pass
     except ImportError:
-        return SunParams(zenith_deg=st.sun_zenith, **base), None
+        return SunParams(zenith_deg=st.sun_zenith_deg, **base), None
     model = prepare_run(st, getattr(image, "metadata", None), path=image.path)
     return SunParams(**base, **model.sun_params()), model
 

@@ -5,6 +5,12 @@ A config file may hold the keys at top level or under a ``[solve]`` table;
 keys use underscores or hyphens.  Unknown keys, wrong types and out-of-range
 values are a :class:`~sunshade.errors.ConfigError` naming the key (and the
 closest valid key for a typo).
+
+The fields of :class:`Settings` carry their units (``sun_zenith_deg``,
+``exposure_time_s``); the config keys, manifest columns and flags keep the
+names users have always written (``sun_zenith = 30``, ``--sun-zenith 30``).
+:data:`SETTING_KEYS` is the one table between the two; the field names are
+accepted as keys too.
 """
 
 from __future__ import annotations
@@ -18,11 +24,14 @@ from typing import Any
 
 from sunshade.app.sunpos import parse_location, parse_time, parse_utc_offset
 from sunshade.errors import ConfigError, UsageError
-from sunshade.image.exposure import SETTING_NAMES
 from sunshade.physics.catalog import parse_sky, parse_tone_spec
 
 __all__ = [
     "Settings",
+    "SETTING_KEYS",
+    "setting_field",
+    "setting_key",
+    "setting_flag",
     "SETTING_HELP",
     "parse_roi",
     "load_config",
@@ -39,15 +48,15 @@ class Settings:
     shadow_roi: tuple[int, int, int, int] | None = None
     sun_sky_ratio: float = 300_000.0
     sun_sky_ratio_sigma: float = 0.0
-    sun_zenith: float = 0.0
+    sun_zenith_deg: float = 0.0
     sky_view_factor: float = 1.0
-    exposure_time: float | None = None
+    exposure_time_s: float | None = None
     f_number: float | None = None
     iso: float | None = None
-    lit_exposure_time: float | None = None
+    lit_exposure_time_s: float | None = None
     lit_f_number: float | None = None
     lit_iso: float | None = None
-    shadow_exposure_time: float | None = None
+    shadow_exposure_time_s: float | None = None
     shadow_f_number: float | None = None
     shadow_iso: float | None = None
     colourspace: str = "sRGB"
@@ -59,24 +68,24 @@ class Settings:
     max_megapixels: float = 400.0
     # Automatic regions in one photo (pipeline/segment.py, docs/segmentation.md).
     segment_scale: int | None = None
-    penumbra_margin: float | None = None
-    band_width: float = 16.0
+    penumbra_margin_px: float | None = None
+    band_width_px: float = 16.0
     auto_regions: bool = False
     # The real sky (pipeline/solar.py, skymodel.py, colours.py, tone.py; docs/physics.md).
-    sun_azimuth: float | None = None
+    sun_azimuth_deg: float | None = None
     time: str | None = None
     utc_offset: str | None = None
     location: str | None = None
-    surface_tilt: float = 0.0
-    surface_azimuth: float = 180.0
+    surface_tilt_deg: float = 0.0
+    surface_azimuth_deg: float = 180.0
     ground_albedo: float = 0.2
     sky: str = "uniform"
-    sun_solid_angle: float | None = None
+    sun_solid_angle_sr: float | None = None
     true_sun: bool = False
     colour: bool = False
     tone_curve: str | None = None
     response: str | None = None
-    #: (setting, "config" | "flag") for every setting that was given, so that
+    #: (field, "config" | "flag") for every setting that was given, so that
     #: e.g. a --sun-zenith flag can win over the photo's EXIF time and place.
     provenance: tuple = field(default=(), compare=False, repr=False, metadata={"internal": True})
 
@@ -97,13 +106,82 @@ class Settings:
             for :func:`sunshade.image.exposure.apply_overrides`.
         """
         out = {}
-        for field_name, setting in SETTING_NAMES.items():
-            value = getattr(self, f"{which}_{setting}")
+        # The settings are named like the Exposure fields (exposure_time_s, f_number, iso).
+        for name in _EXPOSURE_FIELDS:
+            value = getattr(self, f"{which}_{name}")
             if value is None:
-                value = getattr(self, setting)
+                value = getattr(self, name)
             if value is not None:
-                out[field_name] = value
+                out[name] = value
         return out
+
+
+_EXPOSURE_FIELDS = ("exposure_time_s", "f_number", "iso")
+
+
+#: Config key (also manifest column, and flag without its ``--``) → :class:`Settings`
+#: field, for the fields whose name carries a unit; every other key is its
+#: field's name.  The field names are accepted as keys as well.
+SETTING_KEYS = {
+    "sun_zenith": "sun_zenith_deg",
+    "sun_azimuth": "sun_azimuth_deg",
+    "surface_tilt": "surface_tilt_deg",
+    "surface_azimuth": "surface_azimuth_deg",
+    "sun_solid_angle": "sun_solid_angle_sr",
+    "exposure_time": "exposure_time_s",
+    "lit_exposure_time": "lit_exposure_time_s",
+    "shadow_exposure_time": "shadow_exposure_time_s",
+    "penumbra_margin": "penumbra_margin_px",
+    "band_width": "band_width_px",
+}
+_FIELD_KEYS = {f: k for k, f in SETTING_KEYS.items()}
+_FIELDS = {f.name: f for f in fields(Settings) if not f.metadata.get("internal")}
+
+
+def setting_field(key: str) -> str | None:
+    """The :class:`Settings` field a config key, manifest column or flag name sets.
+
+    Parameters
+    ----------
+    key
+        ``"sun_zenith"``, ``"sun-zenith"`` or the field's own name
+        ``"sun_zenith_deg"`` [text].
+
+    Returns
+    -------
+    str or None
+        The field's name, or None when no setting has that key.
+
+    Examples
+    --------
+    >>> setting_field("sun-zenith"), setting_field("sun_zenith_deg"), setting_field("sun_zenit")
+    ('sun_zenith_deg', 'sun_zenith_deg', None)
+    """
+    name = str(key).replace("-", "_")
+    name = SETTING_KEYS.get(name, name)
+    return name if name in _FIELDS else None
+
+
+def setting_key(field_name: str) -> str:
+    """The key users write for a :class:`Settings` field (config files, manifests).
+
+    Examples
+    --------
+    >>> setting_key("sun_zenith_deg"), setting_key("bootstrap")
+    ('sun_zenith', 'bootstrap')
+    """
+    return _FIELD_KEYS.get(field_name, field_name)
+
+
+def setting_flag(field_name: str) -> str:
+    """The command-line flag of a :class:`Settings` field.
+
+    Examples
+    --------
+    >>> setting_flag("exposure_time_s")
+    '--exposure-time'
+    """
+    return "--" + setting_key(field_name).replace("_", "-")
 
 
 SETTING_HELP = {
@@ -111,9 +189,9 @@ SETTING_HELP = {
     "shadow_roi": "shadow region X,Y,W,H [px]",
     "sun_sky_ratio": "sun/sky luminance ratio rho = L_sun/L_sky [1] (default 300000)",
     "sun_sky_ratio_sigma": "relative 1-sigma uncertainty of rho [1], e.g. 0.2",
-    "sun_zenith": "solar zenith angle [deg] (default 0: sun overhead)",
+    "sun_zenith_deg": "solar zenith angle [deg] (default 0: sun overhead)",
     "sky_view_factor": "fraction of the sky the shadowed point sees, in (0, 1] (default 1)",
-    "exposure_time": "exposure time [s] for both images (overrides metadata)",
+    "exposure_time_s": "exposure time [s] for both images (overrides metadata)",
     "f_number": "f-number N for both images (overrides metadata)",
     "iso": "ISO speed for both images (overrides metadata)",
     "colourspace": "RGB colourspace of linear RGB input (default sRGB; e.g. ACEScg, ITU-R BT.2020)",
@@ -126,25 +204,25 @@ SETTING_HELP = {
     "segment_scale": "automatic regions: segment on N x N bins of the sample grid (2x2 CFA "
                      "superpixel for RAW) [samples] (default: the coarsest of 1, 2, 4, 8 keeping >= 300000 cells, "
                      "e.g. 4 for 24 MP); masks are applied at full resolution",
-    "penumbra_margin": "automatic regions: measure only samples at least this far from the shadow "
-                       "edge [px] (default: the measured 10-90%% penumbra width / 0.69 + 2 cells)",
-    "band_width": "automatic regions: depth of the paired lit and shadow bands beyond the margin "
-                  "[px] (default 16)",
+    "penumbra_margin_px": "automatic regions: measure only samples at least this far from the shadow "
+                          "edge [px] (default: the measured 10-90%% penumbra width / 0.69 + 2 cells)",
+    "band_width_px": "automatic regions: depth of the paired lit and shadow bands beyond the margin "
+                     "[px] (default 16)",
     "auto_regions": "for a LIT SHADOW pair: find the measurable region inside each image "
                     "(lit class / shadow class, or the frame less border and hot spots)",
-    "sun_azimuth": "solar azimuth [deg] clockwise from north, with --sun-zenith (for a tilted "
-                   "surface or a CIE sky)",
+    "sun_azimuth_deg": "solar azimuth [deg] clockwise from north, with --sun-zenith (for a tilted "
+                       "surface or a CIE sky)",
     "time": "capture time, ISO 8601 with a time zone (e.g. 2024-06-21T15:30+02:00); with "
             "--location gives the sun's position (pvlib)",
     "utc_offset": "UTC offset of a time stamp that has none (--time or EXIF), e.g. +02:00 or -7",
     "location": "capture place LAT,LON[,ALT] [deg, deg, m], north and east positive",
-    "surface_tilt": "tilt of the measured surface from horizontal [deg] (default 0)",
-    "surface_azimuth": "azimuth the surface faces [deg] clockwise from north (default 180: south)",
+    "surface_tilt_deg": "tilt of the measured surface from horizontal [deg] (default 0)",
+    "surface_azimuth_deg": "azimuth the surface faces [deg] clockwise from north (default 180: south)",
     "ground_albedo": "albedo of the ground a tilted surface sees [1] (default 0.2)",
     "sky": "sky luminance model: uniform (default), cie-1 ... cie-15, cie-clear, cie-overcast, "
            "cie-polluted, cie-turbid",
-    "sun_solid_angle": "inverse mode: the sun's solid angle [sr]; the photo then gives rho = "
-                       "L_sun/L_sky",
+    "sun_solid_angle_sr": "inverse mode: the sun's solid angle [sr]; the photo then gives rho = "
+                          "L_sun/L_sky",
     "true_sun": "inverse mode with the true sun's solid angle for the photo's date (annual mean "
                 "if the date is unknown)",
     "colour": "report chromaticity and CCT of lit, shadow, sky-only and sun-only light "
@@ -158,7 +236,7 @@ SETTING_HELP = {
 _RANGES = {
     "sun_sky_ratio": (0.0, math.inf, "open"),
     "sun_sky_ratio_sigma": (0.0, 10.0, "closed"),
-    "sun_zenith": (0.0, 90.0, "right-open"),
+    "sun_zenith_deg": (0.0, 90.0, "right-open"),
     "sky_view_factor": (0.0, 1.0, "left-open"),
     "clip_threshold": (0.0, 1.0, "left-open"),
     "max_clipped_fraction": (0.0, 1.0, "closed"),
@@ -166,13 +244,13 @@ _RANGES = {
     "confidence": (0.0, 1.0, "open"),
     "max_megapixels": (0.0, math.inf, "open"),
     "segment_scale": (1, 256, "closed"),
-    "penumbra_margin": (0.0, math.inf, "right-open"),
-    "band_width": (0.0, math.inf, "open"),
-    "sun_azimuth": (0.0, 360.0, "right-open"),
-    "surface_tilt": (0.0, 180.0, "closed"),
-    "surface_azimuth": (0.0, 360.0, "right-open"),
+    "penumbra_margin_px": (0.0, math.inf, "right-open"),
+    "band_width_px": (0.0, math.inf, "open"),
+    "sun_azimuth_deg": (0.0, 360.0, "right-open"),
+    "surface_tilt_deg": (0.0, 180.0, "closed"),
+    "surface_azimuth_deg": (0.0, 360.0, "right-open"),
     "ground_albedo": (0.0, 1.0, "closed"),
-    "sun_solid_angle": (0.0, 2 * math.pi, "open"),
+    "sun_solid_angle_sr": (0.0, 2 * math.pi, "open"),
 }
 
 
@@ -222,7 +300,7 @@ _VALIDATORS["auto_regions"] = _check_bool
 
 # Wider than any camera, narrow enough that N²/(t·S) stays far inside a float:
 # fuzzing found --shadow-iso 1e-300 overflowing to an infinite luminance.
-_EXPOSURE_RANGES = {"exposure_time": (1e-9, 1e6, "closed"), "f_number": (0.1, 1e4, "closed"),
+_EXPOSURE_RANGES = {"exposure_time_s": (1e-9, 1e6, "closed"), "f_number": (0.1, 1e4, "closed"),
                     "iso": (1e-3, 1e9, "closed")}
 _RANGES.update({prefix + name: bounds for name, bounds in _EXPOSURE_RANGES.items()
                 for prefix in ("", "lit_", "shadow_")})
@@ -250,11 +328,9 @@ def parse_roi(text: Any, *, name: str = "roi") -> tuple[int, int, int, int]:
     return values
 
 
-def _coerce(name: str, value: Any, *, source: str) -> Any:
-    fdef = {f.name: f for f in fields(Settings)}[name]
-    typ = fdef.type
-    err = ConfigError if source != "flag" else UsageError
-    label = f"'{name}'" if source != "flag" else "--" + name.replace("_", "-")
+def _coerce(name: str, value: Any, *, label: str, err: type[UsageError]) -> Any:
+    """``value`` checked and converted for the field ``name``; errors name ``label`` (the key or flag)."""
+    typ = _FIELDS[name].type
     if name.endswith("_roi"):
         if value is None:
             return None
@@ -280,14 +356,18 @@ def _coerce(name: str, value: Any, *, source: str) -> Any:
         if not math.isfinite(value):
             raise err(f"{label} must be finite, got {value!r}")
     if name in _RANGES:
-        lo, hi, kind = _RANGES[name]
-        ok_lo = value > lo if kind in ("open", "left-open") else value >= lo
-        ok_hi = value < hi if kind in ("open", "right-open") else value <= hi
-        if not (ok_lo and ok_hi):
-            lb = "(" if kind in ("open", "left-open") else "["
-            rb = ")" if kind in ("open", "right-open") else "]"
-            raise err(f"{label} must be in {lb}{lo:g}, {hi:g}{rb}, got {value!r}")
+        _check_range(value, _RANGES[name], label, err)
     return value
+
+
+def _check_range(value, bounds, label, err) -> None:
+    lo, hi, kind = bounds
+    ok_lo = value > lo if kind in ("open", "left-open") else value >= lo
+    ok_hi = value < hi if kind in ("open", "right-open") else value <= hi
+    if not (ok_lo and ok_hi):
+        lb = "(" if kind in ("open", "left-open") else "["
+        rb = ")" if kind in ("open", "right-open") else "]"
+        raise err(f"{label} must be in {lb}{lo:g}, {hi:g}{rb}, got {value!r}")
 
 
 def load_config(path: str | Path) -> dict[str, Any]:
@@ -322,16 +402,37 @@ def load_config(path: str | Path) -> dict[str, Any]:
 
 
 def validate_mapping(table: dict[str, Any], *, source: str) -> dict[str, Any]:
-    names = [f.name for f in fields(Settings) if not f.metadata.get("internal")]
+    """Check a config table (or a manifest row) and key it by :class:`Settings` field.
+
+    Parameters
+    ----------
+    table
+        Key as the user wrote it (``sun_zenith``, ``sun-zenith`` or
+        ``sun_zenith_deg``) → value [-].
+    source
+        The file (and row) it came from, for messages [text].
+
+    Returns
+    -------
+    dict
+        Field name → checked value.
+
+    Raises
+    ------
+    ConfigError
+        An unknown key (with the closest valid one) or a bad value, naming the key.
+    """
+    keys = [setting_key(name) for name in _FIELDS]
     out = {}
     for raw_key, value in table.items():
         key = str(raw_key).replace("-", "_")
-        if key not in names:
-            close = difflib.get_close_matches(key, names, n=1)
-            hint = f"; did you mean '{close[0]}'?" if close else f"; valid keys: {', '.join(names)}"
+        name = setting_field(key)
+        if name is None:
+            close = difflib.get_close_matches(key, keys, n=1)
+            hint = f"; did you mean '{close[0]}'?" if close else f"; valid keys: {', '.join(keys)}"
             raise ConfigError(f"unknown key '{raw_key}'{hint}", path=source)
         try:
-            out[key] = _coerce(key, value, source="config")
+            out[name] = _coerce(name, value, label=f"'{key}'", err=ConfigError)
         except ConfigError as exc:
             raise ConfigError(exc.message, path=source) from None
     return out
@@ -339,16 +440,30 @@ def validate_mapping(table: dict[str, Any], *, source: str) -> dict[str, Any]:
 
 def merge_settings(*, config: dict[str, Any] | None = None,
                    flags: dict[str, Any] | None = None) -> Settings:
-    """Defaults, then the config file's values, then the flags that were given."""
-    values: dict[str, Any] = {}
-    values.update(config or {})
-    given = {key: "config" for key in (config or {})}
+    """Defaults, then the config file's values, then the flags that were given.
+
+    Parameters
+    ----------
+    config
+        :func:`load_config`'s checked values [-], keyed by field (or by key).
+    flags
+        The flags, keyed by field (the parser's ``dest``) or by key; None
+        means not given [-].
+
+    Returns
+    -------
+    Settings
+        With :attr:`Settings.provenance` saying which fields were given where.
+    """
+    values: dict[str, Any] = {setting_field(k) or k: v for k, v in (config or {}).items()}
+    given = {name: "config" for name in values}
     for key, value in (flags or {}).items():
         if key == "provenance":
             continue
         if value is not None:
-            values[key] = _coerce(key, value, source="flag")
-            given[key] = "flag"
+            name = setting_field(key) or key
+            values[name] = _coerce(name, value, label=setting_flag(name), err=UsageError)
+            given[name] = "flag"
     values["provenance"] = tuple(sorted(given.items()))
     try:
         return dataclasses.replace(Settings(), **values)

@@ -477,7 +477,7 @@ def _region_stages(r: PlanRequest) -> tuple[list[Stage], int | None]:
 def _solar_position_stage(r: PlanRequest) -> Stage:
     """A flag beats the config and both beat the file's EXIF; from the same source a zenith beats a time."""
     st, prov, md = r.settings, r.provenance, r.metadata
-    z_src = _given(st, "sun_zenith", prov)
+    z_src = _given(st, "sun_zenith_deg", prov)
     t_src, l_src = _given(st, "time", prov), _given(st, "location", prov)
     if z_src == "flag":
         return _stage("solar-position", False, "sun position given (--sun-zenith): no solar-position library")
@@ -501,7 +501,7 @@ def _sun_stages(r: PlanRequest) -> list[Stage]:
     """The sun's position and the sky model."""
     st = r.settings
     sky = str(getattr(st, "sky", "uniform") or "uniform").lower()
-    tilt = float(getattr(st, "surface_tilt", 0.0) or 0.0)
+    tilt = float(getattr(st, "surface_tilt_deg", 0.0) or 0.0)
     if sky != "uniform" or tilt != 0.0:
         model = _stage("sky-model", True, f"{sky} sky, surface tilt {tilt:g}°: sky integrals by cubature")
     else:

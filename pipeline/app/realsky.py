@@ -88,17 +88,17 @@ def prepare_run(settings, metadata=None, *, path=None) -> RunModel:
     """
     notes: list[str] = []
     pos = sunpos.resolve_sun_position(settings, metadata, provenance=dict(settings.provenance), path=path)
-    seed_world = (settings.surface_tilt == 0.0 and parse_sky(settings.sky) is None)
+    seed_world = (settings.surface_tilt_deg == 0.0 and parse_sky(settings.sky) is None)
     geometry = None
     if not seed_world:
-        if pos.azimuth_deg is None and needs_sun_azimuth(pos.zenith_deg, settings.sky, settings.surface_tilt):
+        if pos.azimuth_deg is None and needs_sun_azimuth(pos.zenith_deg, settings.sky, settings.surface_tilt_deg):
             raise UsageError(_NEEDS_AZIMUTH)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             try:
                 geometry = diffuse_factors(pos.zenith_deg, pos.azimuth_deg, sky=settings.sky,
-                                           surface_tilt_deg=settings.surface_tilt,
-                                           surface_azimuth_deg=settings.surface_azimuth,
+                                           surface_tilt_deg=settings.surface_tilt_deg,
+                                           surface_azimuth_deg=settings.surface_azimuth_deg,
                                            sky_view_factor=settings.sky_view_factor,
                                            ground_albedo=settings.ground_albedo)
             except SurfaceFacesAwayError as exc:
@@ -107,8 +107,8 @@ def prepare_run(settings, metadata=None, *, path=None) -> RunModel:
     elif not pos.zenith_deg < 90.0:
         raise PhysicsError(f"the sun is below the horizon (zenith {pos.zenith_deg:.2f}°)")
     omega = source = None
-    if settings.sun_solid_angle is not None:
-        omega, source = float(settings.sun_solid_angle), "flag"
+    if settings.sun_solid_angle_sr is not None:
+        omega, source = float(settings.sun_solid_angle_sr), "flag"
     elif settings.true_sun:
         when = None
         if pos.time is not None:

@@ -316,7 +316,7 @@ def resolve_sun_position(settings, metadata: dict | None = None, *, provenance: 
     Parameters
     ----------
     settings
-        :class:`sunshade.app.config.Settings` (``sun_zenith``, ``sun_azimuth``,
+        :class:`sunshade.app.config.Settings` (``sun_zenith_deg``, ``sun_azimuth_deg``,
         ``time``, ``utc_offset``, ``location``).
     metadata
         The lit image's metadata, or None.
@@ -346,11 +346,11 @@ def resolve_sun_position(settings, metadata: dict | None = None, *, provenance: 
     def src(name):
         return prov.get(name) if getattr(settings, name, None) is not None else None
 
-    if src("sun_zenith") == "flag":
-        return SunPosition(float(settings.sun_zenith), settings.sun_azimuth, "flag")
+    if src("sun_zenith_deg") == "flag":
+        return SunPosition(float(settings.sun_zenith_deg), settings.sun_azimuth_deg, "flag")
     f_time, f_offset, f_place = time_place_from_metadata(metadata or {})
     tp = (src("time"), src("location"))
-    if "flag" in tp or (src("sun_zenith") != "config" and "config" in tp):
+    if "flag" in tp or (src("sun_zenith_deg") != "config" and "config" in tp):
         time_text = settings.time if tp[0] else f_time
         place = parse_location(settings.location) if tp[1] else f_place
         if time_text is None or place is None:
@@ -364,8 +364,8 @@ def resolve_sun_position(settings, metadata: dict | None = None, *, provenance: 
                           what="--time" if tp[0] else f"{path or 'image'} EXIF")
         source = ("exif" if None in tp else "time+location" if "flag" in tp else "config")
         return _computed(when, place, source, path)
-    if src("sun_zenith") == "config":
-        return SunPosition(float(settings.sun_zenith), settings.sun_azimuth, "config")
+    if src("sun_zenith_deg") == "config":
+        return SunPosition(float(settings.sun_zenith_deg), settings.sun_azimuth_deg, "config")
     if f_time is not None and f_place is not None:
         offset = f_offset if f_offset is not None else settings.utc_offset
         if offset is None:
@@ -379,7 +379,7 @@ def resolve_sun_position(settings, metadata: dict | None = None, *, provenance: 
                 f"(the longitude suggests about {round(f_place[1] / 15):+d} h) or --sun-zenith")
         when = parse_time(f_time, utc_offset=offset, what=f"{path or 'image'} EXIF")
         return _computed(when, f_place, "exif", path)
-    return SunPosition(float(settings.sun_zenith), settings.sun_azimuth, "default")
+    return SunPosition(float(settings.sun_zenith_deg), settings.sun_azimuth_deg, "default")
 
 
 def _below_for_every_plausible_zone(time_text, place, path, *, zone_spread_h=3):

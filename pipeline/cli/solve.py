@@ -12,7 +12,7 @@ import json
 from dataclasses import fields
 from pathlib import Path
 
-from sunshade.app.config import SETTING_HELP, Settings, load_config, merge_settings
+from sunshade.app.config import SETTING_HELP, Settings, load_config, merge_settings, setting_flag
 from sunshade.app.plan import make_plan, requested_from_args
 from sunshade.app.result import solution_to_dict
 from sunshade.app.solve import solve
@@ -37,9 +37,11 @@ _FLAG_TYPES = {f.name: f.type for f in fields(Settings)}
 def add_solve_options(parser: argparse.ArgumentParser) -> None:
     """The options of ``solve``, shared by ``batch``: every default is None so
     that only the flags actually given override the config file."""
+    # Each dest is the Settings field (its name carries the unit); the flag keeps the
+    # name users know (setting_flag: sun_zenith_deg -> --sun-zenith).
     g = parser.add_argument_group("model")
-    for name in ("sun_sky_ratio", "sun_sky_ratio_sigma", "sun_zenith", "sky_view_factor"):
-        g.add_argument("--" + name.replace("_", "-"), dest=name, type=float, default=None,
+    for name in ("sun_sky_ratio", "sun_sky_ratio_sigma", "sun_zenith_deg", "sky_view_factor"):
+        g.add_argument(setting_flag(name), dest=name, type=float, default=None,
                        metavar="X", help=SETTING_HELP[name])
     g = parser.add_argument_group("regions")
     g.add_argument("--lit-roi", dest="lit_roi", default=None, metavar="X,Y,W,H", help=SETTING_HELP["lit_roi"])
@@ -51,14 +53,15 @@ def add_solve_options(parser: argparse.ArgumentParser) -> None:
                    metavar="F", help=SETTING_HELP["max_clipped_fraction"])
     g = parser.add_argument_group("exposure (override or supply the metadata)")
     for prefix in ("", "lit_", "shadow_"):
-        for name, mv in (("exposure_time", "S"), ("f_number", "N"), ("iso", "ISO")):
+        for name, mv, what in (("exposure_time_s", "S", "exposure time"), ("f_number", "N", "f number"),
+                               ("iso", "ISO", "iso")):
             key = prefix + name
-            g.add_argument("--" + key.replace("_", "-"), dest=key, type=float, default=None, metavar=mv,
-                           help=SETTING_HELP.get(key, f"{name.replace('_', ' ')} of the {prefix[:-1]} image"))
+            g.add_argument(setting_flag(key), dest=key, type=float, default=None, metavar=mv,
+                           help=SETTING_HELP.get(key, f"{what} of the {prefix[:-1]} image"))
     g = parser.add_argument_group("the real sky (docs/physics.md)")
-    for name, mv in (("sun_azimuth", "DEG"), ("surface_tilt", "DEG"), ("surface_azimuth", "DEG"),
-                     ("ground_albedo", "A"), ("sun_solid_angle", "SR")):
-        g.add_argument("--" + name.replace("_", "-"), dest=name, type=float, default=None, metavar=mv,
+    for name, mv in (("sun_azimuth_deg", "DEG"), ("surface_tilt_deg", "DEG"), ("surface_azimuth_deg", "DEG"),
+                     ("ground_albedo", "A"), ("sun_solid_angle_sr", "SR")):
+        g.add_argument(setting_flag(name), dest=name, type=float, default=None, metavar=mv,
                        help=SETTING_HELP[name])
     for name, mv in (("time", "ISO8601"), ("utc_offset", "OFFSET"), ("location", "LAT,LON[,ALT]"),
                      ("sky", "NAME"), ("tone_curve", "CURVE"), ("response", "FILE")):
@@ -71,10 +74,10 @@ def add_solve_options(parser: argparse.ArgumentParser) -> None:
     g = parser.add_argument_group("automatic regions (one photo without ROIs; docs/segmentation.md)")
     g.add_argument("--segment-scale", dest="segment_scale", type=int, default=None, metavar="N",
                    help=SETTING_HELP["segment_scale"])
-    g.add_argument("--penumbra-margin", dest="penumbra_margin", type=float, default=None, metavar="PX",
-                   help=SETTING_HELP["penumbra_margin"])
-    g.add_argument("--band-width", dest="band_width", type=float, default=None, metavar="PX",
-                   help=SETTING_HELP["band_width"])
+    g.add_argument("--penumbra-margin", dest="penumbra_margin_px", type=float, default=None, metavar="PX",
+                   help=SETTING_HELP["penumbra_margin_px"])
+    g.add_argument("--band-width", dest="band_width_px", type=float, default=None, metavar="PX",
+                   help=SETTING_HELP["band_width_px"])
     g.add_argument("--auto-regions", dest="auto_regions", action="store_const", const=True, default=None,
                    help=SETTING_HELP["auto_regions"])
     g = parser.add_argument_group("input and statistics")

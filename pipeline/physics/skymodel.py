@@ -133,13 +133,13 @@ def indicatrix(chi, c, d, e):
     return out[()] if out.ndim == 0 else out
 
 
-def _angular_distance(zenith, azimuth, sun_zenith, sun_azimuth):
-    cos_chi = (np.cos(zenith) * np.cos(sun_zenith)
-               + np.sin(zenith) * np.sin(sun_zenith) * np.cos(azimuth - sun_azimuth))
+def _angular_distance(zenith_rad, azimuth_rad, sun_zenith_rad, sun_azimuth_rad):
+    cos_chi = (np.cos(zenith_rad) * np.cos(sun_zenith_rad)
+               + np.sin(zenith_rad) * np.sin(sun_zenith_rad) * np.cos(azimuth_rad - sun_azimuth_rad))
     return np.arccos(np.clip(cos_chi, -1.0, 1.0))
 
 
-def cie_relative_luminance(zenith, azimuth, sun_zenith, sun_azimuth, sky_type):
+def cie_relative_luminance(zenith_rad, azimuth_rad, sun_zenith_rad, sun_azimuth_rad, sky_type):
     """Luminance of a CIE general sky relative to its zenith, :math:`L/L_z`.
 
     .. math:: \\frac{L(Z, \\alpha)}{L_z} = \\frac{f(\\chi)\\,\\varphi(Z)}
@@ -147,9 +147,9 @@ def cie_relative_luminance(zenith, azimuth, sun_zenith, sun_azimuth, sky_type):
 
     Parameters
     ----------
-    zenith, azimuth
+    zenith_rad, azimuth_rad
         Direction of the sky element [rad] (azimuth clockwise from north).
-    sun_zenith, sun_azimuth
+    sun_zenith_rad, sun_azimuth_rad
         Solar position [rad], zenith in [0, π/2].
     sky_type
         CIE standard general sky type, 1-15.
@@ -173,17 +173,17 @@ def cie_relative_luminance(zenith, azimuth, sun_zenith, sun_azimuth, sky_type):
     if sky_type not in CIE_SKY_PARAMETERS:
         raise ValueError(f"sky_type must be 1 ... 15, got {sky_type!r}")
     a, b, c, d, e = CIE_SKY_PARAMETERS[sky_type]
-    z = np.asarray(zenith, dtype=np.float64)
-    chi = _angular_distance(z, np.asarray(azimuth, dtype=np.float64), sun_zenith, sun_azimuth)
-    norm = indicatrix(sun_zenith, c, d, e) * gradation(0.0, a, b)
+    z = np.asarray(zenith_rad, dtype=np.float64)
+    chi = _angular_distance(z, np.asarray(azimuth_rad, dtype=np.float64), sun_zenith_rad, sun_azimuth_rad)
+    norm = indicatrix(sun_zenith_rad, c, d, e) * gradation(0.0, a, b)
     out = indicatrix(chi, c, d, e) * gradation(z, a, b) / norm
     return out[()] if np.ndim(out) == 0 else out
 
 
-def _integrate(func, *, normal, sun_zenith, sun_azimuth, rtol, weight="cosine"):
+def _integrate(func, *, normal, sun_zenith_rad, sun_azimuth_rad, rtol, weight="cosine"):
     # The indicatrix has a cusp (e^{d chi}) at the sun: break the cubature there.
-    breaks_z = (sun_zenith,) if 0.0 < sun_zenith < 0.5 * np.pi else ()
-    breaks_a = (sun_azimuth % (2 * np.pi),) if sun_zenith > 0 else ()
+    breaks_z = (sun_zenith_rad,) if 0.0 < sun_zenith_rad < 0.5 * np.pi else ()
+    breaks_a = (sun_azimuth_rad % (2 * np.pi),) if sun_zenith_rad > 0 else ()
     breaks_a = tuple(b for b in breaks_a if 0.0 < b < 2 * np.pi)
     return integrate_hemisphere(func, weight=weight, normal=normal, zenith_breaks=breaks_z,
                                 azimuth_breaks=breaks_a, rtol=rtol)
@@ -242,15 +242,15 @@ def sky_integrals(sky_type, sun_zenith_deg, sun_azimuth_deg, *, surface_tilt_deg
     def ell(t, p):
         return cie_relative_luminance(t, p, zs, az, sky_type)
 
-    mean = _integrate(ell, normal=None, sun_zenith=zs, sun_azimuth=az, rtol=rtol, weight="none")
-    hor = _integrate(ell, normal=None, sun_zenith=zs, sun_azimuth=az, rtol=rtol)
+    mean = _integrate(ell, normal=None, sun_zenith_rad=zs, sun_azimuth_rad=az, rtol=rtol, weight="none")
+    hor = _integrate(ell, normal=None, sun_zenith_rad=zs, sun_azimuth_rad=az, rtol=rtol)
     lbar = float(mean.value) / (2 * np.pi)
     errs = [mean.error / abs(mean.value), hor.error / abs(hor.value)]
     if surface_tilt_deg == 0.0:
         tilted = float(hor.value)
     else:
         til = _integrate(ell, normal=(math.radians(surface_tilt_deg), math.radians(surface_azimuth_deg)),
-                         sun_zenith=zs, sun_azimuth=az, rtol=rtol)
+                         sun_zenith_rad=zs, sun_azimuth_rad=az, rtol=rtol)
         tilted = float(til.value)
         errs.append(til.error / max(abs(til.value), 1e-300))
     return SkyIntegrals(lbar, float(hor.value) / lbar, tilted / lbar, float(max(errs)))

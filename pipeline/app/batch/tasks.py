@@ -19,7 +19,7 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Iterable
 
-from sunshade.app.config import Settings, validate_mapping
+from sunshade.app.config import Settings, setting_field, setting_key, validate_mapping
 from sunshade.errors import ConfigError, UsageError
 from sunshade.io.formats import DISPLAY_EXTENSIONS, LINEAR_EXTENSIONS, RAW_EXTENSIONS
 from sunshade.io.rows import file_key, key_string
@@ -178,8 +178,8 @@ def _scan_folder(folder: Path, *, recursive: bool, exts: frozenset[str]) -> list
 
 
 def _cell_value(name: str, text: str, *, where: str):
-    """A manifest cell (always text) as the type its Settings field needs."""
-    typ = str({f.name: f.type for f in fields(Settings)}[name])
+    """A manifest cell (always text) as the type its Settings field needs; ``name`` is the column."""
+    typ = str({f.name: f.type for f in fields(Settings)}[setting_field(name)])
     if name.endswith("_roi") or ("str" in typ and "float" not in typ):
         return text
     if typ.startswith("bool"):
@@ -245,9 +245,8 @@ def read_manifest(path, *, base: Settings) -> list[dict]:
                           "are lit,shadow[,lit_roi,shadow_roi,sun_zenith,...]", path=p)
     setting_cols = [c for c in columns if c not in _MANIFEST_SPECIAL and c]
     # Unknown columns are refused up front, with the closest valid name, through the config machinery.
-    known = {f.name for f in fields(Settings)}
     for c in setting_cols:
-        if c not in known:
+        if setting_field(c) is None:
             try:
                 validate_mapping({c: None}, source=str(p))
             except ConfigError as exc:
@@ -273,7 +272,7 @@ def read_manifest(path, *, base: Settings) -> list[dict]:
                 # A row's own value counts as given on the command line: it wins
                 # over what the photo's metadata would imply (e.g. the zenith from EXIF).
                 prov = dict(base.provenance)
-                prov.update({k: "flag" for k in overrides})
+                prov.update({name: "flag" for name in overrides})
                 row_settings = dataclasses.replace(row_settings, provenance=tuple(sorted(prov.items())))
             rows.append({
                 "lit": str(folder / row["lit"]) if not os.path.isabs(row["lit"]) else row["lit"],
@@ -283,7 +282,9 @@ def read_manifest(path, *, base: Settings) -> list[dict]:
                 if row.get("truth") else None,
                 "label": row.get("label") or None,
                 "settings": row_settings,
-                "overrides": {k: list(v) if isinstance(v, tuple) else v for k, v in overrides.items()},
+                # Keyed as the user knows the settings (and as resume keys have always been).
+                "overrides": {setting_key(name): list(v) if isinstance(v, tuple) else v
+                              for name, v in overrides.items()},
                 "row": lineno,
             })
     except csv.Error as exc:
