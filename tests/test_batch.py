@@ -155,12 +155,11 @@ def test_fifty_inputs_through_the_cli(folder50, tmp_path):
         # Automatic regions are segment.py's to get right (its own tests); here a single frame
         # must come out of the batch exactly as 'sunshade solve IMAGE' gives it.
         from sunshade.app.config import merge_settings
-        from sunshade.app.result import solution_to_dict
         from sunshade.app.solve import solve
 
         flags = merge_settings(flags={"sun_zenith": ZENITH, "bootstrap": 200})
         for r in singles:
-            direct = solution_to_dict(solve(r["input"], None, flags))
+            direct = solve(r["input"], None, flags).to_dict()
             for k in ("sun_solid_angle_sr", "sun_solid_angle_ci95_sr", "ratio_lit_shadow", "lit", "shadow"):
                 assert r[k] == direct[k], (r["input"], k)
     for name, kind in BROKEN.items():
@@ -184,15 +183,14 @@ def test_fifty_inputs_through_the_cli(folder50, tmp_path):
 
 def test_rows_equal_the_library_solve(folder50, tmp_path):
     from sunshade.app.config import merge_settings
-    from sunshade.app.result import solution_to_dict
     from sunshade.app.solve import solve
 
     out = tmp_path / "r.jsonl"
     pair = folder50 / "frame_005"
     assert cli(["batch", str(pair), "--out", str(out), "--jobs", "1", "-q", *COMMON]) == 0
     (row,) = read_rows(out)
-    direct = solution_to_dict(solve(pair / "lit.dng", pair / "shadow.dng",
-                                    merge_settings(flags={"sun_zenith": ZENITH, "bootstrap": 200})))
+    direct = solve(pair / "lit.dng", pair / "shadow.dng",
+                   merge_settings(flags={"sun_zenith": ZENITH, "bootstrap": 200})).to_dict()
     for k in ("sun_solid_angle_sr", "sun_solid_angle_ci95_sr", "ratio_lit_shadow", "sun_fraction", "lit", "shadow"):
         assert row[k] == direct[k]
 

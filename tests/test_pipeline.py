@@ -8,10 +8,9 @@ import json
 import numpy as np
 import pytest
 
-from sunshade import synthetic
-from sunshade import cli
+from sunshade import cli, synthetic
 from sunshade.app.config import Settings
-from sunshade.app.result import JSON_KEYS, solution_to_dict
+from sunshade.app.result import JSON_KEYS
 from sunshade.app.solve import solve
 
 SMALL = (128, 96)
@@ -208,7 +207,7 @@ def test_no_direct_sun_is_not_a_negative_angle(tmp_path):
     sol = solve(tmp_path / "shadow.dng", tmp_path / "lit.dng", Settings())  # swapped
     assert not sol.sun.direct_sun and sol.sun.sun_solid_angle_sr == 0.0
     assert any("no direct sun" in w for w in sol.warnings)
-    d = solution_to_dict(sol)
+    d = sol.to_dict()
     assert d["sun_solid_angle_sr"] == 0.0 and d["sun_fraction"] == 0.0
 
 

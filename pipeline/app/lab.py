@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 import re
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -96,10 +97,10 @@ class Exercise:
     seed_exercise: int
     title: str
     units: str
-    defaults: dict
-    closed_form: object
-    numerical: object
-    offset: object = None
+    defaults: dict[str, float]
+    closed_form: Callable[..., float]
+    numerical: Callable[[dict[str, float], str, LabSettings], IntegrationResult]
+    offset: Callable[[dict[str, float], float], float] | None = None
     note: str = ""
 
     def closed(self, params):
@@ -113,7 +114,7 @@ class LabRow:
     id: str
     seed_exercise: int
     title: str
-    params: dict
+    params: dict[str, float]
     closed_form: float
     numerical: float
     numerical_error: float

@@ -55,7 +55,7 @@ class RunModel:
         Messages for the result.
     """
 
-    position: object
+    position: sunpos.SunPosition
     geometry: Geometry | None
     sun_solid_angle_sr: float | None
     sun_solid_angle_source: str | None

@@ -8,10 +8,12 @@ from typing import Any
 
 from sunshade._version import __version__
 from sunshade.app.config import Settings
+from sunshade.app.sun import SunResult
 from sunshade.image.exposure import SETTING_NAMES, Exposure
+from sunshade.image.regions import RegionStats
 from sunshade.io.rows import json_safe
 
-__all__ = ["JSON_KEYS", "Solution", "solution_to_dict", "reconcile_exposures", "compare_with_truth"]
+__all__ = ["JSON_KEYS", "Solution", "reconcile_exposures", "compare_with_truth"]
 
 #: Keys every ``solve --json`` object has (checked by the schema test).
 JSON_KEYS = (
@@ -23,64 +25,86 @@ JSON_KEYS = (
 )
 
 
-def solution_to_dict(sol) -> dict[str, Any]:
-    """The JSON object of ``solve --json`` for a :class:`sunshade.app.result.Solution`."""
-    s = sol.sun
-    p = s.params
-    out: dict[str, Any] = {
-        "ratio_lit_shadow": s.ratio_lit_shadow,
-        "ratio_lit_shadow_ci95": list(s.ratio_lit_shadow_ci),
-        "sun_fraction": s.sun_fraction,
-        "sun_to_sky_irradiance": s.sun_to_sky_irradiance,
-        "sun_solid_angle_sr": s.sun_solid_angle_sr,
-        "sun_solid_angle_ci95_sr": list(s.sun_solid_angle_ci_sr),
-        "sun_solid_angle_ci95_rho_sr": (list(s.sun_solid_angle_ci_rho_sr)
-                                        if s.sun_solid_angle_ci_rho_sr else None),
-        "sun_solid_angle_ci95_total_sr": list(s.sun_solid_angle_ci_total_sr),
-        "sun_angular_diameter_deg": s.sun_angular_diameter_deg,
-        "sun_angular_diameter_ci95_deg": list(s.sun_angular_diameter_ci_deg),
-        "direct_sun": s.direct_sun,
-        "sun_resolved": s.resolved,
-        "interval_method": s.interval_method,
-        "confidence": p.confidence,
-        "sun_sky_luminance_ratio": p.sun_sky_ratio,
-        "sun_sky_luminance_ratio_sigma": p.sun_sky_ratio_sigma,
-        "sun_zenith_deg": p.zenith_deg,
-        "sky_view_factor": p.sky_view_factor,
-        "true_sun": {
-            "solid_angle_sr": s.true_sun_solid_angle_sr,
-            "angular_diameter_deg": s.true_sun_angular_diameter_deg,
-            "measured_over_true": s.sun_solid_angle_sr / s.true_sun_solid_angle_sr,
-            "implied_sun_sky_luminance_ratio": s.implied_sun_sky_ratio,
-        },
-        "lit": dict(sol.lit.as_dict(), kind=sol.kinds[0], colour_matrix=sol.matrix_sources[0]),
-        "shadow": dict(sol.shadow.as_dict(), kind=sol.kinds[1], colour_matrix=sol.matrix_sources[1]),
-        "warnings": list(sol.warnings),
-        "version": __version__,
-    }
-    if sol.truth is not None:
-        out["truth"] = sol.truth
-    out.update(sol.extra)
-    return json_safe(out)
-
-
 @dataclass
 class Solution:
-    """Everything ``solve`` measured and inferred."""
+    """Everything ``solve`` measured and inferred.
 
-    lit: Any
-    shadow: Any
-    sun: Any
+    Attributes
+    ----------
+    lit, shadow
+        The two regions' statistics (``mean_xyz`` exposure-normalised).
+    sun
+        The inference from their ratio.
+    kinds
+        ``"raw"``, ``"linear"`` or ``"display"`` of the lit and the shadow image.
+    matrix_sources
+        Where each image's colour matrix came from [text].
+    warnings
+        Messages for the user [text].
+    settings
+        The settings of the run.
+    truth
+        The comparison with a synthetic scene's ``truth.json``, or None.
+    extra
+        More JSON keys (the real sky, the segmentation ...).
+    extra_rows
+        (label, text) rows for the table.
+    artifacts
+        In-memory outputs for plots and mask files (never in the JSON), e.g.
+        the :class:`sunshade.image.segment.core.Segmentation` of automatic regions.
+    """
+
+    lit: RegionStats
+    shadow: RegionStats
+    sun: SunResult
     kinds: tuple[str, str]
     matrix_sources: tuple[str, str]
     warnings: list[str]
     settings: Settings
-    truth: dict | None = None
-    extra: dict = field(default_factory=dict)
-    extra_rows: list = field(default_factory=list)
-    #: In-memory outputs for plots and mask files (never in the JSON), e.g. the
-    #: :class:`sunshade.image.segment.core.Segmentation` of automatic regions.
-    artifacts: dict = field(default_factory=dict, repr=False)
+    truth: dict[str, Any] | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+    extra_rows: list[tuple[str, str]] = field(default_factory=list)
+    artifacts: dict[str, Any] = field(default_factory=dict, repr=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON object of ``solve --json``."""
+        s = self.sun
+        p = s.params
+        out: dict[str, Any] = {
+            "ratio_lit_shadow": s.ratio_lit_shadow,
+            "ratio_lit_shadow_ci95": list(s.ratio_lit_shadow_ci),
+            "sun_fraction": s.sun_fraction,
+            "sun_to_sky_irradiance": s.sun_to_sky_irradiance,
+            "sun_solid_angle_sr": s.sun_solid_angle_sr,
+            "sun_solid_angle_ci95_sr": list(s.sun_solid_angle_ci_sr),
+            "sun_solid_angle_ci95_rho_sr": (list(s.sun_solid_angle_ci_rho_sr)
+                                            if s.sun_solid_angle_ci_rho_sr else None),
+            "sun_solid_angle_ci95_total_sr": list(s.sun_solid_angle_ci_total_sr),
+            "sun_angular_diameter_deg": s.sun_angular_diameter_deg,
+            "sun_angular_diameter_ci95_deg": list(s.sun_angular_diameter_ci_deg),
+            "direct_sun": s.direct_sun,
+            "sun_resolved": s.resolved,
+            "interval_method": s.interval_method,
+            "confidence": p.confidence,
+            "sun_sky_luminance_ratio": p.sun_sky_ratio,
+            "sun_sky_luminance_ratio_sigma": p.sun_sky_ratio_sigma,
+            "sun_zenith_deg": p.zenith_deg,
+            "sky_view_factor": p.sky_view_factor,
+            "true_sun": {
+                "solid_angle_sr": s.true_sun_solid_angle_sr,
+                "angular_diameter_deg": s.true_sun_angular_diameter_deg,
+                "measured_over_true": s.sun_solid_angle_sr / s.true_sun_solid_angle_sr,
+                "implied_sun_sky_luminance_ratio": s.implied_sun_sky_ratio,
+            },
+            "lit": dict(self.lit.as_dict(), kind=self.kinds[0], colour_matrix=self.matrix_sources[0]),
+            "shadow": dict(self.shadow.as_dict(), kind=self.kinds[1], colour_matrix=self.matrix_sources[1]),
+            "warnings": list(self.warnings),
+            "version": __version__,
+        }
+        if self.truth is not None:
+            out["truth"] = self.truth
+        out.update(self.extra)
+        return json_safe(out)
 
 
 def reconcile_exposures(lit_exp, shadow_exp, lit_path, shadow_path, warnings):

@@ -84,7 +84,6 @@ __all__ = [
     "integrate_sun_and_sky",
     "measure_sky",
     "measure_panorama",
-    "measurement_to_dict",
 ]
 
 
@@ -104,7 +103,7 @@ class SkyMeasurement:
 
     Irradiances are on a horizontal plane unless named ``_normal``; ρ values
     are :math:`L_{sun}/L_{sky}` with three choices spelt out in
-    :func:`measurement_to_dict`.
+    :meth:`SkyMeasurement.to_dict`.
     """
 
     path: str | None
@@ -149,6 +148,77 @@ class SkyMeasurement:
     warnings: tuple[str, ...] = field(default=())
     sun_mask: np.ndarray | None = field(default=None, repr=False, compare=False)
     luminance: np.ndarray | None = field(default=None, repr=False, compare=False)
+
+    def to_dict(self) -> dict:
+        """The JSON object of ``sky --json``.
+
+        ``sun_sky_luminance_ratio`` is :math:`L_{sun}/\\bar L_{sky}` with
+        :math:`L_{sun}` = the sun pixels' normal irradiance / the true solar Ω
+        (6.79e-5 sr) and :math:`\\bar L_{sky}` the mean luminance of the upper
+        hemisphere without the sun; ``_apparent`` uses the sun region's own
+        solid angle (an upper bound on the sun's size at this resolution, so ρ is
+        a lower bound); ``_equivalent`` uses the uniform sky that gives the same
+        horizontal irradiance, :math:`E_{sky}/\\pi` — the ρ for which
+        ``solve``'s formula is exact on a horizontal surface with the
+        radiance-weighted sky view factor.
+        """
+        out = {
+            "path": self.path,
+            "projection": self.projection,
+            "width": self.shape[1],
+            "height": self.shape[0],
+            "colourspace": self.colourspace,
+            "up": self.up,
+            "rotate_deg": self.rotate_deg,
+            "azimuth_convention": ("clockwise seen from above, from the panorama's centre column "
+                                   "(fisheye: from the top of the frame) plus rotate_deg; a compass "
+                                   "bearing when rotate_deg is the centre column's bearing"),
+            "units": "the panorama's own: luminance in file units, irradiance in file units x sr "
+                     "(cd/m^2 and lx when calibrated)",
+            "threshold_over_sky_median": self.threshold,
+            "sky_median_luminance": self.sky_reference_luminance,
+            "sun_found": self.sun_found,
+            "sun_zenith_deg": self.sun_zenith_deg,
+            "sun_elevation_deg": None if self.sun_zenith_deg is None else 90.0 - self.sun_zenith_deg,
+            "sun_azimuth_deg": self.sun_azimuth_deg,
+            "sun_direction_enu": self.sun_direction_enu,
+            "sun_direction_file": self.sun_direction_file,
+            "sun_centroid_px": self.sun_centroid_px,
+            "sun_pixels": self.sun_pixels,
+            "sun_peak_luminance": self.sun_peak_luminance,
+            "sun_irradiance_horizontal": self.sun_irradiance_horizontal,
+            "sun_irradiance_normal": self.sun_irradiance_normal,
+            "sun_apparent_solid_angle_sr": self.sun_apparent_solid_angle_sr,
+            "sun_apparent_solid_angle_note": "upper bound on the sun's size, set by the pixel size and "
+                                             "the lens's spread, not the sun's 6.8e-5 sr",
+            "sun_region_radius_deg": self.sun_region_radius_deg,
+            "sky_irradiance_horizontal": self.sky_irradiance_horizontal,
+            "total_irradiance_horizontal": self.total_irradiance_horizontal,
+            "energy_budget_residual": self.energy_budget_residual,
+            "sun_fraction": self.sun_fraction,
+            "sky_mean_luminance": self.sky_mean_luminance,
+            "sky_equivalent_luminance": self.sky_equivalent_luminance,
+            # 1 for a uniform sky; how far the seed's E_sky = pi L_sky is off for this one.
+            "sky_uniformity": (self.sky_equivalent_luminance / self.sky_mean_luminance
+                               if self.sky_mean_luminance else None),
+            "sky_solid_angle_sr": self.sky_solid_angle_sr,
+            "true_sun_solid_angle_sr": self.true_sun_solid_angle_sr,
+            "sun_luminance": self.sun_luminance,
+            "sun_luminance_apparent": self.sun_luminance_apparent,
+            "sun_sky_luminance_ratio": self.sun_sky_luminance_ratio,
+            "sun_sky_luminance_ratio_apparent": self.sun_sky_luminance_ratio_apparent,
+            "sun_sky_luminance_ratio_equivalent": self.sun_sky_luminance_ratio_equivalent,
+            "sun_clipped": self.sun_clipped,
+            "clip_reasons": list(self.clip_reasons),
+            "measured_illuminance_lux": self.measured_illuminance,
+            "sun_fill_factor": self.sun_fill_factor,
+            "hemisphere_coverage": self.hemisphere_coverage,
+            "warnings": list(self.warnings),
+            "version": __version__,
+        }
+        if self.projection != "latlong":
+            out["fov_deg"] = self.fov_deg
+        return json_safe(out)
 
 
 def _weighted_median(values, weights):
@@ -632,7 +702,7 @@ class SunSkyIntegrals:
         Normal irradiance over the true Ω and over the region's Ω [panorama units], or None.
     rho, rho_apparent, rho_equivalent
         :math:`L_{sun}/\\bar L_{sky}`, with the apparent disc, and over
-        :math:`E_{sky}/\\pi` [1] (see :func:`measurement_to_dict`), or None.
+        :math:`E_{sky}/\\pi` [1] (see :meth:`SkyMeasurement.to_dict`), or None.
     sun_fraction
         :math:`E_{sun}/E_{total}` on a horizontal plane [1].
     energy_budget_residual
@@ -862,75 +932,3 @@ def measure_panorama(path, *, projection: str = "latlong", fov_deg: float = 180.
     if return_rgb:
         return meas, img.rgb, img.camera_to_xyz
     return meas
-
-
-def measurement_to_dict(m: SkyMeasurement) -> dict:
-    """The JSON object of ``sky --json``.
-
-    ``sun_sky_luminance_ratio`` is :math:`L_{sun}/\\bar L_{sky}` with
-    :math:`L_{sun}` = the sun pixels' normal irradiance / the true solar Ω
-    (6.79e-5 sr) and :math:`\\bar L_{sky}` the mean luminance of the upper
-    hemisphere without the sun; ``_apparent`` uses the sun region's own
-    solid angle (an upper bound on the sun's size at this resolution, so ρ is
-    a lower bound); ``_equivalent`` uses the uniform sky that gives the same
-    horizontal irradiance, :math:`E_{sky}/\\pi` — the ρ for which
-    ``solve``'s formula is exact on a horizontal surface with the
-    radiance-weighted sky view factor.
-    """
-    out = {
-        "path": m.path,
-        "projection": m.projection,
-        "width": m.shape[1],
-        "height": m.shape[0],
-        "colourspace": m.colourspace,
-        "up": m.up,
-        "rotate_deg": m.rotate_deg,
-        "azimuth_convention": ("clockwise seen from above, from the panorama's centre column "
-                               "(fisheye: from the top of the frame) plus rotate_deg; a compass "
-                               "bearing when rotate_deg is the centre column's bearing"),
-        "units": "the panorama's own: luminance in file units, irradiance in file units x sr "
-                 "(cd/m^2 and lx when calibrated)",
-        "threshold_over_sky_median": m.threshold,
-        "sky_median_luminance": m.sky_reference_luminance,
-        "sun_found": m.sun_found,
-        "sun_zenith_deg": m.sun_zenith_deg,
-        "sun_elevation_deg": None if m.sun_zenith_deg is None else 90.0 - m.sun_zenith_deg,
-        "sun_azimuth_deg": m.sun_azimuth_deg,
-        "sun_direction_enu": m.sun_direction_enu,
-        "sun_direction_file": m.sun_direction_file,
-        "sun_centroid_px": m.sun_centroid_px,
-        "sun_pixels": m.sun_pixels,
-        "sun_peak_luminance": m.sun_peak_luminance,
-        "sun_irradiance_horizontal": m.sun_irradiance_horizontal,
-        "sun_irradiance_normal": m.sun_irradiance_normal,
-        "sun_apparent_solid_angle_sr": m.sun_apparent_solid_angle_sr,
-        "sun_apparent_solid_angle_note": "upper bound on the sun's size, set by the pixel size and "
-                                         "the lens's spread, not the sun's 6.8e-5 sr",
-        "sun_region_radius_deg": m.sun_region_radius_deg,
-        "sky_irradiance_horizontal": m.sky_irradiance_horizontal,
-        "total_irradiance_horizontal": m.total_irradiance_horizontal,
-        "energy_budget_residual": m.energy_budget_residual,
-        "sun_fraction": m.sun_fraction,
-        "sky_mean_luminance": m.sky_mean_luminance,
-        "sky_equivalent_luminance": m.sky_equivalent_luminance,
-        # 1 for a uniform sky; how far the seed's E_sky = pi L_sky is off for this one.
-        "sky_uniformity": (m.sky_equivalent_luminance / m.sky_mean_luminance
-                           if m.sky_mean_luminance else None),
-        "sky_solid_angle_sr": m.sky_solid_angle_sr,
-        "true_sun_solid_angle_sr": m.true_sun_solid_angle_sr,
-        "sun_luminance": m.sun_luminance,
-        "sun_luminance_apparent": m.sun_luminance_apparent,
-        "sun_sky_luminance_ratio": m.sun_sky_luminance_ratio,
-        "sun_sky_luminance_ratio_apparent": m.sun_sky_luminance_ratio_apparent,
-        "sun_sky_luminance_ratio_equivalent": m.sun_sky_luminance_ratio_equivalent,
-        "sun_clipped": m.sun_clipped,
-        "clip_reasons": list(m.clip_reasons),
-        "measured_illuminance_lux": m.measured_illuminance,
-        "sun_fill_factor": m.sun_fill_factor,
-        "hemisphere_coverage": m.hemisphere_coverage,
-        "warnings": list(m.warnings),
-        "version": __version__,
-    }
-    if m.projection != "latlong":
-        out["fov_deg"] = m.fov_deg
-    return json_safe(out)

@@ -21,6 +21,7 @@ from sunshade.errors import PhysicsError
 from sunshade.image.resample import bootstrap_means
 from sunshade.physics import radiometry
 from sunshade.physics.skymodel import (
+    Geometry,
     sun_sky_luminance_ratio_general,
     sun_solid_angle_general,
 )
@@ -74,7 +75,7 @@ class SunParams:
     bootstrap: int = 2000
     confidence: float = 0.95
     seed: int = 0
-    geometry: object = None
+    geometry: Geometry | None = None
     sun_solid_angle_sr: float | None = None
 
 

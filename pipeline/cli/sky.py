@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from sunshade.app.sky import measure_panorama, measurement_to_dict
+from sunshade.app.sky import measure_panorama
 from sunshade.cli import COMMANDS
 from sunshade.errors import UsageError
 from sunshade.io.rows import dumps
@@ -70,5 +70,5 @@ def run(args: argparse.Namespace) -> int:
         max_megapixels=args.max_megapixels, keep_arrays=bool(args.plot), return_rgb=True)
     if args.plot:
         plot_measurement(meas, rgb, args.plot, camera_to_xyz=m)
-    print(dumps(measurement_to_dict(meas)) if args.json else format_measurement(meas))
+    print(dumps(meas.to_dict()) if args.json else format_measurement(meas))
     return 0

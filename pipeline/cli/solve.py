@@ -14,7 +14,6 @@ from pathlib import Path
 
 from sunshade.app.config import SETTING_HELP, Settings, load_config, merge_settings, setting_flag
 from sunshade.app.plan import make_plan, requested_from_args
-from sunshade.app.result import solution_to_dict
 from sunshade.app.solve import solve
 from sunshade.cli import COMMANDS
 from sunshade.errors import EXIT_PHYSICS, UsageError
@@ -150,7 +149,7 @@ def run(args: argparse.Namespace) -> int:
         plot_solution(sol, args.plot)
     if getattr(args, "save_masks", None):
         save_masks(sol, args.save_masks)
-    print(dumps(solution_to_dict(sol)) if args.json else format_table(sol))
+    print(dumps(sol.to_dict()) if args.json else format_table(sol))
     if getattr(args, "timing", False):
         import sys
 

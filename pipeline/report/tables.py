@@ -10,7 +10,6 @@ import sys
 
 from sunshade._version import __version__
 from sunshade.app.plan import Plan
-from sunshade.app.result import solution_to_dict
 from sunshade.app.sky import SkyMeasurement
 from sunshade.report.format import g
 
@@ -25,7 +24,7 @@ __all__ = [
 
 def format_table(sol) -> str:
     """The human-readable result: a short aligned table, then the warnings."""
-    d = solution_to_dict(sol)
+    d = sol.to_dict()
     s = sol.sun
     rows: list[tuple[str, str]] = []
 

@@ -14,7 +14,6 @@ from typing import Any
 
 from sunshade.app import sunpos
 from sunshade.app.batch.tasks import Task, error_row
-from sunshade.app.result import solution_to_dict
 from sunshade.app.solve import solve
 from sunshade.concurrency import LIBRARY_THREAD_VARS, limit_threads
 from sunshade.errors import (
@@ -120,7 +119,7 @@ def run_task(task: Task) -> dict:
             sol = solve(lit_path, shadow_path, task.settings, truth=truth, parallel_decode=False)
         finally:
             limit_threads(before)
-        result = solution_to_dict(sol)
+        result = sol.to_dict()
         if not result.get("direct_sun", True) and not task.allow_no_sun:
             k = result.get("ratio_lit_shadow")
             return error_row(
