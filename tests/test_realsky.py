@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from sunshade.app.config import load_config, merge_settings
-from sunshade.app.realsky import prepare_run
+from sunshade.app.realsky import RunRequest, prepare_run
 from sunshade.app.sunpos import parse_location, parse_time, parse_utc_offset, resolve_sun_position
 from sunshade.errors import MetadataError, PhysicsError, UsageError
 from sunshade.io.response import parse_tone_curve
@@ -103,7 +103,7 @@ _AFTERNOON = "2024-06-21T15:30:00+02:00"
 
 def _pos(flags=None, config=None, metadata=None):
     st = merge_settings(config=config, flags=flags)
-    return resolve_sun_position(st, metadata, provenance=dict(st.provenance))
+    return resolve_sun_position(RunRequest.from_settings(st).sun, metadata)
 
 
 def test_position_sources_and_their_precedence():
@@ -371,10 +371,10 @@ def test_cie_sky_scene_from_time_and_place(tmp_path):
 
 def test_true_sun_without_a_date_is_the_annual_mean():
     st = merge_settings(flags={"sun_zenith": 30.0, "true_sun": True})
-    m = prepare_run(st, {})
+    m = prepare_run(RunRequest.from_settings(st), {})
     assert m.sun_solid_angle_source == "true sun, annual mean (1 AU)"
     assert m.sun_solid_angle_sr == float(radiometry.true_sun_solid_angle(1.0))
-    assert prepare_run(merge_settings(flags={"sun_zenith": 30.0}), {}).sun_params() == {
+    assert prepare_run(RunRequest.from_settings(merge_settings(flags={"sun_zenith": 30.0})), {}).sun_params() == {
         "zenith_deg": 30.0}  # the seed's world: no geometry, no inverse mode
 
 
@@ -483,7 +483,7 @@ def test_shipped_configs_load(name):
     st = merge_settings(config=cfg)
     assert dict(st.provenance)  # every key came from the file
     if "time" in cfg:
-        pos = resolve_sun_position(st, None, provenance=dict(st.provenance))
+        pos = resolve_sun_position(RunRequest.from_settings(st).sun, None)
         assert pos.source == "config" and 0 < pos.zenith_deg < 90
         if st.surface_tilt_deg:
             g = diffuse_factors(pos.zenith_deg, pos.azimuth_deg, sky=st.sky,

@@ -45,14 +45,15 @@ References
 from __future__ import annotations
 
 import math
-from dataclasses import replace
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from sunshade.app.config import Settings
 from sunshade.app.plan import recommended_segment_scale
-from sunshade.app.realsky import prepare_run, report_run
+from sunshade.app.realsky import RunModel, RunRequest, prepare_run, report_run
 from sunshade.app.result import Solution, compare_with_truth, reconcile_exposures
 from sunshade.app.sun import SunParams, infer
 from sunshade.concurrency import TWO_THREAD_MIN_CELLS, background, threads
@@ -74,29 +75,81 @@ from sunshade.io.decode import read_image
 from sunshade.io.response import parse_tone_curve
 
 __all__ = [
+    "AutoRequest",
     "measure_auto",
     "solve_auto",
     "solve_auto_pair",
 ]
 
 
-def _segment_options(st, image) -> dict:
-    scale = getattr(st, "segment_scale", None)
+@dataclass(frozen=True)
+class AutoRequest:
+    """What the automatic regions use of the settings, built once by :func:`solve_auto` or
+    :func:`solve_auto_pair`.
+
+    Attributes
+    ----------
+    segment_scale
+        Side of a segmentation cell [samples], or None for the frame's recommended one.
+    penumbra_margin_px
+        Margin from the shadow edge [px], or None to measure it.
+    band_width_px
+        Depth of the paired bands beyond the margin [px].
+    clip_threshold
+        Fraction of the white level above which a raw value is clipped [1].
+    max_clipped_fraction
+        Largest clipped fraction of a region or a pair's band [1].
+    max_megapixels
+        Refuse larger frames [MP].
+    colourspace
+        RGB colourspace of RGB input [text].
+    tone_curve, response
+        Decoding of display-referred input [text] and its response file [path], or None.
+    lit_exposure, shadow_exposure
+        Exposure overrides of each image [s, 1, 1] (:meth:`Settings.exposure_overrides`).
+    params
+        The inference's parameters before the real sky sets the zenith and geometry.
+    run
+        The real sky around the run.
+    """
+
+    segment_scale: int | None
+    penumbra_margin_px: float | None
+    band_width_px: float | None
+    clip_threshold: float
+    max_clipped_fraction: float
+    max_megapixels: float
+    colourspace: str
+    tone_curve: str | None
+    response: str | None
+    lit_exposure: Mapping[str, float]
+    shadow_exposure: Mapping[str, float]
+    params: SunParams
+    run: RunRequest
+
+    @classmethod
+    def from_settings(cls, settings: Settings) -> AutoRequest:
+        st = settings
+        return cls(st.segment_scale, st.penumbra_margin_px, st.band_width_px, st.clip_threshold,
+                   st.max_clipped_fraction, st.max_megapixels, st.colourspace, st.tone_curve, st.response,
+                   st.exposure_overrides("lit"), st.exposure_overrides("shadow"),
+                   SunParams.from_settings(st), RunRequest.from_settings(st))
+
+
+def _segment_options(req: AutoRequest, image) -> dict:
+    scale = req.segment_scale
     if not scale:
         # The coarsest grid that keeps the benchmark's error bound (docs/performance.md).
-
         scale = recommended_segment_scale(image.width, image.height, image.unit)
     if int(scale) >= 1:  # below 1 the settings' range check has already refused it
         try:
             check_grid(image.width, image.height, image.unit, int(scale))
         except ValueError as exc:
             raise UsageError(f"{exc}; choose a smaller --segment-scale") from None
-    opts = {"scale": int(scale),
-            "penumbra_margin_px": getattr(st, "penumbra_margin_px", None),
-            "clip_threshold": st.clip_threshold, "max_clipped_fraction": st.max_clipped_fraction}
-    band = getattr(st, "band_width_px", None)
-    if band is not None:
-        opts["band_px"] = band
+    opts = {"scale": int(scale), "penumbra_margin_px": req.penumbra_margin_px,
+            "clip_threshold": req.clip_threshold, "max_clipped_fraction": req.max_clipped_fraction}
+    if req.band_width_px is not None:
+        opts["band_px"] = req.band_width_px
     return opts
 
 
@@ -126,50 +179,43 @@ def _region_from_pairs(stats, lmean_rgb, camera_to_xyz):
                    mean_xyz=tuple(float(v) for v in (m @ lmean_rgb) * scale))
 
 
-def _read(path, st, *, preload=()):
+def _read(path, req: AutoRequest, *, preload=()):
     """Decode as :func:`sunshade.app.solve.solve` does (tone curve of display input included)."""
     opts = {"preload": preload}
-    if getattr(st, "tone_curve", None) is not None or getattr(st, "response", None) is not None:
-        opts["tone_curve"] = parse_tone_curve(st.tone_curve, response=st.response)
-    return read_image(path, max_megapixels=st.max_megapixels, colourspace=st.colourspace, **opts)
+    if req.tone_curve is not None or req.response is not None:
+        opts["tone_curve"] = parse_tone_curve(req.tone_curve, response=req.response)
+    return read_image(path, max_megapixels=req.max_megapixels, colourspace=req.colourspace, **opts)
 
 
-def _sun_model(st, image):
-    """SunParams and the real-sky run model (sun position from EXIF, tilt ...) when available."""
-    base = dict(sun_sky_ratio=st.sun_sky_ratio, sun_sky_ratio_sigma=st.sun_sky_ratio_sigma,
-                sky_view_factor=st.sky_view_factor, bootstrap=st.bootstrap,
-                confidence=st.confidence, seed=st.seed)
-    try:
-        pass
-    except ImportError:
-        return SunParams(zenith_deg=st.sun_zenith_deg, **base), None
-    model = prepare_run(st, getattr(image, "metadata", None), path=image.path)
-    return SunParams(**base, **model.sun_params()), model
+def _sun_model(req: AutoRequest, image) -> tuple[SunParams, RunModel]:
+    """SunParams and the real-sky run model (sun position from EXIF, tilt ...)."""
+    model = prepare_run(req.run, getattr(image, "metadata", None), path=image.path)
+    return replace(req.params, **model.sun_params()), model
 
 
-def _report_model(sol, st, model) -> None:
+def _report_model(sol, run: RunRequest, model: RunModel | None) -> None:
     if model is None:
         return
 
-    extra, rows, notes = report_run(st, model, sol.sun, sol.lit, sol.shadow)
+    extra, rows, notes = report_run(run, model, sol.sun, sol.lit, sol.shadow)
     sol.extra.update(extra)
     sol.extra_rows.extend(rows)
     sol.warnings.extend(notes)
 
 
-def measure_auto(image, settings, *, exposure=None, params=None):
+def measure_auto(image, request: AutoRequest, *, exposure=None, params=None):
     """Segment one decoded image and infer the sun from its paired bands.
 
     Parameters
     ----------
     image
         A :class:`sunshade.io.decode.Image`.
-    settings
-        :class:`sunshade.app.config.Settings`.
+    request
+        The segmentation options and the run's parameters (:meth:`AutoRequest.from_settings`).
     exposure
         Exposure to normalise with (default: the image's own; it cancels in k).
     params
-        :class:`sunshade.app.sun.SunParams`; default from ``settings``.
+        :class:`sunshade.app.sun.SunParams`; default from ``request`` and the image's real sky.
 
     Returns
     -------
@@ -184,15 +230,15 @@ def measure_auto(image, settings, *, exposure=None, params=None):
         (see :func:`ratio_replicates`), and ``global_means_ratio``: k from the
         plain means of each whole class beyond the margins, for comparison.
     """
-    st = settings
+    req = request
     warns: list[str] = []
-    seg, smp = _segment(image, _segment_options(st, image))
+    seg, smp = _segment(image, _segment_options(req, image))
 
     gradient = albedo_trend(seg, smp, image.camera_to_xyz)
     # The lit area's texture covariance needs only the segmentation and the
     # gradient: for a large grid it is computed on a second thread while the
     # pairs, the regions and the bootstrap are computed on this one.
-    n_boot = params.bootstrap if params is not None else st.bootstrap
+    n_boot = params.bootstrap if params is not None else req.params.bootstrap
     job = (background(lambda: texture_covariance(seg, smp, image.camera_to_xyz, gradient))
            if seg.tile.size >= TWO_THREAD_MIN_CELLS and threads() >= 2 and n_boot > 0 else None)
     try:
@@ -200,14 +246,14 @@ def measure_auto(image, settings, *, exposure=None, params=None):
         if pairs.n < 2:
             raise RegionError(f"found a shadow but only {pairs.n} usable edge pair(s) after rejection; "
                               "give ROIs or a larger shadow", path=image.path)
-        return _measure_pairs(image, st, seg, smp, pairs, warns, exposure, params,
+        return _measure_pairs(image, req, seg, smp, pairs, warns, exposure, params,
                               None if job is None else job.result)
     finally:
         if job is not None:
             job.wait()  # never leave it running past a failure (it would take a core)
 
 
-def _measure_pairs(image, st, seg, smp, pairs, warns, exposure, params, covariance):
+def _measure_pairs(image, req: AutoRequest, seg, smp, pairs, warns, exposure, params, covariance):
     """The rest of :func:`measure_auto`: regions, bootstrap and the sun, from the pairs."""
     name = Path(seg.path).name
     if pairs.n < 20:
@@ -226,9 +272,9 @@ def _measure_pairs(image, st, seg, smp, pairs, warns, exposure, params, covarian
                      "the edges found are not all the same surface in sun and shade; check --plot")
     # measure_samples() sees the band cells with their clipped ones, so its counts
     # and its clipped-fraction rule are those of every other region.
-    common = dict(exposure=exposure, max_clipped_fraction=st.max_clipped_fraction)
+    common = dict(exposure=exposure, max_clipped_fraction=req.max_clipped_fraction)
     if params is None:
-        params = _sun_model(st, image)[0]
+        params = _sun_model(req, image)[0]
     rng = np.random.default_rng([params.seed, 4])
 
     lit0 = measure_samples(image, smp, name="lit", mask=seg.lit_band, where="lit bands", **common)
@@ -341,14 +387,15 @@ def solve_auto(path, settings=None, *, truth: dict | None = None):
         No shadow or no lit area large enough, or nothing left to measure.
     """
     st = settings or Settings()
+    req = AutoRequest.from_settings(st)
     # Imported while LibRaw unpacks the file.
-    img = _read(path, st, preload=("numpy.random", "numpy.fft", "statistics", "sunshade.image.ndi",
+    img = _read(path, req, preload=("numpy.random", "numpy.fft", "statistics", "sunshade.image.ndi",
                                    "sunshade.app.sun", "sunshade.physics.skymodel"))
     warns = list(img.warnings)
     # Before any pixels are measured: a sun below the horizon fails fast.
-    params, model = _sun_model(st, img)
-    exp = apply_overrides(img.exposure, st.exposure_overrides("lit"))
-    lit, shadow, sun, seg, pairs, w2, boot_info = measure_auto(img, st, exposure=exp, params=params)
+    params, model = _sun_model(req, img)
+    exp = apply_overrides(img.exposure, req.lit_exposure)
+    lit, shadow, sun, seg, pairs, w2, boot_info = measure_auto(img, req, exposure=exp, params=params)
     warns.extend(w2)
     global_k = boot_info.pop("global_means_ratio")
     kind, src = img.kind, img.matrix_source
@@ -364,7 +411,7 @@ def solve_auto(path, settings=None, *, truth: dict | None = None):
                        "interval_" + key: value for key, value in boot_info.items()})},
                    extra_rows=rows)
     _set_artifacts(sol, {"segmentation": seg})
-    _report_model(sol, st, model)
+    _report_model(sol, req.run, model)
     if truth is not None:
         sol.truth = compare_with_truth(sol, truth)
     return sol
@@ -377,21 +424,21 @@ def _set_artifacts(sol, value: dict) -> None:
         sol.artifacts = dict(value)
 
 
-def _auto_region_mask(image, which: str, st):
+def _auto_region_mask(image, which: str, req: AutoRequest):
     """The measurable part of one image of a pair: the requested class if a shadow is
     found, otherwise every usable sample away from the border and hot spots.
 
     Returns the mask, the :class:`Segmentation` (or None), how the region was
     chosen, and the samples (or cells) the mask is on.
     """
-    opts = _segment_options(st, image)
+    opts = _segment_options(req, image)
     try:
         seg, smp = segment(image, **opts)
         mask = seg.lit_far if which == "lit" else seg.shadow_far
         return mask, seg, f"{which} class of a detected shadow edge", smp
     except RegionError:
         pass
-    s = cell_samples(image, opts["scale"], clip_threshold=st.clip_threshold)
+    s = cell_samples(image, opts["scale"], clip_threshold=req.clip_threshold)
     h, w = s.shape
     u = s.unit
     border_px = frame_border_px(image.width, image.height)
@@ -420,22 +467,23 @@ def solve_auto_pair(lit_path, shadow_path, settings=None, *, truth: dict | None 
     sunshade.app.result.Solution
     """
     st = settings or Settings()
+    req = AutoRequest.from_settings(st)
     warns: list[str] = []
-    common = dict(max_clipped_fraction=st.max_clipped_fraction)
-    img = _read(lit_path, st)
+    common = dict(max_clipped_fraction=req.max_clipped_fraction)
+    img = _read(lit_path, req)
     warns.extend(img.warnings)
-    params, model = _sun_model(st, img)
-    lit_exp = apply_overrides(img.exposure, st.exposure_overrides("lit"))
-    mask, seg_l, how_l, smp = _auto_region_mask(img, "lit", st)
+    params, model = _sun_model(req, img)
+    lit_exp = apply_overrides(img.exposure, req.lit_exposure)
+    mask, seg_l, how_l, smp = _auto_region_mask(img, "lit", req)
     lit_pre = measure_samples(img, smp, name="lit", mask=mask, exposure=lit_exp, where=how_l, **common)
     del smp
     kinds0, src0, lit_p = img.kind, img.matrix_source, img.path
     img.release()
-    img2 = _read(shadow_path, st)
+    img2 = _read(shadow_path, req)
     warns.extend(img2.warnings)
-    sh_exp = apply_overrides(img2.exposure, st.exposure_overrides("shadow"))
+    sh_exp = apply_overrides(img2.exposure, req.shadow_exposure)
     lit_exp2, sh_exp2 = reconcile_exposures(lit_exp, sh_exp, lit_p, img2.path, warns)
-    mask2, seg_s, how_s, smp2 = _auto_region_mask(img2, "shadow", st)
+    mask2, seg_s, how_s, smp2 = _auto_region_mask(img2, "shadow", req)
     shadow = measure_samples(img2, smp2, name="shadow", mask=mask2, exposure=sh_exp2, where=how_s, **common)
     del smp2
     kinds1, src1 = img2.kind, img2.matrix_source
@@ -454,7 +502,7 @@ def solve_auto_pair(lit_path, shadow_path, settings=None, *, truth: dict | None 
                    extra={"auto_regions": {"lit": how_l, "shadow": how_s}},
                    extra_rows=[("auto regions", f"lit image: {how_l}; shadow image: {how_s}")])
     _set_artifacts(sol, {"pair_masks": (mask, mask2), "pair_segmentations": (seg_l, seg_s)})
-    _report_model(sol, st, model)
+    _report_model(sol, req.run, model)
     if truth is not None:
         sol.truth = compare_with_truth(sol, truth)
     return sol

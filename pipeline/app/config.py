@@ -87,7 +87,8 @@ class Settings:
     response: str | None = None
     #: (field, "config" | "flag") for every setting that was given, so that
     #: e.g. a --sun-zenith flag can win over the photo's EXIF time and place.
-    provenance: tuple[tuple[str, str], ...] = field(default=(), compare=False, repr=False, metadata={"internal": True})
+    provenance: tuple[tuple[str, str], ...] = field(default=(), compare=False, repr=False,
+                                                    metadata={"internal": True})
 
     def exposure_overrides(self, which: str) -> dict[str, float]:
         """The exposure values the flags and config give one image.

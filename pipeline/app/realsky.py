@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from datetime import datetime
 
 from sunshade.app import sunpos
+from sunshade.app.config import Settings
 from sunshade.errors import PhysicsError, UsageError
 from sunshade.physics import colours, radiometry, solar
 from sunshade.physics.catalog import parse_sky
@@ -30,11 +31,61 @@ from sunshade.physics.skymodel import (
 )
 
 __all__ = [
+    "RunRequest",
     "RunModel",
     "prepare_run",
     "DISPLAY_BIAS_NOTE",
     "report_run",
 ]
+
+
+@dataclass(frozen=True)
+class RunRequest:
+    """The settings of the real sky around one solve, built once by the entry point.
+
+    Attributes
+    ----------
+    sun
+        Where the run says the sun is (:class:`sunshade.app.sunpos.SunRequest`).
+    sky
+        Sky model name [text] (``uniform``, ``cie-N`` or an alias).
+    surface_tilt_deg, surface_azimuth_deg
+        The measured surface's tilt from horizontal and the azimuth it faces [°].
+    sky_view_factor
+        V of the shadowed point [1].
+    ground_albedo
+        Albedo of the ground a tilted surface sees [1].
+    sun_solid_angle_sr
+        Inverse mode's Ω [sr], or None.
+    true_sun
+        Inverse mode with the true sun's Ω for the date [bool].
+    colour
+        Report the colours of the light [bool].
+    tone_curve, response
+        Decoding of display-referred input [text], and the response file [path].
+    """
+
+    sun: sunpos.SunRequest = sunpos.SunRequest()
+    sky: str = "uniform"
+    surface_tilt_deg: float = 0.0
+    surface_azimuth_deg: float = 180.0
+    sky_view_factor: float = 1.0
+    ground_albedo: float = 0.2
+    sun_solid_angle_sr: float | None = None
+    true_sun: bool = False
+    colour: bool = False
+    tone_curve: str | None = None
+    response: str | None = None
+
+    @classmethod
+    def from_settings(cls, settings: Settings) -> RunRequest:
+        """The request of a run's settings (the sun's position with where each value came from)."""
+        st = settings
+        sun = sunpos.SunRequest(st.sun_zenith_deg, st.sun_azimuth_deg, st.time, st.utc_offset, st.location,
+                                tuple(st.provenance))
+        return cls(sun, st.sky, st.surface_tilt_deg, st.surface_azimuth_deg, st.sky_view_factor,
+                   st.ground_albedo, st.sun_solid_angle_sr, st.true_sun, st.colour, st.tone_curve,
+                   st.response)
 
 
 @dataclass(frozen=True)
@@ -75,60 +126,74 @@ _NEEDS_AZIMUTH = ("a tilted surface or a CIE sky needs the sun's azimuth: give -
                   "--sun-zenith, or --time and --location (or a photo with EXIF time and GPS)")
 
 
-def prepare_run(settings, metadata=None, *, path=None) -> RunModel:
-    """Sun position, geometry and inverse-mode Ω for a run's settings and the lit image's metadata.
+def prepare_run(request: RunRequest, metadata=None, *, path=None) -> RunModel:
+    """Sun position, geometry and inverse-mode Ω for a run and the lit image's metadata.
 
     pvlib is imported only when a position (or a date's Earth–Sun distance)
     has to be computed.
 
+    Parameters
+    ----------
+    request
+        The run's real-sky settings.
+    metadata
+        The lit image's metadata, or None.
+    path
+        The lit image, for messages.
+
     Raises
     ------
     PhysicsError, UsageError
-        As :func:`sunshade.app.sunpos.resolve_sun_position` and :func:`diffuse_factors`.
+        As :func:`sunshade.app.sunpos.resolve_sun_position` and :func:`diffuse_factors`;
+        a tilted surface or CIE sky without the sun's azimuth is a UsageError.
     """
+    r = request
     notes: list[str] = []
-    pos = sunpos.resolve_sun_position(settings, metadata, provenance=dict(settings.provenance), path=path)
-    seed_world = (settings.surface_tilt_deg == 0.0 and parse_sky(settings.sky) is None)
+    pos = sunpos.resolve_sun_position(r.sun, metadata, path=path)
+    seed_world = (r.surface_tilt_deg == 0.0 and parse_sky(r.sky) is None)
     geometry = None
     if not seed_world:
-        if pos.azimuth_deg is None and needs_sun_azimuth(pos.zenith_deg, settings.sky, settings.surface_tilt_deg):
+        if pos.azimuth_deg is None and needs_sun_azimuth(pos.zenith_deg, r.sky, r.surface_tilt_deg):
             raise UsageError(_NEEDS_AZIMUTH)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             try:
-                geometry = diffuse_factors(pos.zenith_deg, pos.azimuth_deg, sky=settings.sky,
-                                           surface_tilt_deg=settings.surface_tilt_deg,
-                                           surface_azimuth_deg=settings.surface_azimuth_deg,
-                                           sky_view_factor=settings.sky_view_factor,
-                                           ground_albedo=settings.ground_albedo)
+                geometry = diffuse_factors(pos.zenith_deg, pos.azimuth_deg, sky=r.sky,
+                                           surface_tilt_deg=r.surface_tilt_deg,
+                                           surface_azimuth_deg=r.surface_azimuth_deg,
+                                           sky_view_factor=r.sky_view_factor,
+                                           ground_albedo=r.ground_albedo)
             except SurfaceFacesAwayError as exc:
                 raise exc.with_hint("; check --surface-azimuth (clockwise from north)") from exc
         notes += [str(w.message) for w in caught]
     elif not pos.zenith_deg < 90.0:
         raise PhysicsError(f"the sun is below the horizon (zenith {pos.zenith_deg:.2f}°)")
-    omega = source = None
-    if settings.sun_solid_angle_sr is not None:
-        omega, source = float(settings.sun_solid_angle_sr), "flag"
-    elif settings.true_sun:
-        when = None
-        if pos.time is not None:
-            when = pos.time
-            d = pos.earth_sun_distance_au
-        else:
-            f_time, f_offset, _ = sunpos.time_place_from_metadata(metadata or {})
-            text = settings.time or f_time
-            if text is not None:
-                # The distance changes by < 1e-6 AU an hour: a missing zone does not matter here.
-                t = sunpos.parse_time(text, utc_offset=settings.utc_offset or f_offset or 0)
-                with sunpos.pvlib_required():
-                    d = solar.earth_sun_distance_au(t)
-                when = t.isoformat()
-        if when is None:
-            omega, source = float(radiometry.true_sun_solid_angle(1.0)), "true sun, annual mean (1 AU)"
-        else:
-            omega = float(radiometry.true_sun_solid_angle(d))
-            source = f"true sun on {when[:10]} ({d:.6f} AU)"
+    omega, source = _given_omega(r, pos, metadata)
     return RunModel(pos, geometry, omega, source, tuple(notes))
+
+
+def _given_omega(r: RunRequest, pos: sunpos.SunPosition, metadata) -> tuple[float | None, str | None]:
+    """The inverse mode's Ω [sr] and where it came from: the flag, the true sun on the date, or neither."""
+    if r.sun_solid_angle_sr is not None:
+        return float(r.sun_solid_angle_sr), "flag"
+    if not r.true_sun:
+        return None, None
+    when = None
+    if pos.time is not None:
+        when = pos.time
+        d = pos.earth_sun_distance_au
+    else:
+        f_time, f_offset, _ = sunpos.time_place_from_metadata(metadata or {})
+        text = r.sun.time or f_time
+        if text is not None:
+            # The distance changes by < 1e-6 AU an hour: a missing zone does not matter here.
+            t = sunpos.parse_time(text, utc_offset=r.sun.utc_offset or f_offset or 0)
+            with sunpos.pvlib_required():
+                d = solar.earth_sun_distance_au(t)
+            when = t.isoformat()
+    if when is None:
+        return float(radiometry.true_sun_solid_angle(1.0)), "true sun, annual mean (1 AU)"
+    return float(radiometry.true_sun_solid_angle(d)), f"true sun on {when[:10]} ({d:.6f} AU)"
 
 
 #: Bias of a camera-like tone-mapped JPEG read with the sRGB curve, measured by
@@ -139,13 +204,13 @@ DISPLAY_BIAS_NOTE = ("a camera-like tone curve (gain, shoulder) read as sRGB mad
                      "measured response (--tone-curve response --response FILE) brought it to 0.1 %")
 
 
-def report_run(settings, model: RunModel, sun, lit, shadow, *, kinds=()) -> tuple[dict, list, list]:
+def report_run(request: RunRequest, model: RunModel, sun, lit, shadow, *, kinds=()) -> tuple[dict, list, list]:
     """JSON keys, table rows and warnings of the real-sky parts of a result.
 
     Parameters
     ----------
-    settings
-        :class:`sunshade.app.config.Settings`.
+    request
+        The run's real-sky settings (tone curve, colour, sky view factor).
     model
         :class:`RunModel` from :func:`prepare_run`.
     sun
@@ -204,13 +269,13 @@ def report_run(settings, model: RunModel, sun, lit, shadow, *, kinds=()) -> tupl
     else:
         extra["mode"] = "solid_angle"
     if "display" in tuple(kinds):
-        curve = settings.tone_curve or ("response" if settings.response else "srgb")
-        extra["display_referred"] = {"tone_curve": curve, "response": settings.response,
+        curve = request.tone_curve or ("response" if request.response else "srgb")
+        extra["display_referred"] = {"tone_curve": curve, "response": request.response,
                                      "bias": DISPLAY_BIAS_NOTE}
         rows.append(("tone curve", f"{curve}: {DISPLAY_BIAS_NOTE}"))
-    if settings.colour:
+    if request.colour:
         d_lit = g.diffuse_lit if g is not None else math.pi
-        d_sh = g.diffuse_shadow if g is not None else math.pi * settings.sky_view_factor
+        d_sh = g.diffuse_shadow if g is not None else math.pi * request.sky_view_factor
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             col = colours.illumination_colours(lit.mean_xyz, shadow.mean_xyz, diffuse_lit=d_lit,
@@ -221,7 +286,7 @@ def report_run(settings, model: RunModel, sun, lit, shadow, *, kinds=()) -> tupl
                  if col.get(name)]
         rows.append(("colour temperature", ", ".join(parts)))
     if pos.has_time_and_place:
-        extra["clear_sky_check"] = _clear_sky_check(pos, g, sun, settings, notes)
+        extra["clear_sky_check"] = _clear_sky_check(pos, g, sun, request.sky_view_factor, notes)
         c = extra["clear_sky_check"]
         if c and c.get("predicted_diffuse_fraction") is not None:
             rows.append(("clear-sky check", f"sky share of horizontal illuminance: measured "
@@ -231,8 +296,10 @@ def report_run(settings, model: RunModel, sun, lit, shadow, *, kinds=()) -> tupl
     return extra, rows, notes
 
 
-def _clear_sky_check(pos, g, sun, settings, notes, *, clear_range=(0.7, 1.5)) -> dict | None:
+def _clear_sky_check(pos, g, sun, sky_view_factor: float, notes, *, clear_range=(0.7, 1.5)) -> dict | None:
     """The photo's horizontal sky share next to the Ineichen clear sky's DHI/GHI.
+
+    ``sky_view_factor`` [1]: V of the shadowed point (the seed's world).
 
     ``clear_range`` [1]: the measured/predicted ratio taken as "consistent
     with a clear sky" (the visible sky share runs above the broadband one;
@@ -249,7 +316,7 @@ def _clear_sky_check(pos, g, sun, settings, notes, *, clear_range=(0.7, 1.5)) ->
     k = sun.ratio_lit_shadow
     if g is None:
         d_h = math.pi
-        x = max((k * settings.sky_view_factor - 1.0) * math.pi / cos_z, 0.0)
+        x = max((k * sky_view_factor - 1.0) * math.pi / cos_z, 0.0)
     else:
         d_h = g.sky_diffuse_horizontal
         x = max(float(sun_solid_angle_general(1.0, k, g)), 0.0)

@@ -13,14 +13,15 @@ pair of 24 MP frames never holds more than one frame's buffers.
 
 from __future__ import annotations
 
-from dataclasses import replace
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
+from typing import Any
 
 from sunshade.app import auto as segment
 from sunshade.app.config import Settings
-from sunshade.app.realsky import prepare_run, report_run
+from sunshade.app.realsky import RunRequest, prepare_run, report_run
 from sunshade.app.result import Solution, compare_with_truth, reconcile_exposures
 from sunshade.app.sun import SunParams, infer
-from sunshade.errors import UsageError
 from sunshade.image.exposure import apply_overrides
 from sunshade.image.regions import measure
 from sunshade.io.decode import read_image
@@ -32,6 +33,35 @@ __all__ = [
     "solve",
     "compare_with_truth",
 ]
+
+
+@dataclass(frozen=True)
+class _PairRequest:
+    """What :func:`_finish` uses of the settings, built once by :func:`solve`.
+
+    Attributes
+    ----------
+    lit_roi, shadow_roi
+        X, Y, W, H [px] of each region, or None for the whole frame.
+    lit_exposure, shadow_exposure
+        Exposure overrides of each image (:meth:`Settings.exposure_overrides`) [s, 1, 1].
+    params
+        The inference's parameters before the real sky sets the zenith and geometry.
+    run
+        The real sky around the run.
+    """
+
+    lit_roi: tuple[int, int, int, int] | None
+    shadow_roi: tuple[int, int, int, int] | None
+    lit_exposure: Mapping[str, float]
+    shadow_exposure: Mapping[str, float]
+    params: SunParams
+    run: RunRequest
+
+    @classmethod
+    def from_settings(cls, st: Settings) -> _PairRequest:
+        return cls(st.lit_roi, st.shadow_roi, st.exposure_overrides("lit"), st.exposure_overrides("shadow"),
+                   SunParams.from_settings(st), RunRequest.from_settings(st))
 
 
 
@@ -67,11 +97,6 @@ def solve(lit_path, shadow_path=None, settings: Settings | None = None, *,
     warnings: list[str] = []
     single = shadow_path is None
     if single and (st.lit_roi is None or st.shadow_roi is None):
-        try:
-            pass
-        except ModuleNotFoundError:
-            raise UsageError("one image needs --lit-roi X,Y,W,H and --shadow-roi X,Y,W,H "
-                             "(or give a LIT SHADOW pair)") from None
         return segment.solve_auto(lit_path, st, truth=truth)
     if not single and st.auto_regions and st.lit_roi is None and st.shadow_roi is None:
         return segment.solve_auto_pair(lit_path, shadow_path, st, truth=truth)
@@ -96,12 +121,20 @@ def solve(lit_path, shadow_path=None, settings: Settings | None = None, *,
         warnings.extend(r.warnings)
         return r
 
+    req = _PairRequest.from_settings(st)
+
+    def finished(parts: dict[str, Any]) -> Solution:
+        sol = Solution(settings=st, **parts)
+        if truth is not None:
+            sol.truth = compare_with_truth(sol, truth)
+        return sol
+
     if single:
-        return _finish(load(lit_path), None, st, warnings, stats, load, truth)
+        return finished(_finish(load(lit_path), None, req, warnings, stats, load))
     if not parallel_decode:
         # The shadow image is read only after the lit one is measured: one core, one frame.
-        return _finish(load(lit_path), _Deferred(read, shadow_path), st, warnings, stats, load,
-                       truth, shadow_path)
+        return finished(_finish(load(lit_path), _Deferred(read, shadow_path), req, warnings, stats, load,
+                                shadow_path))
     # LibRaw's unpack releases the GIL: the shadow file decodes on the other core
     # while the lit one is read and measured.  The pool's exit waits for it, so an
     # error in the lit image never leaves a decoder running.
@@ -111,7 +144,7 @@ def solve(lit_path, shadow_path=None, settings: Settings | None = None, *,
         pending = pool.submit(read, shadow_path)
         try:
             lit_img = load(lit_path)
-            return _finish(lit_img, pending, st, warnings, stats, load, truth, shadow_path)
+            return finished(_finish(lit_img, pending, req, warnings, stats, load, shadow_path))
         finally:
             pending.cancel()
 
@@ -126,26 +159,30 @@ class _Deferred:
         return self._fn(*self._args)
 
 
-def _finish(lit_img, pending, st, warnings, stats, load, truth, shadow_path=None) -> Solution:
-    """Everything after the lit image is decoded (``pending``: the shadow image's read)."""
+def _finish(lit_img, pending, req: _PairRequest, warnings, stats, load, shadow_path=None) -> dict[str, Any]:
+    """Everything after the lit image is decoded (``pending``: the shadow image's read).
+
+    Returns the :class:`Solution`'s fields but its settings and truth, which
+    :func:`solve` adds.
+    """
     single = pending is None
 
     # Before any pixels are measured: a sun below the horizon fails fast.
-    real_sky = prepare_run(st, getattr(lit_img, "metadata", None), path=lit_img.path)
-    lit_exp = apply_overrides(lit_img.exposure, st.exposure_overrides("lit"))
+    real_sky = prepare_run(req.run, getattr(lit_img, "metadata", None), path=lit_img.path)
+    lit_exp = apply_overrides(lit_img.exposure, req.lit_exposure)
     if single:
         sh_exp = lit_exp
-        lit = stats(lit_img, "lit", st.lit_roi, lit_exp)
-        shadow = stats(lit_img, "shadow", st.shadow_roi, sh_exp)
+        lit = stats(lit_img, "lit", req.lit_roi, lit_exp)
+        shadow = stats(lit_img, "shadow", req.shadow_roi, sh_exp)
         sh_img = lit_img  # one image: its exposure cancels in the ratio
     else:
-        lit_pre = stats(lit_img, "lit", st.lit_roi, lit_exp)
+        lit_pre = stats(lit_img, "lit", req.lit_roi, lit_exp)
         kinds0, src0 = lit_img.kind, lit_img.matrix_source
         lit_img.release()
         sh_img = load(shadow_path, pending)
-        sh_exp = apply_overrides(sh_img.exposure, st.exposure_overrides("shadow"))
+        sh_exp = apply_overrides(sh_img.exposure, req.shadow_exposure)
         lit_exp2, sh_exp2 = reconcile_exposures(lit_exp, sh_exp, lit_img.path, sh_img.path, warnings)
-        shadow = stats(sh_img, "shadow", st.shadow_roi, sh_exp2)
+        shadow = stats(sh_img, "shadow", req.shadow_roi, sh_exp2)
         lit = replace(lit_pre, exposure=lit_exp2,
                       mean_luminance=lit_pre.mean_value * lit_exp2.scale,
                       mean_xyz=tuple(v / lit_exp.scale * lit_exp2.scale for v in lit_pre.mean_xyz))
@@ -154,22 +191,12 @@ def _finish(lit_img, pending, st, warnings, stats, load, truth, shadow_path=None
                             "units differ unless both were calibrated alike")
         lit_img_kind, lit_src = kinds0, src0
         sh_img.release()
-    params = SunParams(sun_sky_ratio=st.sun_sky_ratio, sun_sky_ratio_sigma=st.sun_sky_ratio_sigma,
-                       sky_view_factor=st.sky_view_factor,
-                       bootstrap=st.bootstrap, confidence=st.confidence, seed=st.seed,
-                       **real_sky.sun_params())
-    sun = infer(lit, shadow, params)
+    sun = infer(lit, shadow, replace(req.params, **real_sky.sun_params()))
     warnings.extend(sun.warnings)
     if single:
         lit_img_kind, lit_src = lit_img.kind, lit_img.matrix_source
-    sol = Solution(lit=lit, shadow=shadow, sun=sun, kinds=(lit_img_kind, sh_img.kind),
-                   matrix_sources=(lit_src, sh_img.matrix_source), warnings=warnings, settings=st)
-    extra, rows, notes = report_run(st, real_sky, sun, lit, shadow, kinds=sol.kinds)
-    sol.extra.update(extra)
-    sol.extra_rows.extend(rows)
-    sol.warnings.extend(notes)
-    if truth is not None:
-        sol.truth = compare_with_truth(sol, truth)
-    return sol
-
-
+    kinds = (lit_img_kind, sh_img.kind)
+    extra, rows, notes = report_run(req.run, real_sky, sun, lit, shadow, kinds=kinds)
+    return {"lit": lit, "shadow": shadow, "sun": sun, "kinds": kinds,
+            "matrix_sources": (lit_src, sh_img.matrix_source), "warnings": warnings + notes,
+            "extra": extra, "extra_rows": rows}

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from sunshade.app.config import Settings
 from sunshade.errors import PhysicsError
 from sunshade.image.resample import bootstrap_means
 from sunshade.physics import radiometry
@@ -77,6 +78,14 @@ class SunParams:
     seed: int = 0
     geometry: Geometry | None = None
     sun_solid_angle_sr: float | None = None
+
+    @classmethod
+    def from_settings(cls, settings: Settings) -> SunParams:
+        """The parameters a run's settings give, before the real sky sets the zenith's
+        geometry (:meth:`sunshade.app.realsky.RunModel.sun_params`)."""
+        return cls(sun_sky_ratio=settings.sun_sky_ratio, sun_sky_ratio_sigma=settings.sun_sky_ratio_sigma,
+                   zenith_deg=settings.sun_zenith_deg, sky_view_factor=settings.sky_view_factor,
+                   bootstrap=settings.bootstrap, confidence=settings.confidence, seed=settings.seed)
 
 
 @dataclass(frozen=True)

@@ -30,6 +30,7 @@ __all__ = [
     "CaptureTimePlace",
     "capture_time_place",
     "time_place_from_metadata",
+    "SunRequest",
     "resolve_sun_position",
     "SunPosition",
     "pvlib_required",
@@ -309,21 +310,49 @@ def time_place_from_metadata(metadata: dict, *, utc_offset=None):
     return capture.time_text, capture.utc_offset, capture.place
 
 
-def resolve_sun_position(settings, metadata: dict | None = None, *, provenance: dict | None = None,
-                         path=None) -> SunPosition:
+@dataclass(frozen=True)
+class SunRequest:
+    """What a run says about where the sun is, built once from the settings by the entry point.
+
+    Attributes
+    ----------
+    sun_zenith_deg
+        The given (or default) solar zenith [°].
+    sun_azimuth_deg
+        The given solar azimuth [°] clockwise from north, or None.
+    time
+        Capture time as given [ISO 8601 text], or None.
+    utc_offset
+        Offset for a time stamp without one [text or hours], or None.
+    location
+        ``"LAT,LON[,ALT]"`` as given [text], or None.
+    given
+        (field, ``"flag"`` | ``"config"``) for the settings that were given
+        (:attr:`sunshade.app.config.Settings.provenance`); others are defaults.
+    """
+
+    sun_zenith_deg: float = 0.0
+    sun_azimuth_deg: float | None = None
+    time: str | None = None
+    utc_offset: str | None = None
+    location: str | None = None
+    given: tuple[tuple[str, str], ...] = ()
+
+    def source(self, name: str) -> str | None:
+        """``"flag"`` / ``"config"`` where the field ``name`` has a value that was given, else None."""
+        return dict(self.given).get(name) if getattr(self, name) is not None else None
+
+
+def resolve_sun_position(request: SunRequest, metadata: dict | None = None, *, path=None) -> SunPosition:
     """The sun's position for a run: flags, then config, then the file, then the zenith.
 
     Parameters
     ----------
-    settings
-        :class:`sunshade.app.config.Settings` (``sun_zenith_deg``, ``sun_azimuth_deg``,
-        ``time``, ``utc_offset``, ``location``).
+    request
+        The zenith, azimuth, time, offset and place the run was given, and where
+        each came from.
     metadata
         The lit image's metadata, or None.
-    provenance
-        ``{setting: "flag" | "config"}`` for the settings that were given
-        (:attr:`sunshade.app.config.Settings.provenance`); settings not in it are
-        defaults.
     path
         The image, for messages.
 
@@ -339,25 +368,22 @@ def resolve_sun_position(settings, metadata: dict | None = None, *, provenance: 
         A ``--time`` without a time zone and no ``--utc-offset``; only one of
         time and place given and the other not in the file.
     MetadataError
-        The file's EXIF time has no time zone and no ``--utc-offset`` is given.
+        The file's EXIF time has no time zone and no ``--utc-offset`` is given;
+        or pvlib is needed and not installed.
     """
-    prov = dict(provenance or {})
-
-    def src(name):
-        return prov.get(name) if getattr(settings, name, None) is not None else None
-
+    src = request.source
     if src("sun_zenith_deg") == "flag":
-        return SunPosition(float(settings.sun_zenith_deg), settings.sun_azimuth_deg, "flag")
+        return SunPosition(float(request.sun_zenith_deg), request.sun_azimuth_deg, "flag")
     f_time, f_offset, f_place = time_place_from_metadata(metadata or {})
     tp = (src("time"), src("location"))
     if "flag" in tp or (src("sun_zenith_deg") != "config" and "config" in tp):
-        time_text = settings.time if tp[0] else f_time
-        place = parse_location(settings.location) if tp[1] else f_place
+        time_text = request.time if tp[0] else f_time
+        place = parse_location(request.location) if tp[1] else f_place
         if time_text is None or place is None:
             missing = "--time" if time_text is None else "--location"
             raise UsageError(f"{missing} is needed too: the sun's position needs both the time and "
                              "the place, and the file does not have it")
-        offset = settings.utc_offset
+        offset = request.utc_offset
         if not tp[0] and offset is None:
             offset = f_offset
         when = parse_time(time_text, utc_offset=offset,
@@ -365,9 +391,9 @@ def resolve_sun_position(settings, metadata: dict | None = None, *, provenance: 
         source = ("exif" if None in tp else "time+location" if "flag" in tp else "config")
         return _computed(when, place, source, path)
     if src("sun_zenith_deg") == "config":
-        return SunPosition(float(settings.sun_zenith_deg), settings.sun_azimuth_deg, "config")
+        return SunPosition(float(request.sun_zenith_deg), request.sun_azimuth_deg, "config")
     if f_time is not None and f_place is not None:
-        offset = f_offset if f_offset is not None else settings.utc_offset
+        offset = f_offset if f_offset is not None else request.utc_offset
         if offset is None:
             _below_for_every_plausible_zone(f_time, f_place, path)
             # The file lacks what the computation needs: metadata missing (exit 4),
@@ -379,7 +405,7 @@ def resolve_sun_position(settings, metadata: dict | None = None, *, provenance: 
                 f"(the longitude suggests about {round(f_place[1] / 15):+d} h) or --sun-zenith")
         when = parse_time(f_time, utc_offset=offset, what=f"{path or 'image'} EXIF")
         return _computed(when, f_place, "exif", path)
-    return SunPosition(float(settings.sun_zenith_deg), settings.sun_azimuth_deg, "default")
+    return SunPosition(float(request.sun_zenith_deg), request.sun_azimuth_deg, "default")
 
 
 def _below_for_every_plausible_zone(time_text, place, path, *, zone_spread_h=3):

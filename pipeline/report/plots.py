@@ -215,10 +215,14 @@ def _plot_auto(fig, sol, seg):
     _text_panel(fig.add_subplot(gs[2, 1]), summary_lines(sol))
 
 
-def _read_log(path, settings):
-    """log10 camera luminance on the sample grid of one image, and the sample side [px]."""
-    img = read_image(path, max_megapixels=settings.max_megapixels, colourspace=settings.colourspace)
-    s = samples(img, None, clip_threshold=settings.clip_threshold)
+def _read_log(path, *, max_megapixels: float, colourspace: str, clip_threshold: float):
+    """log10 camera luminance on the sample grid of one image, and the sample side [px].
+
+    ``max_megapixels`` [MP], ``colourspace`` [text] and ``clip_threshold`` [1]
+    are the run's, so the picture is of what was measured.
+    """
+    img = read_image(path, max_megapixels=max_megapixels, colourspace=colourspace)
+    s = samples(img, None, clip_threshold=clip_threshold)
     y = camera_to_luminance(s.rgb, img.camera_to_xyz.astype(np.float32))
     positive = y > 0
     logl = np.where(positive, np.log10(np.where(positive, y, 1.0)), np.nan).astype(np.float32)
@@ -254,7 +258,9 @@ def _plot_regions(fig, sol):
     image_axes: dict = {}
     for i, (name, reg, mask) in enumerate((("lit", sol.lit, masks[0]), ("shadow", sol.shadow, masks[1]))):
         if reg.path not in cache:
-            cache[reg.path] = _read_log(reg.path, sol.settings)
+            run = sol.settings
+            cache[reg.path] = _read_log(reg.path, max_megapixels=run.max_megapixels,
+                                        colourspace=run.colourspace, clip_threshold=run.clip_threshold)
         logl, u = cache[reg.path]
         h, w = logl.shape
         extent = (0, w * u, h * u, 0)
