@@ -55,7 +55,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from sunshade.errors import PhysicsError, UsageError
+from sunshade.errors import PhysicsError
 from sunshade.physics.catalog import CIE_SKY_PARAMETERS, parse_sky
 from sunshade.physics.integrate import integrate_hemisphere
 
@@ -68,6 +68,8 @@ __all__ = [
     "sky_integrals",
     "cos_incidence",
     "Geometry",
+    "SurfaceFacesAwayError",
+    "needs_sun_azimuth",
     "diffuse_factors",
     "sun_solid_angle_general",
     "sun_sky_luminance_ratio_general",
@@ -131,13 +133,13 @@ def indicatrix(chi, c, d, e):
     return out[()] if out.ndim == 0 else out
 
 
-def _angular_distance(zenith, azimuth, sun_zenith, sun_azimuth):
-    cos_chi = (np.cos(zenith) * np.cos(sun_zenith)
-               + np.sin(zenith) * np.sin(sun_zenith) * np.cos(azimuth - sun_azimuth))
+def _angular_distance(zenith_rad, azimuth_rad, sun_zenith_rad, sun_azimuth_rad):
+    cos_chi = (np.cos(zenith_rad) * np.cos(sun_zenith_rad)
+               + np.sin(zenith_rad) * np.sin(sun_zenith_rad) * np.cos(azimuth_rad - sun_azimuth_rad))
     return np.arccos(np.clip(cos_chi, -1.0, 1.0))
 
 
-def cie_relative_luminance(zenith, azimuth, sun_zenith, sun_azimuth, sky_type):
+def cie_relative_luminance(zenith_rad, azimuth_rad, sun_zenith_rad, sun_azimuth_rad, sky_type):
     """Luminance of a CIE general sky relative to its zenith, :math:`L/L_z`.
 
     .. math:: \\frac{L(Z, \\alpha)}{L_z} = \\frac{f(\\chi)\\,\\varphi(Z)}
@@ -145,9 +147,9 @@ def cie_relative_luminance(zenith, azimuth, sun_zenith, sun_azimuth, sky_type):
 
     Parameters
     ----------
-    zenith, azimuth
+    zenith_rad, azimuth_rad
         Direction of the sky element [rad] (azimuth clockwise from north).
-    sun_zenith, sun_azimuth
+    sun_zenith_rad, sun_azimuth_rad
         Solar position [rad], zenith in [0, π/2].
     sky_type
         CIE standard general sky type, 1-15.
@@ -171,17 +173,17 @@ def cie_relative_luminance(zenith, azimuth, sun_zenith, sun_azimuth, sky_type):
     if sky_type not in CIE_SKY_PARAMETERS:
         raise ValueError(f"sky_type must be 1 ... 15, got {sky_type!r}")
     a, b, c, d, e = CIE_SKY_PARAMETERS[sky_type]
-    z = np.asarray(zenith, dtype=np.float64)
-    chi = _angular_distance(z, np.asarray(azimuth, dtype=np.float64), sun_zenith, sun_azimuth)
-    norm = indicatrix(sun_zenith, c, d, e) * gradation(0.0, a, b)
+    z = np.asarray(zenith_rad, dtype=np.float64)
+    chi = _angular_distance(z, np.asarray(azimuth_rad, dtype=np.float64), sun_zenith_rad, sun_azimuth_rad)
+    norm = indicatrix(sun_zenith_rad, c, d, e) * gradation(0.0, a, b)
     out = indicatrix(chi, c, d, e) * gradation(z, a, b) / norm
     return out[()] if np.ndim(out) == 0 else out
 
 
-def _integrate(func, *, normal, sun_zenith, sun_azimuth, rtol, weight="cosine"):
+def _integrate(func, *, normal, sun_zenith_rad, sun_azimuth_rad, rtol, weight="cosine"):
     # The indicatrix has a cusp (e^{d chi}) at the sun: break the cubature there.
-    breaks_z = (sun_zenith,) if 0.0 < sun_zenith < 0.5 * np.pi else ()
-    breaks_a = (sun_azimuth % (2 * np.pi),) if sun_zenith > 0 else ()
+    breaks_z = (sun_zenith_rad,) if 0.0 < sun_zenith_rad < 0.5 * np.pi else ()
+    breaks_a = (sun_azimuth_rad % (2 * np.pi),) if sun_zenith_rad > 0 else ()
     breaks_a = tuple(b for b in breaks_a if 0.0 < b < 2 * np.pi)
     return integrate_hemisphere(func, weight=weight, normal=normal, zenith_breaks=breaks_z,
                                 azimuth_breaks=breaks_a, rtol=rtol)
@@ -240,15 +242,15 @@ def sky_integrals(sky_type, sun_zenith_deg, sun_azimuth_deg, *, surface_tilt_deg
     def ell(t, p):
         return cie_relative_luminance(t, p, zs, az, sky_type)
 
-    mean = _integrate(ell, normal=None, sun_zenith=zs, sun_azimuth=az, rtol=rtol, weight="none")
-    hor = _integrate(ell, normal=None, sun_zenith=zs, sun_azimuth=az, rtol=rtol)
+    mean = _integrate(ell, normal=None, sun_zenith_rad=zs, sun_azimuth_rad=az, rtol=rtol, weight="none")
+    hor = _integrate(ell, normal=None, sun_zenith_rad=zs, sun_azimuth_rad=az, rtol=rtol)
     lbar = float(mean.value) / (2 * np.pi)
     errs = [mean.error / abs(mean.value), hor.error / abs(hor.value)]
     if surface_tilt_deg == 0.0:
         tilted = float(hor.value)
     else:
         til = _integrate(ell, normal=(math.radians(surface_tilt_deg), math.radians(surface_azimuth_deg)),
-                         sun_zenith=zs, sun_azimuth=az, rtol=rtol)
+                         sun_zenith_rad=zs, sun_azimuth_rad=az, rtol=rtol)
         tilted = float(til.value)
         errs.append(til.error / max(abs(til.value), 1e-300))
     return SkyIntegrals(lbar, float(hor.value) / lbar, tilted / lbar, float(max(errs)))
@@ -333,6 +335,40 @@ class Geometry:
         return asdict(self)
 
 
+class SurfaceFacesAwayError(PhysicsError):
+    """The measured surface faces away from the sun: its 'lit' region gets no direct sun.
+
+    A :class:`PhysicsError` of its own so that the app can add what to check
+    (the surface azimuth flag) without catching a sun below the horizon too.
+    """
+
+
+def needs_sun_azimuth(sun_zenith_deg, sky="uniform", surface_tilt_deg=0.0) -> bool:
+    """Whether :func:`diffuse_factors` needs the sun's azimuth for this sun, sky and surface.
+
+    Parameters
+    ----------
+    sun_zenith_deg
+        Solar zenith [°].
+    sky
+        Sky name, as :func:`diffuse_factors` takes it [text].
+    surface_tilt_deg
+        Tilt of the surface from horizontal [°].
+
+    Returns
+    -------
+    bool
+        True for a tilted surface, or a CIE sky with the sun off the zenith:
+        both depend on where the sun is around the horizon.
+
+    Examples
+    --------
+    >>> needs_sun_azimuth(30.0), needs_sun_azimuth(30.0, "cie-clear"), needs_sun_azimuth(0.0, "cie-clear")
+    (False, True, False)
+    """
+    return surface_tilt_deg != 0.0 or (parse_sky(sky) is not None and sun_zenith_deg > 0.0)
+
+
 def diffuse_factors(sun_zenith_deg, sun_azimuth_deg=None, *, sky="uniform", surface_tilt_deg=0.0,
                     surface_azimuth_deg=180.0, sky_view_factor=1.0, ground_albedo=0.2,
                     min_cos_incidence=0.0, grazing_cos_incidence=0.1, rtol=1e-7) -> Geometry:
@@ -372,9 +408,12 @@ def diffuse_factors(sun_zenith_deg, sun_azimuth_deg=None, *, sky="uniform", surf
     Raises
     ------
     PhysicsError
-        The sun is below the horizon or the surface faces away from it.
-    UsageError
-        An unknown sky, or a tilted surface / CIE sky without the sun's azimuth.
+        The sun is below the horizon, or (:class:`SurfaceFacesAwayError`)
+        the surface faces away from it.
+    ValueError
+        An unknown sky, a tilt, albedo or sky view factor out of range, or a
+        tilted surface / CIE sky without the sun's azimuth
+        (:func:`needs_sun_azimuth`).
 
     Examples
     --------
@@ -390,25 +429,24 @@ def diffuse_factors(sun_zenith_deg, sun_azimuth_deg=None, *, sky="uniform", surf
                            "direct sun and no shadow to measure; check the time, the time zone "
                            "and the place")
     if not (0.0 <= surface_tilt_deg <= 180.0):
-        raise UsageError(f"surface tilt must be in [0, 180]°, got {surface_tilt_deg!r}")
+        raise ValueError(f"surface_tilt_deg must be in [0, 180]°, got {surface_tilt_deg!r}")
     if not (0.0 <= ground_albedo <= 1.0):
-        raise UsageError(f"ground albedo must be in [0, 1], got {ground_albedo!r}")
+        raise ValueError(f"ground_albedo must be in [0, 1], got {ground_albedo!r}")
     if not (0.0 < sky_view_factor <= 1.0):
-        raise UsageError(f"sky view factor must be in (0, 1], got {sky_view_factor!r}")
-    need_azimuth = surface_tilt_deg != 0.0 or (cie is not None and sun_zenith_deg > 0.0)
-    if need_azimuth and sun_azimuth_deg is None:
-        raise UsageError("a tilted surface or a CIE sky needs the sun's azimuth: give --sun-azimuth "
-                         "with --sun-zenith, or --time and --location (or a photo with EXIF time and GPS)")
+        raise ValueError(f"sky_view_factor must be in (0, 1], got {sky_view_factor!r}")
+    if sun_azimuth_deg is None and needs_sun_azimuth(sun_zenith_deg, sky, surface_tilt_deg):
+        raise ValueError("sun_azimuth_deg is needed: a tilted surface or a CIE sky depends on the "
+                         "sun's azimuth")
     az = 180.0 if sun_azimuth_deg is None else float(sun_azimuth_deg)
     beta = math.radians(surface_tilt_deg)
     cos_z = math.cos(math.radians(sun_zenith_deg))
     ci_raw = float(cos_incidence(sun_zenith_deg, az, surface_tilt_deg, surface_azimuth_deg))
     if ci_raw <= min_cos_incidence:
-        raise PhysicsError(
+        raise SurfaceFacesAwayError(
             f"the surface faces away from the sun: angle of incidence "
             f"{math.degrees(math.acos(ci_raw)):.1f}° >= 90° (sun zenith {sun_zenith_deg:.1f}°, "
             f"azimuth {az:.1f}°; surface tilt {surface_tilt_deg:g}°, azimuth {surface_azimuth_deg:g}°), "
-            "so the 'lit' region gets no direct sun; check --surface-azimuth (clockwise from north)")
+            "so the 'lit' region gets no direct sun")
     ci = max(ci_raw, 0.0)
     if ci < grazing_cos_incidence:
         warnings.warn(f"grazing incidence (cos i = {ci:.3f} < {grazing_cos_incidence:g}): the solid "

@@ -14,7 +14,6 @@ from typing import Any
 
 from sunshade.app import sunpos
 from sunshade.app.batch.tasks import Task, error_row
-from sunshade.app.result import solution_to_dict
 from sunshade.app.solve import solve
 from sunshade.concurrency import LIBRARY_THREAD_VARS, limit_threads
 from sunshade.errors import (
@@ -63,7 +62,7 @@ def _solar_zenith_deg(when: str | None, place: dict) -> float | None:
     try:
         pos = solar.solar_position(sunpos.parse_time(when, what="EXIF"), place["latitude_deg"],
                                    place["longitude_deg"], place.get("altitude_m", 0.0))
-    except SunshadeError:  # pvlib not installed, or an unreadable time: no zenith column
+    except (SunshadeError, ImportError, ValueError):  # an unreadable time, or no pvlib: no zenith column
         return None
     return pos["apparent_zenith_deg"]
 
@@ -120,7 +119,7 @@ def run_task(task: Task) -> dict:
             sol = solve(lit_path, shadow_path, task.settings, truth=truth, parallel_decode=False)
         finally:
             limit_threads(before)
-        result = solution_to_dict(sol)
+        result = sol.to_dict()
         if not result.get("direct_sun", True) and not task.allow_no_sun:
             k = result.get("ratio_lit_shadow")
             return error_row(
