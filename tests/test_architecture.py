@@ -37,7 +37,7 @@ LAYERS = {
     "synthetic": 5,
     "report": 6,
     "cli": 7,
-    "__main__": 8,
+    "api": 8, "__main__": 8,
 }
 TOP = 9  # the package's own __init__ (the public API)
 

@@ -27,6 +27,7 @@ from sunshade.errors import ConfigError, UsageError
 from sunshade.physics.catalog import parse_sky, parse_tone_spec
 
 __all__ = [
+    "settings_from_keywords",
     "Settings",
     "SETTING_KEYS",
     "setting_field",
@@ -470,3 +471,44 @@ def merge_settings(*, config: dict[str, Any] | None = None,
         return dataclasses.replace(Settings(), **values)
     except TypeError as exc:  # pragma: no cover - guarded by validate_mapping
         raise ConfigError(str(exc)) from None
+
+
+def settings_from_keywords(keywords: dict[str, Any], *, config: dict[str, Any] | None = None) -> Settings:
+    """Settings from Python keyword arguments, checked as flags are (the Python API's way in).
+
+    Parameters
+    ----------
+    keywords
+        :class:`Settings` field name (``sun_zenith_deg``) → value; the config
+        keys (``sun_zenith``) are accepted too [-].
+    config
+        :func:`load_config`'s values; the keywords win over them [-].
+
+    Returns
+    -------
+    Settings
+        The keywords count as given on the command line (they win over the
+        photo's EXIF time and place, as a flag does).
+
+    Raises
+    ------
+    TypeError
+        An unknown keyword, naming the closest field.
+    UsageError
+        A value of the wrong type or out of range, naming the keyword.
+    """
+    names = [f for f in _FIELDS]
+    values = {}
+    for key, value in keywords.items():
+        name = setting_field(str(key))
+        if name is None:
+            close = difflib.get_close_matches(str(key), names, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise TypeError(f"unexpected keyword argument {key!r}{hint}")
+        if value is not None:
+            values[name] = _coerce(name, value, label=f"'{key}'", err=UsageError)
+    given = {name: "config" for name in (config or {})}
+    merged = dict(config or {})
+    merged.update(values)
+    given.update({name: "flag" for name in values})
+    return dataclasses.replace(Settings(), **merged, provenance=tuple(sorted(given.items())))

@@ -2,18 +2,21 @@
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from sunshade._version import __version__
 from sunshade.app.config import Settings
 from sunshade.app.sun import SunResult
+from sunshade.errors import UsageError
 from sunshade.image.exposure import SETTING_NAMES, Exposure
 from sunshade.image.regions import RegionStats
 from sunshade.io.rows import json_safe
 
-__all__ = ["JSON_KEYS", "Solution", "reconcile_exposures", "compare_with_truth"]
+__all__ = ["JSON_KEYS", "Solution", "reconcile_exposures", "compare_with_truth", "read_truth"]
 
 #: Keys every ``solve --json`` object has (checked by the schema test).
 JSON_KEYS = (
@@ -165,3 +168,21 @@ def compare_with_truth(sol: Solution, truth: dict) -> dict:
     if k:
         out["ratio_lit_shadow_error_percent"] = 100 * (sol.sun.ratio_lit_shadow / k - 1)
     return out
+
+
+def read_truth(path) -> dict:
+    """A synthetic scene's ``truth.json``, for :func:`compare_with_truth`.
+
+    Raises
+    ------
+    UsageError
+        When the file cannot be read, is not JSON, or is not one JSON object.
+    """
+    try:
+        value = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise UsageError(f"{path}: cannot read the truth file ({exc})") from None
+    if not isinstance(value, dict):
+        raise UsageError(f"{path}: a truth file holds one JSON object (a synthetic scene's truth.json), "
+                         f"got a JSON {type(value).__name__}")
+    return value

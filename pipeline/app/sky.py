@@ -880,6 +880,18 @@ def _panorama_grid(img, projection: str, fov_deg: float, rotate_deg: float) -> S
     return latlong_grid(h, w, rotate_deg=rotate_deg)
 
 
+def _check_options(projection, fov_deg, threshold, max_sun_radius_deg) -> None:
+    """The options a user sets, checked before the file is read (the CLI's and the API's)."""
+    if projection not in PROJECTIONS:
+        raise UsageError(f"--projection must be one of {', '.join(PROJECTIONS)}, got {projection!r}")
+    if not threshold > 1:
+        raise UsageError(f"--threshold must be above 1 (times the sky's median), got {threshold:g}")
+    if not max_sun_radius_deg > 0:
+        raise UsageError(f"--max-sun-radius must be positive, got {max_sun_radius_deg:g}")
+    if projection != "latlong" and not 0 < fov_deg < 360:
+        raise UsageError(f"--fov must be in (0, 360) degrees, got {fov_deg:g}")
+
+
 def measure_panorama(path, *, projection: str = "latlong", fov_deg: float = 180.0,
                      up: str | None = None, rotate_deg: float = 0.0, colourspace: str = "sRGB",
                      threshold: float = 1000.0, max_sun_radius_deg: float = 5.0,
@@ -915,8 +927,7 @@ def measure_panorama(path, *, projection: str = "latlong", fov_deg: float = 180.
     -------
     SkyMeasurement, or (SkyMeasurement, rgb, camera_to_xyz) with ``return_rgb``.
     """
-    if projection not in PROJECTIONS:
-        raise UsageError(f"--projection must be one of {', '.join(PROJECTIONS)}, got {projection!r}")
+    _check_options(projection, fov_deg, threshold, max_sun_radius_deg)
     img, info = read_panorama(path, colourspace=colourspace, max_megapixels=max_megapixels)
     if up is None:
         up = info["up_direction"] if info["up_direction"] in ("y", "z") else "y"

@@ -55,12 +55,6 @@ def add_parser(subparsers, *, name: str = "sky", parents=()):
 
 
 def run(args: argparse.Namespace) -> int:
-    if not args.threshold > 1:
-        raise UsageError(f"--threshold must be above 1 (times the sky's median), got {args.threshold:g}")
-    if not args.max_sun_radius > 0:
-        raise UsageError(f"--max-sun-radius must be positive, got {args.max_sun_radius:g}")
-    if args.projection != "latlong" and not 0 < args.fov < 360:
-        raise UsageError(f"--fov must be in (0, 360) degrees, got {args.fov:g}")
     if args.plot and not str(args.plot).lower().endswith(".png"):
         raise UsageError(f"--plot writes a PNG; give a file name ending in .png, got {args.plot!r}")
     meas, rgb, m = measure_panorama(

@@ -8,12 +8,12 @@ config file (:func:`settings_from_args`: defaults → config → flags).
 from __future__ import annotations
 
 import argparse
-import json
+import sys
 from dataclasses import fields
-from pathlib import Path
 
 from sunshade.app.config import SETTING_HELP, Settings, load_config, merge_settings, setting_flag
 from sunshade.app.plan import make_plan, requested_from_args
+from sunshade.app.result import read_truth
 from sunshade.app.solve import solve
 from sunshade.cli import COMMANDS
 from sunshade.errors import EXIT_PHYSICS, UsageError
@@ -136,12 +136,7 @@ def run(args: argparse.Namespace) -> int:
     if getattr(args, "explain", False):
         print(plan.explain())
         return 0
-    truth = None
-    if args.truth:
-        try:
-            truth = json.loads(Path(args.truth).read_text(encoding="utf-8"))
-        except (OSError, ValueError) as exc:
-            raise UsageError(f"{args.truth}: cannot read the truth file ({exc})") from None
+    truth = read_truth(args.truth) if args.truth else None
     lit = args.images[0]
     shadow = args.images[1] if len(args.images) == 2 else None
     sol = solve(lit, shadow, settings, truth=truth)
@@ -151,14 +146,10 @@ def run(args: argparse.Namespace) -> int:
         save_masks(sol, args.save_masks)
     print(dumps(sol.to_dict()) if args.json else format_table(sol))
     if getattr(args, "timing", False):
-        import sys
-
         print(timing_report(plan), file=sys.stderr)
     if not sol.sun.direct_sun and not args.allow_no_sun:
         # The result is printed (it says what was measured), but a script must not take
         # "no direct sun" for an answer: exit 6, as batch's error rows do.
-        import sys
-
         print(f"sunshade: error: {sol.lit.path}: no direct sun (k·V = "
               f"{sol.sun.ratio_lit_shadow * sol.sun.params.sky_view_factor:.4g} <= 1): the shadow is "
               "not darker than the sky alone explains; check the regions are the same surface in sun "
