@@ -1,45 +1,19 @@
-"""Automatic lit/shadow regions in one photo: segmentation, paired edge bands, bootstrap.
+"""Solving with automatic regions: one photo (or a pair) in, a :class:`~sunshade.app.result.Solution` out.
 
 A single photo of sunlit ground with a shadow on it holds both halves of
-Levoy's measurement.  This module finds them and measures them so that the
-ratio compares the same surface in sun and in shade:
-
-1. **Segmentation** on a grid of cells of ``scale`` × ``scale`` samples (a
-   sample is the 2×2 CFA superpixel for RAW, one pixel for RGB); the cell means
-   come straight from integer block sums of the mosaic, and every later step —
-   distances, bands, their means — works on the same cells, so a 24 MP frame
-   costs a 375 000-cell problem (``sunshade.app.plan.recommended_segment_scale``
-   picks the cell from the benchmark's time-vs-error curve).  Luminance is smoothed in
-   *linear* units (so noise does not bias it) and split on log-luminance by
-   Otsu's threshold: sun and shade differ by a factor while albedo texture is
-   multiplicative, so in log units the two classes are two modes of similar
-   width and Otsu's between-class-variance criterion places the cut in the
-   valley without any distribution model.  Morphological opening/closing and
-   removal of small components clean the masks.
-2. **Penumbra**: the distance transform of the shadow mask gives each sample
-   its distance to the shadow edge; the mean luminance profile across the
-   edge gives the penumbra's 10–90 % width W, and only samples at least a
-   margin (the disc profile's full width W / 0.69 plus two segmentation
-   cells for the edge's own jitter) from the edge are measured.
-3. **Paired bands**: samples between ``margin`` and ``margin + band`` on
-   either side are grouped by the boundary tile their nearest edge point
-   falls in, so each tile holds a lit and a shadow band of the same patch
-   of ground.  k is the ratio of pair-weighted means; a slow albedo gradient
-   or a different material elsewhere in the frame cancels within each pair.
-4. **Rejection**: clipped samples, the ADC floor, non-finite values, specular
-   hot spots and the frame border are excluded and counted; a pair whose lit
-   or shadow band is more than ``max_clipped_fraction`` clipped is dropped
-   (a partly clipped band reads too dark).
-5. **Uncertainty**: a block bootstrap resamples whole pairs (each a spatial
-   block on both sides of the edge, so each pair's albedo cancellation is
-   kept), and the interval is widened by the variance of texture correlated
-   *between* pairs, estimated from the lit area's autocovariance.
+Levoy's measurement. :func:`solve_auto` reads the frame, has
+:mod:`sunshade.image.segment` find the lit and shadowed parts of the same
+surface and pair them in bands along the shadow edge, measures the pairs,
+and hands k with its pair-bootstrap interval to the sun's inference
+(:mod:`sunshade.app.sun`); :func:`solve_auto_pair` finds the measurable part
+of each image of a pair. The method, its margins and its interval are in
+``docs/segmentation.md``; this module adds the flags a refusal should
+suggest (``--lit-roi``/``--shadow-roi``, ``--penumbra-margin``,
+``--segment-scale``).
 
 References
 ----------
-.. [1] Otsu, N. "A threshold selection method from gray-level histograms",
-   IEEE Trans. Systems, Man, and Cybernetics 9 (1), 62–66 (1979).
-.. [2] Levoy, M. "How dark are outdoor shadows?", Stanford CS178 (2009).
+.. [1] Levoy, M. "How dark are outdoor shadows?", Stanford CS178 (2009).
 """
 
 from __future__ import annotations

@@ -1,4 +1,10 @@
-"""sunshade.image.blocks."""
+"""Exact integer block sums of a CFA mosaic, per site, and the clipping and floor masks.
+
+Region statistics and the automatic regions' cells come from these sums:
+integer arithmetic on the raw values (no float plane of the whole frame),
+chunked along the rows so each chunk is summed while it is in cache, on two
+threads when the frame is large enough to pay for them.
+"""
 
 from __future__ import annotations
 

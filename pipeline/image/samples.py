@@ -1,4 +1,4 @@
-"""Luminance: camera (or file) RGB → CIE Y, on the sample grid.
+"""Samples: camera (or file) RGB on the sample grid, with the masks of what is rejected.
 
 A *sample* is the unit every later stage works on: one CFA repeat tile of a
 RAW file (2×2 for Bayer: R, the mean of the two G, B; 6×6 for X-Trans), or
