@@ -1,4 +1,4 @@
-"""``sunshade batch`` / ``summarize``: many inputs, bad files, kills, resume, Dask.
+"""``sunshade batch`` end to end: many inputs, bad files, kills, resume, Dask, and their summary.
 
 The 50-input folder is made once per module from small (128x96) synthetic
 pairs with known answers, plus four broken inputs: a truncated DNG, a text
@@ -20,12 +20,11 @@ from pathlib import Path
 
 import pytest
 
-from sunshade.app.batch.tasks import pair_files
 from sunshade.app.batch.worker import CRASH_HOOK_ENV, DELAY_HOOK_ENV
 from sunshade.cli import run as cli
 from sunshade.io.rows import CSV_COLUMNS, key_string, read_rows
+from tests.conftest import ROOT
 
-ROOT = Path(__file__).resolve().parent.parent
 SIZE = (128, 96)
 ZENITH = 30.0
 N_GOOD = 46
@@ -332,22 +331,6 @@ def test_dask_decoder_crash_costs_one_row(folder50, tmp_path, monkeypatch):
 # --------------------------------------------------------------------------- inputs
 
 
-def test_pairing_convention(tmp_path):
-    names = ["a_lit.dng", "a_shadow.dng", "b-lit.exr", "b-shadow.exr", "sunlit.dng", "c_lit.dng",
-             "lit.dng", "shadow.dng", "x.LIT.tif", "x.SHADOW.tif"]
-    (tmp_path / "truth.json").write_text("{}")
-    (tmp_path / "a_truth.json").write_text("{}")
-    paths = [tmp_path / n for n in names]
-    got = {lit.name: (sh.name if sh else None, truth.name if truth else None, problem is not None)
-           for lit, sh, truth, problem in pair_files(paths)}
-    assert got == {"a_lit.dng": ("a_shadow.dng", "a_truth.json", False),
-                   "b-lit.exr": ("b-shadow.exr", None, False),
-                   "sunlit.dng": (None, None, False),  # a single frame: 'lit' is part of a word
-                   "c_lit.dng": (None, None, True),  # no partner: an error row, not silence
-                   "lit.dng": ("shadow.dng", "truth.json", False),
-                   "x.LIT.tif": ("x.SHADOW.tif", None, False)}
-
-
 def test_manifest_columns_win_over_flags(folder50, tmp_path):
     a, b = folder50 / "frame_001", folder50 / "frame_002"
     man = tmp_path / "pairs.csv"
@@ -468,65 +451,3 @@ def test_gps_below_sea_level_is_a_negative_altitude_in_the_row(tmp_path):
     assert row["gps"] == {"latitude_deg": pytest.approx(31.5, abs=1e-6),
                           "longitude_deg": pytest.approx(35.5, abs=1e-6), "altitude_m": -12.0}
 
-
-def test_capture_columns_of_the_real_samples(samples_dir):
-    """The GoPro's GPSAltitudeRef says below sea level; the EXR's header has a zone and a place.
-
-    The row columns read EXIF only (``header=False``), as they always have;
-    the sun's position also reads the OpenEXR header.
-    """
-    from sunshade.app.sunpos import capture_time_place, time_place_from_metadata
-    from sunshade.io.decode import read_capture_metadata
-
-    gopro = read_capture_metadata(samples_dir / "gopro-hero6-walkway.dng")
-    row = capture_time_place(gopro, header=False)
-    assert row.iso_time == "2016-01-01T23:07:27"  # no OffsetTimeOriginal in the file
-    assert row.gps() == {"latitude_deg": pytest.approx(33.126891), "longitude_deg": pytest.approx(-117.326646),
-                         "altitude_m": pytest.approx(-14.287)}
-    assert capture_time_place(gopro) == row
-    exr = read_capture_metadata(samples_dir / "mt-tam-west.exr")
-    row = capture_time_place(exr, header=False)
-    assert (row.iso_time, row.gps()) == ("2002-06-23T16:00:00", {})
-    sun = capture_time_place(exr)
-    assert sun.iso_time == "2002-06-23T16:00:00-07:00"
-    assert sun.place == (pytest.approx(37.929, abs=1e-3), pytest.approx(-122.579, abs=1e-3), 716.0)
-    assert time_place_from_metadata(exr) == ("2002:06:23 16:00:00", -7.0, sun.place)
-
-
-# --------------------------------------------------------------------------- statistics
-
-
-def test_summarize_finds_the_outlier(tmp_path, capsys):
-    import numpy as np
-
-    # A spread of +-4 %, shuffled, and one wild frame.
-    omegas = 6.8e-5 * (1 + 0.02 * np.random.default_rng(3).permutation(np.linspace(-2, 2, 30)))
-    omegas[17] = 2.0e-4  # a frame with a cloud edge in it
-    path = tmp_path / "r.jsonl"
-    with path.open("w") as fh:
-        for i, om in enumerate(omegas):
-            key = {"lit": {"path": f"/x/{i}.dng", "size": 1, "mtime_ns": 1}, "shadow": None}
-            fh.write(json.dumps({"input": f"/x/{i}.dng", "ok": True, "key": key, "index": i,
-                                 "time": f"2024-06-21T12:{i:02d}:00+00:00", "sun_solid_angle_sr": om,
-                                 "sun_solid_angle_ci95_sr": [om * 0.97, om * 1.03], "sun_fraction": 0.85,
-                                 "ratio_lit_shadow": 6.6, "sun_zenith_deg": 30.0}) + "\n")
-        fh.write('{"input": "/x/torn.dng", "ok": tr')
-    assert cli(["summarize", str(path), "--json", "--plot", str(tmp_path / "p.png")]) == 0
-    s = json.loads(capsys.readouterr().out)
-    assert [o["input"] for o in s["outliers"]] == ["/x/17.dng"]
-    assert s["sun_solid_angle_sr"]["median"] == pytest.approx(float(np.median(omegas)), rel=1e-12)
-    mad = float(np.median(np.abs(omegas - np.median(omegas))))
-    assert s["sun_solid_angle_sr"]["robust_sigma"] == pytest.approx(1.4826 * mad, rel=1e-12)
-    assert s["damaged_lines"] == 1 and s["rows"] == 30
-    assert (tmp_path / "p.png").stat().st_size > 1000
-    assert cli(["summarize", str(path)]) == 0
-    assert "outliers (1)" in capsys.readouterr().out
-
-
-def test_batch_module_is_light():
-    code = ("import sys, sunshade.app.batch.run, sunshade.app.timeseries\n"
-            "heavy = {'numpy', 'rawpy', 'OpenImageIO', 'colour', 'skimage', 'matplotlib', 'dask',"
-            " 'distributed', 'rich', 'pandas', 'pvlib'}\n"
-            "print(sorted(heavy & set(sys.modules)))\n")
-    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "[]"

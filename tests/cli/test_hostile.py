@@ -1,9 +1,11 @@
 """Hostile and broken input (issue 8): every failure is one line with a stable
 exit code, nothing the C decoders can be made to do reaches the user as a
-traceback, frames are refused before allocation, outputs are atomic.
+traceback, frames are refused before allocation, and in a batch a bad file costs its row.
 
 Inputs are generated at test time from the fuzzer's seeds (64x48 px); only
-the fuzz regression files are committed (tests/data/fuzz-regressions/).
+the fuzz regression files are committed (tests/data/fuzz-regressions/).  The fuzzer
+itself is tools/fuzz.py, outside the package; the tests of its machinery are here too.
+Atomic outputs are tests/io/test_atomic.py's.
 """
 
 from __future__ import annotations
@@ -11,7 +13,6 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import stat
 import subprocess
 import sys
 from pathlib import Path
@@ -30,18 +31,11 @@ from sunshade.errors import (
     EXIT_USAGE,
 )
 from sunshade.io.rows import read_rows
+from tests.conftest import ROOT, fuzz_module
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "tools"))
-import fuzz  # noqa: E402  (tools/fuzz.py: the seeds and the structure-aware file patching)
+fuzz = fuzz_module()  # tools/fuzz.py: the seeds and the structure-aware file patching
 
 REGRESSIONS = ROOT / "tests" / "data" / "fuzz-regressions"
-
-
-@pytest.fixture(scope="module")
-def seeds(tmp_path_factory) -> dict[str, Path]:
-    d = tmp_path_factory.mktemp("seeds")
-    return fuzz.make_seeds(d)
 
 
 def sunshade(capsys, *argv) -> tuple[int, str, str]:
@@ -422,61 +416,6 @@ def test_fuzz_regressions_stay_fixed():
         assert outcome.status == want["expect"], (path.name, outcome)
         if "exit_code" in want:
             assert outcome.exit_code == want["exit_code"], (path.name, outcome)
-
-
-# --------------------------------------------------------------------------- outputs
-
-
-def test_atomic_write_keeps_the_old_file_on_failure(tmp_path):
-    from sunshade.io.atomic import atomic_path, atomic_write_text
-
-    out = atomic_write_text(tmp_path / "out" / "result.json", '{"omega": 6.8e-05}\n')
-    assert out.read_text() == '{"omega": 6.8e-05}\n'
-    with pytest.raises(RuntimeError):
-        with atomic_path(out) as tmp:
-            tmp.write_text('{"omeg')
-            raise RuntimeError("killed half-way")
-    assert out.read_text() == '{"omega": 6.8e-05}\n'
-    assert sorted(p.name for p in out.parent.iterdir()) == ["result.json"]
-
-
-def test_atomic_write_gives_normal_permissions(tmp_path):
-    from sunshade.io.atomic import atomic_write_bytes
-
-    old = os.umask(0o022)
-    try:
-        p = atomic_write_bytes(tmp_path / "mask.png", b"\x89PNG")
-    finally:
-        os.umask(old)
-    assert stat.S_IMODE(p.stat().st_mode) == 0o644
-
-
-def test_outputs_never_overwrite_an_input(tmp_path, seeds):
-    from sunshade.errors import UsageError
-    from sunshade.io.atomic import atomic_write_text, ensure_not_input
-
-    img = tmp_path / "lit.dng"
-    shutil.copy(seeds["dng"], img)
-    before = img.read_bytes()
-    link = tmp_path / "report.json"
-    link.symlink_to(img)
-    for target in (img, tmp_path / "." / "lit.dng", link):
-        with pytest.raises(UsageError, match="one of the input files"):
-            atomic_write_text(target, "{}", inputs=[img])
-    assert img.read_bytes() == before
-    assert ensure_not_input(tmp_path / "report2.json", [img, None]) == tmp_path / "report2.json"
-
-
-def test_masks_and_plots_stay_under_the_output_folder(tmp_path):
-    from sunshade.errors import UsageError
-    from sunshade.io.atomic import ensure_under
-
-    out = tmp_path / "out"
-    out.mkdir()
-    assert ensure_under("masks/lit.png", out) == (out / "masks" / "lit.png").resolve()
-    for bad in ("../lit.png", "/etc/passwd", "masks/../../x.png"):
-        with pytest.raises(UsageError, match="outside the output folder"):
-            ensure_under(bad, out)
 
 
 # --------------------------------------------------------------------------- batch

@@ -1,4 +1,8 @@
-"""Closed forms of sunshade.physics.radiometry: reference values, edges, dtypes, NaN, stability vs mpmath."""
+"""sunshade.physics.radiometry: the lab's closed forms and Levoy's Ω.
+
+Reference values, edges, dtypes, NaN, and stability against mpmath at 50 digits (hypothesis);
+the module's doctests (and the integrator's) run here too.
+"""
 
 from __future__ import annotations
 
@@ -15,13 +19,16 @@ import sunshade.physics.integrate as qi
 import sunshade.physics.radiometry as rm
 
 PI = np.pi
+
+
 ULP_BOUND = 8  # the issue's bound, float64 and float32 alike
+
+
 PROPERTY = settings(deadline=None, max_examples=120, derandomize=True)
 
 
-# --------------------------------------------------------------------------
-# Helpers: ulp error against a 50-digit mpmath reference.
-# --------------------------------------------------------------------------
+# ------------------------------------------ Helpers: ulp error against a 50-digit mpmath reference
+
 
 def ulp_error(got, ref, dtype):
     """|got - ref| in units of the spacing of ref rounded to dtype."""
@@ -73,9 +80,8 @@ def log_uniform(lo, hi):
 DTYPES = st.sampled_from([np.float64, np.float32])
 
 
-# --------------------------------------------------------------------------
-# Stability properties (hypothesis vs mpmath at 50 digits).
-# --------------------------------------------------------------------------
+# ---------------------------------------- Stability properties (hypothesis vs mpmath at 50 digits)
+
 
 @PROPERTY
 @given(theta0=log_uniform(1e-12, PI), dtype=DTYPES)
@@ -145,9 +151,8 @@ def test_naive_forms_fail_where_the_stable_ones_hold():
     assert ulp_error(rm.linear_spot_flux(1.0, a, b), ref_linear(a, b), np.float64) <= ULP_BOUND
 
 
-# --------------------------------------------------------------------------
-# Reference values and exact limits.
-# --------------------------------------------------------------------------
+# --------------------------------------------------------------- Reference values and exact limits
+
 
 @pytest.mark.parametrize("func, args, expected", [
     (rm.sphere_area, (1.0,), 4 * PI),
@@ -227,9 +232,8 @@ def test_sun_solid_angle_keeps_its_semantics():
             rm.sun_solid_angle(**kwargs)
 
 
-# --------------------------------------------------------------------------
-# Shapes, dtypes, NaN and invalid input.
-# --------------------------------------------------------------------------
+# ----------------------------------------------------------- Shapes, dtypes, NaN and invalid input
+
 
 def test_n_dimensional_and_broadcasting():
     t = np.linspace(0, PI, 24).reshape(2, 3, 4)
@@ -359,65 +363,7 @@ def test_sampled_lambertian_flux():
         rm.sampled_lambertian_flux(-np.ones((9, 9)), g, g)
 
 
-# --------------------------------------------------------------------------
-# The hemisphere / sphere integrator.
-# --------------------------------------------------------------------------
-
-def test_integrator_reproduces_known_integrals():
-    r = qi.integrate_hemisphere(lambda t, p: 1 + 2 * np.cos(t))
-    assert r.value == pytest.approx(PI + 4 * PI / 3, rel=1e-12)
-    assert r.method == "quadrature" and r.error < 1e-9 and r.n_evaluations > 0
-    r = qi.integrate_sphere(lambda t, p: np.cos(p) ** 2 * np.cos(t) ** 2)
-    assert r.value == pytest.approx(2 * PI / 3, rel=1e-12)  # (2/3) * pi
-    r = qi.integrate_hemisphere(lambda t, p: np.ones_like(t), weight="none")
-    assert r.value == pytest.approx(2 * PI, rel=1e-13)
-
-
-def test_integrator_tilted_receiver_under_uniform_sky():
-    # Sky view factor of a plane tilted by beta: (1 + cos beta) / 2.
-    beta = 0.7
-    r = qi.integrate_hemisphere(lambda t, p: np.ones_like(t), normal=(beta, 0.3), rtol=1e-8)
-    assert r.value == pytest.approx(PI * (1 + math.cos(beta)) / 2, rel=1e-7)
-
-
-def test_integrator_vector_valued_and_callable_weight():
-    def spectral(t, p):
-        return np.stack([np.ones_like(t), np.cos(t)], axis=-1)
-    r = qi.integrate_hemisphere(spectral)
-    np.testing.assert_allclose(r.value, [PI, 2 * PI / 3], rtol=1e-12)
-    q = qi.integrate_hemisphere(spectral, method="qmc")
-    assert np.all(np.abs(q.value - [PI, 2 * PI / 3]) <= 4 * q.error)
-    w = qi.integrate_hemisphere(lambda t, p: np.ones_like(t), weight=lambda t, p: np.cos(t) ** 2)
-    assert w.value == pytest.approx(2 * PI / 3, rel=1e-12)
-
-
-def test_integrator_breaks_for_discontinuities():
-    edge = 0.3
-    f = lambda t, p: (t <= edge).astype(float)  # noqa: E731
-    r = qi.integrate_sphere(f, zenith_breaks=(edge,))
-    assert r.value == pytest.approx(2 * PI * (1 - math.cos(edge)), rel=1e-12)
-
-
-def test_integrator_qmc_standard_error_is_honest():
-    f = lambda t, p: np.exp(-t) * (1 + np.cos(p))  # noqa: E731
-    exact = qi.integrate_hemisphere(f).value
-    errs = [(qi.integrate_hemisphere(f, method="qmc", seed=s, n=1024, replicates=8))
-            for s in range(5)]
-    z = [abs(e.value - exact) / e.error for e in errs]
-    assert max(z) < 5 and all(e.error > 0 for e in errs)
-    assert errs[0].n_evaluations == 8 * 1024
-
-
-@pytest.mark.parametrize("kwargs, match", [
-    (dict(weight="sine"), "weight must be"),
-    (dict(method="mc"), "method must be"),
-    (dict(method="qmc", replicates=1), "replicates"),
-    (dict(zenith_limits=(1.0, 0.5)), "zenith_limits"),
-    (dict(weight="none", normal=(0.1, 0.0)), "normal is only used"),
-])
-def test_integrator_rejects_bad_options(kwargs, match):
-    with pytest.raises(ValueError, match=match):
-        qi.integrate_sphere(lambda t, p: np.ones_like(t), **kwargs)
+# ---------------------------------------------------------------------------------------- Doctests
 
 
 def test_doctests():

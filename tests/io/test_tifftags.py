@@ -4,7 +4,8 @@ Its contract is exifread's output for the keys sunshade reads
 (``tifftags.KEYS``): the same keys, numerically equal values (equal strings),
 on every synthetic DNG and TIFF, the real sample DNGs, handcrafted big- and
 little-endian files, and every damaged file it does not hand back to exifread;
-read_metadata never raises and, on a DNG, never imports exifread.
+read_metadata's own contract (never raises, falls back, no exifread on a DNG) is
+tests/io/test_exif.py's.
 """
 
 from __future__ import annotations
@@ -12,25 +13,18 @@ from __future__ import annotations
 import math
 import random
 import struct
-import subprocess
-import sys
 from fractions import Fraction
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from sunshade.io import tifftags
 from sunshade.io.exif import read_metadata
 from sunshade.io.tifftags import KEYS, ZeroDenominator, read_tags
+from tests.conftest import SAMPLES, fuzz_module
+from tests.io.conftest import seed_dng, small_mosaic
 
-try:
-    from tests import fuzz
-except ImportError:  # pytest run from another folder: tests/ itself is on sys.path
-    import fuzz
-
-ROOT = Path(__file__).resolve().parent.parent
-SAMPLES = ROOT.parent / "shared" / "samples"
+fuzz = fuzz_module()  # tools/fuzz.py: its seeds and mutators
 
 
 # --------------------------------------------------------------------------- helpers
@@ -98,10 +92,6 @@ def test_key_names_are_exifreads():
 
 # --------------------------------------------------------------------------- synthetic files
 
-def _mosaic(h=12, w=16, seed=0):
-    return np.random.default_rng(seed).integers(2000, 9000, size=(h, w)).astype(np.uint16)
-
-
 @pytest.mark.parametrize("camera", ["canon-eos-5d-mark-ii", "nikon-d3", "gopro-hero6", "generic-16bit"])
 @pytest.mark.parametrize("cfa", ["RGGB", "GBRG"])
 @pytest.mark.parametrize("gps", [None, {"latitude": -33.9, "longitude": -118.4, "altitude": -3.5},
@@ -113,7 +103,7 @@ def test_synthetic_dngs_match_exifread(tmp_path, monkeypatch, camera, cfa, gps):
 
     cam = get_camera(camera).with_options(cfa=cfa)
     exp = Exposure(exposure_time_s=1 / 320, f_number=5.6, iso=400)
-    p = write_dng(tmp_path / "x.dng", _mosaic(), cam, exp, gps=gps,
+    p = write_dng(tmp_path / "x.dng", small_mosaic(), cam, exp, gps=gps,
                   datetime_original="2023-03-04 05:06:07", offset_time="-07:00")
     fast = assert_matches_exifread(p, monkeypatch)
     assert fast["Image Make"] == cam.make and fast["EXIF OffsetTimeOriginal"] == "-07:00"
@@ -148,20 +138,6 @@ def test_real_sample_dngs_match_exifread(monkeypatch, name):
         pytest.skip(f"../shared/samples/{name} is not present")
     fast = assert_matches_exifread(p, monkeypatch)
     assert "Image Tag 0xC621" in fast and "Image Tag 0xC614" in fast
-
-
-def test_read_metadata_on_a_dng_does_not_import_exifread(tmp_path):
-    from sunshade.synthetic.camera import DEFAULT_EXPOSURE, get_camera
-    from sunshade.synthetic.writers import write_dng
-
-    p = write_dng(tmp_path / "x.dng", _mosaic(), get_camera("nikon-d3"), DEFAULT_EXPOSURE,
-                  gps={"latitude": 1.0, "longitude": 2.0})
-    code = ("import sys; from sunshade.io.decode import read_metadata; "
-            f"t = read_metadata({str(p)!r}); assert t['Image Make'] == 'NIKON CORPORATION', t; "
-            "print('exifread' in sys.modules)")
-    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
-                         check=True)
-    assert out.stdout.strip() == "False", out.stdout + out.stderr
 
 
 # --------------------------------------------------------------------------- handcrafted files
@@ -294,19 +270,11 @@ def test_zero_denominators_read_as_missing(tmp_path):
 
 # --------------------------------------------------------------------------- damaged files
 
-def _seed_dng(tmp_path) -> Path:
-    from sunshade.synthetic.camera import DEFAULT_EXPOSURE, get_camera
-    from sunshade.synthetic.writers import write_dng
-
-    return write_dng(tmp_path / "seed.dng", _mosaic(8, 8), get_camera("canon-eos-5d-mark-ii"),
-                     DEFAULT_EXPOSURE, gps={"latitude": 51.48, "longitude": -0.1, "altitude": 12})
-
-
 def _check_damaged(path: Path, monkeypatch, what: str, *, fallback: bool = True) -> bool:
     """The fast reader gives up or agrees with exifread; read_metadata returns a dict.
 
     ``fallback=False``: skip read_metadata where the fast reader gave up (that
-    is exifread alone, which tests/test_hostile.py covers; slow on mutants).
+    is exifread alone, which tests/cli/test_hostile.py covers; slow on mutants).
     """
     fast = read_tags(path)
     if fast is not None:
@@ -318,7 +286,7 @@ def _check_damaged(path: Path, monkeypatch, what: str, *, fallback: bool = True)
 
 
 def test_truncated_files(tmp_path, monkeypatch):
-    seed = _seed_dng(tmp_path)
+    seed = seed_dng(tmp_path)
     data = seed.read_bytes()
     p = tmp_path / "cut.dng"
     cuts = sorted(set(range(0, 300)) | set(range(300, len(data) - 300, 11))
@@ -332,7 +300,7 @@ def test_truncated_files(tmp_path, monkeypatch):
 
 
 def test_byte_flips_in_the_header(tmp_path, monkeypatch):
-    seed = _seed_dng(tmp_path)
+    seed = seed_dng(tmp_path)
     data = seed.read_bytes()
     tail = len(data) - 400
     rng = random.Random(5)
@@ -379,7 +347,7 @@ def _entry_of(data: bytes, ifd: int, tag: int) -> int:
                                   "pointer-ffffffff", "exif-pointer-rational", "gps-count-0",
                                   "long-chain", "first-ifd-past-end", "ascii-huge"])
 def test_structural_damage(tmp_path, monkeypatch, case):
-    seed = _seed_dng(tmp_path)
+    seed = seed_dng(tmp_path)
     buf = bytearray(seed.read_bytes())
     ifd0 = struct.unpack_from("<I", buf, 4)[0]
     n0, ents = _entries(buf, ifd0)
@@ -434,23 +402,3 @@ def test_structural_damage(tmp_path, monkeypatch, case):
     assert _check_damaged(p, monkeypatch, case) is not gives_up
 
 
-def test_a_failing_fast_reader_falls_back(tmp_path, monkeypatch):
-    seed = _seed_dng(tmp_path)
-
-    def boom(self):
-        raise RuntimeError("a bug in the fast reader")
-
-    monkeypatch.setattr(tifftags._Reader, "run", boom)
-    assert read_tags(seed) is None
-    tags = read_metadata(seed)
-    assert tags["Image Make"] == "Canon" and "Image Software" in tags  # exifread's full dict
-
-
-def test_missing_empty_and_tiny_files(tmp_path):
-    assert read_tags(tmp_path / "absent.dng") is None
-    assert read_metadata(tmp_path / "absent.dng") == {}
-    for data in (b"", b"II", b"II*\0", b"II*\0\0\0\0\0", b"MM\0*\0\0\0\x08"):
-        p = tmp_path / "tiny.dng"
-        p.write_bytes(data)
-        assert isinstance(read_metadata(p), dict)
-        assert read_tags(p) in (None, {})

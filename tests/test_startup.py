@@ -1,0 +1,74 @@
+"""Start-up: what ``sunshade --help``, ``import sunshade.cli``, a command's parser and the lab load.
+
+Each test starts a fresh interpreter and reads its ``sys.modules``: the heavy libraries (rawpy,
+OpenImageIO, colour-science, matplotlib, scikit-image, scipy) are imported only by the stage that
+needs them.  What a run loads against its plan is ``tests/cli/test_solve.py``'s.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from tests.conftest import ROOT, run_cli
+
+
+def test_light_imports():
+    """`sunshade --help` and `sunshade lab` must not import the heavy libraries."""
+    heavy = ["rawpy", "OpenImageIO", "colour", "skimage", "matplotlib", "pvlib", "dask", "tifffile"]
+    code = ("import sys, sunshade.cli as c\n"
+            "c.build_parser(full=True)\n"
+            f"print([m for m in {heavy!r} if m in sys.modules])\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "[]"
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["lab"], ["solve", "--help"]])
+def test_start_up_imports_no_heavy_module(argv):
+    code, out, err, mods = run_cli(*argv)
+    assert code == 0, err
+    heavy = {"rawpy", "OpenImageIO", "colour", "skimage", "matplotlib"}
+    assert not (mods & heavy), sorted(mods & heavy)
+
+
+def test_lab_imports_no_heavy_modules():
+    code = ("import sys, sunshade.cli, sunshade.app.lab\n"
+            "heavy = [m for m in ('rawpy', 'OpenImageIO', 'colour', 'skimage', 'matplotlib', 'scipy')"
+            " if m in sys.modules]\n"
+            "print(heavy)\n"
+            "sunshade.cli.run(['lab', 'sphere_area'])\n"
+            "print([m for m in ('rawpy', 'OpenImageIO', 'colour', 'skimage', 'matplotlib')"
+            " if m in sys.modules])\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    lines = out.stdout.strip().splitlines()
+    assert lines[0] == "[]" and lines[-1] == "[]"
+
+
+def test_import_stays_light():
+    code = ("import sys, sunshade.app.sky, sunshade.cli; heavy = [m for m in ('OpenImageIO', 'colour', "
+            "'matplotlib', 'rawpy', 'skimage') if m in sys.modules]; print(heavy)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
+                         check=True).stdout.strip()
+    assert out == "[]"
+
+
+def test_heavy_imports_stay_lazy():
+    code = ("import sys, sunshade.app.auto, sunshade.report.plots, sunshade.cli; "
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in "
+            "('skimage', 'matplotlib', 'rawpy', 'OpenImageIO', 'colour') or m == 'scipy.ndimage'))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
+    assert out.stdout.strip() == "[]"
+
+
+def test_cli_import_is_light():
+    """``sunshade --help`` lists ``synth`` without importing it; ``synth --help`` loads no decoder."""
+    code = ("import sys, sunshade.synthetic, sunshade.cli as c; c.build_parser(); "
+            "heavy = [m for m in ('numpy', 'OpenImageIO', 'colour', 'tifffile', 'rawpy', 'scipy') "
+            "if m in sys.modules]; c.build_parser('synth'); "
+            "heavy += [m for m in ('OpenImageIO', 'colour', 'tifffile', 'rawpy', 'scipy') "
+            "if m in sys.modules]; print(heavy)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
