@@ -231,7 +231,7 @@ def write_docs(stab, table_seconds, slowest_row):
         "digits evaluated at the exact (rounded) inputs.  float32 rows compute in float32 "
         "(float32 in → float32 out).  *ulp* is |error| / spacing(reference in that dtype); "
         "*rel* is |error| / |reference|, 1 meaning every digit lost (0, or NaN, for a nonzero "
-        "answer).  `tests/test_radiometry.py` checks the stable forms at ≤ 8 ulp with hypothesis.",
+        "answer).  `tests/physics/test_radiometry.py` checks the stable forms at ≤ 8 ulp with hypothesis.",
         "",
         "| function | stable form | naive form | domain | dtype | stable worst ulp | stable worst rel | naive worst ulp | naive worst rel |",
         "|---|---|---|---|---|---|---|---|---|",

@@ -23,7 +23,7 @@ outcome is classified:
 
 ``bug``, ``crash`` and ``hang`` inputs are saved (one per distinct signature)
 under ``--out`` with a ``.json`` sidecar; the ones we fixed are copied to
-``tests/data/fuzz-regressions/`` and replayed by ``tests/test_hostile.py``.
+``tests/data/fuzz-regressions/`` and replayed by ``tests/cli/test_hostile.py``.
 
 Mutation engine: deterministic (``random.Random(seed)``, so a run is
 reproducible from ``--seed``), with structure-aware mutators that know where

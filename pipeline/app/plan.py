@@ -32,7 +32,7 @@ The rules, and why each holds:
 
 The plan is checked against reality: :meth:`Plan.unexpected_modules` lists
 the heavy modules the plan said the run would not need but that were
-imported (``--timing`` prints the check, and ``tests/test_perf.py`` asserts it
+imported (``--timing`` prints the check, and ``tests/cli/test_solve.py`` asserts it
 is empty for each kind of input).
 """
 

@@ -197,7 +197,7 @@ def _given_omega(r: RunRequest, pos: sunpos.SunPosition, metadata) -> tuple[floa
 
 
 #: Bias of a camera-like tone-mapped JPEG read with the sRGB curve, measured by
-#: ``tests/test_realsky.py::test_jpeg_bias_in_k_and_omega`` (docs/physics.md).
+#: ``tests/app/test_realsky.py::test_jpeg_bias_in_k_and_omega`` (docs/physics.md).
 DISPLAY_BIAS_NOTE = ("a camera-like tone curve (gain, shoulder) read as sRGB made k 31 % and Omega "
                      "36 % too small in the synthetic test (the shadow looks far brighter than it "
                      "is); a plain sRGB JPEG was biased +2 % by 8-bit quantisation of the shadow; a "

@@ -8,7 +8,7 @@ which is the caller's whole time budget.  This module reproduces exactly what
 those functions return for the cases the segmentation uses (2-D arrays, odd
 footprints, scipy's default ``reflect`` mode and ``border_value=0``) with numpy
 alone, and must never import scipy or scikit-image, not even lazily;
-``tests/test_ndi.py`` checks every function against the originals.
+``tests/image/test_ndi.py`` checks every function against the originals.
 
 Where the result is not identical the docstring says so:
 :func:`distance_transform` is *bounded* (exact up to ``max_distance``, ``inf``

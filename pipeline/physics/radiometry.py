@@ -12,7 +12,7 @@ Numerical stability: the textbook forms of the cap area
 sun-sized cap (4.65e-3 rad), :math:`D \gg R` and :math:`\beta \to \alpha`.
 The functions here use half-angle, rationalised and series forms instead; they
 are accurate to a few ulp over the whole domain (``docs/stability.md`` has the
-measured errors of both forms; ``tests/test_radiometry.py`` checks them against
+measured errors of both forms; ``tests/physics/test_radiometry.py`` checks them against
 mpmath).
 
 Invalid input: an out-of-range argument raises :class:`ValueError` naming it.
