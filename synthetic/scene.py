@@ -317,12 +317,6 @@ class Frame:
         S_sky = m @ (self.tint * self.light.E_sky_XYZ)
         return lambda dy, dx, ch: self._signal(S_sun[ch], S_sky[ch], dy, dx)
 
-    def radiance_XYZ(self) -> np.ndarray:
-        """(H, W, 3) float32 reflected radiance XYZ [cd m-2] (Y = luminance)."""
-        sun = self.tint * self.light.E_sun_XYZ
-        sky = self.tint * self.light.E_sky_XYZ
-        return np.stack([self._signal(sun[i], sky[i]) for i in range(3)], axis=-1)
-
     def rgb(self, camera) -> np.ndarray:
         """(H, W, 3) float32 linear BT.709 RGB scaled like the RAW.
 

@@ -88,9 +88,6 @@ def exif_datetime(dt: str) -> str:
     return s
 
 
-_TYPE_SIZES = {1: 1, 2: 1, 3: 2, 4: 4, 5: 8, 7: 1}
-
-
 def _build_ifd(entries, offset: int) -> bytes:
     """A little-endian IFD to be placed at file ``offset``; large values follow the entries.
 

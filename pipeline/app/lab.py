@@ -481,9 +481,6 @@ def _ratio_offset(p, closed):
 _PI = np.pi
 
 
-_SUN_HALF_ANGLE = math.asin(rm.SOLAR_RADIUS_KM / rm.ASTRONOMICAL_UNIT_KM)
-
-
 _POINT_SUN_NOTE = ("closed form treats the sun as a point; the disc's exact projected "
                    "solid angle is Omega (1 - Omega/4 pi) cos z, applied as model_offset")
 

@@ -30,9 +30,6 @@ __all__ = [
 ]
 
 
-_FLAG_TYPES = {f.name: f.type for f in fields(Settings)}
-
-
 def add_solve_options(parser: argparse.ArgumentParser) -> None:
     """The options of ``solve``, shared by ``batch``: every default is None so
     that only the flags actually given override the config file."""

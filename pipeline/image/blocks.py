@@ -11,24 +11,16 @@ from sunshade.concurrency import parallel as _parallel
 from sunshade.concurrency import threads as _threads
 
 __all__ = [
-    "site_block_sums",
     "site_block_sums_rows",
     "raw_rejection",
 ]
 
 
-def site_block_sums(sub: np.ndarray, p: int, b: int) -> np.ndarray:
-    """(nby, nbx, p, p) int64: sum of each CFA site over each block of b×b samples.
-
-    The last block row and column may be short.
-    """
-    return site_block_sums_rows(sub, p, b).transpose(0, 2, 1, 3).astype(np.int64)
-
-
 def site_block_sums_rows(sub: np.ndarray, p: int, b: int, *, each=None,
                           extrema: list | None = None) -> np.ndarray | None:
-    """:func:`site_block_sums` in its computed layout, (nby, p, nbx, p) float64:
-    ``[:, i, :, j]`` is site (i, j), a strided view (no transposed copy).
+    """Sum of each CFA site over each block of b×b samples, (nby, p, nbx, p) float64
+    (exact integers): ``[:, i, :, j]`` is site (i, j), a strided view (no transposed copy).
+    The last block row and column may be short.
 
     ``each(r0, r1, sums)``, if given, receives each chunk of block rows
     r0..r1 as it is computed, (r1 - r0, p, nbx, p), while it is still in

@@ -26,7 +26,6 @@ __all__ = [
     "disk",
     "threshold_otsu",
     "gaussian_filter",
-    "binary_erosion",
     "binary_dilation",
     "binary_opening",
     "binary_closing",
@@ -243,26 +242,6 @@ def _shifted(mask: np.ndarray, fp: np.ndarray, ri: int, rj: int, *, dilate: bool
             di, dj = -di, -dj
         op(out, padded[ri + di:ri + di + h, rj + dj:rj + dj + w], out=out)
     return out
-
-
-def binary_erosion(mask, footprint) -> np.ndarray:
-    """Binary erosion, as ``scipy.ndimage.binary_erosion(mask, structure=footprint)``.
-
-    Parameters
-    ----------
-    mask : array_like of bool, shape (h, w)
-    footprint : array_like of bool, shape (2 * a + 1, 2 * b + 1)
-        Neighbourhood, centred on its middle element; at least one True.
-
-    Returns
-    -------
-    out : ndarray of bool, shape (h, w)
-        True where every footprint neighbour is True; outside the array
-        counts as False (``border_value=0``).
-    """
-    m = _as_mask(mask)
-    fp, ri, rj = _as_footprint(footprint)
-    return _shifted(m, fp, ri, rj, dilate=False)
 
 
 def binary_dilation(mask, footprint) -> np.ndarray:

@@ -78,10 +78,6 @@ class Samples:
     def shape(self) -> tuple[int, int]:
         return self.rgb.shape[:2]
 
-    @property
-    def rejected(self) -> np.ndarray:
-        return self.clipped | self.floor | self.nonfinite
-
 
 def samples(image, rect: tuple[int, int, int, int] | None = None, *,
             clip_threshold: float = 0.98) -> Samples:

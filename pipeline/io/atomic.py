@@ -1,4 +1,4 @@
-"""Writing outputs safely: atomically, never over an input, only where asked.
+"""Writing outputs safely: atomically, and never over an input.
 
 Every file the tool writes (reports, masks, plots, batch tables) goes through
 these helpers so that
@@ -8,16 +8,12 @@ these helpers so that
   the destination folder, are flushed to disk, and :func:`os.replace` moves
   them over the target (atomic on POSIX and on Windows within one volume);
 * an output path that names one of the run's input images is refused before
-  anything is written (``--out lit.dng`` must not destroy the photograph);
-* masks and plots land under the chosen output folder, never beside it
-  through ``..`` or an absolute name.
+  anything is written (``--out lit.dng`` must not destroy the photograph).
 
 Examples
 --------
 >>> import tempfile, pathlib
 >>> d = pathlib.Path(tempfile.mkdtemp())
->>> atomic_write_text(d / "r.json", "{}\\n").read_text()
-'{}\\n'
 >>> with atomic_path(d / "m.png") as tmp:
 ...     _ = tmp.write_bytes(b"png")
 >>> (d / "m.png").read_bytes()
@@ -36,10 +32,7 @@ from sunshade.errors import UsageError
 
 __all__ = [
     "ensure_not_input",
-    "ensure_under",
     "atomic_path",
-    "atomic_write_bytes",
-    "atomic_write_text",
 ]
 
 
@@ -92,26 +85,6 @@ def ensure_not_input(path, inputs: Iterable = ()) -> Path:
             raise UsageError(f"output {p} is one of the input files; refusing to overwrite it: "
                              "choose another output path or folder")
     return p
-
-
-def ensure_under(path, root) -> Path:
-    """Resolve ``path`` inside the output folder ``root``; refuse one that escapes it.
-
-    Relative paths are taken relative to ``root``.  Used for masks and plots,
-    whose names may come from input file names.
-
-    Raises
-    ------
-    UsageError
-        If the resolved path is not inside ``root``.
-    """
-    r = Path(root).resolve()
-    p = Path(path)
-    full = (p if p.is_absolute() else r / p).resolve()
-    if full != r and r not in full.parents:
-        raise UsageError(f"output {path} would be written outside the output folder {r}; "
-                         "give a name inside it")
-    return full
 
 
 @contextlib.contextmanager
@@ -173,17 +146,3 @@ def atomic_path(path, *, suffix: str | None = None, inputs: Iterable = (),
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
-
-
-def atomic_write_bytes(path, data: bytes, *, inputs: Iterable = ()) -> Path:
-    """Write ``data`` to ``path`` atomically; returns ``path``."""
-    path = Path(path)
-    with atomic_path(path, inputs=inputs) as tmp:
-        with open(tmp, "wb") as fh:
-            fh.write(data)
-    return path
-
-
-def atomic_write_text(path, text: str, *, encoding: str = "utf-8", inputs: Iterable = ()) -> Path:
-    """Write ``text`` to ``path`` atomically; returns ``path``."""
-    return atomic_write_bytes(path, text.encode(encoding), inputs=inputs)

@@ -119,11 +119,6 @@ class Image:
     clip_level: float | None = None
     warnings: list[str] = field(default_factory=list)
 
-    @property
-    def luminance_row(self) -> np.ndarray:
-        """The Y row of ``camera_to_xyz``: luminance weights of camera R, G, B."""
-        return self.camera_to_xyz[1]
-
     def release(self) -> None:
         """Drop the pixel buffers (a batch keeps only the statistics)."""
         self.mosaic = None

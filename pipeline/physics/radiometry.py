@@ -42,7 +42,6 @@ __all__ = [
     "sun_solid_angle",
     "sun_sky_luminance_ratio",
     "solid_angle_to_angular_diameter",
-    "angular_diameter_to_solid_angle",
     "true_sun_solid_angle",
     "sphere_area",
     "spherical_cap_area",
@@ -218,21 +217,6 @@ def solid_angle_to_angular_diameter(solid_angle_sr):
         raise ValueError(f"solid_angle_sr must be in [0, 4 pi], got {solid_angle_sr!r}")
     s = np.sqrt(np.clip(om / (4 * np.pi), 0.0, 1.0))
     return _out(np.asarray(4.0 * np.arcsin(s), dtype=dtype))
-
-
-def angular_diameter_to_solid_angle(diameter):
-    """Solid angle [sr] of a cap of angular diameter ``diameter`` [rad]: 4π sin²(d/4).
-
-    Examples
-    --------
-    >>> round(float(angular_diameter_to_solid_angle(np.deg2rad(0.533))), 7)
-    6.8e-05
-    """
-    dtype = _float_dtype(diameter)
-    d = _as_float(diameter, dtype, "diameter")
-    if np.any(d < 0) or np.any(d > 2 * np.pi * (1 + 1e-12)):
-        raise ValueError(f"diameter must be in [0, 2 pi], got {diameter!r}")
-    return _out(np.asarray(4 * np.pi * np.sin(d / 4.0) ** 2, dtype=dtype))
 
 
 def true_sun_solid_angle(distance_au=1.0):

@@ -15,7 +15,7 @@ from tests.conftest import raw_image
 @pytest.mark.parametrize("b", [1, 3, 4, 16, 17, 150])
 def test_site_block_sums_are_exact_near_full_scale(p, b):
     """The BLAS product that sums the interleaved sites is exact, in float32 (b <= 16) and float64."""
-    from sunshade.image.blocks import site_block_sums
+    from sunshade.image.blocks import site_block_sums_rows
 
     rng = np.random.default_rng(b * 10 + p)
     m = rng.integers(60000, 65536, size=(p * 37 + 1, p * 53 + 3)).astype(np.uint16)
@@ -27,9 +27,9 @@ def test_site_block_sums_are_exact_near_full_scale(p, b):
             for bi in range(ref.shape[0]):
                 for bj in range(ref.shape[1]):
                     ref[bi, bj, i, j] = site[bi * b:(bi + 1) * b, bj * b:(bj + 1) * b].sum()
-    out = site_block_sums(m, p, b)
-    assert out.dtype == np.int64
-    np.testing.assert_array_equal(out, ref)
+    out = site_block_sums_rows(m, p, b)
+    assert out.dtype == np.float64 and out.shape == (ref.shape[0], p, ref.shape[1], p)
+    np.testing.assert_array_equal(out.transpose(0, 2, 1, 3), ref)  # exact: every sum an integer
 
 
 @pytest.mark.parametrize("black", [((1024, 1000), (1030, 0)), ((0, 0), (0, 0)), ((64, 64), (64, 64))])

@@ -200,7 +200,7 @@ FOOTPRINTS = {
     # Odd but asymmetric, without its centre: checks the reflection convention.
     "skew": np.array([[0, 1, 1], [0, 0, 0], [1, 0, 0]], dtype=bool),
 }
-MORPH = ["binary_dilation", "binary_erosion", "binary_opening", "binary_closing"]
+MORPH = ["binary_dilation", "binary_opening", "binary_closing"]
 
 
 @pytest.mark.parametrize("fp_name", list(FOOTPRINTS))

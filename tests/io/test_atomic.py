@@ -10,9 +10,11 @@ import pytest
 
 
 def test_atomic_write_keeps_the_old_file_on_failure(tmp_path):
-    from sunshade.io.atomic import atomic_path, atomic_write_text
+    from sunshade.io.atomic import atomic_path
 
-    out = atomic_write_text(tmp_path / "out" / "result.json", '{"omega": 6.8e-05}\n')
+    out = tmp_path / "out" / "result.json"  # its folder is made
+    with atomic_path(out) as tmp:
+        tmp.write_text('{"omega": 6.8e-05}\n')
     assert out.read_text() == '{"omega": 6.8e-05}\n'
     with pytest.raises(RuntimeError):
         with atomic_path(out) as tmp:
@@ -23,11 +25,13 @@ def test_atomic_write_keeps_the_old_file_on_failure(tmp_path):
 
 
 def test_atomic_write_gives_normal_permissions(tmp_path):
-    from sunshade.io.atomic import atomic_write_bytes
+    from sunshade.io.atomic import atomic_path
 
     old = os.umask(0o022)
+    p = tmp_path / "mask.png"
     try:
-        p = atomic_write_bytes(tmp_path / "mask.png", b"\x89PNG")
+        with atomic_path(p) as tmp:
+            tmp.write_bytes(b"\x89PNG")
     finally:
         os.umask(old)
     assert stat.S_IMODE(p.stat().st_mode) == 0o644
@@ -35,7 +39,7 @@ def test_atomic_write_gives_normal_permissions(tmp_path):
 
 def test_outputs_never_overwrite_an_input(tmp_path, seeds):
     from sunshade.errors import UsageError
-    from sunshade.io.atomic import atomic_write_text, ensure_not_input
+    from sunshade.io.atomic import atomic_path, ensure_not_input
 
     img = tmp_path / "lit.dng"
     shutil.copy(seeds["dng"], img)
@@ -44,18 +48,8 @@ def test_outputs_never_overwrite_an_input(tmp_path, seeds):
     link.symlink_to(img)
     for target in (img, tmp_path / "." / "lit.dng", link):
         with pytest.raises(UsageError, match="one of the input files"):
-            atomic_write_text(target, "{}", inputs=[img])
+            with atomic_path(target, inputs=[img]) as tmp:
+                tmp.write_text("{}")
     assert img.read_bytes() == before
     assert ensure_not_input(tmp_path / "report2.json", [img, None]) == tmp_path / "report2.json"
 
-
-def test_masks_and_plots_stay_under_the_output_folder(tmp_path):
-    from sunshade.errors import UsageError
-    from sunshade.io.atomic import ensure_under
-
-    out = tmp_path / "out"
-    out.mkdir()
-    assert ensure_under("masks/lit.png", out) == (out / "masks" / "lit.png").resolve()
-    for bad in ("../lit.png", "/etc/passwd", "masks/../../x.png"):
-        with pytest.raises(UsageError, match="outside the output folder"):
-            ensure_under(bad, out)

@@ -22,7 +22,8 @@ def test_gopro_dng_decodes_linear_with_dng_matrix():
     assert sorted(img.pattern.ravel().tolist()) == [0, 1, 1, 2]
     # D65 white in camera space must map back to a white of luminance 1 (up to the matrix scale):
     # the Y row of camera->XYZ weights green most, and is positive overall.
-    assert img.luminance_row[1] > 0 and img.luminance_row.sum() > 0
+    y_row = img.camera_to_xyz[1]
+    assert y_row[1] > 0 and y_row.sum() > 0
     e = img.exposure
     assert (e.exposure_time_s, e.f_number, e.iso) == (pytest.approx(1 / 455), pytest.approx(2.8), 100)
     assert img.metadata["gps_altitude_below_sea_level"] is True
@@ -42,7 +43,7 @@ def test_gopro_matrix_agrees_with_libraw_color_matrix():
         cm = np.asarray(raw.color_matrix)[:3, :3]
         dwb = np.asarray(raw.daylight_whitebalance)[:3]
     lib = (SRGB_TO_XYZ @ cm @ np.diag(dwb))[1]
-    ours = img.luminance_row
+    ours = img.camera_to_xyz[1]
     np.testing.assert_allclose(lib / lib.sum(), ours / ours.sum(), atol=0.03)
 
 

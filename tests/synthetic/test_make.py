@@ -9,7 +9,7 @@ import pytest
 
 from sunshade import synthetic
 from sunshade.synthetic.camera import get_camera
-from sunshade.synthetic.scene import SceneParams, render_single
+from sunshade.synthetic.scene import SceneParams, XYZ_to_RGB_BT709, render_single
 from tests.synthetic.conftest import M5D2
 
 SMALL = (96, 64)
@@ -62,13 +62,14 @@ def test_single_frame_masks_and_physics(tmp_path, occluder):
     np.testing.assert_array_equal(png.reshape(umbra.shape) > 127, umbra)
     assert truth["umbra_fraction"] == pytest.approx(umbra.mean())
     assert truth["penumbra_px"] == 10
-    # Luminance / albedo in umbra vs lit is k (the gradient and the patch cancel per pixel).
+    # Luminance / albedo in umbra vs lit is k (the gradient and the patch cancel per pixel);
+    # luminance up to the exposure's scale, from the linear RGB the EXR and TIFF writers save.
     cam = get_camera("canon-eos-5d-mark-ii")
     p = SceneParams(size=(160, 120), occluder=occluder, penumbra_px=10, albedo_gradient=0.3,
                     patch_albedo_factor=0.5, sky_view_factor=0.85)
     r = render_single(p, cam, np.random.default_rng(2), noise="none")
-    xyz = r.frame.radiance_XYZ()
-    y_over_a = xyz[..., 1] / r.frame.albedo
+    y = r.frame.rgb(cam) @ np.linalg.inv(XYZ_to_RGB_BT709())[1]
+    y_over_a = y / r.frame.albedo
     k = y_over_a[lit].mean() / y_over_a[umbra].mean()
     assert k == pytest.approx(truth["ratio_lit_shadow"], rel=1e-5)
     assert truth["ratio_lit_shadow"] == pytest.approx(
