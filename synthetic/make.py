@@ -158,7 +158,7 @@ def _setup(outdir, formats, camera, cfa, bits, params, size, scene_options, date
 def make_pair(outdir, *, formats=("dng",), camera=DEFAULT_CAMERA, cfa: str | None = None,
               bits: int | None = None, size=None, noise: str = "iso", seed: int = 0,
               exposure=None, shadow_exposure=None, params=None,
-              datetime_original: str = "2024-06-21 12:00:00", offset_time: str = "+00:00",
+              datetime_original: str = "2024-06-21 12:00:00", offset_time: str | None = "+00:00",
               gps: dict | None = None, **scene_options) -> dict:
     """Write a lit/shadow pair of the same target and its ``truth.json``.
 
@@ -219,7 +219,7 @@ def make_pair(outdir, *, formats=("dng",), camera=DEFAULT_CAMERA, cfa: str | Non
 def make_single(outdir, *, formats=("dng",), camera=DEFAULT_CAMERA, cfa: str | None = None,
                 bits: int | None = None, size=None, noise: str = "iso", seed: int = 0,
                 exposure=None, params=None, datetime_original: str = "2024-06-21 12:00:00",
-                offset_time: str = "+00:00", gps: dict | None = None,
+                offset_time: str | None = "+00:00", gps: dict | None = None,
                 save_visibility: bool = True, **scene_options) -> dict:
     """Write one frame with a cast shadow, its truth masks and ``truth.json``.
 

@@ -128,7 +128,7 @@ def _gps_entries(gps: dict):
         s = (v - d - m / 60.0) * 3600.0
         return struct.pack("<6I", d, 1, m, 1, int(round(s * 10000)), 10000)
 
-    return [
+    entries = [
         (0, 1, 4, bytes([2, 3, 0, 0])),
         (1, *_ascii("N" if lat >= 0 else "S")),
         (2, 5, 3, dms(lat)),
@@ -137,17 +137,38 @@ def _gps_entries(gps: dict):
         (5, 1, 1, bytes([0 if alt >= 0 else 1])),
         (6, 5, 1, struct.pack("<2I", *_rational(abs(alt), 1000))),
     ]
+    if gps.get("utc") is not None:
+        entries += _gps_time_entries(gps["utc"])
+    return entries
 
 
-def _exif_entries(exposure, dt: str, offset_time: str):
-    return [
+def _gps_time_entries(utc) -> list:
+    """GPSTimeStamp (7: hour, minute, second as RATIONAL) and GPSDateStamp (29: ``YYYY:MM:DD``), UTC.
+
+    ``utc`` is ``"YYYY-MM-DD HH:MM:SS[.fff]"`` (or with ``T``, ``Z`` or
+    ``+00:00``) in UTC; a stamp with another offset is converted.
+    """
+    from datetime import datetime, timezone
+
+    when = datetime.fromisoformat(str(utc).strip().replace("Z", "+00:00"))
+    when = when.replace(tzinfo=timezone.utc) if when.tzinfo is None else when.astimezone(timezone.utc)
+    micro = when.second * 1_000_000 + when.microsecond
+    sec = (micro, 1_000_000) if when.microsecond else (when.second, 1)
+    return [(7, 5, 3, struct.pack("<6I", when.hour, 1, when.minute, 1, *sec)),
+            (29, *_ascii(when.strftime("%Y:%m:%d")))]
+
+
+def _exif_entries(exposure, dt: str, offset_time: str | None):
+    entries = [
         (33434, 5, 1, struct.pack("<2I", *_exposure_time_rational(exposure.exposure_time_s))),
         (33437, 5, 1, struct.pack("<2I", *_rational(exposure.f_number, 1000))),
         (34855, 3, 1, struct.pack("<H", int(round(min(exposure.iso, 65535))))),
         (36864, 7, 4, b"0232"),
         (36867, *_ascii(dt)),
-        (36881, *_ascii(offset_time)),
     ]
+    if offset_time is not None:
+        entries.append((36881, *_ascii(offset_time)))
+    return entries
 
 
 #: Private tag codes that stand in for the pointer tags tifffile will not write.
@@ -179,7 +200,7 @@ def _append_sub_ifds(path, sub_ifds: dict) -> None:
 
 
 def write_dng(path, mosaic, camera, exposure, *, as_shot_neutral=None,
-              datetime_original: str = "2024-06-21 12:00:00", offset_time: str = "+00:00",
+              datetime_original: str = "2024-06-21 12:00:00", offset_time: str | None = "+00:00",
               gps: dict | None = None, unique_camera_model: str | None = None) -> Path:
     """Write an uncompressed Bayer DNG that LibRaw/rawpy decodes.
 
@@ -201,10 +222,14 @@ def write_dng(path, mosaic, camera, exposure, *, as_shot_neutral=None,
     datetime_original
         Capture time, ``YYYY-MM-DD HH:MM:SS`` (local time at ``offset_time``).
     offset_time
-        UTC offset of ``datetime_original``, ``+HH:MM``.
+        UTC offset of ``datetime_original``, ``+HH:MM``, written as
+        OffsetTimeOriginal; None writes no OffsetTimeOriginal (EXIF before 2.31,
+        and many cameras since).
     gps
         Optional ``{"latitude": deg, "longitude": deg, "altitude": m}``
-        (north/east positive), written as a GPS IFD.
+        (north/east positive), written as a GPS IFD; with ``"utc":
+        "YYYY-MM-DD HH:MM:SS"`` also the GPSDateStamp and GPSTimeStamp of that
+        UTC time (a GPS receiver's clock, independent of the camera's).
     unique_camera_model
         DNG ``UniqueCameraModel``; default ``"<make> <model> (sunshade synthetic)"``.
 
@@ -239,7 +264,7 @@ def write_dng(path, mosaic, camera, exposure, *, as_shot_neutral=None,
         (33437, "2I", 1, _rational(exposure.f_number, 1000), True),
         (34855, "H", 1, int(round(min(exposure.iso, 65535))), True),
         (36867, "s", 0, dt, True),
-        (36881, "s", 0, str(offset_time), True),
+        *([(36881, "s", 0, str(offset_time), True)] if offset_time is not None else []),
         (50706, "B", 4, bytes([1, 4, 0, 0]), True),
         (50707, "B", 4, bytes([1, 1, 0, 0]), True),
         (50708, "s", 0, ucm, True),
@@ -256,7 +281,7 @@ def write_dng(path, mosaic, camera, exposure, *, as_shot_neutral=None,
     # under private placeholder codes, append the IFDs after the image and
     # patch IFD0 (LibRaw reads ISO only from the Exif IFD; exifread and
     # tifffile read the exposure from either place).
-    sub_ifds = {34665: _exif_entries(exposure, dt, str(offset_time))}
+    sub_ifds = {34665: _exif_entries(exposure, dt, None if offset_time is None else str(offset_time))}
     if gps is not None:
         sub_ifds[34853] = _gps_entries(gps)
     for code in sub_ifds:
@@ -273,7 +298,7 @@ def write_dng(path, mosaic, camera, exposure, *, as_shot_neutral=None,
 
 
 def exposure_attributes(exposure, *, datetime_original: str = "2024-06-21 12:00:00",
-                        offset_time: str = "+00:00") -> dict:
+                        offset_time: str | None = "+00:00") -> dict:
     """OpenImageIO metadata names for an exposure (EXR/TIFF/JPEG headers).
 
     Parameters
@@ -283,7 +308,7 @@ def exposure_attributes(exposure, *, datetime_original: str = "2024-06-21 12:00:
     datetime_original, offset_time
         As in :func:`write_dng`.
     """
-    return {
+    attrs = {
         "ExposureTime": float(exposure.exposure_time_s),
         "FNumber": float(exposure.f_number),
         "Exif:ISOSpeedRatings": int(round(exposure.iso)),
@@ -292,6 +317,9 @@ def exposure_attributes(exposure, *, datetime_original: str = "2024-06-21 12:00:
         "DateTime": exif_datetime(datetime_original),
         "Software": _SOFTWARE,
     }
+    if offset_time is None:
+        del attrs["Exif:OffsetTimeOriginal"]
+    return attrs
 
 
 def oiio_write(path, pixels, fmt: str, type_desc, attributes: dict | None) -> Path:

@@ -1,10 +1,22 @@
-"""Where the sun was for a run: the flags, the config, the photo's EXIF time and GPS, or the zenith.
+"""Where the sun was for a run: the flags, the config, the photo's capture time and GPS, or the zenith.
 
 The user's text (``--time``, ``--utc-offset``, ``--location``) is parsed
 here, with messages that name the flag; the solar position itself is NREL's
 SPA in :mod:`sunshade.physics.solar`.  :func:`resolve_sun_position` applies
 the order of trust and names the source of the answer in
 :class:`SunPosition` (``sun_position_source`` in the JSON).
+
+The capture time of a photo (:func:`resolve_capture_time`), in order of
+trust (docs/physics.md):
+
+1. the GPS receiver's UTC stamps, GPSDateStamp + GPSTimeStamp (``"gps-utc"``);
+2. DateTimeOriginal with OffsetTimeOriginal (``"exif+offset"``; an OpenEXR
+   header's ``utcOffset``: ``"header+offset"``);
+3. DateTimeOriginal with ``--utc-offset`` (``"exif+utc-offset"``);
+4. DateTimeOriginal in the civil time zone of the GPS position, daylight
+   saving included (``"exif+zone-from-gps (America/Los_Angeles)"``): the
+   zone from tzfpy's offline boundaries, its rules from zoneinfo (the
+   system's tz database, else the ``tzdata`` package).
 """
 
 from __future__ import annotations
@@ -13,7 +25,7 @@ import math
 import re
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from datetime import datetime, timedelta, timezone
 
 from sunshade.errors import MetadataError, PhysicsError, UsageError
@@ -30,6 +42,10 @@ __all__ = [
     "CaptureTimePlace",
     "capture_time_place",
     "time_place_from_metadata",
+    "CLOCK_TOLERANCE_S",
+    "zone_at",
+    "CaptureTime",
+    "resolve_capture_time",
     "SunRequest",
     "resolve_sun_position",
     "SunPosition",
@@ -203,6 +219,14 @@ class CaptureTimePlace:
     altitude_m
         Altitude [m] above sea level (negative below), or None when not
         recorded.
+    gps_time_utc
+        The GPS receiver's UTC date and time [ISO 8601 text] (GPSDateStamp +
+        GPSTimeStamp), or None.
+    gps_time_of_day_s
+        GPSTimeStamp alone [s after UTC midnight], or None.
+    offset_from
+        Where ``utc_offset`` came from: ``"exif"`` (OffsetTimeOriginal) or
+        ``"header"`` (an OpenEXR ``utcOffset``) [text].
     """
 
     time_text: str | None = None
@@ -210,6 +234,9 @@ class CaptureTimePlace:
     latitude_deg: float | None = None
     longitude_deg: float | None = None
     altitude_m: float | None = None
+    gps_time_utc: str | None = None
+    gps_time_of_day_s: float | None = None
+    offset_from: str = "exif"
 
     @property
     def place(self) -> tuple[float, float, float] | None:
@@ -274,10 +301,10 @@ def capture_time_place(metadata: dict, *, header: bool = True) -> CaptureTimePla
     CaptureTimePlace
     """
     md = metadata or {}
-    offset = md.get("offset_time_original")
+    offset, offset_from = md.get("offset_time_original"), "exif"
     if offset is None and header and md.get("exr_utcOffset") is not None:
         # OpenEXR: UTC = local + utcOffset, so local - UTC = -utcOffset.
-        offset = -float(md["exr_utcOffset"]) / 3600.0
+        offset, offset_from = -float(md["exr_utcOffset"]) / 3600.0, "header"
 
     def either(gps_key, exr_key):
         return md.get(gps_key, md.get(exr_key) if header else None)
@@ -285,7 +312,8 @@ def capture_time_place(metadata: dict, *, header: bool = True) -> CaptureTimePla
     return CaptureTimePlace(md.get("datetime_original"), offset,
                             either("gps_latitude_deg", "exr_latitude"),
                             either("gps_longitude_deg", "exr_longitude"),
-                            either("gps_altitude_m", "exr_altitude"))
+                            either("gps_altitude_m", "exr_altitude"),
+                            md.get("gps_time_utc"), md.get("gps_time_of_day_s"), offset_from)
 
 
 def time_place_from_metadata(metadata: dict, *, utc_offset=None):
@@ -308,6 +336,229 @@ def time_place_from_metadata(metadata: dict, *, utc_offset=None):
     """
     capture = capture_time_place(metadata)
     return capture.time_text, capture.utc_offset, capture.place
+
+
+#: Largest disagreement between the camera's clock and the GPS time that passes
+#: without a warning [s]: a minute moves the sun by 0.25° at most.
+CLOCK_TOLERANCE_S = 60.0
+
+
+def zone_at(latitude_deg: float, longitude_deg: float) -> str | None:
+    """The IANA time zone in force at a place, from tzfpy's offline zone boundaries.
+
+    Parameters
+    ----------
+    latitude_deg, longitude_deg
+        Place [°], north and east positive.
+
+    Returns
+    -------
+    str or None
+        A canonical zone name (``"Europe/Madrid"``; ``"Etc/GMT+10"`` at sea,
+        POSIX sign: UTC-10), or None where the data have none.
+
+    Raises
+    ------
+    MetadataError
+        tzfpy is not installed (a broken install: it is a dependency).
+
+    Notes
+    -----
+    tzfpy's polygons are simplified to within about 100 m of the true border
+    (timezone-boundary-builder data, ODbL); its first lookup builds the index
+    (~0.5 s), later ones take microseconds.
+    """
+    try:
+        import tzfpy
+    except ImportError:
+        raise MetadataError("the time zone of a GPS position needs tzfpy, which a plain install "
+                            "includes; reinstall sunshade (pip install -e .) or pip install tzfpy; "
+                            "or give --utc-offset") from None
+    return tzfpy.get_tz(float(longitude_deg), float(latitude_deg)) or None
+
+
+@dataclass(frozen=True)
+class CaptureTime:
+    """When a photo was taken, resolved from its metadata, and from what.
+
+    Attributes
+    ----------
+    when
+        The capture time [time-zone aware datetime].
+    source
+        ``"gps-utc"``, ``"exif+offset"``, ``"header+offset"``,
+        ``"exif+utc-offset"`` or ``"exif+zone-from-gps (ZONE)"`` [text]
+        (:func:`resolve_capture_time`).
+    zone
+        The IANA zone name when the offset came from the GPS position, else None.
+    warnings
+        What the user must know: the camera's clock disagreeing with the GPS
+        time, a local time that is ambiguous or missing at a DST change [text].
+    """
+
+    when: datetime
+    source: str
+    zone: str | None = None
+    warnings: tuple[str, ...] = ()
+
+    @property
+    def from_zone_guess(self) -> bool:
+        """True when the offset is the GPS position's zone rather than a stated one."""
+        return self.zone is not None
+
+
+def _naive_capture(text) -> datetime | None:
+    """DateTimeOriginal as a naive datetime, or None when absent, unset or unreadable."""
+    m = _CAPTURE_TIME.match(str(text)) if text else None
+    if not m or m.group(1) == "0000":
+        return None
+    try:
+        return datetime(*(int(g) for g in m.groups()))
+    except ValueError:
+        return None
+
+
+def _local_in_zone(local: datetime, zone_name: str, what: str) -> tuple[datetime, list[str]]:
+    """A naive local time in an IANA zone, with warnings where DST makes it ambiguous or missing."""
+    from zoneinfo import ZoneInfo, ZoneInfoNotFoundError
+
+    try:
+        zone = ZoneInfo(zone_name)
+    except (ZoneInfoNotFoundError, ValueError):
+        raise MetadataError(f"{what}: no rules for the time zone {zone_name!r} of the GPS position (the "
+                            "tz database is missing: pip install tzdata); give --utc-offset") from None
+    first, second = local.replace(tzinfo=zone, fold=0), local.replace(tzinfo=zone, fold=1)
+    notes = []
+    back = first.astimezone(timezone.utc).astimezone(zone).replace(tzinfo=None)
+    if back != local:
+        notes.append(f"{what}: the local time {local.isoformat()} does not exist in {zone_name} (the "
+                     f"clocks went forward that night); read as UTC{_hm(first.utcoffset())}; give "
+                     "--utc-offset if the camera said otherwise")
+    elif first.utcoffset() != second.utcoffset():
+        notes.append(f"{what}: the local time {local.isoformat()} happened twice in {zone_name} (the "
+                     f"clocks went back that night); read as the first, UTC{_hm(first.utcoffset())}, "
+                     f"not UTC{_hm(second.utcoffset())}; give --utc-offset for the other")
+    return first, notes
+
+
+def _hm(offset: timedelta) -> str:
+    minutes = round(offset.total_seconds() / 60)
+    return f"{'-' if minutes < 0 else '+'}{abs(minutes) // 60:02d}:{abs(minutes) % 60:02d}"
+
+
+def _gps_when(capture: CaptureTimePlace, camera: datetime | None) -> tuple[datetime | None, str]:
+    """The GPS UTC time: both stamps, or the time stamp with the date the camera's clock implies."""
+    if capture.gps_time_utc:
+        return datetime.fromisoformat(capture.gps_time_utc), "gps-utc"
+    if capture.gps_time_of_day_s is None or camera is None:
+        return None, ""
+    # No GPSDateStamp: of the days around the camera's date, the one that puts the
+    # GPS time nearest the camera's clock (its local time is within 14 h of UTC).
+    midnight = datetime(camera.year, camera.month, camera.day, tzinfo=timezone.utc)
+    guess = camera.replace(tzinfo=timezone.utc)
+    days = [midnight + timedelta(days=d, seconds=capture.gps_time_of_day_s) for d in (-1, 0, 1)]
+    return min(days, key=lambda t: abs(t - guess)), "gps-utc (date from the camera's clock)"
+
+
+def _clock_check(gps: datetime, camera: datetime | None, offset_text: str | None, zone: str | None,
+                 what: str) -> list[str]:
+    """A warning when the camera's clock and the GPS time differ by more than :data:`CLOCK_TOLERANCE_S`."""
+    if camera is None:
+        return []
+    if offset_text is not None:
+        cam = camera.replace(tzinfo=timezone(parse_utc_offset(offset_text)))
+        how = f"UTC{_hm(cam.utcoffset())}"
+    elif zone is not None:
+        cam, _ = _local_in_zone(camera, zone, what)
+        how = f"{zone}, UTC{_hm(cam.utcoffset())}"
+    else:
+        # No zone for the camera's time: only a difference no whole zone explains
+        # (zones are whole quarter hours) shows that the clock is off.
+        diff = (camera.replace(tzinfo=timezone.utc) - gps).total_seconds()
+        off = abs(diff - 900 * round(diff / 900))
+        if off <= CLOCK_TOLERANCE_S:
+            return []
+        return [f"{what}: the camera's clock ({camera.isoformat()}, no zone) is {off / 60:.1f} min off "
+                f"any time zone's reading of the GPS time {gps.isoformat()}: the GPS time is used"]
+    diff = (cam - gps).total_seconds()
+    if abs(diff) <= CLOCK_TOLERANCE_S:
+        return []
+    ahead = "ahead of" if diff > 0 else "behind"
+    return [f"{what}: the camera's clock ({cam.isoformat()}, {how}) is {_span(abs(diff))} {ahead} the "
+            f"GPS time {gps.isoformat()}: the GPS time is used"]
+
+
+def _span(seconds: float) -> str:
+    if seconds < 3600:
+        return f"{seconds / 60:.1f} min"
+    return f"{int(seconds // 3600)} h {seconds % 3600 / 60:.0f} min"
+
+
+def resolve_capture_time(capture: CaptureTimePlace, *, utc_offset=None, path=None,
+                         place_from: str = "gps") -> CaptureTime | None:
+    """The capture time of a photo from its metadata, by the order of trust.
+
+    1. GPSDateStamp + GPSTimeStamp, the GPS receiver's UTC (``"gps-utc"``);
+    2. DateTimeOriginal with OffsetTimeOriginal (``"exif+offset"``, or an
+       OpenEXR ``utcOffset``: ``"header+offset"``);
+    3. DateTimeOriginal with ``utc_offset`` (``--utc-offset``: ``"exif+utc-offset"``);
+    4. DateTimeOriginal in the civil zone of the GPS position, daylight saving
+       included (``"exif+zone-from-gps (ZONE)"``).
+
+    Parameters
+    ----------
+    capture
+        :func:`capture_time_place` of the photo's metadata.
+    utc_offset
+        ``--utc-offset`` [text or hours] for a camera time without a zone, or None.
+    path
+        The photo, for messages.
+    place_from
+        What the place of ``capture`` is, for the source's name: ``"gps"``
+        (the file's) or ``"location"`` (``--location``) [text].
+
+    Returns
+    -------
+    CaptureTime or None
+        None when the metadata have no usable time, or a camera time with
+        neither a zone nor a GPS position.
+
+    Raises
+    ------
+    MetadataError
+        The zone lookup needs tzfpy or the tz database and they are missing.
+    UsageError
+        A DateTimeOriginal that cannot be read, when it is the only time.
+    """
+    what = f"{path or 'the image'}"
+    camera = _naive_capture(capture.time_text)
+    file_offset = capture.utc_offset
+    offset_text = None if file_offset is None else (
+        _hm(timedelta(hours=float(file_offset))) if isinstance(file_offset, (int, float)) else str(file_offset))
+    gps, gps_source = _gps_when(capture, camera)
+    place = capture.place
+    if gps is not None:
+        stated = offset_text if offset_text is not None else (
+            None if utc_offset is None else str(utc_offset))
+        zone = zone_at(*place[:2]) if stated is None and place is not None and camera is not None else None
+        return CaptureTime(gps, gps_source, None,
+                           tuple(_clock_check(gps, camera, stated, zone, what)))
+    if capture.time_text is None:
+        return None
+    if offset_text is not None:
+        when = parse_time(capture.time_text, utc_offset=offset_text, what=f"{what} EXIF")
+        return CaptureTime(when, f"{capture.offset_from}+offset")
+    if utc_offset is not None:
+        return CaptureTime(parse_time(capture.time_text, utc_offset=utc_offset, what=f"{what} EXIF"),
+                           "exif+utc-offset")
+    if place is None:
+        return None
+    local = parse_time(capture.time_text, utc_offset=0, what=f"{what} EXIF").replace(tzinfo=None)
+    zone = zone_at(*place[:2])
+    if zone is None:
+        return None
+    when, notes = _local_in_zone(local, zone, what)
+    return CaptureTime(when, f"exif+zone-from-{place_from} ({zone})", zone, tuple(notes))
 
 
 @dataclass(frozen=True)
@@ -359,6 +610,12 @@ def resolve_sun_position(request: SunRequest, metadata: dict | None = None, *, p
     Returns
     -------
     SunPosition
+        ``source`` names where the answer came from: ``"flag"``, ``"config"``,
+        ``"time+location"`` (both flags), ``"time+gps"`` (``--time`` with the
+        file's position), a capture-time source of :func:`resolve_capture_time`
+        (``"gps-utc"``, ``"exif+offset"``, ... with ``"+location"`` when the
+        place is ``--location``), or ``"default"`` (the sun at the zenith, with
+        a warning of what that does to Ω).
 
     Raises
     ------
@@ -368,47 +625,71 @@ def resolve_sun_position(request: SunRequest, metadata: dict | None = None, *, p
         A ``--time`` without a time zone and no ``--utc-offset``; only one of
         time and place given and the other not in the file.
     MetadataError
-        The file's EXIF time has no time zone and no ``--utc-offset`` is given;
+        The file's time has no zone, no ``--utc-offset`` is given, and the zone
+        of its position cannot be looked up (tzfpy or the tz database missing);
         or pvlib is needed and not installed.
     """
     src = request.source
     if src("sun_zenith_deg") == "flag":
         return SunPosition(float(request.sun_zenith_deg), request.sun_azimuth_deg, "flag")
-    f_time, f_offset, f_place = time_place_from_metadata(metadata or {})
+    capture = capture_time_place(metadata or {})
     tp = (src("time"), src("location"))
     if "flag" in tp or (src("sun_zenith_deg") != "config" and "config" in tp):
-        time_text = request.time if tp[0] else f_time
-        place = parse_location(request.location) if tp[1] else f_place
-        if time_text is None or place is None:
-            missing = "--time" if time_text is None else "--location"
-            raise UsageError(f"{missing} is needed too: the sun's position needs both the time and "
-                             "the place, and the file does not have it")
-        offset = request.utc_offset
-        if not tp[0] and offset is None:
-            offset = f_offset
-        when = parse_time(time_text, utc_offset=offset,
-                          what="--time" if tp[0] else f"{path or 'image'} EXIF")
-        source = ("exif" if None in tp else "time+location" if "flag" in tp else "config")
-        return _computed(when, place, source, path)
+        return _from_given(request, capture, tp, path)
     if src("sun_zenith_deg") == "config":
         return SunPosition(float(request.sun_zenith_deg), request.sun_azimuth_deg, "config")
-    if f_time is not None and f_place is not None:
-        offset = f_offset if f_offset is not None else request.utc_offset
-        if offset is None:
-            _below_for_every_plausible_zone(f_time, f_place, path)
-            # The file lacks what the computation needs: metadata missing (exit 4),
-            # as opposed to a --time flag given without a zone (a usage error).
+    place = capture.place
+    if place is not None:
+        found = resolve_capture_time(capture, utc_offset=request.utc_offset, path=path)
+        if found is not None:
+            return _computed(found, place, found.source, path)
+        if capture.time_text is not None:  # a zone-less time where no zone could be looked up
             raise MetadataError(
-                f"{path or 'the image'}: EXIF DateTimeOriginal {f_time!r} has no time zone "
-                f"(no OffsetTimeOriginal), so the sun's position from its GPS "
-                f"({f_place[0]:.4f}, {f_place[1]:.4f}) is unknown by hours; give --utc-offset "
-                f"(the longitude suggests about {round(f_place[1] / 15):+d} h) or --sun-zenith")
-        when = parse_time(f_time, utc_offset=offset, what=f"{path or 'image'} EXIF")
-        return _computed(when, f_place, "exif", path)
-    return SunPosition(float(request.sun_zenith_deg), request.sun_azimuth_deg, "default")
+                f"{path or 'the image'}: EXIF DateTimeOriginal {capture.time_text!r} has no time zone "
+                f"(no OffsetTimeOriginal) and the GPS position ({place[0]:.4f}, {place[1]:.4f}) has none "
+                f"in the time-zone data; give --utc-offset (the longitude suggests about "
+                f"{round(place[1] / 15):+d} h) or --sun-zenith")
+    return SunPosition(float(request.sun_zenith_deg), request.sun_azimuth_deg, "default",
+                       warnings=(_default_zenith_warning(capture),))
 
 
-def _below_for_every_plausible_zone(time_text, place, path, *, zone_spread_h=3):
+def _from_given(request: SunRequest, capture: CaptureTimePlace, tp, path) -> SunPosition:
+    """The position from a given time and/or place, the rest from the file."""
+    time_src, place_src = tp
+    place = parse_location(request.location) if place_src else capture.place
+    if time_src:
+        when = parse_time(request.time, utc_offset=request.utc_offset, what="--time")
+        source = ("time+gps" if not place_src else "config" if "flag" not in tp else "time+location")
+        found = CaptureTime(when, source)
+    else:
+        if place_src:  # the zone of a zone-less camera time is the given place's
+            capture = replace(capture, latitude_deg=place[0], longitude_deg=place[1], altitude_m=place[2])
+        found = resolve_capture_time(capture, utc_offset=request.utc_offset, path=path,
+                                     place_from="location" if place_src else "gps")
+        if found is not None:
+            found = replace(found, source=found.source + ("+location" if place_src else ""))
+        elif capture.time_text is not None and place is not None:
+            parse_time(capture.time_text, what=f"{path or 'image'} EXIF")  # raises: no time zone
+    if found is None or place is None:
+        missing = "--time" if found is None else "--location"
+        raise UsageError(f"{missing} is needed too: the sun's position needs both the time and "
+                         "the place, and the file does not have it")
+    return _computed(found, place, found.source, path, from_file=not time_src)
+
+
+def _default_zenith_warning(capture: CaptureTimePlace, typical_deg=(45.0, 60.0)) -> str:
+    """What assuming the sun at the zenith does to Ω: Ω ∝ 1/cos θz, so it is cos θz too low."""
+    why = ("the file has a capture time but no GPS position" if capture.time_text or capture.gps_time_utc
+           else "the file has no capture time and GPS position")
+    cos = [math.cos(math.radians(z)) for z in typical_deg]
+    return (f"no sun position (no --sun-zenith, no --time/--location, and {why}): the sun is assumed at "
+            f"the zenith (0°, cos = 1); Omega scales as 1/cos(zenith), so at a typical "
+            f"{typical_deg[0]:g}° (cos {cos[0]:.3f}, overstated {100 * (1 / cos[0] - 1):.0f} %) Omega is "
+            f"reported {100 * (1 - cos[0]):.0f} % low, at {typical_deg[1]:g}° {100 * (1 - cos[1]):.0f} % "
+            "low; give --sun-zenith, or --time and --location")
+
+
+def _below_for_every_plausible_zone(time_text, place, path, *, zone_spread_h=3, zone=None):
     """PhysicsError if a zone-less time puts the sun below the horizon in every plausible zone.
 
     Civil time zones lie within a few hours of the longitude's nominal one
@@ -424,22 +705,26 @@ def _below_for_every_plausible_zone(time_text, place, path, *, zone_spread_h=3):
         elev = apparent_elevation_deg([(naive - timedelta(hours=h)).replace(tzinfo=timezone.utc)
                                        for h in offsets], lat, lon, alt)
     if (elev <= 0).all():
+        at = f" (the zone there is {zone})" if zone else ""
         raise PhysicsError(
             f"{path or 'the image'}: the sun is below the horizon at EXIF DateTimeOriginal "
-            f"{time_text!r} at GPS ({lat:.4f}°, {lon:.4f}°, {alt:.0f} m) for every time zone from "
-            f"UTC{offsets[0]:+d} to UTC{offsets[-1]:+d} (elevation {elev.min():.1f}° to "
+            f"{time_text!r} at GPS ({lat:.4f}°, {lon:.4f}°, {alt:.0f} m){at}, and for every time zone "
+            f"from UTC{offsets[0]:+d} to UTC{offsets[-1]:+d} (elevation {elev.min():.1f}° to "
             f"{elev.max():.1f}°): the camera's clock is wrong; give --sun-zenith, or --time with "
             "the real capture time")
 
 
-def _computed(when, place, source, path) -> SunPosition:
+def _computed(found: CaptureTime, place, source, path, *, from_file: bool = True) -> SunPosition:
     lat, lon, alt = place
+    when = found.when
     with pvlib_required():
         pos = solar_position(when, lat, lon, alt)
         distance_au = earth_sun_distance_au(when)
     zen = pos["apparent_zenith_deg"]
     if not zen < 90.0:
-        where = f"{path}: " if path and source == "exif" else ""
+        if from_file and found.from_zone_guess:
+            _below_for_every_plausible_zone(when.strftime("%Y:%m:%d %H:%M:%S"), place, path, zone=found.zone)
+        where = f"{path}: " if path and from_file else ""
         raise PhysicsError(
             f"{where}the sun is below the horizon at {when.isoformat()} at "
             f"({lat:.4f}°, {lon:.4f}°, {alt:.0f} m) from {source}: apparent zenith {zen:.2f}° "
@@ -447,7 +732,7 @@ def _computed(when, place, source, path) -> SunPosition:
             "the zenith correction 1/cos would be negative; check the camera's clock and time "
             "zone, or give --sun-zenith")
     return SunPosition(zen, pos["azimuth_deg"], source, when.isoformat(), lat, lon, alt,
-                       pos["zenith_deg"], distance_au)
+                       pos["zenith_deg"], distance_au, found.zone, found.warnings)
 
 
 _EXIF_DATE = re.compile(r"^(\d{4}):(\d{2}):(\d{2})([ T].*)?$")
@@ -473,6 +758,12 @@ class SunPosition:
         Geometric zenith without refraction [°], or None.
     earth_sun_distance_au
         Earth–Sun distance at ``time`` [AU], or None.
+    time_zone
+        The IANA zone of the place when it gave the time's UTC offset, or None.
+    warnings
+        What the user must know about this position [text] (a camera clock
+        that disagrees with the GPS, the sun assumed at the zenith, ...); not
+        part of :meth:`as_dict` (the run's warnings carry them).
     """
 
     zenith_deg: float
@@ -484,10 +775,19 @@ class SunPosition:
     altitude_m: float | None = None
     true_zenith_deg: float | None = None
     earth_sun_distance_au: float | None = None
+    time_zone: str | None = None
+    warnings: tuple[str, ...] = ()
 
     @property
     def has_time_and_place(self) -> bool:
         return self.time is not None and self.latitude_deg is not None
 
+    @property
+    def from_file(self) -> bool:
+        """True when the photo's own time (and maybe place) gave the position."""
+        return self.source not in ("flag", "config", "default", "time+location", "time+gps")
+
     def as_dict(self) -> dict:
-        return asdict(self)
+        out = asdict(self)
+        del out["warnings"]
+        return out

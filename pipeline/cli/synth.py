@@ -88,10 +88,13 @@ def add_parser(subparsers, name: str = "synth", parents=()):
     c.add_argument("--shadow-iso", type=float, default=None, metavar="N")
     c.add_argument("--datetime", default="2024-06-21 12:00:00", metavar="'YYYY-MM-DD HH:MM:SS'",
                    help="DateTimeOriginal (default: 2024-06-21 12:00:00)")
-    c.add_argument("--utc-offset", default="+00:00", metavar="+HH:MM",
-                   help="OffsetTimeOriginal (default: +00:00)")
+    c.add_argument("--utc-offset", default="+00:00", metavar="+HH:MM|none",
+                   help="OffsetTimeOriginal (default: +00:00); 'none' writes none, as many cameras do")
     c.add_argument("--gps", default=None, metavar="LAT,LON[,ALT]",
                    help="write a GPS IFD (degrees north/east, metres)")
+    c.add_argument("--gps-time", default=None, metavar="'YYYY-MM-DD HH:MM:SS'",
+                   help="with --gps: the GPS receiver's UTC time, written as GPSDateStamp and "
+                        "GPSTimeStamp (default: none written)")
     s = p.add_argument_group("scene")
     s.add_argument("--sun-solid-angle", type=float, default=None, metavar="SR",
                    help="sun's solid angle [sr] (default: the true sun, 6.79e-5)")
@@ -177,8 +180,15 @@ def _options(args) -> dict:
         if not (-90 <= v[0] <= 90 and -180 <= v[1] <= 180):
             raise UsageError(f"--gps latitude must be in [-90, 90] and longitude in [-180, 180], got {args.gps!r}")
         gps = {"latitude": v[0], "longitude": v[1], "altitude": v[2] if len(v) > 2 else 0.0}
-    if not re.fullmatch(r"[+-]\d\d:\d\d", str(args.utc_offset)):
-        raise UsageError(f"--utc-offset must look like +02:00, got {args.utc_offset!r}")
+    if args.gps_time is not None:
+        if gps is None:
+            raise UsageError("--gps-time needs --gps (the time stamps live in the GPS IFD)")
+        if not re.fullmatch(r"\d{4}-\d\d-\d\d[ T]\d\d:\d\d:\d\d", str(args.gps_time).strip()):
+            raise UsageError(f"--gps-time must look like '2024-06-21 19:30:00' (UTC), got {args.gps_time!r}")
+        gps["utc"] = str(args.gps_time).strip()
+    offset = None if str(args.utc_offset).lower() == "none" else str(args.utc_offset)
+    if offset is not None and not re.fullmatch(r"[+-]\d\d:\d\d", offset):
+        raise UsageError(f"--utc-offset must look like +02:00 (or 'none'), got {args.utc_offset!r}")
     if not re.fullmatch(r"\d{4}[-:]\d\d[-:]\d\d[ T]\d\d:\d\d:\d\d", str(args.datetime).strip()):
         raise UsageError(f"--datetime must look like '2024-06-21 12:00:00', got {args.datetime!r}")
     formats = [f for f in str(args.formats).replace(" ", "").lower().split(",") if f]
@@ -222,7 +232,7 @@ def _options(args) -> dict:
         raise UsageError("--shadow-exposure-time/--shadow-f-number/--shadow-iso apply to --kind pair only")
     common = dict(formats=",".join(formats), camera=camera, cfa=cfa, bits=args.bits,
                   size=_size(args.size), noise=noise, seed=args.seed,
-                  datetime_original=str(args.datetime).strip(), offset_time=str(args.utc_offset),
+                  datetime_original=str(args.datetime).strip(), offset_time=offset,
                   gps=gps, exposure=exposure, **scene)
     if kind == "pair":
         common["shadow_exposure"] = shadow

@@ -6,6 +6,7 @@ time and its UTC offset, GPS position) that decoding and the batch table share.
 from __future__ import annotations
 
 import math
+from datetime import datetime, timedelta, timezone
 from pathlib import Path
 from typing import Any
 
@@ -88,7 +89,11 @@ def capture_metadata(tags: dict) -> dict[str, Any]:
         [°, north and east positive], ``gps_altitude_m`` [m, negative below sea
         level when ``GPSAltitudeRef`` is 1] and ``gps_altitude_below_sea_level``
         [bool].  :func:`sunshade.app.sunpos.capture_time_place` turns them into
-        a time and a place.
+        a time and a place.  From the GPS receiver's clock (UTC, independent of
+        the camera's): ``gps_time_utc`` (ISO 8601 ``YYYY-MM-DDTHH:MM:SS+00:00``,
+        from GPSDateStamp and GPSTimeStamp) and ``gps_time_of_day_s`` [s after
+        UTC midnight] (GPSTimeStamp alone; some receivers write no date).
+        Unset stamps (``0000:00:00``, out-of-range fields) are left out.
     """
     def text(key):
         v = tags.get(key)
@@ -116,7 +121,26 @@ def capture_metadata(tags: dict) -> dict[str, Any]:
             below = bool(ref and ref[0] == 1)
             meta["gps_altitude_m"] = -alt[0] if below else alt[0]
             meta["gps_altitude_below_sea_level"] = below
+    meta.update(_gps_time(tags, text("GPS GPSDate")))
     return {k: v for k, v in meta.items() if v is not None}
+
+
+def _gps_time(tags, date_text) -> dict[str, Any]:
+    """``gps_time_of_day_s`` and ``gps_time_utc`` from GPSTimeStamp (h, m, s) and GPSDateStamp."""
+    hms = tag_numbers(tags, "GPS GPSTimeStamp")
+    if not hms or len(hms) < 3 or not all(math.isfinite(v) for v in hms[:3]):
+        return {}
+    h, m, sec = hms[:3]
+    if not (h == int(h) and m == int(m) and 0 <= h < 24 and 0 <= m < 60 and 0 <= sec < 61):
+        return {}
+    out: dict[str, Any] = {"gps_time_of_day_s": 3600 * h + 60 * m + sec}
+    try:
+        y, mo, d = (int(x) for x in str(date_text or "").split(":"))
+        day = datetime(y, mo, d, tzinfo=timezone.utc)
+    except ValueError:  # no date, or the unset 0000:00:00 of a receiver without a fix
+        return out
+    out["gps_time_utc"] = (day + timedelta(seconds=out["gps_time_of_day_s"])).isoformat()
+    return out
 
 
 def _gps_degrees(tags, key, ref_key, negative) -> float | None:

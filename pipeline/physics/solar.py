@@ -2,25 +2,17 @@ r"""Solar position from the photo's time and place, the Earth–Sun distance, an
 
 The position comes from pvlib's implementation of NREL's Solar Position
 Algorithm (``method="nrel_numpy"``, ±0.0003° over -2000 ... 6000), never a
-hand-written almanac; pvlib is an optional extra (``pip install
-sunshade[solar]``) and is imported only when a position has to be computed,
-so a run given ``--sun-zenith`` does not load it.  The zenith used for the
-light is the *apparent* (refraction-corrected) one, at the site's altitude
-pressure.
+hand-written almanac.  pvlib is a dependency of every install, but its import
+costs 2-3 s (it loads pandas, scipy and h5py), so it is imported only when a
+position has to be computed: a run given ``--sun-zenith`` does not load it.
+The zenith used for the light is the *apparent* (refraction-corrected) one,
+at the site's altitude pressure.
 
-Where the position comes from, in order (``sun_position_source``):
-
-1. ``--sun-zenith`` (and ``--sun-azimuth``) on the command line: ``"flag"``;
-2. ``--time`` and ``--location`` on the command line: ``"time+location"``;
-3. the same keys in a TOML config: ``"config"``;
-4. the file's EXIF ``DateTimeOriginal`` + ``OffsetTimeOriginal`` and GPS tags
-   (or an OpenEXR header's ``capDate``, ``utcOffset``, ``latitude`` and
-   ``longitude``): ``"exif"``;
-5. nothing: the seed's sun at the zenith, ``"default"``.
-
-A time stamp without a time zone (EXIF before 2.31 has none) is an error
-unless ``--utc-offset`` says which one it is: guessing it from the longitude
-can be an hour or more off, which moves the sun by up to 15°.
+Where the time and place come from, and in which order they are trusted
+(``sun_position_source``), is :mod:`sunshade.app.sunpos`'s business: the
+flags, the config, the photo's GPS UTC stamps, its DateTimeOriginal with
+OffsetTimeOriginal, or with the zone of its GPS position; else the sun at the
+zenith (``"default"``, with a warning).
 
 Azimuths are clockwise from north (pvlib's convention).
 
@@ -48,8 +40,10 @@ __all__ = [
 ]
 
 
-#: The message of the ImportError raised when pvlib (an optional extra) is missing.
-PVLIB_MISSING = "computing the sun's position needs pvlib (pip install 'sunshade[solar]')"
+#: The message of the ImportError raised when pvlib is missing: a dependency of
+#: every install, so only a broken one lacks it.
+PVLIB_MISSING = ("computing the sun's position needs pvlib, which every install of sunshade includes: "
+                 "this one is broken; reinstall it (pip install -e . in the checkout, or pip install pvlib)")
 
 
 def _pvlib():
@@ -188,7 +182,7 @@ def clear_sky_diffuse_fraction(when, latitude_deg, longitude_deg, altitude_m=0.0
         from pvlib import clearsky
         from pvlib.location import Location
     except ImportError:
-        raise ModuleNotFoundError("the clear-sky check needs pvlib (pip install 'sunshade[solar]')",
+        raise ModuleNotFoundError(PVLIB_MISSING.replace("computing the sun's position", "the clear-sky check"),
                                   name="pvlib") from None
     import warnings
 

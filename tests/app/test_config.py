@@ -62,7 +62,6 @@ def test_parse_roi():
 
 @pytest.mark.parametrize("name", ["zenith-sun", "afternoon-time-place", "tilted-wall", "overcast-reference"])
 def test_shipped_configs_load(name):
-    pytest.importorskip("pvlib")  # the sun from a time and place: the optional solar extra
     cfg = load_config(ROOT / "configs" / f"{name}.toml")
     st = merge_settings(config=cfg)
     assert dict(st.provenance)  # every key came from the file

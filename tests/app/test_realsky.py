@@ -22,8 +22,6 @@ from sunshade.physics.tone import filmic_encode
 from tests.app.conftest import AFTERNOON, MUNICH
 from tests.conftest import solve_with_flags
 
-pvlib = pytest.importorskip("pvlib")
-
 
 def test_tilted_surface_scene_recovers_omega(tmp_path):
     """A wall tilted 70°, facing 150°, sun at zenith 55°, azimuth 210°: incidence known, Ω recovered."""

@@ -42,7 +42,6 @@ def _pos(flags=None, config=None, metadata=None):
 
 
 def test_position_sources_and_their_precedence():
-    pytest.importorskip("pvlib")  # the sun from a time and place: the optional solar extra
     ref = solar_position(parse_time(AFTERNOON), 48.1374, 11.5755, 520)
     meta = {"datetime_original": "2024:06:21 15:30:00", "offset_time_original": "+02:00",
             "gps_latitude_deg": 48.1374, "gps_longitude_deg": 11.5755, "gps_altitude_m": 520.0}
@@ -52,31 +51,36 @@ def test_position_sources_and_their_precedence():
     assert p.azimuth_deg == pytest.approx(ref["azimuth_deg"], abs=1e-9)
     assert 30 < p.zenith_deg < 45 and 225 < p.azimuth_deg < 255  # a June afternoon, south-west
     e = _pos(metadata=meta)
-    assert e.source == "exif" and e.zenith_deg == pytest.approx(p.zenith_deg, abs=1e-9)
+    assert e.source == "exif+offset" and e.zenith_deg == pytest.approx(p.zenith_deg, abs=1e-9)
     assert _pos(flags={"sun_zenith": 20.0}, metadata=meta).source == "flag"
     assert _pos(flags={"sun_zenith": 20.0}, metadata=meta).zenith_deg == 20.0
     assert _pos(config={"sun_zenith": 25.0}, metadata=meta).source == "config"
     assert _pos(config={"time": AFTERNOON, "location": MUNICH}).source == "config"
     # A flag's time beats the config's zenith; the place may come from the file.
     q = _pos(flags={"time": "2024-06-21T12:00:00+02:00"}, config={"sun_zenith": 25.0}, metadata=meta)
-    assert q.source == "exif" and q.zenith_deg < p.zenith_deg
+    assert q.source == "time+gps" and q.zenith_deg < p.zenith_deg
     assert _pos().source == "default" and _pos().zenith_deg == 0.0
     with pytest.raises(UsageError, match="--location is needed"):
         _pos(flags={"time": AFTERNOON})
+    # No OffsetTimeOriginal: the zone of the GPS position (CEST in June), or --utc-offset.
     naive = dict(meta, offset_time_original=None)
-    with pytest.raises(MetadataError, match="no time zone"):
-        _pos(metadata=naive)
-    assert _pos(flags={"utc_offset": "+02:00"}, metadata=naive).zenith_deg == pytest.approx(p.zenith_deg)
+    z = _pos(metadata=naive)
+    assert z.source == "exif+zone-from-gps (Europe/Berlin)" and z.time == "2024-06-21T15:30:00+02:00"
+    assert z.zenith_deg == pytest.approx(p.zenith_deg, abs=1e-9) and z.time_zone == "Europe/Berlin"
+    u = _pos(flags={"utc_offset": "+02:00"}, metadata=naive)
+    assert u.source == "exif+utc-offset" and u.zenith_deg == pytest.approx(p.zenith_deg, abs=1e-9)
+    # --location with a zone-less camera time: the zone of the given place.
+    loc = _pos(flags={"location": MUNICH}, metadata={"datetime_original": "2024:06:21 15:30:00"})
+    assert loc.source == "exif+zone-from-location (Europe/Berlin)+location"
+    assert loc.zenith_deg == pytest.approx(p.zenith_deg, abs=1e-9)
 
 
 def test_sun_below_the_horizon_is_a_physics_error():
-    pytest.importorskip("pvlib")  # the sun from a time and place: the optional solar extra
     with pytest.raises(PhysicsError, match="below the horizon"):
         _pos(flags={"time": "2024-06-21T23:30:00+02:00", "location": MUNICH})
 
 
 def test_exr_header_time_and_place():
-    pytest.importorskip("pvlib")  # the sun from a time and place: the optional solar extra
     from sunshade.io.decode import read_image
 
     img = read_image(sample("mt-tam-west.exr"))
@@ -84,7 +88,7 @@ def test_exr_header_time_and_place():
     img.release()
     p = _pos(metadata=meta)
     # utcOffset 25200 s means UTC = local + 7 h: 16:00 local is 16:00-07:00.
-    assert p.source == "exif" and p.time == "2002-06-23T16:00:00-07:00"
+    assert p.source == "header+offset" and p.time == "2002-06-23T16:00:00-07:00"
     ref = solar_position(parse_time(p.time), meta["exr_latitude"], meta["exr_longitude"],
                                meta["exr_altitude"])
     assert p.zenith_deg == pytest.approx(ref["apparent_zenith_deg"], abs=1e-9)

@@ -420,7 +420,7 @@ def test_all_good_rows_exit_zero_and_summary(folder50, tmp_path, capsys):
 
 
 def test_time_and_solar_zenith_from_exif(tmp_path):
-    pvlib = pytest.importorskip("pvlib")
+    import pvlib
     import pandas as pd
 
     from sunshade import synthetic

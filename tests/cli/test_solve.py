@@ -57,7 +57,6 @@ def test_human_table(tmp_path, capsys):
 
 
 def test_inverse_mode_recovers_rho(tmp_path, capsys):
-    pytest.importorskip("pvlib")  # the sun from a time and place: the optional solar extra
     from sunshade import cli
     from sunshade.synthetic.realsky import render_realsky_pair
 
@@ -131,7 +130,6 @@ def test_blackmagic_dng_without_exposure_tags_warns_in_a_pair(capsys, tmp_path):
 
 
 def test_gopro_exif_puts_the_sun_below_the_horizon():
-    pytest.importorskip("pvlib")  # the sun from a time and place: the optional solar extra
     from sunshade import cli
 
     dng = sample("gopro-hero6-walkway.dng")
@@ -209,18 +207,27 @@ def test_all_clipped_region(tmp_path, capsys):
     assert code == 5 and "lit region" in err and "% clipped" in err and "lit.dng" in err
 
 
-def test_exif_time_without_zone_is_missing_metadata(tmp_path, capsys):
-    """A file whose clock has no time zone cannot place the sun: exit 4 (metadata), naming
-    the file and the flags that supply what is missing."""
-    synthetic.make_pair(tmp_path, seed=1, size=(64, 48), offset_time="",
+def test_exif_time_without_zone_takes_the_zone_of_its_gps(tmp_path, capsys, monkeypatch):
+    """A DNG with GPS and no OffsetTimeOriginal: the zone of its position (CEST in June), not exit 4.
+
+    Without the zone lookup (a broken install, tzfpy missing) it is metadata missing (exit 4),
+    naming the file and the flag that supplies it.
+    """
+    synthetic.make_pair(tmp_path, seed=1, size=(64, 48), offset_time=None,
                         gps={"latitude": 48.14, "longitude": 11.58, "altitude": 520},
                         datetime_original="2024-06-21 13:00:00")
-    code, err = _err(["solve", str(tmp_path / "lit.dng"), str(tmp_path / "shadow.dng")], capsys)
-    assert code == 4 and "lit.dng" in err and "no time zone" in err and "--utc-offset" in err
-    assert cli.run(["solve", str(tmp_path / "lit.dng"), str(tmp_path / "shadow.dng"),
-                    "--utc-offset", "+02:00", "--json"]) == 0
+    pair = [str(tmp_path / "lit.dng"), str(tmp_path / "shadow.dng")]
+    assert cli.run(["solve", *pair, "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
-    assert d["sun_position_source"] == "exif" and 20 < d["sun_zenith_deg"] < 30  # Munich, June noon
+    assert d["sun_position_source"] == "exif+zone-from-gps (Europe/Berlin)"
+    assert d["sun_position"]["time"] == "2024-06-21T13:00:00+02:00" and 20 < d["sun_zenith_deg"] < 30
+    assert cli.run(["solve", *pair, "--utc-offset", "+01:00", "--json"]) == 0  # the flag beats the guess
+    d = json.loads(capsys.readouterr().out)
+    assert d["sun_position_source"] == "exif+utc-offset"
+    assert d["sun_position"]["time"] == "2024-06-21T13:00:00+01:00"
+    monkeypatch.setitem(sys.modules, "tzfpy", None)  # import tzfpy raises ImportError
+    code, err = _err(["solve", *pair], capsys)
+    assert code == 4 and "tzfpy" in err and "--utc-offset" in err
 
 
 def test_no_direct_sun_through_the_cli_is_exit_6_with_the_result_printed(tmp_path, capsys):

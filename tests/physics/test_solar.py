@@ -4,11 +4,10 @@ from __future__ import annotations
 
 from datetime import datetime, timedelta, timezone
 
+import pvlib
 import pytest
 
 from sunshade.physics.solar import earth_sun_distance_au, solar_position
-
-pvlib = pytest.importorskip("pvlib")
 
 
 def test_spa_paper_test_case():

@@ -43,7 +43,7 @@ DELAY_HOOK_ENV = "SUNSHADE_BATCH_TEST_DELAY"
 
 
 def _solar_zenith_deg(when: str | None, place: dict) -> float | None:
-    """Solar zenith [°] at a capture time and GPS position, if pvlib is installed.
+    """Solar zenith [°] at a capture time and GPS position.
 
     Only times with a UTC offset are used: a bare local time could be off by
     hours, and a wrong zenith is worse than none.
@@ -62,20 +62,28 @@ def _solar_zenith_deg(when: str | None, place: dict) -> float | None:
     try:
         pos = solar.solar_position(sunpos.parse_time(when, what="EXIF"), place["latitude_deg"],
                                    place["longitude_deg"], place.get("altitude_m", 0.0))
-    except (SunshadeError, ImportError, ValueError):  # an unreadable time, or no pvlib: no zenith column
+    except (SunshadeError, ImportError, ValueError):  # an unreadable time, or a broken install: no column
         return None
     return pos["apparent_zenith_deg"]
 
 
-def _capture(path) -> tuple[str | None, dict]:
-    """The row's capture time (ISO 8601 text or None) and GPS columns of an image.
+def _capture(path, utc_offset=None) -> tuple[str | None, str | None, dict]:
+    """The row's capture time (ISO 8601 text or None), where it came from, and the GPS columns.
 
-    EXIF only (``header=False``): the ``time`` and ``gps`` columns have always
-    reported what the camera wrote, not an OpenEXR header's zone or place.
+    EXIF only (``header=False``): the ``time`` and ``gps`` columns report what
+    the camera and its GPS wrote, not an OpenEXR header's zone or place.  The
+    time is the one the sun's position uses
+    (:func:`sunshade.app.sunpos.resolve_capture_time`: the GPS UTC stamps,
+    then DateTimeOriginal with its offset, ``--utc-offset`` or the zone of the
+    GPS position), else the camera's bare local time.
     """
     capture = sunpos.capture_time_place(read_capture_metadata(path), header=False)
-    return capture.iso_time, capture.gps()
-
+    found = None
+    with contextlib.suppress(SunshadeError):  # no zone to be had: the bare local time
+        found = sunpos.resolve_capture_time(capture, utc_offset=utc_offset, path=path)
+    if found is not None:
+        return found.when.isoformat(), found.source, capture.gps()
+    return capture.iso_time, None, capture.gps()
 
 
 def run_task(task: Task) -> dict:
@@ -138,23 +146,23 @@ def run_task(task: Task) -> dict:
         return error_row(task, "internal", f"{task.input}: internal error: {type(exc).__name__}: "
                           f"{one_line(str(exc))} (please report it)", EXIT_INTERNAL,
                           elapsed_s=time.perf_counter() - t0)
-    when, gps = None, {}
+    when, when_source, gps = None, None, {}
     with contextlib.suppress(Exception):  # the time is for the plot; a solved input stays solved
-        when, gps = _capture(lit_path)
+        when, when_source, gps = _capture(lit_path, task.settings.utc_offset)
     row: dict[str, Any] = {"input": task.input, "shadow_input": task.shadow_input, "ok": True,
-                           "time": when}
+                           "time": when, "time_source": when_source}
     if task.label is not None:
         row["label"] = task.label
     if gps:
         row["gps"] = gps
     pos = result.get("sun_position") if isinstance(result.get("sun_position"), dict) else {}
-    if pos.get("source") == "exif" and pos.get("zenith_deg") is not None:
-        row["exif_solar_zenith_deg"] = pos["zenith_deg"]  # solve already placed the sun from EXIF
+    if pos.get("source") == when_source and when_source and pos.get("zenith_deg") is not None:
+        row["exif_solar_zenith_deg"] = pos["zenith_deg"]  # solve already placed the sun at this time
     else:
         with contextlib.suppress(Exception):  # the zenith is a bonus for the plot, never a failure
             row["exif_solar_zenith_deg"] = _solar_zenith_deg(when, gps)
     if row["time"] is None and pos.get("time"):
-        row["time"] = pos["time"]
+        row["time"], row["time_source"] = pos["time"], pos.get("source")
     row.update(result)
     row["index"] = task.index
     row["key"] = task.key
