@@ -25,7 +25,8 @@ The rules, and why each holds:
   are numpy, because importing scipy.ndimage and scikit-image costs more than
   the whole measurement of a 24 MP frame.
 * **Sun position given (``--sun-zenith``) → no solar-position library**
-  (pvlib); a time and a place (flags, config or EXIF) need it.
+  (pvlib, whose import takes ~2 s); a time and a place (flags, config or the
+  file's GPS and clock) need it.
 * **Segmentation runs on the coarsest grid whose error stays below a
   stated bound** (see :data:`SEGMENT_SCALE_DEFAULT` and
   ``docs/performance.md``).
@@ -474,6 +475,29 @@ def _region_stages(r: PlanRequest) -> tuple[list[Stage], int | None]:
     return _given_region_stages(r), None
 
 
+#: What a computed solar position costs, for ``--explain``: the import dominates.
+_SPA = "NREL SPA (pvlib, import ~2 s)"
+
+
+def _file_time_source(md: Mapping, st) -> str | None:
+    """Which of the file's metadata give the capture time (the order of
+    :func:`sunshade.app.sunpos.resolve_capture_time`), or None without a time and place."""
+    place = ("gps_latitude_deg" in md and "gps_longitude_deg" in md) or \
+        ("exr_latitude" in md and "exr_longitude" in md)
+    if not place:
+        return None
+    if "gps_time_utc" in md or ("gps_time_of_day_s" in md and "datetime_original" in md):
+        return "the file's GPS UTC time stamps and position"
+    if "datetime_original" not in md:
+        return None
+    if md.get("offset_time_original") is not None or md.get("exr_utcOffset") is not None:
+        return "the file's capture time with its UTC offset, and its position"
+    if getattr(st, "utc_offset", None) is not None:
+        return "the file's capture time with --utc-offset, and its position"
+    return ("the file's capture time in the time zone of its GPS position (tzfpy, ~0.5 s for the first "
+            "lookup; zoneinfo)")
+
+
 def _solar_position_stage(r: PlanRequest) -> Stage:
     """A flag beats the config and both beat the file's EXIF; from the same source a zenith beats a time."""
     st, prov, md = r.settings, r.provenance, r.metadata
@@ -482,19 +506,18 @@ def _solar_position_stage(r: PlanRequest) -> Stage:
     if z_src == "flag":
         return _stage("solar-position", False, "sun position given (--sun-zenith): no solar-position library")
     if "flag" in (t_src, l_src) or (z_src != "config" and "config" in (t_src, l_src)):
-        return _stage("solar-position", True, "time and place given: NREL SPA (pvlib)", ("pvlib",))
+        return _stage("solar-position", True, f"time and place given: {_SPA}", ("pvlib",))
     if z_src == "config":
         return _stage("solar-position", False, "sun position given in the config: no solar-position library")
     if md is None:
-        return _stage("solar-position", None, "only if the file's EXIF has a time and GPS (else the sun "
-                      "at the zenith); --sun-zenith skips it", ("pvlib",))
-    has = ("gps_latitude_deg" in md and "datetime_original" in md) or \
-          ("exr_latitude" in md and "exr_longitude" in md)
-    if has:
-        return _stage("solar-position", True, "the file's EXIF time and GPS give the position (pvlib)",
-                      ("pvlib",))
+        return _stage("solar-position", None, "only if the file has a capture time and GPS position (else the "
+                      f"sun at the zenith, with a warning): {_SPA}; --sun-zenith skips it", ("pvlib",))
+    source = _file_time_source(md, st)
+    if source is not None:
+        return _stage("solar-position", True, f"{source}: {_SPA}", ("pvlib",))
     return _stage("solar-position", False,
-                  "no time and place anywhere: the sun at the zenith (seed's default)")
+                  "no time and place anywhere: the sun at the zenith (seed's default), with a warning of "
+                  "what that does to Omega; give --sun-zenith or --time and --location")
 
 
 def _sun_stages(r: PlanRequest) -> list[Stage]:

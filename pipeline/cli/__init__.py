@@ -23,6 +23,7 @@ __all__ = [
     "COMMANDS",
     "Command",
     "build_parser",
+    "rejoin_negative_values",
     "run",
     "main",
 ]
@@ -88,6 +89,61 @@ def build_parser(only: str | None = None, *, full: bool = False) -> argparse.Arg
     return parser
 
 
+def _value_options(parser: argparse.ArgumentParser, command: str | None) -> tuple[set, set]:
+    """(options that take exactly one value, every option string) of the parser and ``command``'s."""
+    parsers = [parser]
+    for action in parser._actions:  # argparse keeps its subparsers here; it has no public accessor
+        if isinstance(action, argparse._SubParsersAction) and command in action.choices:
+            parsers.append(action.choices[command])
+    takes_value, known = set(), set()
+    for p in parsers:
+        for action in p._actions:
+            known.update(action.option_strings)
+            if action.option_strings and action.nargs is None and action.type is not bool \
+                    and not isinstance(action, (argparse._StoreConstAction, argparse._CountAction,
+                                                argparse._HelpAction, argparse._VersionAction)):
+                takes_value.update(action.option_strings)
+    return takes_value, known
+
+
+def rejoin_negative_values(argv, takes_value, known) -> list[str]:
+    """``--flag -value`` → ``--flag=-value`` for an option that takes one value.
+
+    argparse reads a token that starts with ``-`` as an option unless it looks
+    like a negative number, so ``--utc-offset -07:00`` and ``--location
+    -33.87,151.21`` failed with "expected one argument".  The next token is
+    taken as the value when it is not itself an option (nor a known short
+    option with its value attached, ``-j2``); after ``--`` nothing changes.
+
+    Parameters
+    ----------
+    argv
+        The command line's words [text].
+    takes_value, known
+        Option strings that take one value, and every option string.
+
+    Examples
+    --------
+    >>> rejoin_negative_values(["--utc-offset", "-07:00", "-q"], {"--utc-offset"}, {"--utc-offset", "-q"})
+    ['--utc-offset=-07:00', '-q']
+    """
+    out, i = [], 0
+    argv = list(argv)
+    while i < len(argv):
+        word = argv[i]
+        if word == "--":
+            return out + argv[i:]
+        nxt = argv[i + 1] if i + 1 < len(argv) else None
+        if word in takes_value and nxt is not None and nxt.startswith("-") and len(nxt) > 1 \
+                and not nxt.startswith("--") and nxt not in known and nxt[:2] not in known:
+            out.append(f"{word}={nxt}")
+            i += 2
+            continue
+        out.append(word)
+        i += 1
+    return out
+
+
 def _one_line_warning(message, category, filename, lineno, file=None, line=None):
     """Python warnings as one line each, like the errors (the file and line are for --debug)."""
     text = " ".join(str(message).split())
@@ -109,6 +165,7 @@ def _run(argv, debug) -> int:
         # The first positional word is the command (the global options take no value).
         command = next((a for a in argv if not a.startswith("-")), None)
         parser = build_parser(command if command in COMMANDS else None)
+        argv = rejoin_negative_values(argv, *_value_options(parser, command))
         try:
             args = parser.parse_args(argv)
         except _ArgparseError as exc:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 from dataclasses import fields
+from pathlib import Path
 
 from sunshade.app.config import SETTING_HELP, Settings, load_config, merge_settings, setting_flag
 from sunshade.app.plan import make_plan, requested_from_args
@@ -17,6 +18,7 @@ from sunshade.app.result import read_truth
 from sunshade.app.solve import solve
 from sunshade.cli import COMMANDS
 from sunshade.errors import EXIT_PHYSICS, UsageError
+from sunshade.io.decode import read_capture_metadata
 from sunshade.io.rows import dumps
 from sunshade.report.masks import save_masks
 from sunshade.report.plots import plot_solution
@@ -129,10 +131,12 @@ def run(args: argparse.Namespace) -> int:
                          "use 'sunshade batch' for many")
     settings = settings_from_args(args)
 
-    plan = make_plan(args.images, settings, requested=requested_from_args(args))
     if getattr(args, "explain", False):
-        print(plan.explain())
+        # The header alone (no pixels) says whether the file's time and GPS place the sun.
+        metadata = read_capture_metadata(args.images[0]) if Path(args.images[0]).is_file() else None
+        print(make_plan(args.images, settings, requested=requested_from_args(args), metadata=metadata).explain())
         return 0
+    plan = make_plan(args.images, settings, requested=requested_from_args(args))
     truth = read_truth(args.truth) if args.truth else None
     lit = args.images[0]
     shadow = args.images[1] if len(args.images) == 2 else None

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import pytest
 
-from sunshade.app.config import Settings
+from sunshade.app.config import Settings, merge_settings
 from sunshade.app.plan import make_plan
 from sunshade.errors import UsageError
 
@@ -117,3 +117,18 @@ def test_unexpected_modules_reports_a_violation():
     assert p.unexpected_modules(["numpy", "rawpy", "exifread"]) == ["exifread"]
     assert _plan(["lit.cr3", "shadow.cr3"]).unexpected_modules(["numpy", "rawpy", "exifread"]) == []
     assert p.unexpected_modules(["numpy", "colour.models", "matplotlib.pyplot"]) == ["colour", "matplotlib"]
+
+
+def test_explain_says_where_the_capture_time_comes_from_and_what_it_costs():
+    place = {"gps_latitude_deg": 37.4, "gps_longitude_deg": -122.2}
+    dto = {"datetime_original": "2024:06:21 12:00:00"}
+    cases = {"GPS UTC time stamps": {**place, "gps_time_utc": "2024-06-21T19:00:00+00:00"},
+             "with its UTC offset": {**place, **dto, "offset_time_original": "-07:00"},
+             "time zone of its GPS position (tzfpy": {**place, **dto}}
+    for text, md in cases.items():
+        stage = make_plan(["a.dng", "b.dng"], metadata=md).stage("solar-position")
+        assert stage.run is True and text in stage.reason and "pvlib, import ~2 s" in stage.reason, stage
+    off = make_plan(["a.dng", "b.dng"], merge_settings(flags={"utc_offset": "-07:00"}), metadata={**place, **dto})
+    assert "--utc-offset" in off.stage("solar-position").reason
+    none = make_plan(["a.dng", "b.dng"], metadata=dto).stage("solar-position")
+    assert none.run is False and "zenith" in none.reason and "warning" in none.reason

@@ -4,7 +4,7 @@ place), and the capture columns of batch rows.
 
 from __future__ import annotations
 
-from datetime import timedelta
+from datetime import datetime, timedelta, timezone
 
 import pytest
 
@@ -117,3 +117,145 @@ def test_capture_columns_of_the_real_samples(samples_dir):
     assert sun.iso_time == "2002-06-23T16:00:00-07:00"
     assert sun.place == (pytest.approx(37.929, abs=1e-3), pytest.approx(-122.579, abs=1e-3), 716.0)
     assert time_place_from_metadata(exr) == ("2002:06:23 16:00:00", -7.0, sun.place)
+
+
+# ---------------------------------------------------------------- the capture time, by order of trust
+
+#: (name, latitude, longitude, altitude, {season: (date, local UTC offset)}): offsets written out,
+#: not looked up, so the zone-from-position cases check tzfpy + zoneinfo against known answers.
+PLACES = {
+    "los-angeles": (34.0522, -118.2437, 90.0, {"summer": ("2024-06-21", "-07:00"),
+                                               "winter": ("2024-12-21", "-08:00")}),
+    "sydney": (-33.8688, 151.2093, 20.0, {"summer": ("2024-12-21", "+11:00"),
+                                          "winter": ("2024-06-21", "+10:00")}),
+}
+
+ZONES = {"los-angeles": "America/Los_Angeles", "sydney": "Australia/Sydney"}
+
+
+def _utc(date: str, local_hm: str, offset: str):
+    from datetime import datetime
+
+    return datetime.fromisoformat(f"{date}T{local_hm}:00{offset}").astimezone(timezone.utc)
+
+
+@pytest.mark.parametrize("place", sorted(PLACES))
+@pytest.mark.parametrize("season", ["summer", "winter"])
+@pytest.mark.parametrize("case", ["gps-utc", "exif+offset", "zone-from-gps"])
+def test_capture_time_cases_recover_omega(tmp_path, place, season, case):
+    """A DNG pair rendered under the sun pvlib puts at the true instant; written as each case's camera
+    writes it; solved with no flag: the source is named, the zenith is pvlib's, Ω within 1 %."""
+    import pvlib
+    from sunshade import synthetic
+    from tests.conftest import solve_with_flags
+
+    lat, lon, alt, seasons = PLACES[place]
+    date, offset = seasons[season]
+    when = _utc(date, "11:00", offset)
+    ref = pvlib.solarposition.get_solarposition(pd_index(when), lat, lon, altitude=alt, method="nrel_numpy")
+    zenith = float(ref["apparent_zenith"].iloc[0])
+    assert 10 < zenith < 80
+    gps = {"latitude": lat, "longitude": lon, "altitude": alt}
+    local = f"{date} 11:00:00"
+    meta = {"gps-utc": dict(offset_time=None, gps=dict(gps, utc=when.strftime("%Y-%m-%d %H:%M:%S"))),
+            "exif+offset": dict(offset_time=offset, gps=gps),
+            "zone-from-gps": dict(offset_time=None, gps=gps)}[case]
+    truth = synthetic.make_pair(tmp_path, seed=7, size=(160, 120), datetime_original=local,
+                                sun_zenith_deg=zenith, **meta)
+    d = solve_with_flags(tmp_path, bootstrap=0).to_dict()
+    expected = {"gps-utc": "gps-utc", "exif+offset": "exif+offset",
+                "zone-from-gps": f"exif+zone-from-gps ({ZONES[place]})"}[case]
+    assert d["sun_position_source"] == expected
+    assert datetime.fromisoformat(d["sun_position"]["time"]) == when
+    assert d["sun_zenith_deg"] == pytest.approx(zenith, abs=1e-6)
+    err = d["sun_solid_angle_sr"] / truth["sun_solid_angle_sr"] - 1
+    assert abs(err) < 0.01, (case, place, season, err)
+    assert not any("clock" in w or "zenith (0" in w for w in d["warnings"]), d["warnings"]
+
+
+def pd_index(when):
+    import pandas as pd
+
+    return pd.DatetimeIndex([pd.Timestamp(when)])
+
+
+def _capture(**kw):
+    from sunshade.app.sunpos import CaptureTimePlace
+
+    return CaptureTimePlace(**kw)
+
+
+def test_gps_time_beats_a_wrong_camera_clock_with_a_warning():
+    from sunshade.app.sunpos import resolve_capture_time
+
+    gps = dict(latitude_deg=34.0522, longitude_deg=-118.2437, gps_time_utc="2024-06-21T18:00:00+00:00")
+    # Camera clock 5 min fast, with its offset; then without one (the zone of the position).
+    for offset in ("-07:00", None):
+        t = resolve_capture_time(_capture(time_text="2024:06:21 11:05:00", utc_offset=offset, **gps))
+        assert t.source == "gps-utc" and t.when.isoformat() == "2024-06-21T18:00:00+00:00"
+        (w,) = t.warnings
+        assert "5.0 min ahead of the GPS time" in w and "the GPS time is used" in w
+    # Within a minute: no warning.  No position, no zone: only a non-whole-zone difference shows.
+    assert resolve_capture_time(_capture(time_text="2024:06:21 11:00:40", utc_offset="-07:00", **gps)).warnings == ()
+    bare = dict(gps_time_utc=gps["gps_time_utc"])
+    assert resolve_capture_time(_capture(time_text="2024:06:21 20:00:00", **bare)).warnings == ()  # UTC+2
+    (w,) = resolve_capture_time(_capture(time_text="2024:06:21 20:07:00", **bare)).warnings
+    assert "7.0 min off any time zone's reading" in w
+    # A camera set to another zone (the traveller's home time): hours apart, said so.
+    (w,) = resolve_capture_time(_capture(time_text="2024:06:21 20:00:00", **gps)).warnings
+    assert "America/Los_Angeles" in w and "9 h 0 min ahead of" in w
+
+
+def test_gps_time_stamp_without_a_date_takes_the_camera_day():
+    from sunshade.app.sunpos import resolve_capture_time
+
+    # 23:30 local on 21 June in Los Angeles is 06:30 UTC on the 22nd.
+    t = resolve_capture_time(_capture(time_text="2024:06:21 23:30:00", latitude_deg=34.05,
+                                      longitude_deg=-118.24, gps_time_of_day_s=6.5 * 3600))
+    assert t.when.isoformat() == "2024-06-22T06:30:00+00:00" and "date from the camera" in t.source
+    assert t.warnings == ()
+
+
+def test_zone_from_position_at_dst_changes_and_at_sea():
+    from sunshade.app.sunpos import resolve_capture_time, zone_at
+
+    assert zone_at(38.88, -6.97) == "Europe/Madrid" and zone_at(38.88, -7.16) == "Europe/Lisbon"
+    assert zone_at(-33.45, -70.67) == "America/Santiago" and zone_at(0.0, -150.0) == "Etc/GMT+10"
+    at_sea = resolve_capture_time(_capture(time_text="2024:03:01 12:00:00", latitude_deg=0.0,
+                                           longitude_deg=-150.0))
+    assert at_sea.when.isoformat() == "2024-03-01T12:00:00-10:00"
+    la = dict(latitude_deg=34.05, longitude_deg=-118.24)
+    (w,) = resolve_capture_time(_capture(time_text="2024:11:03 01:30:00", **la)).warnings
+    assert "happened twice" in w and "UTC-07:00" in w and "UTC-08:00" in w
+    (w,) = resolve_capture_time(_capture(time_text="2024:03:10 02:30:00", **la)).warnings
+    assert "does not exist" in w
+    # Santiago, southern winter and summer (UTC-4 / UTC-3).
+    cl = dict(latitude_deg=-33.45, longitude_deg=-70.67)
+    assert resolve_capture_time(_capture(time_text="2024:07:15 12:00:00", **cl)).when.utcoffset() == \
+        timedelta(hours=-4)
+    assert resolve_capture_time(_capture(time_text="2024:01:15 12:00:00", **cl)).when.utcoffset() == \
+        timedelta(hours=-3)
+
+
+def test_zoneinfo_falls_back_to_the_tzdata_package(tmp_path):
+    """No system tz database (a slim image): the tzdata package (a dependency) supplies the rules."""
+    import subprocess
+    import sys
+
+    code = ("import zoneinfo; zoneinfo.reset_tzpath(['/nonexistent']); "
+            "from sunshade.app.sunpos import resolve_capture_time, CaptureTimePlace as C; "
+            "t = resolve_capture_time(C(time_text='2024:12:21 11:00:00', latitude_deg=-33.87, "
+            "longitude_deg=151.21)); print(t.when.isoformat(), t.source)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert r.stdout.strip() == "2024-12-21T11:00:00+11:00 exif+zone-from-gps (Australia/Sydney)"
+
+
+def test_sun_at_the_zenith_by_default_is_a_quantified_warning():
+    p = _pos(metadata={"datetime_original": "2024:06:21 12:00:00", "offset_time_original": "+00:00"})
+    assert p.source == "default" and p.zenith_deg == 0.0
+    (w,) = p.warnings
+    # Omega ~ 1/cos(zenith): at 45° cos = 0.707 is overstated 41 %, so Omega is 29 % low; at 60°, 50 %.
+    assert "assumed at the zenith" in w and "cos 0.707, overstated 41 %" in w and "29 % low" in w
+    assert "at 60° 50 % low" in w and "--sun-zenith" in w and "no GPS position" in w
+    assert _pos(config={"sun_zenith": 0.0}).warnings == ()  # a zenith given (even 0) is no assumption
+    assert _pos(flags={"sun_zenith": 0.0}).warnings == ()

@@ -313,3 +313,12 @@ def test_flag_zenith_imports_neither_pvlib_nor_colour(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
                          timeout=120).stdout
     assert "RESULT 0 []" in out
+
+
+def test_explain_reads_the_header_for_the_solar_position(tmp_path, capsys):
+    """--explain reads the lit file's tags (no pixels) and says which capture time will place the sun."""
+    synthetic.make_pair(tmp_path, seed=1, size=(64, 48), offset_time=None,
+                        gps={"latitude": 48.14, "longitude": 11.58, "altitude": 520})
+    assert cli.run(["solve", str(tmp_path / "lit.dng"), str(tmp_path / "shadow.dng"), "--explain"]) == 0
+    line = next(ln for ln in capsys.readouterr().out.splitlines() if "solar-position" in ln)
+    assert line.split()[0] == "run" and "time zone of its GPS position" in line and "import ~2 s" in line
