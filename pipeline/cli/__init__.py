@@ -45,6 +45,9 @@ COMMANDS = {
     "sky": Command("sunshade.cli.sky", "measure the sun and the sky (E_sun, E_sky, rho) from an HDR panorama"),
     "batch": Command("sunshade.cli.batch", "solve a folder, glob or manifest of photos into a table"),
     "summarize": Command("sunshade.cli.summarize", "statistics of a batch results file"),
+    "preview": Command("sunshade.cli.preview",
+                       "write a photo as solve sees it, on a pixel grid, to read --lit-roi/--shadow-roi from"),
+    "pick": Command("sunshade.cli.pick", "write an offline page to drag the lit and shadow rectangles on"),
 }
 
 

@@ -1,0 +1,114 @@
+"""sunshade.app.preview: a photo's relative luminance and clipping for picking regions, the
+orientation step, and the statistics grid whose rectangle means equal solve's ROI means."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from sunshade import synthetic
+from sunshade.app.config import merge_settings
+from sunshade.app.preview import (
+    PreviewRequest,
+    frame_luminance,
+    preview,
+    rect_stats,
+    stats_grid,
+    to_roi_coordinates,
+)
+from sunshade.app.solve import solve
+from sunshade.errors import UsageError
+from sunshade.image.colorimetry import camera_to_luminance
+from sunshade.image.samples import samples
+from sunshade.io.decode import read_image
+
+
+@pytest.fixture(scope="module")
+def frame_dir(tmp_path_factory):
+    """A single frame with a cast shadow (DNG and 16-bit TIFF), exposed so that some lit samples clip."""
+    d = tmp_path_factory.mktemp("frame")
+    synthetic.make_single(d, formats="dng,tiff", seed=5, size=(300, 220), noise="iso",
+                          exposure={"exposure_time_s": 1 / 125, "f_number": 8, "iso": 100},
+                          texture_amplitude=0.3)
+    return d
+
+
+def test_frame_luminance_is_solves_per_sample_luminance(frame_dir):
+    path = frame_dir / "frame.dng"
+    f = frame_luminance(path)
+    img = read_image(path)
+    s = samples(img, None, clip_threshold=0.98)
+    y = camera_to_luminance(s.rgb, img.camera_to_xyz.astype(np.float32)) * np.float32(img.exposure.scale)
+    img.release()
+    assert f.coordinates == "sensor" and f.orientation == 1 and f.unit == 2 and f.kind == "raw"
+    assert (f.width_px, f.height_px) == (300, 220) and f.luminance.shape == (110, 150)
+    np.testing.assert_array_equal(f.clipped, s.clipped)
+    np.testing.assert_allclose(f.luminance[f.used], y[f.used], rtol=1e-6)
+    assert 0 < f.clipped.mean() < 0.5  # the fixture clips some lit samples, not all
+    assert f.info["file"] == "frame.dng" and f.info["exposure"] == "1/125 s, f/8, ISO 100"
+    # Exposure-normalised: the same scene a stop darker gives the same relative luminance.
+    dark = frame_dir.parent / "dark"
+    synthetic.make_single(dark, seed=5, size=(300, 220), noise="none",
+                          exposure={"exposure_time_s": 1 / 1000, "f_number": 8, "iso": 100}, texture_amplitude=0.3)
+    bright = frame_dir.parent / "bright"
+    synthetic.make_single(bright, seed=5, size=(300, 220), noise="none",
+                          exposure={"exposure_time_s": 1 / 500, "f_number": 8, "iso": 100}, texture_amplitude=0.3)
+    a, b = frame_luminance(dark / "frame.dng"), frame_luminance(bright / "frame.dng")
+    both = a.used & b.used
+    ratio = np.median(b.luminance[both] / a.luminance[both])
+    assert ratio == pytest.approx(1.0, abs=2e-3)
+
+
+def test_orientation_1_is_the_identity_and_other_orientations_say_so(frame_dir):
+    f = frame_luminance(frame_dir / "frame.dng")
+    g = to_roi_coordinates(f)
+    assert g is f and "sensor and viewer coordinates are the same" in g.orientation_note
+    six = to_roi_coordinates(dataclasses.replace(f, orientation=6))
+    assert six.luminance is f.luminance and "EXIF Orientation 6 is not applied" in six.orientation_note
+    with pytest.raises(ValueError):
+        to_roi_coordinates(dataclasses.replace(f, coordinates="viewer"))
+
+
+@pytest.mark.parametrize("name", ["frame.dng", "frame.tif"])
+def test_grid_rectangles_equal_solves_roi_statistics(frame_dir, name):
+    """For cell-aligned rectangles the grid's mean is solve's mean_relative_luminance (same samples,
+    same exclusions) and its clipped fraction solve's clipped count over the region's samples."""
+    path = frame_dir / name
+    pv = preview(path, PreviewRequest(stats_max_cells=30))
+    g, f = pv.grid, pv.frame
+    c = g.cell_px
+    assert g.shape == (-(-f.luminance.shape[0] // g.cell_samples), -(-f.luminance.shape[1] // g.cell_samples))
+    assert int(g.total.sum()) == f.luminance.size and int(g.used.sum()) == int(f.used.sum())
+    rects = [(0, 0, 4 * c, 3 * c), (5 * c, 2 * c, 6 * c, 4 * c),
+             (g.width_px - 3 * c - (g.width_px % c), g.height_px - 2 * c - (g.height_px % c),
+              3 * c + g.width_px % c, 2 * c + g.height_px % c)]  # the frame's last, partial cells
+    for roi in rects:
+        r = rect_stats(g, roi)
+        x, y, w, h = roi
+        u = f.unit
+        sl = np.s_[y // u:(y + h) // u, x // u:(x + w) // u]
+        assert r.total == f.luminance[sl].size
+        assert r.clipped_fraction == pytest.approx(f.clipped[sl].mean(), abs=1e-12)
+        if r.used == 0:
+            continue
+        assert r.mean_luminance == pytest.approx(f.luminance[sl][f.used[sl]].mean(), rel=1e-6)
+        st = merge_settings(flags={"lit_roi": ",".join(map(str, roi)), "shadow_roi": ",".join(map(str, rects[0])),
+                                   "bootstrap": 0, "sun_zenith": 0.0, "max_clipped_fraction": 1.0})
+        lit = solve(path, None, st).to_dict()["lit"]
+        assert lit["mean_relative_luminance"] == pytest.approx(r.mean_luminance, rel=1e-5)
+        assert lit["samples_used"] == r.used
+        assert lit["samples_excluded"].get("clipped", 0) == round(r.clipped_fraction * r.total)
+
+
+def test_rect_stats_refuses_rectangles_off_the_grid(frame_dir):
+    g = stats_grid(frame_luminance(frame_dir / "frame.dng"), max_cells=20)
+    c = g.cell_px
+    with pytest.raises(UsageError, match="cell grid"):
+        rect_stats(g, (1, 0, c, c))
+    with pytest.raises(UsageError, match="not inside"):
+        rect_stats(g, (0, 0, g.width_px + c, c))
+    assert rect_stats(g, (0, 0, g.width_px, g.height_px)).total == g.total.sum()
+    with pytest.raises(ValueError):
+        stats_grid(frame_luminance(frame_dir / "frame.dng"), max_cells=0)
