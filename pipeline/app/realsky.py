@@ -148,8 +148,8 @@ def prepare_run(request: RunRequest, metadata=None, *, path=None) -> RunModel:
         a tilted surface or CIE sky without the sun's azimuth is a UsageError.
     """
     r = request
-    notes: list[str] = []
     pos = sunpos.resolve_sun_position(r.sun, metadata, path=path)
+    notes: list[str] = list(pos.warnings)
     seed_world = (r.surface_tilt_deg == 0.0 and parse_sky(r.sky) is None)
     geometry = None
     if not seed_world:

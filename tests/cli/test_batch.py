@@ -438,6 +438,37 @@ def test_time_and_solar_zenith_from_exif(tmp_path):
     assert row["gps"]["latitude_deg"] == pytest.approx(37.43, abs=1e-4)
 
 
+def test_row_time_is_the_resolved_capture_time(tmp_path):
+    """The time column is the one the sun's position uses: the GPS UTC stamps, else the camera's
+    clock in the zone of its GPS position (no OffsetTimeOriginal), and says where it came from."""
+    import pandas as pd
+    import pvlib
+
+    from sunshade import synthetic
+
+    gps = {"latitude": 37.43, "longitude": -122.17, "altitude": 30.0}
+    synthetic.make_pair(tmp_path / "zone", seed=3, size=SIZE, datetime_original="2024-12-21 09:30:00",
+                        offset_time=None, gps=gps)
+    synthetic.make_pair(tmp_path / "gps", seed=3, size=SIZE, datetime_original="2024-12-21 09:37:00",
+                        offset_time=None, gps=dict(gps, utc="2024-12-21 17:30:00"))
+    for name, time, source in (("zone", "2024-12-21T09:30:00-08:00", "exif+zone-from-gps (America/Los_Angeles)"),
+                               ("gps", "2024-12-21T17:30:00+00:00", "gps-utc")):
+        out = tmp_path / f"{name}.jsonl"
+        assert cli(["batch", str(tmp_path / name), "--out", str(out), "-j", "1", "-q", *COMMON]) == 0
+        (row,) = read_rows(out)
+        assert (row["time"], row["time_source"]) == (time, source)
+        pos = pvlib.solarposition.get_solarposition(pd.DatetimeIndex([pd.Timestamp(time)]), 37.43, -122.17,
+                                                    altitude=30.0)
+        assert row["exif_solar_zenith_deg"] == pytest.approx(float(pos["apparent_zenith"].iloc[0]), abs=1e-6)
+    # The camera's clock 7 min ahead of the GPS: the solve says so (the zenith is the flag's here).
+    assert not any("clock" in w for w in row["warnings"])
+    out = tmp_path / "gps-solved.jsonl"
+    assert cli(["batch", str(tmp_path / "gps"), "--out", str(out), "-j", "1", "-q", "--bootstrap", "200"]) == 0
+    (row,) = read_rows(out)
+    assert row["sun_position_source"] == "gps-utc" and row["time"] == "2024-12-21T17:30:00+00:00"
+    assert any("7.0 min ahead of the GPS time" in w for w in row["warnings"])
+
+
 def test_gps_below_sea_level_is_a_negative_altitude_in_the_row(tmp_path):
     """Regression: the row's GPS once dropped GPSAltitudeRef, so -12 m read as +12 m."""
     from sunshade import synthetic

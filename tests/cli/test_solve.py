@@ -322,3 +322,19 @@ def test_explain_reads_the_header_for_the_solar_position(tmp_path, capsys):
     assert cli.run(["solve", str(tmp_path / "lit.dng"), str(tmp_path / "shadow.dng"), "--explain"]) == 0
     line = next(ln for ln in capsys.readouterr().out.splitlines() if "solar-position" in ln)
     assert line.split()[0] == "run" and "time zone of its GPS position" in line and "import ~2 s" in line
+
+
+def test_no_sun_position_warns_what_the_zenith_assumption_does(tmp_path, capsys):
+    """No GPS and no --sun-zenith: the run says it assumed the sun at the zenith and what that does
+    to Omega; with a zenith given it does not."""
+    synthetic.make_pair(tmp_path, seed=1, size=(64, 48))  # a capture time, no GPS
+    pair = [str(tmp_path / "lit.dng"), str(tmp_path / "shadow.dng")]
+    assert cli.run(["solve", *pair, "--json", "--bootstrap", "0"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["sun_position_source"] == "default"
+    (w,) = [w for w in d["warnings"] if "assumed at the zenith" in w]
+    assert "29 % low" in w and "no GPS position" in w
+    assert cli.run(["solve", *pair, "--bootstrap", "0"]) == 0
+    assert "assumed at the zenith" in capsys.readouterr().out  # the table shows it too
+    assert cli.run(["solve", *pair, "--json", "--bootstrap", "0", "--sun-zenith", "0"]) == 0
+    assert not any("zenith" in w for w in json.loads(capsys.readouterr().out)["warnings"])
