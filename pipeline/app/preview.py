@@ -20,7 +20,7 @@ show is what ``solve`` measures:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -33,17 +33,19 @@ from sunshade.io.decode import read_image
 from sunshade.io.exif import read_metadata, tag_numbers
 
 __all__ = [
+    "ROI_COORDINATES",
     "STATS_MAX_CELLS",
-    "PreviewRequest",
     "FrameLuminance",
-    "frame_luminance",
-    "to_roi_coordinates",
-    "StatsGrid",
-    "stats_grid",
-    "RectStats",
-    "rect_stats",
     "Preview",
+    "PreviewRequest",
+    "RectStats",
+    "StatsGrid",
+    "frame_luminance",
     "preview",
+    "rect_stats",
+    "roi_plane",
+    "stats_grid",
+    "to_roi_coordinates",
 ]
 
 
@@ -199,18 +201,48 @@ def frame_luminance(path, request: PreviewRequest = PreviewRequest()) -> FrameLu
     return frame
 
 
-def to_roi_coordinates(frame: FrameLuminance) -> FrameLuminance:
-    """The frame in the coordinates ``--lit-roi``/``--shadow-roi`` read: the one orientation step.
+#: The coordinates ``--lit-roi``/``--shadow-roi`` read, and so the ones
+#: :func:`to_roi_coordinates` returns: ``"sensor"`` (``solve`` does not apply
+#: the EXIF Orientation to ROIs) [text].
+ROI_COORDINATES = "sensor"
 
-    ``solve`` reads ROIs in the coordinates this function returns, so the
-    preview, the page and the flags they print all go through it.  ROIs are
-    read in sensor coordinates (``solve`` does not apply the EXIF Orientation),
-    so the frame is returned as it is: for Orientation 1 sensor and viewer
-    coordinates are the same; for any other it is shown in sensor orientation
-    and :attr:`FrameLuminance.orientation_note` says so.  Where ``solve``
-    reads viewer coordinates, this is the call that maps the planes
-    (``luminance``, ``clipped``, ``excluded``) to them and sets
-    ``coordinates="viewer"``.
+
+def roi_plane(sensor_plane: np.ndarray, orientation: int) -> np.ndarray:
+    """A sensor-space plane in the coordinates the ROI flags read: the one orientation step of preview and pick.
+
+    ``--lit-roi``/``--shadow-roi`` read sensor coordinates
+    (:data:`ROI_COORDINATES`), so the plane is returned as it is, whatever the
+    orientation.  When ``solve`` reads viewer coordinates, this function maps
+    the plane to them (``sunshade.image.orient.to_viewer``-style: flips and a
+    transpose by the EXIF Orientation) and :data:`ROI_COORDINATES` becomes
+    ``"viewer"``; nothing else in preview or pick turns pixels.
+
+    Parameters
+    ----------
+    sensor_plane
+        (h, w) array on the sensor's sample grid, as the file stores it [any].
+    orientation
+        The file's EXIF/TIFF Orientation [1-8].
+
+    Returns
+    -------
+    numpy.ndarray
+        The plane in :data:`ROI_COORDINATES`.
+    """
+    if not 1 <= int(orientation) <= 8:
+        raise ValueError(f"orientation must be an EXIF Orientation 1-8, got {orientation!r}")
+    return sensor_plane
+
+
+def to_roi_coordinates(frame: FrameLuminance) -> FrameLuminance:
+    """The frame in the coordinates ``--lit-roi``/``--shadow-roi`` read (:data:`ROI_COORDINATES`).
+
+    ``solve`` reads ROIs in these coordinates, so the preview, the page, the
+    statistics grid and the flags they print all go through this call, which
+    maps the planes (``luminance``, ``clipped``, ``excluded``) with
+    :func:`roi_plane`.  In sensor coordinates, for any Orientation but 1,
+    :attr:`FrameLuminance.orientation_note` says that the picture is not as a
+    viewer shows it.
 
     Parameters
     ----------
@@ -223,7 +255,9 @@ def to_roi_coordinates(frame: FrameLuminance) -> FrameLuminance:
     """
     if frame.coordinates != "sensor":
         raise ValueError(f"expected a frame in sensor coordinates, got {frame.coordinates!r}")
-    return frame
+    planes = {name: roi_plane(getattr(frame, name), frame.orientation)
+              for name in ("luminance", "clipped", "excluded")}
+    return replace(frame, coordinates=ROI_COORDINATES, **planes)
 
 
 @dataclass(frozen=True)

@@ -11,10 +11,12 @@ import pytest
 from sunshade import synthetic
 from sunshade.app.config import merge_settings
 from sunshade.app.preview import (
+    ROI_COORDINATES,
     PreviewRequest,
     frame_luminance,
     preview,
     rect_stats,
+    roi_plane,
     stats_grid,
     to_roi_coordinates,
 )
@@ -62,11 +64,22 @@ def test_frame_luminance_is_solves_per_sample_luminance(frame_dir):
 
 
 def test_orientation_1_is_the_identity_and_other_orientations_say_so(frame_dir):
+    """The one orientation step (roi_plane) gives the coordinates the ROI flags read: sensor ones, so
+    every plane is the sensor's for all eight orientations, and the note says when a viewer differs."""
     f = frame_luminance(frame_dir / "frame.dng")
+    assert ROI_COORDINATES == "sensor"
     g = to_roi_coordinates(f)
-    assert g is f and "sensor and viewer coordinates are the same" in g.orientation_note
-    six = to_roi_coordinates(dataclasses.replace(f, orientation=6))
-    assert six.luminance is f.luminance and "EXIF Orientation 6 is not applied" in six.orientation_note
+    assert g.coordinates == "sensor" and "sensor and viewer coordinates are the same" in g.orientation_note
+    for o in range(1, 9):
+        h = to_roi_coordinates(dataclasses.replace(f, orientation=o))
+        for name in ("luminance", "clipped", "excluded"):
+            assert getattr(h, name) is getattr(f, name)
+        assert (h.width_px, h.height_px) == (300, 220)
+        assert ("EXIF Orientation 1: sensor" if o == 1 else f"EXIF Orientation {o} is not applied") \
+            in h.orientation_note
+    for bad in (0, 9):
+        with pytest.raises(ValueError, match="EXIF Orientation 1-8"):
+            roi_plane(f.luminance, bad)
     with pytest.raises(ValueError):
         to_roi_coordinates(dataclasses.replace(f, coordinates="viewer"))
 
