@@ -343,13 +343,15 @@ def time_place_from_metadata(metadata: dict, *, utc_offset=None):
 CLOCK_TOLERANCE_S = 60.0
 
 
-def zone_at(latitude_deg: float, longitude_deg: float) -> str | None:
+def zone_at(latitude_deg: float, longitude_deg: float, *, path=None) -> str | None:
     """The IANA time zone in force at a place, from tzfpy's offline zone boundaries.
 
     Parameters
     ----------
     latitude_deg, longitude_deg
         Place [°], north and east positive.
+    path
+        The photo whose position it is, for messages [file path], or None.
 
     Returns
     -------
@@ -371,7 +373,8 @@ def zone_at(latitude_deg: float, longitude_deg: float) -> str | None:
     try:
         import tzfpy
     except ImportError:
-        raise MetadataError("the time zone of a GPS position needs tzfpy, which a plain install "
+        where = f"{path}: " if path else ""
+        raise MetadataError(f"{where}the time zone of the GPS position needs tzfpy, which a plain install "
                             "includes; reinstall sunshade (pip install -e .) or pip install tzfpy; "
                             "or give --utc-offset") from None
     return tzfpy.get_tz(float(longitude_deg), float(latitude_deg)) or None
@@ -540,7 +543,8 @@ def resolve_capture_time(capture: CaptureTimePlace, *, utc_offset=None, path=Non
     if gps is not None:
         stated = offset_text if offset_text is not None else (
             None if utc_offset is None else str(utc_offset))
-        zone = zone_at(*place[:2]) if stated is None and place is not None and camera is not None else None
+        zone = (zone_at(*place[:2], path=path)
+                if stated is None and place is not None and camera is not None else None)
         return CaptureTime(gps, gps_source, None,
                            tuple(_clock_check(gps, camera, stated, zone, what)))
     if capture.time_text is None:
@@ -554,7 +558,7 @@ def resolve_capture_time(capture: CaptureTimePlace, *, utc_offset=None, path=Non
     if place is None:
         return None
     local = parse_time(capture.time_text, utc_offset=0, what=f"{what} EXIF").replace(tzinfo=None)
-    zone = zone_at(*place[:2])
+    zone = zone_at(*place[:2], path=path)
     if zone is None:
         return None
     when, notes = _local_in_zone(local, zone, what)
@@ -749,7 +753,12 @@ class SunPosition:
     azimuth_deg
         Solar azimuth [°] clockwise from north, or None when only a zenith was given.
     source
-        ``"flag"``, ``"time+location"``, ``"config"``, ``"exif"`` or ``"default"``.
+        Where the position came from (``sun_position_source``): ``"flag"``,
+        ``"config"``, ``"time+location"``, ``"time+gps"``, a capture-time source
+        of :func:`resolve_capture_time` (``"gps-utc"``, ``"exif+offset"``,
+        ``"header+offset"``, ``"exif+utc-offset"``, ``"exif+zone-from-gps
+        (ZONE)"``, with ``"+location"`` when the place is ``--location``) or
+        ``"default"`` [text].
     time
         ISO 8601 time with its UTC offset, or None.
     latitude_deg, longitude_deg, altitude_m

@@ -259,3 +259,23 @@ def test_sun_at_the_zenith_by_default_is_a_quantified_warning():
     assert "at 60° 50 % low" in w and "--sun-zenith" in w and "no GPS position" in w
     assert _pos(config={"sun_zenith": 0.0}).warnings == ()  # a zenith given (even 0) is no assumption
     assert _pos(flags={"sun_zenith": 0.0}).warnings == ()
+
+
+def test_the_plain_install_computes_solar_positions():
+    """pvlib, tzfpy and tzdata are ordinary dependencies (what `make demo`'s `pip install -e .` installs),
+    not extras: the installed distribution requires them with no extra marker, and they import."""
+    import importlib
+    import importlib.metadata
+    import re
+    import tomllib
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    project = tomllib.loads((root / "pyproject.toml").read_text())["project"]
+    plain = {re.split(r"[<>=!~\[ ;]", d, maxsplit=1)[0].lower() for d in project["dependencies"]}
+    assert {"pvlib", "tzfpy", "tzdata"} <= plain
+    installed = {re.split(r"[<>=!~\[ ;(]", r, maxsplit=1)[0].lower()
+                 for r in importlib.metadata.requires("sunshade") or [] if "extra ==" not in r}
+    assert {"pvlib", "tzfpy", "tzdata"} <= installed
+    for name in ("pvlib", "tzfpy", "tzdata"):
+        importlib.import_module(name)

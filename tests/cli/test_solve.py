@@ -227,7 +227,7 @@ def test_exif_time_without_zone_takes_the_zone_of_its_gps(tmp_path, capsys, monk
     assert d["sun_position"]["time"] == "2024-06-21T13:00:00+01:00"
     monkeypatch.setitem(sys.modules, "tzfpy", None)  # import tzfpy raises ImportError
     code, err = _err(["solve", *pair], capsys)
-    assert code == 4 and "tzfpy" in err and "--utc-offset" in err
+    assert code == 4 and "lit.dng: the time zone" in err and "tzfpy" in err and "--utc-offset" in err
 
 
 def test_no_direct_sun_through_the_cli_is_exit_6_with_the_result_printed(tmp_path, capsys):
