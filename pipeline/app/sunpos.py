@@ -49,6 +49,7 @@ __all__ = [
     "SunRequest",
     "resolve_sun_position",
     "SunPosition",
+    "source_is_the_file",
     "pvlib_required",
 ]
 
@@ -742,6 +743,16 @@ def _computed(found: CaptureTime, place, source, path, *, from_file: bool = True
 _EXIF_DATE = re.compile(r"^(\d{4}):(\d{2}):(\d{2})([ T].*)?$")
 
 
+#: ``sun_position_source`` values where the time came from the run, not the photo.
+_GIVEN_SOURCES = frozenset({"flag", "config", "default", "time+location", "time+gps"})
+
+
+def source_is_the_file(source) -> bool:
+    """True when a ``sun_position_source`` [text] names the photo's own capture time (``"gps-utc"``,
+    ``"exif+offset"``, ``"header+offset"``, ...), not a flag, the config or the default."""
+    return isinstance(source, str) and source not in _GIVEN_SOURCES
+
+
 @dataclass(frozen=True)
 class SunPosition:
     """Where the sun was, and where that answer came from.
@@ -794,7 +805,7 @@ class SunPosition:
     @property
     def from_file(self) -> bool:
         """True when the photo's own time (and maybe place) gave the position."""
-        return self.source not in ("flag", "config", "default", "time+location", "time+gps")
+        return source_is_the_file(self.source)
 
     def as_dict(self) -> dict:
         out = asdict(self)

@@ -469,6 +469,22 @@ def test_row_time_is_the_resolved_capture_time(tmp_path):
     assert any("7.0 min ahead of the GPS time" in w for w in row["warnings"])
 
 
+@pytest.mark.samples
+def test_exr_header_time_is_the_rows_time(tmp_path):
+    """Mt Tam's OpenEXR header gives capDate and utcOffset (UTC-7) and the place: the row's time is the
+    one the sun used, with its offset and source, not the bare local time the EXIF fields alone give."""
+    from tests.conftest import sample
+
+    out = tmp_path / "tam.jsonl"
+    assert cli(["batch", str(sample("mt-tam-west.exr")), "--out", str(out), "-j", "1", "-q",
+                "--bootstrap", "0"]) == 0
+    (row,) = read_rows(out)
+    assert (row["time"], row["time_source"]) == ("2002-06-23T16:00:00-07:00", "header+offset")
+    assert row["sun_position_source"] == "header+offset" and "gps" not in row
+    assert row["exif_solar_zenith_deg"] == pytest.approx(row["sun_zenith_deg"], abs=1e-9)
+    assert 30 < row["sun_zenith_deg"] < 45  # 16:00 PDT near midsummer at 37.9° N
+
+
 def test_gps_below_sea_level_is_a_negative_altitude_in_the_row(tmp_path):
     """Regression: the row's GPS once dropped GPSAltitudeRef, so -12 m read as +12 m."""
     from sunshade import synthetic

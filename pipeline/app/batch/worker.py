@@ -156,12 +156,17 @@ def run_task(task: Task) -> dict:
     if gps:
         row["gps"] = gps
     pos = result.get("sun_position") if isinstance(result.get("sun_position"), dict) else {}
-    if pos.get("source") == when_source and when_source and pos.get("zenith_deg") is not None:
+    from_file = sunpos.source_is_the_file(pos.get("source")) and pos.get("time") is not None
+    if from_file and when_source is None:
+        # The row's EXIF alone had no zone (an OpenEXR header's utcOffset, say): the time the sun used.
+        when, when_source = pos["time"], pos["source"]
+        row["time"], row["time_source"] = when, when_source
+    if from_file and pos.get("source") == when_source and pos.get("zenith_deg") is not None:
         row["exif_solar_zenith_deg"] = pos["zenith_deg"]  # solve already placed the sun at this time
     else:
         with contextlib.suppress(Exception):  # the zenith is a bonus for the plot, never a failure
             row["exif_solar_zenith_deg"] = _solar_zenith_deg(when, gps)
-    if row["time"] is None and pos.get("time"):
+    if row["time"] is None and pos.get("time"):  # a --time given for a file without one
         row["time"], row["time_source"] = pos["time"], pos.get("source")
     row.update(result)
     row["index"] = task.index
