@@ -216,7 +216,8 @@ SETTING_HELP = {
                        "surface or a CIE sky)",
     "time": "capture time, ISO 8601 with a time zone (e.g. 2024-06-21T15:30+02:00); with "
             "--location gives the sun's position (pvlib)",
-    "utc_offset": "UTC offset of a time stamp that has none (--time or EXIF), e.g. +02:00 or -7",
+    "utc_offset": "UTC offset of a time stamp that has none (--time, or EXIF without OffsetTimeOriginal: "
+                  "it beats the zone of the GPS position; GPS UTC stamps beat it), e.g. -07:00 or +2",
     "location": "capture place LAT,LON[,ALT] [deg, deg, m], north and east positive",
     "surface_tilt_deg": "tilt of the measured surface from horizontal [deg] (default 0)",
     "surface_azimuth_deg": "azimuth the surface faces [deg] clockwise from north (default 180: south)",

@@ -20,6 +20,7 @@ from __future__ import annotations
 import base64
 import html
 import json
+import re
 import struct
 import zlib
 from pathlib import Path
@@ -117,8 +118,10 @@ def pick_page(pv, *, max_clipped_fraction: float = 0.02) -> str:
     image = base64.b64encode(png_bytes(disp.rgb)).decode("ascii")
     data = _json_for_script(page_data(pv, block_px=disp.block_px, max_clipped_fraction=max_clipped_fraction))
     title = html.escape(f"sunshade pick: {pv.frame.info.get('file', '')}")
-    return (_PAGE.replace("@TITLE@", title).replace("@IMAGE@", image).replace("@DATA@", data)
-            .replace("@SCRIPT@", _SCRIPT).replace("@STYLE@", _STYLE))
+    parts = {"TITLE": title, "IMAGE": image, "DATA": data, "SCRIPT": _SCRIPT, "STYLE": _STYLE}
+    # One pass over the template: a placeholder inside a filled-in text (a file named "@DATA@.dng")
+    # stays text.
+    return re.sub(r"@(TITLE|IMAGE|DATA|SCRIPT|STYLE)@", lambda m: parts[m.group(1)], _PAGE)
 
 
 def write_pick_page(pv, path, *, max_clipped_fraction: float = 0.02) -> Path:

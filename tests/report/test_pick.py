@@ -30,8 +30,9 @@ needs_chromium = pytest.mark.skipif(
     CHROMIUM is None, reason="headless Chromium not found (Debian: apt-get install chromium; .ci/run "
                              "installs it when run as root)")
 
-#: A name no file system refuses that would run as markup if it were not escaped.
-HOSTILE = "<script>alert('x')<!-- & \"q\" <img src=x onerror=alert(2)>.dng"
+#: A name no file system refuses that would run as markup if it were not escaped (and holds the page
+#: template's placeholders, which must not be filled inside it).
+HOSTILE = "<script>alert('x')<!-- & \"q\" <img src=x onerror=alert(2)> @DATA@ @SCRIPT@.dng"
 
 #: The drag: pointer events at pixel positions, then what the page shows, into <pre id="test-out">.
 DRIVE = """
