@@ -11,7 +11,7 @@ import pytest
 from sunshade.app.config import merge_settings
 from sunshade.app.realsky import RunRequest
 from sunshade.app.sunpos import parse_location, parse_time, parse_utc_offset, resolve_sun_position
-from sunshade.errors import MetadataError, PhysicsError, UsageError
+from sunshade.errors import PhysicsError, UsageError
 from sunshade.physics.solar import solar_position
 from tests.app.conftest import AFTERNOON, MUNICH
 from tests.conftest import sample
@@ -146,6 +146,7 @@ def test_capture_time_cases_recover_omega(tmp_path, place, season, case):
     """A DNG pair rendered under the sun pvlib puts at the true instant; written as each case's camera
     writes it; solved with no flag: the source is named, the zenith is pvlib's, Ω within 1 %."""
     import pvlib
+
     from sunshade import synthetic
     from tests.conftest import solve_with_flags
 

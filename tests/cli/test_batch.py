@@ -420,8 +420,8 @@ def test_all_good_rows_exit_zero_and_summary(folder50, tmp_path, capsys):
 
 
 def test_time_and_solar_zenith_from_exif(tmp_path):
-    import pvlib
     import pandas as pd
+    import pvlib
 
     from sunshade import synthetic
 
@@ -451,16 +451,17 @@ def test_row_time_is_the_resolved_capture_time(tmp_path):
                         offset_time=None, gps=gps)
     synthetic.make_pair(tmp_path / "gps", seed=3, size=SIZE, datetime_original="2024-12-21 09:37:00",
                         offset_time=None, gps=dict(gps, utc="2024-12-21 17:30:00"))
-    for name, time, source in (("zone", "2024-12-21T09:30:00-08:00", "exif+zone-from-gps (America/Los_Angeles)"),
-                               ("gps", "2024-12-21T17:30:00+00:00", "gps-utc")):
+    for name, iso, source in (("zone", "2024-12-21T09:30:00-08:00", "exif+zone-from-gps (America/Los_Angeles)"),
+                              ("gps", "2024-12-21T17:30:00+00:00", "gps-utc")):
         out = tmp_path / f"{name}.jsonl"
         assert cli(["batch", str(tmp_path / name), "--out", str(out), "-j", "1", "-q", *COMMON]) == 0
         (row,) = read_rows(out)
-        assert (row["time"], row["time_source"]) == (time, source)
-        pos = pvlib.solarposition.get_solarposition(pd.DatetimeIndex([pd.Timestamp(time)]), 37.43, -122.17,
+        assert (row["time"], row["time_source"]) == (iso, source)
+        pos = pvlib.solarposition.get_solarposition(pd.DatetimeIndex([pd.Timestamp(iso)]), 37.43, -122.17,
                                                     altitude=30.0)
         assert row["exif_solar_zenith_deg"] == pytest.approx(float(pos["apparent_zenith"].iloc[0]), abs=1e-6)
-    # The camera's clock 7 min ahead of the GPS: the solve says so (the zenith is the flag's here).
+    # With the flag's zenith (COMMON) the clocks do not matter, so no warning; placed by the file's
+    # GPS time, the camera's clock 7 min ahead of it is a warning.
     assert not any("clock" in w for w in row["warnings"])
     out = tmp_path / "gps-solved.jsonl"
     assert cli(["batch", str(tmp_path / "gps"), "--out", str(out), "-j", "1", "-q", "--bootstrap", "200"]) == 0

@@ -5,7 +5,6 @@ from __future__ import annotations
 from datetime import datetime, timedelta, timezone
 
 import pvlib
-import pytest
 
 from sunshade.physics.solar import earth_sun_distance_au, solar_position
 
