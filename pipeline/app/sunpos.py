@@ -684,8 +684,10 @@ def _from_given(request: SunRequest, capture: CaptureTimePlace, tp, path) -> Sun
 
 def _default_zenith_warning(capture: CaptureTimePlace, typical_deg=(45.0, 60.0)) -> str:
     """What assuming the sun at the zenith does to Ω: Ω ∝ 1/cos θz, so it is cos θz too low."""
-    why = ("the file has a capture time but no GPS position" if capture.time_text or capture.gps_time_utc
-           else "the file has no capture time and GPS position")
+    has_time = bool(capture.time_text or capture.gps_time_utc)
+    why = ("the file has a capture time but no GPS position" if has_time and capture.place is None
+           else "the file has a GPS position but no capture time" if capture.place is not None
+           else "the file has neither a capture time nor a GPS position")
     cos = [math.cos(math.radians(z)) for z in typical_deg]
     return (f"no sun position (no --sun-zenith, no --time/--location, and {why}): the sun is assumed at "
             f"the zenith (0°, cos = 1); Omega scales as 1/cos(zenith), so at a typical "

@@ -258,6 +258,10 @@ def test_sun_at_the_zenith_by_default_is_a_quantified_warning():
     # Omega ~ 1/cos(zenith): at 45° cos = 0.707 is overstated 41 %, so Omega is 29 % low; at 60°, 50 %.
     assert "assumed at the zenith" in w and "cos 0.707, overstated 41 %" in w and "29 % low" in w
     assert "at 60° 50 % low" in w and "--sun-zenith" in w and "no GPS position" in w
+    (w,) = _pos(metadata={"gps_latitude_deg": 48.1, "gps_longitude_deg": 11.6}).warnings
+    assert "the file has a GPS position but no capture time" in w
+    (w,) = _pos().warnings
+    assert "the file has neither a capture time nor a GPS position" in w
     assert _pos(config={"sun_zenith": 0.0}).warnings == ()  # a zenith given (even 0) is no assumption
     assert _pos(flags={"sun_zenith": 0.0}).warnings == ()
 
