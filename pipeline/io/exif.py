@@ -6,6 +6,7 @@ time and its UTC offset, GPS position) that decoding and the batch table share.
 from __future__ import annotations
 
 import math
+import re
 from datetime import datetime, timedelta, timezone
 from pathlib import Path
 from typing import Any
@@ -135,7 +136,8 @@ def _gps_time(tags, date_text) -> dict[str, Any]:
         return {}
     out: dict[str, Any] = {"gps_time_of_day_s": 3600 * h + 60 * m + sec}
     try:
-        y, mo, d = (int(x) for x in str(date_text or "").split(":"))
+        # "YYYY:MM:DD" as Exif says; some receivers write dashes.
+        y, mo, d = (int(x) for x in re.split(r"[:\-]", str(date_text or "").strip()))
         day = datetime(y, mo, d, tzinfo=timezone.utc)
     except ValueError:  # no date, or the unset 0000:00:00 of a receiver without a fix
         return out

@@ -50,3 +50,24 @@ def test_missing_empty_and_tiny_files(tmp_path):
         p.write_bytes(data)
         assert isinstance(read_metadata(p), dict)
         assert read_tags(p) in (None, {})
+
+
+def test_gps_time_stamps():
+    """GPSDateStamp + GPSTimeStamp → the receiver's UTC; GPSTimeStamp alone → seconds of the day;
+    unset or impossible stamps are left out rather than guessed."""
+    from sunshade.io.exif import capture_metadata
+
+    place = {"GPS GPSLatitude": [34, 3, 0], "GPS GPSLatitudeRef": "N",
+             "GPS GPSLongitude": [118, 14, 0], "GPS GPSLongitudeRef": "W"}
+
+    def meta(**tags):
+        return capture_metadata({**place, **{f"GPS {k}": v for k, v in tags.items()}})
+
+    m = meta(GPSTimeStamp=[17, 30, 12.5], GPSDate="2024:06:21")
+    assert m["gps_time_utc"] == "2024-06-21T17:30:12.500000+00:00" and m["gps_time_of_day_s"] == 63012.5
+    assert meta(GPSTimeStamp=[0, 5, 0], GPSDate="2024-12-31")["gps_time_utc"] == "2024-12-31T00:05:00+00:00"
+    for date in (None, "0000:00:00", "    :  :  "):
+        m = meta(GPSTimeStamp=[17, 30, 0], **({} if date is None else {"GPSDate": date}))
+        assert "gps_time_utc" not in m and m["gps_time_of_day_s"] == 63000
+    for bad in ([25, 0, 0], [12, 61, 0], [12.5, 0, 0], [12, 0]):
+        assert not {"gps_time_utc", "gps_time_of_day_s"} & set(meta(GPSTimeStamp=bad, GPSDate="2024:06:21"))
