@@ -420,8 +420,8 @@ def test_all_good_rows_exit_zero_and_summary(folder50, tmp_path, capsys):
 
 
 def test_time_and_solar_zenith_from_exif(tmp_path):
-    pvlib = pytest.importorskip("pvlib")
     import pandas as pd
+    import pvlib
 
     from sunshade import synthetic
 
@@ -436,6 +436,54 @@ def test_time_and_solar_zenith_from_exif(tmp_path):
                                                 altitude=30.0)
     assert row["exif_solar_zenith_deg"] == pytest.approx(float(pos["apparent_zenith"].iloc[0]), abs=0.05)
     assert row["gps"]["latitude_deg"] == pytest.approx(37.43, abs=1e-4)
+
+
+def test_row_time_is_the_resolved_capture_time(tmp_path):
+    """The time column is the one the sun's position uses: the GPS UTC stamps, else the camera's
+    clock in the zone of its GPS position (no OffsetTimeOriginal), and says where it came from."""
+    import pandas as pd
+    import pvlib
+
+    from sunshade import synthetic
+
+    gps = {"latitude": 37.43, "longitude": -122.17, "altitude": 30.0}
+    synthetic.make_pair(tmp_path / "zone", seed=3, size=SIZE, datetime_original="2024-12-21 09:30:00",
+                        offset_time=None, gps=gps)
+    synthetic.make_pair(tmp_path / "gps", seed=3, size=SIZE, datetime_original="2024-12-21 09:37:00",
+                        offset_time=None, gps=dict(gps, utc="2024-12-21 17:30:00"))
+    for name, iso, source in (("zone", "2024-12-21T09:30:00-08:00", "exif+zone-from-gps (America/Los_Angeles)"),
+                              ("gps", "2024-12-21T17:30:00+00:00", "gps-utc")):
+        out = tmp_path / f"{name}.jsonl"
+        assert cli(["batch", str(tmp_path / name), "--out", str(out), "-j", "1", "-q", *COMMON]) == 0
+        (row,) = read_rows(out)
+        assert (row["time"], row["time_source"]) == (iso, source)
+        pos = pvlib.solarposition.get_solarposition(pd.DatetimeIndex([pd.Timestamp(iso)]), 37.43, -122.17,
+                                                    altitude=30.0)
+        assert row["exif_solar_zenith_deg"] == pytest.approx(float(pos["apparent_zenith"].iloc[0]), abs=1e-6)
+    # With the flag's zenith (COMMON) the clocks do not matter, so no warning; placed by the file's
+    # GPS time, the camera's clock 7 min ahead of it is a warning.
+    assert not any("clock" in w for w in row["warnings"])
+    out = tmp_path / "gps-solved.jsonl"
+    assert cli(["batch", str(tmp_path / "gps"), "--out", str(out), "-j", "1", "-q", "--bootstrap", "200"]) == 0
+    (row,) = read_rows(out)
+    assert row["sun_position_source"] == "gps-utc" and row["time"] == "2024-12-21T17:30:00+00:00"
+    assert any("7.0 min ahead of the GPS time" in w for w in row["warnings"])
+
+
+@pytest.mark.samples
+def test_exr_header_time_is_the_rows_time(tmp_path):
+    """Mt Tam's OpenEXR header gives capDate and utcOffset (UTC-7) and the place: the row's time is the
+    one the sun used, with its offset and source, not the bare local time the EXIF fields alone give."""
+    from tests.conftest import sample
+
+    out = tmp_path / "tam.jsonl"
+    assert cli(["batch", str(sample("mt-tam-west.exr")), "--out", str(out), "-j", "1", "-q",
+                "--bootstrap", "0"]) == 0
+    (row,) = read_rows(out)
+    assert (row["time"], row["time_source"]) == ("2002-06-23T16:00:00-07:00", "header+offset")
+    assert row["sun_position_source"] == "header+offset" and "gps" not in row
+    assert row["exif_solar_zenith_deg"] == pytest.approx(row["sun_zenith_deg"], abs=1e-9)
+    assert 30 < row["sun_zenith_deg"] < 45  # 16:00 PDT near midsummer at 37.9° N
 
 
 def test_gps_below_sea_level_is_a_negative_altitude_in_the_row(tmp_path):
