@@ -13,7 +13,7 @@ over blocks, which respects the spatial correlation of texture and noise.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -21,10 +21,14 @@ from sunshade.errors import RegionError
 from sunshade.image.blocks import raw_rejection, site_block_sums_rows
 from sunshade.image.colorimetry import camera_to_luminance
 from sunshade.image.exposure import Exposure
+from sunshade.image.orient import ORIENTATION_NAMES, sensor_to_viewer_rect, viewer_shape, viewer_to_sensor_rect
 from sunshade.image.samples import samples
 
 __all__ = [
+    "ROI_COORDS",
     "RegionStats",
+    "RoiPlacement",
+    "place_roi",
     "align_roi",
     "block_size_for",
     "measure",
@@ -68,6 +72,20 @@ class RegionStats:
         Per-block sums of luminance (unscaled) and sample counts, for the bootstrap.
     block_size
         Side of a bootstrap block [samples].
+    roi_viewer
+        The measured rectangle in viewer coordinates [px] (EXIF Orientation
+        applied), or None for a mask.
+    roi_given
+        The rectangle as the user gave it [px], or None.
+    roi_coords
+        "viewer" or "sensor": the coordinates ``roi_given`` was given in.
+    orientation
+        EXIF Orientation of the image [1–8].
+    falloff_gain
+        Ratio of the region's mean luminance with the lens-falloff correction
+        to the mean without it [1] (1 when none was applied).
+    falloff_source
+        Where the correction came from: "gainmap", "flat", "lensfun" or "none".
     """
 
     name: str
@@ -87,11 +105,33 @@ class RegionStats:
     block_counts: np.ndarray = field(repr=False)
     block_size: int = 1
     warnings: tuple[str, ...] = ()
+    roi_viewer: tuple[int, int, int, int] | None = None
+    roi_given: tuple[int, int, int, int] | None = None
+    roi_coords: str = "sensor"
+    orientation: int = 1
+    falloff_gain: float = 1.0
+    falloff_source: str = "none"
 
     def as_dict(self) -> dict:
+        """The region's JSON object.
+
+        ``roi`` is the measured rectangle (shrunk to whole CFA tiles) in the
+        coordinates the ROI was given in (``roi_coords``); ``roi_viewer`` and
+        ``roi_sensor`` give it in both, ``roi_given`` is what the user gave.
+        """
+        viewer = self.roi_viewer if self.roi_viewer is not None else self.roi
+        shown = self.roi if self.roi_coords == "sensor" else viewer
         return {
             "path": self.path,
-            "roi": list(self.roi) if self.roi is not None else None,
+            "roi": list(shown) if shown is not None else None,
+            "roi_coords": self.roi_coords,
+            "roi_viewer": list(viewer) if viewer is not None else None,
+            "roi_sensor": list(self.roi) if self.roi is not None else None,
+            "roi_given": list(self.roi_given) if self.roi_given is not None else None,
+            "orientation": self.orientation,
+            "orientation_name": ORIENTATION_NAMES.get(self.orientation, "normal"),
+            "falloff_gain": self.falloff_gain,
+            "falloff_source": self.falloff_source,
             "sample_px": self.unit,
             "samples_total": self.n_total,
             "samples_used": self.n_used,
@@ -133,6 +173,78 @@ def align_roi(roi, image, *, name: str) -> tuple[int, int, int, int]:
     return x0, y0, w0, h0
 
 
+#: The coordinates an ROI may be given in: what an image viewer shows (EXIF
+#: Orientation applied) or the stored (sensor) pixel order.
+ROI_COORDS = ("viewer", "sensor")
+
+
+@dataclass(frozen=True)
+class RoiPlacement:
+    """An ROI in both coordinate systems.
+
+    Attributes
+    ----------
+    sensor
+        (x, y, w, h) measured in the stored frame, shrunk to whole CFA tiles [px].
+    viewer
+        The same pixels in viewer coordinates [px].
+    given
+        The rectangle as given [px].
+    coords
+        "viewer" or "sensor": what ``given`` is in.
+    """
+
+    sensor: tuple[int, int, int, int]
+    viewer: tuple[int, int, int, int]
+    given: tuple[int, int, int, int]
+    coords: str
+
+
+def place_roi(roi, image, *, name: str, coords: str = "viewer") -> RoiPlacement:
+    """Map an ROI to the sensor, check it against the frame, and align it to the CFA tile.
+
+    The rectangle is checked against the frame as it is seen in ``coords``
+    (a portrait photo's viewer frame is taller than wide), mapped to the
+    stored frame (:func:`sunshade.image.orient.viewer_to_sensor_rect`) and
+    shrunk there to whole CFA tiles (:func:`align_roi`): the CFA phase is a
+    property of the sensor, and mirroring an odd width moves it in the viewer.
+
+    Parameters
+    ----------
+    roi
+        (x, y, w, h) [px].
+    image
+        A :class:`sunshade.io.decode.Image` (its ``orientation``, size and CFA tile).
+    name
+        "lit" or "shadow" (used in messages).
+    coords
+        One of :data:`ROI_COORDS`.
+
+    Raises
+    ------
+    ValueError
+        An unknown ``coords``.
+    RegionError
+        If the ROI leaves the frame or holds less than one sample.
+    """
+    if coords not in ROI_COORDS:
+        raise ValueError(f"coords must be one of {', '.join(ROI_COORDS)}, got {coords!r}")
+    given = tuple(int(v) for v in roi)
+    orientation = getattr(image, "orientation", 1) if coords == "viewer" else 1
+    sensor_shape = (image.height, image.width)
+    vh, vw = viewer_shape(sensor_shape, orientation)
+    x, y, w, h = given
+    if x < 0 or y < 0 or x + w > vw or y + h > vh:
+        turned = "" if orientation == 1 else \
+            f" as a viewer shows it ({ORIENTATION_NAMES[orientation]}; --roi-coords sensor for the stored order)"
+        raise RegionError(
+            f"{name} ROI {x},{y},{w},{h} extends outside the {vw}x{vh} frame{turned}; give X+W <= {vw} and "
+            f"Y+H <= {vh}", path=image.path)
+    sensor = align_roi(viewer_to_sensor_rect(given, orientation, sensor_shape), image, name=name)
+    return RoiPlacement(sensor=sensor, viewer=sensor_to_viewer_rect(sensor, orientation, sensor_shape),
+                        given=given, coords=coords)  # type: ignore[arg-type]
+
+
 def block_size_for(shape: tuple[int, int], *, target_blocks: int = 400, minimum: int = 4,
                    maximum: int = 512) -> int:
     """Side of a square bootstrap block [samples] giving about ``target_blocks`` blocks.
@@ -167,7 +279,8 @@ def _refuse_empty(image, name, where, excluded) -> None:
 
 def measure(image, *, name: str, roi=None, mask: np.ndarray | None = None,
             exposure: Exposure | None = None, clip_threshold: float = 0.98,
-            max_clipped_fraction: float = 0.02, block_size: int | None = None) -> RegionStats:
+            max_clipped_fraction: float = 0.02, block_size: int | None = None,
+            coords: str = "sensor") -> RegionStats:
     """Measure one region of an image.
 
     Parameters
@@ -189,22 +302,29 @@ def measure(image, *, name: str, roi=None, mask: np.ndarray | None = None,
         Fail when more than this fraction of the region's samples is clipped.
     block_size
         Bootstrap block side [samples]; default from :func:`block_size_for`.
+    coords
+        What ``roi`` is in: "sensor" (the stored pixel order) or "viewer"
+        (the image's EXIF Orientation applied); see :func:`place_roi`.
 
     Raises
     ------
     RegionError
         Too much of the region is clipped, or nothing usable is left.
     """
-    rect = align_roi(roi, image, name=name) if roi is not None else None
+    placed = place_roi(roi, image, name=name, coords=coords) if roi is not None else None
+    rect = placed.sensor if placed is not None else None
     if image.kind == "raw":
-        return _measure_raw(image, name=name, rect=rect, mask=mask, exposure=exposure,
-                            clip_threshold=clip_threshold,
-                            max_clipped_fraction=max_clipped_fraction, block_size=block_size)
-
-    s = samples(image, rect, clip_threshold=clip_threshold)
-    where = "whole frame" if rect is None else f"ROI {','.join(map(str, rect))}"
-    return measure_samples(image, s, name=name, mask=mask, exposure=exposure, where=where,
-                           max_clipped_fraction=max_clipped_fraction, block_size=block_size, roi=rect)
+        stats = _measure_raw(image, name=name, rect=rect, mask=mask, exposure=exposure,
+                             clip_threshold=clip_threshold,
+                             max_clipped_fraction=max_clipped_fraction, block_size=block_size)
+    else:
+        s = samples(image, rect, clip_threshold=clip_threshold)
+        where = "whole frame" if rect is None else f"ROI {','.join(map(str, rect))}"
+        stats = measure_samples(image, s, name=name, mask=mask, exposure=exposure, where=where,
+                                max_clipped_fraction=max_clipped_fraction, block_size=block_size, roi=rect)
+    if placed is None:
+        return stats
+    return replace(stats, roi_viewer=placed.viewer, roi_given=placed.given, roi_coords=placed.coords)
 
 
 def measure_samples(image, s, *, name: str, mask: np.ndarray | None = None,
@@ -253,6 +373,11 @@ def measure_samples(image, s, *, name: str, mask: np.ndarray | None = None,
     mean_rgb = np.array([np.sum(rgb[..., c][used], dtype=np.float64) for c in range(3)]) / n_used
     y = camera_to_luminance(rgb, image.camera_to_xyz.astype(np.float32))
     mean_value = float(np.dot(image.camera_to_xyz[1], mean_rgb))
+    falloff_gain = 1.0
+    if s.gain is not None:
+        plain = np.array([np.sum((rgb[..., c] / s.gain[..., c])[used], dtype=np.float64)
+                          for c in range(3)]) / n_used
+        falloff_gain = _gain_ratio(mean_value, float(np.dot(image.camera_to_xyz[1], plain)))
     b = block_size or block_size_for(s.shape)
     rows, cols = np.divmod(np.flatnonzero(used), used.shape[1])
     nbx = -(-s.shape[1] // b)
@@ -274,7 +399,40 @@ def measure_samples(image, s, *, name: str, mask: np.ndarray | None = None,
         excluded=excluded, at_floor=n_at_floor, mean_value=mean_value,
         mean_rgb=tuple(float(v) for v in mean_rgb), exposure=exp,
         mean_luminance=mean_value * scale, mean_xyz=tuple(float(v) for v in mean_xyz),
-        block_sums=sums[keep], block_counts=counts[keep], block_size=b, warnings=tuple(warnings))
+        block_sums=sums[keep], block_counts=counts[keep], block_size=b, warnings=tuple(warnings),
+        orientation=getattr(image, "orientation", 1), falloff_gain=falloff_gain,
+        falloff_source=_falloff_source(image))
+
+
+def _falloff_source(image) -> str:
+    fld = getattr(image, "falloff", None)
+    return fld.source if fld is not None else "none"
+
+
+def _gain_ratio(corrected: float, plain: float) -> float:
+    """corrected / plain mean luminance, or 1 where the plain mean is 0 (nothing to scale) [1]."""
+    return corrected / plain if plain != 0 and math.isfinite(plain) else 1.0
+
+
+def _corrected_site_sums(image, sub, p, hs, ws, b, nbx, nb, used, x0, y0) -> np.ndarray:
+    """(nb, p, p) per-block sums of each site's black-subtracted values times its falloff gain.
+
+    One float plane per site of the ROI (never of the whole frame): the gain
+    differs from site to site, so the sums are of the corrected values.
+    """
+    fld = image.falloff
+    bid = ((np.arange(hs) // b)[:, None] * nbx + (np.arange(ws) // b)[None, :]).ravel()
+    out = np.zeros((nb, p, p))
+    for i in range(p):
+        for j in range(p):
+            black = float(image.black[i, j])
+            rows, cols = y0 + i + p * np.arange(hs), x0 + j + p * np.arange(ws)
+            dark = sub[i::p, j::p][:hs, :ws].astype(np.float64) - black
+            v = fld.corrected(dark, black, rows, cols, colour=int(image.pattern[i, j]))
+            if used is not None:
+                v = np.where(used, v, 0.0)
+            out[:, i, j] = np.bincount(bid, weights=v.ravel(), minlength=nb)
+    return out
 
 
 def _measure_raw(image, *, name, rect, mask, exposure, clip_threshold, max_clipped_fraction,
@@ -351,13 +509,20 @@ def _measure_raw(image, *, name, rect, mask, exposure, clip_threshold, max_clipp
     # Black is subtracted from the exact integer sums before any weighting, so a shadow a
     # few DN above black keeps its precision; negative means are kept, never clipped at 0.
     dark = sums - black[None] * counts[:, None, None]
+    y_row = np.asarray(image.camera_to_xyz[1], dtype=np.float64)
+    falloff_gain = 1.0
+    if getattr(image, "falloff", None) is not None:
+        totals = dark.sum(axis=0)
+        plain = np.array([totals[pattern == c].sum() for c in range(3)]) / per_colour / n_used
+        dark = _corrected_site_sums(image, sub, p, hs, ws, b, nbx, nb, used, x0, y0)
     totals = dark.sum(axis=0)
     mean_rgb = np.array([totals[pattern == c].sum() for c in range(3)]) / per_colour / n_used
-    y_row = np.asarray(image.camera_to_xyz[1], dtype=np.float64)
     site_weight = y_row[pattern] / per_colour[pattern]
     block_y = dark.reshape(nb, p * p) @ site_weight.ravel()
     keep = counts > 0
     mean_value = float(np.dot(y_row, mean_rgb))
+    if getattr(image, "falloff", None) is not None:
+        falloff_gain = _gain_ratio(mean_value, float(np.dot(y_row, plain)))
     exp = exposure or image.exposure
     scale = exp.scale
     mean_xyz = image.camera_to_xyz @ mean_rgb * scale
@@ -371,4 +536,6 @@ def _measure_raw(image, *, name, rect, mask, exposure, clip_threshold, max_clipp
         excluded=excluded, at_floor=n_at_floor, mean_value=mean_value,
         mean_rgb=tuple(float(v) for v in mean_rgb), exposure=exp,
         mean_luminance=mean_value * scale, mean_xyz=tuple(float(v) for v in mean_xyz),
-        block_sums=block_y[keep], block_counts=counts[keep], block_size=b, warnings=tuple(warnings))
+        block_sums=block_y[keep], block_counts=counts[keep], block_size=b, warnings=tuple(warnings),
+        orientation=getattr(image, "orientation", 1), falloff_gain=falloff_gain,
+        falloff_source=_falloff_source(image))

@@ -54,6 +54,10 @@ class Samples:
         For cells: (h, w) number of clipped / at-floor samples in each cell (the
         fractions the clipping and floor rules judge are fractions of samples,
         not of cells); None for samples (the masks are the counts).
+    gain
+        (h, w, 3) float32 lens-falloff gain applied to each sample's R, G, B
+        (the image's :attr:`~sunshade.io.decode.Image.falloff`), or None when
+        none was: ``rgb / gain`` is the uncorrected value.
     """
 
     rgb: np.ndarray
@@ -66,6 +70,7 @@ class Samples:
     per_cell: int = 1
     clipped_count: np.ndarray | None = None
     at_floor_count: np.ndarray | None = None
+    gain: np.ndarray | None = None
 
     def count(self, which: str, mask: np.ndarray) -> int:
         """Samples that are ``which`` ("clipped" or "at_floor") under ``mask``."""
@@ -108,15 +113,30 @@ def samples(image, rect: tuple[int, int, int, int] | None = None, *,
         return _raw_samples(image, x0, y0, w, h, clip_threshold)
     rgb = image.rgb[y0:y0 + h, x0:x0 + w]
     nonfinite = ~np.isfinite(rgb).all(axis=2)
+    at_floor = np.zeros(rgb.shape[:2], dtype=bool)
+    floor_level = getattr(image, "floor_level", None)
     if image.clip_level is not None:
-        clipped = (rgb >= clip_threshold * image.clip_level).any(axis=2)
-        floor = (rgb <= 0).any(axis=2) & ~nonfinite
+        clipped = (rgb >= clip_threshold * np.asarray(image.clip_level, dtype=np.float32)).any(axis=2)
+        if floor_level is None:
+            floor = (rgb <= 0).any(axis=2) & ~nonfinite
+        else:
+            # Black-subtracted camera RGB (LinearRaw DNG): a stored 0 is the ADC floor when the
+            # black level is above 0, and cannot be told from signal when it is 0 (as for CFA data).
+            level = np.asarray(floor_level, dtype=np.float32)
+            zero = rgb <= level + np.float32(0.5)
+            floor = (zero & (level < 0)).any(axis=2)
+            at_floor = (zero & (level >= 0)).any(axis=2)
     else:
         clipped = np.zeros(rgb.shape[:2], dtype=bool)
         floor = np.zeros(rgb.shape[:2], dtype=bool)
-    return Samples(rgb=rgb, clipped=clipped, floor=floor,
-                   at_floor=np.zeros(rgb.shape[:2], dtype=bool), nonfinite=nonfinite,
-                   origin=(x0, y0), unit=1)
+    gain = None
+    fld = getattr(image, "falloff", None)
+    if fld is not None:
+        rows, cols = np.arange(y0, y0 + h), np.arange(x0, x0 + w)
+        gain = np.stack([fld.gain(rows, cols, plane=c, colour=c) for c in range(3)], axis=2).astype(np.float32)
+        rgb = rgb * gain  # saturation was judged above, on the stored values
+    return Samples(rgb=rgb, clipped=clipped, floor=floor, at_floor=at_floor, nonfinite=nonfinite,
+                   origin=(x0, y0), unit=1, gain=gain)
 
 
 def _raw_samples(image, x0, y0, w, h, clip_threshold) -> Samples:
@@ -141,6 +161,8 @@ def _raw_samples(image, x0, y0, w, h, clip_threshold) -> Samples:
     # and written into it once.
     plane = np.empty((hs, ws), dtype=np.float32)
     term = np.empty((hs, ws), dtype=np.float32)
+    fld = getattr(image, "falloff", None)
+    gain = None if fld is None else np.zeros((hs, ws, 3), dtype=np.float32)
     for c in range(3):
         first = True
         for i in range(p):
@@ -150,13 +172,18 @@ def _raw_samples(image, x0, y0, w, h, clip_threshold) -> Samples:
                 site = sub[i::p, j::p][:hs, :ws]
                 out = plane if first else term
                 np.subtract(site, np.float32(image.black[i, j]), out=out, dtype=np.float32)
+                if fld is not None:
+                    rows, cols = y0 + i + p * np.arange(hs), x0 + j + p * np.arange(ws)
+                    g = fld.gain(rows, cols, colour=c)
+                    out[...] = fld.corrected(out, float(image.black[i, j]), rows, cols, colour=c)
+                    gain[..., c] += (g / counts[c]).astype(np.float32)
                 out *= np.float32(1.0 / counts[c])
                 if not first:
                     plane += term
                 first = False
         rgb[..., c] = plane
     return Samples(rgb=rgb, clipped=clipped, floor=floor, at_floor=at_floor,
-                   nonfinite=np.zeros((hs, ws), dtype=bool), origin=(x0, y0), unit=p)
+                   nonfinite=np.zeros((hs, ws), dtype=bool), origin=(x0, y0), unit=p, gain=gain)
 
 
 def cell_samples(image, cell: int, *, clip_threshold: float = 0.98) -> Samples:
@@ -199,9 +226,13 @@ def cell_samples(image, cell: int, *, clip_threshold: float = 0.98) -> Samples:
         mean = rgb.sum(axis=(1, 3), dtype=np.float64) / (cell * cell)
 
         flags = _cell_flags((s.clipped, s.floor, s.at_floor), cell)
+        gain = None
+        if s.gain is not None:
+            gain = (s.gain.reshape(hc, cell, wc, cell, 3).mean(axis=(1, 3), dtype=np.float64)
+                    .astype(np.float32))
         return Samples(rgb=mean.astype(np.float32), **flags,
                        nonfinite=_cell_any(s.nonfinite, cell) | ~np.isfinite(mean).all(axis=2),
-                       origin=(0, 0), unit=u * cell, per_cell=cell * cell)
+                       origin=(0, 0), unit=u * cell, per_cell=cell * cell, gain=gain)
 
     sub = image.mosaic[:hc * cell * u, :wc * cell * u]
     pattern = image.pattern
@@ -217,10 +248,25 @@ def cell_samples(image, cell: int, *, clip_threshold: float = 0.98) -> Samples:
             coef[i * u + j, c] = 1.0 / (counts[c] * n)
             offset[c] -= float(image.black[i, j]) / counts[c]
     rgb = np.empty((hc, wc, 3), dtype=np.float32)
+    fld = getattr(image, "falloff", None)
+    site_gain = gain = None
+    if fld is not None:
+        site_gain, gain = _cell_gains(image, fld, cell, hc, wc, coef)
+        dark = np.array([float(image.black[i, j]) * n for i in range(u) for j in range(u)])
 
     def colours(r0, r1, sums):
         flat = sums.transpose(0, 2, 1, 3).reshape((r1 - r0) * wc, u * u)
-        rgb[r0:r1] = (flat @ coef + offset).reshape(r1 - r0, wc, 3)
+        if site_gain is None:
+            rgb[r0:r1] = (flat @ coef + offset).reshape(r1 - r0, wc, 3)
+            return
+        # Each site's sum less its black, times the site's gain over the cell.
+        shape = ((r1 - r0) * wc, u * u)
+        if fld.on_stored:
+            g, g1 = (x[r0:r1].reshape(shape) for x in site_gain)
+            corrected = g * (g1 * (flat - dark) + (g1 - 1.0) * dark)
+        else:
+            corrected = (flat - dark) * site_gain[r0:r1].reshape(shape)
+        rgb[r0:r1] = (corrected @ coef).reshape(r1 - r0, wc, 3)
 
     extrema: list = []
     site_block_sums_rows(sub, u, cell, each=colours, extrema=extrema)
@@ -233,7 +279,48 @@ def cell_samples(image, cell: int, *, clip_threshold: float = 0.98) -> Samples:
     else:
         flags = _cell_flags(rej, cell)
     return Samples(rgb=rgb, **flags, nonfinite=np.zeros((hc, wc), dtype=bool), origin=(0, 0),
-                   unit=u * cell, per_cell=cell * cell)
+                   unit=u * cell, per_cell=cell * cell, gain=gain)
+
+
+def _cell_gains(image, fld, cell: int, hc: int, wc: int, coef: np.ndarray):
+    """Per-cell gain of each CFA site, and the per-colour mean the Samples report.
+
+    A bilinear map's mean over a cell's sites (a rectangular grid of them) is
+    its value at their centroid, so each site's gain is evaluated once per
+    cell, there.  A map whose pitch does not divide the CFA tile touches only
+    some of a site's pixels: its gain is then averaged over every site pixel.
+
+    Returns
+    -------
+    site_gain
+        (hc, wc, u*u) float64 gains, or for a field with gains on the stored
+        values (OpcodeList1) the pair (others, stored).
+    gain
+        (hc, wc, 3) float32 mean gain of each colour's sites.
+    """
+    u = image.unit
+    pattern = image.pattern
+    shift = u * (cell - 1) / 2.0
+
+    def one(stored):
+        out = np.empty((hc, wc, u * u))
+        for i in range(u):
+            for j in range(u):
+                c = int(pattern[i, j])
+                if fld.pitches_divide(u):
+                    rows = i + u * cell * np.arange(hc)
+                    cols = j + u * cell * np.arange(wc)
+                    g = fld.gain(rows, cols, colour=c, shift=(shift, shift), stored=stored)
+                else:
+                    g = fld.gain(i + u * np.arange(hc * cell), j + u * np.arange(wc * cell), colour=c,
+                                 stored=stored).reshape(hc, cell, wc, cell).mean(axis=(1, 3))
+                out[..., i * u + j] = g
+        return out
+
+    site_gain = one(None) if not fld.on_stored else (one(False), one(True))
+    total = site_gain if not fld.on_stored else site_gain[0] * site_gain[1]
+    weights = (coef > 0) / np.maximum((coef > 0).sum(axis=0), 1)
+    return site_gain, (total @ weights).astype(np.float32)
 
 
 def _cell_any(mask: np.ndarray, cell: int) -> np.ndarray:

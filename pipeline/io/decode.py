@@ -33,8 +33,12 @@ from sunshade.concurrency import preload as _preload
 from sunshade.errors import UnreadableFileError, UsageError
 from sunshade.image.colorimetry import SRGB_TO_XYZ, rgb_to_xyz_matrix
 from sunshade.image.exposure import Exposure, exposure_from_exif
-from sunshade.io.exif import as_float, capture_metadata, read_metadata, tag_numbers
+from sunshade.image.falloff import GainField
+from sunshade.image.orient import ORIENTATION_NAMES, orientation_of_flip, viewer_shape
+from sunshade.io.dngtags import DngInfo, read_dng_info
+from sunshade.io.exif import as_float, capture_metadata, lens_metadata, read_metadata, tag_numbers
 from sunshade.io.formats import image_kind
+from sunshade.io.opcodes import OpcodeReport, dng_gain_field
 from sunshade.physics.tone import srgb_decode
 
 __all__ = [
@@ -96,7 +100,25 @@ class Image:
         (H, W, 3) float32 linear RGB, RGB images only.
     clip_level
         Value at or above which an RGB sample is clipped (None: no clipping
-        level, e.g. float EXR).
+        level, e.g. float EXR); a LinearRaw DNG has one per channel
+        (white − black of each sample).
+    floor_level
+        Per channel, the value of a stored 0 (− black) of a LinearRaw DNG or
+        sRAW, whose ``rgb`` is black-subtracted camera RGB; None for other files.
+    orientation
+        EXIF/TIFF Orientation [1–8]: how a viewer turns the stored pixels
+        (:mod:`sunshade.image.orient`); ``width``/``height`` and every
+        array are in the stored (sensor) order.
+    orientation_source
+        Where it came from [text].
+    falloff
+        The lens-falloff correction applied to every sample
+        (:class:`sunshade.image.falloff.GainField`), or None; the app sets it.
+    opcodes
+        What the DNG's opcode lists hold and what the decoder made of them
+        (:class:`sunshade.io.opcodes.OpcodeReport`), or None.
+    dng
+        The DNG raw image's tags (:class:`sunshade.io.dngtags.DngInfo`), or None.
     warnings
         Things the user must know about this file.
     """
@@ -116,8 +138,28 @@ class Image:
     black: np.ndarray | None = None
     white: float | None = None
     rgb: np.ndarray | None = None
-    clip_level: float | None = None
+    clip_level: Any = None
+    floor_level: np.ndarray | None = None
+    orientation: int = 1
+    orientation_source: str = "none in the file"
+    falloff: GainField | None = None
+    opcodes: OpcodeReport | None = None
+    dng: DngInfo | None = None
     warnings: list[str] = field(default_factory=list)
+
+    @property
+    def sensor_shape(self) -> tuple[int, int]:
+        """(height, width) of the stored frame [px]."""
+        return self.height, self.width
+
+    @property
+    def viewer_shape(self) -> tuple[int, int]:
+        """(height, width) of the frame as a viewer shows it [px]."""
+        return viewer_shape((self.height, self.width), self.orientation)
+
+    @property
+    def orientation_name(self) -> str:
+        return ORIENTATION_NAMES.get(self.orientation, "normal")
 
     def release(self) -> None:
         """Drop the pixel buffers (a batch keeps only the statistics)."""
@@ -304,7 +346,9 @@ def _read_raw(path: Path, *, max_megapixels: float, preload: tuple[str, ...] = (
     import rawpy
 
     tags = read_metadata(path)
-    if path.suffix.lower() in (".dng", ".gpr"):
+    dng = path.suffix.lower() in (".dng", ".gpr")
+    info = read_dng_info(path) if dng else None
+    if dng:
         _check_dng_cfa(tags, path)
         _check_dng_strips(tags, path)
     raw = rawpy.RawPy()
@@ -312,10 +356,14 @@ def _read_raw(path: Path, *, max_megapixels: float, preload: tuple[str, ...] = (
     try:
         raw.open_file(str(path))
     except rawpy.LibRawFileUnsupportedError:
+        if info is not None and info.linear_raw:
+            return _read_linear_dng(path, info, tags, max_megapixels=max_megapixels)
         raise UnreadableFileError(
             "not a RAW file LibRaw can read (unsupported camera or not a RAW file); "
             "check it is a complete camera RAW or convert it to DNG", path=path) from None
     except (rawpy.LibRawError, OSError) as exc:
+        if info is not None and info.linear_raw:
+            return _read_linear_dng(path, info, tags, max_megapixels=max_megapixels)
         raise UnreadableFileError(f"cannot open RAW file ({type(exc).__name__}: {exc}); "
                                   "the file may be damaged or truncated", path=path) from None
     try:
@@ -333,13 +381,23 @@ def _read_raw(path: Path, *, max_megapixels: float, preload: tuple[str, ...] = (
             raw.unpack()
             mosaic = raw.raw_image_visible
         except (rawpy.LibRawError, MemoryError, ValueError) as exc:
+            if info is not None and info.linear_raw:
+                raw.close()
+                decoded = True
+                return _read_linear_dng(path, info, tags, max_megapixels=max_megapixels)
             raise UnreadableFileError(f"cannot decode the RAW data ({type(exc).__name__}: {exc}); "
                                       "the file is probably truncated or corrupt: copy it again",
                                       path=path) from None
+        orientation = orientation_of_flip(sizes.flip)
+        if mosaic is not None and mosaic.ndim == 3 and mosaic.shape[2] in (3, 4) and mosaic.size:
+            img = _libraw_stack(raw, mosaic, path, tags, info)
+            img.orientation, img.orientation_source = orientation, "LibRaw flip (EXIF/TIFF Orientation)"
+            decoded = True
+            return img
         if mosaic is None or mosaic.ndim != 2 or mosaic.size == 0:
             raise UnreadableFileError(
-                "not a CFA (Bayer/X-Trans) RAW file: linear or multi-channel RAW data are not supported; "
-                "export a linear 16-bit TIFF instead", path=path)
+                "not a CFA (Bayer/X-Trans) or LinearRaw image: multi-channel RAW data of this kind "
+                "are not supported; export a linear 16-bit TIFF instead", path=path)
         pattern_idx = np.asarray(raw.raw_pattern)
         if pattern_idx is None or pattern_idx.ndim != 2:
             raise UnreadableFileError("RAW file has no CFA pattern", path=path)
@@ -353,14 +411,16 @@ def _read_raw(path: Path, *, max_megapixels: float, preload: tuple[str, ...] = (
             raise UnreadableFileError(
                 f"black level {black.max():g} is not below the white level {white:g}: the file's "
                 "levels are corrupt", path=path)
-        xyz_to_cam = dng_xyz_to_camera(tags) if path.suffix.lower() in (".dng", ".gpr") else None
-        if xyz_to_cam is not None:
-            camera_to_xyz = np.linalg.inv(xyz_to_cam)
-            source = "DNG ColorMatrix"
-        else:
-            camera_to_xyz, source = _libraw_camera_to_xyz(raw, path)
+        camera_to_xyz, source = _camera_matrix(raw, tags, path, dng)
         exposure = exposure_from_exif(tags, libraw_other=getattr(raw, "other", None))
         metadata = capture_metadata(tags)
+        metadata.update(lens_metadata(tags))
+        opcodes = None
+        if info is not None and info.opcode_lists:
+            opcodes = dng_gain_field(info.opcode_lists, visible_origin=(sizes.top_margin, sizes.left_margin),
+                                     raw_shape=(sizes.raw_height, sizes.raw_width),
+                                     active_area=info.active_area, cfa=True,
+                                     has_linearization=bool(info.linearization_table))
         # No copy: the visible mosaic is a view of LibRaw's buffer whose numpy base
         # is the RawPy object, so LibRaw's memory lives exactly as long as an array
         # refers to it and is freed when Image.release() drops the last view.  A
@@ -374,9 +434,130 @@ def _read_raw(path: Path, *, max_megapixels: float, preload: tuple[str, ...] = (
     img = Image(path=path, kind="raw", format=path.suffix.lower().lstrip("."), width=w, height=h,
                 unit=max(p, q), camera_to_xyz=camera_to_xyz, matrix_source=source,
                 exposure=exposure, metadata=metadata, mosaic=mosaic, pattern=pattern,
-                black=black, white=white)
+                black=black, white=white, orientation=orientation,
+                orientation_source="LibRaw flip (EXIF/TIFF Orientation)", opcodes=opcodes, dng=info)
     if p != q:
         raise UnreadableFileError(f"non-square CFA tile {p}x{q} is not supported", path=path)
+    return img
+
+
+def _camera_matrix(raw, tags: dict, path: Path, dng: bool) -> tuple[np.ndarray, str]:
+    """camera RGB → XYZ: the DNG's ColorMatrix, else LibRaw's tables."""
+    xyz_to_cam = dng_xyz_to_camera(tags) if dng else None
+    if xyz_to_cam is not None:
+        return np.linalg.inv(xyz_to_cam), "DNG ColorMatrix"
+    if raw is None:
+        raise UnreadableFileError("no ColorMatrix in the DNG: luminance cannot be computed; re-export "
+                                  "the DNG with its colour profile", path=path)
+    return _libraw_camera_to_xyz(raw, path)
+
+
+def _stack_image(path: Path, stored: np.ndarray, *, black, white, tags: dict, info: DngInfo | None,
+                 camera_to_xyz, source: str, exposure: Exposure, orientation: int, orientation_source: str,
+                 warnings: list[str]) -> Image:
+    """An :class:`Image` of demosaiced camera RGB (LinearRaw DNG, sRAW): one sample per pixel.
+
+    ``rgb`` is the black-subtracted camera RGB; ``clip_level`` is each channel's
+    white − black, so a sample clips where its stored value reaches the
+    channel's own white level, and ``floor_level`` is where a stored 0 lands.
+    """
+    black = np.broadcast_to(np.asarray(black, dtype=np.float64), (3,)).copy()
+    white = np.broadcast_to(np.asarray(white, dtype=np.float64), (3,)).copy()
+    if not np.all(black < white):
+        raise UnreadableFileError(f"black levels {black.tolist()} are not below the white levels "
+                                  f"{white.tolist()}: the file's levels are corrupt", path=path)
+    rgb = np.empty(stored.shape[:2] + (3,), dtype=np.float32)
+    for c in range(3):
+        np.subtract(stored[..., c], np.float32(black[c]), out=rgb[..., c], dtype=np.float32)
+    metadata = capture_metadata(tags)
+    metadata.update(lens_metadata(tags))
+    h, w = rgb.shape[:2]
+    return Image(path=path, kind="linear", format=path.suffix.lower().lstrip("."), width=w, height=h,
+                 unit=1, camera_to_xyz=camera_to_xyz, matrix_source=source, exposure=exposure,
+                 metadata=metadata, rgb=rgb, clip_level=(white - black).astype(np.float32),
+                 floor_level=(-black).astype(np.float32), orientation=orientation,
+                 orientation_source=orientation_source, dng=info, warnings=warnings)
+
+
+def _libraw_stack(raw, stored, path: Path, tags: dict, info: DngInfo | None) -> Image:
+    """LibRaw's multi-channel data: a LinearRaw DNG, or an sRAW/mRAW LibRaw has turned to RGB."""
+    if int(getattr(raw, "num_colors", 3)) != 3:
+        raise UnreadableFileError(f"multi-channel RAW data with {raw.num_colors} colours: only 3 (RGB) "
+                                  "are supported", path=path)
+    dng = info is not None
+    black = np.asarray(raw.black_level_per_channel, dtype=np.float64)[:3]
+    # LibRaw reports one white level, the largest; a DNG has one per sample.
+    white = np.full(3, float(raw.white_level))
+    if dng and len(info.white_level) in (1, 3):
+        white = np.broadcast_to(np.asarray(info.white_level, dtype=np.float64), (3,)).copy()
+    warnings = []
+    if not (dng and info.linear_raw):
+        warnings.append(f"{path.name}: multi-channel RAW (sRAW/mRAW): the camera has already "
+                        "interpolated its colours; ratios are fine, but it is not the sensor's raw data")
+    camera_to_xyz, source = _camera_matrix(raw, tags, path, dng)
+    exposure = exposure_from_exif(tags, libraw_other=getattr(raw, "other", None))
+    img = _stack_image(path, stored[..., :3], black=black, white=white, tags=tags, info=info,
+                       camera_to_xyz=camera_to_xyz, source=source, exposure=exposure, orientation=1,
+                       orientation_source="", warnings=warnings)
+    if dng and info.opcode_lists:
+        img.opcodes = dng_gain_field(info.opcode_lists,
+                                     visible_origin=(raw.sizes.top_margin, raw.sizes.left_margin),
+                                     raw_shape=(raw.sizes.raw_height, raw.sizes.raw_width),
+                                     active_area=info.active_area, cfa=False,
+                                     has_linearization=bool(info.linearization_table))
+    raw.close()
+    return img
+
+
+def _read_linear_dng(path: Path, info: DngInfo, tags: dict, *, max_megapixels: float) -> Image:
+    """A LinearRaw DNG LibRaw refuses (tiled, Deflate, floating point ...): tifffile and imagecodecs."""
+    import tifffile
+
+    mp = info.width * info.height / 1e6
+    if mp > max_megapixels:
+        raise UnreadableFileError(
+            f"declared frame is {info.width}x{info.height} ({mp:.0f} MP), over the {max_megapixels:g} MP "
+            "limit; raise --max-megapixels if the file is genuine", path=path)
+    try:
+        with tifffile.TiffFile(path) as tf:
+            ifd0 = tf.pages[0]
+            pages = [ifd0] + list(getattr(ifd0, "pages", None) or [])
+            page = next(pg for pg in pages if int(getattr(pg, "subfiletype", 0)) == 0)
+            data = page.asarray()
+    except StopIteration:
+        raise UnreadableFileError("LinearRaw DNG has no main image", path=path) from None
+    except Exception as exc:  # tifffile and its codecs raise many kinds on damaged data
+        raise UnreadableFileError(f"cannot decode the LinearRaw data ({type(exc).__name__}: "
+                                  f"{str(exc)[:150]}); the file is damaged, or its compression needs "
+                                  "imagecodecs (pip install imagecodecs)", path=path) from None
+    if data.ndim != 3 or data.shape[2] < 3:
+        raise UnreadableFileError(f"LinearRaw image of shape {data.shape}: expected 3 samples per pixel",
+                                  path=path)
+    data = data[..., :3]
+    if info.linearization_table and data.dtype.kind in "ui":
+        lut = np.asarray(info.linearization_table, dtype=np.float64)
+        data = lut[np.minimum(data, lut.size - 1)]
+    t, l, b, r = info.active_area
+    data = data[t:b, l:r]
+    spp = 3
+    black_vals = np.asarray(info.black_level or (0.0,), dtype=np.float64)
+    rows, cols = info.black_repeat
+    if black_vals.size == rows * cols * spp:
+        black = black_vals.reshape(rows * cols, spp).mean(axis=0)
+    else:
+        black = np.broadcast_to(black_vals[:1], (3,))
+    default_white = 1.0 if data.dtype.kind == "f" else float(2 ** min(info.bits_per_sample, 32) - 1)
+    white = np.asarray(info.white_level or (default_white,), dtype=np.float64)[:3]
+    camera_to_xyz, source = _camera_matrix(None, tags, path, True)
+    img = _stack_image(path, data, black=black, white=white if white.size in (1, 3) else white[:1],
+                       tags=tags, info=info, camera_to_xyz=camera_to_xyz, source=source,
+                       exposure=exposure_from_exif(tags), orientation=info.orientation,
+                       orientation_source="TIFF Orientation (read by tifffile: LibRaw refused the file)",
+                       warnings=[])
+    if info.opcode_lists:
+        img.opcodes = dng_gain_field(info.opcode_lists, visible_origin=(t, l),
+                                     raw_shape=(info.height, info.width), active_area=info.active_area,
+                                     cfa=False, has_linearization=bool(info.linearization_table))
     return img
 
 
@@ -494,9 +675,19 @@ def _read_rgb(path: Path, *, kind: str, max_megapixels: float, colourspace: str,
         raise UsageError(str(exc)) from None
     exposure = exposure_from_exif(_oiio_exif(attrs))
     metadata = _header_metadata(attrs)
+    # OpenImageIO reports the EXIF/TIFF Orientation (and writes it into EXR headers) but
+    # reads the pixels in stored order.
+    orientation, osrc = 1, "none in the file"
+    try:
+        o = int(attrs.get("Orientation", 1))
+    except (TypeError, ValueError):
+        o = 1
+    if 1 <= o <= 8 and "Orientation" in attrs:
+        orientation, osrc = o, "Orientation attribute (OpenImageIO)"
     return Image(path=path, kind=kind, format=path.suffix.lower().lstrip("."), width=w, height=h,
                  unit=1, camera_to_xyz=camera_to_xyz, matrix_source=source, exposure=exposure,
-                 metadata=metadata, rgb=rgb, clip_level=clip_level, warnings=warnings)
+                 metadata=metadata, rgb=rgb, clip_level=clip_level, warnings=warnings,
+                 orientation=orientation, orientation_source=osrc)
 
 
 def _header_metadata(attrs: dict) -> dict[str, Any]:

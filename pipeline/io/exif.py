@@ -16,6 +16,7 @@ __all__ = [
     "tag_numbers",
     "as_float",
     "capture_metadata",
+    "lens_metadata",
 ]
 
 
@@ -127,3 +128,34 @@ def _gps_degrees(tags, key, ref_key, negative) -> float | None:
     ref = tags.get(ref_key)
     ref = ref if isinstance(ref, str) else (ref[0] if isinstance(ref, list) and ref else "")
     return -deg if str(ref).upper().startswith(negative) else deg
+
+
+def lens_metadata(tags: dict) -> dict[str, Any]:
+    """The lens and focus of a capture, for a lens-profile lookup.
+
+    Parameters
+    ----------
+    tags
+        ``{exifread tag name: values}`` [as stored], from :func:`read_metadata`
+        (or OpenImageIO attributes under those names).
+
+    Returns
+    -------
+    dict
+        The keys present of ``lens_make``, ``lens_model`` [text],
+        ``focal_length_mm`` [mm] and ``subject_distance_m`` [m] (EXIF
+        SubjectDistance, when finite and positive).
+    """
+    out: dict[str, Any] = {}
+    for key, name in (("EXIF LensMake", "lens_make"), ("EXIF LensModel", "lens_model")):
+        v = tags.get(key)
+        if isinstance(v, bytes):
+            v = v.decode("ascii", "replace")
+        if isinstance(v, str) and v.strip().strip("\x00").strip():
+            out[name] = v.strip().strip("\x00").strip()
+    for key, name in (("EXIF FocalLength", "focal_length_mm"), ("Image FocalLength", "focal_length_mm"),
+                      ("EXIF SubjectDistance", "subject_distance_m")):
+        v = tag_numbers(tags, key)
+        if v and math.isfinite(v[0]) and v[0] > 0 and name not in out:
+            out[name] = float(v[0])
+    return out

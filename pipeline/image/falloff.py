@@ -1,0 +1,405 @@
+"""Lens falloff (vignetting): a gain per pixel, as a function of where it sits on the sensor.
+
+A lens passes less light to the corners of the frame than to its centre; a
+lit region at the centre and a shadow near a corner then read as if the
+shadow were darker than it is, and k (hence Ω) comes out high.  The
+correction is a multiplicative gain on the black-subtracted linear values,
+one per pixel (per CFA site, per colour plane), from one of:
+
+* the DNG's own **GainMap** opcodes (ID 9; what phones and GoPros write in
+  OpcodeList2): :class:`GainMap`, evaluated exactly as the DNG SDK's
+  ``dng_gain_map_interpolator`` does (pixel centres, coordinates relative to
+  the image the list acts on, bilinear, clamped to the map's edges);
+* a **flat-field** frame (:func:`flat_gain_maps`): the normalised response of
+  each CFA site (or colour plane) to a uniform field, averaged over blocks
+  and turned into the same kind of map;
+* a **radial** model (:class:`RadialGain`): lensfun's ``pa`` vignetting model
+  ``1/(1 + k1 r² + k2 r⁴ + k3 r⁶)`` or the DNG FixVignetteRadial opcode's
+  ``1 + k0 r² + … + k4 r¹⁰``.
+
+:class:`GainField` combines them for one frame and maps the frame's
+(visible, sensor) pixel coordinates to the coordinates of each stage.
+Region means stay sums over the CFA sites: :func:`sunshade.image.regions.measure`
+multiplies each site by its gain, and :func:`sunshade.image.samples.cell_samples`
+applies each cell's gain (the mean of a bilinear function over a cell's
+sites is its value at their centroid).  Saturation is judged on the raw
+values, before any gain.
+
+References
+----------
+.. [1] Adobe, Digital Negative (DNG) Specification 1.7.1.0 (2023), ch. 7: GainMap,
+   FixVignetteRadial; DNG SDK 1.7.1 ``dng_gain_map.cpp``, ``dng_lens_correction.cpp``.
+.. [2] lensfun 0.3.4, ``mod-color.cpp`` (the ``pa`` model, r = 1 at half the diagonal).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = [
+    "GainMap",
+    "RadialGain",
+    "GainComponent",
+    "GainField",
+    "TYPICAL_FALLOFF_K",
+    "typical_relative_illumination",
+    "rect_radius",
+    "flat_gain_maps",
+]
+
+
+def _axis(rel, origin: float, spacing: float, n: int):
+    """Index pair and fraction along one map axis, clamped to the map (edge replication)."""
+    f = np.clip((rel - origin) / spacing, 0.0, n - 1)
+    i0 = np.minimum(np.floor(f).astype(np.int64), max(n - 2, 0))
+    return i0, np.minimum(i0 + 1, n - 1), f - i0
+
+
+@dataclass(frozen=True, eq=False)
+class GainMap:
+    """One DNG GainMap opcode (or a flat field written as one).
+
+    Attributes
+    ----------
+    top, left, bottom, right
+        The area the map acts on, in the coordinates of the image the list
+        acts on [px]; an empty area (bottom <= top or right <= left) is the whole image.
+    plane, planes
+        First plane and number of planes it acts on.
+    row_pitch, col_pitch
+        Every ``row_pitch``-th row / ``col_pitch``-th column from top/left is
+        touched [px] (2 and 2 with a (0|1, 0|1) origin select one Bayer site).
+    points_v, points_h
+        Map points down and across.
+    spacing_v, spacing_h, origin_v, origin_h
+        Map spacing and origin, relative to the image height/width [1].
+    gains
+        (points_v, points_h, map_planes) gains [1].
+    """
+
+    top: int
+    left: int
+    bottom: int
+    right: int
+    plane: int
+    planes: int
+    row_pitch: int
+    col_pitch: int
+    points_v: int
+    points_h: int
+    spacing_v: float
+    spacing_h: float
+    origin_v: float
+    origin_h: float
+    gains: np.ndarray = field(repr=False)
+
+    @property
+    def map_planes(self) -> int:
+        return int(self.gains.shape[2])
+
+    def acts_on(self, plane: int) -> bool:
+        """Whether plane ``plane`` of the image is one this map touches."""
+        return self.plane <= plane < self.plane + self.planes
+
+    def touched(self, idx: np.ndarray, start: int, stop: int, pitch: int, size: int) -> np.ndarray:
+        """Which of the stage coordinates ``idx`` [px] this map touches along one axis."""
+        if self.bottom <= self.top or self.right <= self.left:
+            return np.ones(idx.shape, dtype=bool)
+        lo, hi = max(start, 0), min(stop, size)
+        return (idx >= lo) & (idx < hi) & ((idx - start) % pitch == 0)
+
+    def gain(self, rows, cols, shape, plane: int) -> np.ndarray:
+        """Gain at pixel centres ``rows`` x ``cols`` (stage coordinates, float allowed) [1].
+
+        Parameters
+        ----------
+        rows, cols
+            1-D stage coordinates [px]; the gain is evaluated at (row + 0.5, col + 0.5).
+        shape
+            (height, width) of the stage image [px].
+        plane
+            Image plane (the map plane is ``min(plane, map_planes - 1)``).
+
+        Returns
+        -------
+        numpy.ndarray
+            (len(rows), len(cols)) float64, bilinear between map points and
+            constant beyond them.
+        """
+        g = self.gains[:, :, min(int(plane), self.map_planes - 1)]
+        h, w = shape
+        r0, r1, fr = _axis((np.asarray(rows, dtype=np.float64) + 0.5) / h, self.origin_v, self.spacing_v,
+                           self.points_v)
+        c0, c1, fc = _axis((np.asarray(cols, dtype=np.float64) + 0.5) / w, self.origin_h, self.spacing_h,
+                           self.points_h)
+        gc = g[:, c0] * (1 - fc) + g[:, c1] * fc
+        return gc[r0] * (1 - fr)[:, None] + gc[r1] * fr[:, None]
+
+    def range(self) -> tuple[float, float]:
+        """(smallest, largest) gain of the map [1]."""
+        return float(self.gains.min()), float(self.gains.max())
+
+
+@dataclass(frozen=True)
+class RadialGain:
+    """A radial gain about the frame centre.
+
+    ``kind="lensfun"``: ``1 / (1 + k1 r² + k2 r⁴ + k3 r⁶)`` with r = 1 at half
+    the diagonal of the lens's calibration frame (``r_scale`` = lens crop /
+    camera crop); ``kind="dng"``: FixVignetteRadial ``1 + k0 r² + … + k4 r¹⁰``
+    with r = 1 at the corner farthest from the centre (``centre`` relative
+    to the frame, (0.5, 0.5) the middle).
+
+    Attributes
+    ----------
+    kind
+        "lensfun" or "dng".
+    terms
+        The model's coefficients [1].
+    centre
+        (relative x, relative y) of the optical centre [1].
+    r_scale
+        Multiplier of the normalised radius [1].
+    """
+
+    kind: str
+    terms: tuple[float, ...]
+    centre: tuple[float, float] = (0.5, 0.5)
+    r_scale: float = 1.0
+
+    def gain(self, rows, cols, shape, plane: int = 0) -> np.ndarray:
+        """Gain at ``rows`` x ``cols`` (stage coordinates, pixel centres) [1]; see :meth:`GainMap.gain`."""
+        h, w = shape
+        y = np.asarray(rows, dtype=np.float64)[:, None]
+        x = np.asarray(cols, dtype=np.float64)[None, :]
+        if self.kind == "lensfun":
+            # lensfun's modifier: pixel centres of a (W-1) x (H-1) span, r = 1 at half its diagonal.
+            cx, cy = (w - 1) * self.centre[0], (h - 1) * self.centre[1]
+            half_diagonal2 = ((w - 1) / 2) ** 2 + ((h - 1) / 2) ** 2
+            r2 = ((x - cx) ** 2 + (y - cy) ** 2) / half_diagonal2 * self.r_scale ** 2
+            k1, k2, k3 = (tuple(self.terms) + (0.0, 0.0, 0.0))[:3]
+            return 1.0 / (1.0 + r2 * (k1 + r2 * (k2 + r2 * k3)))
+        cx, cy = self.centre[0] * w, self.centre[1] * h
+        rmax2 = max(cx, w - cx) ** 2 + max(cy, h - cy) ** 2
+        r2 = ((x + 0.5 - cx) ** 2 + (y + 0.5 - cy) ** 2) / rmax2 * self.r_scale ** 2
+        out = np.zeros(r2.shape, dtype=np.float64)
+        for k in reversed(tuple(self.terms)[:5]):
+            out = (out + k) * r2
+        return 1.0 + out
+
+    def acts_on(self, plane: int) -> bool:
+        return True
+
+
+@dataclass(frozen=True)
+class GainComponent:
+    """One gain of a :class:`GainField`, with the stage it acts in.
+
+    Attributes
+    ----------
+    gain
+        A :class:`GainMap` or :class:`RadialGain`.
+    offset
+        (rows, columns) to add to a visible-frame coordinate to get this
+        stage's coordinate [px] (LibRaw's margins less the ActiveArea origin
+        for OpcodeList2; the margins for OpcodeList1).
+    shape
+        (height, width) of the stage image [px].
+    by_colour
+        The planes are colours (OpcodeList3 acts after demosaic): a CFA
+        site takes the plane of its colour; otherwise a CFA frame is plane 0.
+    on_stored
+        The gain multiplies the stored value, black level included
+        (OpcodeList1): dark' = g·(v − b) + (g − 1)·b.
+    """
+
+    gain: GainMap | RadialGain
+    offset: tuple[int, int] = (0, 0)
+    shape: tuple[int, int] = (1, 1)
+    by_colour: bool = False
+    on_stored: bool = False
+
+
+@dataclass(frozen=True)
+class GainField:
+    """The falloff correction of one frame.
+
+    Attributes
+    ----------
+    source
+        "gainmap" (the DNG's opcodes), "flat" (a flat-field frame) or "lensfun".
+    components
+        The gains whose product is applied.
+    description
+        What was applied, for the report [text].
+    cfa
+        The frame is a CFA mosaic (plane 0 for OpcodeList1/2, the site's
+        colour for OpcodeList3) rather than an RGB image (plane = channel).
+    """
+
+    source: str
+    components: tuple[GainComponent, ...]
+    description: str = ""
+    cfa: bool = True
+
+    def gain(self, rows, cols, *, plane: int = 0, colour: int = 0, shift=(0.0, 0.0),
+             stored: bool | None = None) -> np.ndarray:
+        """Gain of the pixels ``rows`` x ``cols`` of the visible frame [1].
+
+        Parameters
+        ----------
+        rows, cols
+            1-D integer visible-frame coordinates [px]: they decide which maps
+            touch the pixels (area, pitch).
+        plane
+            Image plane: 0 for a CFA frame, the channel of an RGB image.
+        colour
+            Colour of the pixels (0 R, 1 G, 2 B), for maps that act after demosaic.
+        shift
+            (rows, columns) added to the coordinates where the gain is
+            evaluated [px] (a cell's centroid).
+        stored
+            None: every component; True: only those on the stored values
+            (OpcodeList1); False: only the others.
+
+        Returns
+        -------
+        numpy.ndarray
+            (len(rows), len(cols)) float64.
+        """
+        rows = np.asarray(rows, dtype=np.int64)
+        cols = np.asarray(cols, dtype=np.int64)
+        out = np.ones((rows.size, cols.size), dtype=np.float64)
+        for comp in self.components:
+            if stored is not None and comp.on_stored != stored:
+                continue
+            p = colour if (comp.by_colour and self.cfa) else (plane if not self.cfa or comp.by_colour else 0)
+            if not comp.gain.acts_on(p):
+                continue
+            sr, sc = rows + comp.offset[0], cols + comp.offset[1]
+            g = comp.gain.gain(sr + shift[0], sc + shift[1], comp.shape, p)
+            if isinstance(comp.gain, GainMap):
+                m = comp.gain
+                tr = m.touched(sr, m.top, m.bottom, m.row_pitch, comp.shape[0])
+                tc = m.touched(sc, m.left, m.right, m.col_pitch, comp.shape[1])
+                g = np.where(tr[:, None] & tc[None, :], g, 1.0)
+            out *= g
+        return out
+
+    def corrected(self, dark, black: float, rows, cols, **where) -> np.ndarray:
+        """Black-subtracted values ``dark`` of the pixels ``rows`` x ``cols``, corrected [DN].
+
+        ``dark`` may be a sum over ``n`` pixels with ``black`` then ``n`` times
+        the black level; ``where`` are :meth:`gain`'s keywords.  A gain on
+        the stored values (OpcodeList1) scales the black level too:
+        ``g₂ · (g₁ · dark + (g₁ − 1) · black)``.
+        """
+        if not self.on_stored:
+            return dark * self.gain(rows, cols, **where)
+        g1 = self.gain(rows, cols, stored=True, **where)
+        return self.gain(rows, cols, stored=False, **where) * (g1 * dark + (g1 - 1.0) * black)
+
+    @property
+    def on_stored(self) -> bool:
+        """Some gain multiplies the stored values with their black level (OpcodeList1)."""
+        return any(c.on_stored for c in self.components)
+
+    def pitches_divide(self, unit: int) -> bool:
+        """Every map touches whole CFA sites: its pitches divide the CFA tile [px]."""
+        return all(unit % c.gain.row_pitch == 0 and unit % c.gain.col_pitch == 0
+                   for c in self.components if isinstance(c.gain, GainMap))
+
+
+#: The relative illumination a typical lens gives at radius r (1 at half the
+#: diagonal): about 1 − 0.3 r², half a stop at the corners, what a lens
+#: stopped down a little shows; wide open most lenses lose more.  Used only to
+#: warn when no correction is available.
+TYPICAL_FALLOFF_K = 0.3
+
+
+def typical_relative_illumination(r: float) -> float:
+    """The relative illumination of a typical lens at radius ``r`` [half-diagonals] [1]."""
+    return max(1.0 - TYPICAL_FALLOFF_K * float(r) ** 2, 0.05)
+
+
+def rect_radius(rect, shape) -> float:
+    """RMS radius of a rectangle's pixels from the frame centre [half-diagonals].
+
+    Parameters
+    ----------
+    rect
+        (x, y, w, h) [px], or None for the whole frame.
+    shape
+        (height, width) of the frame [px].
+
+    Examples
+    --------
+    >>> round(rect_radius(None, (100, 100)), 3)   # mean r² of a square frame is 1/3 of the corner's
+    0.577
+    """
+    h, w = shape
+    x, y, rw, rh = rect if rect is not None else (0, 0, w, h)
+    cx, cy = w / 2.0, h / 2.0
+
+    def mean_sq(a, b, c):  # mean of (t - c)^2 for t uniform on [a, b]
+        return ((b - c) ** 3 - (a - c) ** 3) / (3.0 * (b - a)) if b > a else (a - c) ** 2
+
+    r2 = mean_sq(x, x + rw, cx) + mean_sq(y, y + rh, cy)
+    return math.sqrt(r2 / (cx * cx + cy * cy))
+
+
+def flat_gain_maps(means: np.ndarray, *, block_px: tuple[float, float], first_px: tuple[float, float],
+                   frame_shape: tuple[int, int], site: tuple[int, int] = (0, 0), pitch: int = 1,
+                   plane: int = 0) -> GainMap:
+    """A :class:`GainMap` that flattens a flat field's block means.
+
+    The gain is 1 at the frame centre and ``centre / response`` elsewhere;
+    a ring of points is extrapolated linearly beyond the outermost block
+    centres so that the frame's edges follow the falloff's slope instead of
+    being held at the last block's value.
+
+    Parameters
+    ----------
+    means
+        (rows, columns) mean black-subtracted response of one site (or
+        plane) in each block [DN], all > 0.
+    block_px
+        (height, width) of a block [px].
+    first_px
+        (row, column) of the first block's centroid [px] (of the site's pixels).
+    frame_shape
+        (height, width) of the frame [px].
+    site, pitch
+        The CFA site (row, column) and tile the map touches ((0, 0) and 1 for
+        every pixel of an RGB plane).
+    plane
+        Plane of the map (RGB: the channel).
+
+    Returns
+    -------
+    GainMap
+    """
+    m = np.asarray(means, dtype=np.float64)
+    if m.ndim != 2 or m.shape[0] < 2 or m.shape[1] < 2 or not np.all(m > 0):
+        raise ValueError("flat-field block means must be a positive grid of at least 2 x 2")
+    padded = np.empty((m.shape[0] + 2, m.shape[1] + 2))
+    padded[1:-1, 1:-1] = m
+    padded[0, 1:-1] = 2 * m[0] - m[1]
+    padded[-1, 1:-1] = 2 * m[-1] - m[-2]
+    padded[:, 0] = 2 * padded[:, 1] - padded[:, 2]
+    padded[:, -1] = 2 * padded[:, -2] - padded[:, -3]
+    h, w = frame_shape
+    bh, bw = block_px
+    # Map point k sits at pixel (first - block + k * block) (+0.5: GainMap evaluates pixel centres).
+    origin_v = (first_px[0] - bh + 0.5) / h
+    origin_h = (first_px[1] - bw + 0.5) / w
+    gm = GainMap(0, 0, 0, 0, plane, 1, pitch, pitch, padded.shape[0], padded.shape[1], bh / h, bw / w,
+                 origin_v, origin_h, padded[:, :, None])
+    centre = float(gm.gain([h / 2 - 0.5], [w / 2 - 0.5], frame_shape, 0)[0, 0])
+    # Extrapolation can reach 0 at a far corner of a very steep falloff: keep the gain finite.
+    response = np.maximum(padded / centre, 0.05 * padded[1:-1, 1:-1].min() / centre)
+    return GainMap(site[0], site[1], h, w, plane, 1, pitch, pitch, padded.shape[0], padded.shape[1],
+                   bh / h, bw / w, origin_v, origin_h, (1.0 / response)[:, :, None])
