@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from sunshade.app.config import Settings
+from sunshade.app.falloff import FalloffRequest, FalloffRun, Place
 from sunshade.app.plan import recommended_segment_scale
 from sunshade.app.realsky import RunModel, RunRequest, prepare_run, report_run
 from sunshade.app.result import Solution, compare_with_truth, reconcile_exposures
@@ -85,6 +86,8 @@ class AutoRequest:
         The inference's parameters before the real sky sets the zenith and geometry.
     run
         The real sky around the run.
+    falloff
+        The lens-falloff correction's settings.
     """
 
     segment_scale: int | None
@@ -100,6 +103,7 @@ class AutoRequest:
     shadow_exposure: Mapping[str, float]
     params: SunParams
     run: RunRequest
+    falloff: FalloffRequest = FalloffRequest()
 
     @classmethod
     def from_settings(cls, settings: Settings) -> AutoRequest:
@@ -107,7 +111,7 @@ class AutoRequest:
         return cls(st.segment_scale, st.penumbra_margin_px, st.band_width_px, st.clip_threshold,
                    st.max_clipped_fraction, st.max_megapixels, st.colourspace, st.tone_curve, st.response,
                    st.exposure_overrides("lit"), st.exposure_overrides("shadow"),
-                   SunParams.from_settings(st), RunRequest.from_settings(st))
+                   SunParams.from_settings(st), RunRequest.from_settings(st), FalloffRequest.from_settings(st))
 
 
 def _segment_options(req: AutoRequest, image) -> dict:
@@ -366,6 +370,8 @@ def solve_auto(path, settings=None, *, truth: dict | None = None):
     img = _read(path, req, preload=("numpy.random", "numpy.fft", "statistics", "sunshade.image.ndi",
                                    "sunshade.app.sun", "sunshade.physics.skymodel"))
     warns = list(img.warnings)
+    falloff = FalloffRun(req.falloff)
+    falloff.prepare(img, warns)
     # Before any pixels are measured: a sun below the horizon fails fast.
     params, model = _sun_model(req, img)
     exp = apply_overrides(img.exposure, req.lit_exposure)
@@ -373,6 +379,9 @@ def solve_auto(path, settings=None, *, truth: dict | None = None):
     warns.extend(w2)
     global_k = boot_info.pop("global_means_ratio")
     kind, src = img.kind, img.matrix_source
+    places = (Place(None, img.sensor_shape, seg.lit_band, seg.unit),
+              Place(None, img.sensor_shape, seg.shadow_band, seg.unit))
+    falloff_json = falloff.report(lit, shadow, places, (str(img.path), str(img.path)), warns)
     img.release()
     rows = _rows(seg, pairs, global_k, sun.ratio_lit_shadow)
     if boot_info.get("texture_var_ln_k") is not None:
@@ -382,9 +391,10 @@ def solve_auto(path, settings=None, *, truth: dict | None = None):
     sol = Solution(lit=lit, shadow=shadow, sun=sun, kinds=(kind, kind), matrix_sources=(src, src),
                    warnings=warns, settings=st,
                    extra={"segmentation": dict(_seg_extra(seg, pairs, global_k), **{
-                       "interval_" + key: value for key, value in boot_info.items()})},
+                       "interval_" + key: value for key, value in boot_info.items()}),
+                          "falloff": falloff_json},
                    extra_rows=rows)
-    _set_artifacts(sol, {"segmentation": seg})
+    _set_artifacts(sol, {"segmentation": seg, "orientation": (img.orientation, img.orientation)})
     _report_model(sol, req.run, model)
     if truth is not None:
         sol.truth = compare_with_truth(sol, truth)
@@ -444,21 +454,26 @@ def solve_auto_pair(lit_path, shadow_path, settings=None, *, truth: dict | None 
     req = AutoRequest.from_settings(st)
     warns: list[str] = []
     common = dict(max_clipped_fraction=req.max_clipped_fraction)
+    falloff = FalloffRun(req.falloff)
     img = _read(lit_path, req)
     warns.extend(img.warnings)
+    falloff.prepare(img, warns)
     params, model = _sun_model(req, img)
     lit_exp = apply_overrides(img.exposure, req.lit_exposure)
     mask, seg_l, how_l, smp = _auto_region_mask(img, "lit", req)
     lit_pre = measure_samples(img, smp, name="lit", mask=mask, exposure=lit_exp, where=how_l, **common)
+    place_l = Place(None, img.sensor_shape, mask, smp.unit)
     del smp
-    kinds0, src0, lit_p = img.kind, img.matrix_source, img.path
+    kinds0, src0, lit_p, orient0 = img.kind, img.matrix_source, img.path, img.orientation
     img.release()
     img2 = _read(shadow_path, req)
     warns.extend(img2.warnings)
+    falloff.prepare(img2, warns)
     sh_exp = apply_overrides(img2.exposure, req.shadow_exposure)
     lit_exp2, sh_exp2 = reconcile_exposures(lit_exp, sh_exp, lit_p, img2.path, warns)
     mask2, seg_s, how_s, smp2 = _auto_region_mask(img2, "shadow", req)
     shadow = measure_samples(img2, smp2, name="shadow", mask=mask2, exposure=sh_exp2, where=how_s, **common)
+    place_s = Place(None, img2.sensor_shape, mask2, smp2.unit)
     del smp2
     kinds1, src1 = img2.kind, img2.matrix_source
     img2.release()
@@ -469,13 +484,15 @@ def solve_auto_pair(lit_path, shadow_path, settings=None, *, truth: dict | None 
     if kinds0 != kinds1:
         warns.append(f"the lit image is {kinds0} and the shadow image {kinds1}: their units differ "
                      "unless both were calibrated alike")
+    falloff_json = falloff.report(lit, shadow, (place_l, place_s), (str(lit_p), str(img2.path)), warns)
     sun = infer(lit, shadow, params)
     warns.extend(sun.warnings)
     sol = Solution(lit=lit, shadow=shadow, sun=sun, kinds=(kinds0, kinds1), matrix_sources=(src0, src1),
                    warnings=warns, settings=st,
-                   extra={"auto_regions": {"lit": how_l, "shadow": how_s}},
+                   extra={"auto_regions": {"lit": how_l, "shadow": how_s}, "falloff": falloff_json},
                    extra_rows=[("auto regions", f"lit image: {how_l}; shadow image: {how_s}")])
-    _set_artifacts(sol, {"pair_masks": (mask, mask2), "pair_segmentations": (seg_l, seg_s)})
+    _set_artifacts(sol, {"pair_masks": (mask, mask2), "pair_segmentations": (seg_l, seg_s),
+                         "orientation": (orient0, img2.orientation)})
     _report_model(sol, req.run, model)
     if truth is not None:
         sol.truth = compare_with_truth(sol, truth)

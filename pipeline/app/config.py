@@ -86,6 +86,11 @@ class Settings:
     colour: bool = False
     tone_curve: str | None = None
     response: str | None = None
+    # Orientation and lens falloff (docs/physics.md "Orientation, lens falloff and linear DNG").
+    roi_coords: str = "viewer"
+    gainmap: bool = True
+    flat: str | None = None
+    lens_profile: str | None = None
     #: (field, "config" | "flag") for every setting that was given, so that
     #: e.g. a --sun-zenith flag can win over the photo's EXIF time and place.
     provenance: tuple[tuple[str, str], ...] = field(default=(), compare=False, repr=False,
@@ -232,6 +237,13 @@ SETTING_HELP = {
     "tone_curve": "decoding of display-referred input: srgb (default), 'gamma N', linear, "
                   "filmic, response",
     "response": "measured camera response file (code value, linear value) for --tone-curve response",
+    "roi_coords": "what --lit-roi/--shadow-roi are in: viewer (default: the photo as an image viewer "
+                  "shows it, EXIF Orientation applied) or sensor (the stored pixel order)",
+    "gainmap": "apply the DNG's GainMap lens-shading opcodes (default true; --no-gainmap to compare)",
+    "flat": "flat-field frame (uniform diffuser or overcast sky, same lens, focal length, aperture and "
+            "focus) whose normalised response corrects the lens falloff",
+    "lens_profile": "correct the lens falloff with lensfun's profile: auto (EXIF LensModel) or the "
+                    "lens's name",
 }
 
 
@@ -298,6 +310,16 @@ def _check_bool(value, label, err):
 
 
 _VALIDATORS["auto_regions"] = _check_bool
+_VALIDATORS["gainmap"] = _check_bool
+
+
+def _check_roi_coords(value, label, err):
+    if value not in ("viewer", "sensor"):
+        raise err(f"{label} must be viewer or sensor, got {value!r}")
+    return value
+
+
+_VALIDATORS["roi_coords"] = _check_roi_coords
 
 
 # Wider than any camera, narrow enough that N²/(t·S) stays far inside a float:

@@ -19,6 +19,7 @@ from typing import Any
 
 from sunshade.app import auto as segment
 from sunshade.app.config import Settings
+from sunshade.app.falloff import FalloffRequest, FalloffRun, Place
 from sunshade.app.realsky import RunRequest, prepare_run, report_run
 from sunshade.app.result import Solution, compare_with_truth, reconcile_exposures
 from sunshade.app.sun import SunParams, infer
@@ -49,6 +50,10 @@ class _PairRequest:
         The inference's parameters before the real sky sets the zenith and geometry.
     run
         The real sky around the run.
+    roi_coords
+        "viewer" or "sensor": what the ROIs are in.
+    falloff
+        The lens-falloff correction's settings.
     """
 
     lit_roi: tuple[int, int, int, int] | None
@@ -57,11 +62,14 @@ class _PairRequest:
     shadow_exposure: Mapping[str, float]
     params: SunParams
     run: RunRequest
+    roi_coords: str = "viewer"
+    falloff: FalloffRequest = FalloffRequest()
 
     @classmethod
     def from_settings(cls, st: Settings) -> _PairRequest:
         return cls(st.lit_roi, st.shadow_roi, st.exposure_overrides("lit"), st.exposure_overrides("shadow"),
-                   SunParams.from_settings(st), RunRequest.from_settings(st))
+                   SunParams.from_settings(st), RunRequest.from_settings(st), st.roi_coords,
+                   FalloffRequest.from_settings(st))
 
 
 
@@ -110,18 +118,20 @@ def solve(lit_path, shadow_path=None, settings: Settings | None = None, *,
         return read_image(path, max_megapixels=st.max_megapixels, colourspace=st.colourspace,
                           **read_opts)
 
+    req = _PairRequest.from_settings(st)
+    falloff = FalloffRun(req.falloff)
+
     def load(path, pending=None):
         img = pending.result() if pending is not None else read(path)
         warnings.extend(img.warnings)
+        falloff.prepare(img, warnings)
         return img
 
     def stats(img, name, roi, exposure):
         r = measure(img, name=name, roi=roi, exposure=exposure, clip_threshold=st.clip_threshold,
-                    max_clipped_fraction=st.max_clipped_fraction)
+                    max_clipped_fraction=st.max_clipped_fraction, coords=req.roi_coords)
         warnings.extend(r.warnings)
         return r
-
-    req = _PairRequest.from_settings(st)
 
     def finished(parts: dict[str, Any]) -> Solution:
         sol = Solution(settings=st, **parts)
@@ -130,11 +140,11 @@ def solve(lit_path, shadow_path=None, settings: Settings | None = None, *,
         return sol
 
     if single:
-        return finished(_finish(load(lit_path), None, req, warnings, stats, load))
+        return finished(_finish(load(lit_path), None, req, warnings, stats, load, falloff=falloff))
     if not parallel_decode:
         # The shadow image is read only after the lit one is measured: one core, one frame.
         return finished(_finish(load(lit_path), _Deferred(read, shadow_path), req, warnings, stats, load,
-                                shadow_path))
+                                shadow_path, falloff=falloff))
     # LibRaw's unpack releases the GIL: the shadow file decodes on the other core
     # while the lit one is read and measured.  The pool's exit waits for it, so an
     # error in the lit image never leaves a decoder running.
@@ -144,7 +154,7 @@ def solve(lit_path, shadow_path=None, settings: Settings | None = None, *,
         pending = pool.submit(read, shadow_path)
         try:
             lit_img = load(lit_path)
-            return finished(_finish(lit_img, pending, req, warnings, stats, load, shadow_path))
+            return finished(_finish(lit_img, pending, req, warnings, stats, load, shadow_path, falloff=falloff))
         finally:
             pending.cancel()
 
@@ -159,7 +169,8 @@ class _Deferred:
         return self._fn(*self._args)
 
 
-def _finish(lit_img, pending, req: _PairRequest, warnings, stats, load, shadow_path=None) -> dict[str, Any]:
+def _finish(lit_img, pending, req: _PairRequest, warnings, stats, load, shadow_path=None, *,
+            falloff: FalloffRun) -> dict[str, Any]:
     """Everything after the lit image is decoded (``pending``: the shadow image's read).
 
     Returns the :class:`Solution`'s fields but its settings and truth, which
@@ -191,12 +202,16 @@ def _finish(lit_img, pending, req: _PairRequest, warnings, stats, load, shadow_p
                             "units differ unless both were calibrated alike")
         lit_img_kind, lit_src = kinds0, src0
         sh_img.release()
+    places = (Place(lit.roi, lit_img.sensor_shape), Place(shadow.roi, sh_img.sensor_shape))
+    falloff_json = falloff.report(lit, shadow, places, (str(lit_img.path), str(sh_img.path)), warnings)
     sun = infer(lit, shadow, replace(req.params, **real_sky.sun_params()))
     warnings.extend(sun.warnings)
     if single:
         lit_img_kind, lit_src = lit_img.kind, lit_img.matrix_source
     kinds = (lit_img_kind, sh_img.kind)
     extra, rows, notes = report_run(req.run, real_sky, sun, lit, shadow, kinds=kinds)
+    extra = dict(extra, falloff=falloff_json)
     return {"lit": lit, "shadow": shadow, "sun": sun, "kinds": kinds,
             "matrix_sources": (lit_src, sh_img.matrix_source), "warnings": warnings + notes,
-            "extra": extra, "extra_rows": rows}
+            "extra": extra, "extra_rows": rows,
+            "artifacts": {"orientation": (lit_img.orientation, sh_img.orientation)}}

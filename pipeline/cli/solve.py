@@ -47,6 +47,14 @@ def add_solve_options(parser: argparse.ArgumentParser) -> None:
                    help=SETTING_HELP["clip_threshold"])
     g.add_argument("--max-clipped-fraction", dest="max_clipped_fraction", type=float, default=None,
                    metavar="F", help=SETTING_HELP["max_clipped_fraction"])
+    g.add_argument("--roi-coords", dest="roi_coords", default=None, choices=("viewer", "sensor"),
+                   help=SETTING_HELP["roi_coords"])
+    g = parser.add_argument_group("lens falloff (vignetting; docs/physics.md)")
+    g.add_argument("--no-gainmap", dest="gainmap", action="store_const", const=False, default=None,
+                   help=SETTING_HELP["gainmap"])
+    g.add_argument("--flat", dest="flat", default=None, metavar="FILE", help=SETTING_HELP["flat"])
+    g.add_argument("--lens-profile", dest="lens_profile", default=None, metavar="auto|NAME",
+                   help=SETTING_HELP["lens_profile"])
     g = parser.add_argument_group("exposure (override or supply the metadata)")
     for prefix in ("", "lit_", "shadow_"):
         for name, mv, what in (("exposure_time_s", "S", "exposure time"), ("f_number", "N", "f number"),

@@ -39,6 +39,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from sunshade.errors import RegionError
+from sunshade.image.blocks import raw_rejection, site_block_sums_rows
+
 __all__ = [
     "GainMap",
     "RadialGain",
@@ -47,7 +50,12 @@ __all__ = [
     "TYPICAL_FALLOFF_K",
     "typical_relative_illumination",
     "rect_radius",
+    "mask_radius",
+    "mean_gain",
     "flat_gain_maps",
+    "FLAT_MAX_CLIPPED_FRACTION",
+    "FLAT_MIN_LEVEL",
+    "flat_field",
 ]
 
 
@@ -403,3 +411,166 @@ def flat_gain_maps(means: np.ndarray, *, block_px: tuple[float, float], first_px
     response = np.maximum(padded / centre, 0.05 * padded[1:-1, 1:-1].min() / centre)
     return GainMap(site[0], site[1], h, w, plane, 1, pitch, pitch, padded.shape[0], padded.shape[1],
                    bh / h, bw / w, origin_v, origin_h, (1.0 / response)[:, :, None])
+
+
+def mask_radius(mask: np.ndarray, unit: int, shape) -> float | None:
+    """RMS radius of a mask's samples (cells) from the frame centre [half-diagonals], or None if empty.
+
+    Parameters
+    ----------
+    mask
+        (h, w) bool on a grid of ``unit``-px samples or cells.
+    unit
+        Side of one entry [px].
+    shape
+        (height, width) of the frame [px].
+    """
+    rows, cols = np.nonzero(np.asarray(mask, dtype=bool))
+    if rows.size == 0:
+        return None
+    h, w = shape
+    y = (rows + 0.5) * unit - h / 2.0
+    x = (cols + 0.5) * unit - w / 2.0
+    return float(np.sqrt(np.mean(x * x + y * y) / ((w / 2.0) ** 2 + (h / 2.0) ** 2)))
+
+
+def mean_gain(fld: GainField, rect, shape, *, points: int = 48) -> float:
+    """Mean gain of a field over a rectangle (or the frame), from a grid of points [1].
+
+    Parameters
+    ----------
+    fld
+        The :class:`GainField`.
+    rect
+        (x, y, w, h) [px] in the stored frame, or None for the whole frame.
+    shape
+        (height, width) of the frame [px].
+    points
+        Points along each side of the grid.
+    """
+    h, w = shape
+    x, y, rw, rh = rect if rect is not None else (0, 0, w, h)
+    # Even coordinates: the first CFA site of each 2x2 tile (the sites' gains differ by < 1 %).
+    rows = np.unique((y + (np.arange(points) + 0.5) * rh / points).astype(np.int64) // 2 * 2)
+    cols = np.unique((x + (np.arange(points) + 0.5) * rw / points).astype(np.int64) // 2 * 2)
+    return float(fld.gain(rows, cols, colour=1, plane=1 if not fld.cfa else 0).mean())
+
+
+#: A flat field with more clipped samples than this is refused [1].
+FLAT_MAX_CLIPPED_FRACTION = 1e-3
+
+
+#: A flat field whose brightest block sits below this fraction of full scale is
+#: refused: its black level and noise would dominate the ratio [1].
+FLAT_MIN_LEVEL = 0.02
+
+
+def _flat_raw_blocks(flat, cell: int, clip_threshold: float):
+    """Per-site block means of a CFA flat [DN above black], the clipped fraction, and the full scale."""
+    u = flat.unit
+    hs, ws = flat.height // u, flat.width // u
+    hc, wc = hs // cell, ws // cell
+    sub = flat.mosaic[:hc * cell * u, :wc * cell * u]
+    sums = site_block_sums_rows(sub, u, cell)  # (hc, u, wc, u)
+    rej = raw_rejection(flat, sub, clip_threshold)
+    clipped = 0.0 if rej is None else float(np.count_nonzero(rej[0])) / rej[0].size
+    means = {}
+    for i in range(u):
+        for j in range(u):
+            means[(i, j)] = sums[:, i, :, j] / (cell * cell) - float(flat.black[i, j])
+    full = float(flat.white) - float(np.max(flat.black))
+    return means, clipped, full
+
+
+def _flat_rgb_blocks(flat, cell: int, clip_threshold: float):
+    """Per-channel block means of an RGB flat, the clipped fraction, and the full scale (None: float)."""
+    hc, wc = flat.height // cell, flat.width // cell
+    rgb = flat.rgb[:hc * cell, :wc * cell]
+    means = {c: rgb[..., c].reshape(hc, cell, wc, cell).mean(axis=(1, 3), dtype=np.float64)
+             for c in range(3)}
+    clipped, full = 0.0, None
+    if flat.clip_level is not None:
+        level = np.asarray(flat.clip_level, dtype=np.float32)
+        clipped = float(np.count_nonzero((rgb >= clip_threshold * level).any(axis=2))) / (rgb.size // 3)
+        full = float(np.min(level))
+    return means, clipped, full
+
+
+def _roughness(m: np.ndarray) -> float:
+    """Median relative difference of each interior block from the mean of its four neighbours [1]."""
+    if m.shape[0] < 3 or m.shape[1] < 3:
+        return 0.0
+    inner = m[1:-1, 1:-1]
+    around = (m[:-2, 1:-1] + m[2:, 1:-1] + m[1:-1, :-2] + m[1:-1, 2:]) / 4.0
+    return float(np.median(np.abs(inner / around - 1.0)))
+
+
+def flat_field(flat, *, clip_threshold: float = 0.98, blocks_across: int = 32) -> tuple[GainField, dict]:
+    """The falloff correction a flat-field frame gives: its normalised response, per CFA site.
+
+    The flat (a uniform diffuser over the lens, or an evenly overcast sky,
+    shot at the same focal length, aperture and focus as the photo) is
+    averaged over blocks about 1/``blocks_across`` of the frame's long side
+    — thousands of samples each, so its noise and texture average out —
+    per CFA site (per channel of an RGB image); each site's response is
+    normalised at the frame centre, so its own colour cancels, and its
+    inverse is the gain (:func:`flat_gain_maps`).
+
+    Parameters
+    ----------
+    flat
+        The decoded flat-field frame (:class:`sunshade.io.decode.Image`).
+    clip_threshold
+        See :func:`sunshade.image.samples.samples` [1].
+    blocks_across
+        Blocks along the frame's long side.
+
+    Returns
+    -------
+    field : GainField
+    info : dict
+        ``level_fraction`` (the centre's level over full scale [1], None for
+        float data), ``clipped_fraction`` [1], ``roughness`` (median
+        block-to-neighbours difference [1]), ``block_px`` [px],
+        ``range`` ((min, max) gain [1]).
+
+    Raises
+    ------
+    RegionError
+        The flat is clipped, too dark, or has a block with no signal.
+    """
+    u = flat.unit
+    hs, ws = flat.height // u, flat.width // u
+    cell = max(4, int(round(max(hs, ws) / blocks_across)))
+    if hs // cell < 2 or ws // cell < 2:
+        raise RegionError(f"flat field of {flat.width}x{flat.height} px is too small for a falloff "
+                          "map; use a full-size frame", path=flat.path)
+    raw = flat.kind == "raw"
+    means, clipped, full = (_flat_raw_blocks if raw else _flat_rgb_blocks)(flat, cell, clip_threshold)
+    if clipped > FLAT_MAX_CLIPPED_FRACTION:
+        raise RegionError(f"flat field is {100 * clipped:.2f} % clipped (limit "
+                          f"{100 * FLAT_MAX_CLIPPED_FRACTION:g} %): shoot it darker", path=flat.path)
+    level = max(float(np.max(m)) for m in means.values())
+    if full is not None and level < FLAT_MIN_LEVEL * full:
+        raise RegionError(f"flat field peaks at {100 * level / full:.2f} % of full scale (limit "
+                          f"{100 * FLAT_MIN_LEVEL:g} %): its black level and noise would dominate; "
+                          "expose it brighter", path=flat.path)
+    if not all(np.all(m > 0) for m in means.values()):
+        raise RegionError("flat field has blocks with no signal (black corners, or something in front "
+                          "of the lens): it cannot give a falloff map", path=flat.path)
+    comps = []
+    shape = (flat.height, flat.width)
+    first = u * (cell - 1) / 2.0
+    for key, m in means.items():
+        site, plane, pitch = ((key, 0, u) if raw else ((0, 0), key, 1))
+        gm = flat_gain_maps(m, block_px=(cell * u, cell * u),
+                            first_px=(site[0] + first, site[1] + first), frame_shape=shape,
+                            site=site, pitch=pitch, plane=plane)
+        comps.append(GainComponent(gm, (0, 0), shape))
+    fld = GainField("flat", tuple(comps), f"flat field {flat.path.name}", cfa=raw)
+    lo = min(c.gain.range()[0] for c in comps)
+    hi = max(c.gain.range()[1] for c in comps)
+    centre = max(float(np.max(m)) for m in means.values())
+    return fld, {"level_fraction": None if full is None else centre / full, "clipped_fraction": clipped,
+                 "roughness": max(_roughness(m) for m in means.values()), "block_px": cell * u,
+                 "range": (lo, hi)}
