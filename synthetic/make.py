@@ -12,7 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
+from sunshade.image.orient import to_viewer
 from sunshade.synthetic import writers
+from sunshade.synthetic.lens import apply_falloff, phone_gain_maps
 from sunshade.synthetic.camera import CameraModel, exposure_truth, get_camera
 from sunshade.synthetic.scene import SceneParams, render_pair, render_single
 
@@ -86,6 +88,12 @@ def _write_frame(outdir: Path, stem: str, frame, camera, formats, *, neutral, me
     attrs = writers.exposure_attributes(frame.exposure, datetime_original=meta["datetime_original"],
                                         offset_time=meta["offset_time"])
     attrs["Make"], attrs["Model"] = camera.make, camera.model
+    orientation = meta.get("orientation", 1)
+    if orientation != 1:
+        attrs["Orientation"] = int(orientation)
+    ops = None
+    if meta.get("falloff_corner") is not None and meta.get("gainmap", True):
+        ops = {2: writers.gain_map_opcodes(phone_gain_maps(frame.mosaic.shape, meta["falloff_corner"]))}
     rgb = None
     for fmt in formats:
         name = stem + FORMATS[fmt]
@@ -93,7 +101,8 @@ def _write_frame(outdir: Path, stem: str, frame, camera, formats, *, neutral, me
         if fmt == "dng":
             writers.write_dng(path, frame.mosaic, camera, frame.exposure, as_shot_neutral=neutral,
                               datetime_original=meta["datetime_original"],
-                              offset_time=meta["offset_time"], gps=meta["gps"])
+                              offset_time=meta["offset_time"], gps=meta["gps"], orientation=orientation,
+                              opcode_lists=ops)
         else:
             if rgb is None:
                 rgb = frame.rgb(camera)
@@ -138,6 +147,10 @@ def _common_truth(kind, params, camera, noise, seed, meta, formats) -> dict:
         "datetime_original": meta["datetime_original"],
         "offset_time_original": meta["offset_time"],
         "gps": meta["gps"],
+        "orientation": meta.get("orientation", 1),
+        "lens_falloff_corner": meta.get("falloff_corner"),
+        "gainmap_written": bool(meta.get("falloff_corner") is not None and meta.get("gainmap", True)
+                                and "dng" in formats),
         "rgb_encoding": ("exr/tiff: linear ITU-R BT.709 (D65, no white balance) = radiance RGB "
                          "[cd m-2] * exposure_scale_s / saturation_luminance_exposure, noise-free; "
                          "tiff uint16 = round(clip(value, 0, 1) * 65535); jpeg = sRGB-encoded 8-bit "
@@ -147,10 +160,13 @@ def _common_truth(kind, params, camera, noise, seed, meta, formats) -> dict:
 
 
 def _setup(outdir, formats, camera, cfa, bits, params, size, scene_options, datetime_original,
-           offset_time, gps):
+           offset_time, gps, orientation=1, falloff_corner=None, gainmap=True):
     """The inputs every scene kind shares: folder, formats, camera, scene and capture metadata."""
+    if int(orientation) not in range(1, 9):
+        raise ValueError(f"orientation must be an EXIF Orientation 1..8, got {orientation!r}")
     meta = {"datetime_original": writers.exif_datetime(datetime_original),
-            "offset_time": offset_time, "gps": gps}
+            "offset_time": offset_time, "gps": gps, "orientation": int(orientation),
+            "falloff_corner": falloff_corner, "gainmap": gainmap}
     return (Path(outdir), parse_formats(formats), _camera(camera, cfa, bits),
             _params(params, size, scene_options), meta)
 
@@ -159,7 +175,8 @@ def make_pair(outdir, *, formats=("dng",), camera=DEFAULT_CAMERA, cfa: str | Non
               bits: int | None = None, size=None, noise: str = "iso", seed: int = 0,
               exposure=None, shadow_exposure=None, params=None,
               datetime_original: str = "2024-06-21 12:00:00", offset_time: str = "+00:00",
-              gps: dict | None = None, **scene_options) -> dict:
+              gps: dict | None = None, orientation: int = 1, falloff_corner: float | None = None,
+              gainmap: bool = True, **scene_options) -> dict:
     """Write a lit/shadow pair of the same target and its ``truth.json``.
 
     Parameters
@@ -186,6 +203,14 @@ def make_pair(outdir, *, formats=("dng",), camera=DEFAULT_CAMERA, cfa: str | Non
         A :class:`sunshade.synthetic.scene.SceneParams`; ``scene_options`` override it.
     datetime_original, offset_time, gps
         Capture metadata, see :func:`sunshade.synthetic.writers.write_dng`.
+    orientation
+        EXIF Orientation [1–8] every file is written with (the pixels stay in
+        sensor order; the truth masks are written as a viewer shows them).
+    falloff_corner
+        Lens falloff: the fraction of the centre's light reaching the corners
+        (:func:`sunshade.synthetic.lens.relative_illumination`), or None for none.
+    gainmap
+        With ``falloff_corner``: write the four GainMaps that undo it in the DNG's OpcodeList2.
     **scene_options
         Fields of :class:`sunshade.synthetic.scene.SceneParams` (``sun_solid_angle_sr``,
         ``sun_sky_luminance_ratio``, ``sun_zenith_deg``, ``sky_view_factor``, ...).
@@ -196,9 +221,14 @@ def make_pair(outdir, *, formats=("dng",), camera=DEFAULT_CAMERA, cfa: str | Non
         The truth, as written to ``outdir/truth.json``.
     """
     outdir, formats, cam, p, meta = _setup(outdir, formats, camera, cfa, bits, params, size,
-                                           scene_options, datetime_original, offset_time, gps)
+                                           scene_options, datetime_original, offset_time, gps,
+                                           orientation, falloff_corner, gainmap)
     result = render_pair(p, cam, np.random.default_rng(seed), exposure=exposure,
                          shadow_exposure=shadow_exposure, noise=noise)
+    if falloff_corner is not None:
+        for k, fr in enumerate((result.lit, result.shadow)):
+            apply_falloff(fr, falloff_corner)
+            fr.expose(cam, noise=noise, rng=np.random.default_rng([seed, 11, k]))
     lit_neutral = cam.neutral(result.lit.light.E_sun_XYZ
                               + p.sky_view_factor_lit * result.lit.light.E_sky_XYZ)
     sh_neutral = cam.neutral(result.shadow.light.E_sky_XYZ)
@@ -220,13 +250,16 @@ def make_single(outdir, *, formats=("dng",), camera=DEFAULT_CAMERA, cfa: str | N
                 bits: int | None = None, size=None, noise: str = "iso", seed: int = 0,
                 exposure=None, params=None, datetime_original: str = "2024-06-21 12:00:00",
                 offset_time: str = "+00:00", gps: dict | None = None,
-                save_visibility: bool = True, **scene_options) -> dict:
+                save_visibility: bool = True, orientation: int = 1, falloff_corner: float | None = None,
+                gainmap: bool = True, **scene_options) -> dict:
     """Write one frame with a cast shadow, its truth masks and ``truth.json``.
 
     Parameters
     ----------
     outdir, formats, camera, cfa, bits, size, noise, seed, params, datetime_original, offset_time, gps
         As in :func:`make_pair`.
+    orientation, falloff_corner, gainmap
+        As in :func:`make_pair`; the masks are written as a viewer shows the frame.
     exposure
         :class:`sunshade.image.exposure.Exposure` or dict.
     save_visibility
@@ -243,9 +276,13 @@ def make_single(outdir, *, formats=("dng",), camera=DEFAULT_CAMERA, cfa: str | N
         mask files (umbra: sun visibility 0, lit: visibility 1).
     """
     outdir, formats, cam, p, meta = _setup(outdir, formats, camera, cfa, bits, params, size,
-                                           scene_options, datetime_original, offset_time, gps)
+                                           scene_options, datetime_original, offset_time, gps,
+                                           orientation, falloff_corner, gainmap)
     result = render_single(p, cam, np.random.default_rng(seed), exposure=exposure, noise=noise)
     frame = result.frame
+    if falloff_corner is not None:
+        apply_falloff(frame, falloff_corner)
+        frame.expose(cam, noise=noise, rng=np.random.default_rng([seed, 11]))
     neutral = cam.neutral(frame.light.E_sun_XYZ + p.sky_view_factor_lit * frame.light.E_sky_XYZ)
     outdir.mkdir(parents=True, exist_ok=True)
     files = _write_frame(outdir, "frame", frame, cam, formats, neutral=neutral, meta=meta)
@@ -254,18 +291,20 @@ def make_single(outdir, *, formats=("dng",), camera=DEFAULT_CAMERA, cfa: str | N
                       ("material", result.patch_mask)):
         if mask is None:
             continue
+        mask = to_viewer(mask, orientation)  # as a viewer shows the frame
         writers.write_mask_png(outdir / f"{key}_mask.png", mask)
         writers.write_npy(outdir / f"{key}_mask.npy", mask)
         masks[f"{key}_png"] = f"{key}_mask.png"
         masks[f"{key}_npy"] = f"{key}_mask.npy"
     if save_visibility:
-        writers.write_npy(outdir / "sun_visibility.npy", frame.sun_visibility)
+        writers.write_npy(outdir / "sun_visibility.npy", to_viewer(frame.sun_visibility, orientation))
         masks["sun_visibility_npy"] = "sun_visibility.npy"
     truth = _common_truth("single", p, cam, noise, seed, meta, formats)
     truth.update(result.truth)
     truth["occluder_polygon_px"] = [[float(x), float(y)] for x, y in result.polygon]
     truth["images"] = {"frame": _image_truth(frame, cam, noise, neutral, files)}
     truth["masks"] = masks
+    truth["masks_orientation"] = "viewer"
     truth["files"] = sorted(list(files.values()) + list(masks.values()) + ["truth.json"])
     writers.write_json(outdir / "truth.json", truth)
     return truth

@@ -34,6 +34,8 @@ from sunshade.synthetic.scene import xy_to_XYZ
 
 __all__ = [
     "write_dng",
+    "gain_map_opcodes",
+    "write_linear_dng",
     "exposure_attributes",
     "write_exr",
     "write_tiff",
@@ -178,9 +180,46 @@ def _append_sub_ifds(path, sub_ifds: dict) -> None:
         fh.write(b"".join(entries))
 
 
+def gain_map_opcodes(maps) -> bytes:
+    """An OpcodeList (big-endian, as the DNG specification stores every list) of GainMaps.
+
+    Parameters
+    ----------
+    maps
+        Iterable of dicts with ``gains`` ((points_v, points_h) or (v, h, planes)
+        array [1]) and optional ``top``, ``left``, ``bottom``, ``right`` [px],
+        ``plane``, ``planes``, ``row_pitch``, ``col_pitch``, ``spacing``
+        ((v, h) [1], default ``1/(points-1)``), ``origin`` ((v, h) [1], default 0).
+        The phone/GoPro layout is four maps with (top, left) = (0|1, 0|1)
+        and pitch 2, one per CFA site.
+
+    Returns
+    -------
+    bytes
+        The tag's value (OpcodeList1/2/3).
+    """
+    out = b""
+    n = 0
+    for m in maps:
+        g = np.asarray(m["gains"], dtype=np.float64)
+        if g.ndim == 2:
+            g = g[:, :, None]
+        pv, ph, mp = g.shape
+        sv, sh = m.get("spacing", (1.0 / max(pv - 1, 1), 1.0 / max(ph - 1, 1)))
+        ov, oh = m.get("origin", (0.0, 0.0))
+        params = struct.pack(">4i4I2I4dI", int(m.get("top", 0)), int(m.get("left", 0)), int(m.get("bottom", 0)),
+                             int(m.get("right", 0)), int(m.get("plane", 0)), int(m.get("planes", 1)),
+                             int(m.get("row_pitch", 1)), int(m.get("col_pitch", 1)), pv, ph, sv, sh, ov, oh, mp)
+        params += g.astype(">f4").tobytes()
+        out += struct.pack(">4I", 9, 0x01030000, 1, len(params)) + params
+        n += 1
+    return struct.pack(">I", n) + out
+
+
 def write_dng(path, mosaic, camera, exposure, *, as_shot_neutral=None,
               datetime_original: str = "2024-06-21 12:00:00", offset_time: str = "+00:00",
-              gps: dict | None = None, unique_camera_model: str | None = None) -> Path:
+              gps: dict | None = None, unique_camera_model: str | None = None, orientation: int = 1,
+              opcode_lists: dict | None = None) -> Path:
     """Write an uncompressed Bayer DNG that LibRaw/rawpy decodes.
 
     Parameters
@@ -207,6 +246,10 @@ def write_dng(path, mosaic, camera, exposure, *, as_shot_neutral=None,
         (north/east positive), written as a GPS IFD.
     unique_camera_model
         DNG ``UniqueCameraModel``; default ``"<make> <model> (sunshade synthetic)"``.
+    orientation
+        EXIF/TIFF Orientation [1–8] written in IFD0: how a viewer turns the mosaic.
+    opcode_lists
+        ``{1|2|3: bytes}`` OpcodeList1/2/3 (e.g. :func:`gain_map_opcodes`).
 
     Returns
     -------
@@ -231,7 +274,7 @@ def write_dng(path, mosaic, camera, exposure, *, as_shot_neutral=None,
     tags = [
         (271, "s", 0, camera.make, True),
         (272, "s", 0, camera.model, True),
-        (274, "H", 1, 1, True),
+        (274, "H", 1, int(orientation), True),
         (306, "s", 0, dt, True),
         (33421, "H", 2, (2, 2), True),
         (33422, "B", 4, bytes(camera.site_channels), True),
@@ -252,6 +295,9 @@ def write_dng(path, mosaic, camera, exposure, *, as_shot_neutral=None,
         (50728, "2I", 3, _rational_flat(as_shot_neutral), True),
         (50778, "H", 1, 21, True),
     ]
+    for number, tag in ((1, 51008), (2, 51009), (3, 51022)):
+        if opcode_lists and number in opcode_lists:
+            tags.append((tag, "B", len(opcode_lists[number]), bytes(opcode_lists[number]), True))
     # tifffile refuses to write the Exif/GPS pointer tags, so reserve them
     # under private placeholder codes, append the IFDs after the image and
     # patch IFD0 (LibRaw reads ISO only from the Exif IFD; exifread and
@@ -269,6 +315,87 @@ def write_dng(path, mosaic, camera, exposure, *, as_shot_neutral=None,
             compression=None, software=_SOFTWARE, metadata=None, extratags=tags,
             rowsperstrip=mosaic.shape[0], bigtiff=False)
         _append_sub_ifds(tmp, sub_ifds)
+    return path
+
+
+def write_linear_dng(path, stored, camera, exposure, *, black=(0, 0, 0), white=(65535, 65535, 65535),
+                     orientation: int = 1, compression: str | None = None, tile: int | None = None,
+                     linearization_table=None, opcode_lists: dict | None = None,
+                     as_shot_neutral=None) -> Path:
+    """Write a LinearRaw DNG (PhotometricInterpretation 34892): camera RGB per pixel.
+
+    Parameters
+    ----------
+    path
+        Destination ``.dng``.
+    stored
+        (H, W, 3) uint16 stored values [DN], black included (before the
+        LinearizationTable, if one is given).
+    camera
+        :class:`sunshade.synthetic.camera.CameraModel` (make, model, ColorMatrix1).
+    exposure
+        :class:`sunshade.image.exposure.Exposure`.
+    black, white
+        BlackLevel and WhiteLevel of each sample [DN].
+    orientation
+        EXIF/TIFF Orientation [1–8].
+    compression
+        None, ``"deflate"`` or ``"jpeg"`` (lossless, 16 bit; needs imagecodecs).
+    tile
+        Tile side [px] (a multiple of 16), or None for one strip.
+    linearization_table
+        Optional table of stored value → linear value [DN].
+    opcode_lists
+        ``{1|2|3: bytes}``.
+    as_shot_neutral
+        Camera-native neutral [1], default D65's.
+    """
+    import tifffile
+
+    stored = np.ascontiguousarray(stored)
+    if stored.ndim != 3 or stored.shape[2] != 3 or stored.dtype != np.uint16:
+        raise ValueError(f"stored must be (H, W, 3) uint16, got {stored.dtype} {stored.shape}")
+    if as_shot_neutral is None:
+        as_shot_neutral = camera.neutral(xy_to_XYZ((0.31270, 0.32900)))
+    tags = [
+        (271, "s", 0, camera.make, True),
+        (272, "s", 0, camera.model, True),
+        (274, "H", 1, int(orientation), True),
+        (33434, "2I", 1, _exposure_time_rational(exposure.exposure_time_s), True),
+        (33437, "2I", 1, _rational(exposure.f_number, 1000), True),
+        (34855, "H", 1, int(round(min(exposure.iso, 65535))), True),
+        (50706, "B", 4, bytes([1, 4, 0, 0]), True),
+        (50707, "B", 4, bytes([1, 1, 0, 0]), True),
+        (50708, "s", 0, f"{camera.make} {camera.model} (sunshade synthetic)", True),
+        (50713, "H", 2, (1, 1), True),
+        (50714, "I", 3, tuple(int(b) for b in black), True),
+        (50717, "I", 3, tuple(int(w) for w in white), True),
+        (50721, "2i", 9, _srational_flat(camera.matrix), True),
+        (50728, "2I", 3, _rational_flat(as_shot_neutral), True),
+        (50778, "H", 1, 21, True),
+    ]
+    if linearization_table is not None:
+        lut = tuple(int(v) for v in linearization_table)
+        tags.append((50712, "H", len(lut), lut, True))
+    for number, tag in ((1, 51008), (2, 51009), (3, 51022)):
+        if opcode_lists and number in opcode_lists:
+            tags.append((tag, "B", len(opcode_lists[number]), bytes(opcode_lists[number]), True))
+    tags.sort(key=lambda t: t[0])
+    kwargs: dict = {}
+    if compression == "deflate":
+        kwargs["compression"] = "deflate"
+    elif compression == "jpeg":
+        kwargs.update(compression="jpeg", compressionargs={"lossless": True, "bitspersample": 16})
+    elif compression is not None:
+        raise ValueError(f"compression must be None, 'deflate' or 'jpeg', got {compression!r}")
+    if tile:
+        kwargs["tile"] = (int(tile), int(tile))
+    else:
+        kwargs["rowsperstrip"] = stored.shape[0]
+    path = Path(path)
+    with atomic_path(path, usage_error=False) as tmp:
+        tifffile.imwrite(tmp, stored, photometric=34892, subfiletype=0, planarconfig="contig",
+                         software=_SOFTWARE, metadata=None, extratags=tags, bigtiff=False, **kwargs)
     return path
 
 
