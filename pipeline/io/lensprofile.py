@@ -35,6 +35,11 @@ DEFAULT_DISTANCE_M = 1000.0
 _HINT = "; give --flat FILE (a flat-field frame) instead, or omit --lens-profile"
 
 
+def _name(maker: str, model: str) -> str:
+    """lensfun's models often begin with the maker already ("Canon EF 24-70mm")."""
+    return model if str(model).lower().startswith(str(maker).lower()) else f"{maker} {model}"
+
+
 def _camera(db, image):
     make, model = image.metadata.get("make"), image.metadata.get("model")
     if not make or not model:
@@ -53,13 +58,13 @@ def _lens(db, cam, image, name: str):
                             f"it){_HINT}", path=image.path)
     lenses = db.find_lenses(cam, None, query)
     if not lenses:
-        raise MetadataError(f"lensfun has no lens matching '{query}' for the {cam.maker} {cam.model}"
+        raise MetadataError(f"lensfun has no lens matching '{query}' for the {_name(cam.maker, cam.model)}"
                             f"{_HINT}", path=image.path)
     best = lenses[0]
-    tied = [f"{x.maker} {x.model}" for x in lenses[1:] if x.score == best.score and x.model != best.model]
+    tied = [_name(x.maker, x.model) for x in lenses[1:] if x.score == best.score and x.model != best.model]
     if tied:
-        raise MetadataError(f"lensfun matches '{query}' to several lenses equally ({best.maker} "
-                            f"{best.model}; {'; '.join(tied[:3])}): give --lens-profile with the exact "
+        raise MetadataError(f"lensfun matches '{query}' to several lenses equally "
+                            f"({_name(best.maker, best.model)}; {'; '.join(tied[:3])}): give --lens-profile with the exact "
                             "name", path=image.path)
     return query, best
 
@@ -94,7 +99,7 @@ def lens_gain_field(image, name: str = "auto") -> tuple[GainField, dict[str, Any
     db = lensfunpy.Database()
     cam = _camera(db, image)
     query, lens = _lens(db, cam, image, name)
-    label = f"{lens.maker} {lens.model}"
+    label = _name(lens.maker, lens.model)
     if not lens.calib_vignetting:
         raise MetadataError(f"lensfun's profile of the {label} has no vignetting calibration{_HINT}",
                             path=image.path)
@@ -116,7 +121,7 @@ def lens_gain_field(image, name: str = "auto") -> tuple[GainField, dict[str, Any
     fld = GainField("lensfun", (GainComponent(gain, (0, 0), shape),), f"lensfun profile of the {label}",
                     cfa=image.kind == "raw")
     corner = float(gain.gain([0], [0], shape)[0, 0])
-    info = {"camera": f"{cam.maker} {cam.model}", "lens": label, "query": query,
+    info = {"camera": _name(cam.maker, cam.model), "lens": label, "query": query,
             "match_score": int(lens.score), "focal_length_mm": float(focal), "f_number": float(fnum),
             "distance_m": float(distance), "distance_source": "EXIF SubjectDistance"
             if image.metadata.get("subject_distance_m") else "default (far)",
