@@ -14,8 +14,8 @@ import numpy as np
 
 from sunshade.image.orient import to_viewer
 from sunshade.synthetic import writers
-from sunshade.synthetic.lens import apply_falloff, phone_gain_maps
 from sunshade.synthetic.camera import CameraModel, exposure_truth, get_camera
+from sunshade.synthetic.lens import apply_falloff, phone_gain_maps
 from sunshade.synthetic.scene import SceneParams, render_pair, render_single
 
 __all__ = [

@@ -68,7 +68,7 @@ __all__ = [
 #: Third-party modules that cost noticeable start-up time or memory, by the
 #: name :data:`sys.modules` knows them under.
 HEAVY_MODULES = ("rawpy", "exifread", "OpenImageIO", "colour", "scipy", "skimage", "matplotlib",
-                 "pvlib")
+                 "pvlib", "lensfunpy")
 
 
 #: Heavy modules another one imports when it is imported (measured: ``import colour``
@@ -381,8 +381,11 @@ def _decode_stages(r: PlanRequest) -> list[Stage]:
                    for p, k in zip(r.paths, r.kinds) if k == "raw")
         stages.append(_stage(
             "decode-raw", True, "LibRaw unpacks the CFA mosaic; statistics read it in place (no copy, "
-            "no float frame); tags " + ("by the built-in TIFF reader (sunshade.io.tifftags)" if tiff else
-                                        "by exifread (not a TIFF-structured RAW)"),
+            "no float frame); tags " + ("by the built-in TIFF reader (sunshade.io.tifftags, the DNG raw "
+                                        "IFD by sunshade.io.dngtags)" if tiff else
+                                        "by exifread (not a TIFF-structured RAW)")
+            + "; a LinearRaw DNG or sRAW is read as camera RGB per pixel (LibRaw, or tifffile and "
+              "imagecodecs for files LibRaw refuses)",
             ("rawpy",) if tiff else ("rawpy", "exifread")))
     else:
         stages.append(_stage("decode-raw", False, "no RAW input"))
@@ -392,6 +395,41 @@ def _decode_stages(r: PlanRequest) -> list[Stage]:
     else:
         stages.append(_stage("decode-rgb", False, "RAW input only: OpenImageIO not needed"))
     return stages
+
+
+def _camera_stages(r: PlanRequest) -> list[Stage]:
+    """Orientation and lens falloff: what the photo's own tags (or a flag) say about the camera."""
+    st = r.settings
+    coords = getattr(st, "roi_coords", "viewer")
+    has_rois = st.lit_roi is not None or st.shadow_roi is not None
+    if coords == "sensor":
+        orient = _stage("orientation", True, "--roi-coords sensor: ROIs in the stored pixel order; masks and "
+                        "plots still shown as a viewer shows the photo")
+    else:
+        orient = _stage("orientation", True, "EXIF/TIFF Orientation (LibRaw flip, OpenImageIO attribute) "
+                        "read with the header: " + ("ROIs mapped from viewer to sensor coordinates, then "
+                                                   "shrunk to whole CFA tiles there; " if has_rois else "")
+                        + "masks and plots in viewer coordinates (sunshade.image.orient)")
+    flat, lens = getattr(st, "flat", None), getattr(st, "lens_profile", None)
+    if flat:
+        fall = _stage("falloff", True, f"--flat {Path(flat).name}: the flat field's per-site response, "
+                      "block-averaged and normalised at the centre, divides every sample (the file's "
+                      "GainMaps are not applied)")
+    elif lens:
+        fall = _stage("falloff", True, f"--lens-profile {lens}: lensfun's vignetting model for the EXIF "
+                      "camera, lens, focal length and f-number (strict lookup, reported)", ("lensfunpy",))
+    elif not getattr(st, "gainmap", True):
+        fall = _stage("falloff", False, "--no-gainmap: no correction; a warning estimates what the file's "
+                      "GainMap would change")
+    elif r.raw:
+        fall = _stage("falloff", None, "if the DNG has GainMap opcodes (OpcodeList1/2/3; phones, GoPro): "
+                      "applied per CFA site (sunshade.io.opcodes, sunshade.image.falloff); bad-pixel opcodes "
+                      "listed as ignored, other value-changing opcodes warned about; else none, with a "
+                      "warning when the regions sit at clearly different falloff")
+    else:
+        fall = _stage("falloff", False, "RGB input without --flat or --lens-profile: no correction (a "
+                      "warning when the regions sit at clearly different falloff)")
+    return [orient, fall]
 
 
 def _colour_stages(r: PlanRequest) -> list[Stage]:
@@ -568,7 +606,7 @@ def make_plan(inputs, settings=None, *, requested: Iterable[str] = (),
     """
     r = plan_request(inputs, settings, requested=requested, metadata=metadata)
     regions, scale = _region_stages(r)
-    stages = (*_decode_stages(r), *_colour_stages(r), *regions, *_sun_stages(r),
+    stages = (*_decode_stages(r), *_camera_stages(r), *_colour_stages(r), *regions, *_sun_stages(r),
               *_statistics_stages(r), *_product_stages(r))
     return Plan(inputs=tuple(zip(r.paths, r.kinds)), mode=r.mode, stages=stages,
                 segment_scale=scale, requested=r.requested)

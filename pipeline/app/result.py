@@ -16,7 +16,7 @@ from sunshade.image.exposure import SETTING_NAMES, Exposure
 from sunshade.image.regions import RegionStats
 from sunshade.io.rows import json_safe
 
-__all__ = ["JSON_KEYS", "Solution", "reconcile_exposures", "compare_with_truth", "read_truth"]
+__all__ = ["JSON_KEYS", "REGION_JSON_KEYS", "Solution", "reconcile_exposures", "compare_with_truth", "read_truth"]
 
 #: Keys every ``solve --json`` object has (checked by the schema test).
 JSON_KEYS = (
@@ -24,7 +24,15 @@ JSON_KEYS = (
     "sun_solid_angle_sr", "sun_solid_angle_ci95_sr", "sun_angular_diameter_deg",
     "sun_angular_diameter_ci95_deg", "direct_sun", "sun_resolved", "interval_method",
     "sun_sky_luminance_ratio", "sun_zenith_deg", "sky_view_factor", "true_sun",
-    "lit", "shadow", "warnings", "version",
+    "lit", "shadow", "falloff", "warnings", "version",
+)
+
+
+#: Keys every region object (``lit``, ``shadow``) of ``solve --json`` has.
+REGION_JSON_KEYS = (
+    "path", "roi", "roi_coords", "roi_viewer", "roi_sensor", "roi_given", "orientation", "orientation_name",
+    "falloff_gain", "falloff_source", "sample_px", "samples_used", "mean_relative_luminance", "kind",
+    "colour_matrix",
 )
 
 

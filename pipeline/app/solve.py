@@ -23,6 +23,7 @@ from sunshade.app.falloff import FalloffRequest, FalloffRun, Place
 from sunshade.app.realsky import RunRequest, prepare_run, report_run
 from sunshade.app.result import Solution, compare_with_truth, reconcile_exposures
 from sunshade.app.sun import SunParams, infer
+from sunshade.errors import RegionError
 from sunshade.image.exposure import apply_overrides
 from sunshade.image.regions import measure
 from sunshade.io.decode import read_image
@@ -128,8 +129,16 @@ def solve(lit_path, shadow_path=None, settings: Settings | None = None, *,
         return img
 
     def stats(img, name, roi, exposure):
-        r = measure(img, name=name, roi=roi, exposure=exposure, clip_threshold=st.clip_threshold,
-                    max_clipped_fraction=st.max_clipped_fraction, coords=req.roi_coords)
+        try:
+            r = measure(img, name=name, roi=roi, exposure=exposure, clip_threshold=st.clip_threshold,
+                        max_clipped_fraction=st.max_clipped_fraction, coords=req.roi_coords)
+        except RegionError as exc:
+            # A turned photo's ROI may have been taken in the stored order: say how to give it so.
+            if roi is not None and req.roi_coords == "viewer" and img.orientation != 1 \
+                    and "extends outside" in exc.message:
+                raise exc.with_hint("; or --roi-coords sensor if X,Y,W,H are in the stored pixel order") \
+                    from None
+            raise
         warnings.extend(r.warnings)
         return r
 
@@ -214,4 +223,6 @@ def _finish(lit_img, pending, req: _PairRequest, warnings, stats, load, shadow_p
     return {"lit": lit, "shadow": shadow, "sun": sun, "kinds": kinds,
             "matrix_sources": (lit_src, sh_img.matrix_source), "warnings": warnings + notes,
             "extra": extra, "extra_rows": rows,
-            "artifacts": {"orientation": (lit_img.orientation, sh_img.orientation)}}
+            "artifacts": {"orientation": (lit_img.orientation, sh_img.orientation),
+                          "falloff_fields": {str(lit_img.path): lit_img.falloff,
+                                             str(sh_img.path): sh_img.falloff}}}

@@ -21,7 +21,12 @@ from sunshade.errors import RegionError
 from sunshade.image.blocks import raw_rejection, site_block_sums_rows
 from sunshade.image.colorimetry import camera_to_luminance
 from sunshade.image.exposure import Exposure
-from sunshade.image.orient import ORIENTATION_NAMES, sensor_to_viewer_rect, viewer_shape, viewer_to_sensor_rect
+from sunshade.image.orient import (
+    ORIENTATION_NAMES,
+    sensor_to_viewer_rect,
+    viewer_shape,
+    viewer_to_sensor_rect,
+)
 from sunshade.image.samples import samples
 
 __all__ = [
@@ -235,8 +240,7 @@ def place_roi(roi, image, *, name: str, coords: str = "viewer") -> RoiPlacement:
     vh, vw = viewer_shape(sensor_shape, orientation)
     x, y, w, h = given
     if x < 0 or y < 0 or x + w > vw or y + h > vh:
-        turned = "" if orientation == 1 else \
-            f" as a viewer shows it ({ORIENTATION_NAMES[orientation]}; --roi-coords sensor for the stored order)"
+        turned = "" if orientation == 1 else f" as a viewer shows it ({ORIENTATION_NAMES[orientation]})"
         raise RegionError(
             f"{name} ROI {x},{y},{w},{h} extends outside the {vw}x{vh} frame{turned}; give X+W <= {vw} and "
             f"Y+H <= {vh}", path=image.path)

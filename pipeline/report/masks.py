@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from sunshade.errors import UsageError
+from sunshade.image.orient import to_viewer
 from sunshade.io.decode import read_image
 
 __all__ = [
@@ -37,7 +38,8 @@ def save_masks(sol, outdir) -> list[Path]:
 
     Auto regions: ``shadow.png`` and ``lit.png`` (the detected classes),
     ``shadow_measured.png`` and ``lit_measured.png`` (the paired bands that
-    were measured).  ROIs: the two measured rectangles.
+    were measured).  ROIs: the two measured rectangles.  Every mask is as an
+    image viewer shows the photo (its EXIF Orientation applied).
 
     Parameters
     ----------
@@ -57,20 +59,21 @@ def save_masks(sol, outdir) -> list[Path]:
     except OSError as exc:
         raise UsageError(f"{out}: cannot create the mask folder ({exc.strerror})") from None
     art = getattr(sol, "artifacts", None) or {}
+    orient = art.get("orientation") or (1, 1)
     written = []
     seg = art.get("segmentation")
     if seg is not None:
         for name, m in (("shadow", seg.shadow), ("lit", seg.lit), ("shadow_measured", seg.shadow_band),
                         ("lit_measured", seg.lit_band)):
             p = out / f"{name}.png"
-            _write_png(p, m, seg.unit)
+            _write_png(p, to_viewer(m, orient[0]), seg.unit)
             written.append(p)
         return written
     if "pair_masks" in art:
-        for name, m, reg in (("lit_measured", art["pair_masks"][0], sol.lit),
-                             ("shadow_measured", art["pair_masks"][1], sol.shadow)):
+        for name, m, reg, o in (("lit_measured", art["pair_masks"][0], sol.lit, orient[0]),
+                                ("shadow_measured", art["pair_masks"][1], sol.shadow, orient[1])):
             p = out / f"{name}.png"
-            _write_png(p, m, reg.unit)
+            _write_png(p, to_viewer(m, o), reg.unit)
             written.append(p)
         return written
 
@@ -84,8 +87,9 @@ def save_masks(sol, outdir) -> list[Path]:
             m[y // u:(y + h_) // u, x // u:(x + w_) // u] = True
         else:
             m[:] = True
+        o = img.orientation
         img.release()
         p = out / f"{name}.png"
-        _write_png(p, m, u)
+        _write_png(p, to_viewer(m, o), u)
         written.append(p)
     return written

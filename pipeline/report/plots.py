@@ -24,8 +24,8 @@ from sunshade.app.sky import SkyMeasurement
 from sunshade.app.timeseries import latest_rows, row_times
 from sunshade.errors import UnreadableFileError as _UE
 from sunshade.errors import UsageError
-from sunshade.image.colorimetry import camera_to_luminance
-from sunshade.image.samples import samples
+from sunshade.image.orient import sensor_to_viewer_rect, to_viewer
+from sunshade.image.viewer import viewer_frame
 from sunshade.io.atomic import atomic_path
 from sunshade.io.decode import read_image
 from sunshade.io.rows import finite_number
@@ -161,18 +161,21 @@ def _plot_auto(fig, sol, seg):
     gs = GridSpec(3, 2, figure=fig, width_ratios=[1.7, 1.0], height_ratios=[1.0, 1.0, 1.25],
                   wspace=0.3, hspace=0.45)
     ax = fig.add_subplot(gs[:, 0])
-    h, w = seg.shadow.shape
+    # Shown as an image viewer shows the photo (its EXIF Orientation applied).
+    o = ((getattr(sol, "artifacts", None) or {}).get("orientation") or (1, 1))[0]
+    shadow, lit_band, shadow_band = (to_viewer(m, o) for m in (seg.shadow, seg.lit_band, seg.shadow_band))
+    h, w = shadow.shape
     u = seg.unit
     extent = (0, w * u, h * u, 0)
-    logl = seg.log_luminance
+    logl = to_viewer(seg.log_luminance, o)
     st = _stride(logl.shape)
     _show_log(ax, logl[::st, ::st], extent)
-    ms = _stride(seg.shadow.shape)
+    ms = _stride(shadow.shape)
     handles = [
-        _outline(ax, seg.shadow[::ms, ::ms], extent, "#00e5ff", "shadow edge (detected)", width=1.0,
+        _outline(ax, shadow[::ms, ::ms], extent, "#00e5ff", "shadow edge (detected)", width=1.0,
                  style="dashed"),
-        _outline(ax, seg.lit_band[::ms, ::ms], extent, "#b6ff3b", "lit band (measured)"),
-        _outline(ax, seg.shadow_band[::ms, ::ms], extent, "#3b8bff", "shadow band (measured)"),
+        _outline(ax, lit_band[::ms, ::ms], extent, "#b6ff3b", "lit band (measured)"),
+        _outline(ax, shadow_band[::ms, ::ms], extent, "#3b8bff", "shadow band (measured)"),
     ]
     if seg.border_px > 0:
         from matplotlib.patches import Rectangle
@@ -215,19 +218,22 @@ def _plot_auto(fig, sol, seg):
     _text_panel(fig.add_subplot(gs[2, 1]), summary_lines(sol))
 
 
-def _read_log(path, *, max_megapixels: float, colourspace: str, clip_threshold: float):
-    """log10 camera luminance on the sample grid of one image, and the sample side [px].
+def _read_log(path, *, max_megapixels: float, colourspace: str, clip_threshold: float, falloff=None):
+    """log10 luminance on the sample grid of one image as a viewer shows it, the sample side [px],
+    the EXIF Orientation and the stored frame's (height, width) [px].
 
-    ``max_megapixels`` [MP], ``colourspace`` [text] and ``clip_threshold`` [1]
-    are the run's, so the picture is of what was measured.
+    ``max_megapixels`` [MP], ``colourspace`` [text], ``clip_threshold`` [1] and the
+    lens-falloff correction (:class:`sunshade.image.falloff.GainField` or None) are
+    the run's, so the picture is of what was measured.
     """
     img = read_image(path, max_megapixels=max_megapixels, colourspace=colourspace)
-    s = samples(img, None, clip_threshold=clip_threshold)
-    y = camera_to_luminance(s.rgb, img.camera_to_xyz.astype(np.float32))
+    img.falloff = falloff
+    vf = viewer_frame(img, clip_threshold=clip_threshold)
+    y = vf.luminance
     positive = y > 0
     logl = np.where(positive, np.log10(np.where(positive, y, 1.0)), np.nan).astype(np.float32)
     img.release()
-    return logl, s.unit
+    return logl, vf.unit, vf.orientation, vf.sensor_shape
 
 
 def _rect_mask(shape, roi, unit):
@@ -260,8 +266,9 @@ def _plot_regions(fig, sol):
         if reg.path not in cache:
             run = sol.settings
             cache[reg.path] = _read_log(reg.path, max_megapixels=run.max_megapixels,
-                                        colourspace=run.colourspace, clip_threshold=run.clip_threshold)
-        logl, u = cache[reg.path]
+                                        colourspace=run.colourspace, clip_threshold=run.clip_threshold,
+                                        falloff=art.get("falloff_fields", {}).get(reg.path))
+        logl, u, orient, sensor_shape = cache[reg.path]
         h, w = logl.shape
         extent = (0, w * u, h * u, 0)
         col = 0 if same else i
@@ -273,15 +280,17 @@ def _plot_regions(fig, sol):
             image_axes[col] = ax
         ax = image_axes[col]
         if mask is not None:
+            mask = to_viewer(mask, orient)
             ms = _stride(mask.shape)
             handle = _outline(ax, mask[::ms, ::ms], extent, colours[name], f"{name} (auto region)")
             if handle is not None:
                 ax.add_line(handle)
         else:
-            x, y, rw, rh = reg.roi if reg.roi is not None else (0, 0, w * u, h * u)
+            roi = None if reg.roi is None else sensor_to_viewer_rect(reg.roi, orient, sensor_shape)
+            x, y, rw, rh = roi if roi is not None else (0, 0, w * u, h * u)
             ax.add_patch(Rectangle((x, y), rw, rh, fill=False, ec=colours[name], lw=2.0,
-                                   label=name + ("" if reg.roi is not None else " (whole frame)")))
-            mask = _rect_mask(logl.shape, reg.roi, u)
+                                   label=name + ("" if roi is not None else " (whole frame)")))
+            mask = _rect_mask(logl.shape, roi, u)
         vals = logl[mask & np.isfinite(logl)]
         if vals.size:
             axh.hist(vals, bins=100, histtype="stepfilled", alpha=0.55, color=colours[name], label=name)

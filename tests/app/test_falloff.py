@@ -15,8 +15,8 @@ from sunshade.app.solve import solve
 from sunshade.errors import MetadataError, UsageError
 from sunshade.synthetic import writers
 from sunshade.synthetic.camera import DEFAULT_EXPOSURE, get_camera
-from sunshade.synthetic.make import DEFAULT_CAMERA
 from sunshade.synthetic.lens import phone_gain_maps, relative_illumination
+from sunshade.synthetic.make import DEFAULT_CAMERA
 
 SIZE = (320, 240)
 CORNER = 0.55  # the lens passes 55 % of the centre's light to the corners

@@ -79,7 +79,8 @@ def test_jpeg_viewer_rois_match_sensor_rois(scenes, orientation):
 
 def test_sensor_rois_of_a_portrait_frame_fail_as_viewer_rois(scenes):
     d, _ = scenes[6]  # rotated 90 CW: the viewer frame is 122 wide, 162 tall
-    with pytest.raises(RegionError, match="outside the 122x162 frame as a viewer shows it"):
+    with pytest.raises(RegionError, match=r"outside the 122x162 frame as a viewer shows it \(rotated 90° CW\)"
+                       r".*--roi-coords sensor"):
         solve(d / "frame.dng", settings=Settings(lit_roi=(130, 10, 20, 20), shadow_roi=(0, 0, 20, 20),
                                                  bootstrap=0))
 

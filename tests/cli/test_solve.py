@@ -15,7 +15,7 @@ import pytest
 from sunshade import cli, synthetic
 from sunshade.app.config import Settings
 from sunshade.app.plan import HEAVY_MODULES, make_plan
-from sunshade.app.result import JSON_KEYS
+from sunshade.app.result import JSON_KEYS, REGION_JSON_KEYS
 from sunshade.physics import radiometry
 from tests.conftest import ROOT, run_cli, sample, solve_with_flags
 
@@ -40,6 +40,9 @@ def test_json_schema(tmp_path, capsys):
     assert tot[1] - tot[0] > data[1] - data[0]  # rho's 20 % widens it
     for region in ("lit", "shadow"):
         r = d[region]
+        for key in REGION_JSON_KEYS:
+            assert key in r, key
+        assert r["falloff_source"] == "none" and r["falloff_gain"] == 1.0 and r["orientation"] == 1
         assert r["path"].endswith(f"{region}.dng")
         assert r["samples_used"] > 0 and set(r["samples_excluded"]) >= {"clipped", "floor", "nonfinite"}
         assert r["mean_relative_luminance"] > 0

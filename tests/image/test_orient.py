@@ -5,8 +5,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sunshade.image.orient import (EXIF_TO_FLIP, flip_of, orientation_of_flip, sensor_to_viewer_rect,
-                                   to_sensor, to_viewer, viewer_shape, viewer_to_sensor_rect)
+from sunshade.image.orient import (
+    EXIF_TO_FLIP,
+    flip_of,
+    orientation_of_flip,
+    sensor_to_viewer_rect,
+    to_sensor,
+    to_viewer,
+    viewer_shape,
+    viewer_to_sensor_rect,
+)
 
 #: What a viewer shows for each EXIF Orientation, written with numpy's rotations (CIPA DC-008 table).
 VIEWER = {
