@@ -418,6 +418,18 @@ def _gain_ratio(corrected: float, plain: float) -> float:
     return corrected / plain if plain != 0 and math.isfinite(plain) else 1.0
 
 
+def _mean_site_gain(image, p, hs, ws, used, x0, y0, site_weight) -> float:
+    """Luminance-weighted mean over the CFA sites of each site's mean falloff gain over ``used`` [1]."""
+    fld = image.falloff
+    total = 0.0
+    for i in range(p):
+        for j in range(p):
+            rows, cols = y0 + i + p * np.arange(hs), x0 + j + p * np.arange(ws)
+            g = fld.gain(rows, cols, colour=int(image.pattern[i, j]))
+            total += site_weight[i, j] * float(g.mean() if used is None else g[used].mean())
+    return total / float(site_weight.sum())
+
+
 def _corrected_site_sums(image, sub, p, hs, ws, b, nbx, nb, used, x0, y0) -> np.ndarray:
     """(nb, p, p) per-block sums of each site's black-subtracted values times its falloff gain.
 
@@ -527,6 +539,10 @@ def _measure_raw(image, *, name, rect, mask, exposure, clip_threshold, max_clipp
     mean_value = float(np.dot(y_row, mean_rgb))
     if getattr(image, "falloff", None) is not None:
         falloff_gain = _gain_ratio(mean_value, float(np.dot(y_row, plain)))
+        if image.falloff.on_stored:
+            # An OpcodeList1 gain also scales the black level, so corrected/plain is no gain
+            # (the plain dark mean can be <= 0): report the sites' mean gain instead.
+            falloff_gain = _mean_site_gain(image, p, hs, ws, used, x0, y0, site_weight)
     exp = exposure or image.exposure
     scale = exp.scale
     mean_xyz = image.camera_to_xyz @ mean_rgb * scale

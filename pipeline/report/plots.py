@@ -24,7 +24,7 @@ from sunshade.app.sky import SkyMeasurement
 from sunshade.app.timeseries import latest_rows, row_times
 from sunshade.errors import UnreadableFileError as _UE
 from sunshade.errors import UsageError
-from sunshade.image.orient import sensor_to_viewer_rect, to_viewer
+from sunshade.image.orient import ORIENTATION_NAMES, sensor_to_viewer_rect, to_viewer
 from sunshade.image.viewer import viewer_frame
 from sunshade.io.atomic import atomic_path
 from sunshade.io.decode import read_image
@@ -185,7 +185,7 @@ def _plot_auto(fig, sol, seg):
                                ls=":"))
     ax.legend(handles=[x for x in handles if x is not None], loc="lower right", fontsize=7.5,
               framealpha=0.7)
-    ax.set_title(f"{Path(seg.path).name}: log-luminance, regions measured", fontsize=10)
+    ax.set_title(f"{Path(seg.path).name}: log-luminance, regions measured{_turned(o)}", fontsize=10)
 
     axh = fig.add_subplot(gs[0, 1])
     counts, edges = seg.histogram
@@ -216,6 +216,11 @@ def _plot_auto(fig, sol, seg):
     axp.set_title("edge profile and measured bands", fontsize=9)
 
     _text_panel(fig.add_subplot(gs[2, 1]), summary_lines(sol))
+
+
+def _turned(orientation: int) -> str:
+    """A title's note that the picture is turned as a viewer turns it (EXIF Orientation 2–8)."""
+    return "" if orientation == 1 else f"\n(as a viewer shows it: {ORIENTATION_NAMES[orientation]})"
 
 
 def _read_log(path, *, max_megapixels: float, colourspace: str, clip_threshold: float, falloff=None):
@@ -276,7 +281,7 @@ def _plot_regions(fig, sol):
             ax = fig.add_subplot(gs[:, col])
             st = _stride(logl.shape)
             _show_log(ax, logl[::st, ::st], extent)
-            ax.set_title(Path(reg.path).name + ("" if same else f" ({name})"), fontsize=10)
+            ax.set_title(Path(reg.path).name + ("" if same else f" ({name})") + _turned(orient), fontsize=10)
             image_axes[col] = ax
         ax = image_axes[col]
         if mask is not None:
