@@ -65,7 +65,7 @@ def test_viewer_rois_give_omega_within_1_percent(scenes, orientation, fmt):
     assert sol2.to_dict()["lit"]["roi"] == j["lit"]["roi_sensor"]
 
 
-@pytest.mark.parametrize("orientation", [2, 6, 7])
+@pytest.mark.parametrize("orientation", range(1, 9))
 def test_jpeg_viewer_rois_match_sensor_rois(scenes, orientation):
     """JPEG is display-referred (its Ω is approximate), but its orientation is the same as the others'."""
     d, _ = scenes[orientation]
@@ -96,3 +96,37 @@ def test_gopro_is_mirrored(samples_dir):
     sol = solve(samples_dir / "gopro-hero6-walkway.dng", settings=st, parallel_decode=False)
     assert sol.lit.roi == (3900, 0, 100, 100) and sol.shadow.roi == (0, 2900, 100, 100)
     assert json.loads(json.dumps(sol.to_dict()))["lit"]["roi_sensor"] == [3900, 0, 100, 100]
+
+
+@pytest.mark.parametrize("orientation", [1, 6, 7])
+def test_automatic_regions_and_masks_in_viewer_orientation(scenes, orientation, tmp_path):
+    """The automatic segmentation runs on the sensor; its masks come out as a viewer shows the photo."""
+    import matplotlib.image as mpimg
+
+    from sunshade.report.masks import save_masks
+    from sunshade.report.plots import plot_solution
+
+    d, truth = scenes[orientation]
+    png, masks = tmp_path / "plot.png", tmp_path / "masks"
+    sol = solve(d / "frame.dng", settings=Settings(sun_zenith_deg=30.0, bootstrap=0), truth=truth)
+    assert abs(sol.truth["sun_solid_angle_error_percent"]) < 2.5, sol.truth
+    save_masks(sol, masks)
+    umbra = np.load(d / "umbra_mask.npy")  # as a viewer shows the frame
+    shadow = mpimg.imread(masks / "shadow.png")[..., 0] > 0.5
+    assert shadow.shape == umbra.shape
+    assert (shadow & umbra).sum() / (shadow | umbra).sum() > 0.8
+    plot_solution(sol, png)
+    assert png.stat().st_size > 20_000
+
+
+@pytest.mark.parametrize("orientation", [5, 6])
+def test_pair_of_turned_photos(tmp_path, orientation):
+    """Two photos (sun, shade) with the same turned Orientation: one ROI per photo, in viewer coordinates."""
+    truth = synthetic.make_pair(tmp_path, seed=2, size=SIZE, noise="none", sun_zenith_deg=30.0,
+                                orientation=orientation)
+    st = Settings(lit_roi=(10, 30, 60, 40), shadow_roi=(10, 30, 60, 40), sun_zenith_deg=30.0, bootstrap=0)
+    sol = solve(tmp_path / "lit.dng", tmp_path / "shadow.dng", settings=st, truth=truth)
+    assert abs(sol.truth["sun_solid_angle_error_percent"]) < 1.0, sol.truth
+    j = sol.to_dict()
+    assert j["lit"]["orientation"] == j["shadow"]["orientation"] == orientation
+    assert j["lit"]["roi_viewer"] == [10, 30, 60, 40] and j["lit"]["roi_sensor"] != j["lit"]["roi_viewer"]

@@ -66,3 +66,40 @@ def test_per_sample_white_levels_clip_each_channel(tmp_path, scene):
     path = write_linear_dng(tmp_path / "floor.dng", stored, cam, r.frame.exposure, black=BLACK, white=WHITE)
     s = samples(read_image(path), None)
     assert s.floor[:, :8].all() and not s.floor[:, 8:].any()
+
+
+@pytest.mark.parametrize("orientation", range(1, 9))
+@pytest.mark.parametrize("compression", [None, "deflate"])  # LibRaw's flip; tifffile's Orientation tag
+def test_linear_dng_in_every_orientation(tmp_path, scene, orientation, compression):
+    from tests.image.test_orient import VIEWER
+
+    cam, r, stored = scene
+    path = write_linear_dng(tmp_path / "linear.dng", stored, cam, r.frame.exposure, black=BLACK, white=WHITE,
+                            compression=compression, orientation=orientation)
+    lit, umbra = VIEWER[orientation](r.lit_mask), VIEWER[orientation](r.umbra_mask)
+    h, w = lit.shape
+    st = Settings(lit_roi=nearest_window(lit, 24, (h / 2, w / 2)),
+                  shadow_roi=nearest_window(umbra, 24, (h / 2, w / 2)), sun_zenith_deg=30.0, bootstrap=0)
+    sol = solve(path, settings=st, truth=r.truth)
+    assert sol.lit.orientation == orientation
+    assert abs(sol.truth["sun_solid_angle_error_percent"]) < 1.0, sol.truth
+
+
+@pytest.mark.parametrize("compression", [None, "deflate"])
+def test_linearization_table(tmp_path, scene, compression):
+    """Stored codes go through the LinearizationTable before the (linear) black and white levels."""
+    cam, r, stored = scene
+    table = np.rint((np.arange(4096) / 4095.0) ** 2 * 16383).astype(np.uint16)  # square-law coding
+    codes = np.clip(np.searchsorted(table, stored), 0, 4095)
+    lower = np.clip(codes - 1, 0, 4095)  # the nearest code, not the next one up
+    codes = np.where(np.abs(table[lower].astype(int) - stored) < np.abs(table[codes].astype(int) - stored),
+                     lower, codes).astype(np.uint16)
+    path = write_linear_dng(tmp_path / "lut.dng", codes, cam, r.frame.exposure, black=BLACK, white=WHITE,
+                            compression=compression, linearization_table=table)
+    img = read_image(path)
+    assert np.array_equal(img.rgb[5, 7], table[codes[5, 7]].astype(np.float32) - np.float32(BLACK))
+    h, w = r.lit_mask.shape
+    st = Settings(lit_roi=nearest_window(r.lit_mask, 24, (h / 2, w / 2)),
+                  shadow_roi=nearest_window(r.umbra_mask, 24, (h / 2, w / 2)), sun_zenith_deg=30.0, bootstrap=0)
+    sol = solve(path, settings=st, truth=r.truth)
+    assert abs(sol.truth["sun_solid_angle_error_percent"]) < 1.0, sol.truth
