@@ -245,7 +245,9 @@ def place_roi(roi, image, *, name: str, coords: str = "viewer") -> RoiPlacement:
             f"{name} ROI {x},{y},{w},{h} extends outside the {vw}x{vh} frame{turned}; give X+W <= {vw} and "
             f"Y+H <= {vh}", path=image.path)
     sensor = align_roi(viewer_to_sensor_rect(given, orientation, sensor_shape), image, name=name)
-    return RoiPlacement(sensor=sensor, viewer=sensor_to_viewer_rect(sensor, orientation, sensor_shape),
+    # The viewer rectangle is the photo's as a viewer shows it, whatever coordinates were given.
+    shown = getattr(image, "orientation", 1)
+    return RoiPlacement(sensor=sensor, viewer=sensor_to_viewer_rect(sensor, shown, sensor_shape),
                         given=given, coords=coords)  # type: ignore[arg-type]
 
 

@@ -62,7 +62,8 @@ def test_viewer_rois_give_omega_within_1_percent(scenes, orientation, fmt):
                    sun_zenith_deg=30.0, bootstrap=0, roi_coords="sensor")
     sol2 = solve(d / f"frame.{fmt}", settings=st2)
     assert sol2.sun.ratio_lit_shadow == pytest.approx(sol.sun.ratio_lit_shadow, rel=1e-12)
-    assert sol2.to_dict()["lit"]["roi"] == j["lit"]["roi_sensor"]
+    j2 = sol2.to_dict()
+    assert j2["lit"]["roi"] == j["lit"]["roi_sensor"] and j2["lit"]["roi_viewer"] == j["lit"]["roi_viewer"]
 
 
 @pytest.mark.parametrize("orientation", range(1, 9))

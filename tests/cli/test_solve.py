@@ -205,6 +205,28 @@ def test_roi_outside_the_frame(tmp_path, capsys):
     assert code == 5 and "lit ROI 100,50,100,100 extends outside the 128x96 frame" in err
 
 
+def test_roi_coords_of_a_turned_photo(tmp_path, capsys):
+    """Orientation 6 (rotated 90° CW): ROIs as a viewer shows the photo, or --roi-coords sensor."""
+    from sunshade.cli import run
+
+    synthetic.make_pair(tmp_path, seed=1, size=SMALL, orientation=6)  # stored 128x96, viewer 96x128
+    pair = [str(tmp_path / "lit.dng"), str(tmp_path / "shadow.dng")]
+    assert run(["solve", *pair, "--lit-roi", "10,20,30,40", "--shadow-roi", "10,20,30,40", "--bootstrap", "0",
+                "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    # The viewer's (x, y, w, h) is the sensor's (y, H - x - w, h, w) for a 90° CW rotation.
+    assert d["lit"]["roi"] == d["lit"]["roi_viewer"] == [10, 20, 30, 40]
+    assert d["lit"]["roi_sensor"] == [20, 96 - 10 - 30, 40, 30] and d["lit"]["roi_coords"] == "viewer"
+    assert run(["solve", *pair, "--lit-roi", "20,56,40,30", "--shadow-roi", "20,56,40,30", "--bootstrap", "0",
+                "--json", "--roi-coords", "sensor"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["lit"]["roi"] == s["lit"]["roi_sensor"] == [20, 56, 40, 30] and s["lit"]["roi_coords"] == "sensor"
+    assert s["lit"]["roi_viewer"] == [10, 20, 30, 40] and s["ratio_lit_shadow"] == d["ratio_lit_shadow"]
+    code, err = _err(["solve", *pair, "--lit-roi", "100,10,20,20"], capsys)
+    assert code == 5 and "extends outside the 96x128 frame as a viewer shows it (rotated 90° CW)" in err
+    assert "--roi-coords sensor" in err
+
+
 def test_all_clipped_region(tmp_path, capsys):
     synthetic.make_pair(tmp_path, seed=1, size=SMALL,
                         exposure={"exposure_time_s": 1 / 15, "f_number": 2, "iso": 800})
