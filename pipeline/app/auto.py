@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from sunshade.app.config import Settings
-from sunshade.app.falloff import FalloffRequest, FalloffRun, Place
+from sunshade.app.falloff import FalloffRequest, FalloffRun, Place, report_rows
 from sunshade.app.plan import recommended_segment_scale
 from sunshade.app.realsky import RunModel, RunRequest, prepare_run, report_run
 from sunshade.app.result import Solution, compare_with_truth, reconcile_exposures
@@ -383,7 +383,7 @@ def solve_auto(path, settings=None, *, truth: dict | None = None):
               Place(None, img.sensor_shape, seg.shadow_band, seg.unit))
     falloff_json = falloff.report(lit, shadow, places, (str(img.path), str(img.path)), warns)
     img.release()
-    rows = _rows(seg, pairs, global_k, sun.ratio_lit_shadow)
+    rows = [*_rows(seg, pairs, global_k, sun.ratio_lit_shadow), *report_rows(lit, shadow, falloff_json)]
     if boot_info.get("texture_var_ln_k") is not None:
         rows.append(("interval", f"pair bootstrap sd of ln k {math.sqrt(boot_info['bootstrap_var_ln_k']):.4f}"
                                  f", texture between pairs {math.sqrt(boot_info['texture_var_ln_k']):.4f}: "
@@ -490,7 +490,8 @@ def solve_auto_pair(lit_path, shadow_path, settings=None, *, truth: dict | None 
     sol = Solution(lit=lit, shadow=shadow, sun=sun, kinds=(kinds0, kinds1), matrix_sources=(src0, src1),
                    warnings=warns, settings=st,
                    extra={"auto_regions": {"lit": how_l, "shadow": how_s}, "falloff": falloff_json},
-                   extra_rows=[("auto regions", f"lit image: {how_l}; shadow image: {how_s}")])
+                   extra_rows=[("auto regions", f"lit image: {how_l}; shadow image: {how_s}"),
+                               *report_rows(lit, shadow, falloff_json)])
     _set_artifacts(sol, {"pair_masks": (mask, mask2), "pair_segmentations": (seg_l, seg_s),
                          "orientation": (orient0, img2.orientation)})
     _report_model(sol, req.run, model)

@@ -21,6 +21,7 @@ import numpy as np
 from sunshade.app.config import Settings
 from sunshade.errors import RegionError, UsageError
 from sunshade.image.falloff import flat_field, mask_radius, rect_radius, typical_relative_illumination
+from sunshade.image.orient import ORIENTATION_NAMES
 from sunshade.io.decode import read_image
 
 __all__ = [
@@ -28,6 +29,7 @@ __all__ = [
     "FalloffRequest",
     "FalloffRun",
     "Place",
+    "report_rows",
 ]
 
 
@@ -258,5 +260,37 @@ class FalloffRun:
                 f"lens falloff is not corrected: the lit region sits at r = {r[0]:.2f} and the shadow at "
                 f"r = {r[1]:.2f} of the half-diagonal, where a typical lens passes "
                 f"{100 * abs(rel[0] - rel[1]) / max(rel):.0f} % {'less' if rel[1] < rel[0] else 'more'} "
-                "light to the shadow; k (and the sun's solid angle) can be off by that much: give --flat FILE "
+                "light to the shadow; k can be off by that much (the sun's solid angle by more): give --flat FILE "
                 "or --lens-profile auto, or choose regions at similar distances from the centre")
+
+
+def report_rows(lit, shadow, falloff_json: dict[str, Any]) -> list[tuple[str, str]]:
+    """The report's rows on the lens-falloff correction and the ROI coordinates (turned photos).
+
+    Parameters
+    ----------
+    lit, shadow
+        The regions' :class:`sunshade.image.regions.RegionStats`.
+    falloff_json
+        The run's ``falloff`` object (:meth:`FalloffRun.report`).
+
+    Returns
+    -------
+    list of (label, text)
+    """
+    rows = []
+    infos = [falloff_json.get("lit"), falloff_json.get("shadow")]
+    descs = [i.get("description") for i in infos if isinstance(i, dict) and i.get("description")]
+    if lit.falloff_source != "none" or shadow.falloff_source != "none":
+        rows.append(("lens falloff", f"{'; '.join(dict.fromkeys(descs))}: lit x{lit.falloff_gain:.3f}, "
+                                     f"shadow x{shadow.falloff_gain:.3f}"))
+    else:
+        why = ("--no-gainmap" if "gainmap_would_change_ratio_by" in falloff_json else
+               "no GainMap in the file; give --flat or --lens-profile")
+        rows.append(("lens falloff", f"not corrected ({why})"))
+    for r in (lit, shadow):
+        if r.roi is not None and (r.orientation != 1 or r.roi_coords == "sensor"):
+            viewer, sensor = (",".join(map(str, v)) for v in (r.roi_viewer or r.roi, r.roi))
+            rows.append((f"{r.name} ROI", f"viewer {viewer}, sensor {sensor} ({ORIENTATION_NAMES.get(r.orientation, 'normal')}; "
+                                          f"given in {r.roi_coords} coordinates)"))
+    return rows

@@ -19,7 +19,7 @@ from typing import Any
 
 from sunshade.app import auto as segment
 from sunshade.app.config import Settings
-from sunshade.app.falloff import FalloffRequest, FalloffRun, Place
+from sunshade.app.falloff import FalloffRequest, FalloffRun, Place, report_rows
 from sunshade.app.realsky import RunRequest, prepare_run, report_run
 from sunshade.app.result import Solution, compare_with_truth, reconcile_exposures
 from sunshade.app.sun import SunParams, infer
@@ -220,6 +220,7 @@ def _finish(lit_img, pending, req: _PairRequest, warnings, stats, load, shadow_p
     kinds = (lit_img_kind, sh_img.kind)
     extra, rows, notes = report_run(req.run, real_sky, sun, lit, shadow, kinds=kinds)
     extra = dict(extra, falloff=falloff_json)
+    rows = [*rows, *report_rows(lit, shadow, falloff_json)]
     return {"lit": lit, "shadow": shadow, "sun": sun, "kinds": kinds,
             "matrix_sources": (lit_src, sh_img.matrix_source), "warnings": warnings + notes,
             "extra": extra, "extra_rows": rows,
