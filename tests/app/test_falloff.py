@@ -201,3 +201,51 @@ def test_lens_profile_is_strict(tmp_path):
     mod.apply_color_modification(ones)
     ours = fld.gain(np.arange(400), np.arange(600))
     assert np.max(np.abs(ours - ones[..., 1])) < 2e-4 and ones[0, 0, 1] > 3
+
+
+def test_lens_profile_corrects_a_raw_frame(tmp_path, monkeypatch):
+    """--lens-profile NAME: a frame vignetted by lensfun's own modifier is corrected to Ω within 1 %."""
+    lensfunpy = pytest.importorskip("lensfunpy")
+    import rawpy
+
+    import sunshade.app.solve as solve_module
+
+    truth = synthetic.make_single(tmp_path, **SCENE)
+    with rawpy.imread(str(tmp_path / "frame.dng")) as raw:
+        mosaic = raw.raw_image_visible.astype(np.float64)
+    cam = get_camera(DEFAULT_CAMERA)
+    h, w = mosaic.shape
+    exif = dict(make="Canon", model="Canon EOS 5D Mark III", lens_model="EF24-70mm f/2.8L II USM",
+                focal_length_mm=24.0)
+    db = lensfunpy.Database()
+    c = db.find_cameras(exif["make"], exif["model"])[0]
+    lens = db.find_lenses(c, None, exif["lens_model"])[0]
+    mod = lensfunpy.Modifier(lens, c.crop_factor, w, h)
+    mod.initialize(24.0, DEFAULT_EXPOSURE.f_number, 1000.0, pixel_format=np.float32,
+                   flags=lensfunpy.ModifyFlags.VIGNETTING)
+    ones = np.ones((h, w, 3), np.float32)
+    mod.apply_color_modification(ones)  # lensfun's correction gain at every pixel
+    black = np.empty(mosaic.shape)
+    for site in range(4):
+        black[site // 2::2, site % 2::2] = cam.black_per_site[site]
+    stored = np.rint(black + (mosaic - black) / ones[..., 1]).astype(np.uint16)
+    path = writers.write_dng(tmp_path / "vignetted.dng", stored, cam, DEFAULT_EXPOSURE)
+    read = solve_module.read_image
+
+    def read_with_lens_exif(p, **kw):  # the synthetic writer has no EXIF IFD for LensModel/FocalLength
+        img = read(p, **kw)
+        img.metadata.update(exif)
+        return img
+
+    monkeypatch.setattr(solve_module, "read_image", read_with_lens_exif)
+    lit_roi, sh_roi = centre_and_corner_rois(tmp_path)
+    base = dict(lit_roi=lit_roi, shadow_roi=sh_roi, sun_zenith_deg=30.0, bootstrap=0)
+    plain = solve(path, settings=settings_from_keywords(base), truth=truth)
+    assert plain.truth["sun_solid_angle_error_percent"] > 10
+    sol = solve(path, settings=settings_from_keywords(dict(base, lens_profile="EF24-70mm f/2.8L II USM")),
+                truth=truth)
+    assert abs(sol.truth["sun_solid_angle_error_percent"]) < 1.0, sol.truth
+    j = sol.to_dict()
+    assert j["shadow"]["falloff_source"] == "lensfun" and j["shadow"]["falloff_gain"] > 1.1
+    assert j["falloff"]["lit"]["lens"]["lens"] == "Canon EF 24-70mm f/2.8L II USM"
+    assert any("lensfun profile of the Canon EF 24-70mm f/2.8L II USM" in v for _, v in sol.extra_rows)
