@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -624,7 +625,8 @@ def _read_rgb(path: Path, *, kind: str, max_megapixels: float, colourspace: str,
             raise UnreadableFileError(
                 f"is camera RAW data (a DNG or CFA TIFF) under a '{path.suffix}' name; rename it "
                 "to .dng so it is decoded as RAW", path=path)
-        if inp.format_name() in ("jpeg", "png", "webp", "bmp", "gif"):
+        reader = inp.format_name()
+        if reader in ("jpeg", "png", "webp", "bmp", "gif"):
             kind = "display"  # display-referred content whatever the file is called
         if w * h / 1e6 > max_megapixels:
             raise UnreadableFileError(
@@ -684,10 +686,41 @@ def _read_rgb(path: Path, *, kind: str, max_megapixels: float, colourspace: str,
         o = 1
     if 1 <= o <= 8 and "Orientation" in attrs:
         orientation, osrc = o, "Orientation attribute (OpenImageIO)"
+    if reader == "hdr":
+        # OpenImageIO's RGBE reader swaps 6 and 8 for the column-major strings: read them here.
+        radiance = _radiance_orientation(path)
+        if radiance is not None:
+            orientation, osrc = radiance, "Radiance resolution string"
     return Image(path=path, kind=kind, format=path.suffix.lower().lstrip("."), width=w, height=h,
                  unit=1, camera_to_xyz=camera_to_xyz, matrix_source=source, exposure=exposure,
                  metadata=metadata, rgb=rgb, clip_level=clip_level, warnings=warnings,
                  orientation=orientation, orientation_source=osrc)
+
+
+#: Radiance resolution axes (scanlines first; -Y from the top, +X from the left) → the EXIF
+#: Orientation a viewer applies to the stored scanlines (stored row 0 = which visual side).
+_RADIANCE_ORIENTATION = {("-Y", "+X"): 1, ("-Y", "-X"): 2, ("+Y", "-X"): 3, ("+Y", "+X"): 4,
+                        ("+X", "-Y"): 5, ("-X", "-Y"): 6, ("-X", "+Y"): 7, ("+X", "+Y"): 8}
+
+
+def _radiance_orientation(path: Path) -> int | None:
+    """EXIF Orientation [1–8] of a Radiance HDR file's resolution string, or None if unreadable.
+
+    References
+    ----------
+    .. [1] G. Ward, "The RADIANCE Picture File Format" (Radiance reference manual):
+       "-Y N +X M" is the standard order; "+X M +Y N" stores columns from the left, bottom to top.
+    """
+    try:
+        with open(path, "rb") as f:
+            head = f.read(65536)
+    except OSError:
+        return None
+    end = head.find(b"\n\n")
+    m = re.match(rb"\s*([-+][XY]) +\d+ +([-+][XY]) +\d+", head[end + 2:end + 80]) if end >= 0 else None
+    if m is None:
+        return None
+    return _RADIANCE_ORIENTATION.get((m.group(1).decode(), m.group(2).decode()))
 
 
 def _header_metadata(attrs: dict) -> dict[str, Any]:
