@@ -260,7 +260,8 @@ class FalloffRun:
                 f"lens falloff is not corrected: the lit region sits at r = {r[0]:.2f} and the shadow at "
                 f"r = {r[1]:.2f} of the half-diagonal, where a typical lens passes "
                 f"{100 * abs(rel[0] - rel[1]) / max(rel):.0f} % {'less' if rel[1] < rel[0] else 'more'} "
-                "light to the shadow; k can be off by that much (the sun's solid angle by more): give --flat FILE "
+                "light to the shadow; k can be off by that much (the sun's solid angle by more): give "
+                "--flat FILE "
                 "or --lens-profile auto, or choose regions at similar distances from the centre")
 
 
@@ -291,6 +292,7 @@ def report_rows(lit, shadow, falloff_json: dict[str, Any]) -> list[tuple[str, st
     for r in (lit, shadow):
         if r.roi is not None and (r.orientation != 1 or r.roi_coords == "sensor"):
             viewer, sensor = (",".join(map(str, v)) for v in (r.roi_viewer or r.roi, r.roi))
-            rows.append((f"{r.name} ROI", f"viewer {viewer}, sensor {sensor} ({ORIENTATION_NAMES.get(r.orientation, 'normal')}; "
+            turned = ORIENTATION_NAMES.get(r.orientation, "normal")
+            rows.append((f"{r.name} ROI", f"viewer {viewer}, sensor {sensor} ({turned}; "
                                           f"given in {r.roi_coords} coordinates)"))
     return rows

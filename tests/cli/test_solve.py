@@ -220,12 +220,16 @@ def test_roi_coords_of_a_turned_photo(tmp_path, capsys):
     assert run(["solve", *pair, "--lit-roi", "20,56,40,30", "--shadow-roi", "20,56,40,30", "--bootstrap", "0",
                 "--json", "--roi-coords", "sensor"]) == 0
     s = json.loads(capsys.readouterr().out)
-    assert s["lit"]["roi"] == s["lit"]["roi_sensor"] == [20, 56, 40, 30] and s["lit"]["roi_coords"] == "sensor"
+    assert s["lit"]["roi"] == s["lit"]["roi_sensor"] == [20, 56, 40, 30]
+    assert s["lit"]["roi_coords"] == "sensor"
     assert s["lit"]["roi_viewer"] == [10, 20, 30, 40] and s["ratio_lit_shadow"] == d["ratio_lit_shadow"]
-    assert run(["solve", *pair, "--lit-roi", "10,20,30,40", "--shadow-roi", "10,20,30,40", "--bootstrap", "0"]) == 0
+    assert run(["solve", *pair, "--lit-roi", "10,20,30,40", "--shadow-roi", "10,20,30,40",
+                "--bootstrap", "0"]) == 0
     table = capsys.readouterr().out
-    assert "lit ROI               viewer 10,20,30,40, sensor 20,56,40,30 (rotated 90° CW; given in viewer" in table
-    assert "lens falloff          not corrected (no GainMap in the file; give --flat or --lens-profile)" in table
+    assert ("lit ROI               viewer 10,20,30,40, sensor 20,56,40,30 (rotated 90° CW; given in "
+            "viewer coordinates)") in table
+    assert ("lens falloff          not corrected (no GainMap in the file; give --flat or "
+            "--lens-profile)") in table
     code, err = _err(["solve", *pair, "--lit-roi", "100,10,20,20"], capsys)
     assert code == 5 and "extends outside the 96x128 frame as a viewer shows it (rotated 90° CW)" in err
     assert "--roi-coords sensor" in err

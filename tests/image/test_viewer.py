@@ -34,8 +34,8 @@ def test_viewer_frame_is_the_sensor_frame_turned(tmp_path, orientation):
 
 
 def test_viewer_frame_applies_the_falloff_and_exposure(tmp_path):
-    synthetic.make_single(tmp_path, noise="none", seed=3, size=(160, 120), occluder="edge", falloff_corner=0.5,
-                          texture_amplitude=0.0, albedo_gradient=0.0)
+    synthetic.make_single(tmp_path, noise="none", seed=3, size=(160, 120), occluder="edge",
+                          falloff_corner=0.5, texture_amplitude=0.0, albedo_gradient=0.0)
     from sunshade.app.falloff import FalloffRequest, FalloffRun
 
     img = read_image(tmp_path / "frame.dng")
@@ -46,5 +46,6 @@ def test_viewer_frame_applies_the_falloff_and_exposure(tmp_path):
     h, w = ratio.shape
     assert ratio[0, 0] > 1.8 and ratio[h // 2, w // 2] == pytest.approx(1.0, abs=0.01)
     brighter = replace(img.exposure, exposure_time_s=img.exposure.exposure_time_s / 2)
-    np.testing.assert_allclose(viewer_frame(img, exposure=brighter).luminance, 2 * corrected.luminance, rtol=1e-5)
+    np.testing.assert_allclose(viewer_frame(img, exposure=brighter).luminance, 2 * corrected.luminance,
+                               rtol=1e-5)
     img.release()

@@ -100,6 +100,7 @@ def test_linearization_table(tmp_path, scene, compression):
     assert np.array_equal(img.rgb[5, 7], table[codes[5, 7]].astype(np.float32) - np.float32(BLACK))
     h, w = r.lit_mask.shape
     st = Settings(lit_roi=nearest_window(r.lit_mask, 24, (h / 2, w / 2)),
-                  shadow_roi=nearest_window(r.umbra_mask, 24, (h / 2, w / 2)), sun_zenith_deg=30.0, bootstrap=0)
+                  shadow_roi=nearest_window(r.umbra_mask, 24, (h / 2, w / 2)), sun_zenith_deg=30.0,
+                  bootstrap=0)
     sol = solve(path, settings=st, truth=r.truth)
     assert abs(sol.truth["sun_solid_angle_error_percent"]) < 1.0, sol.truth

@@ -43,7 +43,8 @@ def test_radiance_hdr_resolution_strings(tmp_path, axes):
     (tmp_path / "turned.hdr").write_bytes(data.replace(line, turned))
     img = read_image(tmp_path / "turned.hdr")
     assert img.orientation == RADIANCE[axes] and (img.height, img.width) == stored.shape[:2]
-    np.testing.assert_allclose(to_viewer(img.rgb, img.orientation), VIEW, atol=1 / 128)  # RGBE: 8-bit mantissas
+    # RGBE: 8-bit mantissas under a shared exponent.
+    np.testing.assert_allclose(to_viewer(img.rgb, img.orientation), VIEW, atol=1 / 128)
 
 
 @pytest.mark.parametrize("orientation", range(1, 9))

@@ -18,7 +18,7 @@ from sunshade.synthetic import writers
 from sunshade.synthetic.camera import DEFAULT_EXPOSURE, get_camera
 from sunshade.synthetic.lens import phone_gain_maps, relative_illumination
 from sunshade.synthetic.make import DEFAULT_CAMERA
-from tests.app.test_falloff import CORNER, SCENE, SIZE, centre_and_corner_rois
+from tests.app.test_falloff import CORNER, SCENE, centre_and_corner_rois
 
 
 def test_parse_round_trip():
@@ -29,8 +29,8 @@ def test_parse_round_trip():
     (op,) = parse_opcode_list(buf, 2)
     m = op.gain
     assert op.name == "GainMap" and op.optional and isinstance(m, GainMap)
-    assert (m.top, m.left, m.bottom, m.right, m.plane, m.planes, m.row_pitch, m.col_pitch) == (1, 0, 9, 8, 1, 2,
-                                                                                                2, 4)
+    assert (m.top, m.left, m.bottom, m.right) == (1, 0, 9, 8)
+    assert (m.plane, m.planes, m.row_pitch, m.col_pitch) == (1, 2, 2, 4)
     assert (m.points_v, m.points_h, m.map_planes) == (2, 3, 2)
     assert (m.spacing_v, m.spacing_h, m.origin_v, m.origin_h) == (0.5, 0.25, 0.1, -0.2)
     np.testing.assert_allclose(m.gains, gains, rtol=1e-7)
@@ -40,8 +40,8 @@ def test_damaged_lists_are_reported_not_applied():
     with pytest.raises(ValueError, match="truncated|past the end"):
         parse_opcode_list(writers.gain_map_opcodes([{"gains": np.ones((2, 2))}])[:-8], 2)
     bad = struct.pack(">I", 1) + struct.pack(">4I", 9, 0x01030000, 1, 8) + b"\0" * 8
-    rep = dng_gain_field({2: bad, 1: b"\0\0"}, visible_origin=(0, 0), raw_shape=(8, 8), active_area=(0, 0, 8, 8),
-                         cfa=True)
+    rep = dng_gain_field({2: bad, 1: b"\0\0"}, visible_origin=(0, 0), raw_shape=(8, 8),
+                         active_area=(0, 0, 8, 8), cfa=True)
     assert rep.field is None and rep.applied == ()
     assert rep.not_applied == ("OpcodeList1 unreadable (opcode list shorter than its count)",
                                "OpcodeList2 GainMap (damaged parameters)")
@@ -61,8 +61,8 @@ def vignetted(tmp_path_factory):
 
 def solve_with(path, d, truth):
     lit_roi, sh_roi = centre_and_corner_rois(d)
-    return solve(path, settings=Settings(lit_roi=lit_roi, shadow_roi=sh_roi, sun_zenith_deg=30.0, bootstrap=0),
-                 truth=truth)
+    st = Settings(lit_roi=lit_roi, shadow_roi=sh_roi, sun_zenith_deg=30.0, bootstrap=0)
+    return solve(path, settings=st, truth=truth)
 
 
 def test_opcode_list1_gain_map(vignetted, tmp_path):
@@ -94,7 +94,8 @@ def test_opcode_list3_gain_map_per_colour(vignetted, tmp_path):
                           opcode_lists={3: writers.gain_map_opcodes(maps)})
     sol = solve_with(p, d, truth)
     assert abs(sol.truth["sun_solid_angle_error_percent"]) < 1.0, sol.truth
-    assert sol.to_dict()["falloff"]["lit"]["opcodes"]["applied"] == ["OpcodeList3 GainMap (gains 1.000-1.818)"]
+    applied = sol.to_dict()["falloff"]["lit"]["opcodes"]["applied"]
+    assert applied == ["OpcodeList3 GainMap (gains 1.000-1.818)"]
     # Maps on planes 0 and 2 only: the green sites keep their falloff, and k moves off.
     rb = [dict(maps[0], plane=c, planes=1) for c in (0, 2)]
     p2 = writers.write_dng(tmp_path / "list3rb.dng", mosaic.astype(np.uint16), cam, DEFAULT_EXPOSURE,
