@@ -111,7 +111,10 @@ class Place:
 def _point_gain(fld, rows, cols) -> float:
     """Mean gain of a field at the points (rows[i], cols[i]) [1]."""
     plane = 0 if fld.cfa else 1
-    return float(np.mean([fld.gain([r], [c], plane=plane, colour=1)[0, 0] for r, c in zip(rows, cols)]))
+    # One evaluation on the grid of the distinct rows and columns, not one per point.
+    ur, ri = np.unique(np.asarray(rows), return_inverse=True)
+    uc, ci = np.unique(np.asarray(cols), return_inverse=True)
+    return float(np.mean(fld.gain(ur, uc, plane=plane, colour=1)[ri, ci]))
 
 
 @dataclass
