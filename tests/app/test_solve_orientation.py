@@ -131,3 +131,17 @@ def test_pair_of_turned_photos(tmp_path, orientation):
     j = sol.to_dict()
     assert j["lit"]["orientation"] == j["shadow"]["orientation"] == orientation
     assert j["lit"]["roi_viewer"] == [10, 30, 60, 40] and j["lit"]["roi_sensor"] != j["lit"]["roi_viewer"]
+
+
+def test_automatic_pair_masks_in_viewer_orientation(tmp_path):
+    """Two turned photos without ROIs: the regions found in each are saved as a viewer shows them."""
+    import matplotlib.image as mpimg
+
+    from sunshade.report.masks import save_masks
+
+    truth = synthetic.make_pair(tmp_path, seed=2, size=SIZE, noise="none", sun_zenith_deg=30.0, orientation=6)
+    sol = solve(tmp_path / "lit.dng", tmp_path / "shadow.dng", settings=Settings(sun_zenith_deg=30.0,
+                                                                                 bootstrap=0), truth=truth)
+    assert abs(sol.truth["sun_solid_angle_error_percent"]) < 1.0, sol.truth
+    for p in save_masks(sol, tmp_path / "masks"):
+        assert mpimg.imread(p).shape[:2] == (SIZE[0], SIZE[1]), p.name  # viewer: 122 wide, 162 tall
