@@ -19,18 +19,18 @@ show is what ``solve`` measures:
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
+from sunshade.app.falloff import FalloffRequest, FalloffRun
 from sunshade.app.sunpos import capture_time_place
 from sunshade.errors import UsageError
 from sunshade.image.colorimetry import camera_to_luminance
+from sunshade.image.orient import to_viewer
 from sunshade.image.samples import samples
 from sunshade.io.decode import read_image
-from sunshade.io.exif import read_metadata, tag_numbers
 
 __all__ = [
     "ROI_COORDINATES",
@@ -134,19 +134,12 @@ class FrameLuminance:
     @property
     def orientation_note(self) -> str:
         """One line on the coordinates, for the page and the plot [text]."""
-        if self.coordinates == "viewer":
-            return f"viewer orientation (EXIF Orientation {self.orientation} applied)"
         if self.orientation == 1:
             return "EXIF Orientation 1: sensor and viewer coordinates are the same"
-        return (f"sensor orientation: EXIF Orientation {self.orientation} is not applied, because "
-                "--lit-roi/--shadow-roi read sensor coordinates")
-
-
-def _orientation(path: Path) -> int:
-    """The file's Orientation tag (IFD0), 1 when absent or out of range."""
-    v = tag_numbers(read_metadata(path), "Image Orientation")
-    o = int(v[0]) if v and math.isfinite(v[0]) else 1
-    return o if 1 <= o <= 8 else 1
+        if self.coordinates == "viewer":
+            return f"viewer orientation (EXIF Orientation {self.orientation} applied)"
+        return (f"sensor orientation (EXIF Orientation {self.orientation} not applied): "
+                "give these coordinates with --roi-coords sensor")
 
 
 def _exposure_text(e) -> str:
@@ -179,7 +172,11 @@ def frame_luminance(path, request: PreviewRequest = PreviewRequest()) -> FrameLu
         The file cannot be decoded.
     """
     img = read_image(path, max_megapixels=request.max_megapixels, colourspace=request.colourspace)
+    warnings: list[str] = []
     try:
+        # The page's means must be solve's: the same default falloff correction (the file's GainMap).
+        FalloffRun(FalloffRequest(clip_threshold=request.clip_threshold, max_megapixels=request.max_megapixels,
+                                  colourspace=request.colourspace)).prepare(img, warnings)
         s = samples(img, None, clip_threshold=request.clip_threshold)
         scale = np.float32(img.exposure.scale)
         lum = camera_to_luminance(s.rgb, img.camera_to_xyz.astype(np.float32)) * scale
@@ -190,32 +187,30 @@ def frame_luminance(path, request: PreviewRequest = PreviewRequest()) -> FrameLu
         info = {"file": img.path.name, "make": meta.get("make"), "model": meta.get("model"),
                 "time": capture_time_place(meta).iso_time,
                 "exposure": _exposure_text(e)}
-        warnings = list(img.warnings)
+        warnings = [*img.warnings, *warnings]
         if e.missing:
             warnings.append(f"{img.path.name}: no {', '.join(e.missing)} in the metadata: its luminance "
                             "is not comparable with another photo's")
         frame = FrameLuminance(img.path, lum, s.clipped.copy(), excluded.copy(), s.unit,
-                               _orientation(img.path), "sensor", img.kind, info, tuple(warnings))
+                               img.orientation, "sensor", img.kind, info, tuple(warnings))
     finally:
         img.release()
     return frame
 
 
-#: The coordinates ``--lit-roi``/``--shadow-roi`` read, and so the ones
-#: :func:`to_roi_coordinates` returns: ``"sensor"`` (``solve`` does not apply
-#: the EXIF Orientation to ROIs) [text].
-ROI_COORDINATES = "sensor"
+#: The coordinates ``--lit-roi``/``--shadow-roi`` read by default, and so the
+#: ones :func:`to_roi_coordinates` returns: ``"viewer"`` (``solve`` applies the
+#: EXIF Orientation to ROIs unless ``--roi-coords sensor``) [text].
+ROI_COORDINATES = "viewer"
 
 
 def roi_plane(sensor_plane: np.ndarray, orientation: int) -> np.ndarray:
     """A sensor-space plane in the coordinates the ROI flags read: the one orientation step of preview and pick.
 
-    ``--lit-roi``/``--shadow-roi`` read sensor coordinates
-    (:data:`ROI_COORDINATES`), so the plane is returned as it is, whatever the
-    orientation.  When ``solve`` reads viewer coordinates, this function maps
-    the plane to them (``sunshade.image.orient.to_viewer``-style: flips and a
-    transpose by the EXIF Orientation) and :data:`ROI_COORDINATES` becomes
-    ``"viewer"``; nothing else in preview or pick turns pixels.
+    ``--lit-roi``/``--shadow-roi`` read viewer coordinates
+    (:data:`ROI_COORDINATES`), so the plane is turned by the EXIF Orientation
+    (:func:`sunshade.image.orient.to_viewer`: flips and a transpose); nothing
+    else in preview or pick turns pixels.
 
     Parameters
     ----------
@@ -231,7 +226,7 @@ def roi_plane(sensor_plane: np.ndarray, orientation: int) -> np.ndarray:
     """
     if not 1 <= int(orientation) <= 8:
         raise ValueError(f"orientation must be an EXIF Orientation 1-8, got {orientation!r}")
-    return sensor_plane
+    return to_viewer(sensor_plane, int(orientation))
 
 
 def to_roi_coordinates(frame: FrameLuminance) -> FrameLuminance:

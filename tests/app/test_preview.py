@@ -23,6 +23,7 @@ from sunshade.app.preview import (
 from sunshade.app.solve import solve
 from sunshade.errors import UsageError
 from sunshade.image.colorimetry import camera_to_luminance
+from sunshade.image.orient import to_viewer
 from sunshade.image.samples import samples
 from sunshade.io.decode import read_image
 
@@ -63,25 +64,46 @@ def test_frame_luminance_is_solves_per_sample_luminance(frame_dir):
     assert ratio == pytest.approx(1.0, abs=2e-3)
 
 
-def test_orientation_1_is_the_identity_and_other_orientations_say_so(frame_dir):
-    """The one orientation step (roi_plane) gives the coordinates the ROI flags read: sensor ones, so
-    every plane is the sensor's for all eight orientations, and the note says when a viewer differs."""
+def test_planes_are_turned_to_the_viewer_for_all_eight_orientations(frame_dir):
+    """The one orientation step (roi_plane) gives the coordinates the ROI flags read by default, a
+    viewer's: every plane is turned by the EXIF Orientation, and the note says so."""
     f = frame_luminance(frame_dir / "frame.dng")
-    assert ROI_COORDINATES == "sensor"
+    assert ROI_COORDINATES == "viewer"
     g = to_roi_coordinates(f)
-    assert g.coordinates == "sensor" and "sensor and viewer coordinates are the same" in g.orientation_note
+    assert g.coordinates == "viewer" and "sensor and viewer coordinates are the same" in g.orientation_note
     for o in range(1, 9):
         h = to_roi_coordinates(dataclasses.replace(f, orientation=o))
         for name in ("luminance", "clipped", "excluded"):
-            assert getattr(h, name) is getattr(f, name)
-        assert (h.width_px, h.height_px) == (300, 220)
-        assert ("EXIF Orientation 1: sensor" if o == 1 else f"EXIF Orientation {o} is not applied") \
-            in h.orientation_note
+            np.testing.assert_array_equal(getattr(h, name), to_viewer(getattr(f, name), o))
+        assert (h.width_px, h.height_px) == ((220, 300) if o >= 5 else (300, 220))
+        assert ("EXIF Orientation 1: sensor" if o == 1 else f"EXIF Orientation {o} applied") in h.orientation_note
     for bad in (0, 9):
         with pytest.raises(ValueError, match="EXIF Orientation 1-8"):
             roi_plane(f.luminance, bad)
     with pytest.raises(ValueError):
         to_roi_coordinates(dataclasses.replace(f, coordinates="viewer"))
+
+
+@pytest.mark.parametrize("orientation", [2, 6, 7])
+def test_grid_rectangles_of_a_turned_photo_are_solves_viewer_rois(tmp_path, orientation):
+    """A photo stored turned (the GoPro's mirror, a portrait): a rectangle picked on the page is the
+    region solve measures for the same --lit-roi, which reads viewer coordinates."""
+    synthetic.make_single(tmp_path, seed=6, size=(300, 220), noise="iso", orientation=orientation,
+                          texture_amplitude=0.3)
+    path = tmp_path / "frame.dng"
+    pv = preview(path, PreviewRequest(stats_max_cells=30))
+    g, f = pv.grid, pv.frame
+    assert f.orientation == orientation and f.coordinates == "viewer"
+    assert (g.width_px, g.height_px) == ((220, 300) if orientation >= 5 else (300, 220))
+    c = g.cell_px
+    lit, shadow = (0, 0, 4 * c, 3 * c), (2 * c, 5 * c, 3 * c, 4 * c)
+    st = merge_settings(flags={"lit_roi": ",".join(map(str, lit)), "shadow_roi": ",".join(map(str, shadow)),
+                               "bootstrap": 0, "sun_zenith": 0.0, "max_clipped_fraction": 1.0})
+    out = solve(path, None, st).to_dict()
+    for key, roi in (("lit", lit), ("shadow", shadow)):
+        r = rect_stats(g, roi)
+        assert out[key]["mean_relative_luminance"] == pytest.approx(r.mean_luminance, rel=1e-5)
+        assert out[key]["samples_used"] == r.used
 
 
 @pytest.mark.parametrize("name", ["frame.dng", "frame.tif"])

@@ -82,7 +82,7 @@ def test_gopro_sample_preview_and_pick(tmp_path, capsys):
     dng = sample("gopro-hero6-walkway.dng")
     assert cli.run(["preview", str(dng), str(tmp_path / "g.png")]) == 0
     said = capsys.readouterr().out
-    assert "4000 x 3000 px" in said and "EXIF Orientation 2 is not applied" in said
+    assert "4000 x 3000 px" in said and "viewer orientation (EXIF Orientation 2 applied)" in said
     assert cli.run(["pick", str(dng), str(tmp_path / "g.html")]) == 0
     assert "250 x 188 cells of 16 px" in capsys.readouterr().out
     pic = mpimg.imread(tmp_path / "g.png")

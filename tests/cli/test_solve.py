@@ -15,7 +15,7 @@ import pytest
 from sunshade import cli, synthetic
 from sunshade.app.config import Settings
 from sunshade.app.plan import HEAVY_MODULES, make_plan
-from sunshade.app.result import JSON_KEYS
+from sunshade.app.result import JSON_KEYS, REGION_JSON_KEYS
 from sunshade.physics import radiometry
 from tests.conftest import ROOT, run_cli, sample, solve_with_flags
 
@@ -40,6 +40,9 @@ def test_json_schema(tmp_path, capsys):
     assert tot[1] - tot[0] > data[1] - data[0]  # rho's 20 % widens it
     for region in ("lit", "shadow"):
         r = d[region]
+        for key in REGION_JSON_KEYS:
+            assert key in r, key
+        assert r["falloff_source"] == "none" and r["falloff_gain"] == 1.0 and r["orientation"] == 1
         assert r["path"].endswith(f"{region}.dng")
         assert r["samples_used"] > 0 and set(r["samples_excluded"]) >= {"clipped", "floor", "nonfinite"}
         assert r["mean_relative_luminance"] > 0
@@ -198,6 +201,36 @@ def test_roi_outside_the_frame(tmp_path, capsys):
     code, err = _err(["solve", str(tmp_path / "lit.dng"), str(tmp_path / "shadow.dng"),
                       "--lit-roi", "100,50,100,100"], capsys)
     assert code == 5 and "lit ROI 100,50,100,100 extends outside the 128x96 frame" in err
+
+
+def test_roi_coords_of_a_turned_photo(tmp_path, capsys):
+    """Orientation 6 (rotated 90° CW): ROIs as a viewer shows the photo, or --roi-coords sensor."""
+    from sunshade.cli import run
+
+    synthetic.make_pair(tmp_path, seed=1, size=SMALL, orientation=6)  # stored 128x96, viewer 96x128
+    pair = [str(tmp_path / "lit.dng"), str(tmp_path / "shadow.dng")]
+    assert run(["solve", *pair, "--lit-roi", "10,20,30,40", "--shadow-roi", "10,20,30,40", "--bootstrap", "0",
+                "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    # The viewer's (x, y, w, h) is the sensor's (y, H - x - w, h, w) for a 90° CW rotation.
+    assert d["lit"]["roi"] == d["lit"]["roi_viewer"] == [10, 20, 30, 40]
+    assert d["lit"]["roi_sensor"] == [20, 96 - 10 - 30, 40, 30] and d["lit"]["roi_coords"] == "viewer"
+    assert run(["solve", *pair, "--lit-roi", "20,56,40,30", "--shadow-roi", "20,56,40,30", "--bootstrap", "0",
+                "--json", "--roi-coords", "sensor"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["lit"]["roi"] == s["lit"]["roi_sensor"] == [20, 56, 40, 30]
+    assert s["lit"]["roi_coords"] == "sensor"
+    assert s["lit"]["roi_viewer"] == [10, 20, 30, 40] and s["ratio_lit_shadow"] == d["ratio_lit_shadow"]
+    assert run(["solve", *pair, "--lit-roi", "10,20,30,40", "--shadow-roi", "10,20,30,40",
+                "--bootstrap", "0"]) == 0
+    table = capsys.readouterr().out
+    assert ("lit ROI               viewer 10,20,30,40, sensor 20,56,40,30 (rotated 90° CW; given in "
+            "viewer coordinates)") in table
+    assert ("lens falloff          not corrected (no GainMap in the file; give --flat or "
+            "--lens-profile)") in table
+    code, err = _err(["solve", *pair, "--lit-roi", "100,10,20,20"], capsys)
+    assert code == 5 and "extends outside the 96x128 frame as a viewer shows it (rotated 90° CW)" in err
+    assert "--roi-coords sensor" in err
 
 
 def test_all_clipped_region(tmp_path, capsys):
