@@ -36,6 +36,7 @@ Who raises what
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping
 
 __all__ = [
@@ -56,6 +57,11 @@ __all__ = [
     "RegionError",
     "PhysicsError",
     "usage_error",
+    "quote",
+    "printable",
+    "one_line",
+    "MAX_QUOTE_CHARS",
+    "MAX_MESSAGE_CHARS",
 ]
 
 
@@ -192,3 +198,131 @@ def usage_error(exc: Exception, flags: Mapping[str, str]) -> UsageError:
         if message.startswith(name) and not message[len(name):len(name) + 1].isidentifier():
             return UsageError(flag + message[len(name):])
     return UsageError(message)
+
+
+#: The most characters of a user's value a message quotes (:func:`quote`).
+MAX_QUOTE_CHARS = 80
+
+
+def quote(value, *, limit: int = MAX_QUOTE_CHARS) -> str:
+    """``repr(value)`` for a message, cut to about ``limit`` characters.
+
+    Every message that quotes what a user gave (a flag's value, a config
+    value, a manifest cell, a file name inside the text) goes through here, so
+    a 10 MB config value cannot make a 15 MB "one-line" error, and an integer
+    too long for ``repr`` (Python refuses more than 4300 digits) cannot turn
+    the error into another one.
+
+    Parameters
+    ----------
+    value
+        Anything [-].
+    limit
+        Characters of the repr kept [characters].
+
+    Returns
+    -------
+    str
+        The repr, or its start and end around ``…(N characters)…``.
+
+    Examples
+    --------
+    >>> quote("abc")
+    "'abc'"
+    >>> quote("x" * 1000, limit=20)
+    "'xxxxxxx…(1002 characters)…xxxxxx'"
+    """
+    try:
+        text = repr(value)
+    except ValueError:  # an int of more than sys.get_int_max_str_digits() digits
+        return f"<an integer of {value.bit_length()} bits>" if isinstance(value, int) else "<value>"
+    if len(text) <= limit:
+        return text
+    head = max(limit // 2 - 2, 1)
+    tail = max(limit - head - 5, 1)
+    return f"{text[:head]}…({len(text)} characters)…{text[-tail:]}"
+
+
+# C0 controls, DEL and the C1 controls (a newline in a file name breaks a one-line message),
+# and lone surrogates: the bytes of a file name that are not UTF-8 (os.fsdecode's surrogateescape).
+_UNPRINTABLE = re.compile("[\x00-\x1f\x7f-\x9f\ud800-\udfff]")
+_UNPRINTABLE_KEEPING_LINES = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\x7f-\x9f\ud800-\udfff]")
+_NAMED = {"\n": "\\n", "\r": "\\r", "\t": "\\t"}
+
+
+def _escape(match: re.Match) -> str:
+    ch = match.group()
+    code = ord(ch)
+    if ch in _NAMED:
+        return _NAMED[ch]
+    if 0xDC80 <= code <= 0xDCFF:  # a byte that is not UTF-8, as surrogateescape carries it
+        return f"\\x{code - 0xDC00:02x}"
+    return f"\\x{code:02x}" if code <= 0xFF else f"\\u{code:04x}"
+
+
+def printable(text, *, keep_lines: bool = False) -> str:
+    """``text`` with control characters and undecodable file-name bytes escaped.
+
+    A file name is bytes on POSIX: Python carries the bytes that are not UTF-8
+    as lone surrogates (``surrogateescape``), which no UTF-8 file or terminal
+    can hold, and a name may contain a newline.  Both are written the way
+    Python's ``backslashreplace`` writes them: a byte 0xFF as ``\\xff``, a
+    newline as ``\\n``, a tab as ``\\t``, other controls as ``\\xNN``.  The
+    error lines, the batch rows (JSON and CSV alike) and their ``--resume``
+    keys use this one escape, so a name reads the same everywhere and a
+    resumed run recognises it.
+
+    Parameters
+    ----------
+    text
+        Any text [text]; non-strings are converted with ``str``.
+    keep_lines
+        Leave newlines, carriage returns and tabs as they are (a table on
+        stdout), escaping only the rest [bool].
+
+    Returns
+    -------
+    str
+        Valid UTF-8, on one line unless ``keep_lines`` (unchanged when nothing
+        needs escaping).
+
+    Examples
+    --------
+    >>> printable("bad\\udcffname\\n.dng")
+    'bad\\\\xffname\\\\n.dng'
+    """
+    text = str(text)
+    pattern = _UNPRINTABLE_KEEPING_LINES if keep_lines else _UNPRINTABLE
+    return pattern.sub(_escape, text) if pattern.search(text) else text
+
+
+#: An error line longer than this is cut in the middle (its start names the file,
+#: its end says what to do); messages quote user values through :func:`quote`, so
+#: only a third party's text (a decoder's, argparse's) gets this long.
+MAX_MESSAGE_CHARS = 2000
+
+
+def one_line(text) -> str:
+    """A message as the one line ``sunshade`` prints and a batch row's ``error`` holds.
+
+    Parameters
+    ----------
+    text
+        The message [text] (``str`` of an exception).
+
+    Returns
+    -------
+    str
+        :func:`printable` (a newline in a file name becomes ``\\n``), cut in
+        the middle to at most about :data:`MAX_MESSAGE_CHARS` characters.
+
+    Examples
+    --------
+    >>> one_line("a.dng\\nb.dng: file not found")
+    'a.dng\\\\nb.dng: file not found'
+    """
+    text = printable(text)
+    if len(text) > MAX_MESSAGE_CHARS:
+        keep = MAX_MESSAGE_CHARS // 2
+        text = f"{text[:keep]} …({len(text) - 2 * keep} characters cut)… {text[-keep:]}"
+    return text

@@ -277,7 +277,7 @@ def _measure_pairs(image, req: AutoRequest, seg, smp, pairs, warns, exposure, pa
 
 
 def _global_ratio(seg, smp, camera_to_xyz) -> float:
-    used = ~(smp.clipped | smp.floor | smp.nonfinite)
+    used = ~smp.rejected
     # Y is linear in RGB: the ratio of mean Y is that of Y of the mean RGB.
     y = camera_to_luminance(smp.rgb, np.asarray(camera_to_xyz, dtype=np.float32))
 
@@ -420,7 +420,7 @@ def _auto_region_mask(image, which: str, req: AutoRequest):
     mask = np.zeros((h, w), dtype=bool)
     mask[bs:h - bs, bs:w - bs] = True
     y = camera_to_luminance(s.rgb, image.camera_to_xyz.astype(np.float32))
-    good = ~(s.clipped | s.floor | s.nonfinite) & np.isfinite(y)
+    good = ~s.rejected & np.isfinite(y)
     if good.any():
         hot = y > SPECULAR_FACTOR * median(y[good])
         mask &= ~binary_dilation(hot, disk_footprint(2))

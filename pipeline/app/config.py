@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from sunshade.app.sunpos import parse_location, parse_time, parse_utc_offset
-from sunshade.errors import ConfigError, UsageError
+from sunshade.errors import ConfigError, UsageError, one_line, quote
 from sunshade.physics.catalog import parse_sky, parse_tone_spec
 
 __all__ = [
@@ -243,6 +243,7 @@ _RANGES = {
     "clip_threshold": (0.0, 1.0, "left-open"),
     "max_clipped_fraction": (0.0, 1.0, "closed"),
     "bootstrap": (0, 1_000_000, "closed"),
+    "seed": (0, math.inf, "right-open"),  # numpy's SeedSequence takes any integer >= 0
     "confidence": (0.0, 1.0, "open"),
     "max_megapixels": (0.0, math.inf, "open"),
     "segment_scale": (1, 256, "closed"),
@@ -263,13 +264,13 @@ def _realsky_validator(name):
         try:
             if name in ("true_sun", "colour"):
                 if not isinstance(value, bool):
-                    raise UsageError(f"{label} must be true or false, got {value!r}")
+                    raise UsageError(f"{label} must be true or false, got {quote(value)}")
                 return value
             if name == "utc_offset":
                 parse_utc_offset(value)
                 return value if isinstance(value, str) else f"{float(value):+g}"
             if not isinstance(value, str):
-                raise UsageError(f"{label} must be a string, got {value!r}")
+                raise UsageError(f"{label} must be a string, got {quote(value)}")
             if name == "location":
                 parse_location(value)
             elif name == "time":
@@ -293,7 +294,7 @@ _VALIDATORS = {n: _realsky_validator(n) for n in
 
 def _check_bool(value, label, err):
     if not isinstance(value, bool):
-        raise err(f"{label} must be true or false, got {value!r}")
+        raise err(f"{label} must be true or false, got {quote(value)}")
     return value
 
 
@@ -315,13 +316,13 @@ def parse_roi(text: Any, *, name: str = "roi") -> tuple[int, int, int, int]:
     elif isinstance(text, (list, tuple)):
         parts = list(text)
     else:
-        raise UsageError(f"{name} must be X,Y,W,H in pixels, got {text!r}")
+        raise UsageError(f"{name} must be X,Y,W,H in pixels, got {quote(text)}")
     try:
         values = tuple(int(str(p)) for p in parts)
     except ValueError:
-        raise UsageError(f"{name} must be four integers X,Y,W,H in pixels, got {text!r}") from None
+        raise UsageError(f"{name} must be four integers X,Y,W,H in pixels, got {quote(text)}") from None
     if len(values) != 4:
-        raise UsageError(f"{name} must be four integers X,Y,W,H in pixels, got {text!r}")
+        raise UsageError(f"{name} must be four integers X,Y,W,H in pixels, got {quote(text)}")
     x, y, w, h = values
     if x < 0 or y < 0:
         raise UsageError(f"{name} origin must be >= 0, got X={x}, Y={y}")
@@ -347,16 +348,16 @@ def _coerce(name: str, value: Any, *, label: str, err: type[UsageError]) -> Any:
             return None
         raise err(f"{label} must not be empty")
     if "str" in str(typ) and not isinstance(value, str):
-        raise err(f"{label} must be a string, got {value!r}")
+        raise err(f"{label} must be a string, got {quote(value)}")
     if "int" in str(typ) and "float" not in str(typ):
         if isinstance(value, bool) or not isinstance(value, int):
-            raise err(f"{label} must be an integer, got {value!r}")
+            raise err(f"{label} must be an integer, got {quote(value)}")
     elif "float" in str(typ):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise err(f"{label} must be a number, got {value!r}")
+            raise err(f"{label} must be a number, got {quote(value)}")
         value = float(value)
         if not math.isfinite(value):
-            raise err(f"{label} must be finite, got {value!r}")
+            raise err(f"{label} must be finite, got {quote(value)}")
     if name in _RANGES:
         _check_range(value, _RANGES[name], label, err)
     return value
@@ -369,7 +370,7 @@ def _check_range(value, bounds, label, err) -> None:
     if not (ok_lo and ok_hi):
         lb = "(" if kind in ("open", "left-open") else "["
         rb = ")" if kind in ("open", "right-open") else "]"
-        raise err(f"{label} must be in {lb}{lo:g}, {hi:g}{rb}, got {value!r}")
+        raise err(f"{label} must be in {lb}{lo:g}, {hi:g}{rb}, got {quote(value)}")
 
 
 def load_config(path: str | Path) -> dict[str, Any]:
@@ -383,24 +384,63 @@ def load_config(path: str | Path) -> dict[str, Any]:
     import tomllib
 
     p = Path(path)
+    if "\0" in str(p):  # no OS can open it, and read_text raises ValueError (found by fuzzing)
+        raise ConfigError("config file name contains a NUL byte; check the path",
+                          path=str(p).replace("\0", "\\0"))
     try:
         data = tomllib.loads(p.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise ConfigError("config file not found; give the path of a TOML file "
                           "(examples in configs/)", path=p) from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"not valid TOML ({exc}); fix the syntax", path=p) from None
+        raise ConfigError(f"not valid TOML ({one_line(exc)[:300]}); fix the syntax", path=p) from None
     except OSError as exc:
         raise ConfigError(f"cannot read config ({exc.strerror})", path=p) from None
-    except ValueError:  # a NUL byte in the name (found by fuzzing)
-        raise ConfigError("config file name contains a NUL byte; check the path",
-                          path=str(p).replace("\0", "\\0")) from None
-    table = dict(data.get("solve", {})) if isinstance(data.get("solve"), dict) else {}
+    except RecursionError:  # tomllib recurses once per level of nesting
+        raise ConfigError("not valid TOML for sunshade: arrays or tables nested too deeply; a setting "
+                          "is a number, a string, true/false or an X,Y,W,H list", path=p) from None
+    except ValueError as exc:  # tomllib's int(): more than 4300 digits
+        raise ConfigError(f"not valid TOML ({one_line(exc)[:200]}); fix the value", path=p) from None
+    return validate_mapping(_solve_table(data, p), source=str(p))
+
+
+#: Tables of TOML files that sunshade reads elsewhere (``sunshade.synthetic.ibl.load_ibl_config``:
+#: ``[scene]`` and ``[[occluder]]``), named in the message when such a file is given to --config.
+_OTHER_TABLES = {"scene": "an IBL scene's (sunshade.synthetic.ibl.load_ibl_config)",
+                 "occluder": "an IBL scene's (sunshade.synthetic.ibl.load_ibl_config)"}
+
+
+def _solve_table(data: dict[str, Any], p: Path) -> dict[str, Any]:
+    """The settings of a config: its top-level keys and its ``[solve]`` table (which wins).
+
+    Any other table is an error naming it: a typo (``[solv]``) would otherwise
+    drop every setting in it without a word.
+
+    Raises
+    ------
+    ConfigError
+        An unknown table, or a ``solve`` that is not a table.
+    """
+    solve = data.get("solve", {})
+    if not isinstance(solve, dict):
+        raise ConfigError(f"'solve' must be a table ([solve]), got {quote(solve)}", path=p)
+    table = dict(solve)
     for key, value in data.items():
-        if key == "solve" or isinstance(value, dict):
-            continue  # other commands' tables are theirs to validate
+        if key == "solve":
+            continue
+        is_table = isinstance(value, dict) or (
+            isinstance(value, list) and bool(value) and all(isinstance(v, dict) for v in value))
+        if is_table and setting_field(key) is None:
+            owner = _OTHER_TABLES.get(key)
+            if owner is not None:
+                raise ConfigError(f"[{key}] is {owner} table, not a setting of solve; a solve config "
+                                  "holds [solve] or top-level keys (configs/levoy.toml)", path=p)
+            close = difflib.get_close_matches(str(key), ["solve"], n=1, cutoff=0.6)
+            hint = "did you mean [solve]?" if close else "the only table is [solve]"
+            raise ConfigError(f"unknown table [{quote(str(key))[1:-1]}]; {hint} (settings may also be "
+                              "top-level keys)", path=p)
         table.setdefault(key, value)
-    return validate_mapping(table, source=str(p))
+    return table
 
 
 def validate_mapping(table: dict[str, Any], *, source: str) -> dict[str, Any]:
@@ -432,7 +472,7 @@ def validate_mapping(table: dict[str, Any], *, source: str) -> dict[str, Any]:
         if name is None:
             close = difflib.get_close_matches(key, keys, n=1)
             hint = f"; did you mean '{close[0]}'?" if close else f"; valid keys: {', '.join(keys)}"
-            raise ConfigError(f"unknown key '{raw_key}'{hint}", path=source)
+            raise ConfigError(f"unknown key {quote(str(raw_key))}{hint}", path=source)
         try:
             out[name] = _coerce(name, value, label=f"'{key}'", err=ConfigError)
         except ConfigError as exc:
@@ -504,7 +544,7 @@ def settings_from_keywords(keywords: dict[str, Any], *, config: dict[str, Any] |
         if name is None:
             close = difflib.get_close_matches(str(key), names, n=1)
             hint = f"; did you mean {close[0]!r}?" if close else ""
-            raise TypeError(f"unexpected keyword argument {key!r}{hint}")
+            raise TypeError(f"unexpected keyword argument {quote(key)}{hint}")
         if value is not None:
             values[name] = _coerce(name, value, label=f"'{key}'", err=UsageError)
     given = {name: "config" for name in (config or {})}

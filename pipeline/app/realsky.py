@@ -19,6 +19,7 @@ from datetime import datetime
 
 from sunshade.app import sunpos
 from sunshade.app.config import Settings
+from sunshade.app.sun import check_sun_zenith
 from sunshade.errors import PhysicsError, UsageError
 from sunshade.physics import colours, radiometry, solar
 from sunshade.physics.catalog import parse_sky
@@ -150,6 +151,8 @@ def prepare_run(request: RunRequest, metadata=None, *, path=None) -> RunModel:
     r = request
     notes: list[str] = []
     pos = sunpos.resolve_sun_position(r.sun, metadata, path=path)
+    if pos.zenith_deg < 90.0:  # below the horizon: the messages below say so in their words
+        check_sun_zenith(pos.zenith_deg, path=path)
     seed_world = (r.surface_tilt_deg == 0.0 and parse_sky(r.sky) is None)
     geometry = None
     if not seed_world:

@@ -11,7 +11,7 @@ from typing import Any
 from sunshade._version import __version__
 from sunshade.app.config import Settings
 from sunshade.app.sun import SunResult
-from sunshade.errors import UsageError
+from sunshade.errors import UsageError, one_line
 from sunshade.image.exposure import SETTING_NAMES, Exposure
 from sunshade.image.regions import RegionStats
 from sunshade.io.rows import json_safe
@@ -181,8 +181,12 @@ def read_truth(path) -> dict:
     try:
         value = json.loads(Path(path).read_text(encoding="utf-8"))
     except (OSError, ValueError) as exc:
-        raise UsageError(f"{path}: cannot read the truth file ({exc})") from None
+        raise UsageError(f"cannot read the truth file ({one_line(exc)[:200]}); give a synthetic scene's "
+                         "truth.json", path=path) from None
+    except RecursionError:
+        raise UsageError("cannot read the truth file (nested too deeply to be a truth.json); give a "
+                         "synthetic scene's truth.json", path=path) from None
     if not isinstance(value, dict):
-        raise UsageError(f"{path}: a truth file holds one JSON object (a synthetic scene's truth.json), "
-                         f"got a JSON {type(value).__name__}")
+        raise UsageError(f"a truth file holds one JSON object (a synthetic scene's truth.json), "
+                         f"got a JSON {type(value).__name__}", path=path)
     return value

@@ -22,6 +22,7 @@ from sunshade.app.config import Settings
 from sunshade.app.realsky import RunRequest, prepare_run, report_run
 from sunshade.app.result import Solution, compare_with_truth, reconcile_exposures
 from sunshade.app.sun import SunParams, infer
+from sunshade.errors import UsageError
 from sunshade.image.exposure import apply_overrides
 from sunshade.image.regions import measure
 from sunshade.io.decode import read_image
@@ -96,7 +97,8 @@ def solve(lit_path, shadow_path=None, settings: Settings | None = None, *,
     st = settings or Settings()
     warnings: list[str] = []
     single = shadow_path is None
-    if single and (st.lit_roi is None or st.shadow_roi is None):
+    _check_rois(st, single, lit_path)
+    if single and st.lit_roi is None:
         return segment.solve_auto(lit_path, st, truth=truth)
     if not single and st.auto_regions and st.lit_roi is None and st.shadow_roi is None:
         return segment.solve_auto_pair(lit_path, shadow_path, st, truth=truth)
@@ -147,6 +149,30 @@ def solve(lit_path, shadow_path=None, settings: Settings | None = None, *,
             return finished(_finish(lit_img, pending, req, warnings, stats, load, shadow_path))
         finally:
             pending.cancel()
+
+
+def _check_rois(st: Settings, single: bool, lit_path) -> None:
+    """Refuse the region options that would otherwise be dropped without a word.
+
+    One image needs both ROIs (or neither: automatic regions); a lone ROI used
+    to run the automatic mode as if it had not been given.  ``--auto-regions``
+    finds both regions of a pair, so it cannot go with an ROI either.
+
+    Raises
+    ------
+    UsageError
+        Exit 2, naming the flags and what to do.
+    """
+    rois = [flag for flag, roi in (("--lit-roi", st.lit_roi), ("--shadow-roi", st.shadow_roi))
+            if roi is not None]
+    if single and len(rois) == 1:
+        other = "--shadow-roi" if rois[0] == "--lit-roi" else "--lit-roi"
+        raise UsageError(f"{rois[0]} without {other}: one image needs both regions, or neither (then both "
+                         f"are found automatically); give {other} X,Y,W,H too, or drop {rois[0]}",
+                         path=lit_path)
+    if not single and st.auto_regions and rois:
+        raise UsageError(f"--auto-regions finds both regions of the pair, so it cannot go with "
+                         f"{' and '.join(rois)}; drop one or the other", path=lit_path)
 
 
 class _Deferred:

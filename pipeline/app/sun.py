@@ -13,7 +13,7 @@ combined one.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -37,6 +37,8 @@ __all__ = [
     "omega_intervals",
     "sun_verdict",
     "infer",
+    "check_sun_zenith",
+    "LOW_SUN_ZENITH_DEG",
 ]
 
 
@@ -158,15 +160,73 @@ def _clip_ci(pair):
     return (max(pair[0], 0.0), max(pair[1], 0.0)) if pair else pair
 
 
+#: Above this solar zenith [°] the result carries a warning: Ω ∝ 1/cos θz, so a 0.1° error
+#: of the zenith moves Ω by tan θz · 0.1° (1 % at 80°, 6 % at 89°).
+LOW_SUN_ZENITH_DEG = 80.0
+
+
+def check_sun_zenith(zenith_deg: float, *, path=None) -> None:
+    """Refuse a sun the model cannot use: below the horizon, or with part of its disc below it.
+
+    The limit is :data:`sunshade.physics.radiometry.SUN_DISC_ABOVE_HORIZON_ZENITH_DEG`
+    (89.729°): the sun's apparent radius from 90°.  Beyond it the horizontal
+    irradiance is no longer L_sun Ω cos θz, and 1/cos θz has no precision left.
+
+    Parameters
+    ----------
+    zenith_deg
+        Solar zenith [°].
+    path
+        The image, for the message [file path].
+
+    Raises
+    ------
+    PhysicsError
+        Exit 6, with what to check.
+    """
+    limit = radiometry.SUN_DISC_ABOVE_HORIZON_ZENITH_DEG
+    if not (0.0 <= zenith_deg < 90.0):
+        raise PhysicsError(f"solar zenith {zenith_deg:g}° is not above the horizon: "
+                           "the sun must be up for a shadow; check --sun-zenith or the time and place",
+                           path=path)
+    if zenith_deg > limit:
+        raise PhysicsError(
+            f"solar zenith {zenith_deg:.12g}° puts part of the sun's disc below the horizon (the model "
+            f"needs all of it above: zenith <= {limit:.3f}°, 90° less the sun's radius); there "
+            "Omega = (kV - 1) pi / (rho cos zenith) no longer holds and 1/cos zenith amplifies any error "
+            "without bound; check --sun-zenith or the time and place", path=path)
+
+
 def _check_inputs(lit, shadow, params: SunParams) -> None:
-    if not (0.0 <= params.zenith_deg < 90.0):
-        raise PhysicsError(f"solar zenith {params.zenith_deg:g}° is not above the horizon: "
-                           "the sun must be up for a shadow; check --sun-zenith or the time and place")
+    check_sun_zenith(params.zenith_deg, path=getattr(lit, "path", None))
     if not (shadow.mean_luminance > 0 and math.isfinite(shadow.mean_luminance)):
         raise PhysicsError(f"shadow region's mean luminance is {shadow.mean_luminance:g}: not above "
-                           "black, so the ratio is undefined; expose the shadow longer")
+                           "black, so the ratio is undefined; expose the shadow longer",
+                           path=getattr(shadow, "path", None))
     if not (lit.mean_luminance > 0 and math.isfinite(lit.mean_luminance)):
-        raise PhysicsError(f"lit region's mean luminance is {lit.mean_luminance:g}: not above black")
+        raise PhysicsError(f"lit region's mean luminance is {lit.mean_luminance:g}: not above black, so "
+                           "the ratio is undefined; check the lit region is sunlit and the file's levels",
+                           path=getattr(lit, "path", None))
+
+
+def _check_omega(omega_sr: float, k: float, params: SunParams, path) -> None:
+    """Refuse an Ω no sun can have: larger than the sky above the horizon, or not finite.
+
+    Ω grows without bound as ρ or cos θz shrink (``--sun-sky-ratio 1`` gave
+    20 sr, ``--sun-zenith 89.9999999999`` 3.9e7 sr); a disc centred at the
+    zenith angle must fit above the horizon
+    (:func:`sunshade.physics.radiometry.largest_cap_above_horizon`), as the lab
+    refuses such inputs (:mod:`sunshade.app.lab`).
+    """
+    cap = float(radiometry.largest_cap_above_horizon(params.zenith_deg))
+    if math.isfinite(omega_sr) and omega_sr <= cap:
+        return
+    om = f"Omega = {omega_sr:.4g} sr" if math.isfinite(omega_sr) else "an infinite Omega"
+    raise PhysicsError(
+        f"the sun would have to be larger than the sky above the horizon: k = {k:.6g} with rho = "
+        f"{params.sun_sky_ratio:g} and zenith {params.zenith_deg:g}° gives {om}, but a disc "
+        f"there holds at most {cap:.4g} sr; check --sun-sky-ratio (Levoy's clear sky: 300000), the zenith, "
+        "and that the regions are the same surface in sun and in shade", path=path)
 
 
 @dataclass(frozen=True, eq=False)
@@ -403,11 +463,22 @@ def infer(lit, shadow, params: SunParams, *, ratio_boot=None) -> SunResult:
     q = (100 * alpha / 2, 100 * (1 - alpha / 2))
     # One generator for every draw, in a fixed order: the same seed gives the same intervals.
     rng = np.random.default_rng(params.seed)
-    ratio = lit_shadow_ratio(lit, shadow, params, rng, q, ratio_boot=ratio_boot)
-    omega = omega_intervals(ratio, params, rng, q)
-    rho_meas, rho_meas_ci = _rho_for_given_omega(ratio, params, q)
-    verdict = sun_verdict(ratio.k, omega, params)
+    # Extreme but valid inputs (rho = 1e-308) overflow to inf: _check_omega refuses the
+    # result in words, so numpy's own warnings would only be noise.
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        ratio = lit_shadow_ratio(lit, shadow, params, rng, q, ratio_boot=ratio_boot)
+        omega = omega_intervals(ratio, params, rng, q)
+        _check_omega(omega.omega_sr, ratio.k, params, getattr(lit, "path", None))
+        rho_meas, rho_meas_ci = _rho_for_given_omega(ratio, params, q)
+        verdict = sun_verdict(ratio.k, omega, params)
     omega_rep = max(omega.omega_sr, 0.0)
+    if params.zenith_deg > LOW_SUN_ZENITH_DEG:
+        per_tenth = 100 * math.tan(math.radians(params.zenith_deg)) * math.radians(0.1)
+        verdict = replace(verdict, warnings=verdict.warnings + (
+            f"the sun is low (zenith {params.zenith_deg:.2f}°): Omega is proportional to 1/cos zenith, "
+            f"so each 0.1° of zenith error moves it by {per_tenth:.1f} %, and a real sky near the "
+            "horizon is far from uniform; give the zenith precisely (--time and --location) or "
+            "measure with the sun higher",))
     om_ci = _clip_ci(omega.ci_sr)
     return SunResult(
         ratio_lit_shadow=float(ratio.k),

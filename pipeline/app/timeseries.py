@@ -19,6 +19,7 @@ References
 
 from __future__ import annotations
 
+import json
 from datetime import datetime, timezone
 from typing import Any
 
@@ -32,12 +33,35 @@ __all__ = [
 ]
 
 
+def _input_identity(row: dict) -> str:
+    """Which input a row is of: its key without the files' sizes and times.
+
+    A file that changed since its row was written gets a new key (so
+    ``--resume`` solves it again), and its new row supersedes the old one
+    (docs/batch.md): the paths and a manifest row's settings say which input
+    it is, the size and time only which version of it.
+    """
+    key = row.get("key")
+    try:
+        k = json.loads(key) if isinstance(key, str) else key
+    except ValueError:
+        k = None
+    if not isinstance(k, dict):  # no key (not written by sunshade batch): the names say it
+        return json.dumps([row.get("input"), row.get("shadow_input")], default=str)
+    ident = {name: part.get("path") if isinstance(part, dict) else part for name, part in k.items()}
+    return json.dumps(ident, sort_keys=True, default=str)
+
+
 def latest_rows(rows) -> list[dict]:
-    """Flat rows (:data:`sunshade.io.rows.CSV_COLUMNS`), the last one of each input key, in file order."""
+    """Flat rows (:data:`sunshade.io.rows.CSV_COLUMNS`), the last one of each input, in file order.
+
+    An input is its files' paths and a manifest row's own settings (not their
+    sizes and times): a re-solved file's newer row supersedes the older.
+    """
     last: dict[str, int] = {}
     flat = [flatten_row(r) for r in rows]
     for i, r in enumerate(flat):
-        last[str(r.get("key"))] = i
+        last[_input_identity(r)] = i
     keep = sorted(last.values())
     return [flat[i] for i in keep]
 

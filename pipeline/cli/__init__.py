@@ -11,13 +11,24 @@ module, and ``sunshade --help`` imports none of them.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import errno
 import importlib
+import os
 import sys
 import warnings
 from typing import NamedTuple
 
 from sunshade._version import __version__
-from sunshade.errors import EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_USAGE, SunshadeError
+from sunshade.errors import (
+    EXIT_INTERNAL,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    EXIT_USAGE,
+    SunshadeError,
+    one_line,
+    printable,
+)
 
 __all__ = [
     "COMMANDS",
@@ -90,18 +101,83 @@ def build_parser(only: str | None = None, *, full: bool = False) -> argparse.Arg
 
 def _one_line_warning(message, category, filename, lineno, file=None, line=None):
     """Python warnings as one line each, like the errors (the file and line are for --debug)."""
-    text = " ".join(str(message).split())
-    print(f"sunshade: warning: {text}", file=sys.stderr if file is None else file)
+    print(f"sunshade: warning: {one_line(message)}", file=sys.stderr if file is None else file)
+
+
+class _GuardedStream:
+    """stdout or stderr that stops printing, never the command, when writing fails.
+
+    A closed pipe (``sunshade batch ... 2>&1 | head -1``) or a full device
+    (``> /dev/full``) must not stop a batch half-way, nor turn a finished
+    solve into an internal error: the first failed write is remembered, the
+    rest of the output is dropped, and :func:`run` decides the exit status.
+    """
+
+    def __init__(self, stream):
+        self._stream = stream
+        self.error: OSError | None = None
+
+    def _failed(self, exc: OSError) -> None:
+        self.error = self.error or exc
+        # The stream's buffer still holds what failed; point the descriptor at
+        # /dev/null so that the interpreter's own flush at exit does not fail again.
+        with contextlib.suppress(AttributeError, OSError, ValueError):
+            fd = self._stream.fileno()
+            null = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(null, fd)
+            os.close(null)
+
+    def write(self, text):
+        if self.error is None:
+            try:
+                # A file name's undecodable bytes print as \xNN, as in the error lines.
+                self._stream.write(printable(text, keep_lines=True))
+            except OSError as exc:
+                self._failed(exc)
+        return len(text)
+
+    def flush(self):
+        if self.error is None:
+            try:
+                self._stream.flush()
+            except OSError as exc:
+                self._failed(exc)
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
 
 
 def run(argv=None) -> int:
     """Run the command line; returns the exit code (never raises for user errors)."""
     argv = sys.argv[1:] if argv is None else list(argv)
     debug = "--debug" in argv
-    with warnings.catch_warnings():
-        if not debug:
-            warnings.showwarning = _one_line_warning
-        return _run(argv, debug)
+    out, err = sys.stdout, sys.stderr
+    sys.stdout, sys.stderr = _GuardedStream(out), _GuardedStream(err)
+    try:
+        with warnings.catch_warnings():
+            if not debug:
+                warnings.showwarning = _one_line_warning
+            code = _run(argv, debug)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        return _output_status(code, sys.stdout.error)
+    finally:
+        sys.stdout, sys.stderr = out, err
+
+
+def _output_status(code: int, error: OSError | None) -> int:
+    """The exit code once the result could not be written to stdout.
+
+    A reader that closed the pipe (``| head``) chose to stop reading: the
+    command's own status stands.  Any other failure (a full disk, an I/O
+    error) lost the result: one line on stderr, and exit 2 unless the command
+    had already failed with its own code.
+    """
+    if error is None or error.errno == errno.EPIPE:
+        return code
+    print(f"sunshade: error: cannot write to standard output ({error.strerror or error}); "
+          "the result is lost: check where the output is redirected", file=sys.stderr)
+    return EXIT_USAGE if code == EXIT_OK else code
 
 
 def _run(argv, debug) -> int:
@@ -112,7 +188,7 @@ def _run(argv, debug) -> int:
         try:
             args = parser.parse_args(argv)
         except _ArgparseError as exc:
-            print(f"sunshade: error: {exc}", file=sys.stderr)
+            print(f"sunshade: error: {one_line(exc)}", file=sys.stderr)
             return EXIT_USAGE
         except SystemExit as exc:  # --help / --version
             return int(exc.code or 0)
@@ -123,17 +199,15 @@ def _run(argv, debug) -> int:
     except SunshadeError as exc:
         if debug:
             raise
-        print(f"sunshade: error: {exc}", file=sys.stderr)
+        print(f"sunshade: error: {one_line(exc)}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
         print("sunshade: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
-    except BrokenPipeError:
-        return 0
     except Exception as exc:  # an internal bug: one line, with a pointer to --debug
         if debug:
             raise
-        print(f"sunshade: internal error: {type(exc).__name__}: {exc} "
+        print(f"sunshade: internal error: {one_line(f'{type(exc).__name__}: {exc}')} "
               "(rerun with --debug for a traceback and please report it)", file=sys.stderr)
         return EXIT_INTERNAL
 

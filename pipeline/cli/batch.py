@@ -9,7 +9,7 @@ from pathlib import Path
 from sunshade.app.batch.run import run_batch
 from sunshade.cli import COMMANDS
 from sunshade.cli.solve import add_solve_options, settings_from_args
-from sunshade.errors import UsageError
+from sunshade.errors import EXIT_OK, SunshadeError, UsageError, one_line
 from sunshade.io.rows import FORMATS, output_format, read_rows
 from sunshade.report.plots import plot_rows
 
@@ -26,7 +26,8 @@ def add_parser(subparsers, *, name: str = "batch", parents=()):
                     "to a JSON-lines or CSV file as each finishes. Bad files become error rows; --resume "
                     "continues a stopped run. Pairs in folders: NAME_lit.EXT with NAME_shadow.EXT, or "
                     "lit.EXT with shadow.EXT. Exit status: 0 all rows fine, 1 some rows failed, 2 usage "
-                    "error, 130 interrupted.")
+                    "error (or a --plot that cannot be written after a run whose rows are all fine), "
+                    "130 interrupted.")
     p.add_argument("inputs", nargs="+", metavar="INPUT",
                    help="folders, glob patterns, image files, or a manifest .csv (lit,shadow[,lit_roi,...])")
     p.add_argument("--out", "-o", required=True, metavar="FILE", help="results file, .jsonl or .csv")
@@ -74,9 +75,21 @@ def run(args: argparse.Namespace) -> int:
                         scheduler=scheduler, progress="none" if args.quiet else args.progress,
                         timeout=args.timeout, allow_no_sun=args.allow_no_sun, recursive=args.recursive,
                         start_method=args.start_method, also_writes=[args.plot] if args.plot else [])
+    plot_error = None
     if args.plot and not summary.interrupted:
         out = Path(args.out)
-        plot_rows(read_rows(out, output_format(out, args.fmt)), args.plot,
-                  title=f"sunshade batch: {out.name}")
+        try:
+            plot_rows(read_rows(out, output_format(out, args.fmt)), args.plot,
+                      title=f"sunshade batch: {out.name}")
+        except SunshadeError as exc:  # after the run: the rows are written whatever happens here
+            plot_error = exc
     print(summary.format(), file=sys.stderr, flush=True)
-    return summary.exit_code
+    if plot_error is None:
+        return summary.exit_code
+    # The rows' status wins (1 rows failed, 130 interrupted); a plot that cannot be written
+    # is then a warning, and exit 2 only after a run whose every row is fine.
+    if summary.exit_code != EXIT_OK:
+        print(f"sunshade: warning: no plot: {one_line(plot_error)}", file=sys.stderr)
+        return summary.exit_code
+    print(f"sunshade: error: {one_line(plot_error)}", file=sys.stderr)
+    return plot_error.exit_code

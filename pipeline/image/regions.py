@@ -242,10 +242,13 @@ def measure_samples(image, s, *, name: str, mask: np.ndarray | None = None,
     # excluded whole, but counts as 1/16 of a cell here).
     _refuse_clipped(image, name, where, s.count("clipped", inside), n_total * s.per_cell,
                     max_clipped_fraction)
-    used = inside & ~(s.clipped | s.floor | s.nonfinite)
+    used = inside & ~s.rejected
     n_used = int(used.sum())
     excluded = {"clipped": n_clipped, "floor": int((floor & ~clipped).sum()),
                 "nonfinite": int(nonfinite.sum())}
+    n_negative = 0 if s.negative is None else int((s.negative & inside & ~s.clipped).sum())
+    if n_negative:
+        excluded["negative"] = n_negative
     if n_used == 0:
         _refuse_empty(image, name, where, excluded)
     rgb = s.rgb
@@ -264,6 +267,11 @@ def measure_samples(image, s, *, name: str, mask: np.ndarray | None = None,
     scale = exp.scale
     mean_xyz = image.camera_to_xyz @ mean_rgb * scale
     warnings = []
+    if n_negative:
+        warnings.append(
+            f"{image.path.name}: {n_negative} of the {n_total} samples of the {name} region ({where}) have a "
+            "negative luminance, which no radiance has (a processed or damaged file): excluded; if they "
+            "are noise around black the region's mean is biased high")
     n_at_floor = s.count("at_floor", used)
     if n_at_floor > 0.01 * n_used * s.per_cell:
         warnings.append(

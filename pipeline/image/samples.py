@@ -44,6 +44,10 @@ class Samples:
         the floor cannot be told from signal: counted, kept, warned about.
     nonfinite
         (h, w) bool: NaN or infinite values.
+    negative
+        (h, w) bool: a negative luminance in a float file (EXR, float TIFF): no
+        radiance is negative, so the file was processed or damaged; excluded
+        and counted, like non-finite values.  None: there are none.
     origin
         (x, y) of the rectangle's top-left corner [px of the file].
     unit
@@ -66,6 +70,13 @@ class Samples:
     per_cell: int = 1
     clipped_count: np.ndarray | None = None
     at_floor_count: np.ndarray | None = None
+    negative: np.ndarray | None = None
+
+    @property
+    def rejected(self) -> np.ndarray:
+        """(h, w) bool: the samples no statistic uses (clipped, floor, non-finite, negative)."""
+        bad = self.clipped | self.floor | self.nonfinite
+        return bad if self.negative is None else bad | self.negative
 
     def count(self, which: str, mask: np.ndarray) -> int:
         """Samples that are ``which`` ("clipped" or "at_floor") under ``mask``."""
@@ -108,15 +119,22 @@ def samples(image, rect: tuple[int, int, int, int] | None = None, *,
         return _raw_samples(image, x0, y0, w, h, clip_threshold)
     rgb = image.rgb[y0:y0 + h, x0:x0 + w]
     nonfinite = ~np.isfinite(rgb).all(axis=2)
+    negative = None
     if image.clip_level is not None:
         clipped = (rgb >= clip_threshold * image.clip_level).any(axis=2)
         floor = (rgb <= 0).any(axis=2) & ~nonfinite
     else:
         clipped = np.zeros(rgb.shape[:2], dtype=bool)
         floor = np.zeros(rgb.shape[:2], dtype=bool)
+        if rgb.size and np.nanmin(np.where(nonfinite[..., None], 0.0, rgb)) < 0:
+            # One channel below 0 can be an out-of-gamut colour with a true, positive
+            # luminance; a negative luminance is no radiance at all.
+            with np.errstate(invalid="ignore", over="ignore"):
+                y = rgb @ np.asarray(image.camera_to_xyz[1], dtype=np.float32)
+            negative = (y < 0) & ~nonfinite
     return Samples(rgb=rgb, clipped=clipped, floor=floor,
                    at_floor=np.zeros(rgb.shape[:2], dtype=bool), nonfinite=nonfinite,
-                   origin=(x0, y0), unit=1)
+                   origin=(x0, y0), unit=1, negative=negative)
 
 
 def _raw_samples(image, x0, y0, w, h, clip_threshold) -> Samples:
@@ -201,7 +219,8 @@ def cell_samples(image, cell: int, *, clip_threshold: float = 0.98) -> Samples:
         flags = _cell_flags((s.clipped, s.floor, s.at_floor), cell)
         return Samples(rgb=mean.astype(np.float32), **flags,
                        nonfinite=_cell_any(s.nonfinite, cell) | ~np.isfinite(mean).all(axis=2),
-                       origin=(0, 0), unit=u * cell, per_cell=cell * cell)
+                       origin=(0, 0), unit=u * cell, per_cell=cell * cell,
+                       negative=None if s.negative is None else _cell_any(s.negative, cell))
 
     sub = image.mosaic[:hc * cell * u, :wc * cell * u]
     pattern = image.pattern

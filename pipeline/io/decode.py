@@ -35,6 +35,7 @@ from sunshade.image.colorimetry import SRGB_TO_XYZ, rgb_to_xyz_matrix
 from sunshade.image.exposure import Exposure, exposure_from_exif
 from sunshade.io.exif import as_float, capture_metadata, read_metadata, tag_numbers
 from sunshade.io.formats import image_kind
+from sunshade.io.native import native_stderr, openable_path
 from sunshade.physics.tone import srgb_decode
 
 __all__ = [
@@ -307,17 +308,36 @@ def _read_raw(path: Path, *, max_megapixels: float, preload: tuple[str, ...] = (
     if path.suffix.lower() in (".dng", ".gpr"):
         _check_dng_cfa(tags, path)
         _check_dng_strips(tags, path)
+    with openable_path(path) as name:
+        return _decode_raw(rawpy, path, name, tags, max_megapixels=max_megapixels, preload=preload)
+
+
+def _libraw_said(lines: list[str], name: str) -> str:
+    """LibRaw's own stderr lines (``<name>: Unexpected end of file``) as one clause, without the name."""
+    return "; ".join(ln.removeprefix(f"{name}: ") for ln in lines)[:300]
+
+
+def _decode_raw(rawpy, path: Path, name: str, tags: dict, *, max_megapixels: float,
+                preload: tuple[str, ...]) -> Image:
+    """:func:`_read_raw` once the file has a ``name`` LibRaw can open (:func:`openable_path`)."""
     raw = rawpy.RawPy()
     decoded = False
-    try:
-        raw.open_file(str(path))
-    except rawpy.LibRawFileUnsupportedError:
+    failure = None
+    with native_stderr(name) as said:
+        try:
+            raw.open_file(name)
+        except (rawpy.LibRawError, OSError) as exc:
+            failure = exc
+    if isinstance(failure, rawpy.LibRawFileUnsupportedError):
         raise UnreadableFileError(
             "not a RAW file LibRaw can read (unsupported camera or not a RAW file); "
             "check it is a complete camera RAW or convert it to DNG", path=path) from None
-    except (rawpy.LibRawError, OSError) as exc:
-        raise UnreadableFileError(f"cannot open RAW file ({type(exc).__name__}: {exc}); "
+    if failure is not None:
+        said = f"LibRaw: {_libraw_said(said, name)}; " if said else ""
+        raise UnreadableFileError(f"cannot open RAW file ({said}{type(failure).__name__}: {failure}); "
                                   "the file may be damaged or truncated", path=path) from None
+    warnings = [f"{path.name}: LibRaw reported '{_libraw_said(said, name)}' while opening it; "
+                "the file may be damaged"] if said else []
     try:
         sizes = raw.sizes
         mp = sizes.raw_width * sizes.raw_height / 1e6
@@ -329,13 +349,20 @@ def _read_raw(path: Path, *, max_megapixels: float, preload: tuple[str, ...] = (
             raise UnreadableFileError("RAW file declares an empty image", path=path)
         if preload:
             _preload(*preload)
-        try:
-            raw.unpack()
-            mosaic = raw.raw_image_visible
-        except (rawpy.LibRawError, MemoryError, ValueError) as exc:
-            raise UnreadableFileError(f"cannot decode the RAW data ({type(exc).__name__}: {exc}); "
+        with native_stderr(name) as said:
+            try:
+                raw.unpack()
+                mosaic = raw.raw_image_visible
+            except (rawpy.LibRawError, MemoryError, ValueError) as exc:
+                failure = exc
+        if failure is not None:
+            said = f"LibRaw: {_libraw_said(said, name)}; " if said else ""
+            raise UnreadableFileError(f"cannot decode the RAW data ({said}{type(failure).__name__}: {failure}); "
                                       "the file is probably truncated or corrupt: copy it again",
                                       path=path) from None
+        if said:  # decoded, but LibRaw met damaged data on the way: the pixels may be wrong
+            warnings.append(f"{path.name}: LibRaw reported '{_libraw_said(said, name)}' while "
+                            "decoding it; the file may be damaged: check the result, or copy it again")
         if mosaic is None or mosaic.ndim != 2 or mosaic.size == 0:
             raise UnreadableFileError(
                 "not a CFA (Bayer/X-Trans) RAW file: linear or multi-channel RAW data are not supported; "
@@ -374,7 +401,7 @@ def _read_raw(path: Path, *, max_megapixels: float, preload: tuple[str, ...] = (
     img = Image(path=path, kind="raw", format=path.suffix.lower().lstrip("."), width=w, height=h,
                 unit=max(p, q), camera_to_xyz=camera_to_xyz, matrix_source=source,
                 exposure=exposure, metadata=metadata, mosaic=mosaic, pattern=pattern,
-                black=black, white=white)
+                black=black, white=white, warnings=warnings)
     if p != q:
         raise UnreadableFileError(f"non-square CFA tile {p}x{q} is not supported", path=path)
     return img
@@ -427,7 +454,8 @@ def _read_rgb(path: Path, *, kind: str, max_megapixels: float, colourspace: str,
               tone_curve=None) -> Image:
     import OpenImageIO as oiio
 
-    inp = oiio.ImageInput.open(str(path))
+    with openable_path(path) as name:
+        inp = oiio.ImageInput.open(name)
     if inp is None:
         msg = _oiio_message(oiio.geterror) or "unknown error"
         raise UnreadableFileError(f"cannot open image ({msg.strip().splitlines()[0][:200]}); "
@@ -541,7 +569,8 @@ def read_capture_metadata(path: str | Path) -> dict[str, Any]:
         return capture_metadata(read_metadata(p))
     import OpenImageIO as oiio
 
-    inp = oiio.ImageInput.open(str(p))
+    with openable_path(p) as name:
+        inp = oiio.ImageInput.open(name)
     if inp is None:
         oiio.geterror()  # read, so that OpenImageIO does not print it at exit
         return {}

@@ -8,7 +8,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from sunshade.errors import UnreadableFileError
 from sunshade.io.decode import read_image
+from sunshade.io.formats import image_kind
+from sunshade.io.native import openable_path
 
 __all__ = [
     "read_panorama",
@@ -35,12 +38,20 @@ def read_panorama(path, *, colourspace: str = "sRGB", max_megapixels: float = 40
         ``up_direction`` ("y", "z" or None), ``format_max`` (largest value the
         pixel type holds, None for 32-bit float / RGBE), ``texture_format``).
     """
+    if image_kind(Path(path)) == "raw":
+        raise UnreadableFileError(
+            "a RAW file is not a panorama; sky radiometry needs a scene-linear HDR latitude-longitude "
+            "or fisheye image (EXR or Radiance HDR): merge the brackets into one first", path=path)
     img = read_image(path, max_megapixels=max_megapixels, colourspace=colourspace)
+    if img.rgb is None:  # decoded as CFA data after all (a RAW file under another name)
+        raise UnreadableFileError("is camera RAW data, not a panorama; sky radiometry needs a scene-linear "
+                                  "HDR image (EXR or Radiance HDR)", path=path)
     info = {"format": None, "up_direction": None, "format_max": None, "texture_format": None}
     try:
         import OpenImageIO as oiio
 
-        inp = oiio.ImageInput.open(str(path))
+        with openable_path(path) as name:
+            inp = oiio.ImageInput.open(name)
         if inp is not None:
             try:
                 spec = inp.spec()

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sunshade.errors import UsageError
+from sunshade.errors import UsageError, quote
 from sunshade.physics.catalog import parse_tone_spec
 from sunshade.physics.tone import ToneCurve, filmic_decode, srgb_decode
 
@@ -47,7 +47,10 @@ def read_response(path) -> tuple[np.ndarray, np.ndarray]:
     try:
         text = p.read_text(encoding="utf-8")
     except OSError as exc:
-        raise UsageError(f"{p}: cannot read the response file ({exc.strerror})") from None
+        raise UsageError(f"cannot read the response file ({exc.strerror})", path=p) from None
+    except UnicodeDecodeError:  # an image or other binary file given as --response
+        raise UsageError("is not a response table (not text); give a text file of 'code value, linear "
+                         "value' rows", path=p) from None
     rows = []
     for line in text.splitlines():
         line = line.split("#", 1)[0].strip()
@@ -58,19 +61,21 @@ def read_response(path) -> tuple[np.ndarray, np.ndarray]:
             rows.append((float(parts[0]), float(parts[1])))
         except (ValueError, IndexError):
             if rows:
-                raise UsageError(f"{p}: cannot read the line {line!r}; need two numbers "
-                                 "(code value, linear value)") from None
+                raise UsageError(f"cannot read the line {quote(line)}; need two numbers "
+                                 "(code value, linear value)", path=p) from None
     if len(rows) < 2:
-        raise UsageError(f"{p}: a response needs at least two rows of 'code, linear value'")
+        raise UsageError("a response needs at least two rows of 'code, linear value'", path=p)
     arr = np.asarray(rows, dtype=np.float64)
     codes, lin = arr[:, 0], arr[:, 1]
     if not (np.all(np.isfinite(arr)) and np.all(np.diff(codes) > 0) and np.all(np.diff(lin) > 0)):
-        raise UsageError(f"{p}: code values and linear values must both be finite and strictly "
-                         "increasing (a camera response is monotonic)")
+        raise UsageError("code values and linear values must both be finite and strictly "
+                         "increasing (a camera response is monotonic)", path=p)
+    if lin[0] < 0:
+        raise UsageError(f"linear values must be >= 0 (light is not negative), got {lin[0]:g}", path=p)
     top = codes[-1]
     scale = 1.0 if top <= 1.0 else 255.0 if top <= 255.0 else 65535.0
     if codes[0] < 0 or top > scale:
-        raise UsageError(f"{p}: code values must lie in 0-1, 0-255 or 0-65535")
+        raise UsageError("code values must lie in 0-1, 0-255 or 0-65535", path=p)
     return codes / scale, lin / lin[-1]
 
 

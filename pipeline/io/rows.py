@@ -19,7 +19,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from sunshade.errors import UnreadableFileError, UsageError
+from sunshade.errors import UnreadableFileError, UsageError, one_line, printable
 
 __all__ = [
     "json_safe",
@@ -30,7 +30,6 @@ __all__ = [
     "flatten_row",
     "read_rows",
     "RowWriter",
-    "one_line",
     "file_key",
     "key_string",
     "finite_number",
@@ -76,13 +75,18 @@ def json_safe(value):
     """Plain JSON types only (numpy scalars and arrays, tuples, paths), NaN and inf as None.
 
     Done in the worker, so that a result the parent cannot serialise can never
-    stop the run while it writes.
+    stop the run while it writes.  Text goes through
+    :func:`sunshade.errors.printable`: a file name's bytes that are not UTF-8
+    become ``\\xNN`` (and a newline ``\\n``), so that every row is valid UTF-8
+    (JSON and CSV alike) and names the file as the error lines do.
     """
     if isinstance(value, dict):
-        return {str(k): json_safe(v) for k, v in value.items()}
+        return {printable(k): json_safe(v) for k, v in value.items()}
     if isinstance(value, (list, tuple, set, frozenset)):
         return [json_safe(v) for v in value]
-    if isinstance(value, bool) or value is None or isinstance(value, str):
+    if isinstance(value, str):
+        return printable(value)
+    if isinstance(value, bool) or value is None:
         return value
     if isinstance(value, int):
         return int(value)
@@ -309,10 +313,6 @@ class RowWriter:
             os.close(self.fd)
 
 
-def one_line(text: str) -> str:
-    return " ".join(str(text).split())
-
-
 def file_key(path) -> dict:
     """``{"path", "size", "mtime_ns"}`` of a file; size and time None if it is missing."""
     p = Path(path)
@@ -325,8 +325,13 @@ def file_key(path) -> dict:
 
 
 def key_string(key: dict) -> str:
-    """A canonical string of a task key, for set membership."""
-    return json.dumps(key, sort_keys=True, separators=(",", ":"))
+    """A canonical string of a task key, for set membership.
+
+    The key's paths are escaped as the rows write them (:func:`json_safe`), so
+    a planned task's key (its paths as the file system gave them) and the key
+    read back from ``--out`` are the same string for a name that is not UTF-8.
+    """
+    return json.dumps(json_safe(key), sort_keys=True, separators=(",", ":"))
 
 
 def finite_number(v):

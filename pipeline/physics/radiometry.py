@@ -31,6 +31,8 @@ References
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 __all__ = [
@@ -39,6 +41,8 @@ __all__ = [
     "PERIHELION_AU",
     "APHELION_AU",
     "DEFAULT_SUN_SKY_LUMINANCE_RATIO",
+    "SUN_DISC_ABOVE_HORIZON_ZENITH_DEG",
+    "largest_cap_above_horizon",
     "sun_solid_angle",
     "sun_sky_luminance_ratio",
     "solid_angle_to_angular_diameter",
@@ -78,6 +82,49 @@ APHELION_AU = 1.0 + 0.0167086
 
 
 DEFAULT_SUN_SKY_LUMINANCE_RATIO = 300_000.0
+
+
+#: The largest solar zenith [°] at which the whole solar disc is above a level horizon: 90° less
+#: the sun's largest apparent radius, asin(R_sun / d) at perihelion (0.2710°), so 89.729°.
+#: Beyond it part of the disc is below the horizon and the horizontal irradiance is no longer
+#: L_sun Ω cos θz (exact, up to 1 - Ω/4π, only for a whole cap above the plane: see
+#: :func:`projected_cap_solid_angle`), and Ω ∝ 1/cos θz has lost its precision: there a
+#: 0.01° zenith error moves Ω by 3.7 %.
+SUN_DISC_ABOVE_HORIZON_ZENITH_DEG = 90.0 - math.degrees(
+    math.asin(SOLAR_RADIUS_KM / (PERIHELION_AU * ASTRONOMICAL_UNIT_KM)))
+
+
+def largest_cap_above_horizon(zenith_deg):
+    """The largest solid angle [sr] of a disc centred ``zenith_deg`` from the zenith, wholly above the horizon.
+
+    A spherical cap of half-angle :math:`a` centred at zenith angle :math:`\\theta`
+    stays above the horizon while :math:`\\theta + a \\le 90°`, so its solid
+    angle :math:`2\\pi(1 - \\cos a)` is at most :math:`2\\pi(1 - \\sin\\theta)`:
+    the whole hemisphere for a sun overhead, nothing at the horizon.  A sun
+    inferred larger than this would have to be larger than the sky above the
+    horizon (the lab's refusal in :mod:`sunshade.app.lab`).
+
+    Parameters
+    ----------
+    zenith_deg
+        Zenith angle of the disc's centre [°], in [0, 90].
+
+    Returns
+    -------
+    numpy.ndarray or float
+        :math:`2\\pi(1 - \\sin\\theta)` [sr], evaluated as
+        :math:`2\\pi\\cos^2\\theta / (1 + \\sin\\theta)` so that nothing cancels near the horizon.
+
+    Examples
+    --------
+    >>> round(float(largest_cap_above_horizon(0.0)), 6)  # the hemisphere
+    6.283185
+    >>> float(largest_cap_above_horizon(SUN_DISC_ABOVE_HORIZON_ZENITH_DEG)) > float(true_sun_solid_angle())
+    True
+    """
+    z = _checked(zenith_deg, np.float64, "zenith_deg", lo=0.0, hi=90.0)
+    t = np.deg2rad(z)
+    return _out(2 * np.pi * np.cos(t) ** 2 / (1.0 + np.sin(t)))
 
 
 def _float_dtype(*values):

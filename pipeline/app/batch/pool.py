@@ -16,8 +16,7 @@ from typing import Iterator
 
 from sunshade.app.batch.tasks import Task, error_row
 from sunshade.concurrency import LIBRARY_THREAD_VARS
-from sunshade.errors import EXIT_INTERNAL, UsageError
-from sunshade.io.rows import one_line
+from sunshade.errors import EXIT_INTERNAL, UsageError, one_line
 
 
 def signal_name(code: int | None) -> str:

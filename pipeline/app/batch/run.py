@@ -60,7 +60,7 @@ from typing import Iterable
 from sunshade.app.batch.pool import DaskRunner, ProcessPool
 from sunshade.app.batch.tasks import key_string, plan_tasks
 from sunshade.app.config import Settings
-from sunshade.errors import EXIT_INTERRUPTED, EXIT_OK, EXIT_ROWS_FAILED, UsageError
+from sunshade.errors import EXIT_INTERRUPTED, EXIT_OK, EXIT_ROWS_FAILED, UsageError, printable
 from sunshade.io.atomic import ensure_not_input
 from sunshade.io.rows import RowWriter, output_format
 
@@ -70,11 +70,42 @@ __all__ = [
 ]
 
 
+class _QuietOnFailure:
+    """The progress stream, gone quiet after its first failed write.
+
+    Progress is a courtesy: a closed pipe (``2>&1 | head -1``) or a full
+    device on stderr stops the printing, never the run, whose rows and exit
+    status are what matter.
+    """
+
+    def __init__(self, stream):
+        self._stream = stream
+        self.failed = False
+
+    def write(self, text):
+        if not self.failed:
+            try:
+                return self._stream.write(text)
+            except (OSError, ValueError):  # ValueError: the stream was closed
+                self.failed = True
+        return len(text)
+
+    def flush(self):
+        if not self.failed:
+            try:
+                self._stream.flush()
+            except (OSError, ValueError):
+                self.failed = True
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
 class _Progress:
     """A rich bar with rate and ETA on a terminal; one log line per input otherwise."""
 
     def __init__(self, total: int, mode: str, *, stream=None):
-        self.stream = stream or sys.stderr
+        self.stream = _QuietOnFailure(stream or sys.stderr)
         if mode == "auto":
             mode = "bar" if getattr(self.stream, "isatty", lambda: False)() else "log"
         self.mode, self.total, self.done, self.failed = mode, total, 0, 0
@@ -108,6 +139,7 @@ class _Progress:
     def note(self, text: str) -> None:
         if self.mode == "none":
             return
+        text = printable(text)
         if self.bar is not None:
             self.bar.console.print(text, markup=False, highlight=False)
         else:
@@ -132,13 +164,14 @@ class _Progress:
         if row.get("ok"):
             om = row.get("sun_solid_angle_sr")
             om_s = f"{om:.4g} sr" if isinstance(om, (int, float)) else "n/a"
-            print(f"{head}  ok      {row['input']}  Omega = {om_s}", file=self.stream, flush=True)
+            print(f"{head}  ok      {printable(row['input'])}  Omega = {om_s}", file=self.stream, flush=True)
         else:
-            print(f"{head}  FAILED  {row.get('error')}", file=self.stream, flush=True)
+            print(f"{head}  FAILED  {printable(row.get('error'))}", file=self.stream, flush=True)
 
     def close(self) -> None:
         if self.bar is not None:
-            self.bar.stop()
+            with contextlib.suppress(OSError, ValueError):  # a closed stream: nothing left to show
+                self.bar.stop()
             self.bar = None
 
 
@@ -193,7 +226,7 @@ class BatchSummary:
 
     def format(self) -> str:
         rate = self.written / self.elapsed_s if self.elapsed_s > 0 else 0.0
-        head = f"batch: {self.total} inputs -> {self.output}: {self.ok} ok, {self.failed} failed"
+        head = f"batch: {self.total} inputs -> {printable(self.output)}: {self.ok} ok, {self.failed} failed"
         if self.skipped:
             head += f" ({self.skipped} already there, skipped)"
         if self.written:
@@ -207,13 +240,36 @@ class BatchSummary:
         if self.failed:
             kinds = ", ".join(f"{n} {k}" for k, n in sorted(self.failures_by_kind.items(), key=lambda kv: -kv[1]))
             lines.append(f"  failed: {kinds}")
-            lines += [f"  - {m}" for m in self.examples]
+            lines += [f"  - {printable(m)}" for m in self.examples]
             if self.failed > len(self.examples):
                 lines.append(f"  ... and {self.failed - len(self.examples)} more (see the error rows)")
         if self.interrupted:
             left = self.total - self.skipped - self.written
             lines.append(f"  interrupted: {left} input(s) not done; rerun with --resume to finish them")
         return "\n".join(lines)
+
+
+def _damage_notes(out: Path, damaged: list[int]) -> list[str]:
+    """What ``--resume`` did about lines of ``out`` it could not read, in words.
+
+    Parameters
+    ----------
+    out
+        The results file [file path].
+    damaged
+        :attr:`sunshade.io.rows.RowWriter.damaged`: -1 for a torn last line that
+        was cut, the line numbers of unreadable lines left in place [-].
+    """
+    notes = []
+    if -1 in damaged:
+        notes.append(f"batch: {out}: cut a torn last line (an earlier run was killed mid-write); "
+                     "its input is redone")
+    lines = [n for n in damaged if n >= 0]
+    if lines:
+        shown = ", ".join(str(n) for n in lines[:5]) + (", ..." if len(lines) > 5 else "")
+        notes.append(f"batch: {out}: {len(lines)} damaged line(s) that are not rows (line {shown}) "
+                     "left as they are and skipped; their inputs are redone unless another row has them")
+    return notes
 
 
 def _default_jobs() -> int:
@@ -339,9 +395,8 @@ def run_batch(inputs: Iterable[str], *, out, fmt: str | None = None, settings: S
         summary.workers = (f"Dask {'LocalCluster' if scheduler == 'local' else scheduler}" if scheduler
                            else f"{min(jobs, max(1, len(todo)))} worker process(es)")
         reporter = _Progress(len(todo), progress, stream=stream)
-        if output.damaged:
-            reporter.note(f"batch: {out}: dropped a damaged last row (an earlier run was killed mid-write); "
-                          "its input is redone")
+        for note in _damage_notes(out, output.damaged):
+            reporter.note(note)
         if summary.skipped:
             reporter.note(f"batch: {summary.skipped} input(s) already in {out}, skipped")
         t0 = time.monotonic()

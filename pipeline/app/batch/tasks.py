@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Iterable
 
 from sunshade.app.config import Settings, setting_field, setting_key, validate_mapping
-from sunshade.errors import ConfigError, UsageError
+from sunshade.errors import ConfigError, UsageError, quote
 from sunshade.io.formats import DISPLAY_EXTENSIONS, LINEAR_EXTENSIONS, RAW_EXTENSIONS
 from sunshade.io.rows import file_key, key_string
 
@@ -188,14 +188,14 @@ def _cell_value(name: str, text: str, *, where: str):
             return True
         if flag in ("false", "no", "0", "off"):
             return False
-        raise ConfigError(f"column '{name}' must be true or false, got {text!r}", path=where)
+        raise ConfigError(f"column '{name}' must be true or false, got {quote(text)}", path=where)
     try:
         if "int" in typ and "float" not in typ:
             return int(text)
         return float(text)
     except ValueError:
         what = "an integer" if "int" in typ and "float" not in typ else "a number"
-        raise ConfigError(f"column '{name}' must be {what}, got {text!r}", path=where) from None
+        raise ConfigError(f"column '{name}' must be {what}, got {quote(text)}", path=where) from None
 
 
 def read_manifest(path, *, base: Settings) -> list[dict]:
@@ -232,7 +232,8 @@ def read_manifest(path, *, base: Settings) -> list[dict]:
         raise UsageError(f"cannot read the manifest ({exc.strerror or exc})", path=p) from None
     except UnicodeDecodeError:
         raise UsageError("the manifest is not UTF-8 text; save it as CSV (UTF-8)", path=p) from None
-    reader = csv.reader(io.StringIO(text))
+    # strict: an unterminated quote is an error naming its row, not a path that runs to the end of the file
+    reader = csv.reader(io.StringIO(text), strict=True)
     try:
         header = next(reader)
     except StopIteration:
@@ -241,7 +242,7 @@ def read_manifest(path, *, base: Settings) -> list[dict]:
         raise ConfigError(f"not valid CSV ({exc})", path=p) from None
     columns = [h.strip().lower().replace("-", "_") for h in header]
     if "lit" not in columns:
-        raise ConfigError(f"the manifest has no 'lit' column (header: {', '.join(header)}); the columns "
+        raise ConfigError(f"the manifest has no 'lit' column (header: {quote(', '.join(header))}); the columns "
                           "are lit,shadow[,lit_roi,shadow_roi,sun_zenith,...]", path=p)
     setting_cols = [c for c in columns if c not in _MANIFEST_SPECIAL and c]
     # Unknown columns are refused up front, with the closest valid name, through the config machinery.
@@ -254,8 +255,14 @@ def read_manifest(path, *, base: Settings) -> list[dict]:
                                   f"{', '.join(_MANIFEST_SPECIAL)})", path=p) from None
     rows = []
     folder = p.parent
+    row_start = reader.line_num + 1
+    lineno = 1
     try:
-        for lineno, cells in enumerate(reader, start=2):
+        while True:
+            row_start, lineno = reader.line_num + 1, lineno + 1
+            cells = next(reader, None)
+            if cells is None:
+                break
             if not any(c.strip() for c in cells):
                 continue
             where = f"{p} row {lineno}"
@@ -288,7 +295,14 @@ def read_manifest(path, *, base: Settings) -> list[dict]:
                 "row": lineno,
             })
     except csv.Error as exc:
-        raise ConfigError(f"not valid CSV ({exc})", path=p) from None
+        # reader.line_num is the physical line the reader stopped at; a quote opened on an
+        # earlier line runs to it, so both are named.
+        lines = f"line {row_start}" + (f"-{reader.line_num}" if reader.line_num > row_start else "")
+        raise ConfigError(f"row {lineno} ({lines}): not valid CSV ({exc}); close the quote of a quoted "
+                          "cell (\"X,Y,W,H\") or remove the stray quote", path=p) from None
+    if not rows:
+        raise ConfigError("the manifest has a header but no rows with a 'lit' image; add one row per "
+                          "input (lit,shadow,...)", path=p)
     return rows
 
 
@@ -350,7 +364,7 @@ def plan_tasks(inputs: Iterable[str], *, settings: Settings | None = None, recur
             found = sorted(Path(m) for m in glob.glob(text, recursive=True)
                            if Path(m).is_file() and Path(m).suffix.lower() in exts)
             if not found:
-                raise UsageError(f"the pattern '{text}' matches no image files")
+                raise UsageError(f"the pattern {quote(text)} matches no image files")
             loose.extend(found)
         else:
             raise UsageError("no such file, folder or manifest; check the path", path=text)

@@ -3,17 +3,16 @@
 from __future__ import annotations
 
 import contextlib
-import json
 import os
 import re
 import signal
 import sys
 import time
-from pathlib import Path
 from typing import Any
 
 from sunshade.app import sunpos
 from sunshade.app.batch.tasks import Task, error_row
+from sunshade.app.result import read_truth
 from sunshade.app.solve import solve
 from sunshade.concurrency import LIBRARY_THREAD_VARS, limit_threads
 from sunshade.errors import (
@@ -21,9 +20,10 @@ from sunshade.errors import (
     EXIT_PHYSICS,
     EXIT_USAGE,
     SunshadeError,
+    one_line,
 )
 from sunshade.io.decode import read_capture_metadata
-from sunshade.io.rows import json_safe, one_line
+from sunshade.io.rows import json_safe
 from sunshade.physics import solar
 
 __all__ = [
@@ -104,10 +104,8 @@ def run_task(task: Task) -> dict:
     if delay:
         time.sleep(float(delay))
     try:
-        truth = None
-        if task.truth:
-            with contextlib.suppress(OSError, ValueError):
-                truth = json.loads(Path(task.truth).read_text(encoding="utf-8"))
+        # A truth file that is not one JSON object is the row's usage error, as for 'solve --truth'.
+        truth = read_truth(task.truth) if task.truth else None
         # Absolute paths from the key: a Dask worker's working directory is not the client's.
         lit_path = task.key["lit"]["path"]
         shadow_path = task.key["shadow"]["path"] if task.shadow_input else None

@@ -94,7 +94,7 @@ def albedo_trend(seg: Segmentation, samples, camera_to_xyz) -> np.ndarray:
     numpy.ndarray
         (gx, gy) [ln units per px].
     """
-    used = ~(samples.clipped | samples.floor | samples.nonfinite)
+    used = ~samples.rejected
     y = camera_to_luminance(samples.rgb, np.asarray(camera_to_xyz, dtype=np.float32))
     sel = (seg.lit_far | seg.shadow_far) & used & (y > 0)
     n = int(sel.sum())
@@ -159,7 +159,7 @@ def paired_bands(seg: Segmentation, samples, camera_to_xyz, *, detrend: bool = T
         ``detrend``.
 
     """
-    used = ~(samples.clipped | samples.floor | samples.nonfinite)
+    used = ~samples.rejected
     n = int(seg.tile.max()) + 1
     rgb = samples.rgb
     if gradient is not None:

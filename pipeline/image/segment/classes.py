@@ -154,7 +154,7 @@ def log_luminance(image, cells, *, border_px: float, smooth: float) -> LogLumina
     """
     path = str(image.path)
     y = camera_to_luminance(cells.rgb, image.camera_to_xyz.astype(np.float32))
-    bad = cells.clipped | cells.floor | cells.nonfinite | ~np.isfinite(y)
+    bad = cells.rejected | ~np.isfinite(y)
     used = ~bad
     if not used.any():
         raise RegionError("no usable samples (all clipped, at the floor or not finite)", path=path)

@@ -89,7 +89,8 @@ def excluded_counts(cells, lum: LogLuminance, cls: Classes, dist: Distances, mar
     -------
     dict
         ``border``, ``specular``, ``clipped``, ``floor``, ``nonfinite``,
-        ``penumbra``, ``dark_specks``, ``bright_specks`` [samples: a cell
+        ``penumbra``, ``dark_specks``, ``bright_specks`` (and ``negative``
+        for a float file that has any) [samples: a cell
         excluded for a reason excludes all of its samples], then
         ``below_noise_floor_cells`` [cells], ``pairs_dropped_clipped`` and
         ``pairs_dropped_one_sided`` [pairs].
@@ -106,6 +107,8 @@ def excluded_counts(cells, lum: LogLuminance, cls: Classes, dist: Distances, mar
         "dark_specks": int(cls.dark_specks.sum()),
         "bright_specks": int(cls.bright_specks.sum()),
     }.items()}
+    if cells.negative is not None:  # a float file's negative luminances (image.samples)
+        excluded["negative"] = int((cells.negative & ~border).sum()) * cells.per_cell
     excluded.update(below_noise_floor_cells=int((lum.used & ~lum.positive).sum()),
                     pairs_dropped_clipped=pairs.dropped_clipped,
                     pairs_dropped_one_sided=pairs.dropped_one_sided)

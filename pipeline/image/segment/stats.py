@@ -203,7 +203,7 @@ def texture_covariance(seg: Segmentation, samples, camera_to_xyz, gradient, *,
     u = seg.unit
     b = max(1, int(math.ceil(max(h, w) / max_grid)))
     hb, wb = h // b, w // b
-    used = ~(samples.clipped | samples.floor | samples.nonfinite)
+    used = ~samples.rejected
     gx, gy = gradient
     cx, cy = 0.5 * w * u, 0.5 * h * u
 
@@ -273,7 +273,7 @@ def texture_variance(seg: Segmentation, samples, camera_to_xyz, pairs: PairedBan
         return {"total": 0.0, "within": 0.0, "between": 0.0,
                 "cell": max(1, int(math.ceil(max(seg.tile.shape) / max_grid)))}
     cov, shape, b, hb, wb = cv["cov"], cv["shape"], cv["b"], cv["hb"], cv["wb"]
-    used = ~(samples.clipped | samples.floor | samples.nonfinite)
+    used = ~samples.rejected
 
     def cells(mask):
         rows, cols = np.divmod(np.flatnonzero(mask), mask.shape[1])
