@@ -243,6 +243,9 @@ def test_only_sunshade_is_an_import_name(folder, tmp_path):
 #: (both are ValueErrors too).  Parameter errors there are plain ValueError/TypeError.
 PURE_ERRORS = {"RegionError", "PhysicsError"}
 
+#: ... and may use: the one helper that cuts what a message quotes of a user's value.
+PURE_ERROR_HELPERS = {"quote"}
+
 _FLAG = re.compile(r"(?<![\w-])--[A-Za-z]")
 
 
@@ -256,7 +259,7 @@ def test_pure_layers_import_only_the_data_errors():
         for node in ast.walk(imp.tree):
             if isinstance(node, ast.ImportFrom) and node.module == "sunshade.errors":
                 wrong += [f"{_where(m, node.lineno)}: {a.name}" for a in node.names
-                          if a.name not in PURE_ERRORS]
+                          if a.name not in PURE_ERRORS | PURE_ERROR_HELPERS]
             elif isinstance(node, ast.Import):
                 wrong += [f"{_where(m, node.lineno)}: import {a.name}" for a in node.names
                           if a.name == "sunshade.errors"]

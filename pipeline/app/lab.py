@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sunshade.errors import UsageError
+from sunshade.errors import UsageError, quote
 from sunshade.physics import radiometry as rm
 from sunshade.physics.integrate import (
     IntegrationResult,
@@ -607,7 +607,7 @@ def _exercise(exercise_id):
     try:
         return EXERCISES[exercise_id]
     except KeyError:
-        raise UsageError(f"unknown lab exercise {exercise_id!r}; valid exercises: "
+        raise UsageError(f"unknown lab exercise {quote(exercise_id)}; valid exercises: "
                          f"{', '.join(EXERCISES)}") from None
 
 
@@ -639,7 +639,7 @@ def evaluate(exercise_id, params=None, settings=None):
     p = dict(ex.defaults)
     for name, value in (params or {}).items():
         if name not in ex.defaults:
-            raise UsageError(f"{exercise_id} has no parameter {name!r}; valid parameters: "
+            raise UsageError(f"{exercise_id} has no parameter {quote(name)}; valid parameters: "
                              f"{', '.join(ex.defaults) or '(none)'}")
         p[name] = float(value)
     t0 = time.perf_counter()
@@ -702,14 +702,14 @@ def parse_params(items, exercise_id):
         name, sep, value = item.partition("=")
         name = name.strip()
         if not sep or not name:
-            raise UsageError(f"--param must be NAME=VALUE, got {item!r}; parameters of "
+            raise UsageError(f"--param must be NAME=VALUE, got {quote(item)}; parameters of "
                              f"{exercise_id}: {', '.join(ex.defaults) or '(none)'}")
         if name not in ex.defaults:
-            raise UsageError(f"{exercise_id} has no parameter {name!r}; valid parameters: "
+            raise UsageError(f"{exercise_id} has no parameter {quote(name)}; valid parameters: "
                              f"{', '.join(ex.defaults) or '(none)'}")
         try:
             out[name] = _parse_value(value)
         except ValueError:
-            raise UsageError(f"--param {name}: {value!r} is not a number "
+            raise UsageError(f"--param {name}: {quote(value)} is not a number "
                              "(use e.g. 1e-9, 0.5, pi/3)") from None
     return out

@@ -62,7 +62,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from sunshade._version import __version__
-from sunshade.errors import PhysicsError, UsageError, usage_error
+from sunshade.errors import PhysicsError, UsageError, quote, usage_error
 from sunshade.image.colorimetry import SRGB_TO_XYZ
 from sunshade.io.panorama import read_panorama
 from sunshade.io.rows import json_safe
@@ -883,7 +883,7 @@ def _panorama_grid(img, projection: str, fov_deg: float, rotate_deg: float) -> S
 def _check_options(projection, fov_deg, threshold, max_sun_radius_deg) -> None:
     """The options a user sets, checked before the file is read (the CLI's and the API's)."""
     if projection not in PROJECTIONS:
-        raise UsageError(f"--projection must be one of {', '.join(PROJECTIONS)}, got {projection!r}")
+        raise UsageError(f"--projection must be one of {', '.join(PROJECTIONS)}, got {quote(projection)}")
     if not threshold > 1:
         raise UsageError(f"--threshold must be above 1 (times the sky's median), got {threshold:g}")
     if not max_sun_radius_deg > 0:
@@ -932,7 +932,7 @@ def measure_panorama(path, *, projection: str = "latlong", fov_deg: float = 180.
     if up is None:
         up = info["up_direction"] if info["up_direction"] in ("y", "z") else "y"
     if up not in ("y", "z"):
-        raise UsageError(f"--up must be y or z, got {up!r}")
+        raise UsageError(f"--up must be y or z, got {quote(up)}")
     grid = _panorama_grid(img, projection, fov_deg, rotate_deg)
     meas = measure_sky(img.rgb, grid, camera_to_xyz=img.camera_to_xyz, threshold=threshold,
                        max_sun_radius_deg=max_sun_radius_deg,

@@ -16,7 +16,7 @@ from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from datetime import datetime, timedelta, timezone
 
-from sunshade.errors import MetadataError, PhysicsError, UsageError
+from sunshade.errors import MetadataError, PhysicsError, UsageError, quote
 from sunshade.physics.solar import (
     apparent_elevation_deg,
     earth_sun_distance_au,
@@ -77,7 +77,7 @@ def parse_utc_offset(value) -> timedelta:
     True
     """
     if isinstance(value, bool):
-        raise UsageError(f"--utc-offset must be like +02:00 or -7, got {value!r}")
+        raise UsageError(f"--utc-offset must be like +02:00 or -7, got {quote(value)}")
     if isinstance(value, (int, float)):
         hours = float(value)
     else:
@@ -93,9 +93,9 @@ def parse_utc_offset(value) -> timedelta:
                 hours = float(text)
             except ValueError:
                 raise UsageError(f"--utc-offset must be like +02:00, -0700, UTC+2 or -7 (hours), "
-                                 f"got {value!r}") from None
+                                 f"got {quote(value)}") from None
     if not (math.isfinite(hours) and -14.0 <= hours <= 14.0):
-        raise UsageError(f"--utc-offset must be within ±14 h, got {value!r}")
+        raise UsageError(f"--utc-offset must be within ±14 h, got {quote(value)}")
     return timedelta(minutes=round(hours * 60))
 
 
@@ -135,11 +135,11 @@ def parse_time(text, *, utc_offset=None, what: str = "--time") -> datetime:
     try:
         when = datetime.fromisoformat(norm)
     except ValueError:
-        raise UsageError(f"{what}: cannot read the time {raw!r}; use ISO 8601 with a time zone, "
+        raise UsageError(f"{what}: cannot read the time {quote(raw)}; use ISO 8601 with a time zone, "
                          "e.g. 2024-06-21T15:30:00+02:00") from None
     if when.tzinfo is None:
         if utc_offset is None:
-            raise UsageError(f"{what}: the time {raw!r} has no time zone, so the sun's position is "
+            raise UsageError(f"{what}: the time {quote(raw)} has no time zone, so the sun's position is "
                              "unknown by up to hours; add one (e.g. +02:00 or Z) or give "
                              "--utc-offset")
         when = when.replace(tzinfo=timezone(parse_utc_offset(utc_offset)))
@@ -167,13 +167,13 @@ def parse_location(text) -> tuple[float, float, float]:
     elif isinstance(text, (list, tuple)):
         parts = list(text)
     else:
-        raise UsageError(f"--location must be LAT,LON[,ALT], got {text!r}")
+        raise UsageError(f"--location must be LAT,LON[,ALT], got {quote(text)}")
     try:
         values = [float(p) for p in parts]
     except (TypeError, ValueError):
-        raise UsageError(f"--location must be numbers LAT,LON[,ALT] (degrees, metres), got {text!r}") from None
+        raise UsageError(f"--location must be numbers LAT,LON[,ALT] (degrees, metres), got {quote(text)}") from None
     if len(values) not in (2, 3) or not all(math.isfinite(v) for v in values):
-        raise UsageError(f"--location must be LAT,LON[,ALT], got {text!r}")
+        raise UsageError(f"--location must be LAT,LON[,ALT], got {quote(text)}")
     lat, lon = values[0], values[1]
     alt = values[2] if len(values) == 3 else 0.0
     if not -90.0 <= lat <= 90.0:
@@ -399,7 +399,7 @@ def resolve_sun_position(request: SunRequest, metadata: dict | None = None, *, p
             # The file lacks what the computation needs: metadata missing (exit 4),
             # as opposed to a --time flag given without a zone (a usage error).
             raise MetadataError(
-                f"{path or 'the image'}: EXIF DateTimeOriginal {f_time!r} has no time zone "
+                f"{path or 'the image'}: EXIF DateTimeOriginal {quote(f_time)} has no time zone "
                 f"(no OffsetTimeOriginal), so the sun's position from its GPS "
                 f"({f_place[0]:.4f}, {f_place[1]:.4f}) is unknown by hours; give --utc-offset "
                 f"(the longitude suggests about {round(f_place[1] / 15):+d} h) or --sun-zenith")
@@ -426,7 +426,7 @@ def _below_for_every_plausible_zone(time_text, place, path, *, zone_spread_h=3):
     if (elev <= 0).all():
         raise PhysicsError(
             f"{path or 'the image'}: the sun is below the horizon at EXIF DateTimeOriginal "
-            f"{time_text!r} at GPS ({lat:.4f}°, {lon:.4f}°, {alt:.0f} m) for every time zone from "
+            f"{quote(time_text)} at GPS ({lat:.4f}°, {lon:.4f}°, {alt:.0f} m) for every time zone from "
             f"UTC{offsets[0]:+d} to UTC{offsets[-1]:+d} (elevation {elev.min():.1f}° to "
             f"{elev.max():.1f}°): the camera's clock is wrong; give --sun-zenith, or --time with "
             "the real capture time")

@@ -6,7 +6,7 @@ import argparse
 
 from sunshade.app.sky import measure_panorama
 from sunshade.cli import COMMANDS
-from sunshade.errors import UsageError
+from sunshade.errors import UsageError, quote
 from sunshade.io.rows import dumps
 from sunshade.physics.skygrid import PROJECTIONS
 from sunshade.report.plots import plot_measurement
@@ -56,7 +56,7 @@ def add_parser(subparsers, *, name: str = "sky", parents=()):
 
 def run(args: argparse.Namespace) -> int:
     if args.plot and not str(args.plot).lower().endswith(".png"):
-        raise UsageError(f"--plot writes a PNG; give a file name ending in .png, got {args.plot!r}")
+        raise UsageError(f"--plot writes a PNG; give a file name ending in .png, got {quote(args.plot)}")
     meas, rgb, m = measure_panorama(
         args.panorama, projection=args.projection, fov_deg=args.fov, up=args.up,
         rotate_deg=args.rotate, colourspace=args.colourspace, threshold=args.threshold,

@@ -11,7 +11,7 @@ import re
 from pathlib import Path
 
 from sunshade.cli import COMMANDS
-from sunshade.errors import UsageError
+from sunshade.errors import UsageError, quote
 from sunshade.image.exposure import Exposure
 from sunshade.synthetic.make import make_pair, make_single
 
@@ -127,10 +127,10 @@ def add_parser(subparsers, name: str = "synth", parents=()):
 def _size(text: str) -> tuple[int, int]:
     m = re.fullmatch(r"\s*(\d+)\s*[xX×]\s*(\d+)\s*", str(text))
     if not m:
-        raise UsageError(f"--size must look like 640x480 (width x height), got {text!r}")
+        raise UsageError(f"--size must look like 640x480 (width x height), got {quote(text)}")
     w, h = int(m.group(1)), int(m.group(2))
     if w < 32 or h < 32 or w % 2 or h % 2 or w * h > 120_000_000:
-        raise UsageError(f"--size must be even width and height >= 32 and at most 120 MP, got {text!r}")
+        raise UsageError(f"--size must be even width and height >= 32 and at most 120 MP, got {quote(text)}")
     return w, h
 
 
@@ -138,9 +138,9 @@ def _floats(text, flag, n_min, n_max):
     try:
         values = [float(v) for v in str(text).split(",")]
     except ValueError:
-        raise UsageError(f"{flag} must be comma-separated numbers, got {text!r}") from None
+        raise UsageError(f"{flag} must be comma-separated numbers, got {quote(text)}") from None
     if not n_min <= len(values) <= n_max:
-        raise UsageError(f"{flag} needs {n_min}–{n_max} numbers, got {text!r}")
+        raise UsageError(f"{flag} needs {n_min}–{n_max} numbers, got {quote(text)}")
     return values
 
 
@@ -156,31 +156,31 @@ def _flagged(exc: Exception) -> UsageError:
 def _options(args) -> dict:
     kind = str(args.kind).lower()
     if kind not in ("pair", "single"):
-        raise UsageError(f"--kind must be pair or single, got {args.kind!r}")
+        raise UsageError(f"--kind must be pair or single, got {quote(args.kind)}")
     noise = str(args.noise).lower()
     if noise not in ("none", "low", "iso"):
-        raise UsageError(f"--noise must be none, low or iso, got {args.noise!r}")
+        raise UsageError(f"--noise must be none, low or iso, got {quote(args.noise)}")
     cfa = None if args.cfa is None else str(args.cfa).upper()
     if cfa is not None and cfa not in ("RGGB", "BGGR", "GRBG", "GBRG"):
-        raise UsageError(f"--cfa must be RGGB, BGGR, GRBG or GBRG, got {args.cfa!r}")
+        raise UsageError(f"--cfa must be RGGB, BGGR, GRBG or GBRG, got {quote(args.cfa)}")
     if args.bits is not None and args.bits not in (12, 14, 16):
         raise UsageError(f"--bits must be 12, 14 or 16, got {args.bits!r}")
     camera = str(args.camera).lower()
     if camera not in _CAMERA_NAMES:
-        raise UsageError(f"--camera must be one of {', '.join(_CAMERA_NAMES)}, got {args.camera!r}")
+        raise UsageError(f"--camera must be one of {', '.join(_CAMERA_NAMES)}, got {quote(args.camera)}")
     occluder = str(args.occluder).lower()
     if occluder not in ("blob", "pole", "edge"):
-        raise UsageError(f"--occluder must be blob, pole or edge, got {args.occluder!r}")
+        raise UsageError(f"--occluder must be blob, pole or edge, got {quote(args.occluder)}")
     gps = None
     if args.gps is not None:
         v = _floats(args.gps, "--gps", 2, 3)
         if not (-90 <= v[0] <= 90 and -180 <= v[1] <= 180):
-            raise UsageError(f"--gps latitude must be in [-90, 90] and longitude in [-180, 180], got {args.gps!r}")
+            raise UsageError(f"--gps latitude must be in [-90, 90] and longitude in [-180, 180], got {quote(args.gps)}")
         gps = {"latitude": v[0], "longitude": v[1], "altitude": v[2] if len(v) > 2 else 0.0}
     if not re.fullmatch(r"[+-]\d\d:\d\d", str(args.utc_offset)):
-        raise UsageError(f"--utc-offset must look like +02:00, got {args.utc_offset!r}")
+        raise UsageError(f"--utc-offset must look like +02:00, got {quote(args.utc_offset)}")
     if not re.fullmatch(r"\d{4}[-:]\d\d[-:]\d\d[ T]\d\d:\d\d:\d\d", str(args.datetime).strip()):
-        raise UsageError(f"--datetime must look like '2024-06-21 12:00:00', got {args.datetime!r}")
+        raise UsageError(f"--datetime must look like '2024-06-21 12:00:00', got {quote(args.datetime)}")
     formats = [f for f in str(args.formats).replace(" ", "").lower().split(",") if f]
     known = ("dng", "exr", "exr-half", "tiff", "tiff-float", "jpeg", "jpg", "tif")
     bad = [f for f in formats if f not in known]
@@ -191,7 +191,7 @@ def _options(args) -> dict:
                         ("--iso", args.iso), ("--shadow-exposure-time", args.shadow_exposure_time),
                         ("--shadow-f-number", args.shadow_f_number), ("--shadow-iso", args.shadow_iso)):
         if value is not None and not (value > 0 and value < float("inf")):
-            raise UsageError(f"{flag} must be a number > 0, got {value!r}")
+            raise UsageError(f"{flag} must be a number > 0, got {quote(value)}")
     scene = {
         "sun_sky_luminance_ratio": args.sun_sky_ratio,
         "sun_zenith_deg": args.sun_zenith,

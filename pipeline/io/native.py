@@ -46,6 +46,11 @@ def _utf8(text: str) -> bool:
     return True
 
 
+def _plain(text: str) -> bool:
+    """Valid UTF-8 without control characters: a name a C library can open and quote on one line."""
+    return _utf8(text) and text.isprintable()
+
+
 @contextlib.contextmanager
 def openable_path(path) -> Iterator[str]:
     """A name for ``path`` that C libraries taking a UTF-8 ``str`` can open.
@@ -59,16 +64,18 @@ def openable_path(path) -> Iterator[str]:
     Yields
     ------
     str
-        ``str(path)`` itself when it is valid UTF-8 (every ordinary name);
-        otherwise a symbolic link to it, ``<tmp>/image<ext>``, removed when
-        the block ends, or ``/proc/self/fd/N`` where no link can be made.
+        ``str(path)`` itself when it is valid UTF-8 without control characters
+        (every ordinary name); otherwise (bytes that are not UTF-8, a newline
+        that would split LibRaw's message) a symbolic link to it,
+        ``<tmp>/image<ext>``, removed when the block ends, or
+        ``/proc/self/fd/N`` where no link can be made.
     """
     name = str(path)
-    if _utf8(name):
+    if _plain(name):
         yield name
         return
     suffix = Path(name).suffix
-    suffix = suffix if _utf8(suffix) else ""
+    suffix = suffix if _plain(suffix) else ""
     folder = None
     try:
         folder = tempfile.mkdtemp(prefix="sunshade-")

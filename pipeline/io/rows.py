@@ -19,7 +19,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from sunshade.errors import UnreadableFileError, UsageError, one_line, printable
+from sunshade.errors import UnreadableFileError, UsageError, one_line, printable, quote
 
 __all__ = [
     "json_safe",
@@ -109,7 +109,7 @@ def output_format(path, fmt: str | None = None) -> str:
     """
     if fmt:
         if fmt not in FORMATS:
-            raise UsageError(f"--format must be one of {', '.join(FORMATS)}, got {fmt!r}")
+            raise UsageError(f"--format must be one of {', '.join(FORMATS)}, got {quote(fmt)}")
         return fmt
     ext = Path(path).suffix.lower()
     if ext in (".jsonl", ".ndjson", ".json"):

@@ -16,6 +16,8 @@ from __future__ import annotations
 import math
 import re
 
+from sunshade.errors import quote
+
 __all__ = [
     "CIE_SKY_PARAMETERS",
     "CIE_SKY_DESCRIPTIONS",
@@ -93,7 +95,7 @@ def parse_sky(text) -> int | None:
         return SKY_ALIASES[name]
     if name.startswith("cie-") and name[4:].isdigit() and int(name[4:]) in CIE_SKY_PARAMETERS:
         return int(name[4:])
-    raise ValueError(f"unknown sky {text!r}: use 'uniform', 'cie-1' ... 'cie-15' or one of "
+    raise ValueError(f"unknown sky {quote(text)}: use 'uniform', 'cie-1' ... 'cie-15' or one of "
                      f"{', '.join(SKY_ALIASES)}")
 
 
@@ -144,6 +146,6 @@ def parse_tone_spec(spec) -> tuple[str, float | None]:
             g = math.nan
         if not (GAMMA_RANGE[0] <= g <= GAMMA_RANGE[1]):
             raise ValueError(f"a gamma tone curve's exponent must be in [{GAMMA_RANGE[0]:g}, "
-                             f"{GAMMA_RANGE[1]:g}], got {m.group(1)!r}")
+                             f"{GAMMA_RANGE[1]:g}], got {quote(m.group(1))}")
         return "gamma", g
-    raise ValueError(f"unknown tone curve {spec!r}: use srgb, 'gamma N', linear, filmic or response")
+    raise ValueError(f"unknown tone curve {quote(spec)}: use srgb, 'gamma N', linear, filmic or response")

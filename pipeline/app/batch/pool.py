@@ -16,7 +16,7 @@ from typing import Iterator
 
 from sunshade.app.batch.tasks import Task, error_row
 from sunshade.concurrency import LIBRARY_THREAD_VARS
-from sunshade.errors import EXIT_INTERNAL, UsageError, one_line
+from sunshade.errors import EXIT_INTERNAL, UsageError, one_line, quote
 
 
 def signal_name(code: int | None) -> str:
@@ -40,7 +40,7 @@ class ProcessPool:
         method = start_method or ("forkserver" if "forkserver" in methods else "spawn")
         if method not in methods or method == "fork":
             raise UsageError(f"--start-method must be one of "
-                             f"{', '.join(m for m in methods if m != 'fork')}, got {method!r}")
+                             f"{', '.join(m for m in methods if m != 'fork')}, got {quote(method)}")
         self.ctx = mp.get_context(method)
         if method == "forkserver":
             # The server imports only this light module; numpy, rawpy and their

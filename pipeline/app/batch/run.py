@@ -60,7 +60,7 @@ from typing import Iterable
 from sunshade.app.batch.pool import DaskRunner, ProcessPool
 from sunshade.app.batch.tasks import key_string, plan_tasks
 from sunshade.app.config import Settings
-from sunshade.errors import EXIT_INTERRUPTED, EXIT_OK, EXIT_ROWS_FAILED, UsageError, printable
+from sunshade.errors import EXIT_INTERRUPTED, EXIT_OK, EXIT_ROWS_FAILED, UsageError, printable, quote
 from sunshade.io.atomic import ensure_not_input
 from sunshade.io.rows import RowWriter, output_format
 
@@ -359,7 +359,7 @@ def run_batch(inputs: Iterable[str], *, out, fmt: str | None = None, settings: S
     if timeout is not None and not timeout > 0:
         raise UsageError(f"--timeout must be > 0 seconds, got {timeout:g}")
     if progress not in ("auto", "bar", "log", "none"):
-        raise UsageError(f"--progress must be auto, bar, log or none, got {progress!r}")
+        raise UsageError(f"--progress must be auto, bar, log or none, got {quote(progress)}")
     if retry_failed and not resume:
         raise UsageError("--retry-failed goes with --resume")
     if resume and overwrite:

@@ -38,7 +38,7 @@ __all__ = [
 _GLOB_CHARS = re.compile(r"[*?\[]")
 
 
-_ROLE = re.compile(r"^(?:(?P<base>.+?)(?P<sep>[_\-. ]))?(?P<role>lit|shadow)$", re.IGNORECASE)
+_ROLE = re.compile(r"^(?:(?P<base>.+?)(?P<sep>[_\-. ]))?(?P<role>lit|shadow)$", re.IGNORECASE | re.DOTALL)
 
 
 _MANIFEST_SPECIAL = ("lit", "shadow", "truth", "label")
