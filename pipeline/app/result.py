@@ -11,7 +11,7 @@ from typing import Any
 from sunshade._version import __version__
 from sunshade.app.config import Settings
 from sunshade.app.sun import SunResult
-from sunshade.errors import UsageError, one_line
+from sunshade.errors import UsageError, one_line, quote
 from sunshade.image.exposure import SETTING_NAMES, Exposure
 from sunshade.image.regions import RegionStats
 from sunshade.io.rows import json_safe
@@ -155,10 +155,14 @@ def reconcile_exposures(lit_exp, shadow_exp, lit_path, shadow_path, warnings):
     return lit_new, sh_new
 
 
+#: The keys of a ``truth.json`` that are compared or echoed, and their lower bound (each a finite number).
+_TRUTH_NUMBERS = {"sun_solid_angle_sr": 0.0, "ratio_lit_shadow": 0.0, "sun_sky_luminance_ratio": 0.0,
+                  "sun_zenith_deg": None, "sky_view_factor": None}
+
+
 def compare_with_truth(sol: Solution, truth: dict) -> dict:
     """Errors of the result against a synthetic scene's ``truth.json``."""
-    out = {k: truth[k] for k in ("sun_solid_angle_sr", "ratio_lit_shadow", "sun_sky_luminance_ratio",
-                                 "sun_zenith_deg", "sky_view_factor") if k in truth}
+    out = {k: truth[k] for k in _TRUTH_NUMBERS if k in truth}
     om = truth.get("sun_solid_angle_sr")
     if om:
         out["sun_solid_angle_error_percent"] = 100 * (sol.sun.sun_solid_angle_sr / om - 1)
@@ -189,4 +193,12 @@ def read_truth(path) -> dict:
     if not isinstance(value, dict):
         raise UsageError(f"a truth file holds one JSON object (a synthetic scene's truth.json), "
                          f"got a JSON {type(value).__name__}", path=path)
+    for key, low in _TRUTH_NUMBERS.items():
+        v = value.get(key)
+        # Compared by division: a string, list, bool or NaN there is the file's mistake, not ours.
+        if key in value and not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                                 and (low is None or v > low)):
+            must = "a finite number" + ("" if low is None else f" > {low:g}")
+            raise UsageError(f"'{key}' must be {must}, got {quote(v)}; give a synthetic "
+                             "scene's truth.json", path=path)
     return value

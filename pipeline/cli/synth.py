@@ -163,6 +163,8 @@ def _options(args) -> dict:
     cfa = None if args.cfa is None else str(args.cfa).upper()
     if cfa is not None and cfa not in ("RGGB", "BGGR", "GRBG", "GBRG"):
         raise UsageError(f"--cfa must be RGGB, BGGR, GRBG or GBRG, got {quote(args.cfa)}")
+    if args.seed < 0:
+        raise UsageError(f"--seed must be an integer >= 0, got {args.seed}")
     if args.bits is not None and args.bits not in (12, 14, 16):
         raise UsageError(f"--bits must be 12, 14 or 16, got {args.bits!r}")
     camera = str(args.camera).lower()

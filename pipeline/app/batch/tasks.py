@@ -13,6 +13,7 @@ import csv
 import dataclasses
 import glob
 import io
+import json
 import os
 import re
 from dataclasses import dataclass, fields
@@ -298,8 +299,9 @@ def read_manifest(path, *, base: Settings) -> list[dict]:
         # reader.line_num is the physical line the reader stopped at; a quote opened on an
         # earlier line runs to it, so both are named.
         lines = f"line {row_start}" + (f"-{reader.line_num}" if reader.line_num > row_start else "")
-        raise ConfigError(f"row {lineno} ({lines}): not valid CSV ({exc}); close the quote of a quoted "
-                          "cell (\"X,Y,W,H\") or remove the stray quote", path=p) from None
+        hint = (f"a cell holds at most {csv.field_size_limit()} characters" if "field limit" in str(exc)
+                else "close the quote of a quoted cell (\"X,Y,W,H\") or remove the stray quote")
+        raise ConfigError(f"row {lineno} ({lines}): not valid CSV ({exc}); {hint}", path=p) from None
     if not rows:
         raise ConfigError("the manifest has a header but no rows with a 'lit' image; add one row per "
                           "input (lit,shadow,...)", path=p)
@@ -376,7 +378,9 @@ def plan_tasks(inputs: Iterable[str], *, settings: Settings | None = None, recur
         key = {"lit": file_key(it["lit"]), "shadow": file_key(it["shadow"]) if it["shadow"] else None}
         if it["overrides"]:
             key["overrides"] = it["overrides"]
-        ks = key_string(key)
+        # The file system's names, not the rows' escaped ones: two files whose escaped
+        # names coincide ("a\xff" and a name with the byte 0xff) are two inputs.
+        ks = json.dumps(key, sort_keys=True, default=str)
         if ks in seen:
             duplicates += 1
             continue
