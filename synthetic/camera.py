@@ -299,7 +299,9 @@ class CameraModel:
             if noise != "none":
                 # Shot noise lives in electrons; read noise is added after the
                 # photo-site, so both pass through the same conversion gain.
-                electrons = rng.poisson(np.clip(dn, 0.0, None) * e_per_dn).astype(np.float64)
+                # Capped at 4x white: such a site clips anyway, and an overexposed scene's
+                # expectation would otherwise overflow numpy's Poisson ("lam value too large").
+                electrons = rng.poisson(np.clip(dn, 0.0, 4.0 * self.white_level) * e_per_dn).astype(np.float64)
                 if self.read_noise_e > 0:
                     electrons += rng.normal(0.0, self.read_noise_e, size=electrons.shape)
                 dn = electrons / e_per_dn

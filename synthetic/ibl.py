@@ -205,8 +205,12 @@ def load_ibl_config(path) -> IBLScene:
         data = tomllib.loads(p.read_text(encoding="utf-8"))
     except OSError as exc:
         raise ConfigError(f"cannot read the IBL config ({exc.strerror or exc})", path=p) from None
+    except UnicodeDecodeError:
+        raise ConfigError("not UTF-8 text; save the IBL config as UTF-8 TOML", path=p) from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"not valid TOML ({exc})", path=p) from None
+    except RecursionError:
+        raise ConfigError("not valid TOML for an IBL scene: arrays or tables nested too deeply", path=p) from None
     unknown = set(data) - {"scene", "occluder"}
     if unknown:
         raise ConfigError(f"unknown table(s) {', '.join(sorted(unknown))}; use [scene] and [[occluder]]",

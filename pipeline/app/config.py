@@ -27,6 +27,7 @@ from sunshade.errors import ConfigError, UsageError, one_line, quote
 from sunshade.physics.catalog import parse_sky, parse_tone_spec
 
 __all__ = [
+    "EXPOSURE_RANGES",
     "settings_from_keywords",
     "Settings",
     "SETTING_KEYS",
@@ -199,7 +200,7 @@ SETTING_HELP = {
     "colourspace": "RGB colourspace of linear RGB input (default sRGB; e.g. ACEScg, ITU-R BT.2020)",
     "clip_threshold": "fraction of the white level above which a raw value counts as clipped (default 0.98)",
     "max_clipped_fraction": "fail when more than this fraction of a region is clipped (default 0.02)",
-    "bootstrap": "bootstrap resamples for the 95%% interval (default 2000)",
+    "bootstrap": "bootstrap resamples for the 95%% interval (default 2000; 0: none, else at least 20)",
     "confidence": "confidence level of the interval (default 0.95)",
     "seed": "random seed of the bootstrap (default 0)",
     "max_megapixels": "refuse frames whose declared size exceeds this [MP] (default 400)",
@@ -234,6 +235,9 @@ SETTING_HELP = {
     "response": "measured camera response file (code value, linear value) for --tone-curve response",
 }
 
+
+#: The fewest bootstrap resamples that make a 95 % interval (0 turns the interval off).
+MIN_BOOTSTRAP = 20
 
 _RANGES = {
     "sun_sky_ratio": (0.0, math.inf, "open"),
@@ -307,6 +311,8 @@ _EXPOSURE_RANGES = {"exposure_time_s": (1e-9, 1e6, "closed"), "f_number": (0.1, 
                     "iso": (1e-3, 1e9, "closed")}
 _RANGES.update({prefix + name: bounds for name, bounds in _EXPOSURE_RANGES.items()
                 for prefix in ("", "lit_", "shadow_")})
+#: ``{"exposure_time_s" | "f_number" | "iso": (low, high, "closed")}``: the exposure every command takes.
+EXPOSURE_RANGES = dict(_EXPOSURE_RANGES)
 
 
 def parse_roi(text: Any, *, name: str = "roi") -> tuple[int, int, int, int]:
@@ -360,6 +366,10 @@ def _coerce(name: str, value: Any, *, label: str, err: type[UsageError]) -> Any:
             raise err(f"{label} must be finite, got {quote(value)}")
     if name in _RANGES:
         _check_range(value, _RANGES[name], label, err)
+    if name == "bootstrap" and 0 < value < MIN_BOOTSTRAP:
+        # A 95 % percentile interval of 1 or 2 resamples is a point or a range of two: not an interval.
+        raise err(f"{label} must be 0 (no interval) or at least {MIN_BOOTSTRAP} resamples for a 95 % "
+                  f"interval, got {value}")
     return value
 
 

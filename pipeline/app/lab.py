@@ -45,6 +45,7 @@ from sunshade.physics.integrate import (
 __all__ = [
     "FLOOR",
     "QMC_Z",
+    "MAX_QMC_SAMPLES",
     "LabSettings",
     "Exercise",
     "LabRow",
@@ -62,6 +63,9 @@ FLOOR = 64 * np.finfo(np.float64).eps
 
 #: Agreement threshold for QMC, in standard errors [1].
 QMC_Z = 4.0
+
+#: The most QMC points per replicate ``sunshade lab`` takes (a 2-D replicate is then 64 MB) [1].
+MAX_QMC_SAMPLES = 1 << 22
 
 
 @dataclass(frozen=True)
@@ -642,17 +646,32 @@ def evaluate(exercise_id, params=None, settings=None):
             raise UsageError(f"{exercise_id} has no parameter {quote(name)}; valid parameters: "
                              f"{', '.join(ex.defaults) or '(none)'}")
         p[name] = float(value)
+        if math.isinf(p[name]):  # NaN is the closed forms' to refuse, with their own message
+            raise UsageError(f"{exercise_id}: {name} must be finite, got {p[name]:g}")
     t0 = time.perf_counter()
     try:
-        closed = ex.closed(p)
-        quad = ex.numerical(p, "quadrature", settings)
-        qmc = ex.numerical(p, "qmc", settings)
+        # Parameters near the float limits overflow: refused below, never a numpy warning line.
+        with np.errstate(all="ignore"):
+            closed = ex.closed(p)
+            quad = ex.numerical(p, "quadrature", settings)
+            qmc = ex.numerical(p, "qmc", settings)
+            offset = float(ex.offset(p, closed)) if ex.offset else 0.0
     except ValueError as exc:
         raise UsageError(f"{exercise_id}: {exc}") from None
+    except (OverflowError, FloatingPointError, ZeroDivisionError) as exc:
+        raise UsageError(f"{exercise_id}: the parameters {_shown(params)} overflow a float "
+                         f"({exc.args[-1] if exc.args else exc}); give values nearer the defaults") from None
+    except RuntimeError as exc:  # scipy's root finders: "Failed to converge after 200 iterations"
+        raise UsageError(f"{exercise_id}: no numerical solution for the parameters {_shown(params)} "
+                         f"({exc}); give values nearer the defaults") from None
     seconds = time.perf_counter() - t0
-    offset = float(ex.offset(p, closed)) if ex.offset else 0.0
     num, num_err = float(quad.value), float(quad.error)
     qv, qe = float(qmc.value), float(qmc.error)
+    values = {"closed form": closed, "quadrature": num, "QMC": qv, "model offset": offset}
+    if not all(math.isfinite(v) for v in values.values()):
+        shown = ", ".join(f"{k} {v:g}" for k, v in values.items())
+        raise UsageError(f"{exercise_id}: with the parameters {_shown(params)} a result is not a finite "
+                         f"number ({shown}); give values nearer the defaults")
     expected = closed + offset
     floor = FLOOR * abs(closed)
     agrees = (abs(num - expected) <= num_err + floor) and (abs(qv - expected) <= QMC_Z * qe + floor)
@@ -666,6 +685,10 @@ def evaluate(exercise_id, params=None, settings=None):
         extra = {"implied_by_solid_angle_sr": p["sun_solid_angle_sr"]}
     return LabRow(ex.id, ex.seed_exercise, ex.title, p, closed, num, num_err, rel(num), qv, qe,
                   rel(qv), offset, ex.units, bool(agrees), seconds, ex.note, extra)
+
+
+def _shown(params) -> str:
+    return quote(", ".join(f"{k}={float(v):g}" for k, v in (params or {}).items()))
 
 
 def run_table(rows=None, settings=None):

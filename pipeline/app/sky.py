@@ -369,8 +369,9 @@ def sky_luminance(rgb, grid: SkyGrid, *, camera_to_xyz=None) -> SkyLuminance:
     om = np.asarray(grid.solid_angle, dtype=np.float64)
     upper = om_up > 0
     if not upper.any() or not (lum[upper] > 0).any():
-        raise PhysicsError("the upper hemisphere of the panorama is black: nothing to measure; "
-                           "check the file and --projection/--up")
+        why = "; ".join(warnings)  # all non-finite, or all negative: say so rather than "black"
+        raise PhysicsError("the upper hemisphere of the panorama is black" + (f" ({why})" if why else "")
+                           + ": nothing to measure; check the file and --projection/--up")
     coverage = float(om_up.sum() / (2 * np.pi))
     if coverage < 0.999:
         warnings.append(f"the image covers {100 * coverage:.1f} % of the upper hemisphere's solid "
@@ -880,7 +881,11 @@ def _panorama_grid(img, projection: str, fov_deg: float, rotate_deg: float) -> S
     return latlong_grid(h, w, rotate_deg=rotate_deg)
 
 
-def _check_options(projection, fov_deg, threshold, max_sun_radius_deg) -> None:
+#: The narrowest fisheye field of view ``sunshade sky`` takes [deg].
+MIN_FISHEYE_FOV_DEG = 1.0
+
+
+def _check_options(projection, fov_deg, threshold, max_sun_radius_deg, rotate_deg=0.0) -> None:
     """The options a user sets, checked before the file is read (the CLI's and the API's)."""
     if projection not in PROJECTIONS:
         raise UsageError(f"--projection must be one of {', '.join(PROJECTIONS)}, got {quote(projection)}")
@@ -888,8 +893,11 @@ def _check_options(projection, fov_deg, threshold, max_sun_radius_deg) -> None:
         raise UsageError(f"--threshold must be above 1 (times the sky's median), got {threshold:g}")
     if not max_sun_radius_deg > 0:
         raise UsageError(f"--max-sun-radius must be positive, got {max_sun_radius_deg:g}")
-    if projection != "latlong" and not 0 < fov_deg < 360:
-        raise UsageError(f"--fov must be in (0, 360) degrees, got {fov_deg:g}")
+    if projection != "latlong" and not MIN_FISHEYE_FOV_DEG <= fov_deg < 360:
+        # Below a degree the image circle's pixels overflow the projection: no lens is that narrow.
+        raise UsageError(f"--fov must be in [{MIN_FISHEYE_FOV_DEG:g}, 360) degrees, got {fov_deg:g}")
+    if not math.isfinite(rotate_deg):
+        raise UsageError(f"--rotate must be a finite number of degrees, got {rotate_deg:g}")
 
 
 def measure_panorama(path, *, projection: str = "latlong", fov_deg: float = 180.0,
@@ -927,17 +935,22 @@ def measure_panorama(path, *, projection: str = "latlong", fov_deg: float = 180.
     -------
     SkyMeasurement, or (SkyMeasurement, rgb, camera_to_xyz) with ``return_rgb``.
     """
-    _check_options(projection, fov_deg, threshold, max_sun_radius_deg)
+    _check_options(projection, fov_deg, threshold, max_sun_radius_deg, rotate_deg)
     img, info = read_panorama(path, colourspace=colourspace, max_megapixels=max_megapixels)
     if up is None:
         up = info["up_direction"] if info["up_direction"] in ("y", "z") else "y"
     if up not in ("y", "z"):
         raise UsageError(f"--up must be y or z, got {quote(up)}")
     grid = _panorama_grid(img, projection, fov_deg, rotate_deg)
-    meas = measure_sky(img.rgb, grid, camera_to_xyz=img.camera_to_xyz, threshold=threshold,
-                       max_sun_radius_deg=max_sun_radius_deg,
-                       measured_illuminance=measured_illuminance, format_max=info["format_max"],
-                       up=up, colourspace=colourspace, path=path, keep_arrays=keep_arrays)
+    try:
+        meas = measure_sky(img.rgb, grid, camera_to_xyz=img.camera_to_xyz, threshold=threshold,
+                           max_sun_radius_deg=max_sun_radius_deg,
+                           measured_illuminance=measured_illuminance, format_max=info["format_max"],
+                           up=up, colourspace=colourspace, path=path, keep_arrays=keep_arrays)
+    except PhysicsError as exc:
+        if exc.path is not None:
+            raise
+        raise PhysicsError(exc.message, path=path) from None  # the message names the file
     if img.warnings:
         meas = replace(meas, warnings=tuple(img.warnings) + meas.warnings)
     if return_rgb:

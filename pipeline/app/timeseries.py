@@ -44,7 +44,7 @@ def _input_identity(row: dict) -> str:
     key = row.get("key")
     try:
         k = json.loads(key) if isinstance(key, str) else key
-    except ValueError:
+    except (ValueError, RecursionError):
         k = None
     if not isinstance(k, dict):  # no key (not written by sunshade batch): the names say it
         return json.dumps([row.get("input"), row.get("shadow_input")], default=str)

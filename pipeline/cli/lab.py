@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import math
 
-from sunshade.app.lab import EXERCISES, LabSettings, evaluate, parse_params, run_table
+from sunshade.app.lab import EXERCISES, MAX_QMC_SAMPLES, LabSettings, evaluate, parse_params, run_table
 from sunshade.cli import COMMANDS
 from sunshade.errors import EXIT_ROWS_FAILED, UsageError
 from sunshade.report.tables import format_lab_table
@@ -41,8 +41,8 @@ def run(args) -> int:
     """``sunshade lab``: print the table (or one row); exit 1 if a row disagrees."""
     if not (args.rtol > 0 and math.isfinite(args.rtol)):
         raise UsageError(f"--rtol must be > 0, got {args.rtol!r}")
-    if args.qmc_samples < 2:
-        raise UsageError(f"--qmc-samples must be >= 2, got {args.qmc_samples!r}")
+    if not 2 <= args.qmc_samples <= MAX_QMC_SAMPLES:  # more would not fit in memory (2**37 took 2 TiB)
+        raise UsageError(f"--qmc-samples must be in [2, {MAX_QMC_SAMPLES}], got {args.qmc_samples!r}")
     settings = LabSettings(rtol=args.rtol, qmc_n=args.qmc_samples)
     if args.exercise is None:
         if args.param:

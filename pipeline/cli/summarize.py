@@ -7,7 +7,7 @@ from pathlib import Path
 
 from sunshade.app.timeseries import summarize_rows
 from sunshade.cli import COMMANDS
-from sunshade.errors import EXIT_OK, UsageError
+from sunshade.errors import EXIT_OK, UnreadableFileError, UsageError
 from sunshade.io.rows import dumps, read_rows
 from sunshade.report.plots import plot_rows
 from sunshade.report.tables import format_summary
@@ -30,13 +30,16 @@ def add_parser(subparsers, *, name: str = "summarize", parents=()):
 
 
 def run(args: argparse.Namespace) -> int:
-    """``sunshade summarize``: per-file statistics; returns 0."""
+    """``sunshade summarize``: per-file statistics; returns 0 (3 for a file with lines but no row)."""
     if not args.outlier_z > 0:
         raise UsageError(f"--outlier-z must be > 0, got {args.outlier_z:g}")
     summaries, all_rows = [], []
     for path in args.results:
         damaged: list[int] = []
         rows = read_rows(path, damaged=damaged)
+        if damaged and not rows:  # another program's file, or garbage: not an empty run
+            raise UnreadableFileError(f"not a sunshade batch results file: none of its {len(damaged)} "
+                                      "line(s) is a row; give a file written by 'sunshade batch'", path=path)
         all_rows.extend(rows)
         s = summarize_rows(rows, outlier_z=args.outlier_z)
         s["file"] = str(path)

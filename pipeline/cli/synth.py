@@ -10,6 +10,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+from sunshade.app.config import EXPOSURE_RANGES
 from sunshade.cli import COMMANDS
 from sunshade.errors import UsageError, quote
 from sunshade.image.exposure import Exposure
@@ -189,11 +190,16 @@ def _options(args) -> dict:
     if bad or not formats:
         raise UsageError(f"--formats: unknown format {', '.join(bad) or '(none given)'}; "
                          "choose from dng, exr, exr-half, tiff, tiff-float, jpeg")
-    for flag, value in (("--exposure-time", args.exposure_time), ("--f-number", args.f_number),
-                        ("--iso", args.iso), ("--shadow-exposure-time", args.shadow_exposure_time),
-                        ("--shadow-f-number", args.shadow_f_number), ("--shadow-iso", args.shadow_iso)):
-        if value is not None and not (value > 0 and value < float("inf")):
-            raise UsageError(f"{flag} must be a number > 0, got {quote(value)}")
+    for flag, field, value in (
+            ("--exposure-time", "exposure_time_s", args.exposure_time),
+            ("--f-number", "f_number", args.f_number), ("--iso", "iso", args.iso),
+            ("--shadow-exposure-time", "exposure_time_s", args.shadow_exposure_time),
+            ("--shadow-f-number", "f_number", args.shadow_f_number),
+            ("--shadow-iso", "iso", args.shadow_iso)):
+        # The ranges 'solve' takes: a DNG's EXIF rationals cannot hold 1e308 s.
+        lo, hi, _ = EXPOSURE_RANGES[field]
+        if value is not None and not lo <= value <= hi:
+            raise UsageError(f"{flag} must be in [{lo:g}, {hi:g}], got {quote(value)}")
     scene = {
         "sun_sky_luminance_ratio": args.sun_sky_ratio,
         "sun_zenith_deg": args.sun_zenith,
@@ -244,8 +250,15 @@ def run(args) -> int:
     if outdir.exists() and not outdir.is_dir():
         raise UsageError(f"OUTDIR {outdir} exists and is not a folder")
 
+    import numpy as np
+
     try:
-        truth = (make_pair if kind == "pair" else make_single)(outdir, **options)
+        # An overflow is the flags' (a sun-sky ratio of 1e308), said once, not as numpy warnings.
+        with np.errstate(over="raise", invalid="raise"):
+            truth = (make_pair if kind == "pair" else make_single)(outdir, **options)
+    except FloatingPointError as exc:
+        raise UsageError(f"the scene's light overflows a float ({exc}); give values nearer the defaults "
+                         "(--sun-sky-ratio, --sky-luminance, --exposure-time, --iso)") from None
     except ValueError as exc:
         raise _flagged(exc) from None
     except OSError as exc:

@@ -212,7 +212,7 @@ def read_rows(path, fmt: str | None = None, *, damaged: list | None = None) -> l
                 continue
             try:
                 obj = json.loads(line)
-            except ValueError:
+            except (ValueError, RecursionError):  # RecursionError: a line of 100000 '['
                 obj = None
             if isinstance(obj, dict) and "input" in obj:
                 rows.append(obj)
@@ -229,7 +229,7 @@ def read_rows(path, fmt: str | None = None, *, damaged: list | None = None) -> l
         try:
             # A torn row can end inside the quoted key: only a whole key counts.
             whole = None not in rec and isinstance(json.loads(rec.get("key") or ""), dict)
-        except ValueError:
+        except (ValueError, RecursionError):
             whole = False
         if not whole:
             if damaged is not None:

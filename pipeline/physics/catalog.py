@@ -138,7 +138,9 @@ def parse_tone_spec(spec) -> tuple[str, float | None]:
         return "srgb", None
     if name in ("linear", "filmic", "response"):
         return name, None
-    m = re.fullmatch(r"gamma[\s:=_-]*([0-9.]+)", name)
+    # The separator is '-' (gamma-2.4) or any of space : = _ (gamma:2.2); the number keeps its
+    # sign, so 'gamma:-2' is refused as out of range rather than read as gamma 2.
+    m = re.fullmatch(r"gamma(?:-|[\s:=_]*)([-+]?[0-9.]+(?:e[-+]?[0-9]+)?|nan|[-+]?inf(?:inity)?)", name)
     if m:
         try:
             g = float(m.group(1))

@@ -490,3 +490,107 @@ def test_plot_failure_after_failed_rows_keeps_exit_1(pairs, tmp_path, capsys):
                             "--plot", "/proc/x.png")
     assert code == EXIT_USAGE  # every row fine: the plot's own failure is the status
     assert err.strip().splitlines()[-1].startswith("sunshade: error: cannot write /proc/x.png")
+
+
+# --------------------------------------------------------------------------- a second hostile pass
+
+
+@pytest.mark.parametrize("flags, says", [
+    (("--tone-curve", "gamma:-2"), "exponent must be in [1, 5], got '-2'"),  # was read as gamma 2
+    (("--tone-curve", "gamma:nan"), "exponent must be in [1, 5], got 'nan'"),
+    (("--bootstrap", "1"), "--bootstrap must be 0 (no interval) or at least 20"),  # a 0-width "95 %"
+])
+def test_solve_flags_that_were_misread(pair, capsys, flags, says):
+    code, out, err = sunshade(capsys, "solve", *pair, *flags)
+    assert code == EXIT_USAGE and out == ""
+    assert_one_line_error(err, says)
+
+
+def test_the_gamma_spellings_still_read():
+    from sunshade.physics.catalog import parse_tone_spec
+
+    for spec, g in [("gamma:2.2", 2.2), ("gamma-2.4", 2.4), ("Gamma 1.8", 1.8), ("gamma2", 2.0),
+                    ("gamma=+2.5", 2.5)]:
+        assert parse_tone_spec(spec) == ("gamma", g)
+
+
+@pytest.mark.parametrize("text", ["garbage\n", '{"ok": true}\n', "[" * 100_000 + "]" * 100_000 + "\n"])
+def test_summarize_a_file_without_rows_is_unreadable(tmp_path, capsys, text):
+    """Another program's JSON lines, or a line nested 100000 deep (a RecursionError, exit 70)."""
+    res = tmp_path / "r.jsonl"
+    res.write_text(text)
+    code, out, err = sunshade(capsys, "summarize", res)
+    assert code == EXIT_UNREADABLE and out == ""
+    assert_one_line_error(err, "r.jsonl: not a sunshade batch results file: none of its 1 line(s) is a row")
+    res.write_text("")
+    assert sunshade(capsys, "summarize", res)[0] == EXIT_OK  # an empty file is a run of 0 rows
+
+
+def test_resume_over_a_deeply_nested_line_skips_it(pairs, tmp_path, capsys):
+    out = tmp_path / "r.jsonl"
+    out.write_text("[" * 100_000 + "]" * 100_000 + "\n")
+    code, _, err = sunshade(capsys, "batch", pairs / "p0", "--out", out, "--resume", *FAST)
+    assert code == EXIT_OK, err
+    assert "1 damaged line(s) that are not rows (line 1)" in err
+    assert len(read_rows(out)) == 1
+
+
+@pytest.fixture()
+def panorama(tmp_path) -> Path:
+    rgb = np.full((64, 128, 3), 0.2, np.float32)
+    rgb[10:12, 30:32] = 5e4  # a small bright sun
+    return write_exr(tmp_path / "pano.exr", rgb)
+
+
+@pytest.mark.parametrize("flags, says", [
+    (("--rotate", "nan"), "--rotate must be a finite number of degrees, got nan"),  # was "no sun found"
+    (("--projection", "equisolid", "--fov", "1e-300"), "--fov must be in [1, 360) degrees"),  # numpy warnings
+])
+def test_sky_flags_out_of_range(panorama, capsys, flags, says):
+    code, out, err = sunshade(capsys, "sky", panorama, *flags)
+    assert code == EXIT_USAGE and out == ""
+    assert_one_line_error(err, says)
+
+
+@pytest.mark.parametrize("value, says", [(0.0, "is black: nothing"), (np.inf, "8192 non-finite pixels")])
+def test_a_black_panorama_names_its_file(tmp_path, capsys, value, says):
+    img = write_exr(tmp_path / "black.exr", np.full((64, 128, 3), value, np.float32))
+    code, _, err = sunshade(capsys, "sky", img)
+    assert code == EXIT_PHYSICS
+    assert_one_line_error(err, "black.exr: the upper hemisphere of the panorama is black", says)
+
+
+@pytest.mark.parametrize("argv, says", [
+    (("sphere_area", "--param", "r=inf"), "sphere_area: r must be finite, got inf"),  # was exit 1
+    (("sphere_area", "--param", "r=1e308"), "overflow a float"),  # was 70, OverflowError
+    (("levoy_sun_solid_angle", "--param", "rho=1e308"), "no numerical solution"),  # was 70
+    (("levoy_sun_solid_angle", "--param", "rho=1e-308"), "larger than the sky"),  # had numpy warnings
+    (("plane_solid_angle", "--param", "h=1e308"), "a result is not a finite number"),
+    (("--qmc-samples", "99999999999"), "--qmc-samples must be in [2, 4194304]"),  # was 70, MemoryError
+])
+def test_lab_parameters_past_the_floats(capsys, argv, says):
+    code, out, err = sunshade(capsys, "lab", *argv)
+    assert code == EXIT_USAGE and out == ""
+    assert_one_line_error(err, says)
+
+
+@pytest.mark.parametrize("flags, says", [
+    (("--sun-sky-ratio", "1e308"), "the scene's light overflows a float"),  # was numpy warnings + Poisson's
+    (("--sky-luminance", "1e308"), "the scene's light overflows a float"),
+    (("--exposure-time", "1e308"), "--exposure-time must be in [1e-09, 1e+06]"),  # was 70 (struct.error)
+    (("--shadow-iso", "1e-300"), "--shadow-iso must be in [0.001, 1e+09]"),
+])
+def test_synth_values_past_the_floats(tmp_path, capsys, flags, says):
+    code, out, err = sunshade(capsys, "synth", tmp_path / "s", "--size", "64x48", *flags)
+    assert code == EXIT_USAGE and out == ""
+    assert_one_line_error(err, says)
+
+
+def test_an_overexposed_synthetic_scene_is_written_clipped(tmp_path, capsys):
+    """Expectations far over white used to overflow numpy's Poisson ('lam value too large')."""
+    code, _, err = sunshade(capsys, "synth", tmp_path / "s", "--size", "64x48", "--sky-luminance", "1e20")
+    assert code == EXIT_OK, err
+    import rawpy
+
+    with rawpy.imread(str(tmp_path / "s" / "lit.dng")) as raw:
+        assert int(raw.raw_image_visible.max()) == int(raw.white_level)
