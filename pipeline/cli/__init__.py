@@ -128,7 +128,9 @@ class _GuardedStream:
             os.close(null)
 
     def write(self, text):
-        if self.error is None:
+        if self._stream is None:  # started with the descriptor closed (``>&-``): Python gives None
+            self.error = self.error or OSError(errno.EBADF, "it is closed")
+        elif self.error is None:
             try:
                 # A file name's undecodable bytes print as \xNN, as in the error lines.
                 self._stream.write(printable(text, keep_lines=True))
@@ -137,13 +139,21 @@ class _GuardedStream:
         return len(text)
 
     def flush(self):
-        if self.error is None:
+        if self.error is None and self._stream is not None:
             try:
                 self._stream.flush()
             except OSError as exc:
                 self._failed(exc)
 
+    def isatty(self) -> bool:
+        try:
+            return self._stream is not None and self._stream.isatty()
+        except (OSError, ValueError):
+            return False
+
     def __getattr__(self, name):
+        if self._stream is None:
+            raise AttributeError(name)
         return getattr(self._stream, name)
 
 

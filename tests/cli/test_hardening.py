@@ -594,3 +594,21 @@ def test_an_overexposed_synthetic_scene_is_written_clipped(tmp_path, capsys):
 
     with rawpy.imread(str(tmp_path / "s" / "lit.dng")) as raw:
         assert int(raw.raw_image_visible.max()) == int(raw.white_level)
+
+
+def test_a_closed_stdout_or_stderr_is_no_traceback(pair, tmp_path):
+    """`sunshade ... >&-` gave Python's sys.stdout None and the stream guard a traceback."""
+    def closed(fd):
+        return lambda: os.close(fd)
+
+    r = subprocess.run([sys.executable, "-m", "sunshade", "lab", "sphere_area"], cwd=ROOT, check=False,
+                       stderr=subprocess.PIPE, text=True, timeout=60, preexec_fn=closed(1))
+    assert r.returncode == EXIT_USAGE
+    assert_one_line_error(r.stderr, "cannot write to standard output (it is closed)")
+    r = subprocess.run([sys.executable, "-m", "sunshade", "solve", str(tmp_path / "gone.dng")], cwd=ROOT,
+                       check=False, stdout=subprocess.PIPE, text=True, timeout=60, preexec_fn=closed(2))
+    assert r.returncode == EXIT_UNREADABLE and r.stdout == ""
+    out = tmp_path / "c.jsonl"
+    r = subprocess.run([sys.executable, "-m", "sunshade", "batch", str(pair[0].parent), "--out", str(out),
+                        *FAST], cwd=ROOT, check=False, timeout=120, preexec_fn=closed(2))
+    assert r.returncode == EXIT_OK and len(read_rows(out)) == 1

@@ -381,7 +381,7 @@ def test_fork_server_survives_a_crashing_and_a_hanging_child(tmp_path, monkeypat
     """A decoder that segfaults or hangs costs one input, classified, not the fuzzer."""
     monkeypatch.setenv("SUNSHADE_FUZZ_TEST_HOOKS", "1")
     ok = tmp_path / "ok.toml"
-    ok.write_text("bootstrap = 10\n")
+    ok.write_text("bootstrap = 20\n")
     with fuzz.ForkServer(timeout_s=3.0, preload=False) as server:
         assert server.run(ok, "config").status == "ok"
         crash = server.run(tmp_path / "segv.toml", "test-segv")
