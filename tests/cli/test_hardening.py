@@ -612,3 +612,12 @@ def test_a_closed_stdout_or_stderr_is_no_traceback(pair, tmp_path):
     r = subprocess.run([sys.executable, "-m", "sunshade", "batch", str(pair[0].parent), "--out", str(out),
                         *FAST], cwd=ROOT, check=False, timeout=120, preexec_fn=closed(2))
     assert r.returncode == EXIT_OK and len(read_rows(out)) == 1
+
+
+def test_a_batch_interrupted_before_its_first_row_does_not_say_nothing_was_left():
+    from sunshade.app.batch.run import BatchSummary
+
+    text = BatchSummary(total=26, interrupted=True, elapsed_s=10.0, output="int.jsonl").format()
+    assert "nothing left to do" not in text
+    assert "no rows written in 10.0 s" in text and "interrupted: 26 input(s) not done" in text
+    assert "nothing left to do" in BatchSummary(total=26, skipped=26, ok=26, output="x.jsonl").format()

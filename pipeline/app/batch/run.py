@@ -232,6 +232,8 @@ class BatchSummary:
         if self.written:
             head += (f"; {self.written} rows written in {self.elapsed_s:.1f} s ({rate:.2f} files/s, "
                      f"{self.workers})")
+        elif self.interrupted:  # stopped before its first row: there was something left to do
+            head += f"; no rows written in {self.elapsed_s:.1f} s"
         else:
             head += "; nothing left to do"
         lines = [head]
