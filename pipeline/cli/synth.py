@@ -10,8 +10,9 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+from sunshade.app.config import EXPOSURE_RANGES
 from sunshade.cli import COMMANDS
-from sunshade.errors import UsageError
+from sunshade.errors import UsageError, quote
 from sunshade.image.exposure import Exposure
 from sunshade.synthetic.make import make_pair, make_single
 
@@ -130,10 +131,10 @@ def add_parser(subparsers, name: str = "synth", parents=()):
 def _size(text: str) -> tuple[int, int]:
     m = re.fullmatch(r"\s*(\d+)\s*[xX×]\s*(\d+)\s*", str(text))
     if not m:
-        raise UsageError(f"--size must look like 640x480 (width x height), got {text!r}")
+        raise UsageError(f"--size must look like 640x480 (width x height), got {quote(text)}")
     w, h = int(m.group(1)), int(m.group(2))
     if w < 32 or h < 32 or w % 2 or h % 2 or w * h > 120_000_000:
-        raise UsageError(f"--size must be even width and height >= 32 and at most 120 MP, got {text!r}")
+        raise UsageError(f"--size must be even width and height >= 32 and at most 120 MP, got {quote(text)}")
     return w, h
 
 
@@ -141,9 +142,9 @@ def _floats(text, flag, n_min, n_max):
     try:
         values = [float(v) for v in str(text).split(",")]
     except ValueError:
-        raise UsageError(f"{flag} must be comma-separated numbers, got {text!r}") from None
+        raise UsageError(f"{flag} must be comma-separated numbers, got {quote(text)}") from None
     if not n_min <= len(values) <= n_max:
-        raise UsageError(f"{flag} needs {n_min}–{n_max} numbers, got {text!r}")
+        raise UsageError(f"{flag} needs {n_min}–{n_max} numbers, got {quote(text)}")
     return values
 
 
@@ -159,49 +160,56 @@ def _flagged(exc: Exception) -> UsageError:
 def _options(args) -> dict:
     kind = str(args.kind).lower()
     if kind not in ("pair", "single"):
-        raise UsageError(f"--kind must be pair or single, got {args.kind!r}")
+        raise UsageError(f"--kind must be pair or single, got {quote(args.kind)}")
     noise = str(args.noise).lower()
     if noise not in ("none", "low", "iso"):
-        raise UsageError(f"--noise must be none, low or iso, got {args.noise!r}")
+        raise UsageError(f"--noise must be none, low or iso, got {quote(args.noise)}")
     cfa = None if args.cfa is None else str(args.cfa).upper()
     if cfa is not None and cfa not in ("RGGB", "BGGR", "GRBG", "GBRG"):
-        raise UsageError(f"--cfa must be RGGB, BGGR, GRBG or GBRG, got {args.cfa!r}")
+        raise UsageError(f"--cfa must be RGGB, BGGR, GRBG or GBRG, got {quote(args.cfa)}")
+    if args.seed < 0:
+        raise UsageError(f"--seed must be an integer >= 0, got {args.seed}")
     if args.bits is not None and args.bits not in (12, 14, 16):
         raise UsageError(f"--bits must be 12, 14 or 16, got {args.bits!r}")
     camera = str(args.camera).lower()
     if camera not in _CAMERA_NAMES:
-        raise UsageError(f"--camera must be one of {', '.join(_CAMERA_NAMES)}, got {args.camera!r}")
+        raise UsageError(f"--camera must be one of {', '.join(_CAMERA_NAMES)}, got {quote(args.camera)}")
     occluder = str(args.occluder).lower()
     if occluder not in ("blob", "pole", "edge"):
-        raise UsageError(f"--occluder must be blob, pole or edge, got {args.occluder!r}")
+        raise UsageError(f"--occluder must be blob, pole or edge, got {quote(args.occluder)}")
     gps = None
     if args.gps is not None:
         v = _floats(args.gps, "--gps", 2, 3)
         if not (-90 <= v[0] <= 90 and -180 <= v[1] <= 180):
-            raise UsageError(f"--gps latitude must be in [-90, 90] and longitude in [-180, 180], got {args.gps!r}")
+            raise UsageError(f"--gps latitude must be in [-90, 90] and longitude in [-180, 180], got {quote(args.gps)}")
         gps = {"latitude": v[0], "longitude": v[1], "altitude": v[2] if len(v) > 2 else 0.0}
     if args.gps_time is not None:
         if gps is None:
             raise UsageError("--gps-time needs --gps (the time stamps live in the GPS IFD)")
         if not re.fullmatch(r"\d{4}-\d\d-\d\d[ T]\d\d:\d\d:\d\d", str(args.gps_time).strip()):
-            raise UsageError(f"--gps-time must look like '2024-06-21 19:30:00' (UTC), got {args.gps_time!r}")
+            raise UsageError(f"--gps-time must look like '2024-06-21 19:30:00' (UTC), got {quote(args.gps_time)}")
         gps["utc"] = str(args.gps_time).strip()
     offset = None if str(args.utc_offset).lower() == "none" else str(args.utc_offset)
     if offset is not None and not re.fullmatch(r"[+-]\d\d:\d\d", offset):
-        raise UsageError(f"--utc-offset must look like +02:00 (or 'none'), got {args.utc_offset!r}")
+        raise UsageError(f"--utc-offset must look like +02:00 (or 'none'), got {quote(args.utc_offset)}")
     if not re.fullmatch(r"\d{4}[-:]\d\d[-:]\d\d[ T]\d\d:\d\d:\d\d", str(args.datetime).strip()):
-        raise UsageError(f"--datetime must look like '2024-06-21 12:00:00', got {args.datetime!r}")
+        raise UsageError(f"--datetime must look like '2024-06-21 12:00:00', got {quote(args.datetime)}")
     formats = [f for f in str(args.formats).replace(" ", "").lower().split(",") if f]
     known = ("dng", "exr", "exr-half", "tiff", "tiff-float", "jpeg", "jpg", "tif")
     bad = [f for f in formats if f not in known]
     if bad or not formats:
         raise UsageError(f"--formats: unknown format {', '.join(bad) or '(none given)'}; "
                          "choose from dng, exr, exr-half, tiff, tiff-float, jpeg")
-    for flag, value in (("--exposure-time", args.exposure_time), ("--f-number", args.f_number),
-                        ("--iso", args.iso), ("--shadow-exposure-time", args.shadow_exposure_time),
-                        ("--shadow-f-number", args.shadow_f_number), ("--shadow-iso", args.shadow_iso)):
-        if value is not None and not (value > 0 and value < float("inf")):
-            raise UsageError(f"{flag} must be a number > 0, got {value!r}")
+    for flag, field, value in (
+            ("--exposure-time", "exposure_time_s", args.exposure_time),
+            ("--f-number", "f_number", args.f_number), ("--iso", "iso", args.iso),
+            ("--shadow-exposure-time", "exposure_time_s", args.shadow_exposure_time),
+            ("--shadow-f-number", "f_number", args.shadow_f_number),
+            ("--shadow-iso", "iso", args.shadow_iso)):
+        # The ranges 'solve' takes: a DNG's EXIF rationals cannot hold 1e308 s.
+        lo, hi, _ = EXPOSURE_RANGES[field]
+        if value is not None and not lo <= value <= hi:
+            raise UsageError(f"{flag} must be in [{lo:g}, {hi:g}], got {quote(value)}")
     scene = {
         "sun_sky_luminance_ratio": args.sun_sky_ratio,
         "sun_zenith_deg": args.sun_zenith,
@@ -252,8 +260,15 @@ def run(args) -> int:
     if outdir.exists() and not outdir.is_dir():
         raise UsageError(f"OUTDIR {outdir} exists and is not a folder")
 
+    import numpy as np
+
     try:
-        truth = (make_pair if kind == "pair" else make_single)(outdir, **options)
+        # An overflow is the flags' (a sun-sky ratio of 1e308), said once, not as numpy warnings.
+        with np.errstate(over="raise", invalid="raise"):
+            truth = (make_pair if kind == "pair" else make_single)(outdir, **options)
+    except FloatingPointError as exc:
+        raise UsageError(f"the scene's light overflows a float ({exc}); give values nearer the defaults "
+                         "(--sun-sky-ratio, --sky-luminance, --exposure-time, --iso)") from None
     except ValueError as exc:
         raise _flagged(exc) from None
     except OSError as exc:

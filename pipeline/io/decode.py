@@ -39,6 +39,7 @@ from sunshade.image.orient import ORIENTATION_NAMES, orientation_of_flip, viewer
 from sunshade.io.dngtags import DngInfo, read_dng_info
 from sunshade.io.exif import as_float, capture_metadata, lens_metadata, read_metadata, tag_numbers
 from sunshade.io.formats import image_kind
+from sunshade.io.native import native_stderr, openable_path
 from sunshade.io.opcodes import OpcodeReport, dng_gain_field
 from sunshade.physics.tone import srgb_decode
 
@@ -352,21 +353,38 @@ def _read_raw(path: Path, *, max_megapixels: float, preload: tuple[str, ...] = (
     if dng:
         _check_dng_cfa(tags, path)
         _check_dng_strips(tags, path)
+    with openable_path(path) as name:
+        return _decode_raw(rawpy, path, name, tags, info, dng, max_megapixels=max_megapixels, preload=preload)
+
+
+def _libraw_said(lines: list[str], name: str) -> str:
+    """LibRaw's own stderr lines (``<name>: Unexpected end of file``) as one clause, without the name."""
+    return "; ".join(ln.removeprefix(f"{name}: ") for ln in lines)[:300]
+
+
+def _decode_raw(rawpy, path: Path, name: str, tags: dict, info, dng: bool, *, max_megapixels: float,
+                preload: tuple[str, ...]) -> Image:
+    """:func:`_read_raw` once the file has a ``name`` LibRaw can open (:func:`openable_path`)."""
     raw = rawpy.RawPy()
     decoded = False
-    try:
-        raw.open_file(str(path))
-    except rawpy.LibRawFileUnsupportedError:
-        if info is not None and info.linear_raw:
-            return _read_linear_dng(path, info, tags, max_megapixels=max_megapixels)
+    failure = None
+    with native_stderr(name) as said:
+        try:
+            raw.open_file(name)
+        except (rawpy.LibRawError, OSError) as exc:
+            failure = exc
+    if failure is not None and info is not None and info.linear_raw:
+        return _read_linear_dng(path, info, tags, max_megapixels=max_megapixels)
+    if isinstance(failure, rawpy.LibRawFileUnsupportedError):
         raise UnreadableFileError(
             "not a RAW file LibRaw can read (unsupported camera or not a RAW file); "
             "check it is a complete camera RAW or convert it to DNG", path=path) from None
-    except (rawpy.LibRawError, OSError) as exc:
-        if info is not None and info.linear_raw:
-            return _read_linear_dng(path, info, tags, max_megapixels=max_megapixels)
-        raise UnreadableFileError(f"cannot open RAW file ({type(exc).__name__}: {exc}); "
+    if failure is not None:
+        said = f"LibRaw: {_libraw_said(said, name)}; " if said else ""
+        raise UnreadableFileError(f"cannot open RAW file ({said}{type(failure).__name__}: {failure}); "
                                   "the file may be damaged or truncated", path=path) from None
+    warnings = [f"{path.name}: LibRaw reported '{_libraw_said(said, name)}' while opening it; "
+                "the file may be damaged"] if said else []
     try:
         sizes = raw.sizes
         mp = sizes.raw_width * sizes.raw_height / 1e6
@@ -378,21 +396,29 @@ def _read_raw(path: Path, *, max_megapixels: float, preload: tuple[str, ...] = (
             raise UnreadableFileError("RAW file declares an empty image", path=path)
         if preload:
             _preload(*preload)
-        try:
-            raw.unpack()
-            mosaic = raw.raw_image_visible
-        except (rawpy.LibRawError, MemoryError, ValueError) as exc:
+        with native_stderr(name) as said:
+            try:
+                raw.unpack()
+                mosaic = raw.raw_image_visible
+            except (rawpy.LibRawError, MemoryError, ValueError) as exc:
+                failure = exc
+        if failure is not None:
             if info is not None and info.linear_raw:
                 raw.close()
                 decoded = True
                 return _read_linear_dng(path, info, tags, max_megapixels=max_megapixels)
-            raise UnreadableFileError(f"cannot decode the RAW data ({type(exc).__name__}: {exc}); "
+            said = f"LibRaw: {_libraw_said(said, name)}; " if said else ""
+            raise UnreadableFileError(f"cannot decode the RAW data ({said}{type(failure).__name__}: {failure}); "
                                       "the file is probably truncated or corrupt: copy it again",
                                       path=path) from None
+        if said:  # decoded, but LibRaw met damaged data on the way: the pixels may be wrong
+            warnings.append(f"{path.name}: LibRaw reported '{_libraw_said(said, name)}' while "
+                            "decoding it; the file may be damaged: check the result, or copy it again")
         orientation = orientation_of_flip(sizes.flip)
         if mosaic is not None and mosaic.ndim == 3 and mosaic.shape[2] in (3, 4) and mosaic.size:
             img = _libraw_stack(raw, mosaic, path, tags, info)
             img.orientation, img.orientation_source = orientation, "LibRaw flip (EXIF/TIFF Orientation)"
+            img.warnings = [*warnings, *img.warnings]
             decoded = True
             return img
         if mosaic is None or mosaic.ndim != 2 or mosaic.size == 0:
@@ -436,7 +462,8 @@ def _read_raw(path: Path, *, max_megapixels: float, preload: tuple[str, ...] = (
                 unit=max(p, q), camera_to_xyz=camera_to_xyz, matrix_source=source,
                 exposure=exposure, metadata=metadata, mosaic=mosaic, pattern=pattern,
                 black=black, white=white, orientation=orientation,
-                orientation_source="LibRaw flip (EXIF/TIFF Orientation)", opcodes=opcodes, dng=info)
+                orientation_source="LibRaw flip (EXIF/TIFF Orientation)", opcodes=opcodes, dng=info,
+                warnings=warnings)
     if p != q:
         raise UnreadableFileError(f"non-square CFA tile {p}x{q} is not supported", path=path)
     return img
@@ -609,7 +636,8 @@ def _read_rgb(path: Path, *, kind: str, max_megapixels: float, colourspace: str,
               tone_curve=None) -> Image:
     import OpenImageIO as oiio
 
-    inp = oiio.ImageInput.open(str(path))
+    with openable_path(path) as name:
+        inp = oiio.ImageInput.open(name)
     if inp is None:
         msg = _oiio_message(oiio.geterror) or "unknown error"
         raise UnreadableFileError(f"cannot open image ({msg.strip().splitlines()[0][:200]}); "
@@ -765,7 +793,8 @@ def read_capture_metadata(path: str | Path) -> dict[str, Any]:
         return capture_metadata(read_metadata(p))
     import OpenImageIO as oiio
 
-    inp = oiio.ImageInput.open(str(p))
+    with openable_path(p) as name:
+        inp = oiio.ImageInput.open(name)
     if inp is None:
         oiio.geterror()  # read, so that OpenImageIO does not print it at exit
         return {}

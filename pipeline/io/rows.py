@@ -19,7 +19,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from sunshade.errors import UnreadableFileError, UsageError
+from sunshade.errors import UnreadableFileError, UsageError, one_line, printable, quote
 
 __all__ = [
     "json_safe",
@@ -30,7 +30,6 @@ __all__ = [
     "flatten_row",
     "read_rows",
     "RowWriter",
-    "one_line",
     "file_key",
     "key_string",
     "finite_number",
@@ -76,13 +75,18 @@ def json_safe(value):
     """Plain JSON types only (numpy scalars and arrays, tuples, paths), NaN and inf as None.
 
     Done in the worker, so that a result the parent cannot serialise can never
-    stop the run while it writes.
+    stop the run while it writes.  Text goes through
+    :func:`sunshade.errors.printable`: a file name's bytes that are not UTF-8
+    become ``\\xNN`` (and a newline ``\\n``), so that every row is valid UTF-8
+    (JSON and CSV alike) and names the file as the error lines do.
     """
     if isinstance(value, dict):
-        return {str(k): json_safe(v) for k, v in value.items()}
+        return {printable(k): json_safe(v) for k, v in value.items()}
     if isinstance(value, (list, tuple, set, frozenset)):
         return [json_safe(v) for v in value]
-    if isinstance(value, bool) or value is None or isinstance(value, str):
+    if isinstance(value, str):
+        return printable(value)
+    if isinstance(value, bool) or value is None:
         return value
     if isinstance(value, int):
         return int(value)
@@ -105,7 +109,7 @@ def output_format(path, fmt: str | None = None) -> str:
     """
     if fmt:
         if fmt not in FORMATS:
-            raise UsageError(f"--format must be one of {', '.join(FORMATS)}, got {fmt!r}")
+            raise UsageError(f"--format must be one of {', '.join(FORMATS)}, got {quote(fmt)}")
         return fmt
     ext = Path(path).suffix.lower()
     if ext in (".jsonl", ".ndjson", ".json"):
@@ -208,7 +212,7 @@ def read_rows(path, fmt: str | None = None, *, damaged: list | None = None) -> l
                 continue
             try:
                 obj = json.loads(line)
-            except ValueError:
+            except (ValueError, RecursionError):  # RecursionError: a line of 100000 '['
                 obj = None
             if isinstance(obj, dict) and "input" in obj:
                 rows.append(obj)
@@ -225,7 +229,7 @@ def read_rows(path, fmt: str | None = None, *, damaged: list | None = None) -> l
         try:
             # A torn row can end inside the quoted key: only a whole key counts.
             whole = None not in rec and isinstance(json.loads(rec.get("key") or ""), dict)
-        except ValueError:
+        except (ValueError, RecursionError):
             whole = False
         if not whole:
             if damaged is not None:
@@ -309,10 +313,6 @@ class RowWriter:
             os.close(self.fd)
 
 
-def one_line(text: str) -> str:
-    return " ".join(str(text).split())
-
-
 def file_key(path) -> dict:
     """``{"path", "size", "mtime_ns"}`` of a file; size and time None if it is missing."""
     p = Path(path)
@@ -325,8 +325,13 @@ def file_key(path) -> dict:
 
 
 def key_string(key: dict) -> str:
-    """A canonical string of a task key, for set membership."""
-    return json.dumps(key, sort_keys=True, separators=(",", ":"))
+    """A canonical string of a task key, for set membership.
+
+    The key's paths are escaped as the rows write them (:func:`json_safe`), so
+    a planned task's key (its paths as the file system gave them) and the key
+    read back from ``--out`` are the same string for a name that is not UTF-8.
+    """
+    return json.dumps(json_safe(key), sort_keys=True, separators=(",", ":"))
 
 
 def finite_number(v):
