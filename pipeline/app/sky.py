@@ -94,6 +94,7 @@ JSON_KEYS = (
     "sun_fraction", "sky_mean_luminance", "sky_equivalent_luminance",
     "sun_sky_luminance_ratio", "sun_sky_luminance_ratio_apparent",
     "sun_sky_luminance_ratio_equivalent", "sun_apparent_solid_angle_sr", "sun_clipped",
+    "sun_lower_bound", "not_sun",
 )
 
 
@@ -146,6 +147,8 @@ class SkyMeasurement:
     hemisphere_coverage: float
     energy_budget_residual: float
     warnings: tuple[str, ...] = field(default=())
+    not_sun: tuple[str, ...] = field(default=())
+    bracket: dict | None = field(default=None, compare=False)
     sun_mask: np.ndarray | None = field(default=None, repr=False, compare=False)
     luminance: np.ndarray | None = field(default=None, repr=False, compare=False)
 
@@ -210,6 +213,9 @@ class SkyMeasurement:
             "sun_sky_luminance_ratio_equivalent": self.sun_sky_luminance_ratio_equivalent,
             "sun_clipped": self.sun_clipped,
             "clip_reasons": list(self.clip_reasons),
+            # A clipped sun left unfilled: E_sun, the share and every rho are floors.
+            "sun_lower_bound": bool(self.sun_clipped and self.sun_fill_factor is None),
+            "not_sun": list(self.not_sun),
             "measured_illuminance_lux": self.measured_illuminance,
             "sun_fill_factor": self.sun_fill_factor,
             "hemisphere_coverage": self.hemisphere_coverage,
@@ -218,6 +224,8 @@ class SkyMeasurement:
         }
         if self.projection != "latlong":
             out["fov_deg"] = self.fov_deg
+        if self.bracket is not None:
+            out.update(self.bracket)
         return json_safe(out)
 
 
@@ -400,6 +408,9 @@ class SunRegion:
         Largest angle of a sun pixel from that direction [°], or None.
     warnings
         Why no sun was found, or which brighter regions were passed over.
+    not_sun
+        Bright compact sources that are not the sun (too large for the solar
+        disc and the lens's spread, or below the horizon), and why.
     """
 
     sky_median_luminance: float
@@ -407,6 +418,7 @@ class SunRegion:
     direction_enu: np.ndarray | None = None
     radius_deg: float | None = None
     warnings: tuple[str, ...] = ()
+    not_sun: tuple[str, ...] = ()
 
     @property
     def found(self) -> bool:
@@ -451,9 +463,41 @@ def _brightest_compact_region(cand, lum, om, grid: SkyGrid, limit_deg: float):
     return None
 
 
+def _sun_size_limit_sr(grid: SkyGrid, lens_spread_deg: float) -> float:
+    """Largest solid angle a sun region can have: the disc, the lens's spread and two pixels [sr]."""
+    disc = math.acos(1.0 - float(true_sun_solid_angle()) / (2 * math.pi))
+    r = disc + math.radians(lens_spread_deg) + 2 * grid.pixel_pitch_rad
+    return 2 * math.pi * (1.0 - math.cos(r))
+
+
+def _zenith_of(d) -> float:
+    return float(np.rad2deg(np.arccos(np.clip(d[2], -1, 1))))
+
+
+def _below_horizon_source(sky: SkyLuminance, grid: SkyGrid, cand_level: float, limit: float,
+                          brighter_than: float | None) -> str | None:
+    """Why the brightest compact source below the horizon is not the sun, or None."""
+    lower = (sky.solid_angle_sr > 0) & ~sky.upper & (sky.luminance > cand_level)
+    if not lower.any():
+        return None
+    best = _brightest_compact_region(lower, sky.luminance, sky.solid_angle_sr, grid, limit)
+    if best is None:
+        return None
+    _, region, d, _ = best
+    peak = float(sky.luminance[region].max())
+    if brighter_than is not None and peak <= brighter_than:
+        return None
+    return (f"a compact source at zenith {_zenith_of(d):.1f}° (below the horizon, peak {peak:.4g}) is not "
+            "the sun: a reflection or a lamp, or the camera's tilt is wrong")
+
+
 def detect_sun(sky: SkyLuminance, grid: SkyGrid, *, threshold: float = 1000.0,
-               max_sun_radius_deg: float = 5.0) -> SunRegion:
+               max_sun_radius_deg: float = 5.0, lens_spread_deg: float = 1.0) -> SunRegion:
     """The sun: the brightest compact region far above the sky's median (step 2).
+
+    A region larger than the solar disc widened by ``lens_spread_deg`` and two
+    pixels is flagged as not the sun (a lamp, a bright cloud edge), and so
+    is a brighter compact source below the horizon.
 
     Parameters
     ----------
@@ -468,6 +512,8 @@ def detect_sun(sky: SkyLuminance, grid: SkyGrid, *, threshold: float = 1000.0,
         The sun region must lie within this angle of its centroid [°] (at
         least three pixel pitches); a larger bright region is a cloud or a
         reflection, not the sun.
+    lens_spread_deg
+        How far the lens and the capture spread the sun's disc [°] (flare, blur).
 
     Returns
     -------
@@ -479,20 +525,31 @@ def detect_sun(sky: SkyLuminance, grid: SkyGrid, *, threshold: float = 1000.0,
         ref = float(np.mean(lum[upper][lum[upper] > 0]))
     cand = upper & (lum > threshold * ref)
     no_sun = np.zeros(lum.shape, dtype=bool)
+    limit = max(float(max_sun_radius_deg), 3 * np.rad2deg(grid.pixel_pitch_rad))
+    best = _brightest_compact_region(cand, lum, sky.solid_angle_sr, grid, limit) if cand.any() else None
+    below = _below_horizon_source(sky, grid, threshold * ref, limit,
+                                  None if best is None else float(lum[best[1]].max()))
+    not_sun = () if below is None else (below,)
     if not cand.any():
         return SunRegion(ref, no_sun, warnings=(
             f"no pixel of the upper hemisphere exceeds {threshold:g} x the sky's median "
-            f"luminance ({ref:.4g}): no direct sun in this panorama",))
-    limit = max(float(max_sun_radius_deg), 3 * np.rad2deg(grid.pixel_pitch_rad))
-    best = _brightest_compact_region(cand, lum, sky.solid_angle_sr, grid, limit)
+            f"luminance ({ref:.4g}): no direct sun in this panorama",) + not_sun, not_sun=not_sun)
     if best is None:
         return SunRegion(ref, no_sun, warnings=(
             f"the bright regions above {threshold:g} x the sky's median are not compact "
-            f"(wider than {limit:.3g}°): no sun found (overcast, or lower --threshold?)",))
+            f"(wider than {limit:.3g}°): no sun found (overcast, or lower --threshold?)",) + not_sun,
+            not_sun=not_sun)
     rank, region, direction, radius = best
+    om_app, om_max = float(np.sum(sky.solid_angle_sr[region])), _sun_size_limit_sr(grid, lens_spread_deg)
+    if om_app > om_max:
+        why = (f"the brightest compact source (zenith {_zenith_of(direction):.1f}°) covers {om_app:.3g} sr, "
+               f"{om_app / float(true_sun_solid_angle()):.0f}x the sun's solid angle and more than the disc "
+               f"plus {lens_spread_deg:g}° of lens spread allows ({om_max:.3g} sr): it is not the sun "
+               "(a lamp, a window or a bright cloud)")
+        return SunRegion(ref, no_sun, warnings=(why,) + not_sun, not_sun=(why,) + not_sun)
     passed = (f"{rank} brighter region(s) above the threshold are not compact "
               f"(wider than {limit:.3g}° around their centre) and were taken as sky",)
-    return SunRegion(ref, region, direction, radius, passed if rank else ())
+    return SunRegion(ref, region, direction, radius, (passed if rank else ()) + not_sun, not_sun)
 
 
 # --------------------------------------------------------------------------- step 3: a clipped sun
@@ -528,9 +585,13 @@ class SunFill:
         return bool(self.clip_reasons)
 
 
-def _sun_clip_reasons(sky: SkyLuminance, sun: SunRegion, format_max) -> list[str]:
+def _sun_clip_reasons(sky: SkyLuminance, sun: SunRegion, format_max, clipped_mask=None) -> list[str]:
     if not sun.found:
         return []
+    if clipped_mask is not None:
+        # A raw bracket knows which samples clipped in every frame.
+        n = int(np.count_nonzero(clipped_mask[sun.mask]))
+        return [f"{n} of the sun's {int(sun.mask.sum())} pixels are clipped in every frame"] if n else []
     lum, mask = sky.luminance, sun.mask
     if sky.rgb is None:
         # Luminance alone has no channels to compare: only a flat top shows.
@@ -543,7 +604,7 @@ def _sun_clip_reasons(sky: SkyLuminance, sun: SunRegion, format_max) -> list[str
 
 
 def fill_clipped_sun(sky: SkyLuminance, sun: SunRegion, *, measured_illuminance: float | None = None,
-                     format_max: float | None = None) -> SunFill:
+                     format_max: float | None = None, clipped_mask=None) -> SunFill:
     """Flag a clipped sun and, given a meter reading, fill its disc (step 3).
 
     Parameters
@@ -558,6 +619,9 @@ def fill_clipped_sun(sky: SkyLuminance, sun: SunRegion, *, measured_illuminance:
         hemisphere integrates to it (the panorama must be in cd m⁻²).
     format_max
         Largest value the file's pixel type holds [panorama units] (clip detection).
+    clipped_mask
+        (H, W) pixels known to be clipped (a raw bracket's sites clipped in
+        every frame) [bool]; None: judged from the RGB values.
 
     Returns
     -------
@@ -571,7 +635,7 @@ def fill_clipped_sun(sky: SkyLuminance, sun: SunRegion, *, measured_illuminance:
         No sun to fill, or the measured illuminance is below what the sky
         alone already gives.
     """
-    reasons = tuple(_sun_clip_reasons(sky, sun, format_max))
+    reasons = tuple(_sun_clip_reasons(sky, sun, format_max, clipped_mask))
     lum, total = sky.luminance, sky.total_irradiance_horizontal
     if measured_illuminance is None:
         unfilled = ("the sun looks clipped (" + "; ".join(reasons) + "): E_sun and rho are lower "
@@ -769,7 +833,8 @@ def integrate_sun_and_sky(sky: SkyLuminance, sun: SunRegion, fill: SunFill,
 def measure_sky(rgb, grid: SkyGrid, *, camera_to_xyz=None, threshold: float = 1000.0,
                 max_sun_radius_deg: float = 5.0, measured_illuminance: float | None = None,
                 format_max: float | None = None, up: str = "y", colourspace: str = "sRGB",
-                path=None, keep_arrays: bool = False) -> SkyMeasurement:
+                path=None, keep_arrays: bool = False, clipped_mask=None,
+                lens_spread_deg: float = 1.0) -> SkyMeasurement:
     r"""Split a panorama into sun and sky and integrate both exactly.
 
     The steps: :func:`sky_luminance`, :func:`detect_sun`,
@@ -805,6 +870,10 @@ def measure_sky(rgb, grid: SkyGrid, *, camera_to_xyz=None, threshold: float = 10
         The file, recorded [-].
     keep_arrays
         Keep the sun mask and the (filled) luminance in the result [-].
+    clipped_mask
+        (H, W) pixels known to be clipped [bool] (a raw bracket's), or None.
+    lens_spread_deg
+        How far the lens spreads the sun's disc [°]; a larger "sun" is not the sun.
 
     Returns
     -------
@@ -817,8 +886,10 @@ def measure_sky(rgb, grid: SkyGrid, *, camera_to_xyz=None, threshold: float = 10
         what the sky alone already gives.
     """
     sky = sky_luminance(rgb, grid, camera_to_xyz=camera_to_xyz)
-    sun = detect_sun(sky, grid, threshold=threshold, max_sun_radius_deg=max_sun_radius_deg)
-    fill = fill_clipped_sun(sky, sun, measured_illuminance=measured_illuminance, format_max=format_max)
+    sun = detect_sun(sky, grid, threshold=threshold, max_sun_radius_deg=max_sun_radius_deg,
+                     lens_spread_deg=lens_spread_deg)
+    fill = fill_clipped_sun(sky, sun, measured_illuminance=measured_illuminance, format_max=format_max,
+                            clipped_mask=clipped_mask)
     parts = integrate_sun_and_sky(sky, sun, fill, grid)
     flux, d = parts.sun, sun.direction_enu
     return SkyMeasurement(
@@ -844,7 +915,7 @@ def measure_sky(rgb, grid: SkyGrid, *, camera_to_xyz=None, threshold: float = 10
         clip_reasons=fill.clip_reasons, measured_illuminance=measured_illuminance,
         sun_fill_factor=fill.fill_factor, hemisphere_coverage=sky.hemisphere_coverage,
         energy_budget_residual=parts.energy_budget_residual,
-        warnings=sky.warnings + sun.warnings + fill.warnings + flux.warnings,
+        warnings=sky.warnings + sun.warnings + fill.warnings + flux.warnings, not_sun=sun.not_sun,
         sun_mask=sun.mask if keep_arrays else None, luminance=fill.luminance if keep_arrays else None,
     )
 

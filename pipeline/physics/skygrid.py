@@ -24,12 +24,14 @@ __all__ = [
     "SkyGrid",
     "latlong_grid",
     "check_fisheye",
+    "camera_rotation",
     "fisheye_grid",
 ]
 
 
-#: ``latlong`` (equirectangular) and the fisheye projections r(θ).
-PROJECTIONS = ("latlong", "equidistant", "equisolid", "stereographic")
+#: ``latlong`` (equirectangular), the fisheye projections r(θ) and the
+#: rectilinear (pinhole) lens r = f tan θ.
+PROJECTIONS = ("latlong", "equidistant", "equisolid", "stereographic", "rectilinear")
 
 
 def latlong_band_edges(height: int) -> np.ndarray:
@@ -146,6 +148,9 @@ class SkyGrid:
         Azimuth of the azimuth origin [°].
     fov_deg
         Fisheye field of view [°] (360 for a latitude-longitude panorama).
+    circle_radius_px
+        Radius of a lens image's circle (half its field of view) [px], or
+        None for the inscribed one.
     """
 
     projection: str
@@ -156,6 +161,7 @@ class SkyGrid:
     cosine_weight: np.ndarray
     rotate_deg: float = 0.0
     fov_deg: float = 360.0
+    circle_radius_px: float | None = None
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -175,7 +181,8 @@ class SkyGrid:
         """Angular size of a pixel near the horizon / image centre [rad]."""
         if self.projection == "latlong":
             return float(np.pi / self.shape[0])
-        return float(np.deg2rad(self.fov_deg) / min(self.shape))
+        across = 2 * self.circle_radius_px if self.circle_radius_px else min(self.shape)
+        return float(np.deg2rad(self.fov_deg) / across)
 
 
 def latlong_grid(height: int, width: int, *, rotate_deg: float = 0.0) -> SkyGrid:
@@ -224,18 +231,22 @@ def _fisheye_theta(r, projection, R, half_fov):
         f = R / (2 * np.tan(half_fov / 2))
         theta = 2 * np.arctan(r / (2 * f))
         jac = np.cos(theta / 2) ** 4 / f ** 2
+    elif projection == "rectilinear":
+        f = R / np.tan(half_fov)
+        theta = np.arctan(r / f)
+        jac = np.cos(theta) ** 3 / f ** 2  # dA = f² dω / cos³θ on a plane at distance f
     else:
         raise ValueError(f"projection {projection!r} is unknown; choose one of {', '.join(PROJECTIONS)}")
     return theta, jac
 
 
 def check_fisheye(projection: str, fov_deg: float) -> None:
-    """Refuse a fisheye projection or field of view :func:`fisheye_grid` cannot map.
+    """Refuse a lens projection or field of view :func:`fisheye_grid` cannot map.
 
     Parameters
     ----------
     projection
-        ``equidistant``, ``equisolid`` or ``stereographic`` [text].
+        ``equidistant``, ``equisolid``, ``stereographic`` or ``rectilinear`` [text].
     fov_deg
         Full field of view across the image circle [°].
 
@@ -243,62 +254,126 @@ def check_fisheye(projection: str, fov_deg: float) -> None:
     ------
     ValueError
         Not a fisheye projection, a field of view outside (0, 360)°, or an
-        equisolid one above 359° (its image circle's rim would be the nadir);
-        the message starts with the parameter's name.
+        equisolid one above 359° (its image circle's rim would be the nadir),
+        or a rectilinear one of 180° or more; the message starts with the
+        parameter's name.
     """
     if projection not in PROJECTIONS[1:]:
-        raise ValueError(f"projection {projection!r} is not a fisheye projection; choose one of "
+        raise ValueError(f"projection {projection!r} is not a lens projection; choose one of "
                          f"{', '.join(PROJECTIONS[1:])}")
     if not (0 < fov_deg < 360) or (projection == "stereographic" and fov_deg >= 360):
         raise ValueError(f"fov_deg must be in (0, 360) degrees, got {fov_deg:g}")
+    if projection == "rectilinear" and fov_deg >= 179:
+        raise ValueError(f"fov_deg of a rectilinear lens must be below 179 degrees, got {fov_deg:g}")
     if projection == "equisolid" and fov_deg > 359:
         raise ValueError("fov_deg of an equisolid fisheye must be below 360 degrees")
 
 
-def fisheye_grid(height: int, width: int, *, projection: str, fov_deg: float = 180.0,
-                 rotate_deg: float = 0.0, nodes: int = 6, edge_subdivisions: int = 48) -> SkyGrid:
-    r"""The :class:`SkyGrid` of a zenith-looking fisheye image.
+def camera_rotation(tilt_deg: float, tilt_azimuth_deg: float) -> np.ndarray:
+    """The rotation that takes a zenith-looking camera's frame to a tilted one.
 
-    The image circle is inscribed in the frame (radius :math:`R` = half the
-    shorter side, centred) and spans ``fov_deg``.  Each pixel's solid angle
-    is :math:`\iint_{pixel} d\omega/dA\,dA` with the projection's Jacobian
+    Parameters
+    ----------
+    tilt_deg
+        Angle of the optical axis from the zenith [°].
+    tilt_azimuth_deg
+        Compass azimuth the axis tilts toward [°].
+
+    Returns
+    -------
+    numpy.ndarray
+        (3, 3) float64 rotation of (east, north, up) vectors: the zenith goes
+        to the optical axis (Rodrigues' formula about the horizontal axis
+        at right angles to the tilt's azimuth).
+    """
+    t, a = np.deg2rad(float(tilt_deg)), np.deg2rad(float(tilt_azimuth_deg))
+    k = np.array([-np.cos(a), np.sin(a), 0.0])
+    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + np.sin(t) * kx + (1.0 - np.cos(t)) * (kx @ kx)
+
+
+def _lens_directions(px, py, projection, R, half, rot, tilt):
+    """Camera polar angle, world zenith and azimuth of image offsets (px, py) [px], and dω/dA."""
+    r = np.hypot(px, py)
+    theta, jac = _fisheye_theta(np.minimum(r, R) if projection != "rectilinear" else r,
+                                projection, R, half)
+    phi = np.arctan2(-px, -py) + rot
+    if tilt is None:
+        return theta, theta, np.mod(phi, 2 * np.pi), jac
+    s = np.sin(theta)
+    d = np.stack([s * np.sin(phi), s * np.cos(phi), np.cos(theta)], axis=-1) @ tilt.T
+    zen = np.arccos(np.clip(d[..., 2], -1.0, 1.0))
+    return theta, zen, np.mod(np.arctan2(d[..., 0], d[..., 1]), 2 * np.pi), jac
+
+
+def fisheye_grid(height: int, width: int, *, projection: str, fov_deg: float = 180.0,
+                 rotate_deg: float = 0.0, nodes: int = 6, edge_subdivisions: int = 48,
+                 circle: tuple[float, float, float] | None = None, tilt_deg: float = 0.0,
+                 tilt_azimuth_deg: float = 0.0) -> SkyGrid:
+    r"""The :class:`SkyGrid` of a fisheye (or rectilinear) image, zenith-looking or tilted.
+
+    The image circle (by default inscribed in the frame: radius :math:`R` =
+    half the shorter side, centred) spans ``fov_deg``; for a rectilinear lens
+    the circle only sets the scale (its radius is ``fov_deg``/2 off axis) and
+    every pixel of the frame is used.  Each pixel's solid angle is
+    :math:`\iint_{pixel} d\omega/dA\,dA` with the projection's Jacobian
     (equidistant :math:`\sin\theta/(\theta f^2)`, equisolid :math:`1/f^2`,
-    stereographic :math:`\cos^4(\theta/2)/f^2`), by ``nodes``² Gauss-Legendre
-    points inside the circle and a ``edge_subdivisions``² midpoint grid on
-    the pixels the circle cuts.
+    stereographic :math:`\cos^4(\theta/2)/f^2`, rectilinear
+    :math:`\cos^3\theta/f^2`), by ``nodes``² Gauss-Legendre points inside
+    the circle and a ``edge_subdivisions``² midpoint grid on the pixels the
+    circle cuts; the part above the horizon and the cosine weight use each
+    point's direction in the world, so a tilted camera's ground is excluded.
 
     Parameters
     ----------
     height, width
         Frame size [px].
     projection
-        ``equidistant`` (r = fθ), ``equisolid`` (r = 2f sin θ/2) or
-        ``stereographic`` (r = 2f tan θ/2).
+        ``equidistant`` (r = fθ), ``equisolid`` (r = 2f sin θ/2),
+        ``stereographic`` (r = 2f tan θ/2) or ``rectilinear`` (r = f tan θ).
     fov_deg
         Full field of view across the image circle [°], in (0, 360).
     rotate_deg
-        Azimuth of the top of the frame [°].
+        Azimuth of the top of the frame [°] (of a level camera: the rotation
+        about the optical axis, applied before the tilt).
+    nodes, edge_subdivisions
+        Quadrature points per pixel side inside the circle and on its rim [1].
+    circle
+        (cx, cy, R) of the image circle [px] (pixel edges at integers), or
+        None for the inscribed one; R may exceed the frame (a full-frame fisheye).
+    tilt_deg, tilt_azimuth_deg
+        The optical axis's angle from the zenith and the compass azimuth it
+        tilts toward [°] (:func:`camera_rotation`).
     """
     check_fisheye(projection, fov_deg)
-    R = min(height, width) / 2.0
-    cx, cy = width / 2.0, height / 2.0
+    if circle is None:
+        cx, cy, R = width / 2.0, height / 2.0, min(height, width) / 2.0
+    else:
+        cx, cy, R = (float(v) for v in circle)
+        if not (R > 0 and np.isfinite([cx, cy, R]).all()):
+            raise ValueError(f"circle must be (cx, cy, R) with R > 0 [px], got {circle!r}")
     half = np.deg2rad(fov_deg) / 2
+    rot = np.deg2rad(rotate_deg)
+    tilt = camera_rotation(tilt_deg, tilt_azimuth_deg) if tilt_deg else None
     shape = (height, width)
     x = np.arange(width) + 0.5 - cx
     y = np.arange(height) + 0.5 - cy
     X, Y = np.meshgrid(x, y)
-    rc = np.hypot(X, Y)
-    zen, _ = _fisheye_theta(np.minimum(rc, R), projection, R, half)
-    az = np.mod(np.arctan2(-X, -Y) + np.deg2rad(rotate_deg), 2 * np.pi)
-    # Pixels wholly inside / cut by the circle: corner radii bound the pixel's radii.
-    ax, ay = np.abs(X), np.abs(Y)
-    r_near = np.hypot(np.maximum(ax - 0.5, 0), np.maximum(ay - 0.5, 0))
-    r_far = np.hypot(ax + 0.5, ay + 0.5)
-    full = r_far <= R
-    cut = (r_near < R) & ~full
+    if projection == "rectilinear":
+        full = np.ones(shape, dtype=bool)
+        cut = np.zeros(shape, dtype=bool)
+    else:
+        # Pixels wholly inside / cut by the circle: corner radii bound the pixel's radii.
+        ax, ay = np.abs(X), np.abs(Y)
+        r_near = np.hypot(np.maximum(ax - 0.5, 0), np.maximum(ay - 0.5, 0))
+        full = np.hypot(ax + 0.5, ay + 0.5) <= R
+        cut = (r_near < R) & ~full
+        del ax, ay, r_near
     # A cut pixel whose centre lies outside the circle looks along the rim.
-    zen = np.where(full | cut, zen, np.nan)
-    az = np.where(full | cut, az, np.nan)
+    _, zen, az, _ = _lens_directions(X, Y, projection, R, half, rot, tilt)
+    inside = full | cut
+    zen = np.where(inside, zen, np.nan)
+    az = np.where(inside, az, np.nan)
     omega = np.zeros(shape)
     upper = np.zeros(shape)
     cosw = np.zeros(shape)
@@ -307,19 +382,19 @@ def fisheye_grid(height: int, width: int, *, projection: str, fov_deg: float = 1
         idx = np.nonzero(mask)
         if idx[0].size == 0:
             return
-        for start in range(0, idx[0].size, 20000):
-            ii, jj = idx[0][start:start + 20000], idx[1][start:start + 20000]
+        step = max(1, 400000 // offs.size ** 2)
+        for start in range(0, idx[0].size, step):
+            ii, jj = idx[0][start:start + step], idx[1][start:start + step]
             px = X[ii, jj][:, None, None] + offs[None, :, None]
             py = Y[ii, jj][:, None, None] + offs[None, None, :]
-            r = np.hypot(px, py)
-            theta, jac = _fisheye_theta(np.minimum(r, R), projection, R, half)
+            _, zw, _, jac = _lens_directions(px, py, projection, R, half, rot, tilt)
             w = jac * wts[None, :, None] * wts[None, None, :]
             if clip:
-                w = np.where(r <= R, w, 0.0)
-            above = theta < np.pi / 2
+                w = np.where(np.hypot(px, py) <= R, w, 0.0)
+            above = zw < np.pi / 2
             omega[ii, jj] = w.sum(axis=(1, 2))
             upper[ii, jj] = np.where(above, w, 0.0).sum(axis=(1, 2))
-            cosw[ii, jj] = np.where(above, w * np.cos(theta), 0.0).sum(axis=(1, 2))
+            cosw[ii, jj] = np.where(above, w * np.cos(zw), 0.0).sum(axis=(1, 2))
 
     g, gw = np.polynomial.legendre.leggauss(int(nodes))
     integrate(full, 0.5 * g, 0.5 * gw, clip=False)
@@ -328,4 +403,4 @@ def fisheye_grid(height: int, width: int, *, projection: str, fov_deg: float = 1
     integrate(cut, mid, np.full(m, 1.0 / m), clip=True)
     return SkyGrid(projection=projection, zenith=zen, azimuth=az, solid_angle=omega,
                    upper_solid_angle=upper, cosine_weight=cosw, rotate_deg=float(rotate_deg),
-                   fov_deg=float(fov_deg))
+                   fov_deg=float(fov_deg), circle_radius_px=float(R))
