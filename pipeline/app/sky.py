@@ -71,19 +71,20 @@ from sunshade.physics.skygrid import PROJECTIONS, SkyGrid, check_fisheye, fishey
 
 __all__ = [
     "JSON_KEYS",
-    "SkyMeasurement",
     "SkyLuminance",
-    "SunRegion",
+    "SkyMeasurement",
     "SunFill",
     "SunFlux",
+    "SunRegion",
     "SunSkyIntegrals",
-    "sky_luminance",
+    "check_options",
     "detect_sun",
     "fill_clipped_sun",
-    "sun_flux",
     "integrate_sun_and_sky",
-    "measure_sky",
     "measure_panorama",
+    "measure_sky",
+    "sky_luminance",
+    "sun_flux",
 ]
 
 
@@ -129,6 +130,7 @@ class SkyMeasurement:
     sun_pixels: int
     sun_peak_luminance: float | None
     sun_centroid_px: tuple[float, float] | None
+    sun_background_luminance: float
     sky_irradiance_horizontal: float
     sky_solid_angle_sr: float
     sky_mean_luminance: float
@@ -195,6 +197,8 @@ class SkyMeasurement:
             "sun_apparent_solid_angle_note": "upper bound on the sun's size, set by the pixel size and "
                                              "the lens's spread, not the sun's 6.8e-5 sr",
             "sun_region_radius_deg": self.sun_region_radius_deg,
+            # The sky behind the sun (a ring's median): the sun's flux is the excess over it.
+            "sun_background_luminance": self.sun_background_luminance,
             "sky_irradiance_horizontal": self.sky_irradiance_horizontal,
             "total_irradiance_horizontal": self.total_irradiance_horizontal,
             "energy_budget_residual": self.energy_budget_residual,
@@ -411,6 +415,12 @@ class SunRegion:
     not_sun
         Bright compact sources that are not the sun (too large for the solar
         disc and the lens's spread, or below the horizon), and why.
+    background_luminance
+        The sky behind the sun: the median of a ring just outside the sun's
+        pixels [panorama units]; the sun's flux is its excess over it.
+    core_pixels
+        Pixels above the threshold (the region before it is widened to the
+        lens's skirt) [1].
     """
 
     sky_median_luminance: float
@@ -419,6 +429,8 @@ class SunRegion:
     radius_deg: float | None = None
     warnings: tuple[str, ...] = ()
     not_sun: tuple[str, ...] = ()
+    background_luminance: float = 0.0
+    core_pixels: int = 0
 
     @property
     def found(self) -> bool:
@@ -549,7 +561,33 @@ def detect_sun(sky: SkyLuminance, grid: SkyGrid, *, threshold: float = 1000.0,
         return SunRegion(ref, no_sun, warnings=(why,) + not_sun, not_sun=(why,) + not_sun)
     passed = (f"{rank} brighter region(s) above the threshold are not compact "
               f"(wider than {limit:.3g}° around their centre) and were taken as sky",)
-    return SunRegion(ref, region, direction, radius, (passed if rank else ()) + not_sun, not_sun)
+    mask, radius, background = _sun_skirt(sky, grid, cand, direction, radius, limit)
+    return SunRegion(ref, mask | region, direction, radius, (passed if rank else ()) + not_sun, not_sun,
+                     background_luminance=background, core_pixels=int(region.sum()))
+
+
+def _sun_skirt(sky: SkyLuminance, grid: SkyGrid, cand, direction, radius_deg: float, limit_deg: float):
+    """The sun's pixels widened to the lens's skirt, and the sky behind them.
+
+    The region above the threshold misses the skirt of the lens's spread
+    (a few % of the sun's flux for a blur of a pixel or two), which would
+    otherwise count as sky: the region is widened to twice its radius (at
+    least four pixel pitches more), and the median of a ring just outside
+    it is the sky behind the sun, whose excess over it is the sun's flux.
+    """
+    pitch = float(np.rad2deg(grid.pixel_pitch_rad))
+    r_s = min(max(2.0 * radius_deg, radius_deg + 4.0 * pitch), max(limit_deg, radius_deg))
+    r_ring = r_s + max(1.0, 3.0 * pitch)
+    # Only the pixels near the sun: a box around it in the image.
+    near = sky.upper.copy()
+    ang = np.full(near.shape, np.inf)
+    ii, jj = np.nonzero(near)
+    cosang = grid.directions_at(near) @ direction
+    ang[ii, jj] = np.rad2deg(np.arccos(np.clip(cosang, -1.0, 1.0)))
+    mask = ang <= r_s
+    ring = (ang > r_s) & (ang <= r_ring) & ~cand
+    background = float(np.median(sky.luminance[ring])) if ring.any() else 0.0
+    return mask, r_s, background
 
 
 # --------------------------------------------------------------------------- step 3: a clipped sun
@@ -735,9 +773,10 @@ def sun_flux(sun: SunRegion, lum, sky: SkyLuminance, grid: SkyGrid) -> SunFlux:
                         "cos(zenith) makes Omega ill-conditioned")
     if np.sum(mask) <= 2:
         warnings.append("the sun covers only 1-2 pixels: its direction is quantised to the pixel grid")
+    excess = lum[mask] - sun.background_luminance
     return SunFlux(
-        irradiance_horizontal=float(np.sum((lum * sky.cosine_weight_sr)[mask])),
-        irradiance_normal=float(np.sum((lum * om)[mask] * cosg)),
+        irradiance_horizontal=float(np.sum(excess * sky.cosine_weight_sr[mask])),
+        irradiance_normal=float(np.sum(excess * om[mask] * cosg)),
         apparent_solid_angle_sr=float(np.sum(om[mask])),
         peak_luminance=float(lum[mask].max()),
         centroid_px=_flux_centroid_px(mask, lum, om, grid.projection == "latlong"),
@@ -805,9 +844,13 @@ def integrate_sun_and_sky(sky: SkyLuminance, sun: SunRegion, fill: SunFill,
     """
     lum, total = fill.luminance, fill.total_irradiance_horizontal
     sky_px = sky.upper & ~sun.mask
-    e_sky = float(np.sum((lum * sky.cosine_weight_sr)[sky_px]))
-    om_sky = float(np.sum(sky.upper_solid_angle_sr[sky_px]))
-    l_mean = float(np.sum((lum * sky.upper_solid_angle_sr)[sky_px]) / om_sky) if om_sky > 0 else math.nan
+    # The sky behind the sun (its ring's median) belongs to the sky.
+    behind = sky.upper & sun.mask
+    b = sun.background_luminance
+    e_sky = float(np.sum((lum * sky.cosine_weight_sr)[sky_px]) + b * np.sum(sky.cosine_weight_sr[behind]))
+    om_sky = float(np.sum(sky.upper_solid_angle_sr[sky_px]) + np.sum(sky.upper_solid_angle_sr[behind]))
+    l_mean = (float(np.sum((lum * sky.upper_solid_angle_sr)[sky_px])
+                    + b * np.sum(sky.upper_solid_angle_sr[behind])) / om_sky) if om_sky > 0 else math.nan
     l_eq = e_sky / math.pi
     omega_true = float(true_sun_solid_angle())
     flux = sun_flux(sun, lum, sky, grid)
@@ -904,7 +947,7 @@ def measure_sky(rgb, grid: SkyGrid, *, camera_to_xyz=None, threshold: float = 10
         sun_irradiance_horizontal=flux.irradiance_horizontal, sun_irradiance_normal=flux.irradiance_normal,
         sun_apparent_solid_angle_sr=flux.apparent_solid_angle_sr, sun_region_radius_deg=sun.radius_deg,
         sun_pixels=int(sun.mask.sum()), sun_peak_luminance=flux.peak_luminance,
-        sun_centroid_px=flux.centroid_px,
+        sun_centroid_px=flux.centroid_px, sun_background_luminance=sun.background_luminance,
         sky_irradiance_horizontal=parts.sky_irradiance_horizontal,
         sky_solid_angle_sr=parts.sky_solid_angle_sr, sky_mean_luminance=parts.sky_mean_luminance,
         sky_equivalent_luminance=parts.sky_equivalent_luminance, sun_fraction=parts.sun_fraction,
@@ -951,7 +994,7 @@ def _panorama_grid(img, projection: str, fov_deg: float, rotate_deg: float) -> S
     return latlong_grid(h, w, rotate_deg=rotate_deg)
 
 
-def _check_options(projection, fov_deg, threshold, max_sun_radius_deg) -> None:
+def check_options(projection, fov_deg, threshold, max_sun_radius_deg) -> None:
     """The options a user sets, checked before the file is read (the CLI's and the API's)."""
     if projection not in PROJECTIONS:
         raise UsageError(f"--projection must be one of {', '.join(PROJECTIONS)}, got {projection!r}")
@@ -967,7 +1010,7 @@ def measure_panorama(path, *, projection: str = "latlong", fov_deg: float = 180.
                      up: str | None = None, rotate_deg: float = 0.0, colourspace: str = "sRGB",
                      threshold: float = 1000.0, max_sun_radius_deg: float = 5.0,
                      measured_illuminance: float | None = None, max_megapixels: float = 400.0,
-                     keep_arrays: bool = False, return_rgb: bool = False):
+                     keep_arrays: bool = False, return_rgb: bool = False, lens_spread_deg: float = 1.0):
     """Read a panorama file and :func:`measure_sky` it.
 
     Parameters
@@ -993,12 +1036,14 @@ def measure_panorama(path, *, projection: str = "latlong", fov_deg: float = 180.
     return_rgb
         Also return the (H, W, 3) RGB and the RGB→XYZ matrix (for plotting and
         rendering) [-].
+    lens_spread_deg
+        As :func:`measure_sky` [°].
 
     Returns
     -------
     SkyMeasurement, or (SkyMeasurement, rgb, camera_to_xyz) with ``return_rgb``.
     """
-    _check_options(projection, fov_deg, threshold, max_sun_radius_deg)
+    check_options(projection, fov_deg, threshold, max_sun_radius_deg)
     img, info = read_panorama(path, colourspace=colourspace, max_megapixels=max_megapixels)
     if up is None:
         up = info["up_direction"] if info["up_direction"] in ("y", "z") else "y"
@@ -1008,7 +1053,8 @@ def measure_panorama(path, *, projection: str = "latlong", fov_deg: float = 180.
     meas = measure_sky(img.rgb, grid, camera_to_xyz=img.camera_to_xyz, threshold=threshold,
                        max_sun_radius_deg=max_sun_radius_deg,
                        measured_illuminance=measured_illuminance, format_max=info["format_max"],
-                       up=up, colourspace=colourspace, path=path, keep_arrays=keep_arrays)
+                       up=up, colourspace=colourspace, path=path, keep_arrays=keep_arrays,
+                       lens_spread_deg=lens_spread_deg)
     if img.warnings:
         meas = replace(meas, warnings=tuple(img.warnings) + meas.warnings)
     if return_rgb:

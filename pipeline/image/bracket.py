@@ -14,10 +14,13 @@ with :math:`a_i` [DN] the shot-noise coefficient (1/gain), :math:`b_i`
 [DN²] the read-noise variance and :math:`\tilde x = \sum d_i / \sum k_i`
 (over the used samples) the first-pass estimate — itself the maximum-
 likelihood estimate for pure shot noise — so the weights do not depend on
-each sample's own noise.  A site clipped in every frame keeps the largest
-lower bound (the shortest frame's clip level over its :math:`k`) and is
-flagged; a site near black in every frame keeps :math:`\sum d_i / \sum k_i`
-over all frames (unbiased, negatives included).
+each sample's own noise.  Which samples are near black is decided from the
+signal the longest unclipped frame *predicts* for each frame, not from the
+sample's own (noisy) value, so the choice does not bias the merge; a site
+whose longest unclipped frame is itself near black merges every unclipped
+sample (negatives included, unbiased).  A site clipped in every frame keeps
+the largest lower bound (the shortest frame's clip level over its
+:math:`k`) and is flagged.
 
 Planes are whole CFA sub-grids (``[dy::p, dx::q]``) of a Bayer mosaic, or
 the channels of a LinearRaw frame: one value per sample, never interpolated.
@@ -41,13 +44,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 __all__ = [
-    "FrameNoise",
     "BracketFrame",
+    "FrameNoise",
     "FrameUsage",
     "MergedBracket",
-    "typical_noise",
     "merge_bracket",
     "tile_rgb",
+    "typical_noise",
 ]
 
 
@@ -158,33 +161,42 @@ class MergedBracket:
 
 
 def _plane(frames, p, inside):
-    """Merge plane p of every frame; return (x, clipped_all, dark_all, per-frame counts)."""
-    n_used = np.zeros(frames[0].planes[p].shape, dtype=np.uint8)
-    n_clip = np.zeros_like(n_used)
-    num = np.zeros(n_used.shape, dtype=np.float32)
-    den = np.zeros(n_used.shape, dtype=np.float32)
-    darks = []
-    counts = []
-    for fr in frames:
-        raw = fr.planes[p]
-        d = np.subtract(raw, np.float32(fr.black[p]), dtype=np.float32)
-        clipped = raw >= fr.clip[p]
-        used = ~clipped & (d > fr.floor_dn)
-        n_used += used
-        n_clip += clipped
+    """Merge plane p of every frame; return (x, clipped_all, dark_all, per-frame counts, energy)."""
+    shape = frames[0].planes[p].shape
+    order = sorted(range(len(frames)), key=lambda i: frames[i].exposure)
+    darks = [np.subtract(fr.planes[p], np.float32(fr.black[p]), dtype=np.float32) for fr in frames]
+    unclipped = [fr.planes[p] < fr.clip[p] for fr in frames]
+    # The longest unclipped frame's reading predicts every frame's signal: a sample is near
+    # black when its *predicted* signal is, so the choice does not follow its own noise.
+    ref = np.zeros(shape, dtype=np.float32)
+    ref_k = np.zeros(shape, dtype=np.float32)
+    ref_floor = np.zeros(shape, dtype=np.float32)
+    for i in order:
+        fr = frames[i]
+        u = unclipped[i]
+        ref = np.where(u, darks[i] / np.float32(fr.exposure), ref)
+        ref_k = np.where(u, np.float32(fr.exposure), ref_k)
+        ref_floor = np.where(u, np.float32(fr.floor_dn), ref_floor)
+    clipped_all = ref_k == 0
+    dark_all = ~clipped_all & (ref * ref_k <= ref_floor)
+    num = np.zeros(shape, dtype=np.float32)
+    den = np.zeros(shape, dtype=np.float32)
+    used_masks, counts = [], []
+    for fr, d, u in zip(frames, darks, unclipped):
+        used = u & ((np.float32(fr.exposure) * ref > np.float32(fr.floor_dn)) | dark_all)
         num += np.where(used, d, np.float32(0))
         den += np.where(used, np.float32(fr.exposure), np.float32(0))
-        darks.append(d)
-        counts.append((np.count_nonzero(clipped[inside]), np.count_nonzero((~clipped & ~used)[inside]),
+        used_masks.append(used)
+        counts.append((np.count_nonzero(~u[inside]), np.count_nonzero((u & ~used)[inside]),
                        np.count_nonzero(used[inside])))
     with np.errstate(invalid="ignore", divide="ignore"):
         first = np.where(den > 0, num / den, np.float32(0)).astype(np.float32)
+    first = np.maximum(first, np.float32(0))
     wsum = np.zeros_like(num)
     acc = np.zeros_like(num)
     shares = []
-    for fr, d in zip(frames, darks):
+    for fr, d, used in zip(frames, darks, used_masks):
         k = np.float32(fr.exposure)
-        used = (d > fr.floor_dn) & (fr.planes[p] < fr.clip[p])
         var = np.maximum(k * np.float32(fr.noise.shot_dn) * first + np.float32(fr.noise.read_var_dn2),
                          np.float32(1e-12))
         w = np.where(used, k * k / var, np.float32(0))
@@ -194,18 +206,11 @@ def _plane(frames, p, inside):
         shares.append(contrib)
     with np.errstate(invalid="ignore", divide="ignore"):
         x = np.where(wsum > 0, acc / wsum, np.float32(0)).astype(np.float32)
-    energy = [float(np.sum((c / np.where(wsum > 0, wsum, 1))[inside], dtype=np.float64)) for c in shares]
-    nframes = len(frames)
-    clipped_all = n_clip == nframes
-    none_used = n_used == 0
+        energy = [float(np.sum(np.where(wsum > 0, c / wsum, 0)[inside], dtype=np.float64)) for c in shares]
     if clipped_all.any():
         # The tightest lower bound: the largest clip level over k among the frames.
-        lb = np.max(np.stack([np.subtract(fr.clip[p], fr.black[p]) / fr.exposure for fr in frames]))
+        lb = max((fr.clip[p] - fr.black[p]) / fr.exposure for fr in frames)
         x = np.where(clipped_all, np.float32(lb), x)
-    dark_all = none_used & ~clipped_all
-    if dark_all.any():
-        tot_d = sum(darks)
-        x = np.where(dark_all, tot_d / np.float32(sum(fr.exposure for fr in frames)), x)
     return x, clipped_all, dark_all, counts, energy
 
 

@@ -18,14 +18,15 @@ import numpy as np
 
 __all__ = [
     "PROJECTIONS",
-    "latlong_band_edges",
-    "latlong_solid_angles",
-    "latlong_cosine_weights",
     "SkyGrid",
-    "latlong_grid",
-    "check_fisheye",
     "camera_rotation",
+    "check_fisheye",
     "fisheye_grid",
+    "latlong_band_edges",
+    "latlong_cosine_weights",
+    "latlong_grid",
+    "latlong_solid_angles",
+    "lens_directions",
 ]
 
 
@@ -292,8 +293,31 @@ def camera_rotation(tilt_deg: float, tilt_azimuth_deg: float) -> np.ndarray:
     return np.eye(3) + np.sin(t) * kx + (1.0 - np.cos(t)) * (kx @ kx)
 
 
-def _lens_directions(px, py, projection, R, half, rot, tilt):
-    """Camera polar angle, world zenith and azimuth of image offsets (px, py) [px], and dω/dA."""
+def lens_directions(px, py, projection, R, half, rot, tilt):
+    """Where a lens image's points look.
+
+    Parameters
+    ----------
+    px, py
+        Offsets from the image circle's centre, x right and y down [px].
+    projection
+        One of :data:`PROJECTIONS` but ``latlong``.
+    R
+        Radius of the image circle [px].
+    half
+        Half the field of view across the circle [rad].
+    rot
+        Azimuth of the top of the frame (of the level camera) [rad].
+    tilt
+        (3, 3) :func:`camera_rotation`, or None for a zenith-looking camera.
+
+    Returns
+    -------
+    tuple
+        Polar angle from the optical axis, world zenith angle and azimuth
+        (clockwise from the azimuth origin seen from above) [rad], and the
+        Jacobian dω/dA [sr px⁻²].
+    """
     r = np.hypot(px, py)
     theta, jac = _fisheye_theta(np.minimum(r, R) if projection != "rectilinear" else r,
                                 projection, R, half)
@@ -370,7 +394,7 @@ def fisheye_grid(height: int, width: int, *, projection: str, fov_deg: float = 1
         cut = (r_near < R) & ~full
         del ax, ay, r_near
     # A cut pixel whose centre lies outside the circle looks along the rim.
-    _, zen, az, _ = _lens_directions(X, Y, projection, R, half, rot, tilt)
+    _, zen, az, _ = lens_directions(X, Y, projection, R, half, rot, tilt)
     inside = full | cut
     zen = np.where(inside, zen, np.nan)
     az = np.where(inside, az, np.nan)
@@ -387,7 +411,7 @@ def fisheye_grid(height: int, width: int, *, projection: str, fov_deg: float = 1
             ii, jj = idx[0][start:start + step], idx[1][start:start + step]
             px = X[ii, jj][:, None, None] + offs[None, :, None]
             py = Y[ii, jj][:, None, None] + offs[None, None, :]
-            _, zw, _, jac = _lens_directions(px, py, projection, R, half, rot, tilt)
+            _, zw, _, jac = lens_directions(px, py, projection, R, half, rot, tilt)
             w = jac * wts[None, :, None] * wts[None, None, :]
             if clip:
                 w = np.where(np.hypot(px, py) <= R, w, 0.0)

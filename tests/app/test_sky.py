@@ -94,18 +94,24 @@ def test_synthetic_sun_recovered():
     # The sun's flux normal to it is L Ω (the sky under the sun's pixels adds ~1e-4).
     assert m.sun_irradiance_normal == pytest.approx(l_sun * OMEGA_SUN, rel=1e-3)
     assert m.sun_luminance == pytest.approx(l_sun, rel=1e-3)
-    # The sky's mean luminance without the sun, from the unpainted sky and the same mask.
+    # The sky's mean luminance: the unpainted sky off the sun's pixels, and the ring's
+    # median (the sky behind the sun) on them.
     y = sky_only @ srgb_y()
-    keep = (grid.upper_solid_angle > 0) & ~m.sun_mask
-    l_sky = np.sum((y * grid.upper_solid_angle)[keep]) / np.sum(grid.upper_solid_angle[keep])
+    up = grid.upper_solid_angle > 0
+    keep = up & ~m.sun_mask
+    b = m.sun_background_luminance
+    om = grid.upper_solid_angle
+    l_sky = (np.sum((y * om)[keep]) + b * np.sum(om[up & m.sun_mask])) / np.sum(om[up])
     assert m.sky_mean_luminance == pytest.approx(l_sky, rel=1e-9)
+    # ... which is the whole sky's mean, the sun's pixels interpolated.
+    assert m.sky_mean_luminance == pytest.approx(np.sum((y * om)[up]) / np.sum(om[up]), rel=1e-3)
     assert m.sun_sky_luminance_ratio == pytest.approx(l_sun / l_sky, rel=1e-3)
     # The apparent disc is at least a pixel, so rho with it is lower.
     assert m.sun_apparent_solid_angle_sr >= OMEGA_SUN
     assert m.sun_sky_luminance_ratio_apparent < m.sun_sky_luminance_ratio
     assert m.sun_irradiance_horizontal + m.sky_irradiance_horizontal == pytest.approx(
         m.total_irradiance_horizontal, rel=1e-12)
-    e_sky = np.sum((y * grid.cosine_weight)[keep])
+    e_sky = np.sum((y * grid.cosine_weight)[keep]) + b * np.sum(grid.cosine_weight[m.sun_mask])
     assert m.sky_irradiance_horizontal == pytest.approx(e_sky, rel=1e-9)
 
 
@@ -145,7 +151,9 @@ def test_clipped_sun_detected_and_filled():
     assert any("measured-illuminance" in w for w in m.warnings)
     filled = measure_sky(clipped, grid, measured_illuminance=truth.total_irradiance_horizontal)
     assert filled.total_irradiance_horizontal == pytest.approx(truth.total_irradiance_horizontal, rel=1e-12)
-    assert filled.sun_irradiance_horizontal == pytest.approx(truth.sun_irradiance_horizontal, rel=1e-9)
+    # Exact but for the sky behind the sun: a ring's median around a centroid the clipping
+    # moves by a fraction of a pixel (the sky there is 1e-4 of the sun's flux).
+    assert filled.sun_irradiance_horizontal == pytest.approx(truth.sun_irradiance_horizontal, rel=1e-4)
     assert filled.sun_fill_factor > 1
     with pytest.raises(PhysicsError, match="below what the panorama"):
         measure_sky(clipped, grid, measured_illuminance=1e-3 * truth.sky_irradiance_horizontal)

@@ -1,0 +1,388 @@
+r"""``sunshade sky F0.dng F1.dng …``: the sky from your own camera's RAW bracket.
+
+The frames of one bracket (or a single RAW frame) are merged in the raw
+domain, per CFA site (:mod:`sunshade.image.bracket`): black and white
+levels from the file, the exposure :math:`tS/N^2` of each frame from its
+EXIF (or ``--exposure``), an ND filter's stops (``--nd``), clipped and
+near-black samples left out, weights optimal for shot and read noise.  The
+merged sites make camera RGB per CFA tile (no demosaic), the camera's colour
+matrix makes CIE Y, the lens falloff is corrected (the DNG's GainMap, a flat
+field or lensfun, :mod:`sunshade.app.falloff`), the fisheye's image circle
+is found (or given) and the lens grid (:func:`sunshade.physics.skygrid.fisheye_grid`,
+with the camera's tilt) gives each tile its direction, solid angle and
+cosine weight, so that the ground below the horizon drops out.  Then the
+panorama's own measurement (:func:`sunshade.app.sky.measure_sky`) finds
+the sun and integrates sun and sky — one implementation for panoramas and
+brackets — and a sun clipped in every frame is flagged from the samples
+themselves.
+
+Units: luminance is absolute on the ISO 12232 saturation scale — a raw value
+at the white level is :math:`L\,tS/N^2` = 78/0.65 cd s m⁻² — which is exact
+for the synthetic camera and nominal (often within ±30 %) for a real one;
+ρ and the sun's share are ratios and do not depend on it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from sunshade.app.falloff import FalloffRequest, FalloffRun
+from sunshade.app.sky import check_options, measure_sky
+from sunshade.errors import MetadataError, RegionError, UnreadableFileError, UsageError
+from sunshade.image.bracket import BracketFrame, merge_bracket, tile_rgb, typical_noise
+from sunshade.image.circle import detect_image_circle
+from sunshade.image.orient import to_sensor, to_viewer
+from sunshade.io.decode import read_image
+from sunshade.physics.skygrid import check_fisheye, fisheye_grid, lens_directions
+
+__all__ = [
+    "SATURATION_LUMINANCE_EXPOSURE",
+    "Bracket",
+    "BracketRequest",
+    "measure_bracket",
+    "read_bracket",
+]
+
+
+#: ISO 12232 saturation-based calibration: :math:`L\,tS/N^2` at the white level [cd s m⁻²].
+SATURATION_LUMINANCE_EXPOSURE = 78.0 / 0.65
+
+
+@dataclass(frozen=True)
+class BracketRequest:
+    """What a bracket's measurement uses of the user's options.
+
+    Attributes
+    ----------
+    projection, fov_deg
+        Lens projection and field of view across the image circle [text, °].
+    circle
+        (cx, cy, R) of the image circle in the viewer's full-resolution
+        pixels [px], or None to detect it.
+    rotate_deg
+        Azimuth of the top of the frame (of the level camera) [°].
+    camera_tilt_deg, camera_azimuth_deg
+        Tilt of the optical axis from the zenith and the azimuth it tilts toward [°].
+    nd_stops
+        Frame (path or file name) → ND filter [stops].
+    exposure_time_s
+        Frame (path or file name) → exposure time [s] replacing the EXIF one.
+    threshold, max_sun_radius_deg, lens_spread_deg, measured_illuminance
+        As :func:`sunshade.app.sky.measure_sky` [1, °, °, lx].
+    clip_threshold
+        A stored value at or above black + this × (white − black) is clipped [1].
+    floor_sigmas
+        A sample within this many read-noise sigmas of black is near black [1].
+    falloff
+        The lens falloff correction (:class:`sunshade.app.falloff.FalloffRequest`).
+    max_megapixels
+        Refuse larger frames [MP].
+    """
+
+    projection: str = "equisolid"
+    fov_deg: float = 180.0
+    circle: tuple[float, float, float] | None = None
+    rotate_deg: float = 0.0
+    camera_tilt_deg: float = 0.0
+    camera_azimuth_deg: float = 0.0
+    nd_stops: dict = field(default_factory=dict)
+    exposure_time_s: dict = field(default_factory=dict)
+    threshold: float = 1000.0
+    max_sun_radius_deg: float = 5.0
+    lens_spread_deg: float = 1.0
+    measured_illuminance: float | None = None
+    clip_threshold: float = 0.98
+    floor_sigmas: float = 3.0
+    falloff: FalloffRequest = field(default_factory=FalloffRequest)
+    max_megapixels: float = 400.0
+
+
+@dataclass(frozen=True, eq=False)
+class Bracket:
+    """A merged bracket, on the CFA-tile grid as a viewer shows it.
+
+    Attributes
+    ----------
+    rgb
+        (h, w, 3) camera RGB per tile [cd m⁻² on the saturation scale].
+    camera_to_xyz
+        (3, 3) camera RGB → XYZ [1].
+    clipped
+        (h, w) tiles with a site clipped in every frame [bool].
+    unit
+        Side of a tile [px].
+    frames
+        Per frame: path, exposure, ND, factor, usage statistics [JSON-ready].
+    falloff
+        What corrected the lens falloff [JSON-ready].
+    warnings
+        Things the user must know.
+    """
+
+    rgb: np.ndarray
+    camera_to_xyz: np.ndarray
+    clipped: np.ndarray
+    unit: int
+    frames: list
+    falloff: dict
+    warnings: tuple[str, ...] = ()
+
+
+def _lookup(table: dict, path: Path):
+    for key in (str(path), path.name):
+        if key in table:
+            return table[key]
+    return None
+
+
+def _check_matching(images) -> None:
+    ref = images[0]
+    for img in images[1:]:
+        same = (img.kind == ref.kind and (img.height, img.width) == (ref.height, ref.width)
+                and img.orientation == ref.orientation
+                and (ref.pattern is None or np.array_equal(img.pattern, ref.pattern)))
+        if not same:
+            raise UsageError(f"{img.path.name} is not a frame of the same camera as {ref.path.name} "
+                             f"({img.kind} {img.width}x{img.height}, orientation {img.orientation} vs "
+                             f"{ref.kind} {ref.width}x{ref.height}, orientation {ref.orientation}): "
+                             "a bracket's frames come from one camera at one position")
+
+
+def _exposure_factor(img, req: BracketRequest) -> tuple[float, dict]:
+    ex = img.exposure
+    t = _lookup(req.exposure_time_s, img.path)
+    if t is not None:
+        ex = replace(ex, exposure_time_s=float(t), sources=dict(ex.sources, exposure_time_s="flag"))
+    if ex.exposure_time_s is None:
+        raise MetadataError(f"{img.path.name} has no exposure time: give --exposure "
+                            f"{img.path.name}=SECONDS", path=img.path)
+    nd = float(_lookup(req.nd_stops, img.path) or 0.0)
+    factor = ex.luminance_exposure_s * 2.0 ** (-nd)
+    return factor, {"path": str(img.path), "exposure": ex.as_dict(), "nd_stops": nd,
+                    "exposure_factor_s": factor}
+
+
+def _frame_planes(img):
+    """(planes, black, clip levels, colours, range) of a RAW or LinearRaw frame."""
+    if img.kind == "raw" and img.mosaic is not None:
+        p, q = img.pattern.shape
+        h, w = (img.height // p) * p, (img.width // q) * q
+        sites = [(dy, dx) for dy in range(p) for dx in range(q)]
+        planes = tuple(img.mosaic[dy:h:p, dx:w:q] for dy, dx in sites)
+        black = tuple(float(img.black[dy, dx]) for dy, dx in sites)
+        span = tuple(float(img.white) - b for b in black)
+        colours = tuple(int(img.pattern[dy, dx]) for dy, dx in sites)
+        return planes, black, span, colours, sites
+    if img.rgb is not None and img.floor_level is not None:
+        clip = np.broadcast_to(np.asarray(img.clip_level, dtype=np.float64), (3,))
+        floor = np.asarray(img.floor_level, dtype=np.float64)
+        planes = tuple(img.rgb[..., c] for c in range(3))
+        return planes, tuple(float(v) for v in floor), tuple(float(c - f) for c, f in zip(clip, floor)), \
+            (0, 1, 2), [(0, 0)] * 3
+    raise UnreadableFileError("is not a camera RAW frame (a CFA mosaic or LinearRaw DNG): a bracket "
+                              "is merged from RAW files; measure a merged HDR panorama on its own",
+                              path=img.path)
+
+
+def _gain_planes(img, sites, colours, shape, warnings):
+    fld = img.falloff
+    if fld is None:
+        return None
+    if fld.on_stored:
+        warnings.append(f"{img.path.name}: the GainMap acts on the stored values (OpcodeList1); its "
+                        "black-level term is left out of the merge (below 0.1 % of the signal)")
+    h, w = shape
+    out = []
+    for (dy, dx), ch in zip(sites, colours):
+        if img.kind == "raw":
+            p, q = img.pattern.shape
+            rows, cols = np.arange(dy, dy + h * p, p), np.arange(dx, dx + w * q, q)
+            out.append(fld.gain(rows, cols, plane=0, colour=ch).astype(np.float32))
+        else:
+            out.append(fld.gain(np.arange(h), np.arange(w), plane=ch, colour=ch).astype(np.float32))
+    return out
+
+
+def _preview_luminance(frames, colours, camera_to_xyz, orientation):
+    """CIE Y per tile of the longest frame alone, as a viewer shows it [relative]: where the image is."""
+    fr = max(frames, key=lambda f: f.exposure)
+    planes = [np.subtract(pl, np.float32(b), dtype=np.float32) for pl, b in zip(fr.planes, fr.black)]
+    rgb, _ = tile_rgb(planes, colours)
+    return to_viewer(rgb @ np.asarray(camera_to_xyz, dtype=np.float32)[1], orientation)
+
+
+def read_bracket(paths, req: BracketRequest, *, locate=None) -> Bracket:
+    """Decode and merge a bracket (module docstring).
+
+    Parameters
+    ----------
+    paths
+        The RAW frames of one bracket [file paths].
+    req
+        The options.
+    locate
+        ``f(luminance, tile_px) -> mask``: given the longest frame's luminance per
+        tile (viewer orientation), the tiles of the image (the circle), over which
+        the frames' usage is counted [-]; None: all.
+
+    Returns
+    -------
+    Bracket
+
+    Raises
+    ------
+    UsageError, UnreadableFileError, MetadataError
+        Frames of different cameras, a non-RAW file, a missing exposure time.
+    """
+    images = [read_image(p, max_megapixels=req.max_megapixels) for p in paths]
+    _check_matching(images)
+    warnings: list[str] = []
+    for img in images:
+        warnings += [f"{img.path.name}: {w}" for w in img.warnings]
+    run = FalloffRun(req.falloff)
+    run.prepare(images[0], warnings)
+    frames, infos = [], []
+    for img in images:
+        planes, black, span, colours, sites = _frame_planes(img)
+        k, info = _exposure_factor(img, req)
+        noise = typical_noise(max(span), img.exposure.iso)
+        clip = tuple(b + req.clip_threshold * s for b, s in zip(black, span))
+        frames.append(BracketFrame(planes=planes, black=black, clip=clip, exposure=k, noise=noise,
+                                   floor_dn=req.floor_sigmas * math.sqrt(noise.read_var_dn2)))
+        infos.append(info)
+    gains = _gain_planes(images[0], sites, colours, frames[0].planes[0].shape, warnings)
+    ref = images[0]
+    unit = 1 if ref.kind != "raw" else int(ref.pattern.shape[0])
+    inside = None
+    if locate is not None:
+        view = locate(_preview_luminance(frames, colours, ref.camera_to_xyz, ref.orientation), unit)
+        inside = np.ascontiguousarray(to_sensor(view, ref.orientation))
+    merged = merge_bracket(frames, gains=gains, inside=inside)
+    # DN per exposure [DN / s] → cd/m^2: full scale is the saturation luminance exposure.
+    planes = [pl * np.float32(SATURATION_LUMINANCE_EXPOSURE / s) for pl, s in zip(merged.planes, span)]
+    rgb, clipped = tile_rgb(planes, colours, clipped=merged.clipped_all)
+    for info, use in zip(infos, merged.usage):
+        info.update(use.as_dict())
+    falloff = run.images.get(str(ref.path), {"source": "none"})
+    out = Bracket(rgb=to_viewer(rgb, ref.orientation), camera_to_xyz=np.asarray(ref.camera_to_xyz),
+                  clipped=to_viewer(clipped, ref.orientation), unit=unit, frames=infos,
+                  falloff=falloff, warnings=tuple(warnings))
+    for img in images:
+        img.release()
+    return out
+
+
+def _circle(req: BracketRequest, lum_y, u: int) -> tuple[tuple[float, float, float] | None, dict]:
+    """The image circle on the tile grid (``u`` px per tile), and what the JSON says of it."""
+    if req.circle is not None:
+        cx, cy, r = req.circle
+        return (cx / u, cy / u, r / u), {"source": "--circle", "cx_px": cx, "cy_px": cy, "radius_px": r}
+    if req.projection == "rectilinear":
+        return None, {"source": "none (rectilinear: the whole frame)"}
+    try:
+        found = detect_image_circle(lum_y)
+    except RegionError as exc:
+        raise RegionError(f"{exc.message}; give --circle CX,CY,R") from None
+    if found is None:
+        return None, {"source": "none found: the image fills the frame (the inscribed circle is used; "
+                                "give --circle CX,CY,R for a full-frame fisheye)"}
+    d = found.as_dict()
+    d.update(source="detected", cx_px=found.cx * u, cy_px=found.cy * u, radius_px=found.radius * u)
+    return (found.cx, found.cy, found.radius), d
+
+
+#: A tile the image circle's rim cuts is dropped when less than this share of it is lit [1].
+MIN_RIM_COVERAGE = 0.25
+
+
+def _rim_coverage(grid, circle, req: BracketRequest):
+    """The grid without the tiles the rim barely touches, and each tile's lit share [1]."""
+    h, w = grid.shape
+    if req.projection == "rectilinear":
+        return grid, np.ones((h, w), dtype=np.float32)
+    cx, cy, r = circle
+    X, Y = np.meshgrid(np.arange(w) + 0.5 - cx, np.arange(h) + 0.5 - cy)
+    _, _, _, jac = lens_directions(X, Y, req.projection, r, math.radians(req.fov_deg) / 2, 0.0, None)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cover = np.clip(grid.solid_angle / jac, 0.0, 1.0)
+    cut = (cover < 0.999) & (grid.solid_angle > 0)
+    drop = cut & (cover < MIN_RIM_COVERAGE)
+    if drop.any():
+        grid = replace(grid, solid_angle=np.where(drop, 0.0, grid.solid_angle),
+                       upper_solid_angle=np.where(drop, 0.0, grid.upper_solid_angle),
+                       cosine_weight=np.where(drop, 0.0, grid.cosine_weight))
+    cover = np.where(cut & ~drop, cover, 1.0).astype(np.float32)
+    return grid, cover
+
+
+def measure_bracket(paths, req: BracketRequest, *, keep_arrays: bool = False, return_rgb: bool = False):
+    """Merge a RAW bracket and measure its sun and sky.
+
+    Parameters
+    ----------
+    paths
+        The RAW frames [file paths], one or more.
+    req
+        The options.
+    keep_arrays, return_rgb
+        As :func:`sunshade.app.sky.measure_panorama` [-].
+
+    Returns
+    -------
+    SkyMeasurement, or (SkyMeasurement, rgb, camera_to_xyz, grid) with ``return_rgb``.
+    """
+    check_options(req.projection, req.fov_deg, req.threshold, req.max_sun_radius_deg)
+    if req.projection == "latlong":
+        raise UsageError("--projection latlong is for merged panoramas; a RAW bracket is shot through a "
+                         "lens: give --projection equisolid|equidistant|stereographic|rectilinear and --fov")
+    try:
+        check_fisheye(req.projection, req.fov_deg)
+    except ValueError as exc:
+        raise UsageError(f"--fov: {exc}") from None
+    found = {}
+
+    def locate(lum, unit):
+        h, w = lum.shape
+        circle, found["circle"] = _circle(req, lum, unit)
+        found["circle_px"] = circle if circle is not None else (w / 2.0, h / 2.0, min(h, w) / 2.0)
+        big = h * w > 1_000_000
+        found["grid"] = fisheye_grid(h, w, projection=req.projection, fov_deg=req.fov_deg,
+                                     rotate_deg=req.rotate_deg, circle=circle,
+                                     tilt_deg=req.camera_tilt_deg, tilt_azimuth_deg=req.camera_azimuth_deg,
+                                     nodes=1 if big else 4, edge_subdivisions=8 if big else 24)
+        return found["grid"].solid_angle > 0
+
+    br = read_bracket(paths, req, locate=locate)
+    grid, cover = _rim_coverage(found["grid"], found["circle_px"], req)
+    circle_info = found["circle"]
+    m = br.camera_to_xyz
+    # Outside the image there is only noise: it is no part of the sky.  A tile the rim cuts
+    # recorded its lit part's light spread over the whole tile: over its lit share, it is
+    # the sky's luminance there.
+    rgb = np.where((grid.solid_angle > 0)[..., None], br.rgb / cover[..., None], np.float32(0))
+    meas = measure_sky(rgb, grid, camera_to_xyz=m, threshold=req.threshold,
+                       max_sun_radius_deg=req.max_sun_radius_deg,
+                       measured_illuminance=req.measured_illuminance, up="z",
+                       colourspace="camera RGB (the file's colour matrix)", path=str(paths[0]),
+                       keep_arrays=keep_arrays, clipped_mask=br.clipped,
+                       lens_spread_deg=req.lens_spread_deg)
+    extra = {
+        "input": "raw bracket" if len(paths) > 1 else "raw frame",
+        "paths": [str(p) for p in paths],
+        "frames": br.frames,
+        "tile_px": br.unit,
+        "circle": circle_info,
+        "camera_tilt_deg": req.camera_tilt_deg,
+        "camera_azimuth_deg": req.camera_azimuth_deg,
+        "falloff": br.falloff,
+        "units": "cd/m^2 (luminance) and lx (irradiance) on the ISO 12232 saturation scale: exact for "
+                 "sunshade's synthetic camera, nominal for a real one; rho and sun_fraction are ratios",
+    }
+    meas = replace(meas, bracket=extra, warnings=br.warnings + meas.warnings)
+    if return_rgb:
+        return meas, rgb, m, grid
+    return meas
