@@ -504,7 +504,8 @@ def _below_horizon_source(sky: SkyLuminance, grid: SkyGrid, cand_level: float, l
 
 
 def detect_sun(sky: SkyLuminance, grid: SkyGrid, *, threshold: float = 1000.0,
-               max_sun_radius_deg: float = 5.0, lens_spread_deg: float = 1.0) -> SunRegion:
+               max_sun_radius_deg: float = 5.0, lens_spread_deg: float = 1.0,
+               clipped_mask=None) -> SunRegion:
     """The sun: the brightest compact region far above the sky's median (step 2).
 
     A region larger than the solar disc widened by ``lens_spread_deg`` and two
@@ -526,6 +527,9 @@ def detect_sun(sky: SkyLuminance, grid: SkyGrid, *, threshold: float = 1000.0,
         reflection, not the sun.
     lens_spread_deg
         How far the lens and the capture spread the sun's disc [°] (flare, blur).
+    clipped_mask
+        (H, W) pixels known to be clipped [bool]: candidates too, however
+        low their clipped value (a single frame's sun).
 
     Returns
     -------
@@ -536,6 +540,8 @@ def detect_sun(sky: SkyLuminance, grid: SkyGrid, *, threshold: float = 1000.0,
     if not ref > 0:
         ref = float(np.mean(lum[upper][lum[upper] > 0]))
     cand = upper & (lum > threshold * ref)
+    if clipped_mask is not None:
+        cand |= upper & clipped_mask
     no_sun = np.zeros(lum.shape, dtype=bool)
     limit = max(float(max_sun_radius_deg), 3 * np.rad2deg(grid.pixel_pitch_rad))
     best = _brightest_compact_region(cand, lum, sky.solid_angle_sr, grid, limit) if cand.any() else None
@@ -546,6 +552,11 @@ def detect_sun(sky: SkyLuminance, grid: SkyGrid, *, threshold: float = 1000.0,
         return SunRegion(ref, no_sun, warnings=(
             f"no pixel of the upper hemisphere exceeds {threshold:g} x the sky's median "
             f"luminance ({ref:.4g}): no direct sun in this panorama",) + not_sun, not_sun=not_sun)
+    if clipped_mask is not None and (best is None or float(np.sum(sky.solid_angle_sr[best[1]]))
+                                     > _sun_size_limit_sr(grid, lens_spread_deg)):
+        wide = _clipped_sun_region(sky, grid, cand, clipped_mask, ref)
+        if wide is not None:
+            return wide
     if best is None:
         return SunRegion(ref, no_sun, warnings=(
             f"the bright regions above {threshold:g} x the sky's median are not compact "
@@ -564,6 +575,35 @@ def detect_sun(sky: SkyLuminance, grid: SkyGrid, *, threshold: float = 1000.0,
     mask, radius, background = _sun_skirt(sky, grid, cand, direction, radius, limit)
     return SunRegion(ref, mask | region, direction, radius, (passed if rank else ()) + not_sun, not_sun,
                      background_luminance=background, core_pixels=int(region.sum()))
+
+
+def _clipped_sun_region(sky: SkyLuminance, grid: SkyGrid, cand, clipped_mask, ref: float):
+    """A sun clipped together with the sky around it: the candidate area with the most clipped pixels.
+
+    Its direction is the clipped area's centre and its flux a floor (the
+    clipped values are); None when no clipped pixel is above the horizon.
+    """
+    clipped = sky.upper & clipped_mask
+    if not clipped.any():
+        return None
+    labels, _ = _label(cand, grid.projection == "latlong")
+    ids, counts = np.unique(labels[clipped & (labels > 0)], return_counts=True)
+    if ids.size == 0:
+        return None
+    region = labels == ids[np.argmax(counts)]
+    wts = (sky.luminance * sky.solid_angle_sr)[region]
+    dr = grid.directions_at(region)
+    d = (dr * wts[:, None]).sum(axis=0)
+    d = d / np.linalg.norm(d)
+    radius = float(np.rad2deg(np.arccos(np.clip(dr @ d, -1.0, 1.0))).max())
+    mask, radius, background = _sun_skirt(sky, grid, cand, d, radius, radius)
+    om = float(np.sum(sky.solid_angle_sr[region]))
+    why = (f"the sun is clipped in every frame together with the sky around it ({om:.3g} sr, "
+           f"{om / float(true_sun_solid_angle()):.0f}x the sun, within {radius:.2f}° of its centre): its "
+           "direction is the clipped area's centre, and E_sun, the sun's share and rho are lower bounds; add "
+           "shorter frames or one through an ND filter (--nd FILE=STOPS), or give --measured-illuminance")
+    return SunRegion(ref, mask | region, d, radius, (why,), background_luminance=background,
+                     core_pixels=int(region.sum()))
 
 
 def _sun_skirt(sky: SkyLuminance, grid: SkyGrid, cand, direction, radius_deg: float, limit_deg: float):
@@ -930,7 +970,7 @@ def measure_sky(rgb, grid: SkyGrid, *, camera_to_xyz=None, threshold: float = 10
     """
     sky = sky_luminance(rgb, grid, camera_to_xyz=camera_to_xyz)
     sun = detect_sun(sky, grid, threshold=threshold, max_sun_radius_deg=max_sun_radius_deg,
-                     lens_spread_deg=lens_spread_deg)
+                     lens_spread_deg=lens_spread_deg, clipped_mask=clipped_mask)
     fill = fill_clipped_sun(sky, sun, measured_illuminance=measured_illuminance, format_max=format_max,
                             clipped_mask=clipped_mask)
     parts = integrate_sun_and_sky(sky, sun, fill, grid)

@@ -6,6 +6,8 @@ not); fisheye projections cover the hemisphere.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -13,6 +15,8 @@ from hypothesis import strategies as st
 
 from sunshade.app.sky import measure_sky
 from sunshade.physics.skygrid import (
+    camera_rotation,
+    check_fisheye,
     fisheye_grid,
     latlong_cosine_weights,
     latlong_grid,
@@ -80,3 +84,47 @@ def test_fisheye_solid_angles(projection, n):
     assert g.zenith[n // 2, n // 2] < np.deg2rad(180 / n * 1.5)
     assert g.azimuth[1, n // 2] == pytest.approx(0.0, abs=0.05) or \
         g.azimuth[1, n // 2] == pytest.approx(2 * np.pi, abs=0.05)
+
+
+# ------------------------------------------------------------------ lenses: rectilinear, circle, tilt
+
+
+def test_rectilinear_frame_solid_angle_is_the_pyramids():
+    # A square frame spanning ±a on both axes subtends 4 arcsin(sin² a).
+    g = fisheye_grid(120, 120, projection="rectilinear", fov_deg=90)
+    a = math.radians(45)
+    assert g.solid_angle.sum() == pytest.approx(4 * math.asin(math.sin(a) ** 2), rel=1e-5)
+    assert np.isfinite(g.zenith).all() and np.nanmax(g.zenith) < math.pi / 2
+    with pytest.raises(ValueError, match="rectilinear"):
+        check_fisheye("rectilinear", 179.5)
+
+
+def test_circle_given_moves_and_scales_the_image():
+    # A 180° equisolid circle of radius 40 px centred off the frame's centre: still 2π sr.
+    g = fisheye_grid(100, 160, projection="equisolid", fov_deg=180, circle=(70.0, 45.0, 40.0))
+    assert g.solid_angle.sum() == pytest.approx(2 * math.pi, rel=1e-4)
+    assert g.circle_radius_px == 40.0
+    assert np.isnan(g.zenith[0, 159]) and g.zenith[45, 70] < 0.05
+    # A full-frame fisheye: the circle is larger than the frame, only what the frame holds counts.
+    big = fisheye_grid(100, 100, projection="equisolid", fov_deg=180, circle=(50.0, 50.0, 70.0))
+    assert 0 < big.solid_angle.sum() < 2 * math.pi
+
+
+def test_tilted_camera_sees_a_lune_of_sky_and_the_ground_drops_out():
+    # A 180° lens tilted by t sees sky over a lune of 2(π − t) sr; the rest is ground.
+    t = math.radians(30)
+    g = fisheye_grid(200, 200, projection="equisolid", fov_deg=180, tilt_deg=30, tilt_azimuth_deg=90)
+    assert g.solid_angle.sum() == pytest.approx(2 * math.pi, rel=1e-4)
+    assert g.upper_solid_angle.sum() == pytest.approx(2 * (math.pi - t), rel=2e-3)
+    # The optical axis looks 30° from the zenith toward the east.
+    i, j = 100, 100
+    assert math.degrees(g.zenith[i, j]) == pytest.approx(30, abs=0.5)
+    assert math.degrees(g.azimuth[i, j]) == pytest.approx(90, abs=1.0)
+
+
+def test_camera_rotation_takes_the_zenith_to_the_axis():
+    r = camera_rotation(40, 200)
+    axis = r @ np.array([0.0, 0.0, 1.0])
+    assert axis[2] == pytest.approx(math.cos(math.radians(40)))
+    assert math.degrees(math.atan2(axis[0], axis[1])) % 360 == pytest.approx(200)
+    assert r @ r.T == pytest.approx(np.eye(3))

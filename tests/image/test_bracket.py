@@ -1,0 +1,112 @@
+"""The raw-domain bracket merge: unbiased, noise-optimal, clipped and near-black samples handled."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sunshade.image.bracket import BracketFrame, FrameNoise, merge_bracket, tile_rgb, typical_noise
+
+WHITE, BLACK = 16000, 1000
+NOISE = FrameNoise(shot_dn=0.5, read_var_dn2=4.0)
+
+
+def _frames(x, ks, *, rng=None, floor=6.0):
+    """Frames of a scene of radiance x [DN per unit k] at exposures ks, noisy with rng."""
+    out = []
+    for k in ks:
+        d = x * k
+        if rng is not None:
+            d = rng.poisson(np.clip(d / NOISE.shot_dn, 0, None)) * NOISE.shot_dn \
+                + rng.normal(0, np.sqrt(NOISE.read_var_dn2), d.shape)
+        raw = np.clip(np.rint(d + BLACK), 0, WHITE).astype(np.uint16)
+        out.append(BracketFrame(planes=(raw,), black=(BLACK,), clip=(BLACK + 0.98 * (WHITE - BLACK),),
+                                exposure=k, noise=NOISE, floor_dn=floor))
+    return out
+
+
+def test_noiseless_bracket_recovers_every_level_exactly():
+    x = np.geomspace(1.0, 1e6, 400).reshape(20, 20)  # 20 stops
+    merged = merge_bracket(_frames(x, [8.0, 1.0, 1 / 8, 1 / 64, 1 / 512]))
+    got = merged.planes[0]
+    # Rounding to whole DN is the only error: half a DN per frame used; with shot-noise
+    # weights (w ∝ k) that is at most n · 0.5 / Σk over the unclipped frames.
+    ks = np.array([8.0, 1.0, 1 / 8, 1 / 64, 1 / 512])
+    unclipped = ks[None, None, :] * x[..., None] < 0.98 * (WHITE - BLACK)
+    bound = 0.5 * unclipped.sum(axis=-1) / (unclipped * ks).sum(axis=-1)
+    assert np.all(np.abs(got - x) <= bound * 1.001 + 1e-6 * x)
+    assert not merged.clipped_all[0].any()
+    assert sum(u.energy_share for u in merged.usage) == pytest.approx(1.0, rel=1e-6)
+
+
+def test_merge_is_unbiased_and_beats_the_best_single_frame():
+    rng = np.random.default_rng(3)
+    x = np.full((200, 200), 300.0)
+    ks = [4.0, 1.0, 0.25]
+    merged = merge_bracket(_frames(x, ks, rng=rng))
+    est = merged.planes[0]
+    assert float(est.mean()) == pytest.approx(300.0, rel=2e-3)
+    # Inverse-variance weighting: no worse than the longest unclipped frame alone.
+    single = merge_bracket(_frames(x, ks[:1], rng=np.random.default_rng(3))).planes[0]
+    assert est.std() <= single.std() * 1.02
+
+
+def test_clipped_everywhere_keeps_the_tightest_lower_bound_and_flags_it():
+    x = np.full((4, 4), 1e7)
+    frames = _frames(x, [1.0, 0.01])
+    merged = merge_bracket(frames)
+    assert merged.clipped_all[0].all()
+    # The shortest frame's clip level over its exposure: the largest floor the data allow.
+    assert float(merged.planes[0][0, 0]) == pytest.approx(0.98 * (WHITE - BLACK) / 0.01, rel=1e-6)
+    assert merged.usage[1].clipped_fraction == 1.0
+
+
+def test_near_black_is_decided_from_the_predicted_signal_not_the_sample():
+    rng = np.random.default_rng(5)
+    x = np.full((300, 300), 2.0)  # 2 DN/k: the long frame reads 64 DN, the short one 0.25 DN
+    merged = merge_bracket(_frames(x, [32.0, 0.125], rng=rng))
+    # A noise spike in the short frame above the floor must not be taken as signal.
+    assert float(np.max(merged.planes[0])) < 10.0
+    assert float(merged.planes[0].mean()) == pytest.approx(2.0, rel=0.02)
+    assert merged.usage[1].near_black_fraction == 1.0
+
+
+def test_dark_everywhere_is_merged_unbiased():
+    rng = np.random.default_rng(7)
+    x = np.full((300, 300), 0.05)
+    merged = merge_bracket(_frames(x, [20.0, 10.0], rng=rng))
+    assert merged.dark_all[0].mean() > 0.99
+    assert float(merged.planes[0].mean()) == pytest.approx(0.05, abs=0.01)
+
+
+def test_gains_and_inside_mask():
+    x = np.full((4, 4), 100.0)
+    inside = np.zeros((4, 4), bool)
+    inside[:2] = True
+    merged = merge_bracket(_frames(x, [1.0]), gains=[np.full((4, 4), 2.0)], inside=inside)
+    assert np.allclose(merged.planes[0], 200.0)
+    assert merged.usage[0].used_fraction == 1.0
+
+
+def test_bad_brackets_are_value_errors():
+    with pytest.raises(ValueError, match="at least one"):
+        merge_bracket([])
+    a = _frames(np.ones((4, 4)), [1.0])[0]
+    b = _frames(np.ones((4, 6)), [1.0])[0]
+    with pytest.raises(ValueError, match="same planes"):
+        merge_bracket([a, b])
+
+
+def test_tile_rgb_averages_each_colours_sites():
+    planes = [np.full((2, 2), v, np.float32) for v in (1.0, 2.0, 4.0, 8.0)]
+    rgb, clipped = tile_rgb(planes, (0, 1, 1, 2), clipped=[np.zeros((2, 2), bool)] * 3 + [np.eye(2, dtype=bool)])
+    assert rgb[0, 0].tolist() == [1.0, 3.0, 8.0]
+    assert clipped.tolist() == [[True, False], [False, True]]
+    with pytest.raises(ValueError, match="cover"):
+        tile_rgb(planes[:2], (0, 1))
+
+
+def test_typical_noise_scales_with_iso():
+    lo, hi = typical_noise(15000, 100), typical_noise(15000, 1600)
+    assert hi.shot_dn == pytest.approx(16 * lo.shot_dn)
+    assert hi.read_var_dn2 == pytest.approx(256 * lo.read_var_dn2)
