@@ -573,8 +573,18 @@ def detect_sun(sky: SkyLuminance, grid: SkyGrid, *, threshold: float = 1000.0,
     passed = (f"{rank} brighter region(s) above the threshold are not compact "
               f"(wider than {limit:.3g}° around their centre) and were taken as sky",)
     mask, radius, background = _sun_skirt(sky, grid, cand, direction, radius, limit)
-    return SunRegion(ref, mask | region, direction, radius, (passed if rank else ()) + not_sun, not_sun,
+    mask |= region
+    if not _brighter_than(sky, mask, background):
+        why = (f"the brightest compact source (zenith {_zenith_of(direction):.1f}°) adds no light over "
+               f"the sky around it ({background:.4g}): it is not the sun")
+        return SunRegion(ref, no_sun, warnings=(why,) + not_sun, not_sun=(why,) + not_sun)
+    return SunRegion(ref, mask, direction, radius, (passed if rank else ()) + not_sun, not_sun,
                      background_luminance=background, core_pixels=int(region.sum()))
+
+
+def _brighter_than(sky: SkyLuminance, mask, background: float) -> bool:
+    """The region adds light over its background: a positive flux [bool]."""
+    return float(np.sum((sky.luminance[mask] - background) * sky.solid_angle_sr[mask])) > 0
 
 
 def _clipped_sun_region(sky: SkyLuminance, grid: SkyGrid, cand, clipped_mask, ref: float):
@@ -597,6 +607,8 @@ def _clipped_sun_region(sky: SkyLuminance, grid: SkyGrid, cand, clipped_mask, re
     d = d / np.linalg.norm(d)
     radius = float(np.rad2deg(np.arccos(np.clip(dr @ d, -1.0, 1.0))).max())
     mask, radius, background = _sun_skirt(sky, grid, cand, d, radius, radius)
+    if not _brighter_than(sky, mask | region, background):
+        return None
     om = float(np.sum(sky.solid_angle_sr[region]))
     why = (f"the sun is clipped in every frame together with the sky around it ({om:.3g} sr, "
            f"{om / float(true_sun_solid_angle()):.0f}x the sun, within {radius:.2f}° of its centre): its "

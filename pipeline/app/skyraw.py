@@ -152,14 +152,19 @@ def _check_matching(images) -> None:
                              "a bracket's frames come from one camera at one position")
 
 
-def _exposure_factor(img, req: BracketRequest) -> tuple[float, dict]:
+def _exposure_factor(img, req: BracketRequest, *, single: bool, warnings: list) -> tuple[float, dict]:
     ex = img.exposure
     t = _lookup(req.exposure_time_s, img.path)
     if t is not None:
         ex = replace(ex, exposure_time_s=float(t), sources=dict(ex.sources, exposure_time_s="flag"))
     if ex.exposure_time_s is None:
-        raise MetadataError(f"{img.path.name} has no exposure time: give --exposure "
-                            f"{img.path.name}=SECONDS", path=img.path)
+        if not single:
+            raise MetadataError(f"{img.path.name} has no exposure time: give --exposure "
+                                f"{img.path.name}=SECONDS (a bracket's frames are merged by it)",
+                                path=img.path)
+        warnings.append(f"{img.path.name} has no exposure time: 1 s is assumed, so luminances and "
+                        "irradiances are relative (rho and the sun's share are not affected); give "
+                        f"--exposure {img.path.name}=SECONDS for absolute units")
     nd = float(_lookup(req.nd_stops, img.path) or 0.0)
     factor = ex.luminance_exposure_s * 2.0 ** (-nd)
     return factor, {"path": str(img.path), "exposure": ex.as_dict(), "nd_stops": nd,
@@ -248,7 +253,7 @@ def read_bracket(paths, req: BracketRequest, *, locate=None) -> Bracket:
     frames, infos = [], []
     for img in images:
         planes, black, span, colours, sites = _frame_planes(img)
-        k, info = _exposure_factor(img, req)
+        k, info = _exposure_factor(img, req, single=len(images) == 1, warnings=warnings)
         noise = typical_noise(max(span), img.exposure.iso)
         clip = tuple(b + req.clip_threshold * s for b, s in zip(black, span))
         frames.append(BracketFrame(planes=planes, black=black, clip=clip, exposure=k, noise=noise,

@@ -2,7 +2,7 @@
 
 The merged bracket is in the camera's RGB; it is written in linear
 ITU-R BT.709 / sRGB primaries (D65 white), the colourspace OpenColorIO calls
-``lin_rec709`` (``Linear Rec.709 (sRGB)`` in ACES configs), in cd m⁻², as
+``lin_rec709_scene`` (``lin_rec709``; ``Linear Rec.709 (sRGB)`` in ACES configs), in cd m⁻², as
 32-bit float.  The header names the colourspace (``oiio:ColorSpace`` and the
 standard ``chromaticities``) and how the pixels map to directions:
 ``sunshade:projection``, ``sunshade:fov_deg``, the image circle, the
@@ -13,7 +13,7 @@ needs to place the pixels on the sky.
 References
 ----------
 .. [1] OpenEXR, "Standard Attributes": ``chromaticities``, ``whiteLuminance``.
-.. [2] OpenColorIO, colourspace ``lin_rec709``.
+.. [2] OpenColorIO 2 built-in colourspace ``lin_rec709_scene``.
 """
 
 from __future__ import annotations
@@ -77,7 +77,7 @@ def write_sky_exr(path, rgb, camera_to_xyz, meas) -> Path:
     circle = extra.get("circle") or {}
     tile = float(extra.get("tile_px", 1))
     attrs = {
-        "oiio:ColorSpace": "lin_rec709",
+        "oiio:ColorSpace": "lin_rec709_scene",
         "sunshade:units": "cd/m^2",
         "sunshade:projection": meas.projection,
         "sunshade:fov_deg": float(meas.fov_deg),

@@ -7,6 +7,7 @@ non-finite value prints as ``n/a`` everywhere.
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 from sunshade._version import __version__
 from sunshade.app.plan import Plan
@@ -146,6 +147,27 @@ def format_lab_table(rows):
     return "\n".join(lines)
 
 
+def _bracket_rows(m: SkyMeasurement) -> list[tuple[str, str]]:
+    """A RAW bracket's circle, falloff and frames."""
+    b = m.bracket
+    if b is None:
+        return []
+    c = b["circle"]
+    circle = c["source"] + (f": centre ({c['cx_px']:.1f}, {c['cy_px']:.1f}) px, radius {c['radius_px']:.1f} px"
+                            if "cx_px" in c else "")
+    rows = [("image circle", circle), ("falloff", str(b["falloff"].get("source", "none")))]
+    if b["camera_tilt_deg"]:
+        rows.append(("camera tilt", f"{b['camera_tilt_deg']:g}° toward azimuth {b['camera_azimuth_deg']:g}°"))
+    for i, f in enumerate(b["frames"]):
+        ex = f["exposure"]
+        rows.append((f"frame {i}", f"{Path(f['path']).name}: t {g(ex['exposure_time_s'])} s, f/{g(ex['f_number'])}, "
+                                   f"ISO {g(ex['iso'])}, ND {g(f['nd_stops'])}; clipped "
+                                   f"{100 * f['clipped_fraction']:.2f} %, near black "
+                                   f"{100 * f['near_black_fraction']:.1f} %, used {100 * f['used_fraction']:.1f} %, "
+                                   f"{100 * f['energy_share']:.1f} % of the light"))
+    return rows
+
+
 def format_measurement(m: SkyMeasurement) -> str:
     """The human-readable summary of ``sunshade sky``."""
     rows = [("panorama", f"{m.path} ({m.shape[1]}x{m.shape[0]} {m.projection}, {m.colourspace})")]
@@ -176,8 +198,11 @@ def format_measurement(m: SkyMeasurement) -> str:
         rows.append(("clipped", "; ".join(m.clip_reasons)))
     if m.sun_fill_factor is not None:
         rows.append(("sun disc fill", f"x{m.sun_fill_factor:.4g} to match {m.measured_illuminance:g} lx"))
+    rows += [("not the sun", w) for w in m.not_sun]
+    rows += _bracket_rows(m)
     width = max(len(k) for k, _ in rows)
-    lines = ["sunshade sky: sun and sky from an HDR panorama"]
+    source = "an HDR panorama" if m.bracket is None else f"a {m.bracket['input']} (cd/m^2, lx)"
+    lines = [f"sunshade sky: sun and sky from {source}"]
     lines += [f"  {k.ljust(width)}  {v}" for k, v in rows]
     if m.warnings:
         lines.append("warnings:")

@@ -215,3 +215,27 @@ def test_kerner_sun_core_is_flagged_and_up_direction_read():
 def test_rooitou_unclipped():
     m = measure_panorama(sample("rooitou-park-sky-1k.hdr"))
     assert not m.sun_clipped
+
+
+# ------------------------------------------------------------------------------------ not the sun
+
+
+def test_a_lamp_far_larger_than_the_sun_is_not_the_sun():
+    # An indoor studio light: 58x the sun's solid angle (a 2° disc) at 50.7° elevation.
+    pano, _, grid, _ = synthetic_panorama(rows=512, sun_zenith_deg=39.3, omega=58 * OMEGA_SUN,
+                                          sun_over_zenith=1e4)
+    m = measure_sky(pano, grid)
+    assert not m.sun_found and m.sun_sky_luminance_ratio is None
+    # Its pixels cover a little more than the disc (the pixels its edge cuts).
+    assert len(m.not_sun) == 1 and "x the sun's solid angle" in m.not_sun[0]
+    assert "not the sun" in m.to_dict()["not_sun"][0]
+    # The same source is the sun when the lens is known to spread it that much.
+    assert measure_sky(pano, grid, lens_spread_deg=3.0).sun_found
+
+
+def test_a_bright_source_below_the_horizon_is_not_the_sun():
+    pano, _, grid, _ = synthetic_panorama(rows=256, sun_zenith_deg=120.0, sun_over_zenith=1e5)
+    m = measure_sky(pano, grid)
+    assert not m.sun_found
+    assert any("below the horizon" in w for w in m.not_sun)
+    assert any("below the horizon" in w for w in m.warnings)
