@@ -40,10 +40,14 @@ from sunshade.synthetic.lens import phone_gain_maps, relative_illumination
 from sunshade.synthetic.scene import xy_to_XYZ
 
 __all__ = [
+    "FASTEST_SHUTTER_S",
     "SkyBracketSpec",
     "render_sky_bracket",
     "sky_truth",
 ]
+
+#: The shortest exposure a camera's shutter gives [s].
+FASTEST_SHUTTER_S = 1.0 / 8000
 
 _SKY_XY = (0.2800, 0.2950)   # a blue sky
 _SUN_XY = (0.3330, 0.3450)   # the direct sun, near 5500 K
@@ -73,7 +77,8 @@ class SkyBracketSpec:
     frames, stops
         Frames in the bracket and the spacing between them [1, EV].
     sky_level
-        Longest frame: the zenith at this fraction of full scale [1].
+        Longest frame: the zenith at this fraction of full scale [1] (more when the
+        shortest frame would need a shutter faster than 1/8000 s).
     nd_stops
         ND filter on the shortest frame [EV]; None: enough for the sun's peak
         at about half of full scale (0 when it already is).
@@ -119,9 +124,11 @@ class SkyBracketSpec:
     seed: int = 0
 
     def exposure_times_s(self) -> list[float]:
-        """Longest first [s]."""
+        """Longest first [s]: the zenith at ``sky_level`` in the longest frame, unless that
+        puts the shortest below a shutter's 1/8000 s; then the shortest is 1/8000 s."""
         t0 = self.sky_level * SATURATION_LUMINANCE_EXPOSURE * self.f_number ** 2 / (
             self.iso * self.zenith_luminance)
+        t0 = max(t0, FASTEST_SHUTTER_S * 2.0 ** (self.stops * (self.frames - 1)))
         return [t0 * 2.0 ** (-self.stops * i) for i in range(self.frames)]
 
     def nd(self) -> float:

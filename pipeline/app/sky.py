@@ -233,7 +233,16 @@ class SkyMeasurement:
         return json_safe(out)
 
 
+#: Above this many pixels the sky's median is taken on a regular sample of them [1].
+MEDIAN_SAMPLE = 1_000_000
+
+
 def _weighted_median(values, weights):
+    if values.size > MEDIAN_SAMPLE:
+        # A regular lattice of the pixels: the median of a sky moves by far less than the
+        # threshold's factor of 1000 cares about, and a full sort of 10^7 values costs seconds.
+        step = -(-values.size // MEDIAN_SAMPLE)
+        values, weights = values[::step], weights[::step]
     order = np.argsort(values, kind="stable")
     c = np.cumsum(weights[order])
     return float(values[order][min(np.searchsorted(c, 0.5 * c[-1]), values.size - 1)])
@@ -457,12 +466,21 @@ def _brightest_compact_region(cand, lum, om, grid: SkyGrid, limit_deg: float):
     from scipy import ndimage
 
     labels, _ = _label(cand, grid.projection == "latlong")
-    ids = np.unique(labels[cand])
-    peaks = dict(zip(ids.tolist(), np.atleast_1d(ndimage.maximum(lum, labels, ids)).tolist()))
+    ids, inv = np.unique(labels[cand], return_inverse=True)
+    peak = np.full(ids.size, -np.inf)
+    np.maximum.at(peak, inv, lum[cand])
+    peaks = dict(zip(ids.tolist(), peak.tolist()))
+    boxes = ndimage.find_objects(labels)
     # The few brightest candidates: a sun is among them or there is none.
     for rank, i in enumerate(sorted(peaks, key=peaks.get, reverse=True)[:20]):
-        region = labels == i
-        wts = (lum * om)[region]
+        box = boxes[i - 1]
+        if grid.projection == "latlong" and box[1].stop - box[1].start < labels.shape[1]:
+            # A region joined across the seam has pixels outside its own label's box.
+            box = (box[0], slice(0, labels.shape[1]))
+        sub = labels[box] == i
+        region = np.zeros(labels.shape, dtype=bool)
+        region[box] = sub
+        wts = (lum[box] * om[box])[sub]
         dr = grid.directions_at(region)
         d = (dr * wts[:, None]).sum(axis=0)
         norm = np.linalg.norm(d)
@@ -572,7 +590,7 @@ def detect_sun(sky: SkyLuminance, grid: SkyGrid, *, threshold: float = 1000.0,
         return SunRegion(ref, no_sun, warnings=(why,) + not_sun, not_sun=(why,) + not_sun)
     passed = (f"{rank} brighter region(s) above the threshold are not compact "
               f"(wider than {limit:.3g}° around their centre) and were taken as sky",)
-    mask, radius, background = _sun_skirt(sky, grid, cand, direction, radius, limit)
+    mask, radius, background = _sun_skirt(sky, grid, cand, direction, radius, limit, region)
     mask |= region
     if not _brighter_than(sky, mask, background):
         why = (f"the brightest compact source (zenith {_zenith_of(direction):.1f}°) adds no light over "
@@ -606,7 +624,7 @@ def _clipped_sun_region(sky: SkyLuminance, grid: SkyGrid, cand, clipped_mask, re
     d = (dr * wts[:, None]).sum(axis=0)
     d = d / np.linalg.norm(d)
     radius = float(np.rad2deg(np.arccos(np.clip(dr @ d, -1.0, 1.0))).max())
-    mask, radius, background = _sun_skirt(sky, grid, cand, d, radius, radius)
+    mask, radius, background = _sun_skirt(sky, grid, cand, d, radius, radius, region)
     if not _brighter_than(sky, mask | region, background):
         return None
     om = float(np.sum(sky.solid_angle_sr[region]))
@@ -618,7 +636,8 @@ def _clipped_sun_region(sky: SkyLuminance, grid: SkyGrid, cand, clipped_mask, re
                      core_pixels=int(region.sum()))
 
 
-def _sun_skirt(sky: SkyLuminance, grid: SkyGrid, cand, direction, radius_deg: float, limit_deg: float):
+def _sun_skirt(sky: SkyLuminance, grid: SkyGrid, cand, direction, radius_deg: float, limit_deg: float,
+               region=None):
     """The sun's pixels widened to the lens's skirt, and the sky behind them.
 
     The region above the threshold misses the skirt of the lens's spread
@@ -630,8 +649,15 @@ def _sun_skirt(sky: SkyLuminance, grid: SkyGrid, cand, direction, radius_deg: fl
     pitch = float(np.rad2deg(grid.pixel_pitch_rad))
     r_s = min(max(2.0 * radius_deg, radius_deg + 4.0 * pitch), max(limit_deg, radius_deg))
     r_ring = r_s + max(1.0, 3.0 * pitch)
-    # Only the pixels near the sun: a box around it in the image.
+    # Only the pixels near the sun: a box around it in a fisheye image (its scale varies
+    # by less than 3x across the circle); all of a latitude-longitude or rectilinear one.
     near = sky.upper.copy()
+    if grid.projection not in ("latlong", "rectilinear") and region is not None:
+        rows, cols = np.nonzero(region)
+        m = int(math.ceil(3.0 * r_ring / pitch)) + 3
+        box = np.zeros(near.shape, dtype=bool)
+        box[max(rows.min() - m, 0):rows.max() + m + 1, max(cols.min() - m, 0):cols.max() + m + 1] = True
+        near &= box
     ang = np.full(near.shape, np.inf)
     ii, jj = np.nonzero(near)
     cosang = grid.directions_at(near) @ direction

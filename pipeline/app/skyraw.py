@@ -32,6 +32,7 @@ import numpy as np
 
 from sunshade.app.falloff import FalloffRequest, FalloffRun
 from sunshade.app.sky import check_options, measure_sky
+from sunshade.concurrency import parallel, threads
 from sunshade.errors import MetadataError, RegionError, UnreadableFileError, UsageError
 from sunshade.image.bracket import BracketFrame, merge_bracket, tile_rgb, typical_noise
 from sunshade.image.circle import detect_image_circle
@@ -243,7 +244,14 @@ def read_bracket(paths, req: BracketRequest, *, locate=None) -> Bracket:
     UsageError, UnreadableFileError, MetadataError
         Frames of different cameras, a non-RAW file, a missing exposure time.
     """
-    images = [read_image(p, max_megapixels=req.max_megapixels) for p in paths]
+    paths = list(paths)
+    n = max(1, min(threads(), len(paths)))
+    # LibRaw's unpack releases the GIL: the frames decode two at a time.
+    parts = parallel(*[(lambda part=paths[i::n]: [read_image(p, max_megapixels=req.max_megapixels)
+                                                  for p in part]) for i in range(n)])
+    images = [None] * len(paths)
+    for i, part in enumerate(parts):
+        images[i::n] = part
     _check_matching(images)
     warnings: list[str] = []
     for img in images:
@@ -266,7 +274,7 @@ def read_bracket(paths, req: BracketRequest, *, locate=None) -> Bracket:
     if locate is not None:
         view = locate(_preview_luminance(frames, colours, ref.camera_to_xyz, ref.orientation), unit)
         inside = np.ascontiguousarray(to_sensor(view, ref.orientation))
-    merged = merge_bracket(frames, gains=gains, inside=inside)
+    merged = merge_bracket(frames, gains=gains, inside=inside, threads=threads())
     # DN per exposure [DN / s] → cd/m^2: full scale is the saturation luminance exposure.
     planes = [pl * np.float32(SATURATION_LUMINANCE_EXPOSURE / s) for pl, s in zip(merged.planes, span)]
     rgb, clipped = tile_rgb(planes, colours, clipped=merged.clipped_all)
@@ -307,20 +315,28 @@ MIN_RIM_COVERAGE = 0.25
 def _rim_coverage(grid, circle, req: BracketRequest):
     """The grid without the tiles the rim barely touches, and each tile's lit share [1]."""
     h, w = grid.shape
+    cover = np.ones((h, w), dtype=np.float32)
     if req.projection == "rectilinear":
-        return grid, np.ones((h, w), dtype=np.float32)
+        return grid, cover
     cx, cy, r = circle
-    X, Y = np.meshgrid(np.arange(w) + 0.5 - cx, np.arange(h) + 0.5 - cy)
-    _, _, _, jac = lens_directions(X, Y, req.projection, r, math.radians(req.fov_deg) / 2, 0.0, None)
+    # Only the tiles within a half-diagonal of the rim can be cut by it.
+    x, y = np.arange(w) + 0.5 - cx, np.arange(h) + 0.5 - cy
+    dist = np.hypot(x[None, :], y[:, None])
+    ii, jj = np.nonzero(np.abs(dist - r) < 0.75)
+    _, _, _, jac = lens_directions(x[jj], y[ii], req.projection, r, math.radians(req.fov_deg) / 2, 0.0, None)
     with np.errstate(invalid="ignore", divide="ignore"):
-        cover = np.clip(grid.solid_angle / jac, 0.0, 1.0)
-    cut = (cover < 0.999) & (grid.solid_angle > 0)
-    drop = cut & (cover < MIN_RIM_COVERAGE)
+        share = np.clip(grid.solid_angle[ii, jj] / jac, 0.0, 1.0)
+    cut = (share < 0.999) & (grid.solid_angle[ii, jj] > 0)
+    drop = cut & (share < MIN_RIM_COVERAGE)
+    keep = cut & ~drop
+    cover[ii[keep], jj[keep]] = share[keep]
     if drop.any():
-        grid = replace(grid, solid_angle=np.where(drop, 0.0, grid.solid_angle),
-                       upper_solid_angle=np.where(drop, 0.0, grid.upper_solid_angle),
-                       cosine_weight=np.where(drop, 0.0, grid.cosine_weight))
-    cover = np.where(cut & ~drop, cover, 1.0).astype(np.float32)
+        di, dj = ii[drop], jj[drop]
+        arrays = {name: np.array(getattr(grid, name)) for name in ("solid_angle", "upper_solid_angle",
+                                                                   "cosine_weight")}
+        for a in arrays.values():
+            a[di, dj] = 0.0
+        grid = replace(grid, **arrays)
     return grid, cover
 
 
@@ -368,7 +384,9 @@ def measure_bracket(paths, req: BracketRequest, *, keep_arrays: bool = False, re
     # Outside the image there is only noise: it is no part of the sky.  A tile the rim cuts
     # recorded its lit part's light spread over the whole tile: over its lit share, it is
     # the sky's luminance there.
-    rgb = np.where((grid.solid_angle > 0)[..., None], br.rgb / cover[..., None], np.float32(0))
+    rgb = br.rgb
+    rgb /= cover[..., None]
+    rgb *= (grid.solid_angle > 0)[..., None]
     meas = measure_sky(rgb, grid, camera_to_xyz=m, threshold=req.threshold,
                        max_sun_radius_deg=req.max_sun_radius_deg,
                        measured_illuminance=req.measured_illuminance, up="z",

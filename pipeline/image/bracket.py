@@ -11,10 +11,9 @@ combination for shot and read noise (Granados et al. 2010):
           w_i = \frac{k_i^2}{a_i k_i \tilde x + b_i}
 
 with :math:`a_i` [DN] the shot-noise coefficient (1/gain), :math:`b_i`
-[DN²] the read-noise variance and :math:`\tilde x = \sum d_i / \sum k_i`
-(over the used samples) the first-pass estimate — itself the maximum-
-likelihood estimate for pure shot noise — so the weights do not depend on
-each sample's own noise.  Which samples are near black is decided from the
+[DN²] the read-noise variance and :math:`\tilde x` the reading of the
+longest unclipped frame (the best single estimate), so the weights of the
+other frames do not depend on their own noise.  Which samples are near black is decided from the
 signal the longest unclipped frame *predicts* for each frame, not from the
 sample's own (noisy) value, so the choice does not bias the merge; a site
 whose longest unclipped frame is itself near black merges every unclipped
@@ -43,8 +42,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from sunshade.concurrency import parallel
+
 __all__ = [
     "BracketFrame",
+    "CHUNK_SAMPLES",
     "FrameNoise",
     "FrameUsage",
     "MergedBracket",
@@ -160,61 +162,63 @@ class MergedBracket:
     usage: tuple[FrameUsage, ...] = field(default=())
 
 
-def _plane(frames, p, inside):
-    """Merge plane p of every frame; return (x, clipped_all, dark_all, per-frame counts, energy)."""
-    shape = frames[0].planes[p].shape
+#: Samples per piece of a plane merged at once: its temporaries stay in the cache.
+CHUNK_SAMPLES = 1 << 18
+
+
+def _merge_rows(frames, p, rows: slice, inside):
+    """Merge rows ``rows`` of plane p; (x, clipped_all, dark_all, counts (F, 3), energy (F,))."""
     order = sorted(range(len(frames)), key=lambda i: frames[i].exposure)
-    darks = [np.subtract(fr.planes[p], np.float32(fr.black[p]), dtype=np.float32) for fr in frames]
-    unclipped = [fr.planes[p] < fr.clip[p] for fr in frames]
+    raws = [fr.planes[p][rows] for fr in frames]
+    unclipped = [r < fr.clip[p] for r, fr in zip(raws, frames)]
+    inside = inside[rows]
     # The longest unclipped frame's reading predicts every frame's signal: a sample is near
-    # black when its *predicted* signal is, so the choice does not follow its own noise.
-    ref = np.zeros(shape, dtype=np.float32)
-    ref_k = np.zeros(shape, dtype=np.float32)
-    ref_floor = np.zeros(shape, dtype=np.float32)
+    # black when its *predicted* signal is, so the choice does not follow its own noise;
+    # the same prediction sets the weights.
+    ref = np.zeros(raws[0].shape, dtype=np.float32)
+    ref_floor = np.full(ref.shape, np.inf, dtype=np.float32)
     for i in order:
         fr = frames[i]
         u = unclipped[i]
-        ref = np.where(u, darks[i] / np.float32(fr.exposure), ref)
-        ref_k = np.where(u, np.float32(fr.exposure), ref_k)
-        ref_floor = np.where(u, np.float32(fr.floor_dn), ref_floor)
-    clipped_all = ref_k == 0
-    dark_all = ~clipped_all & (ref * ref_k <= ref_floor)
-    num = np.zeros(shape, dtype=np.float32)
-    den = np.zeros(shape, dtype=np.float32)
-    used_masks, counts = [], []
-    for fr, d, u in zip(frames, darks, unclipped):
-        used = u & ((np.float32(fr.exposure) * ref > np.float32(fr.floor_dn)) | dark_all)
-        num += np.where(used, d, np.float32(0))
-        den += np.where(used, np.float32(fr.exposure), np.float32(0))
-        used_masks.append(used)
-        counts.append((np.count_nonzero(~u[inside]), np.count_nonzero((u & ~used)[inside]),
-                       np.count_nonzero(used[inside])))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        first = np.where(den > 0, num / den, np.float32(0)).astype(np.float32)
-    first = np.maximum(first, np.float32(0))
-    wsum = np.zeros_like(num)
-    acc = np.zeros_like(num)
-    shares = []
-    for fr, d, used in zip(frames, darks, used_masks):
+        np.copyto(ref, np.subtract(raws[i], np.float32(fr.black[p]), dtype=np.float32)
+                  * np.float32(1.0 / fr.exposure), where=u)
+        np.copyto(ref_floor, np.float32(fr.floor_dn / fr.exposure), where=u)
+    clipped_all = np.isinf(ref_floor)
+    dark_all = ~clipped_all & (ref <= ref_floor)
+    np.maximum(ref, 0, out=ref)
+    wsum = np.zeros_like(ref)
+    acc = np.zeros_like(ref)
+    contribs = []
+    counts = np.zeros((len(frames), 3))
+    for n, (fr, raw, u) in enumerate(zip(frames, raws, unclipped)):
         k = np.float32(fr.exposure)
-        var = np.maximum(k * np.float32(fr.noise.shot_dn) * first + np.float32(fr.noise.read_var_dn2),
-                         np.float32(1e-12))
-        w = np.where(used, k * k / var, np.float32(0))
-        contrib = w * d / k
+        used = u & ((ref > np.float32(fr.floor_dn / fr.exposure)) | dark_all)
+        var = ref * (k * np.float32(fr.noise.shot_dn))
+        var += np.float32(fr.noise.read_var_dn2)
+        # w d / k with w = k² / var: (d · k) / var.
+        w = np.divide(k * k, var, where=used, out=np.zeros_like(ref))
+        c = np.subtract(raw, np.float32(fr.black[p]), dtype=np.float32)
+        c *= w
+        c *= np.float32(1.0 / fr.exposure)
         wsum += w
-        acc += contrib
-        shares.append(contrib)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        x = np.where(wsum > 0, acc / wsum, np.float32(0)).astype(np.float32)
-        energy = [float(np.sum(np.where(wsum > 0, c / wsum, 0)[inside], dtype=np.float64)) for c in shares]
+        acc += c
+        contribs.append(c)
+        counts[n] = (np.count_nonzero(~u & inside), np.count_nonzero(u & ~used & inside),
+                     np.count_nonzero(used & inside))
+    x = np.zeros_like(ref)
+    live = wsum > 0
+    np.divide(acc, wsum, out=x, where=live)
+    inv = np.zeros_like(ref)
+    np.divide(1.0, wsum, out=inv, where=live & inside)
+    energy = np.array([float(np.dot(c.ravel(), inv.ravel())) for c in contribs])
     if clipped_all.any():
         # The tightest lower bound: the largest clip level over k among the frames.
         lb = max((fr.clip[p] - fr.black[p]) / fr.exposure for fr in frames)
-        x = np.where(clipped_all, np.float32(lb), x)
+        x[clipped_all] = np.float32(lb)
     return x, clipped_all, dark_all, counts, energy
 
 
-def merge_bracket(frames, *, inside=None, gains=None) -> MergedBracket:
+def merge_bracket(frames, *, inside=None, gains=None, threads: int = 1) -> MergedBracket:
     """Merge a bracket per plane with noise-optimal weights (module docstring).
 
     Parameters
@@ -226,6 +230,8 @@ def merge_bracket(frames, *, inside=None, gains=None) -> MergedBracket:
         (None: all).
     gains
         Per plane, a falloff gain to multiply the merged radiance by [1], or None.
+    threads
+        Threads to merge on [1] (numpy releases the GIL; pieces of rows each).
 
     Returns
     -------
@@ -248,18 +254,29 @@ def merge_bracket(frames, *, inside=None, gains=None) -> MergedBracket:
             raise ValueError(f"exposure must be positive, got {fr.exposure!r}")
     inside = np.ones(shape, dtype=bool) if inside is None else np.asarray(inside, dtype=bool)
     n_inside = max(int(np.count_nonzero(inside)) * n_planes, 1)
-    planes, clipped, dark = [], [], []
+    planes = [np.empty(shape, dtype=np.float32) for _ in range(n_planes)]
+    clipped = [np.empty(shape, dtype=bool) for _ in range(n_planes)]
+    dark = [np.empty(shape, dtype=bool) for _ in range(n_planes)]
+    step = max(1, CHUNK_SAMPLES // max(shape[1], 1))
+    tasks = [(p, slice(r, min(r + step, shape[0]))) for p in range(n_planes) for r in range(0, shape[0], step)]
     counts = np.zeros((len(frames), 3))
     energy = np.zeros(len(frames))
-    for p in range(n_planes):
-        x, c_all, d_all, cnt, en = _plane(frames, p, inside)
-        if gains is not None and gains[p] is not None:
-            x *= np.asarray(gains[p], dtype=np.float32)
-        planes.append(x)
-        clipped.append(c_all)
-        dark.append(d_all)
-        counts += np.asarray(cnt, dtype=np.float64)
-        energy += np.asarray(en)
+
+    def work(part):
+        c, e = np.zeros_like(counts), np.zeros_like(energy)
+        for p, rows in part:
+            x, c_all, d_all, cnt, en = _merge_rows(frames, p, rows, inside)
+            if gains is not None and gains[p] is not None:
+                x *= np.asarray(gains[p][rows], dtype=np.float32)
+            planes[p][rows], clipped[p][rows], dark[p][rows] = x, c_all, d_all
+            c += cnt
+            e += en
+        return c, e
+
+    n = max(1, min(int(threads), len(tasks)))
+    for c, e in parallel(*[(lambda part=tasks[i::n]: work(part)) for i in range(n)]):
+        counts += c
+        energy += e
     total = float(energy.sum()) or 1.0
     usage = tuple(FrameUsage(float(c[0] / n_inside), float(c[1] / n_inside), float(c[2] / n_inside),
                              float(e / total)) for c, e in zip(counts, energy))

@@ -394,7 +394,7 @@ def fisheye_grid(height: int, width: int, *, projection: str, fov_deg: float = 1
         cut = (r_near < R) & ~full
         del ax, ay, r_near
     # A cut pixel whose centre lies outside the circle looks along the rim.
-    _, zen, az, _ = lens_directions(X, Y, projection, R, half, rot, tilt)
+    _, zen, az, jac_c = lens_directions(X, Y, projection, R, half, rot, tilt)
     inside = full | cut
     zen = np.where(inside, zen, np.nan)
     az = np.where(inside, az, np.nan)
@@ -420,8 +420,15 @@ def fisheye_grid(height: int, width: int, *, projection: str, fov_deg: float = 1
             upper[ii, jj] = np.where(above, w, 0.0).sum(axis=(1, 2))
             cosw[ii, jj] = np.where(above, w * np.cos(zw), 0.0).sum(axis=(1, 2))
 
-    g, gw = np.polynomial.legendre.leggauss(int(nodes))
-    integrate(full, 0.5 * g, 0.5 * gw, clip=False)
+    if int(nodes) == 1:
+        # One Gauss point is the pixel's centre, already computed.
+        above = full & (zen < np.pi / 2)
+        omega = np.where(full, jac_c, 0.0)
+        upper = np.where(above, jac_c, 0.0)
+        cosw = np.where(above, jac_c * np.cos(np.where(above, zen, 0.0)), 0.0)
+    else:
+        g, gw = np.polynomial.legendre.leggauss(int(nodes))
+        integrate(full, 0.5 * g, 0.5 * gw, clip=False)
     m = int(edge_subdivisions)
     mid = (np.arange(m) + 0.5) / m - 0.5
     integrate(cut, mid, np.full(m, 1.0 / m), clip=True)

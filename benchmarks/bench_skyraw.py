@@ -1,0 +1,151 @@
+"""RAW sky brackets: ρ error against bracket count and spacing, and time against the unpack floor.
+
+Accuracy: synthetic fisheye brackets (:mod:`sunshade.synthetic.skybracket`,
+768x512, equisolid 180°, shot and read noise, the shortest frame through an
+ND filter that keeps the sun unclipped) at 2–5 frames and 1–4 stops spacing,
+under a CIE clear sky (sun at 35°) and a uniform sky (sun at 60°); each row
+gives the errors of ρ, the sun's zenith and its share of the horizontal
+light against the truth, and the seconds the measurement took.  Writes
+``benchmarks/results/skyraw_accuracy.csv``.
+
+Speed: a 5-frame 24 MP bracket (6000x4000, 2 stops apart; rendered once
+into ``benchmarks/.cache/skyraw24``) measured by ``measure_bracket`` next to
+the floor of unpacking the five files with rawpy (open, unpack, touch the
+mosaic), alternating, in one warm process, median of the runs.  Target:
+≤ 1.5x the floor.  Writes ``benchmarks/results/skyraw_speed.csv``.
+
+Standalone: ``.venv/bin/python benchmarks/bench_skyraw.py [--quick]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import shutil
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from sunshade.app.skyraw import BracketRequest, measure_bracket  # noqa: E402
+from sunshade.synthetic.skybracket import SkyBracketSpec, render_sky_bracket  # noqa: E402
+
+RESULTS = ROOT / "benchmarks" / "results"
+CACHE = ROOT / "benchmarks" / ".cache" / "skyraw24"
+ACC_FIELDS = ("case", "sky", "sun_zenith_deg", "frames", "stops", "nd_stops", "rho_error_percent",
+              "zenith_error_deg", "share_error_percent", "sky_error_percent", "seconds")
+SPEED_FIELDS = ("case", "size_mp", "frames", "floor_median_s", "time_median_s", "ratio_median",
+                "ratio_min", "runs", "rho_error_percent", "target_ratio", "pass")
+
+
+def _measure(spec: SkyBracketSpec, tmp: Path):
+    paths, truth = render_sky_bracket(spec, tmp)
+    req = BracketRequest(projection=spec.projection, fov_deg=spec.fov_deg, nd_stops=truth["nd"])
+    t0 = time.perf_counter()
+    m = measure_bracket(paths, req)
+    dt = time.perf_counter() - t0
+    return m, truth, dt
+
+
+def accuracy(quick: bool) -> list[dict]:
+    cases = [("cie-clear", 12, 35.0, n, s) for n in (2, 3, 4, 5) for s in (1.0, 2.0, 3.0, 4.0)]
+    cases += [("uniform", 5, 60.0, n, s) for n in (2, 5) for s in (1.0, 4.0)]
+    if quick:
+        cases = cases[::5]
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for i, (sky, sky_type, zen, n, stops) in enumerate(cases):
+            spec = SkyBracketSpec(sky_type=sky_type, sun_zenith_deg=zen, sun_azimuth_deg=150.0, frames=n,
+                                  stops=stops, seed=i)
+            d = Path(tmp) / f"c{i}"
+            m, truth, dt = _measure(spec, d)
+            shutil.rmtree(d, ignore_errors=True)
+            rho = m.sun_sky_luminance_ratio
+            rows.append({
+                "case": f"{sky} z{zen:g} {n}x{stops:g}EV", "sky": sky, "sun_zenith_deg": zen, "frames": n,
+                "stops": stops, "nd_stops": truth["nd_stops_shortest"],
+                "rho_error_percent": 100 * (rho / truth["sun_sky_luminance_ratio"] - 1) if rho else float("nan"),
+                "zenith_error_deg": (m.sun_zenith_deg - zen) if m.sun_found else float("nan"),
+                "share_error_percent": 100 * (m.sun_fraction - truth["sun_fraction"]),
+                "sky_error_percent": 100 * (m.sky_irradiance_horizontal / truth["sky_irradiance_horizontal"] - 1),
+                "seconds": dt})
+            print(f"  {rows[-1]['case']:<24} rho {rows[-1]['rho_error_percent']:+.3f} %  zenith "
+                  f"{rows[-1]['zenith_error_deg']:+.3f}°  share {rows[-1]['share_error_percent']:+.3f} %  "
+                  f"{dt:.2f} s", flush=True)
+    return rows
+
+
+def _floor(paths) -> float:
+    import rawpy
+
+    t0 = time.perf_counter()
+    for p in paths:
+        with rawpy.imread(str(p)) as raw:
+            raw.raw_image_visible[0, 0]  # noqa: B018 - unpacked and touched
+    return time.perf_counter() - t0
+
+
+def speed(quick: bool) -> dict:
+    spec = SkyBracketSpec(width=6000, height=4000, frames=5, stops=2.0, seed=1)
+    stamp = CACHE / "spec.json"
+    if not (stamp.is_file() and json.loads(stamp.read_text()) == {"w": spec.width, "h": spec.height}):
+        shutil.rmtree(CACHE, ignore_errors=True)
+        print("  rendering the 24 MP bracket once (about a minute) ...", flush=True)
+        render_sky_bracket(spec, CACHE)
+        stamp.write_text(json.dumps({"w": spec.width, "h": spec.height}))
+    truth = json.loads((CACHE / "truth.json").read_text())
+    paths = [CACHE / f for f in truth["files"]]
+    req = BracketRequest(projection="equisolid", nd_stops=truth["nd"])
+    measure_bracket(paths, req)  # warm: imports and the page cache, as the floor's
+    _floor(paths)
+    floors, times, m = [], [], None
+    for _ in range(1 if quick else 3):
+        floors.append(_floor(paths))
+        t0 = time.perf_counter()
+        m = measure_bracket(paths, req)
+        times.append(time.perf_counter() - t0)
+    ratios = [t / f for t, f in zip(times, floors)]
+    row = {"case": "5-frame 24 MP bracket, 2 EV", "size_mp": 24.0, "frames": 5,
+           "floor_median_s": statistics.median(floors), "time_median_s": statistics.median(times),
+           "ratio_median": statistics.median(ratios), "ratio_min": min(ratios), "runs": len(ratios),
+           "rho_error_percent": 100 * (m.sun_sky_luminance_ratio / truth["sun_sky_luminance_ratio"] - 1),
+           "target_ratio": 1.5}
+    row["pass"] = row["ratio_median"] <= 1.5
+    return row
+
+
+def _write(path: Path, fields, rows) -> None:
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=fields)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: r[k] for k in fields})
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="a few cases and one timed run")
+    args = ap.parse_args(argv)
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    print("accuracy (768x512 equisolid fisheye brackets, noise on):", flush=True)
+    acc = accuracy(args.quick)
+    _write(RESULTS / "skyraw_accuracy.csv", ACC_FIELDS, acc)
+    worst = max(abs(r["rho_error_percent"]) for r in acc)
+    print(f"worst |rho error| {worst:.3f} % (target 2 %), worst |zenith error| "
+          f"{max(abs(r['zenith_error_deg']) for r in acc):.3f}° (target 0.3°), worst |share error| "
+          f"{max(abs(r['share_error_percent']) for r in acc):.3f} % (target 1 %)")
+    print("speed:", flush=True)
+    sp = speed(args.quick)
+    _write(RESULTS / "skyraw_speed.csv", SPEED_FIELDS, [sp])
+    print(f"  floor {sp['floor_median_s']:.2f} s, measure {sp['time_median_s']:.2f} s: "
+          f"{sp['ratio_median']:.2f}x the unpack floor ({'PASS' if sp['pass'] else 'FAIL'}, target 1.5x)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
