@@ -42,11 +42,17 @@ from sunshade.physics.skygrid import check_fisheye, fisheye_grid, lens_direction
 
 __all__ = [
     "SATURATION_LUMINANCE_EXPOSURE",
+    "GAP_WARN_FRACTION",
+    "MIN_RIM_COVERAGE",
     "Bracket",
     "BracketRequest",
     "measure_bracket",
     "read_bracket",
 ]
+
+
+#: Warn when more of the image than this falls in a gap of the bracket [1].
+GAP_WARN_FRACTION = 1e-3
 
 
 #: ISO 12232 saturation-based calibration: :math:`L\,tS/N^2` at the white level [cd s m⁻²].
@@ -120,6 +126,8 @@ class Bracket:
         Per frame: path, exposure, ND, factor, usage statistics [JSON-ready].
     falloff
         What corrected the lens falloff [JSON-ready].
+    gap_fraction
+        Share of the sites in a gap of the bracket [1].
     warnings
         Things the user must know.
     """
@@ -130,6 +138,7 @@ class Bracket:
     unit: int
     frames: list
     falloff: dict
+    gap_fraction: float = 0.0
     warnings: tuple[str, ...] = ()
 
 
@@ -280,10 +289,14 @@ def read_bracket(paths, req: BracketRequest, *, locate=None) -> Bracket:
     rgb, clipped = tile_rgb(planes, colours, clipped=merged.clipped_all)
     for info, use in zip(infos, merged.usage):
         info.update(use.as_dict())
+    if merged.gap_fraction > GAP_WARN_FRACTION:
+        warnings.append(f"{100 * merged.gap_fraction:.2f} % of the image is clipped in the longer frames and "
+                        "near black in the shorter ones: the bracket has a gap there, measured only by "
+                        "noise; shoot frames between (fewer stops apart, or a weaker ND filter)")
     falloff = run.images.get(str(ref.path), {"source": "none"})
     out = Bracket(rgb=to_viewer(rgb, ref.orientation), camera_to_xyz=np.asarray(ref.camera_to_xyz),
                   clipped=to_viewer(clipped, ref.orientation), unit=unit, frames=infos,
-                  falloff=falloff, warnings=tuple(warnings))
+                  falloff=falloff, gap_fraction=merged.gap_fraction, warnings=tuple(warnings))
     for img in images:
         img.release()
     return out
@@ -398,6 +411,7 @@ def measure_bracket(paths, req: BracketRequest, *, keep_arrays: bool = False, re
         "paths": [str(p) for p in paths],
         "frames": br.frames,
         "tile_px": br.unit,
+        "bracket_gap_fraction": br.gap_fraction,
         "circle": circle_info,
         "camera_tilt_deg": req.camera_tilt_deg,
         "camera_azimuth_deg": req.camera_azimuth_deg,

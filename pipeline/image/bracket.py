@@ -154,12 +154,16 @@ class MergedBracket:
         Per plane, sites near black in every frame [bool].
     usage
         One :class:`FrameUsage` per frame, in the input order.
+    gap_fraction
+        Share of the sites (of ``inside``) clipped in a longer frame and near
+        black in every shorter one: measured only by noise [1].
     """
 
     planes: tuple[np.ndarray, ...]
     clipped_all: tuple[np.ndarray, ...]
     dark_all: tuple[np.ndarray, ...]
     usage: tuple[FrameUsage, ...] = field(default=())
+    gap_fraction: float = 0.0
 
 
 #: Samples per piece of a plane merged at once: its temporaries stay in the cache.
@@ -185,6 +189,8 @@ def _merge_rows(frames, p, rows: slice, inside):
         np.copyto(ref_floor, np.float32(fr.floor_dn / fr.exposure), where=u)
     clipped_all = np.isinf(ref_floor)
     dark_all = ~clipped_all & (ref <= ref_floor)
+    # Clipped in a longer frame, near black in every shorter one: a gap in the bracket.
+    gap = dark_all & ~np.logical_and.reduce(unclipped)
     np.maximum(ref, 0, out=ref)
     wsum = np.zeros_like(ref)
     acc = np.zeros_like(ref)
@@ -215,7 +221,7 @@ def _merge_rows(frames, p, rows: slice, inside):
         # The tightest lower bound: the largest clip level over k among the frames.
         lb = max((fr.clip[p] - fr.black[p]) / fr.exposure for fr in frames)
         x[clipped_all] = np.float32(lb)
-    return x, clipped_all, dark_all, counts, energy
+    return x, clipped_all, dark_all, counts, energy, int(np.count_nonzero(gap & inside))
 
 
 def merge_bracket(frames, *, inside=None, gains=None, threads: int = 1) -> MergedBracket:
@@ -261,11 +267,12 @@ def merge_bracket(frames, *, inside=None, gains=None, threads: int = 1) -> Merge
     tasks = [(p, slice(r, min(r + step, shape[0]))) for p in range(n_planes) for r in range(0, shape[0], step)]
     counts = np.zeros((len(frames), 3))
     energy = np.zeros(len(frames))
+    gaps = [0] * len(tasks)
 
     def work(part):
         c, e = np.zeros_like(counts), np.zeros_like(energy)
-        for p, rows in part:
-            x, c_all, d_all, cnt, en = _merge_rows(frames, p, rows, inside)
+        for t, (p, rows) in part:
+            x, c_all, d_all, cnt, en, gaps[t] = _merge_rows(frames, p, rows, inside)
             if gains is not None and gains[p] is not None:
                 x *= np.asarray(gains[p][rows], dtype=np.float32)
             planes[p][rows], clipped[p][rows], dark[p][rows] = x, c_all, d_all
@@ -274,13 +281,14 @@ def merge_bracket(frames, *, inside=None, gains=None, threads: int = 1) -> Merge
         return c, e
 
     n = max(1, min(int(threads), len(tasks)))
-    for c, e in parallel(*[(lambda part=tasks[i::n]: work(part)) for i in range(n)]):
+    numbered = list(enumerate(tasks))
+    for c, e in parallel(*[(lambda part=numbered[i::n]: work(part)) for i in range(n)]):
         counts += c
         energy += e
     total = float(energy.sum()) or 1.0
     usage = tuple(FrameUsage(float(c[0] / n_inside), float(c[1] / n_inside), float(c[2] / n_inside),
                              float(e / total)) for c, e in zip(counts, energy))
-    return MergedBracket(tuple(planes), tuple(clipped), tuple(dark), usage)
+    return MergedBracket(tuple(planes), tuple(clipped), tuple(dark), usage, sum(gaps) / n_inside)
 
 
 def tile_rgb(planes, channels, *, clipped=None) -> tuple[np.ndarray, np.ndarray | None]:

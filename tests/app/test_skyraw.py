@@ -66,6 +66,17 @@ def test_bracket_count_and_spacing(tmp_path, frames, stops):
     _assert_done_when(m, truth)
 
 
+def test_a_gap_between_the_sky_frame_and_the_nd_frame_is_warned(tmp_path):
+    # Two frames, the second 14 stops down: the sky round the sun clips in the first and is
+    # near black in the second.
+    spec = SkyBracketSpec(**SMALL, frames=2, stops=1.0)
+    m, truth, _ = _run(tmp_path, spec)
+    assert m.to_dict()["bracket_gap_fraction"] > 1e-3
+    assert any("gap" in w for w in m.warnings)
+    # Still within the targets: the gap is small and unbiased, only noisy.
+    _assert_done_when(m, truth)
+
+
 @pytest.mark.parametrize("projection, fov", [("equidistant", 190.0), ("stereographic", 180.0)])
 def test_other_projections(tmp_path, projection, fov):
     spec = SkyBracketSpec(**SMALL, projection=projection, fov_deg=fov)

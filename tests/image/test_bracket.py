@@ -110,3 +110,12 @@ def test_typical_noise_scales_with_iso():
     lo, hi = typical_noise(15000, 100), typical_noise(15000, 1600)
     assert hi.shot_dn == pytest.approx(16 * lo.shot_dn)
     assert hi.read_var_dn2 == pytest.approx(256 * lo.read_var_dn2)
+
+
+def test_a_gap_in_the_bracket_is_counted():
+    # 2e3 DN/k: clipped at k = 8, 2 DN (near black) at k = 1/1000: no frame measures it.
+    x = np.full((10, 10), 2000.0)
+    x[:5] = 100.0  # 800 DN in the long frame: measured
+    merged = merge_bracket(_frames(x, [8.0, 1e-3]))
+    assert merged.gap_fraction == pytest.approx(0.5)
+    assert merge_bracket(_frames(x, [8.0, 1.0])).gap_fraction == 0.0
