@@ -193,11 +193,10 @@ def _frame_planes(img):
         colours = tuple(int(img.pattern[dy, dx]) for dy, dx in sites)
         return planes, black, span, colours, sites
     if img.rgb is not None and img.floor_level is not None:
-        clip = np.broadcast_to(np.asarray(img.clip_level, dtype=np.float64), (3,))
-        floor = np.asarray(img.floor_level, dtype=np.float64)
+        # A LinearRaw frame's RGB is already black-subtracted; clip_level is white - black.
+        span = np.broadcast_to(np.asarray(img.clip_level, dtype=np.float64), (3,))
         planes = tuple(img.rgb[..., c] for c in range(3))
-        return planes, tuple(float(v) for v in floor), tuple(float(c - f) for c, f in zip(clip, floor)), \
-            (0, 1, 2), [(0, 0)] * 3
+        return planes, (0.0, 0.0, 0.0), tuple(float(v) for v in span), (0, 1, 2), [(0, 0)] * 3
     raise UnreadableFileError("is not a camera RAW frame (a CFA mosaic or LinearRaw DNG): a bracket "
                               "is merged from RAW files; measure a merged HDR panorama on its own",
                               path=img.path)

@@ -187,3 +187,24 @@ def test_exposure_from_the_flag_when_exif_has_none(tmp_path):
         skyraw.read_image = real
     _assert_done_when(m, truth)
     assert m.to_dict()["frames"][0]["exposure"]["sources"]
+
+
+def test_a_linear_raw_dng_frame(tmp_path):
+    # A LinearRaw DNG (camera RGB per pixel, black-subtracted by the decoder) is merged per channel.
+    from sunshade.image.exposure import Exposure
+    from sunshade.synthetic.camera import get_camera
+    from sunshade.synthetic.writers import write_linear_dng
+
+    h, w = 200, 300
+    yy, xx = np.mgrid[0:h, 0:w]
+    inside = (xx + 0.5 - 150) ** 2 + (yy + 0.5 - 100) ** 2 <= 100 ** 2
+    stored = np.repeat(np.where(inside, 130, 100)[..., None], 3, axis=2).astype(np.uint16)
+    stored[98:102, 148:152] = 60000  # the sun at the zenith, 2000x the sky
+    path = write_linear_dng(tmp_path / "lin.dng", stored, get_camera("canon-eos-5d-mark-ii"),
+                            Exposure(0.001, 8.0, 100.0), black=(100, 100, 100), white=(65535,) * 3)
+    m = measure_bracket([path], BracketRequest(projection="equisolid"))
+    d = m.to_dict()
+    assert d["circle"]["source"] == "detected"
+    assert d["circle"]["radius_px"] == pytest.approx(100.0, abs=0.5)
+    assert d["tile_px"] == 1
+    assert m.sun_found and m.sun_zenith_deg < 1.0
