@@ -567,14 +567,20 @@ def render_ibl(rgb, grid, measurement, scene: IBLScene, *, camera_to_xyz=None,
                            "an IBL shadow render needs one")
     omega = float(scene.sun_solid_angle_sr or true_sun_solid_angle())
     scene = _resolve_yaw(scene, measurement.sun_azimuth_deg)
-    sky = sky_blocks(rgb, grid, measurement.sun_mask, rows=scene.sky_rows, camera_to_xyz=m)
-    # The sun: its pixels' RGB flux normal to its direction, spread over a disc of Ω.
+    # The sun's pixels hold the sky behind it too (the measurement's background): that
+    # part is sky, the excess is the sun, as in sunshade.app.sky.
     mask = measurement.sun_mask
+    behind = np.asarray(measurement.sun_background_rgb if measurement.sun_background_rgb is not None
+                        else np.zeros(3), dtype=np.float64)
+    sky_rgb = np.array(rgb, dtype=np.float64)
+    sky_rgb[mask] = behind
+    sky = sky_blocks(sky_rgb, grid, np.zeros(mask.shape, dtype=bool), rows=scene.sky_rows, camera_to_xyz=m)
+    # The sun: its pixels' RGB flux normal to its direction, spread over a disc of Ω.
     d_sun = np.asarray(measurement.sun_direction_enu)
     dirs_pix = grid.directions_at(mask)
     cosg = np.clip(dirs_pix @ d_sun, 0, 1)
-    e_sun_n_rgb = (np.asarray(rgb, dtype=np.float64)[mask] * (np.asarray(grid.solid_angle)[mask]
-                                                             * cosg)[:, None]).sum(axis=0)
+    e_sun_n_rgb = ((np.asarray(rgb, dtype=np.float64)[mask] - behind)
+                   * (np.asarray(grid.solid_angle)[mask] * cosg)[:, None]).sum(axis=0)
     l_sun_rgb = e_sun_n_rgb / omega
     s_dirs = sun_disc_directions(d_sun, omega, scene.sun_samples)
     s_w = np.clip(s_dirs[:, 2], 0, None) * omega / scene.sun_samples

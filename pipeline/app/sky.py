@@ -151,6 +151,7 @@ class SkyMeasurement:
     warnings: tuple[str, ...] = field(default=())
     not_sun: tuple[str, ...] = field(default=())
     bracket: dict | None = field(default=None, compare=False)
+    sun_background_rgb: tuple | None = field(default=None, compare=False)
     sun_mask: np.ndarray | None = field(default=None, repr=False, compare=False)
     luminance: np.ndarray | None = field(default=None, repr=False, compare=False)
 
@@ -336,6 +337,7 @@ class SkyLuminance:
     hemisphere_coverage: float
     total_irradiance_horizontal: float
     warnings: tuple[str, ...] = ()
+    y_row: np.ndarray | None = None
 
 
 def sky_luminance(rgb, grid: SkyGrid, *, camera_to_xyz=None) -> SkyLuminance:
@@ -398,7 +400,8 @@ def sky_luminance(rgb, grid: SkyGrid, *, camera_to_xyz=None) -> SkyLuminance:
                         "angle: the sky outside the field of view is missing from E_sky")
     return SkyLuminance(luminance=lum, rgb=rgb3, solid_angle_sr=om, upper_solid_angle_sr=om_up,
                         cosine_weight_sr=cw, upper=upper, hemisphere_coverage=coverage,
-                        total_irradiance_horizontal=float(np.sum(lum * cw)), warnings=tuple(warnings))
+                        total_irradiance_horizontal=float(np.sum(lum * cw)), warnings=tuple(warnings),
+                        y_row=m[1].copy())
 
 
 # --------------------------------------------------------------------------- step 2: the sun
@@ -440,6 +443,7 @@ class SunRegion:
     not_sun: tuple[str, ...] = ()
     background_luminance: float = 0.0
     core_pixels: int = 0
+    background_rgb: tuple | None = None
 
     @property
     def found(self) -> bool:
@@ -597,7 +601,8 @@ def detect_sun(sky: SkyLuminance, grid: SkyGrid, *, threshold: float = 1000.0,
                f"the sky around it ({background:.4g}): it is not the sun")
         return SunRegion(ref, no_sun, warnings=(why,) + not_sun, not_sun=(why,) + not_sun)
     return SunRegion(ref, mask, direction, radius, (passed if rank else ()) + not_sun, not_sun,
-                     background_luminance=background, core_pixels=int(region.sum()))
+                     background_luminance=background, core_pixels=int(region.sum()),
+                     background_rgb=_background_rgb(sky, mask, background))
 
 
 def _brighter_than(sky: SkyLuminance, mask, background: float) -> bool:
@@ -633,7 +638,7 @@ def _clipped_sun_region(sky: SkyLuminance, grid: SkyGrid, cand, clipped_mask, re
            "direction is the clipped area's centre, and E_sun, the sun's share and rho are lower bounds; add "
            "shorter frames or one through an ND filter (--nd FILE=STOPS), or give --measured-illuminance")
     return SunRegion(ref, mask | region, d, radius, (why,), background_luminance=background,
-                     core_pixels=int(region.sum()))
+                     core_pixels=int(region.sum()), background_rgb=_background_rgb(sky, mask | region, background))
 
 
 def _sun_skirt(sky: SkyLuminance, grid: SkyGrid, cand, direction, radius_deg: float, limit_deg: float,
@@ -666,6 +671,21 @@ def _sun_skirt(sky: SkyLuminance, grid: SkyGrid, cand, direction, radius_deg: fl
     ring = (ang > r_s) & (ang <= r_ring) & ~cand
     background = float(np.median(sky.luminance[ring])) if ring.any() else 0.0
     return mask, r_s, background
+
+
+def _background_rgb(sky: SkyLuminance, mask, ring_lum: float):
+    """RGB of the sky behind the sun: the sun's surround's median colour at its luminance."""
+    if sky.rgb is None or sky.y_row is None:
+        return None
+    near = sky.upper & ~mask
+    rows, cols = np.nonzero(mask)
+    m = 3
+    box = np.zeros(mask.shape, dtype=bool)
+    box[max(rows.min() - m, 0):rows.max() + m + 1, max(cols.min() - m, 0):cols.max() + m + 1] = True
+    med = np.median(np.asarray(sky.rgb, dtype=np.float64)[near & box], axis=0) if (near & box).any() \
+        else np.ones(3)
+    y = float(med @ sky.y_row)
+    return tuple(float(v) for v in (med * (ring_lum / y) if y > 0 else np.zeros(3)))
 
 
 # --------------------------------------------------------------------------- step 3: a clipped sun
@@ -1037,6 +1057,7 @@ def measure_sky(rgb, grid: SkyGrid, *, camera_to_xyz=None, threshold: float = 10
         sun_fill_factor=fill.fill_factor, hemisphere_coverage=sky.hemisphere_coverage,
         energy_budget_residual=parts.energy_budget_residual,
         warnings=sky.warnings + sun.warnings + fill.warnings + flux.warnings, not_sun=sun.not_sun,
+        sun_background_rgb=sun.background_rgb,
         sun_mask=sun.mask if keep_arrays else None, luminance=fill.luminance if keep_arrays else None,
     )
 
