@@ -27,6 +27,7 @@ import statistics
 import sys
 import tempfile
 import time
+from dataclasses import asdict
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -93,11 +94,12 @@ def _floor(paths) -> float:
 def speed(quick: bool) -> dict:
     spec = SkyBracketSpec(width=6000, height=4000, frames=5, stops=2.0, seed=1)
     stamp = CACHE / "spec.json"
-    if not (stamp.is_file() and json.loads(stamp.read_text()) == {"w": spec.width, "h": spec.height}):
+    want = {k: v for k, v in asdict(spec).items()}
+    if not (stamp.is_file() and json.loads(stamp.read_text()) == want):
         shutil.rmtree(CACHE, ignore_errors=True)
         print("  rendering the 24 MP bracket once (about a minute) ...", flush=True)
         render_sky_bracket(spec, CACHE)
-        stamp.write_text(json.dumps({"w": spec.width, "h": spec.height}))
+        stamp.write_text(json.dumps(want))
     truth = json.loads((CACHE / "truth.json").read_text())
     paths = [CACHE / f for f in truth["files"]]
     req = BracketRequest(projection="equisolid", nd_stops=truth["nd"])
