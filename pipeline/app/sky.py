@@ -71,19 +71,20 @@ from sunshade.physics.skygrid import PROJECTIONS, SkyGrid, check_fisheye, fishey
 
 __all__ = [
     "JSON_KEYS",
-    "SkyMeasurement",
     "SkyLuminance",
-    "SunRegion",
+    "SkyMeasurement",
     "SunFill",
     "SunFlux",
+    "SunRegion",
     "SunSkyIntegrals",
-    "sky_luminance",
+    "check_options",
     "detect_sun",
     "fill_clipped_sun",
-    "sun_flux",
     "integrate_sun_and_sky",
-    "measure_sky",
     "measure_panorama",
+    "measure_sky",
+    "sky_luminance",
+    "sun_flux",
 ]
 
 
@@ -94,6 +95,7 @@ JSON_KEYS = (
     "sun_fraction", "sky_mean_luminance", "sky_equivalent_luminance",
     "sun_sky_luminance_ratio", "sun_sky_luminance_ratio_apparent",
     "sun_sky_luminance_ratio_equivalent", "sun_apparent_solid_angle_sr", "sun_clipped",
+    "sun_lower_bound", "not_sun",
 )
 
 
@@ -128,6 +130,7 @@ class SkyMeasurement:
     sun_pixels: int
     sun_peak_luminance: float | None
     sun_centroid_px: tuple[float, float] | None
+    sun_background_luminance: float
     sky_irradiance_horizontal: float
     sky_solid_angle_sr: float
     sky_mean_luminance: float
@@ -146,6 +149,9 @@ class SkyMeasurement:
     hemisphere_coverage: float
     energy_budget_residual: float
     warnings: tuple[str, ...] = field(default=())
+    not_sun: tuple[str, ...] = field(default=())
+    bracket: dict | None = field(default=None, compare=False)
+    sun_background_rgb: tuple | None = field(default=None, compare=False)
     sun_mask: np.ndarray | None = field(default=None, repr=False, compare=False)
     luminance: np.ndarray | None = field(default=None, repr=False, compare=False)
 
@@ -192,6 +198,8 @@ class SkyMeasurement:
             "sun_apparent_solid_angle_note": "upper bound on the sun's size, set by the pixel size and "
                                              "the lens's spread, not the sun's 6.8e-5 sr",
             "sun_region_radius_deg": self.sun_region_radius_deg,
+            # The sky behind the sun (a ring's median): the sun's flux is the excess over it.
+            "sun_background_luminance": self.sun_background_luminance,
             "sky_irradiance_horizontal": self.sky_irradiance_horizontal,
             "total_irradiance_horizontal": self.total_irradiance_horizontal,
             "energy_budget_residual": self.energy_budget_residual,
@@ -210,6 +218,9 @@ class SkyMeasurement:
             "sun_sky_luminance_ratio_equivalent": self.sun_sky_luminance_ratio_equivalent,
             "sun_clipped": self.sun_clipped,
             "clip_reasons": list(self.clip_reasons),
+            # A clipped sun left unfilled: E_sun, the share and every rho are floors.
+            "sun_lower_bound": bool(self.sun_clipped and self.sun_fill_factor is None),
+            "not_sun": list(self.not_sun),
             "measured_illuminance_lux": self.measured_illuminance,
             "sun_fill_factor": self.sun_fill_factor,
             "hemisphere_coverage": self.hemisphere_coverage,
@@ -218,10 +229,21 @@ class SkyMeasurement:
         }
         if self.projection != "latlong":
             out["fov_deg"] = self.fov_deg
+        if self.bracket is not None:
+            out.update(self.bracket)
         return json_safe(out)
 
 
+#: Above this many pixels the sky's median is taken on a regular sample of them [1].
+MEDIAN_SAMPLE = 1_000_000
+
+
 def _weighted_median(values, weights):
+    if values.size > MEDIAN_SAMPLE:
+        # A regular lattice of the pixels: the median of a sky moves by far less than the
+        # threshold's factor of 1000 cares about, and a full sort of 10^7 values costs seconds.
+        step = -(-values.size // MEDIAN_SAMPLE)
+        values, weights = values[::step], weights[::step]
     order = np.argsort(values, kind="stable")
     c = np.cumsum(weights[order])
     return float(values[order][min(np.searchsorted(c, 0.5 * c[-1]), values.size - 1)])
@@ -315,6 +337,7 @@ class SkyLuminance:
     hemisphere_coverage: float
     total_irradiance_horizontal: float
     warnings: tuple[str, ...] = ()
+    y_row: np.ndarray | None = None
 
 
 def sky_luminance(rgb, grid: SkyGrid, *, camera_to_xyz=None) -> SkyLuminance:
@@ -378,7 +401,8 @@ def sky_luminance(rgb, grid: SkyGrid, *, camera_to_xyz=None) -> SkyLuminance:
                         "angle: the sky outside the field of view is missing from E_sky")
     return SkyLuminance(luminance=lum, rgb=rgb3, solid_angle_sr=om, upper_solid_angle_sr=om_up,
                         cosine_weight_sr=cw, upper=upper, hemisphere_coverage=coverage,
-                        total_irradiance_horizontal=float(np.sum(lum * cw)), warnings=tuple(warnings))
+                        total_irradiance_horizontal=float(np.sum(lum * cw)), warnings=tuple(warnings),
+                        y_row=m[1].copy())
 
 
 # --------------------------------------------------------------------------- step 2: the sun
@@ -401,6 +425,15 @@ class SunRegion:
         Largest angle of a sun pixel from that direction [°], or None.
     warnings
         Why no sun was found, or which brighter regions were passed over.
+    not_sun
+        Bright compact sources that are not the sun (too large for the solar
+        disc and the lens's spread, or below the horizon), and why.
+    background_luminance
+        The sky behind the sun: the median of a ring just outside the sun's
+        pixels [panorama units]; the sun's flux is its excess over it.
+    core_pixels
+        Pixels above the threshold (the region before it is widened to the
+        lens's skirt) [1].
     """
 
     sky_median_luminance: float
@@ -408,6 +441,10 @@ class SunRegion:
     direction_enu: np.ndarray | None = None
     radius_deg: float | None = None
     warnings: tuple[str, ...] = ()
+    not_sun: tuple[str, ...] = ()
+    background_luminance: float = 0.0
+    core_pixels: int = 0
+    background_rgb: tuple | None = None
 
     @property
     def found(self) -> bool:
@@ -434,12 +471,21 @@ def _brightest_compact_region(cand, lum, om, grid: SkyGrid, limit_deg: float):
     from scipy import ndimage
 
     labels, _ = _label(cand, grid.projection == "latlong")
-    ids = np.unique(labels[cand])
-    peaks = dict(zip(ids.tolist(), np.atleast_1d(ndimage.maximum(lum, labels, ids)).tolist()))
+    ids, inv = np.unique(labels[cand], return_inverse=True)
+    peak = np.full(ids.size, -np.inf)
+    np.maximum.at(peak, inv, lum[cand])
+    peaks = dict(zip(ids.tolist(), peak.tolist()))
+    boxes = ndimage.find_objects(labels)
     # The few brightest candidates: a sun is among them or there is none.
     for rank, i in enumerate(sorted(peaks, key=peaks.get, reverse=True)[:20]):
-        region = labels == i
-        wts = (lum * om)[region]
+        box = boxes[i - 1]
+        if grid.projection == "latlong" and box[1].stop - box[1].start < labels.shape[1]:
+            # A region joined across the seam has pixels outside its own label's box.
+            box = (box[0], slice(0, labels.shape[1]))
+        sub = labels[box] == i
+        region = np.zeros(labels.shape, dtype=bool)
+        region[box] = sub
+        wts = (lum[box] * om[box])[sub]
         dr = grid.directions_at(region)
         d = (dr * wts[:, None]).sum(axis=0)
         norm = np.linalg.norm(d)
@@ -452,9 +498,42 @@ def _brightest_compact_region(cand, lum, om, grid: SkyGrid, limit_deg: float):
     return None
 
 
+def _sun_size_limit_sr(grid: SkyGrid, lens_spread_deg: float) -> float:
+    """Largest solid angle a sun region can have: the disc, the lens's spread and two pixels [sr]."""
+    disc = math.acos(1.0 - float(true_sun_solid_angle()) / (2 * math.pi))
+    r = disc + math.radians(lens_spread_deg) + 2 * grid.pixel_pitch_rad
+    return 2 * math.pi * (1.0 - math.cos(r))
+
+
+def _zenith_of(d) -> float:
+    return float(np.rad2deg(np.arccos(np.clip(d[2], -1, 1))))
+
+
+def _below_horizon_source(sky: SkyLuminance, grid: SkyGrid, cand_level: float, limit: float,
+                          brighter_than: float | None) -> str | None:
+    """Why the brightest compact source below the horizon is not the sun, or None."""
+    lower = (sky.solid_angle_sr > 0) & ~sky.upper & (sky.luminance > cand_level)
+    if not lower.any():
+        return None
+    best = _brightest_compact_region(lower, sky.luminance, sky.solid_angle_sr, grid, limit)
+    if best is None:
+        return None
+    _, region, d, _ = best
+    peak = float(sky.luminance[region].max())
+    if brighter_than is not None and peak <= brighter_than:
+        return None
+    return (f"a compact source at zenith {_zenith_of(d):.1f}° (below the horizon, peak {peak:.4g}) is not "
+            "the sun: a reflection or a lamp, or the camera's tilt is wrong")
+
+
 def detect_sun(sky: SkyLuminance, grid: SkyGrid, *, threshold: float = 1000.0,
-               max_sun_radius_deg: float = 5.0) -> SunRegion:
+               max_sun_radius_deg: float = 5.0, lens_spread_deg: float = 1.0,
+               clipped_mask=None) -> SunRegion:
     """The sun: the brightest compact region far above the sky's median (step 2).
+
+    A region larger than the solar disc widened by ``lens_spread_deg`` and two
+    pixels is flagged as not the sun (a lamp, a bright cloud edge), and so
+    is a brighter compact source below the horizon.
 
     Parameters
     ----------
@@ -469,6 +548,11 @@ def detect_sun(sky: SkyLuminance, grid: SkyGrid, *, threshold: float = 1000.0,
         The sun region must lie within this angle of its centroid [°] (at
         least three pixel pitches); a larger bright region is a cloud or a
         reflection, not the sun.
+    lens_spread_deg
+        How far the lens and the capture spread the sun's disc [°] (flare, blur).
+    clipped_mask
+        (H, W) pixels known to be clipped [bool]: candidates too, however
+        low their clipped value (a single frame's sun).
 
     Returns
     -------
@@ -479,21 +563,130 @@ def detect_sun(sky: SkyLuminance, grid: SkyGrid, *, threshold: float = 1000.0,
     if not ref > 0:
         ref = float(np.mean(lum[upper][lum[upper] > 0]))
     cand = upper & (lum > threshold * ref)
+    if clipped_mask is not None:
+        cand |= upper & clipped_mask
     no_sun = np.zeros(lum.shape, dtype=bool)
+    limit = max(float(max_sun_radius_deg), 3 * np.rad2deg(grid.pixel_pitch_rad))
+    best = _brightest_compact_region(cand, lum, sky.solid_angle_sr, grid, limit) if cand.any() else None
+    below = _below_horizon_source(sky, grid, threshold * ref, limit,
+                                  None if best is None else float(lum[best[1]].max()))
+    not_sun = () if below is None else (below,)
     if not cand.any():
         return SunRegion(ref, no_sun, warnings=(
             f"no pixel of the upper hemisphere exceeds {threshold:g} x the sky's median "
-            f"luminance ({ref:.4g}): no direct sun in this panorama",))
-    limit = max(float(max_sun_radius_deg), 3 * np.rad2deg(grid.pixel_pitch_rad))
-    best = _brightest_compact_region(cand, lum, sky.solid_angle_sr, grid, limit)
+            f"luminance ({ref:.4g}): no direct sun in this panorama",) + not_sun, not_sun=not_sun)
+    if clipped_mask is not None and (best is None or float(np.sum(sky.solid_angle_sr[best[1]]))
+                                     > _sun_size_limit_sr(grid, lens_spread_deg)):
+        wide = _clipped_sun_region(sky, grid, cand, clipped_mask, ref)
+        if wide is not None:
+            return wide
     if best is None:
         return SunRegion(ref, no_sun, warnings=(
             f"the bright regions above {threshold:g} x the sky's median are not compact "
-            f"(wider than {limit:.3g}°): no sun found (overcast, or lower --threshold?)",))
+            f"(wider than {limit:.3g}°): no sun found (overcast, or lower --threshold?)",) + not_sun,
+            not_sun=not_sun)
     rank, region, direction, radius = best
+    om_app, om_max = float(np.sum(sky.solid_angle_sr[region])), _sun_size_limit_sr(grid, lens_spread_deg)
+    if om_app > om_max:
+        why = (f"the brightest compact source (zenith {_zenith_of(direction):.1f}°) covers {om_app:.3g} sr, "
+               f"{om_app / float(true_sun_solid_angle()):.0f}x the sun's solid angle and more than the disc "
+               f"plus {lens_spread_deg:g}° of lens spread allows ({om_max:.3g} sr): it is not the sun "
+               "(a lamp, a window or a bright cloud)")
+        return SunRegion(ref, no_sun, warnings=(why,) + not_sun, not_sun=(why,) + not_sun)
     passed = (f"{rank} brighter region(s) above the threshold are not compact "
               f"(wider than {limit:.3g}° around their centre) and were taken as sky",)
-    return SunRegion(ref, region, direction, radius, passed if rank else ())
+    mask, radius, background = _sun_skirt(sky, grid, cand, direction, radius, limit, region)
+    mask |= region
+    if not _brighter_than(sky, mask, background):
+        why = (f"the brightest compact source (zenith {_zenith_of(direction):.1f}°) adds no light over "
+               f"the sky around it ({background:.4g}): it is not the sun")
+        return SunRegion(ref, no_sun, warnings=(why,) + not_sun, not_sun=(why,) + not_sun)
+    return SunRegion(ref, mask, direction, radius, (passed if rank else ()) + not_sun, not_sun,
+                     background_luminance=background, core_pixels=int(region.sum()),
+                     background_rgb=_background_rgb(sky, mask, background))
+
+
+def _brighter_than(sky: SkyLuminance, mask, background: float) -> bool:
+    """The region adds light over its background: a positive flux [bool]."""
+    return float(np.sum((sky.luminance[mask] - background) * sky.solid_angle_sr[mask])) > 0
+
+
+def _clipped_sun_region(sky: SkyLuminance, grid: SkyGrid, cand, clipped_mask, ref: float):
+    """A sun clipped together with the sky around it: the candidate area with the most clipped pixels.
+
+    Its direction is the clipped area's centre and its flux a floor (the
+    clipped values are); None when no clipped pixel is above the horizon.
+    """
+    clipped = sky.upper & clipped_mask
+    if not clipped.any():
+        return None
+    labels, _ = _label(cand, grid.projection == "latlong")
+    ids, counts = np.unique(labels[clipped & (labels > 0)], return_counts=True)
+    if ids.size == 0:
+        return None
+    region = labels == ids[np.argmax(counts)]
+    wts = (sky.luminance * sky.solid_angle_sr)[region]
+    dr = grid.directions_at(region)
+    d = (dr * wts[:, None]).sum(axis=0)
+    d = d / np.linalg.norm(d)
+    radius = float(np.rad2deg(np.arccos(np.clip(dr @ d, -1.0, 1.0))).max())
+    mask, radius, background = _sun_skirt(sky, grid, cand, d, radius, radius, region)
+    if not _brighter_than(sky, mask | region, background):
+        return None
+    om = float(np.sum(sky.solid_angle_sr[region]))
+    why = (f"the sun is clipped in every frame together with the sky around it ({om:.3g} sr, "
+           f"{om / float(true_sun_solid_angle()):.0f}x the sun, within {radius:.2f}° of its centre): its "
+           "direction is the clipped area's centre, and E_sun, the sun's share and rho are lower bounds; add "
+           "shorter frames or one through an ND filter (--nd FILE=STOPS), or give --measured-illuminance")
+    return SunRegion(ref, mask | region, d, radius, (why,), background_luminance=background,
+                     core_pixels=int(region.sum()), background_rgb=_background_rgb(sky, mask | region, background))
+
+
+def _sun_skirt(sky: SkyLuminance, grid: SkyGrid, cand, direction, radius_deg: float, limit_deg: float,
+               region=None):
+    """The sun's pixels widened to the lens's skirt, and the sky behind them.
+
+    The region above the threshold misses the skirt of the lens's spread
+    (a few % of the sun's flux for a blur of a pixel or two), which would
+    otherwise count as sky: the region is widened to twice its radius (at
+    least four pixel pitches more), and the median of a ring just outside
+    it is the sky behind the sun, whose excess over it is the sun's flux.
+    """
+    pitch = float(np.rad2deg(grid.pixel_pitch_rad))
+    r_s = min(max(2.0 * radius_deg, radius_deg + 4.0 * pitch), max(limit_deg, radius_deg))
+    r_ring = r_s + max(1.0, 3.0 * pitch)
+    # Only the pixels near the sun: a box around it in a fisheye image (its scale varies
+    # by less than 3x across the circle); all of a latitude-longitude or rectilinear one.
+    near = sky.upper.copy()
+    if grid.projection not in ("latlong", "rectilinear") and region is not None:
+        rows, cols = np.nonzero(region)
+        m = int(math.ceil(3.0 * r_ring / pitch)) + 3
+        box = np.zeros(near.shape, dtype=bool)
+        box[max(rows.min() - m, 0):rows.max() + m + 1, max(cols.min() - m, 0):cols.max() + m + 1] = True
+        near &= box
+    ang = np.full(near.shape, np.inf)
+    ii, jj = np.nonzero(near)
+    cosang = grid.directions_at(near) @ direction
+    ang[ii, jj] = np.rad2deg(np.arccos(np.clip(cosang, -1.0, 1.0)))
+    mask = ang <= r_s
+    ring = (ang > r_s) & (ang <= r_ring) & ~cand
+    background = float(np.median(sky.luminance[ring])) if ring.any() else 0.0
+    return mask, r_s, background
+
+
+def _background_rgb(sky: SkyLuminance, mask, ring_lum: float):
+    """RGB of the sky behind the sun: the sun's surround's median colour at its luminance."""
+    if sky.rgb is None or sky.y_row is None:
+        return None
+    near = sky.upper & ~mask
+    rows, cols = np.nonzero(mask)
+    m = 3
+    box = np.zeros(mask.shape, dtype=bool)
+    box[max(rows.min() - m, 0):rows.max() + m + 1, max(cols.min() - m, 0):cols.max() + m + 1] = True
+    med = np.median(np.asarray(sky.rgb, dtype=np.float64)[near & box], axis=0) if (near & box).any() \
+        else np.ones(3)
+    y = float(med @ sky.y_row)
+    return tuple(float(v) for v in (med * (ring_lum / y) if y > 0 else np.zeros(3)))
 
 
 # --------------------------------------------------------------------------- step 3: a clipped sun
@@ -529,9 +722,13 @@ class SunFill:
         return bool(self.clip_reasons)
 
 
-def _sun_clip_reasons(sky: SkyLuminance, sun: SunRegion, format_max) -> list[str]:
+def _sun_clip_reasons(sky: SkyLuminance, sun: SunRegion, format_max, clipped_mask=None) -> list[str]:
     if not sun.found:
         return []
+    if clipped_mask is not None:
+        # A raw bracket knows which samples clipped in every frame.
+        n = int(np.count_nonzero(clipped_mask[sun.mask]))
+        return [f"{n} of the sun's {int(sun.mask.sum())} pixels are clipped in every frame"] if n else []
     lum, mask = sky.luminance, sun.mask
     if sky.rgb is None:
         # Luminance alone has no channels to compare: only a flat top shows.
@@ -544,7 +741,7 @@ def _sun_clip_reasons(sky: SkyLuminance, sun: SunRegion, format_max) -> list[str
 
 
 def fill_clipped_sun(sky: SkyLuminance, sun: SunRegion, *, measured_illuminance: float | None = None,
-                     format_max: float | None = None) -> SunFill:
+                     format_max: float | None = None, clipped_mask=None) -> SunFill:
     """Flag a clipped sun and, given a meter reading, fill its disc (step 3).
 
     Parameters
@@ -559,6 +756,9 @@ def fill_clipped_sun(sky: SkyLuminance, sun: SunRegion, *, measured_illuminance:
         hemisphere integrates to it (the panorama must be in cd m⁻²).
     format_max
         Largest value the file's pixel type holds [panorama units] (clip detection).
+    clipped_mask
+        (H, W) pixels known to be clipped (a raw bracket's sites clipped in
+        every frame) [bool]; None: judged from the RGB values.
 
     Returns
     -------
@@ -572,7 +772,7 @@ def fill_clipped_sun(sky: SkyLuminance, sun: SunRegion, *, measured_illuminance:
         No sun to fill, or the measured illuminance is below what the sky
         alone already gives.
     """
-    reasons = tuple(_sun_clip_reasons(sky, sun, format_max))
+    reasons = tuple(_sun_clip_reasons(sky, sun, format_max, clipped_mask))
     lum, total = sky.luminance, sky.total_irradiance_horizontal
     if measured_illuminance is None:
         unfilled = ("the sun looks clipped (" + "; ".join(reasons) + "): E_sun and rho are lower "
@@ -672,9 +872,10 @@ def sun_flux(sun: SunRegion, lum, sky: SkyLuminance, grid: SkyGrid) -> SunFlux:
                         "cos(zenith) makes Omega ill-conditioned")
     if np.sum(mask) <= 2:
         warnings.append("the sun covers only 1-2 pixels: its direction is quantised to the pixel grid")
+    excess = lum[mask] - sun.background_luminance
     return SunFlux(
-        irradiance_horizontal=float(np.sum((lum * sky.cosine_weight_sr)[mask])),
-        irradiance_normal=float(np.sum((lum * om)[mask] * cosg)),
+        irradiance_horizontal=float(np.sum(excess * sky.cosine_weight_sr[mask])),
+        irradiance_normal=float(np.sum(excess * om[mask] * cosg)),
         apparent_solid_angle_sr=float(np.sum(om[mask])),
         peak_luminance=float(lum[mask].max()),
         centroid_px=_flux_centroid_px(mask, lum, om, grid.projection == "latlong"),
@@ -742,9 +943,13 @@ def integrate_sun_and_sky(sky: SkyLuminance, sun: SunRegion, fill: SunFill,
     """
     lum, total = fill.luminance, fill.total_irradiance_horizontal
     sky_px = sky.upper & ~sun.mask
-    e_sky = float(np.sum((lum * sky.cosine_weight_sr)[sky_px]))
-    om_sky = float(np.sum(sky.upper_solid_angle_sr[sky_px]))
-    l_mean = float(np.sum((lum * sky.upper_solid_angle_sr)[sky_px]) / om_sky) if om_sky > 0 else math.nan
+    # The sky behind the sun (its ring's median) belongs to the sky.
+    behind = sky.upper & sun.mask
+    b = sun.background_luminance
+    e_sky = float(np.sum((lum * sky.cosine_weight_sr)[sky_px]) + b * np.sum(sky.cosine_weight_sr[behind]))
+    om_sky = float(np.sum(sky.upper_solid_angle_sr[sky_px]) + np.sum(sky.upper_solid_angle_sr[behind]))
+    l_mean = (float(np.sum((lum * sky.upper_solid_angle_sr)[sky_px])
+                    + b * np.sum(sky.upper_solid_angle_sr[behind])) / om_sky) if om_sky > 0 else math.nan
     l_eq = e_sky / math.pi
     omega_true = float(true_sun_solid_angle())
     flux = sun_flux(sun, lum, sky, grid)
@@ -770,7 +975,8 @@ def integrate_sun_and_sky(sky: SkyLuminance, sun: SunRegion, fill: SunFill,
 def measure_sky(rgb, grid: SkyGrid, *, camera_to_xyz=None, threshold: float = 1000.0,
                 max_sun_radius_deg: float = 5.0, measured_illuminance: float | None = None,
                 format_max: float | None = None, up: str = "y", colourspace: str = "sRGB",
-                path=None, keep_arrays: bool = False) -> SkyMeasurement:
+                path=None, keep_arrays: bool = False, clipped_mask=None,
+                lens_spread_deg: float = 1.0) -> SkyMeasurement:
     r"""Split a panorama into sun and sky and integrate both exactly.
 
     The steps: :func:`sky_luminance`, :func:`detect_sun`,
@@ -806,6 +1012,10 @@ def measure_sky(rgb, grid: SkyGrid, *, camera_to_xyz=None, threshold: float = 10
         The file, recorded [-].
     keep_arrays
         Keep the sun mask and the (filled) luminance in the result [-].
+    clipped_mask
+        (H, W) pixels known to be clipped [bool] (a raw bracket's), or None.
+    lens_spread_deg
+        How far the lens spreads the sun's disc [°]; a larger "sun" is not the sun.
 
     Returns
     -------
@@ -818,8 +1028,10 @@ def measure_sky(rgb, grid: SkyGrid, *, camera_to_xyz=None, threshold: float = 10
         what the sky alone already gives.
     """
     sky = sky_luminance(rgb, grid, camera_to_xyz=camera_to_xyz)
-    sun = detect_sun(sky, grid, threshold=threshold, max_sun_radius_deg=max_sun_radius_deg)
-    fill = fill_clipped_sun(sky, sun, measured_illuminance=measured_illuminance, format_max=format_max)
+    sun = detect_sun(sky, grid, threshold=threshold, max_sun_radius_deg=max_sun_radius_deg,
+                     lens_spread_deg=lens_spread_deg, clipped_mask=clipped_mask)
+    fill = fill_clipped_sun(sky, sun, measured_illuminance=measured_illuminance, format_max=format_max,
+                            clipped_mask=clipped_mask)
     parts = integrate_sun_and_sky(sky, sun, fill, grid)
     flux, d = parts.sun, sun.direction_enu
     return SkyMeasurement(
@@ -834,7 +1046,7 @@ def measure_sky(rgb, grid: SkyGrid, *, camera_to_xyz=None, threshold: float = 10
         sun_irradiance_horizontal=flux.irradiance_horizontal, sun_irradiance_normal=flux.irradiance_normal,
         sun_apparent_solid_angle_sr=flux.apparent_solid_angle_sr, sun_region_radius_deg=sun.radius_deg,
         sun_pixels=int(sun.mask.sum()), sun_peak_luminance=flux.peak_luminance,
-        sun_centroid_px=flux.centroid_px,
+        sun_centroid_px=flux.centroid_px, sun_background_luminance=sun.background_luminance,
         sky_irradiance_horizontal=parts.sky_irradiance_horizontal,
         sky_solid_angle_sr=parts.sky_solid_angle_sr, sky_mean_luminance=parts.sky_mean_luminance,
         sky_equivalent_luminance=parts.sky_equivalent_luminance, sun_fraction=parts.sun_fraction,
@@ -845,7 +1057,8 @@ def measure_sky(rgb, grid: SkyGrid, *, camera_to_xyz=None, threshold: float = 10
         clip_reasons=fill.clip_reasons, measured_illuminance=measured_illuminance,
         sun_fill_factor=fill.fill_factor, hemisphere_coverage=sky.hemisphere_coverage,
         energy_budget_residual=parts.energy_budget_residual,
-        warnings=sky.warnings + sun.warnings + fill.warnings + flux.warnings,
+        warnings=sky.warnings + sun.warnings + fill.warnings + flux.warnings, not_sun=sun.not_sun,
+        sun_background_rgb=sun.background_rgb,
         sun_mask=sun.mask if keep_arrays else None, luminance=fill.luminance if keep_arrays else None,
     )
 
@@ -885,7 +1098,7 @@ def _panorama_grid(img, projection: str, fov_deg: float, rotate_deg: float) -> S
 MIN_FISHEYE_FOV_DEG = 1.0
 
 
-def _check_options(projection, fov_deg, threshold, max_sun_radius_deg, rotate_deg=0.0) -> None:
+def check_options(projection, fov_deg, threshold, max_sun_radius_deg, rotate_deg=0.0) -> None:
     """The options a user sets, checked before the file is read (the CLI's and the API's)."""
     if projection not in PROJECTIONS:
         raise UsageError(f"--projection must be one of {', '.join(PROJECTIONS)}, got {quote(projection)}")
@@ -904,7 +1117,7 @@ def measure_panorama(path, *, projection: str = "latlong", fov_deg: float = 180.
                      up: str | None = None, rotate_deg: float = 0.0, colourspace: str = "sRGB",
                      threshold: float = 1000.0, max_sun_radius_deg: float = 5.0,
                      measured_illuminance: float | None = None, max_megapixels: float = 400.0,
-                     keep_arrays: bool = False, return_rgb: bool = False):
+                     keep_arrays: bool = False, return_rgb: bool = False, lens_spread_deg: float = 1.0):
     """Read a panorama file and :func:`measure_sky` it.
 
     Parameters
@@ -930,12 +1143,14 @@ def measure_panorama(path, *, projection: str = "latlong", fov_deg: float = 180.
     return_rgb
         Also return the (H, W, 3) RGB and the RGB→XYZ matrix (for plotting and
         rendering) [-].
+    lens_spread_deg
+        As :func:`measure_sky` [°].
 
     Returns
     -------
     SkyMeasurement, or (SkyMeasurement, rgb, camera_to_xyz) with ``return_rgb``.
     """
-    _check_options(projection, fov_deg, threshold, max_sun_radius_deg, rotate_deg)
+    check_options(projection, fov_deg, threshold, max_sun_radius_deg, rotate_deg)
     img, info = read_panorama(path, colourspace=colourspace, max_megapixels=max_megapixels)
     if up is None:
         up = info["up_direction"] if info["up_direction"] in ("y", "z") else "y"
@@ -946,7 +1161,8 @@ def measure_panorama(path, *, projection: str = "latlong", fov_deg: float = 180.
         meas = measure_sky(img.rgb, grid, camera_to_xyz=img.camera_to_xyz, threshold=threshold,
                            max_sun_radius_deg=max_sun_radius_deg,
                            measured_illuminance=measured_illuminance, format_max=info["format_max"],
-                           up=up, colourspace=colourspace, path=path, keep_arrays=keep_arrays)
+                           up=up, colourspace=colourspace, path=path, keep_arrays=keep_arrays,
+                           lens_spread_deg=lens_spread_deg)
     except PhysicsError as exc:
         if exc.path is not None:
             raise

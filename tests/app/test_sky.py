@@ -94,18 +94,24 @@ def test_synthetic_sun_recovered():
     # The sun's flux normal to it is L Ω (the sky under the sun's pixels adds ~1e-4).
     assert m.sun_irradiance_normal == pytest.approx(l_sun * OMEGA_SUN, rel=1e-3)
     assert m.sun_luminance == pytest.approx(l_sun, rel=1e-3)
-    # The sky's mean luminance without the sun, from the unpainted sky and the same mask.
+    # The sky's mean luminance: the unpainted sky off the sun's pixels, and the ring's
+    # median (the sky behind the sun) on them.
     y = sky_only @ srgb_y()
-    keep = (grid.upper_solid_angle > 0) & ~m.sun_mask
-    l_sky = np.sum((y * grid.upper_solid_angle)[keep]) / np.sum(grid.upper_solid_angle[keep])
+    up = grid.upper_solid_angle > 0
+    keep = up & ~m.sun_mask
+    b = m.sun_background_luminance
+    om = grid.upper_solid_angle
+    l_sky = (np.sum((y * om)[keep]) + b * np.sum(om[up & m.sun_mask])) / np.sum(om[up])
     assert m.sky_mean_luminance == pytest.approx(l_sky, rel=1e-9)
+    # ... which is the whole sky's mean, the sun's pixels interpolated.
+    assert m.sky_mean_luminance == pytest.approx(np.sum((y * om)[up]) / np.sum(om[up]), rel=1e-3)
     assert m.sun_sky_luminance_ratio == pytest.approx(l_sun / l_sky, rel=1e-3)
     # The apparent disc is at least a pixel, so rho with it is lower.
     assert m.sun_apparent_solid_angle_sr >= OMEGA_SUN
     assert m.sun_sky_luminance_ratio_apparent < m.sun_sky_luminance_ratio
     assert m.sun_irradiance_horizontal + m.sky_irradiance_horizontal == pytest.approx(
         m.total_irradiance_horizontal, rel=1e-12)
-    e_sky = np.sum((y * grid.cosine_weight)[keep])
+    e_sky = np.sum((y * grid.cosine_weight)[keep]) + b * np.sum(grid.cosine_weight[m.sun_mask])
     assert m.sky_irradiance_horizontal == pytest.approx(e_sky, rel=1e-9)
 
 
@@ -145,7 +151,9 @@ def test_clipped_sun_detected_and_filled():
     assert any("measured-illuminance" in w for w in m.warnings)
     filled = measure_sky(clipped, grid, measured_illuminance=truth.total_irradiance_horizontal)
     assert filled.total_irradiance_horizontal == pytest.approx(truth.total_irradiance_horizontal, rel=1e-12)
-    assert filled.sun_irradiance_horizontal == pytest.approx(truth.sun_irradiance_horizontal, rel=1e-9)
+    # Exact but for the sky behind the sun: a ring's median around a centroid the clipping
+    # moves by a fraction of a pixel (the sky there is 1e-4 of the sun's flux).
+    assert filled.sun_irradiance_horizontal == pytest.approx(truth.sun_irradiance_horizontal, rel=1e-4)
     assert filled.sun_fill_factor > 1
     with pytest.raises(PhysicsError, match="below what the panorama"):
         measure_sky(clipped, grid, measured_illuminance=1e-3 * truth.sky_irradiance_horizontal)
@@ -207,3 +215,27 @@ def test_kerner_sun_core_is_flagged_and_up_direction_read():
 def test_rooitou_unclipped():
     m = measure_panorama(sample("rooitou-park-sky-1k.hdr"))
     assert not m.sun_clipped
+
+
+# ------------------------------------------------------------------------------------ not the sun
+
+
+def test_a_lamp_far_larger_than_the_sun_is_not_the_sun():
+    # An indoor studio light: 58x the sun's solid angle (a 2° disc) at 50.7° elevation.
+    pano, _, grid, _ = synthetic_panorama(rows=512, sun_zenith_deg=39.3, omega=58 * OMEGA_SUN,
+                                          sun_over_zenith=1e4)
+    m = measure_sky(pano, grid)
+    assert not m.sun_found and m.sun_sky_luminance_ratio is None
+    # Its pixels cover a little more than the disc (the pixels its edge cuts).
+    assert len(m.not_sun) == 1 and "x the sun's solid angle" in m.not_sun[0]
+    assert "not the sun" in m.to_dict()["not_sun"][0]
+    # The same source is the sun when the lens is known to spread it that much.
+    assert measure_sky(pano, grid, lens_spread_deg=3.0).sun_found
+
+
+def test_a_bright_source_below_the_horizon_is_not_the_sun():
+    pano, _, grid, _ = synthetic_panorama(rows=256, sun_zenith_deg=120.0, sun_over_zenith=1e5)
+    m = measure_sky(pano, grid)
+    assert not m.sun_found
+    assert any("below the horizon" in w for w in m.not_sun)
+    assert any("below the horizon" in w for w in m.warnings)

@@ -381,10 +381,11 @@ def test_a_bad_truth_beside_a_pair_is_its_rows_usage_error(pairs, tmp_path, caps
     assert row["error_kind"] == "usage" and "got a JSON list" in row["error"]
 
 
-def test_sky_on_a_raw_file_is_unreadable_not_an_index_error(pair, capsys):
+def test_sky_on_a_raw_file_is_a_usage_error_not_an_index_error(pair, capsys):
+    """A RAW file is a fisheye frame (issue 17): without its lens it cannot be measured."""
     code, _, err = sunshade(capsys, "sky", pair[0])
-    assert code == EXIT_UNREADABLE
-    assert_one_line_error(err, "lit.dng", "a RAW file is not a panorama")
+    assert code == EXIT_USAGE
+    assert_one_line_error(err, "lit.dng", "not a panorama: give --projection")
 
 
 # --------------------------------------------------------------------------- 8. manifests
