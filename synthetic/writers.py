@@ -219,8 +219,10 @@ def gain_map_opcodes(maps) -> bytes:
 def write_dng(path, mosaic, camera, exposure, *, as_shot_neutral=None,
               datetime_original: str = "2024-06-21 12:00:00", offset_time: str = "+00:00",
               gps: dict | None = None, unique_camera_model: str | None = None, orientation: int = 1,
-              opcode_lists: dict | None = None) -> Path:
-    """Write an uncompressed Bayer DNG that LibRaw/rawpy decodes.
+              opcode_lists: dict | None = None, tile: int | tuple[int, int] | None = None,
+              rows_per_strip: int | None = None, compression: str | None = None,
+              extra_tags: list | None = None) -> Path:
+    """Write a Bayer DNG (uncompressed or lossless JPEG) that LibRaw/rawpy decodes.
 
     Parameters
     ----------
@@ -250,6 +252,17 @@ def write_dng(path, mosaic, camera, exposure, *, as_shot_neutral=None,
         EXIF/TIFF Orientation [1–8] written in IFD0: how a viewer turns the mosaic.
     opcode_lists
         ``{1|2|3: bytes}`` OpcodeList1/2/3 (e.g. :func:`gain_map_opcodes`).
+    tile
+        Tile side, or (rows, columns) [px; multiples of 16], or None for strips.
+    rows_per_strip
+        Rows of each strip [px] (default: one strip); ignored with ``tile``.
+    compression
+        None (uncompressed) or "jpeg" (lossless JPEG, SOF3, as DNG compression 7).
+    extra_tags
+        More ``(code, dtype, count, value, True)`` tags for the raw IFD, in
+        tifffile's ``extratags`` form, e.g. ActiveArea (50829),
+        BlackLevelDeltaH/V (50715/50716) or a LinearizationTable (50712);
+        a code given here replaces the writer's own.
 
     Returns
     -------
@@ -307,13 +320,22 @@ def write_dng(path, mosaic, camera, exposure, *, as_shot_neutral=None,
         sub_ifds[34853] = _gps_entries(gps)
     for code in sub_ifds:
         tags.append((_PLACEHOLDER[code], "I", 1, 0, True))
+    if extra_tags:
+        given = {t[0] for t in extra_tags}
+        tags = [t for t in tags if t[0] not in given] + list(extra_tags)
     tags.sort(key=lambda t: t[0])
+    layout: dict = {"rowsperstrip": int(rows_per_strip or mosaic.shape[0])}
+    if tile:
+        layout = {"tile": (int(tile), int(tile)) if np.isscalar(tile) else tuple(int(v) for v in tile)}
+    if compression == "jpeg":
+        layout.update(compression="jpeg", compressionargs={"lossless": True, "bitspersample": 16})
+    elif compression is not None:
+        raise ValueError(f"compression must be None or 'jpeg', got {compression!r}")
     path = Path(path)
     with atomic_path(path, usage_error=False) as tmp:
         tifffile.imwrite(
             tmp, mosaic, photometric=tifffile.PHOTOMETRIC.CFA, subfiletype=0,
-            compression=None, software=_SOFTWARE, metadata=None, extratags=tags,
-            rowsperstrip=mosaic.shape[0], bigtiff=False)
+            software=_SOFTWARE, metadata=None, extratags=tags, bigtiff=False, **layout)
         _append_sub_ifds(tmp, sub_ifds)
     return path
 

@@ -91,6 +91,8 @@ class Settings:
     gainmap: bool = True
     flat: str | None = None
     lens_profile: str | None = None
+    # Partial reads of the ROIs (docs/performance.md "Partial reads").
+    full_decode: bool = False
     #: (field, "config" | "flag") for every setting that was given, so that
     #: e.g. a --sun-zenith flag can win over the photo's EXIF time and place.
     provenance: tuple[tuple[str, str], ...] = field(default=(), compare=False, repr=False,
@@ -239,6 +241,8 @@ SETTING_HELP = {
     "response": "measured camera response file (code value, linear value) for --tone-curve response",
     "roi_coords": "what --lit-roi/--shadow-roi are in: viewer (default: the photo as an image viewer "
                   "shows it, EXIF Orientation applied) or sensor (the stored pixel order)",
+    "full_decode": "decode the whole RAW frame with LibRaw even when only the ROIs' strips or tiles "
+                   "need reading (default false: a DNG with ROIs is read in part when that is exact)",
     "gainmap": "apply the DNG's GainMap lens-shading opcodes (default true; --no-gainmap to compare)",
     "flat": "flat-field frame (uniform diffuser or overcast sky, same lens, focal length, aperture and "
             "focus) whose normalised response corrects the lens falloff",
@@ -311,6 +315,7 @@ def _check_bool(value, label, err):
 
 _VALIDATORS["auto_regions"] = _check_bool
 _VALIDATORS["gainmap"] = _check_bool
+_VALIDATORS["full_decode"] = _check_bool
 
 
 def _check_roi_coords(value, label, err):

@@ -20,12 +20,14 @@ from typing import Any
 from sunshade.app import auto as segment
 from sunshade.app.config import Settings
 from sunshade.app.falloff import FalloffRequest, FalloffRun, Place
+from sunshade.app.partial import choose_readers
 from sunshade.app.realsky import RunRequest, prepare_run, report_run
 from sunshade.app.result import Solution, compare_with_truth, reconcile_exposures
 from sunshade.app.sun import SunParams, infer
 from sunshade.image.exposure import apply_overrides
 from sunshade.image.regions import measure
-from sunshade.io.decode import read_image
+from sunshade.io.decode import read_image, read_raw_regions
+from sunshade.io.partial import FullDecodeNeeded
 from sunshade.io.response import parse_tone_curve
 
 __all__ = [
@@ -114,7 +116,17 @@ def solve(lit_path, shadow_path=None, settings: Settings | None = None, *,
     if st.tone_curve is not None or st.response is not None:
         read_opts["tone_curve"] = parse_tone_curve(st.tone_curve, response=st.response)
 
+    # Known ROIs in a DNG read exactly in part: only their strips or tiles (app/partial.py).
+    readers = choose_readers(st, lit_path, shadow_path)
+
     def read(path):
+        choice = readers.get(str(path))
+        if choice is not None and choice.partial:
+            try:
+                return read_raw_regions(path, choice.regions, coords=st.roi_coords,
+                                        max_megapixels=st.max_megapixels, layout=choice.layout)
+            except FullDecodeNeeded:
+                pass  # a header the layout did not show (e.g. no ColorMatrix): LibRaw decides
         return read_image(path, max_megapixels=st.max_megapixels, colourspace=st.colourspace,
                           **read_opts)
 

@@ -92,6 +92,8 @@ def add_solve_options(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--confidence", dest="confidence", type=float, default=None, metavar="P",
                    help=SETTING_HELP["confidence"])
     g.add_argument("--seed", dest="seed", type=int, default=None, metavar="N", help=SETTING_HELP["seed"])
+    g.add_argument("--full-decode", dest="full_decode", action="store_const", const=True, default=None,
+                   help=SETTING_HELP["full_decode"])
     g.add_argument("--max-megapixels", dest="max_megapixels", type=float, default=None, metavar="MP",
                    help=SETTING_HELP["max_megapixels"])
     parser.add_argument("--config", default=None, metavar="FILE",

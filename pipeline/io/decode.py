@@ -35,16 +35,20 @@ from sunshade.image.colorimetry import SRGB_TO_XYZ, rgb_to_xyz_matrix
 from sunshade.image.exposure import Exposure, exposure_from_exif
 from sunshade.image.falloff import GainField
 from sunshade.image.orient import ORIENTATION_NAMES, orientation_of_flip, viewer_shape
+from sunshade.image.regions import place_roi
 from sunshade.io.dngtags import DngInfo, read_dng_info
 from sunshade.io.exif import as_float, capture_metadata, lens_metadata, read_metadata, tag_numbers
 from sunshade.io.formats import image_kind
 from sunshade.io.opcodes import OpcodeReport, dng_gain_field
+from sunshade.io.partial import FullDecodeNeeded, RawLayout, open_layout, read_rects
 from sunshade.physics.tone import srgb_decode
 
 __all__ = [
     "Image",
+    "WindowedMosaic",
     "image_kind",
     "read_image",
+    "read_raw_regions",
     "read_capture_metadata",
     "dng_xyz_to_camera",
 ]
@@ -762,3 +766,112 @@ def _oiio_exif(attrs: dict) -> dict:
             v = attrs[src]
             out[dst] = v if isinstance(v, str) else [v] if np.isscalar(v) else list(v)
     return out
+
+
+class WindowedMosaic:
+    """The visible mosaic of a partial read: only the rectangles that were read are there.
+
+    Slicing one of them (``m[y0:y0 + h, x0:x0 + w]`` inside a read window)
+    returns its values; anything else raises, so code that would need pixels
+    outside the regions fails loudly instead of reading wrong ones.
+
+    Attributes
+    ----------
+    shape
+        (height, width) of the visible frame [px].
+    windows
+        ((x, y, w, h), (h, w) uint16 array) of each rectangle read.
+    """
+
+    dtype = np.dtype(np.uint16)
+    ndim = 2
+
+    def __init__(self, shape: tuple[int, int], windows):
+        self.shape = tuple(shape)
+        self.windows = list(windows)
+
+    def __getitem__(self, key):
+        ys, xs = key
+        for (x, y, w, h), a in self.windows:
+            if (ys.step in (None, 1) and xs.step in (None, 1) and y <= ys.start and ys.stop <= y + h
+                    and x <= xs.start and xs.stop <= x + w):
+                return a[ys.start - y:ys.stop - y, xs.start - x:xs.stop - x]
+        raise IndexError(f"pixels {key} were not read (partial read of {[r for r, _ in self.windows]})")
+
+
+def read_raw_regions(path: str | Path, regions, *, coords: str = "viewer",
+                     max_megapixels: float = 400.0, layout: RawLayout | None = None) -> Image:
+    """Decode only the regions of a DNG that a solve measures (:mod:`sunshade.io.partial`).
+
+    The :class:`Image` has everything :func:`read_image` gives for the file
+    — levels, CFA phase, colour matrix, exposure, metadata, orientation and
+    opcode lists — but its ``mosaic`` is a :class:`WindowedMosaic` holding
+    only the regions' CFA-aligned sensor rectangles, with the same values
+    LibRaw's full decode has there.
+
+    Parameters
+    ----------
+    path
+        The DNG [file path].
+    regions
+        ((name, (x, y, w, h)), ...) the ROIs a solve will measure [px].
+    coords
+        What the ROIs are in, "viewer" or "sensor" (:func:`sunshade.image.regions.place_roi`).
+    max_megapixels
+        As for :func:`read_image` [MP].
+    layout
+        The file's :func:`sunshade.io.partial.open_layout`, if already read.
+
+    Returns
+    -------
+    Image
+
+    Raises
+    ------
+    FullDecodeNeeded
+        The file needs LibRaw (the message says why); nothing was read.
+    UnreadableFileError, RegionError
+        As :func:`read_image` and :func:`sunshade.image.regions.measure` raise them.
+    """
+    p = Path(path)
+    _check_file(p)
+    if image_kind(p) != "raw" or p.suffix.lower() != ".dng":
+        raise FullDecodeNeeded("not a DNG")
+    layout = layout or open_layout(p)
+    tags = read_metadata(p)
+    info = read_dng_info(p)
+    if info is None:
+        raise FullDecodeNeeded("the DNG's raw IFD tags cannot be read")
+    _check_dng_cfa(tags, p)
+    _check_dng_strips(tags, p)
+    mp = layout.width * layout.height / 1e6
+    if mp > max_megapixels:
+        raise UnreadableFileError(
+            f"declared frame is {layout.width}x{layout.height} ({mp:.0f} MP), over the "
+            f"{max_megapixels:g} MP limit; raise --max-megapixels if the file is genuine", path=p)
+    xyz_to_cam = dng_xyz_to_camera(tags)
+    if xyz_to_cam is None:
+        raise FullDecodeNeeded("no DNG ColorMatrix (LibRaw's tables give the matrix)")
+    exposure = exposure_from_exif(tags)
+    if "missing" in exposure.sources.values():
+        raise FullDecodeNeeded("exposure incomplete in EXIF (LibRaw may know it)")
+    black, white = layout.black, float(layout.white)
+    if not np.all(black < white):
+        raise FullDecodeNeeded("black level not below the white level")
+    metadata = capture_metadata(tags)
+    metadata.update(lens_metadata(tags))
+    opcodes = None
+    if info.opcode_lists:
+        opcodes = dng_gain_field(info.opcode_lists, visible_origin=layout.origin,
+                                 raw_shape=(layout.height, layout.width), active_area=info.active_area,
+                                 cfa=True, has_linearization=bool(info.linearization_table))
+    h, w = layout.shape
+    img = Image(path=p, kind="raw", format="dng", width=w, height=h, unit=2,
+                camera_to_xyz=np.linalg.inv(xyz_to_cam), matrix_source="DNG ColorMatrix",
+                exposure=exposure, metadata=metadata, mosaic=None,
+                pattern=layout.cfa.astype(np.int8), black=black, white=white,
+                orientation=info.orientation if 1 <= info.orientation <= 8 else 1,
+                orientation_source="TIFF Orientation (partial read)", opcodes=opcodes, dng=info)
+    rects = [place_roi(roi, img, name=name, coords=coords).sensor for name, roi in regions]
+    img.mosaic = WindowedMosaic((h, w), zip(rects, read_rects(layout, rects)))
+    return img
