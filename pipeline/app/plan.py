@@ -44,6 +44,7 @@ from pathlib import Path
 from typing import Iterable, Mapping
 
 from sunshade.app.config import Settings
+from sunshade.app.partial import choose_readers
 from sunshade.errors import UsageError
 from sunshade.io.formats import image_kind
 
@@ -374,9 +375,23 @@ def plan_request(inputs, settings=None, *, requested: Iterable[str] = (),
                        provenance=dict(getattr(st, "provenance", ()) or ()), metadata=metadata)
 
 
+def _partial_stage(r: PlanRequest) -> tuple[Stage, set[str]]:
+    """The partial read of the ROIs (app/partial.py), and the RAW paths it reads."""
+    raw = [p for p, k in zip(r.paths, r.kinds) if k == "raw"]
+    choices = choose_readers(r.settings, *r.paths) if raw else {}
+    done = {p for p in raw if choices[p].partial}
+    reason = "; ".join(f"{Path(p).name}: {choices[p].reason}" for p in dict.fromkeys(raw)) or "no RAW input"
+    return _stage("read-regions", bool(done), reason), done
+
+
 def _decode_stages(r: PlanRequest) -> list[Stage]:
-    stages = []
-    if r.raw:
+    partial, done = _partial_stage(r)
+    stages = [partial]
+    if r.raw and all(p in done for p, k in zip(r.paths, r.kinds) if k == "raw"):
+        stages.append(_stage("decode-raw", False, "every RAW input's regions are read in part "
+                             "(read-regions): LibRaw not needed; tags by tifffile and "
+                             "sunshade.io.tifftags"))
+    elif r.raw:
         tiff = all(Path(p).suffix.lower() in TIFF_RAW_SUFFIXES
                    for p, k in zip(r.paths, r.kinds) if k == "raw")
         stages.append(_stage(

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from sunshade.app.batch.run import run_batch
+from sunshade.app.batch.run import explain_batch, run_batch
 from sunshade.cli import COMMANDS
 from sunshade.cli.solve import add_solve_options, settings_from_args
 from sunshade.errors import UsageError
@@ -29,7 +29,11 @@ def add_parser(subparsers, *, name: str = "batch", parents=()):
                     "error, 130 interrupted.")
     p.add_argument("inputs", nargs="+", metavar="INPUT",
                    help="folders, glob patterns, image files, or a manifest .csv (lit,shadow[,lit_roi,...])")
-    p.add_argument("--out", "-o", required=True, metavar="FILE", help="results file, .jsonl or .csv")
+    p.add_argument("--out", "-o", default=None, metavar="FILE",
+                   help="results file, .jsonl or .csv (required unless --explain)")
+    p.add_argument("--explain", action="store_true",
+                   help="print how each input would be read (the ROIs' strips or tiles, or a full LibRaw "
+                        "decode) and exit without reading any pixels")
     p.add_argument("--format", dest="fmt", choices=FORMATS, default=None,
                    help="output format (default: from the --out extension)")
     g = p.add_argument_group("running")
@@ -65,6 +69,12 @@ def add_parser(subparsers, *, name: str = "batch", parents=()):
 def run(args: argparse.Namespace) -> int:
     """``sunshade batch``: returns 0, 1 (some rows failed) or 130 (interrupted)."""
     settings = settings_from_args(args)
+    if args.explain:
+        print(explain_batch(args.inputs, settings=settings, recursive=args.recursive,
+                            allow_no_sun=args.allow_no_sun))
+        return 0
+    if args.out is None:
+        raise UsageError("batch needs --out FILE (a .jsonl or .csv results file)")
     scheduler = "local" if args.dask == "local" else args.scheduler
     if scheduler and args.timeout:
         raise UsageError("--timeout works with the local process pool only; on Dask, set the cluster's "

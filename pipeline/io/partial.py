@@ -108,7 +108,9 @@ class Touched:
 
     def describe(self) -> str:
         """``reads 2 of 96 tiles (1.3 MB of 48 MB)``."""
-        mb = f"({self.nbytes / 1e6:.1f} MB of {self.total_bytes / 1e6:.0f} MB)"
+        total = self.total_bytes / 1e6
+        mb = f"({self.nbytes / 1e6:.1f} MB of {total:.0f} MB)" if total >= 10 else \
+            f"({self.nbytes / 1e6:.2g} MB of {total:.2g} MB)"
         if self.unit == "tile":
             return f"reads {self.segments} of {self.total_segments} tiles {mb}"
         return (f"reads {self.rows} of {self.total_rows} rows in {self.segments} of {self.total_segments} "
