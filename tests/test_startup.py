@@ -72,3 +72,17 @@ def test_cli_import_is_light():
             "if m in sys.modules]; print(heavy)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_partial_read_solve_imports_no_decoder(demo_pair):
+    """Issue 18: a DNG pair with ROIs is read in part: no rawpy, no colour-science, no exifread."""
+    d, _ = demo_pair
+    code, out, err, mods = run_cli("solve", d / "lit.dng", d / "shadow.dng", "--lit-roi", "20,20,60,40",
+                                   "--shadow-roi", "100,60,60,40", "--sun-zenith", "30", "--json")
+    assert code in (0, 6), err
+    heavy = {"rawpy", "colour", "OpenImageIO", "exifread", "scipy", "matplotlib", "skimage"}
+    assert not (mods & heavy), sorted(mods & heavy)
+    code, out, err, mods = run_cli("solve", d / "lit.dng", d / "shadow.dng", "--lit-roi", "20,20,60,40",
+                                   "--shadow-roi", "100,60,60,40", "--sun-zenith", "30", "--json",
+                                   "--full-decode")
+    assert "rawpy" in mods and "colour" not in mods

@@ -451,3 +451,38 @@ def test_gps_below_sea_level_is_a_negative_altitude_in_the_row(tmp_path):
     assert row["gps"] == {"latitude_deg": pytest.approx(31.5, abs=1e-6),
                           "longitude_deg": pytest.approx(35.5, abs=1e-6), "altitude_m": -12.0}
 
+
+
+def test_fixed_roi_time_lapse_is_read_in_part_and_explained(tmp_path, capsys):
+    """Issue 18: a fixed-ROI batch of tiled DNGs reads only the ROIs' tiles; --explain says how many."""
+    import numpy as np
+
+    from sunshade.image.exposure import Exposure
+    from sunshade.synthetic.camera import get_camera
+    from sunshade.synthetic.writers import write_dng
+
+    rng = np.random.default_rng(2)
+    cam = get_camera("canon-eos-5d-mark-ii")
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    for i in range(3):
+        m = rng.integers(1500, 3000, (512, 768)).astype(np.uint16)
+        m[:, 384:] = m[:, 384:] // 5 + 900
+        write_dng(frames / f"f{i}.dng", m, cam, Exposure(exposure_time_s=0.01, f_number=8.0, iso=100.0),
+                  tile=64, compression="jpeg" if i else None)
+    rois = ["--lit-roi", "70,70,100,50", "--shadow-roi", "500,300,60,60", "--sun-zenith", "30"]
+    assert cli(["batch", str(frames), *rois, "--explain"]) == 0
+    text = capsys.readouterr().out
+    assert text.count("reads 6 of 96 tiles (0.049 MB of 0.79 MB)") == 1  # the uncompressed frame
+    assert text.count("reads 6 of 96 tiles (") == 3 and "lossless-JPEG tiles through imagecodecs" in text
+    assert "read in part: 3 of 3 file(s)" in text
+    assert cli(["batch", str(frames), *rois, "--explain", "--full-decode"]) == 0
+    assert "read in part: 0 of 3 file(s)" in capsys.readouterr().out
+    out = tmp_path / "r.jsonl"
+    for extra, name in (([], "part"), (["--full-decode"], "full")):
+        assert cli(["batch", str(frames), *rois, *extra, "-o", str(tmp_path / f"{name}.jsonl"), "-q",
+                    "--jobs", "1", "--bootstrap", "0"]) == 0
+    part = {r["input"]: r["ratio_lit_shadow"] for r in read_rows(tmp_path / "part.jsonl", "jsonl")}
+    full = {r["input"]: r["ratio_lit_shadow"] for r in read_rows(tmp_path / "full.jsonl", "jsonl")}
+    assert part == full and len(part) == 3
+    assert not out.exists()
