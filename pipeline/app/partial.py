@@ -35,6 +35,24 @@ __all__ = [
 COMPRESSED_MAX_FRACTION = 0.5
 
 
+#: Layouts read by this process, by (path, size, modification time): the plan
+#: and the solve of one command read each header once.
+_LAYOUTS: dict[tuple[str, int, int], RawLayout] = {}
+_LAYOUTS_KEPT = 8
+
+
+def _layout(path: str) -> RawLayout:
+    st = Path(path).stat()
+    key = (str(Path(path).resolve()), st.st_size, st.st_mtime_ns)
+    layout = _LAYOUTS.get(key)
+    if layout is None:
+        layout = open_layout(path)
+        if len(_LAYOUTS) >= _LAYOUTS_KEPT:
+            _LAYOUTS.pop(next(iter(_LAYOUTS)))
+        _LAYOUTS[key] = layout
+    return layout
+
+
 @dataclass(frozen=True)
 class ReadChoice:
     """How one input is read.
@@ -126,7 +144,7 @@ def choose_reader(path, regions, *, coords: str = "viewer", full_decode: bool = 
     if image_kind(p) != "raw" or Path(p).suffix.lower() != ".dng":
         return ReadChoice(p, False, "not a DNG: no partial reader")
     try:
-        layout = open_layout(p)
+        layout = _layout(p)
     except FullDecodeNeeded as exc:
         return ReadChoice(p, False, f"LibRaw decodes the whole frame: {exc}")
     except OSError as exc:

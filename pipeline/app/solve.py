@@ -17,7 +17,6 @@ from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from typing import Any
 
-from sunshade.app import auto as segment
 from sunshade.app.config import Settings
 from sunshade.app.falloff import FalloffRequest, FalloffRun, Place
 from sunshade.app.partial import choose_readers
@@ -106,9 +105,12 @@ def solve(lit_path, shadow_path=None, settings: Settings | None = None, *,
     st = settings or Settings()
     warnings: list[str] = []
     single = shadow_path is None
-    if single and (st.lit_roi is None or st.shadow_roi is None):
-        return segment.solve_auto(lit_path, st, truth=truth)
-    if not single and st.auto_regions and st.lit_roi is None and st.shadow_roi is None:
+    if (single and (st.lit_roi is None or st.shadow_roi is None)) or \
+            (not single and st.auto_regions and st.lit_roi is None and st.shadow_roi is None):
+        from sunshade.app import auto as segment  # lazy: a solve with ROIs needs no segmentation (start-up)
+
+        if single:
+            return segment.solve_auto(lit_path, st, truth=truth)
         return segment.solve_auto_pair(lit_path, shadow_path, st, truth=truth)
 
     # Imported while LibRaw unpacks the first file.

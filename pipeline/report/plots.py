@@ -17,10 +17,10 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from sunshade.app.sky import SkyMeasurement
 from sunshade.app.timeseries import latest_rows, row_times
 from sunshade.errors import UnreadableFileError as _UE
 from sunshade.errors import UsageError
@@ -31,6 +31,9 @@ from sunshade.io.decode import read_image
 from sunshade.io.rows import finite_number
 from sunshade.physics.radiometry import true_sun_solid_angle
 from sunshade.report.format import g
+
+if TYPE_CHECKING:  # annotations only: importing app.sky costs a solve's start-up ~25 ms
+    from sunshade.app.sky import SkyMeasurement
 
 __all__ = [
     "summary_lines",

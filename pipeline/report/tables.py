@@ -7,11 +7,14 @@ non-finite value prints as ``n/a`` everywhere.
 from __future__ import annotations
 
 import sys
+from typing import TYPE_CHECKING
 
 from sunshade._version import __version__
 from sunshade.app.plan import Plan
-from sunshade.app.sky import SkyMeasurement
 from sunshade.report.format import g
+
+if TYPE_CHECKING:  # annotations only: importing app.sky costs a solve's start-up ~25 ms
+    from sunshade.app.sky import SkyMeasurement
 
 __all__ = [
     "format_table",

@@ -58,9 +58,9 @@ from pathlib import Path
 from typing import Iterable
 
 from sunshade.app.batch.pool import DaskRunner, ProcessPool
-from sunshade.app.partial import choose_readers
 from sunshade.app.batch.tasks import key_string, plan_tasks
 from sunshade.app.config import Settings
+from sunshade.app.partial import choose_readers
 from sunshade.errors import EXIT_INTERRUPTED, EXIT_OK, EXIT_ROWS_FAILED, UsageError
 from sunshade.io.atomic import ensure_not_input
 from sunshade.io.rows import RowWriter, output_format
