@@ -126,17 +126,18 @@ def bench_pair(rounds: int) -> dict:
     return [r, full]
 
 
-def bench_batch(tmp: Path) -> list[dict]:
+def bench_batch(tmp: Path, extra_flags=(), label="") -> list[dict]:
     import numpy as np
 
     d = scene("single")
     lit_roi, shadow_roi = window(np.load(d / "lit_mask.npy"), 400), window(np.load(d / "umbra_mask.npy"), 400)
     folder = tmp / "frames"
-    folder.mkdir()
-    for i in range(N_FRAMES):
-        os.link(d / "frame.dng", folder / f"frame_{i:03d}.dng")
+    if not folder.is_dir():
+        folder.mkdir()
+        for i in range(N_FRAMES):
+            os.link(d / "frame.dng", folder / f"frame_{i:03d}.dng")
     base = [SUNSHADE, "batch", str(folder), "--lit-roi", lit_roi, "--shadow-roi", shadow_roi,
-            "--sun-zenith", "30", "-q", "--overwrite", "--jobs", "2"]
+            "--sun-zenith", "30", "-q", "--overwrite", "--jobs", "2", *extra_flags]
     explain = wall(base[:2] + base[2:9] + ["--explain"])[1].splitlines()
     print(f"batch --explain: {explain[1].strip()}")
     times = {"part": [], "full": []}
@@ -150,14 +151,14 @@ def bench_batch(tmp: Path) -> list[dict]:
     same = ks["part"] == ks["full"]
     part, full = statistics.median(times["part"]), times["full"][0]
     speedup = full / part
-    r = {"case": f"batch {N_FRAMES} frames 24 MP fixed ROIs, --jobs 2 (partial read)", "n": len(times["part"]),
+    r = {"case": f"batch {N_FRAMES} frames 24 MP fixed ROIs, --jobs 2{label} (partial read)", "n": len(times["part"]),
          "fraction_touched": explain[1].split("(")[-1].rstrip(")") if "(" in explain[1] else "",
          "time_median_s": part, "time_min_s": min(times["part"]), "reference": "same batch, --full-decode",
          "reference_median_s": full, "reference_min_s": full, "ratio_median": part / full,
          "ratio_min": min(times["part"]) / full, "k_identical": same,
-         "target": f"throughput >= {TARGET_BATCH_SPEEDUP}x (ratio <= {1 / TARGET_BATCH_SPEEDUP:g})",
-         "pass": speedup >= TARGET_BATCH_SPEEDUP and same}
-    print(f"batch: {N_FRAMES} frames partial {part:.2f} s ({N_FRAMES / part:.1f} files/s), full {full:.2f} s "
+         "target": "" if extra_flags else f"throughput >= {TARGET_BATCH_SPEEDUP}x (ratio <= {1 / TARGET_BATCH_SPEEDUP:g})",
+         "pass": "" if extra_flags else speedup >= TARGET_BATCH_SPEEDUP and same}
+    print(f"batch{label}: {N_FRAMES} frames partial {part:.2f} s ({N_FRAMES / part:.1f} files/s), full {full:.2f} s "
           f"({N_FRAMES / full:.2f} files/s): {speedup:.1f}x the throughput; k identical: {same}")
     return [r]
 
@@ -185,7 +186,7 @@ def bench_tiles(tmp: Path, rounds: int) -> list[dict]:
 
     out = []
     libraw()
-    for n in (1, 2, 4, 8, 12, 16):
+    for n in (1, 2, 4, 8, 12, 16, 24):  # 24: the whole frame, every tile
         side_x, side_y = min(n * TILE, SIZE[0]), min(n * TILE, SIZE[1])
         rects = [(0, 0, side_x, side_y)]
         touched = layout.touched(rects)
@@ -210,13 +211,18 @@ def bench_tiles(tmp: Path, rounds: int) -> list[dict]:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--only", choices=("pair", "batch", "tiles"), nargs="+", default=("pair", "batch", "tiles"))
     args = ap.parse_args(argv)
     subprocess.run([PY, "-m", "compileall", "-q", str(ROOT / "pipeline"), str(ROOT / "synthetic")],
                    env=env(), check=False)
-    rows = bench_pair(args.rounds)
+    rows = bench_pair(args.rounds) if "pair" in args.only else []
     with tempfile.TemporaryDirectory(dir=CACHE) as tmp:
-        rows += bench_batch(Path(tmp))
-        rows += bench_tiles(Path(tmp), args.rounds)
+        if "batch" in args.only:
+            rows += bench_batch(Path(tmp))
+            # the same with no interval: what the decoding alone is worth (the bootstrap costs both alike)
+            rows += bench_batch(Path(tmp), ("--bootstrap", "0"), ", --bootstrap 0")
+        if "tiles" in args.only:
+            rows += bench_tiles(Path(tmp), args.rounds)
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     with open(RESULTS, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=FIELDS)

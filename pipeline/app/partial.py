@@ -30,9 +30,11 @@ __all__ = [
 
 
 #: Largest share of a compressed file's bytes (whole tiles) a partial read
-#: touches before LibRaw's single pass is as cheap: each touched tile is
-#: decoded in full (``benchmarks/bench_partial.py``, "compressed tiles").
-COMPRESSED_MAX_FRACTION = 0.5
+#: touches; past it LibRaw's one pass over the file is chosen.  Each touched
+#: tile is decoded whole; ``benchmarks/bench_partial.py`` measured imagecodecs
+#: 4x faster than LibRaw at 2/3 of a 24 MP file's lossless-JPEG tiles and
+#: about as fast at all of them.
+COMPRESSED_MAX_FRACTION = 0.75
 
 
 #: Layouts read by this process, by (path, size, modification time): the plan

@@ -386,7 +386,7 @@ def _partial_stage(r: PlanRequest) -> tuple[Stage, set[str]]:
 
 def _decode_stages(r: PlanRequest) -> list[Stage]:
     partial, done = _partial_stage(r)
-    stages = [partial]
+    stages = []
     if r.raw and all(p in done for p, k in zip(r.paths, r.kinds) if k == "raw"):
         stages.append(_stage("decode-raw", False, "every RAW input's regions are read in part "
                              "(read-regions): LibRaw not needed; tags by tifffile and "
@@ -401,6 +401,7 @@ def _decode_stages(r: PlanRequest) -> list[Stage]:
             ("rawpy",) if tiff else ("rawpy", "exifread")))
     else:
         stages.append(_stage("decode-raw", False, "no RAW input"))
+    stages.append(partial)
     if r.rgb:
         stages.append(_stage("decode-rgb", True, f"{'/'.join(sorted(set(r.rgb)))} RGB read by OpenImageIO "
                              "as float32", ("OpenImageIO",)))

@@ -163,3 +163,17 @@ def test_windowed_mosaic_refuses_pixels_it_did_not_read():
     assert m[20:26, 10:18].shape == (6, 8) and int(m[21:22, 11:12][0, 0]) == 9
     with pytest.raises(IndexError, match="not read"):
         m[0:10, 0:10]
+
+
+def test_compressed_tiles_over_the_limit_go_to_libraw(tmp_path):
+    from sunshade.app.partial import COMPRESSED_MAX_FRACTION
+
+    m = np.full((256, 256), 2000, np.uint16)
+    cam = get_camera("canon-eos-5d-mark-ii")
+    exp = Exposure(exposure_time_s=0.01, f_number=8.0, iso=100.0)
+    p = write_dng(tmp_path / "c.dng", m, cam, exp, tile=64, compression="jpeg")
+    u = write_dng(tmp_path / "u.dng", m, cam, exp, tile=64)
+    big = Settings(lit_roi=(0, 0, 256, 200), shadow_roi=(0, 200, 256, 56))  # all 16 tiles
+    c = choose_readers(big, p)[str(p)]
+    assert not c.partial and f"over {COMPRESSED_MAX_FRACTION:.0%} of the compressed data" in c.reason
+    assert choose_readers(big, u)[str(u)].partial  # uncompressed: a memory map costs what it reads
