@@ -6,7 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from sunshade.app.batch.run import explain_batch, run_batch
+from sunshade.app.batch.explain import explain_batch
+from sunshade.app.batch.run import run_batch
 from sunshade.cli import COMMANDS
 from sunshade.cli.solve import add_solve_options, settings_from_args
 from sunshade.errors import UsageError
