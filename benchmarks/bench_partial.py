@@ -142,12 +142,12 @@ def bench_batch(tmp: Path, extra_flags=(), label="") -> list[dict]:
     print(f"batch --explain: {explain[1].strip()}")
     times = {"part": [], "full": []}
     ks = {}
-    for label, extra in (("part", []), ("full", ["--full-decode"]), ("part", [])):
-        out = tmp / f"{label}.jsonl"
-        times[label].append(wall(base + extra + ["-o", str(out)])[0])
+    for config, extra in (("part", []), ("full", ["--full-decode"]), ("part", [])):
+        out = tmp / f"{config}.jsonl"
+        times[config].append(wall(base + extra + ["-o", str(out)])[0])
         rows = [json.loads(line) for line in out.read_text().splitlines() if line.strip()]
         assert len(rows) == N_FRAMES and all(r["ok"] for r in rows), rows[:1]
-        ks[label] = {r["input"]: r["ratio_lit_shadow"] for r in rows}
+        ks[config] = {r["input"]: r["ratio_lit_shadow"] for r in rows}
     same = ks["part"] == ks["full"]
     part, full = statistics.median(times["part"]), times["full"][0]
     speedup = full / part

@@ -155,8 +155,9 @@ def solve(lit_path, shadow_path=None, settings: Settings | None = None, *,
 
     if single:
         return finished(_finish(load(lit_path), None, req, warnings, stats, load, falloff=falloff))
-    if not parallel_decode:
-        # The shadow image is read only after the lit one is measured: one core, one frame.
+    if not parallel_decode or all(c.partial for c in readers.values()):
+        # The shadow image is read only after the lit one is measured: one core, one frame
+        # (and a partial read takes milliseconds: no thread pays for itself).
         return finished(_finish(load(lit_path), _Deferred(read, shadow_path), req, warnings, stats, load,
                                 shadow_path, falloff=falloff))
     # LibRaw's unpack releases the GIL: the shadow file decodes on the other core
