@@ -139,6 +139,11 @@ def bench_batch(tmp: Path, extra_flags=(), label="") -> list[dict]:
     base = [SUNSHADE, "batch", str(folder), "--lit-roi", lit_roi, "--shadow-roi", shadow_roi,
             "--sun-zenith", "30", "-q", "--overwrite", "--jobs", "2", *extra_flags]
     explain = wall(base[:2] + base[2:9] + ["--explain"])[1].splitlines()
+    from sunshade.app.config import settings_from_keywords
+    from sunshade.app.partial import choose_readers
+
+    rois = {k: tuple(int(v) for v in r.split(",")) for k, r in (("lit_roi", lit_roi), ("shadow_roi", shadow_roi))}
+    touched = choose_readers(settings_from_keywords(rois), d / "frame.dng")[str(d / "frame.dng")].touched
     print(f"batch --explain: {explain[1].strip()}")
     times = {"part": [], "full": []}
     ks = {}
@@ -152,7 +157,7 @@ def bench_batch(tmp: Path, extra_flags=(), label="") -> list[dict]:
     part, full = statistics.median(times["part"]), times["full"][0]
     speedup = full / part
     r = {"case": f"batch {N_FRAMES} frames 24 MP fixed ROIs, --jobs 2{label} (partial read)", "n": len(times["part"]),
-         "fraction_touched": explain[1].split("(")[-1].rstrip(")") if "(" in explain[1] else "",
+         "fraction_touched": f"{touched.fraction:.4f}",
          "time_median_s": part, "time_min_s": min(times["part"]), "reference": "same batch, --full-decode",
          "reference_median_s": full, "reference_min_s": full, "ratio_median": part / full,
          "ratio_min": min(times["part"]) / full, "k_identical": same,
