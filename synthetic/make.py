@@ -14,8 +14,8 @@ import numpy as np
 
 from sunshade.image.orient import to_viewer
 from sunshade.synthetic import writers
-from sunshade.synthetic.lens import apply_falloff, phone_gain_maps
 from sunshade.synthetic.camera import CameraModel, exposure_truth, get_camera
+from sunshade.synthetic.lens import apply_falloff, phone_gain_maps
 from sunshade.synthetic.scene import SceneParams, render_pair, render_single
 
 __all__ = [
@@ -102,7 +102,8 @@ def _write_frame(outdir: Path, stem: str, frame, camera, formats, *, neutral, me
             writers.write_dng(path, frame.mosaic, camera, frame.exposure, as_shot_neutral=neutral,
                               datetime_original=meta["datetime_original"],
                               offset_time=meta["offset_time"], gps=meta["gps"], orientation=orientation,
-                              opcode_lists=ops)
+                              opcode_lists=ops, tile=meta.get("dng_tile"),
+                              compression=meta.get("dng_compression"))
         else:
             if rgb is None:
                 rgb = frame.rgb(camera)
@@ -160,13 +161,19 @@ def _common_truth(kind, params, camera, noise, seed, meta, formats) -> dict:
 
 
 def _setup(outdir, formats, camera, cfa, bits, params, size, scene_options, datetime_original,
-           offset_time, gps, orientation=1, falloff_corner=None, gainmap=True):
+           offset_time, gps, orientation=1, falloff_corner=None, gainmap=True, dng_tile=None,
+           dng_compression=None):
     """The inputs every scene kind shares: folder, formats, camera, scene and capture metadata."""
     if int(orientation) not in range(1, 9):
         raise ValueError(f"orientation must be an EXIF Orientation 1..8, got {orientation!r}")
+    if dng_tile is not None and (int(dng_tile) < 16 or int(dng_tile) % 16):
+        raise ValueError(f"dng_tile must be a multiple of 16 px, got {dng_tile!r}")
+    if dng_compression not in (None, "jpeg"):
+        raise ValueError(f"dng_compression must be None or 'jpeg', got {dng_compression!r}")
     meta = {"datetime_original": writers.exif_datetime(datetime_original),
             "offset_time": offset_time, "gps": gps, "orientation": int(orientation),
-            "falloff_corner": falloff_corner, "gainmap": gainmap}
+            "falloff_corner": falloff_corner, "gainmap": gainmap,
+            "dng_tile": None if dng_tile is None else int(dng_tile), "dng_compression": dng_compression}
     return (Path(outdir), parse_formats(formats), _camera(camera, cfa, bits),
             _params(params, size, scene_options), meta)
 
@@ -176,7 +183,8 @@ def make_pair(outdir, *, formats=("dng",), camera=DEFAULT_CAMERA, cfa: str | Non
               exposure=None, shadow_exposure=None, params=None,
               datetime_original: str = "2024-06-21 12:00:00", offset_time: str = "+00:00",
               gps: dict | None = None, orientation: int = 1, falloff_corner: float | None = None,
-              gainmap: bool = True, **scene_options) -> dict:
+              gainmap: bool = True, dng_tile: int | None = None, dng_compression: str | None = None,
+              **scene_options) -> dict:
     """Write a lit/shadow pair of the same target and its ``truth.json``.
 
     Parameters
@@ -211,6 +219,9 @@ def make_pair(outdir, *, formats=("dng",), camera=DEFAULT_CAMERA, cfa: str | Non
         (:func:`sunshade.synthetic.lens.relative_illumination`), or None for none.
     gainmap
         With ``falloff_corner``: write the four GainMaps that undo it in the DNG's OpcodeList2.
+    dng_tile, dng_compression
+        The DNG's layout: tiles of this side [px; a multiple of 16] instead of one strip, and
+        None (uncompressed) or "jpeg" (lossless JPEG); see :func:`sunshade.synthetic.writers.write_dng`.
     **scene_options
         Fields of :class:`sunshade.synthetic.scene.SceneParams` (``sun_solid_angle_sr``,
         ``sun_sky_luminance_ratio``, ``sun_zenith_deg``, ``sky_view_factor``, ...).
@@ -222,7 +233,7 @@ def make_pair(outdir, *, formats=("dng",), camera=DEFAULT_CAMERA, cfa: str | Non
     """
     outdir, formats, cam, p, meta = _setup(outdir, formats, camera, cfa, bits, params, size,
                                            scene_options, datetime_original, offset_time, gps,
-                                           orientation, falloff_corner, gainmap)
+                                           orientation, falloff_corner, gainmap, dng_tile, dng_compression)
     result = render_pair(p, cam, np.random.default_rng(seed), exposure=exposure,
                          shadow_exposure=shadow_exposure, noise=noise)
     if falloff_corner is not None:
@@ -251,14 +262,15 @@ def make_single(outdir, *, formats=("dng",), camera=DEFAULT_CAMERA, cfa: str | N
                 exposure=None, params=None, datetime_original: str = "2024-06-21 12:00:00",
                 offset_time: str = "+00:00", gps: dict | None = None,
                 save_visibility: bool = True, orientation: int = 1, falloff_corner: float | None = None,
-                gainmap: bool = True, **scene_options) -> dict:
+                gainmap: bool = True, dng_tile: int | None = None, dng_compression: str | None = None,
+                **scene_options) -> dict:
     """Write one frame with a cast shadow, its truth masks and ``truth.json``.
 
     Parameters
     ----------
     outdir, formats, camera, cfa, bits, size, noise, seed, params, datetime_original, offset_time, gps
         As in :func:`make_pair`.
-    orientation, falloff_corner, gainmap
+    orientation, falloff_corner, gainmap, dng_tile, dng_compression
         As in :func:`make_pair`; the masks are written as a viewer shows the frame.
     exposure
         :class:`sunshade.image.exposure.Exposure` or dict.
@@ -277,7 +289,7 @@ def make_single(outdir, *, formats=("dng",), camera=DEFAULT_CAMERA, cfa: str | N
     """
     outdir, formats, cam, p, meta = _setup(outdir, formats, camera, cfa, bits, params, size,
                                            scene_options, datetime_original, offset_time, gps,
-                                           orientation, falloff_corner, gainmap)
+                                           orientation, falloff_corner, gainmap, dng_tile, dng_compression)
     result = render_single(p, cam, np.random.default_rng(seed), exposure=exposure, noise=noise)
     frame = result.frame
     if falloff_corner is not None:

@@ -68,6 +68,10 @@ def add_parser(subparsers, name: str = "synth", parents=()):
     g.add_argument("--size", default="640x480", metavar="WxH",
                    help="image size in pixels, both even (default: 640x480; 6000x4000 is 24 MP)")
     g.add_argument("--seed", type=int, default=0, metavar="N", help="random seed (default: 0)")
+    g.add_argument("--dng-tile", type=int, default=None, metavar="PX",
+                   help="write the DNG in square tiles of PX pixels (a multiple of 16) instead of one strip")
+    g.add_argument("--dng-compression", default=None, choices=("jpeg",),
+                   help="jpeg: lossless-JPEG (SOF3) DNG data, as cameras write them (default: uncompressed)")
     c = p.add_argument_group("camera")
     c.add_argument("--camera", default="canon-eos-5d-mark-ii", metavar="NAME",
                    help="camera preset: " + ", ".join(_CAMERA_NAMES) + " (default: canon-eos-5d-mark-ii)")
@@ -223,7 +227,10 @@ def _options(args) -> dict:
     common = dict(formats=",".join(formats), camera=camera, cfa=cfa, bits=args.bits,
                   size=_size(args.size), noise=noise, seed=args.seed,
                   datetime_original=str(args.datetime).strip(), offset_time=str(args.utc_offset),
-                  gps=gps, exposure=exposure, **scene)
+                  gps=gps, exposure=exposure, dng_tile=args.dng_tile, dng_compression=args.dng_compression,
+                  **scene)
+    if args.dng_tile is not None and (args.dng_tile < 16 or args.dng_tile % 16):
+        raise UsageError(f"--dng-tile must be a multiple of 16 pixels, got {args.dng_tile}")
     if kind == "pair":
         common["shadow_exposure"] = shadow
     return kind, common

@@ -49,3 +49,20 @@ def test_cli_usage_errors_name_the_flag(tmp_path, capsys, argv, flag):
     with pytest.raises(UsageError, match=flag):
         args.func(args)
     assert not (tmp_path / "y").exists()
+
+
+def test_synth_writes_tiled_lossless_jpeg_dngs_read_in_part(tmp_path):
+    """Issue 18: --dng-tile/--dng-compression make the layouts the partial reader is tested on."""
+    import numpy as np
+    import rawpy
+
+    from sunshade.cli import run as cli
+    from sunshade.io.partial import open_layout, read_rects
+
+    out = tmp_path / "tiled"
+    assert cli(["synth", str(out), "--size", "320x240", "--dng-tile", "64", "--dng-compression", "jpeg"]) == 0
+    layout = open_layout(out / "lit.dng")
+    assert layout.tiled and layout.compression == 7 and layout.segment_shape == (64, 64)
+    with rawpy.imread(str(out / "lit.dng")) as raw:
+        assert np.array_equal(read_rects(layout, [(1, 3, 200, 100)])[0], raw.raw_image_visible[3:103, 1:201])
+    assert cli(["synth", str(tmp_path / "bad"), "--dng-tile", "50"]) == 2
