@@ -70,8 +70,6 @@ __all__ = [
 ]
 
 
-
-
 class _Progress:
     """A rich bar with rate and ETA on a terminal; one log line per input otherwise."""
 
