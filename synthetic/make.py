@@ -181,7 +181,7 @@ def _setup(outdir, formats, camera, cfa, bits, params, size, scene_options, date
 def make_pair(outdir, *, formats=("dng",), camera=DEFAULT_CAMERA, cfa: str | None = None,
               bits: int | None = None, size=None, noise: str = "iso", seed: int = 0,
               exposure=None, shadow_exposure=None, params=None,
-              datetime_original: str = "2024-06-21 12:00:00", offset_time: str = "+00:00",
+              datetime_original: str = "2024-06-21 12:00:00", offset_time: str | None = "+00:00",
               gps: dict | None = None, orientation: int = 1, falloff_corner: float | None = None,
               gainmap: bool = True, dng_tile: int | None = None, dng_compression: str | None = None,
               **scene_options) -> dict:
@@ -260,7 +260,7 @@ def make_pair(outdir, *, formats=("dng",), camera=DEFAULT_CAMERA, cfa: str | Non
 def make_single(outdir, *, formats=("dng",), camera=DEFAULT_CAMERA, cfa: str | None = None,
                 bits: int | None = None, size=None, noise: str = "iso", seed: int = 0,
                 exposure=None, params=None, datetime_original: str = "2024-06-21 12:00:00",
-                offset_time: str = "+00:00", gps: dict | None = None,
+                offset_time: str | None = "+00:00", gps: dict | None = None,
                 save_visibility: bool = True, orientation: int = 1, falloff_corner: float | None = None,
                 gainmap: bool = True, dng_tile: int | None = None, dng_compression: str | None = None,
                 **scene_options) -> dict:

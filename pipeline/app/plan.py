@@ -25,7 +25,8 @@ The rules, and why each holds:
   are numpy, because importing scipy.ndimage and scikit-image costs more than
   the whole measurement of a 24 MP frame.
 * **Sun position given (``--sun-zenith``) → no solar-position library**
-  (pvlib); a time and a place (flags, config or EXIF) need it.
+  (pvlib, whose import takes ~2 s); a time and a place (flags, config or the
+  file's GPS and clock) need it.
 * **Segmentation runs on the coarsest grid whose error stays below a
   stated bound** (see :data:`SEGMENT_SCALE_DEFAULT` and
   ``docs/performance.md``).
@@ -69,7 +70,7 @@ __all__ = [
 #: Third-party modules that cost noticeable start-up time or memory, by the
 #: name :data:`sys.modules` knows them under.
 HEAVY_MODULES = ("rawpy", "exifread", "OpenImageIO", "colour", "scipy", "skimage", "matplotlib",
-                 "pvlib")
+                 "pvlib", "lensfunpy")
 
 
 #: Heavy modules another one imports when it is imported (measured: ``import colour``
@@ -396,8 +397,11 @@ def _decode_stages(r: PlanRequest) -> list[Stage]:
                    for p, k in zip(r.paths, r.kinds) if k == "raw")
         stages.append(_stage(
             "decode-raw", True, "LibRaw unpacks the CFA mosaic; statistics read it in place (no copy, "
-            "no float frame); tags " + ("by the built-in TIFF reader (sunshade.io.tifftags)" if tiff else
-                                        "by exifread (not a TIFF-structured RAW)"),
+            "no float frame); tags " + ("by the built-in TIFF reader (sunshade.io.tifftags, the DNG raw "
+                                        "IFD by sunshade.io.dngtags)" if tiff else
+                                        "by exifread (not a TIFF-structured RAW)")
+            + "; a LinearRaw DNG or sRAW is read as camera RGB per pixel (LibRaw, or tifffile and "
+              "imagecodecs for files LibRaw refuses)",
             ("rawpy",) if tiff else ("rawpy", "exifread")))
     else:
         stages.append(_stage("decode-raw", False, "no RAW input"))
@@ -408,6 +412,41 @@ def _decode_stages(r: PlanRequest) -> list[Stage]:
     else:
         stages.append(_stage("decode-rgb", False, "RAW input only: OpenImageIO not needed"))
     return stages
+
+
+def _camera_stages(r: PlanRequest) -> list[Stage]:
+    """Orientation and lens falloff: what the photo's own tags (or a flag) say about the camera."""
+    st = r.settings
+    coords = getattr(st, "roi_coords", "viewer")
+    has_rois = st.lit_roi is not None or st.shadow_roi is not None
+    if coords == "sensor":
+        orient = _stage("orientation", True, "--roi-coords sensor: ROIs in the stored pixel order; masks and "
+                        "plots still shown as a viewer shows the photo")
+    else:
+        orient = _stage("orientation", True, "EXIF/TIFF Orientation (LibRaw flip, OpenImageIO attribute) "
+                        "read with the header: " + ("ROIs mapped from viewer to sensor coordinates, then "
+                                                   "shrunk to whole CFA tiles there; " if has_rois else "")
+                        + "masks and plots in viewer coordinates (sunshade.image.orient)")
+    flat, lens = getattr(st, "flat", None), getattr(st, "lens_profile", None)
+    if flat:
+        fall = _stage("falloff", True, f"--flat {Path(flat).name}: the flat field's per-site response, "
+                      "block-averaged and normalised at the centre, divides every sample (the file's "
+                      "GainMaps are not applied)")
+    elif lens:
+        fall = _stage("falloff", True, f"--lens-profile {lens}: lensfun's vignetting model for the EXIF "
+                      "camera, lens, focal length and f-number (strict lookup, reported)", ("lensfunpy",))
+    elif not getattr(st, "gainmap", True):
+        fall = _stage("falloff", False, "--no-gainmap: no correction; a warning estimates what the file's "
+                      "GainMap would change")
+    elif r.raw:
+        fall = _stage("falloff", None, "if the DNG has GainMap opcodes (OpcodeList1/2/3; phones, GoPro): "
+                      "applied per CFA site (sunshade.io.opcodes, sunshade.image.falloff); bad-pixel opcodes "
+                      "listed as ignored, other value-changing opcodes warned about; else none, with a "
+                      "warning when the regions sit at clearly different falloff")
+    else:
+        fall = _stage("falloff", False, "RGB input without --flat or --lens-profile: no correction (a "
+                      "warning when the regions sit at clearly different falloff)")
+    return [orient, fall]
 
 
 def _colour_stages(r: PlanRequest) -> list[Stage]:
@@ -490,6 +529,29 @@ def _region_stages(r: PlanRequest) -> tuple[list[Stage], int | None]:
     return _given_region_stages(r), None
 
 
+#: What a computed solar position costs, for ``--explain``: the import dominates.
+_SPA = "NREL SPA (pvlib, import ~2 s)"
+
+
+def _file_time_source(md: Mapping, st) -> str | None:
+    """Which of the file's metadata give the capture time (the order of
+    :func:`sunshade.app.sunpos.resolve_capture_time`), or None without a time and place."""
+    place = ("gps_latitude_deg" in md and "gps_longitude_deg" in md) or \
+        ("exr_latitude" in md and "exr_longitude" in md)
+    if not place:
+        return None
+    if "gps_time_utc" in md or ("gps_time_of_day_s" in md and "datetime_original" in md):
+        return "the file's GPS UTC time stamps and position"
+    if "datetime_original" not in md:
+        return None
+    if md.get("offset_time_original") is not None or md.get("exr_utcOffset") is not None:
+        return "the file's capture time with its UTC offset, and its position"
+    if getattr(st, "utc_offset", None) is not None:
+        return "the file's capture time with --utc-offset, and its position"
+    return ("the file's capture time in the time zone of its GPS position (tzfpy, ~0.5 s for the first "
+            "lookup; zoneinfo)")
+
+
 def _solar_position_stage(r: PlanRequest) -> Stage:
     """A flag beats the config and both beat the file's EXIF; from the same source a zenith beats a time."""
     st, prov, md = r.settings, r.provenance, r.metadata
@@ -498,19 +560,18 @@ def _solar_position_stage(r: PlanRequest) -> Stage:
     if z_src == "flag":
         return _stage("solar-position", False, "sun position given (--sun-zenith): no solar-position library")
     if "flag" in (t_src, l_src) or (z_src != "config" and "config" in (t_src, l_src)):
-        return _stage("solar-position", True, "time and place given: NREL SPA (pvlib)", ("pvlib",))
+        return _stage("solar-position", True, f"time and place given: {_SPA}", ("pvlib",))
     if z_src == "config":
         return _stage("solar-position", False, "sun position given in the config: no solar-position library")
     if md is None:
-        return _stage("solar-position", None, "only if the file's EXIF has a time and GPS (else the sun "
-                      "at the zenith); --sun-zenith skips it", ("pvlib",))
-    has = ("gps_latitude_deg" in md and "datetime_original" in md) or \
-          ("exr_latitude" in md and "exr_longitude" in md)
-    if has:
-        return _stage("solar-position", True, "the file's EXIF time and GPS give the position (pvlib)",
-                      ("pvlib",))
+        return _stage("solar-position", None, "only if the file has a capture time and GPS position (else the "
+                      f"sun at the zenith, with a warning): {_SPA}; --sun-zenith skips it", ("pvlib",))
+    source = _file_time_source(md, st)
+    if source is not None:
+        return _stage("solar-position", True, f"{source}: {_SPA}", ("pvlib",))
     return _stage("solar-position", False,
-                  "no time and place anywhere: the sun at the zenith (seed's default)")
+                  "no time and place anywhere: the sun at the zenith (seed's default), with a warning of "
+                  "what that does to Omega; give --sun-zenith or --time and --location")
 
 
 def _sun_stages(r: PlanRequest) -> list[Stage]:
@@ -584,7 +645,7 @@ def make_plan(inputs, settings=None, *, requested: Iterable[str] = (),
     """
     r = plan_request(inputs, settings, requested=requested, metadata=metadata)
     regions, scale = _region_stages(r)
-    stages = (*_decode_stages(r), *_colour_stages(r), *regions, *_sun_stages(r),
+    stages = (*_decode_stages(r), *_camera_stages(r), *_colour_stages(r), *regions, *_sun_stages(r),
               *_statistics_stages(r), *_product_stages(r))
     return Plan(inputs=tuple(zip(r.paths, r.kinds)), mode=r.mode, stages=stages,
                 segment_scale=scale, requested=r.requested)

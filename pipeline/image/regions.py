@@ -21,7 +21,12 @@ from sunshade.errors import RegionError
 from sunshade.image.blocks import raw_rejection, site_block_sums_rows
 from sunshade.image.colorimetry import camera_to_luminance
 from sunshade.image.exposure import Exposure
-from sunshade.image.orient import ORIENTATION_NAMES, sensor_to_viewer_rect, viewer_shape, viewer_to_sensor_rect
+from sunshade.image.orient import (
+    ORIENTATION_NAMES,
+    sensor_to_viewer_rect,
+    viewer_shape,
+    viewer_to_sensor_rect,
+)
 from sunshade.image.samples import samples
 
 __all__ = [
@@ -235,13 +240,14 @@ def place_roi(roi, image, *, name: str, coords: str = "viewer") -> RoiPlacement:
     vh, vw = viewer_shape(sensor_shape, orientation)
     x, y, w, h = given
     if x < 0 or y < 0 or x + w > vw or y + h > vh:
-        turned = "" if orientation == 1 else \
-            f" as a viewer shows it ({ORIENTATION_NAMES[orientation]}; --roi-coords sensor for the stored order)"
+        turned = "" if orientation == 1 else f" as a viewer shows it ({ORIENTATION_NAMES[orientation]})"
         raise RegionError(
             f"{name} ROI {x},{y},{w},{h} extends outside the {vw}x{vh} frame{turned}; give X+W <= {vw} and "
             f"Y+H <= {vh}", path=image.path)
     sensor = align_roi(viewer_to_sensor_rect(given, orientation, sensor_shape), image, name=name)
-    return RoiPlacement(sensor=sensor, viewer=sensor_to_viewer_rect(sensor, orientation, sensor_shape),
+    # The viewer rectangle is the photo's as a viewer shows it, whatever coordinates were given.
+    shown = getattr(image, "orientation", 1)
+    return RoiPlacement(sensor=sensor, viewer=sensor_to_viewer_rect(sensor, shown, sensor_shape),
                         given=given, coords=coords)  # type: ignore[arg-type]
 
 
@@ -414,6 +420,18 @@ def _gain_ratio(corrected: float, plain: float) -> float:
     return corrected / plain if plain != 0 and math.isfinite(plain) else 1.0
 
 
+def _mean_site_gain(image, p, hs, ws, used, x0, y0, site_weight) -> float:
+    """Luminance-weighted mean over the CFA sites of each site's mean falloff gain over ``used`` [1]."""
+    fld = image.falloff
+    total = 0.0
+    for i in range(p):
+        for j in range(p):
+            rows, cols = y0 + i + p * np.arange(hs), x0 + j + p * np.arange(ws)
+            g = fld.gain(rows, cols, colour=int(image.pattern[i, j]))
+            total += site_weight[i, j] * float(g.mean() if used is None else g[used].mean())
+    return total / float(site_weight.sum())
+
+
 def _corrected_site_sums(image, sub, p, hs, ws, b, nbx, nb, used, x0, y0) -> np.ndarray:
     """(nb, p, p) per-block sums of each site's black-subtracted values times its falloff gain.
 
@@ -523,6 +541,10 @@ def _measure_raw(image, *, name, rect, mask, exposure, clip_threshold, max_clipp
     mean_value = float(np.dot(y_row, mean_rgb))
     if getattr(image, "falloff", None) is not None:
         falloff_gain = _gain_ratio(mean_value, float(np.dot(y_row, plain)))
+        if image.falloff.on_stored:
+            # An OpcodeList1 gain also scales the black level, so corrected/plain is no gain
+            # (the plain dark mean can be <= 0): report the sites' mean gain instead.
+            falloff_gain = _mean_site_gain(image, p, hs, ws, used, x0, y0, site_weight)
     exp = exposure or image.exposure
     scale = exp.scale
     mean_xyz = image.camera_to_xyz @ mean_rgb * scale

@@ -99,6 +99,8 @@ _GPS_NAMES = {
     0x0004: "GPSLongitude",
     0x0005: "GPSAltitudeRef",
     0x0006: "GPSAltitude",
+    0x0007: "GPSTimeStamp",
+    0x001D: "GPSDate",  # GPSDateStamp in the EXIF standard; exifread's name
 }
 
 

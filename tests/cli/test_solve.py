@@ -15,7 +15,7 @@ import pytest
 from sunshade import cli, synthetic
 from sunshade.app.config import Settings
 from sunshade.app.plan import HEAVY_MODULES, make_plan
-from sunshade.app.result import JSON_KEYS
+from sunshade.app.result import JSON_KEYS, REGION_JSON_KEYS
 from sunshade.physics import radiometry
 from tests.conftest import ROOT, run_cli, sample, solve_with_flags
 
@@ -40,6 +40,9 @@ def test_json_schema(tmp_path, capsys):
     assert tot[1] - tot[0] > data[1] - data[0]  # rho's 20 % widens it
     for region in ("lit", "shadow"):
         r = d[region]
+        for key in REGION_JSON_KEYS:
+            assert key in r, key
+        assert r["falloff_source"] == "none" and r["falloff_gain"] == 1.0 and r["orientation"] == 1
         assert r["path"].endswith(f"{region}.dng")
         assert r["samples_used"] > 0 and set(r["samples_excluded"]) >= {"clipped", "floor", "nonfinite"}
         assert r["mean_relative_luminance"] > 0
@@ -57,7 +60,6 @@ def test_human_table(tmp_path, capsys):
 
 
 def test_inverse_mode_recovers_rho(tmp_path, capsys):
-    pytest.importorskip("pvlib")  # the sun from a time and place: the optional solar extra
     from sunshade import cli
     from sunshade.synthetic.realsky import render_realsky_pair
 
@@ -131,7 +133,6 @@ def test_blackmagic_dng_without_exposure_tags_warns_in_a_pair(capsys, tmp_path):
 
 
 def test_gopro_exif_puts_the_sun_below_the_horizon():
-    pytest.importorskip("pvlib")  # the sun from a time and place: the optional solar extra
     from sunshade import cli
 
     dng = sample("gopro-hero6-walkway.dng")
@@ -202,6 +203,36 @@ def test_roi_outside_the_frame(tmp_path, capsys):
     assert code == 5 and "lit ROI 100,50,100,100 extends outside the 128x96 frame" in err
 
 
+def test_roi_coords_of_a_turned_photo(tmp_path, capsys):
+    """Orientation 6 (rotated 90° CW): ROIs as a viewer shows the photo, or --roi-coords sensor."""
+    from sunshade.cli import run
+
+    synthetic.make_pair(tmp_path, seed=1, size=SMALL, orientation=6)  # stored 128x96, viewer 96x128
+    pair = [str(tmp_path / "lit.dng"), str(tmp_path / "shadow.dng")]
+    assert run(["solve", *pair, "--lit-roi", "10,20,30,40", "--shadow-roi", "10,20,30,40", "--bootstrap", "0",
+                "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    # The viewer's (x, y, w, h) is the sensor's (y, H - x - w, h, w) for a 90° CW rotation.
+    assert d["lit"]["roi"] == d["lit"]["roi_viewer"] == [10, 20, 30, 40]
+    assert d["lit"]["roi_sensor"] == [20, 96 - 10 - 30, 40, 30] and d["lit"]["roi_coords"] == "viewer"
+    assert run(["solve", *pair, "--lit-roi", "20,56,40,30", "--shadow-roi", "20,56,40,30", "--bootstrap", "0",
+                "--json", "--roi-coords", "sensor"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["lit"]["roi"] == s["lit"]["roi_sensor"] == [20, 56, 40, 30]
+    assert s["lit"]["roi_coords"] == "sensor"
+    assert s["lit"]["roi_viewer"] == [10, 20, 30, 40] and s["ratio_lit_shadow"] == d["ratio_lit_shadow"]
+    assert run(["solve", *pair, "--lit-roi", "10,20,30,40", "--shadow-roi", "10,20,30,40",
+                "--bootstrap", "0"]) == 0
+    table = capsys.readouterr().out
+    assert ("lit ROI               viewer 10,20,30,40, sensor 20,56,40,30 (rotated 90° CW; given in "
+            "viewer coordinates)") in table
+    assert ("lens falloff          not corrected (no GainMap in the file; give --flat or "
+            "--lens-profile)") in table
+    code, err = _err(["solve", *pair, "--lit-roi", "100,10,20,20"], capsys)
+    assert code == 5 and "extends outside the 96x128 frame as a viewer shows it (rotated 90° CW)" in err
+    assert "--roi-coords sensor" in err
+
+
 def test_all_clipped_region(tmp_path, capsys):
     synthetic.make_pair(tmp_path, seed=1, size=SMALL,
                         exposure={"exposure_time_s": 1 / 15, "f_number": 2, "iso": 800})
@@ -209,18 +240,27 @@ def test_all_clipped_region(tmp_path, capsys):
     assert code == 5 and "lit region" in err and "% clipped" in err and "lit.dng" in err
 
 
-def test_exif_time_without_zone_is_missing_metadata(tmp_path, capsys):
-    """A file whose clock has no time zone cannot place the sun: exit 4 (metadata), naming
-    the file and the flags that supply what is missing."""
-    synthetic.make_pair(tmp_path, seed=1, size=(64, 48), offset_time="",
+def test_exif_time_without_zone_takes_the_zone_of_its_gps(tmp_path, capsys, monkeypatch):
+    """A DNG with GPS and no OffsetTimeOriginal: the zone of its position (CEST in June), not exit 4.
+
+    Without the zone lookup (a broken install, tzfpy missing) it is metadata missing (exit 4),
+    naming the file and the flag that supplies it.
+    """
+    synthetic.make_pair(tmp_path, seed=1, size=(64, 48), offset_time=None,
                         gps={"latitude": 48.14, "longitude": 11.58, "altitude": 520},
                         datetime_original="2024-06-21 13:00:00")
-    code, err = _err(["solve", str(tmp_path / "lit.dng"), str(tmp_path / "shadow.dng")], capsys)
-    assert code == 4 and "lit.dng" in err and "no time zone" in err and "--utc-offset" in err
-    assert cli.run(["solve", str(tmp_path / "lit.dng"), str(tmp_path / "shadow.dng"),
-                    "--utc-offset", "+02:00", "--json"]) == 0
+    pair = [str(tmp_path / "lit.dng"), str(tmp_path / "shadow.dng")]
+    assert cli.run(["solve", *pair, "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
-    assert d["sun_position_source"] == "exif" and 20 < d["sun_zenith_deg"] < 30  # Munich, June noon
+    assert d["sun_position_source"] == "exif+zone-from-gps (Europe/Berlin)"
+    assert d["sun_position"]["time"] == "2024-06-21T13:00:00+02:00" and 20 < d["sun_zenith_deg"] < 30
+    assert cli.run(["solve", *pair, "--utc-offset", "+01:00", "--json"]) == 0  # the flag beats the guess
+    d = json.loads(capsys.readouterr().out)
+    assert d["sun_position_source"] == "exif+utc-offset"
+    assert d["sun_position"]["time"] == "2024-06-21T13:00:00+01:00"
+    monkeypatch.setitem(sys.modules, "tzfpy", None)  # import tzfpy raises ImportError
+    code, err = _err(["solve", *pair], capsys)
+    assert code == 4 and "lit.dng: the time zone" in err and "tzfpy" in err and "--utc-offset" in err
 
 
 def test_no_direct_sun_through_the_cli_is_exit_6_with_the_result_printed(tmp_path, capsys):
@@ -306,3 +346,28 @@ def test_flag_zenith_imports_neither_pvlib_nor_colour(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
                          timeout=120).stdout
     assert "RESULT 0 []" in out
+
+
+def test_explain_reads_the_header_for_the_solar_position(tmp_path, capsys):
+    """--explain reads the lit file's tags (no pixels) and says which capture time will place the sun."""
+    synthetic.make_pair(tmp_path, seed=1, size=(64, 48), offset_time=None,
+                        gps={"latitude": 48.14, "longitude": 11.58, "altitude": 520})
+    assert cli.run(["solve", str(tmp_path / "lit.dng"), str(tmp_path / "shadow.dng"), "--explain"]) == 0
+    line = next(ln for ln in capsys.readouterr().out.splitlines() if "solar-position" in ln)
+    assert line.split()[0] == "run" and "time zone of its GPS position" in line and "import ~2 s" in line
+
+
+def test_no_sun_position_warns_what_the_zenith_assumption_does(tmp_path, capsys):
+    """No GPS and no --sun-zenith: the run says it assumed the sun at the zenith and what that does
+    to Omega; with a zenith given it does not."""
+    synthetic.make_pair(tmp_path, seed=1, size=(64, 48))  # a capture time, no GPS
+    pair = [str(tmp_path / "lit.dng"), str(tmp_path / "shadow.dng")]
+    assert cli.run(["solve", *pair, "--json", "--bootstrap", "0"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["sun_position_source"] == "default"
+    (w,) = [w for w in d["warnings"] if "assumed at the zenith" in w]
+    assert "29 % low" in w and "no GPS position" in w
+    assert cli.run(["solve", *pair, "--bootstrap", "0"]) == 0
+    assert "assumed at the zenith" in capsys.readouterr().out  # the table shows it too
+    assert cli.run(["solve", *pair, "--json", "--bootstrap", "0", "--sun-zenith", "0"]) == 0
+    assert not any("zenith" in w for w in json.loads(capsys.readouterr().out)["warnings"])
