@@ -9,28 +9,38 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = [
-    "PAIR_TABLE_MAX_BLOCKS",
+    "WEIGHTS_CACHE_MAX_ENTRIES",
+    "WEIGHTS_CACHE_MAX_VALUES",
     "bootstrap_means",
     "resampled_sums",
 ]
 
 
-#: Largest number of blocks drawn in pairs: the table of pair sums holds nb² values per column
-#: (1024 blocks: 8 MB a column); beyond it blocks are drawn one by one.
-PAIR_TABLE_MAX_BLOCKS = 1024
+#: Resample weights kept per process for the next solve with the same seed: at most this many
+#: (n, nb) matrices, each of at most :data:`WEIGHTS_CACHE_MAX_VALUES` values (16 MB).
+WEIGHTS_CACHE_MAX_ENTRIES = 4
+WEIGHTS_CACHE_MAX_VALUES = 1 << 21
+_weights_cache: dict[tuple, tuple[np.ndarray, dict]] = {}
+
+
+def _draw_weights(rng: np.random.Generator, rows: int, nb: int) -> np.ndarray:
+    """(rows, nb) float64 multinomial weights: how often each block is drawn in each resample."""
+    idx = rng.integers(0, nb, size=(rows, nb))
+    idx += (np.arange(rows) * nb)[:, None]  # one bincount for all rows
+    return np.bincount(idx.ravel(), minlength=rows * nb).reshape(rows, nb).astype(np.float64)
 
 
 def resampled_sums(columns, n: int, rng: np.random.Generator) -> list[np.ndarray]:
     """Sums of whole blocks drawn with replacement, ``n`` times, for several columns at once.
 
-    Each resample is nb blocks drawn uniformly with replacement, its value the sum of the
-    drawn blocks'.  Up to :data:`PAIR_TABLE_MAX_BLOCKS` blocks, the blocks are drawn two at
-    a time: one uniform integer r in [0, nb²) is the pair (r // nb, r % nb) of two independent
-    uniform block indices, and a table of the nb² pair sums turns it into their sum — the
-    same distribution as nb single draws, at half the random numbers and half the gathers
-    (the draw and the gather are all of a 2000-resample bootstrap's time).  A column whose
-    blocks are all equal (the sample counts of a rectangle's whole blocks) needs no draw:
-    every resample sums to nb times the value.
+    Each resample is nb blocks drawn uniformly with replacement (nb block indices per
+    resample, as ever); its value is the sum of the drawn blocks', computed as the
+    resample's weights (how often each block was drawn, a multinomial count vector [1])
+    times the column: one matrix product for all resamples and columns instead of a gather
+    of n·nb values per column.  The draws depend only on the generator's state, so the
+    weights are kept (:data:`WEIGHTS_CACHE_MAX_ENTRIES`): the next solve with the same seed —
+    every frame of a fixed-ROI batch — skips the draw and pays only the product, and the
+    generator is left where the draws would have left it.  Same seed, same resamples.
 
     Parameters
     ----------
@@ -50,40 +60,32 @@ def resampled_sums(columns, n: int, rng: np.random.Generator) -> list[np.ndarray
     References
     ----------
     .. [1] Efron, B. and Tibshirani, R. J. "An Introduction to the Bootstrap", Chapman & Hall
-       (1993), Section 6.2 (resampling with replacement) and Appendix (multinomial weights).
+       (1993), Section 6.2 and Chapter 21 (the bootstrap as multinomial resampling weights).
     """
-    cols = [np.asarray(c, dtype=np.float64) for c in columns]
-    nb = cols[0].size
-    out = [np.full(n, nb * c[0]) if nb and np.all(c == c[0]) else None for c in cols]
-    varying = [i for i, o in enumerate(out) if o is None]
-    if not varying:
-        return out
-    paired = 2 <= nb <= PAIR_TABLE_MAX_BLOCKS
-    if paired:
-        # Row-major nb x nb table: entry r is block r // nb plus block r % nb.
-        tables = [(cols[i][:, None] + cols[i][None, :]).ravel() for i in varying]
-        draws, high = nb // 2, nb * nb
-        single = nb % 2  # an odd nb takes one more block drawn alone
-    else:
-        tables = [cols[i] for i in varying]
-        draws, high, single = nb, nb, 0
-    for i in varying:
-        out[i] = np.empty(n, dtype=np.float64)
-    # Chunks bound the (rows, draws) index array at 8 MB, so --bootstrap 1000000 never
-    # allocates gigabytes at once.
-    step = max(1, (1 << 20) // max(draws, 1))
+    values = np.stack([np.asarray(c, dtype=np.float64) for c in columns], axis=1)
+    nb = values.shape[0]
+    if n <= 0 or nb == 0:
+        return [np.zeros(max(n, 0)) for _ in columns]
+    key = None
+    if n * nb <= WEIGHTS_CACHE_MAX_VALUES:
+        key = (nb, n, repr(rng.bit_generator.state))
+        hit = _weights_cache.get(key)
+        if hit is not None:
+            weights, after = hit
+            rng.bit_generator.state = after
+            return list((weights @ values).T)
+        weights = _draw_weights(rng, n, nb)
+        if len(_weights_cache) >= WEIGHTS_CACHE_MAX_ENTRIES:
+            _weights_cache.pop(next(iter(_weights_cache)))
+        _weights_cache[key] = (weights, rng.bit_generator.state)
+        return list((weights @ values).T)
+    # A long bootstrap: chunks bound the (rows, nb) weights at 8 MB, never cached.
+    out = np.empty((n, values.shape[1]))
+    step = max(1, (1 << 20) // nb)
     for i in range(0, n, step):
         rows = min(step, n - i)
-        # intp indices: fancy indexing converts any other type to intp first (measured
-        # slower with int32 draws than with the default int64).
-        idx = rng.integers(0, high, size=(rows, draws))
-        extra = rng.integers(0, nb, size=rows) if single else None
-        for j, t in zip(varying, tables):
-            o = out[j]
-            o[i:i + rows] = t[idx].sum(axis=1)
-            if extra is not None:
-                o[i:i + rows] += cols[j][extra]
-    return out
+        out[i:i + rows] = _draw_weights(rng, rows, nb) @ values
+    return list(out.T)
 
 
 def bootstrap_means(sums: np.ndarray, counts: np.ndarray, n: int,
