@@ -30,6 +30,18 @@ def _draw_weights(rng: np.random.Generator, rows: int, nb: int) -> np.ndarray:
     return np.bincount(idx.ravel(), minlength=rows * nb).reshape(rows, nb).astype(np.float64)
 
 
+#: Rows of weights per matrix product: small enough that OpenBLAS runs each on one thread (a
+#: 2000 x 400 product spread over busy cores took 24 ms, in 64-row pieces 1 ms), so the sums do
+#: not depend on the thread count.
+_PRODUCT_ROWS = 64
+
+
+def _weighted_sums(weights: np.ndarray, values: np.ndarray, out: np.ndarray) -> None:
+    """``out[:] = weights @ values`` in pieces of :data:`_PRODUCT_ROWS` rows."""
+    for j in range(0, weights.shape[0], _PRODUCT_ROWS):
+        np.matmul(weights[j:j + _PRODUCT_ROWS], values, out=out[j:j + _PRODUCT_ROWS])
+
+
 def resampled_sums(columns, n: int, rng: np.random.Generator) -> list[np.ndarray]:
     """Sums of whole blocks drawn with replacement, ``n`` times, for several columns at once.
 
@@ -73,18 +85,20 @@ def resampled_sums(columns, n: int, rng: np.random.Generator) -> list[np.ndarray
         if hit is not None:
             weights, after = hit
             rng.bit_generator.state = after
-            return list((weights @ values).T)
-        weights = _draw_weights(rng, n, nb)
-        if len(_weights_cache) >= WEIGHTS_CACHE_MAX_ENTRIES:
-            _weights_cache.pop(next(iter(_weights_cache)))
-        _weights_cache[key] = (weights, rng.bit_generator.state)
-        return list((weights @ values).T)
-    # A long bootstrap: chunks bound the (rows, nb) weights at 8 MB, never cached.
+        else:
+            weights = _draw_weights(rng, n, nb)
+            if len(_weights_cache) >= WEIGHTS_CACHE_MAX_ENTRIES:
+                _weights_cache.pop(next(iter(_weights_cache)))
+            _weights_cache[key] = (weights, rng.bit_generator.state)
     out = np.empty((n, values.shape[1]))
+    if key is not None:
+        _weighted_sums(weights, values, out)
+        return list(out.T)
+    # A long bootstrap: chunks bound the (rows, nb) weights at 8 MB, never kept.
     step = max(1, (1 << 20) // nb)
     for i in range(0, n, step):
         rows = min(step, n - i)
-        out[i:i + rows] = _draw_weights(rng, rows, nb) @ values
+        _weighted_sums(_draw_weights(rng, rows, nb), values, out[i:i + rows])
     return list(out.T)
 
 
