@@ -17,16 +17,17 @@ from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from typing import Any
 
-from sunshade.app import auto as segment
 from sunshade.app.config import Settings
 from sunshade.app.falloff import FalloffRequest, FalloffRun, Place, report_rows
+from sunshade.app.partial import choose_readers
 from sunshade.app.realsky import RunRequest, prepare_run, report_run
 from sunshade.app.result import Solution, compare_with_truth, reconcile_exposures
 from sunshade.app.sun import SunParams, infer
 from sunshade.errors import RegionError, UsageError
 from sunshade.image.exposure import apply_overrides
 from sunshade.image.regions import measure
-from sunshade.io.decode import read_image
+from sunshade.io.decode import read_image, read_raw_regions
+from sunshade.io.partial import FullDecodeNeeded
 from sunshade.io.response import parse_tone_curve
 
 __all__ = [
@@ -106,9 +107,12 @@ def solve(lit_path, shadow_path=None, settings: Settings | None = None, *,
     warnings: list[str] = []
     single = shadow_path is None
     _check_rois(st, single, lit_path)
-    if single and st.lit_roi is None:
-        return segment.solve_auto(lit_path, st, truth=truth)
-    if not single and st.auto_regions and st.lit_roi is None and st.shadow_roi is None:
+    if (single and st.lit_roi is None) or \
+            (not single and st.auto_regions and st.lit_roi is None and st.shadow_roi is None):
+        from sunshade.app import auto as segment  # lazy: a solve with ROIs needs no segmentation (start-up)
+
+        if single:
+            return segment.solve_auto(lit_path, st, truth=truth)
         return segment.solve_auto_pair(lit_path, shadow_path, st, truth=truth)
 
     # Imported while LibRaw unpacks the first file.
@@ -116,7 +120,17 @@ def solve(lit_path, shadow_path=None, settings: Settings | None = None, *,
     if st.tone_curve is not None or st.response is not None:
         read_opts["tone_curve"] = parse_tone_curve(st.tone_curve, response=st.response)
 
+    # Known ROIs in a DNG read exactly in part: only their strips or tiles (app/partial.py).
+    readers = choose_readers(st, lit_path, shadow_path)
+
     def read(path):
+        choice = readers.get(str(path))
+        if choice is not None and choice.partial:
+            try:
+                return read_raw_regions(path, choice.regions, coords=st.roi_coords,
+                                        max_megapixels=st.max_megapixels, layout=choice.layout)
+            except FullDecodeNeeded:
+                pass  # a header the layout did not show (e.g. no ColorMatrix): LibRaw decides
         return read_image(path, max_megapixels=st.max_megapixels, colourspace=st.colourspace,
                           **read_opts)
 
@@ -151,8 +165,9 @@ def solve(lit_path, shadow_path=None, settings: Settings | None = None, *,
 
     if single:
         return finished(_finish(load(lit_path), None, req, warnings, stats, load, falloff=falloff))
-    if not parallel_decode:
-        # The shadow image is read only after the lit one is measured: one core, one frame.
+    if not parallel_decode or all(c.partial for c in readers.values()):
+        # The shadow image is read only after the lit one is measured: one core, one frame
+        # (and a partial read takes milliseconds: no thread pays for itself).
         return finished(_finish(load(lit_path), _Deferred(read, shadow_path), req, warnings, stats, load,
                                 shadow_path, falloff=falloff))
     # LibRaw's unpack releases the GIL: the shadow file decodes on the other core

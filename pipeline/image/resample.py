@@ -9,13 +9,50 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = [
-    "resampled_sums",
+    "WEIGHTS_CACHE_MAX_ENTRIES",
+    "WEIGHTS_CACHE_MAX_VALUES",
     "bootstrap_means",
+    "resampled_sums",
 ]
+
+
+#: Resample weights kept per process for the next solve with the same seed: at most this many
+#: (n, nb) matrices, each of at most :data:`WEIGHTS_CACHE_MAX_VALUES` values (16 MB).
+WEIGHTS_CACHE_MAX_ENTRIES = 4
+WEIGHTS_CACHE_MAX_VALUES = 1 << 21
+_weights_cache: dict[tuple, tuple[np.ndarray, dict]] = {}
+
+
+def _draw_weights(rng: np.random.Generator, rows: int, nb: int) -> np.ndarray:
+    """(rows, nb) float64 multinomial weights: how often each block is drawn in each resample."""
+    idx = rng.integers(0, nb, size=(rows, nb))
+    idx += (np.arange(rows) * nb)[:, None]  # one bincount for all rows
+    return np.bincount(idx.ravel(), minlength=rows * nb).reshape(rows, nb).astype(np.float64)
+
+
+#: Rows of weights per matrix product: small enough that OpenBLAS runs each on one thread (a
+#: 2000 x 400 product spread over busy cores took 24 ms, in 64-row pieces 1 ms), so the sums do
+#: not depend on the thread count.
+_PRODUCT_ROWS = 64
+
+
+def _weighted_sums(weights: np.ndarray, values: np.ndarray, out: np.ndarray) -> None:
+    """``out[:] = weights @ values`` in pieces of :data:`_PRODUCT_ROWS` rows."""
+    for j in range(0, weights.shape[0], _PRODUCT_ROWS):
+        np.matmul(weights[j:j + _PRODUCT_ROWS], values, out=out[j:j + _PRODUCT_ROWS])
 
 
 def resampled_sums(columns, n: int, rng: np.random.Generator) -> list[np.ndarray]:
     """Sums of whole blocks drawn with replacement, ``n`` times, for several columns at once.
+
+    Each resample is nb blocks drawn uniformly with replacement (nb block indices per
+    resample, as ever); its value is the sum of the drawn blocks', computed as the
+    resample's weights (how often each block was drawn, a multinomial count vector [1])
+    times the column: one matrix product for all resamples and columns instead of a gather
+    of n·nb values per column.  The draws depend only on the generator's state, so the
+    weights are kept (:data:`WEIGHTS_CACHE_MAX_ENTRIES`): the next solve with the same seed —
+    every frame of a fixed-ROI batch — skips the draw and pays only the product, and the
+    generator is left where the draws would have left it.  Same seed, same resamples.
 
     Parameters
     ----------
@@ -23,28 +60,46 @@ def resampled_sums(columns, n: int, rng: np.random.Generator) -> list[np.ndarray
         Sequence of (nb,) per-block values (e.g. sums and counts); the same
         draws are used for every column, so ratios of them are resampled ratios.
     n
-        Number of resamples.
+        Number of resamples [-].
     rng
-        The random generator.
+        The random generator; the same seed gives the same resamples [-].
 
     Returns
     -------
     list of numpy.ndarray
         One (n,) array per column: the sum over each resample's nb drawn blocks.
+
+    References
+    ----------
+    .. [1] Efron, B. and Tibshirani, R. J. "An Introduction to the Bootstrap", Chapman & Hall
+       (1993), Section 6.2 and Chapter 21 (the bootstrap as multinomial resampling weights).
     """
-    cols = [np.asarray(c, dtype=np.float64) for c in columns]
-    nb = cols[0].size
-    out = [np.empty(n, dtype=np.float64) for _ in cols]
-    # Drawing block indices and gathering is several times faster than
-    # multinomial counts; chunks bound the (rows, nb) index array at 32 MB, so
-    # --bootstrap 1000000 over 400 blocks never allocates gigabytes at once.
-    step = max(1, (1 << 22) // max(nb, 1))
+    values = np.stack([np.asarray(c, dtype=np.float64) for c in columns], axis=1)
+    nb = values.shape[0]
+    if n <= 0 or nb == 0:
+        return [np.zeros(max(n, 0)) for _ in columns]
+    key = None
+    if n * nb <= WEIGHTS_CACHE_MAX_VALUES:
+        key = (nb, n, repr(rng.bit_generator.state))
+        hit = _weights_cache.get(key)
+        if hit is not None:
+            weights, after = hit
+            rng.bit_generator.state = after
+        else:
+            weights = _draw_weights(rng, n, nb)
+            if len(_weights_cache) >= WEIGHTS_CACHE_MAX_ENTRIES:
+                _weights_cache.pop(next(iter(_weights_cache)))
+            _weights_cache[key] = (weights, rng.bit_generator.state)
+    out = np.empty((n, values.shape[1]))
+    if key is not None:
+        _weighted_sums(weights, values, out)
+        return list(out.T)
+    # A long bootstrap: chunks bound the (rows, nb) weights at 8 MB, never kept.
+    step = max(1, (1 << 20) // nb)
     for i in range(0, n, step):
-        # int32 indices: half the memory traffic of the draw and of the gathers.
-        idx = rng.integers(0, nb, size=(min(step, n - i), nb), dtype=np.int32)
-        for c, o in zip(cols, out):
-            o[i:i + idx.shape[0]] = c[idx].sum(axis=1)
-    return out
+        rows = min(step, n - i)
+        _weighted_sums(_draw_weights(rng, rows, nb), values, out[i:i + rows])
+    return list(out.T)
 
 
 def bootstrap_means(sums: np.ndarray, counts: np.ndarray, n: int,
