@@ -34,15 +34,14 @@ from sunshade.concurrency import TWO_THREAD_MIN_CELLS, background, threads
 from sunshade.errors import RegionError, UsageError
 from sunshade.image.colorimetry import camera_to_luminance
 from sunshade.image.exposure import apply_overrides
-from sunshade.image.ndi import binary_dilation
+from sunshade.image.ndi import LIBRARY_MODULES
 from sunshade.image.regions import measure_samples
 from sunshade.image.robust import MAD_TO_SIGMA, median
 from sunshade.image.samples import cell_samples
 from sunshade.image.segment.bands import PairedBands, albedo_trend, paired_bands
 from sunshade.image.segment.classes import NoShadowError
 from sunshade.image.segment.core import Segmentation, check_grid, segment
-from sunshade.image.segment.edges import disk_footprint
-from sunshade.image.segment.exclusions import SPECULAR_FACTOR, frame_border_px
+from sunshade.image.segment.exclusions import frame_border_px, specular_mask
 from sunshade.image.segment.pairs import NoEdgePairsError
 from sunshade.image.segment.stats import ratio_replicates, texture_covariance
 from sunshade.io.decode import read_image
@@ -363,7 +362,7 @@ def solve_auto(path, settings=None, *, truth: dict | None = None):
     st = settings or Settings()
     req = AutoRequest.from_settings(st)
     # Imported while LibRaw unpacks the file.
-    img = _read(path, req, preload=("numpy.random", "numpy.fft", "statistics", "sunshade.image.ndi",
+    img = _read(path, req, preload=("numpy.random", "numpy.fft", "statistics", *LIBRARY_MODULES,
                                    "sunshade.app.sun", "sunshade.physics.skymodel"))
     warns = list(img.warnings)
     # Before any pixels are measured: a sun below the horizon fails fast.
@@ -422,8 +421,7 @@ def _auto_region_mask(image, which: str, req: AutoRequest):
     y = camera_to_luminance(s.rgb, image.camera_to_xyz.astype(np.float32))
     good = ~(s.clipped | s.floor | s.nonfinite) & np.isfinite(y)
     if good.any():
-        hot = y > SPECULAR_FACTOR * median(y[good])
-        mask &= ~binary_dilation(hot, disk_footprint(2))
+        mask &= ~specular_mask(y, float(median(y[good])))
     return mask, None, "whole frame less border and hot spots (one light in the frame)", s
 
 

@@ -20,10 +20,10 @@ The rules, and why each holds:
   is linearised, with a warning.
 * **sRGB primaries or a RAW camera matrix → no colour-science**; a named
   colourspace, or ``--colour``, loads it (over a second of import here).
-* **No ``--plot`` → no matplotlib**; the automatic regions need **no
-  scipy/scikit-image** either: their few image operations (:mod:`sunshade.image.ndi`)
-  are numpy, because importing scipy.ndimage and scikit-image costs more than
-  the whole measurement of a 24 MP frame.
+* **No ``--plot`` → no matplotlib**; **scipy.ndimage and scikit-image only
+  for automatic regions** (their image primitives: Otsu, Gaussian,
+  morphology, labelling, distances), imported while LibRaw unpacks the file;
+  a pair or ROIs never load them.
 * **Sun position given (``--sun-zenith``) → no solar-position library**
   (pvlib); a time and a place (flags, config or EXIF) need it.
 * **Segmentation runs on the coarsest grid whose error stays below a
@@ -440,8 +440,8 @@ def _auto_region_stages(r: PlanRequest) -> tuple[list[Stage], int | None]:
                f"one image without ROIs: lit/shadow found on {grid}"
                + (" (--segment-scale)" if given else
                   f" (default: the benchmark's coarsest grid with >= {SEGMENT_MIN_CELLS:,} "
-                  "cells: 4 for 24 MP, 2 for 6 MP, 1 below); numpy only (sunshade.image.ndi), no scipy or "
-                  "scikit-image")),
+                  "cells: 4 for 24 MP, 2 for 6 MP, 1 below); image primitives from scipy.ndimage and "
+                  "scikit-image, imported while LibRaw unpacks"), modules=("scipy", "skimage")),
         _stage("regions", True, "the paired edge bands are measured on the same cells: exact cell means "
                                 "from integer block sums of the mosaic, no full-resolution float plane"),
     ], scale

@@ -49,8 +49,9 @@ def test_plan_single_raw_auto_segments_on_the_default_grid():
     # Before the header is read the frame size is unknown: the grid is chosen per frame.
     assert p.segment_scale is None and "coarsest grid" in p.stage("segmentation").reason
     assert _plan(["frame.dng"], segment_scale=2).segment_scale == 2
-    # The segmentation is numpy only: scipy and scikit-image cost more to import than it takes.
-    assert {"scipy", "skimage"} <= p.modules_skipped
+    # The segmentation's image primitives are scipy.ndimage's and scikit-image's (issue 14).
+    assert {"scipy", "skimage"} <= set(p.stage("segmentation").modules)
+    assert {"scipy", "skimage"}.isdisjoint(p.modules_skipped)
     assert p.runs("demosaic") is False
 
 

@@ -281,7 +281,9 @@ def test_single_auto_follows_the_plan(scenes):
     plan = make_plan([scenes / "single" / "frame.dng"], Settings(), requested={"json"})
     assert plan.runs("segmentation")
     assert plan.unexpected_modules(mods) == []
-    assert not mods & {"matplotlib", "colour", "scipy", "skimage", "OpenImageIO"}, sorted(mods)
+    # The segmentation's primitives are scipy's and scikit-image's; nothing else heavy loads.
+    assert not mods & {"matplotlib", "colour", "OpenImageIO"}, sorted(mods)
+    assert {"scipy", "skimage"} <= mods
 
 
 def test_explain_prints_the_plan_and_reads_no_pixels(scenes):

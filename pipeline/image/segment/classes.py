@@ -170,7 +170,9 @@ def log_luminance(image, cells, *, border_px: float, smooth: float) -> LogLumina
         raise RegionError(f"only {int(usable.sum())} usable cells after excluding a {border_px:g}-px "
                           "border and clipped or dark samples; use a larger image", path=path)
     vals = logy[usable]
-    t = float(ndi.threshold_otsu(vals, nbins=256))
+    from skimage.filters import threshold_otsu
+
+    t = float(threshold_otsu(vals, nbins=256))
     return LogLuminance(luminance=y, used=used, positive=positive, log_luminance=logy, inner=inner,
                         usable=usable, border_px=border_px, threshold_log10=t,
                         histogram=np.histogram(vals, bins=128), separability=_separability(vals, t))
@@ -201,7 +203,9 @@ def _smoothed(mean_b: np.ndarray, used: np.ndarray, smooth: float) -> np.ndarray
                           float(median(mean_b[used])))
     else:
         filled = mean_b
-    return ndi.gaussian_filter(filled, smooth) if smooth > 0 else filled
+    from scipy import ndimage
+
+    return ndimage.gaussian_filter(filled, smooth) if smooth > 0 else filled
 
 
 def _separability(vals: np.ndarray, threshold: float) -> float:
@@ -237,18 +241,21 @@ def clean_classes(lum: LogLuminance, clipped: np.ndarray, *, smooth: float,
         Shadow components and holes smaller than this fraction of the grid
         (at least 4 cells) are dropped / filled [1].
     """
+    from scipy import ndimage
+    from skimage.morphology import remove_small_holes, remove_small_objects
+
     shadow_raw = (lum.log_luminance < lum.threshold_log10) & ~clipped
     r = max(1, int(round(smooth)))
     fp = disk_footprint(r)
     # Padding by edge replication keeps a shadow that runs off the frame from
     # being eroded at the frame's edge.
     pad = np.pad(shadow_raw, r + 1, mode="edge")
-    pad = ndi.binary_closing(ndi.binary_opening(pad, fp), fp)
+    pad = ndimage.binary_closing(ndimage.binary_opening(pad, fp), fp)
     sh = pad[r + 1:-(r + 1), r + 1:-(r + 1)]
     h, w = sh.shape
     min_cells = max(int(min_region_fraction * h * w), 4)
-    sh = ndi.remove_small_objects(sh, max_size=min_cells - 1)
-    sh = ndi.remove_small_holes(sh, max_size=min_cells - 1)
+    sh = remove_small_objects(sh, max_size=min_cells - 1)
+    sh = remove_small_holes(sh, max_size=min_cells - 1)
     usable, logy = lum.usable, lum.log_luminance
     n_sh, n_lit = int((sh & usable).sum()), int((~sh & usable).sum())
     med_sh = float(median(logy[sh & usable])) if n_sh else -math.inf

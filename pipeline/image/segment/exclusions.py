@@ -9,8 +9,6 @@ segmentation's bands and from the whole-frame fallback region of
 from __future__ import annotations
 
 import numpy as np
-
-from sunshade.image import ndi
 from sunshade.image.segment.classes import Classes, LogLuminance
 from sunshade.image.segment.edges import disk_footprint
 from sunshade.image.segment.margins import Distances, Margins
@@ -68,8 +66,10 @@ def specular_mask(luminance: np.ndarray, lit_level: float, factor: float = SPECU
     factor : float
         See :data:`SPECULAR_FACTOR` [1].
     """
+    from scipy import ndimage
+
     hot = (luminance > factor * lit_level) & np.isfinite(luminance)
-    return ndi.binary_dilation(hot, disk_footprint(2)) if hot.any() else hot
+    return ndimage.binary_dilation(hot, disk_footprint(2)) if hot.any() else hot
 
 
 def excluded_counts(cells, lum: LogLuminance, cls: Classes, dist: Distances, margins: Margins,

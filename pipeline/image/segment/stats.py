@@ -19,7 +19,6 @@ from sunshade.image.segment.core import Segmentation
 
 __all__ = [
     "bootstrap_pairs",
-    "student_t_quantile",
     "texture_covariance",
     "texture_variance",
     "ratio_replicates",
@@ -75,86 +74,12 @@ def bootstrap_pairs(pairs: PairedBands, n: int, rng: np.random.Generator, *,
     boot = sl / ss
     if expand and nb >= 2:
         q = 0.975
-        c = math.sqrt(nb / (nb - 1)) * student_t_quantile(q, nb - 1) / _normal_quantile(q)
+        from scipy.special import ndtri, stdtrit
+
+        c = math.sqrt(nb / (nb - 1)) * float(stdtrit(nb - 1, q)) / float(ndtri(q))
         k = wl.sum() / ws.sum()
         boot = k * np.exp(c * np.log(boot / k))
     return boot
-
-
-def _normal_quantile(q: float) -> float:
-    from statistics import NormalDist
-
-    return NormalDist().inv_cdf(q)
-
-
-def student_t_quantile(q: float, df: int) -> float:
-    """Quantile of Student's t distribution with an integer number of degrees of freedom.
-
-    The closed forms of the two-sided probability A(t | ν) (Abramowitz &
-    Stegun 26.7.3 and 26.7.4, finite sums in θ = arctan(t / √ν)) inverted by
-    bisection in θ: stdlib only, because importing scipy for one quantile
-    costs more than the whole automatic measurement of a 24 MP frame.
-
-    Parameters
-    ----------
-    q
-        Probability, 0 < q < 1 [1].
-    df
-        Degrees of freedom, an integer >= 1 [1].
-
-    Returns
-    -------
-    float
-        t with P(T <= t) = q: to about 1e-12 relative for moderate q (0.6–0.9995, the
-        interval's 0.975 included); 1 - q and 2q - 1 lose digits for q near 1/2 or
-        near 0 and 1 (5e-8 at q = 1e-9).
-
-    References
-    ----------
-    .. [1] Abramowitz, M. and Stegun, I. A. *Handbook of Mathematical Functions*,
-       26.7.3–26.7.4 (1964).
-
-    Examples
-    --------
-    >>> round(student_t_quantile(0.975, 10), 6)
-    2.228139
-    """
-    df = int(df)
-    if df < 1 or not 0.0 < q < 1.0:
-        raise ValueError(f"need 0 < q < 1 and an integer df >= 1, got q={q!r}, df={df!r}")
-    if q < 0.5:
-        return -student_t_quantile(1.0 - q, df)
-    if q == 0.5:
-        return 0.0
-    target = 2.0 * q - 1.0  # A(t | df) = P(-t < T < t)
-
-    def two_sided(theta: float) -> float:
-        c2 = math.cos(theta) ** 2
-        if df % 2 == 0:
-            term, total = 1.0, 1.0
-            for k in range(2, df - 1, 2):
-                term *= c2 * (k - 1) / k
-                total += term
-            return math.sin(theta) * total
-        if df == 1:
-            return 2.0 * theta / math.pi
-        term = math.cos(theta)
-        total = term
-        for k in range(3, df - 1, 2):
-            term *= c2 * (k - 1) / k
-            total += term
-        return 2.0 / math.pi * (theta + math.sin(theta) * total)
-
-    lo, hi = 0.0, math.pi / 2
-    for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        if mid in (lo, hi):
-            break
-        if two_sided(mid) < target:
-            lo = mid
-        else:
-            hi = mid
-    return math.sqrt(df) * math.tan(0.5 * (lo + hi))
 
 
 def _fft_size(n: int) -> int:

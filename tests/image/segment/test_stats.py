@@ -57,14 +57,3 @@ def test_noisier_scene_gives_a_wider_interval():
     assert widths[1] > 2 * widths[0], widths
 
 
-def test_student_t_quantile_equals_scipy():
-    """segment.student_t_quantile (stdlib) against scipy.special.stdtrit: 1e-12 relative."""
-    special = pytest.importorskip("scipy.special")
-    from sunshade.image.segment.stats import student_t_quantile
-
-    for df in [*range(1, 40), 99, 100, 399, 400, 1001]:
-        for q in (0.6, 0.9, 0.95, 0.975, 0.995, 0.9995, 0.025):
-            assert student_t_quantile(q, df) == pytest.approx(float(special.stdtrit(df, q)), rel=1e-12)
-    assert student_t_quantile(0.5, 7) == 0.0
-    with pytest.raises(ValueError):
-        student_t_quantile(1.0, 3)
