@@ -59,8 +59,14 @@ __all__ = [
 ]
 
 
-#: Occluder shapes for :func:`render_single`.
-OCCLUDERS = ("blob", "pole", "edge")
+#: Occluder shapes for :func:`render_single` ("none": no cast shadow at all, for the traps).
+OCCLUDERS = ("blob", "pole", "edge", "none")
+
+
+#: Albedo tints (X, Z multipliers) of the trap materials besides the ground's:
+#: a standing object's brown, and the neutral of the sky's own radiance.
+OBJECT_TINT = (1.05, 0.8)
+_NEUTRAL_TINT = (1.0, 1.0)
 
 
 def CCT_to_xy(CCT: float) -> tuple[float, float]:
@@ -151,6 +157,36 @@ class SceneParams:
         Shadow caster of a single frame, one of :data:`OCCLUDERS`.
     penumbra_px
         Full width of the penumbra (sun disc's image) [px], >= 0.
+    penumbra_sigma_px
+        Gaussian blur of the penumbra [px], >= 0: the disc-edge profile
+        convolved with a Gaussian of this sigma, an erf profile when
+        ``penumbra_px`` is 0 (the long tails the sun's aureole and lens glare
+        give real shadows).
+    penumbra_end_px
+        Penumbra width at the far end of the shadow [px] (the pole's tip, the
+        far end of the edge, the blob's far side), growing linearly from
+        ``penumbra_px`` at its base; None keeps it constant.
+    stripes
+        Number of parallel material stripes (paint) crossing the ground [1],
+        0–8: sharp material edges, in sun and in the cast shadow alike.
+    stripe_albedo_factor
+        Albedo multiplier of the stripes [1], in (0, 4], with the ground's texture.
+    stripe_tint
+        X and Z multipliers of the stripes' albedo [1] (their hue).
+    stripe_width_px
+        Stripe width [px]; None: 6 % of the short side.
+    sky_fraction
+        Fraction of the frame's height showing sky at the top [1], in [0, 0.7]:
+        the sky's own radiance and colour above a slightly tilted horizon.
+    image_circle
+        Radius of a fisheye's image circle as a fraction of half the short
+        side [1], in (0.3, 2], or None for none: outside it only veiling glare
+        (:attr:`image_circle_glare`).
+    image_circle_glare
+        Signal outside the image circle as a fraction of the lit ground's [1], in [0, 0.5].
+    standing_object
+        Draw an object standing in the frame (a brown post, partly sunlit)
+        over the ground at the base of the occluder's shadow.
     """
 
     size: tuple[int, int] = (640, 480)
@@ -169,6 +205,16 @@ class SceneParams:
     patch_albedo_factor: float | None = None
     occluder: str = "blob"
     penumbra_px: float = 8.0
+    penumbra_sigma_px: float = 0.0
+    penumbra_end_px: float | None = None
+    stripes: int = 0
+    stripe_albedo_factor: float = 0.5
+    stripe_tint: tuple[float, float] = (1.0, 1.0)
+    stripe_width_px: float | None = None
+    sky_fraction: float = 0.0
+    image_circle: float | None = None
+    image_circle_glare: float = 0.03
+    standing_object: bool = False
 
     def __post_init__(self):
         w, h = (int(v) for v in self.size)
@@ -200,10 +246,24 @@ class SceneParams:
         need("penumbra_px", lambda v: 0 <= v <= 500, "in [0, 500] px")
         if self.patch_albedo_factor is not None:
             need("patch_albedo_factor", lambda v: 0 < v < 1, "in (0, 1) or None")
-        tint = tuple(float(v) for v in self.albedo_tint)
-        if len(tint) != 2 or not all(0.5 <= v <= 2 for v in tint):
-            raise ValueError(f"albedo_tint must be two multipliers in [0.5, 2], got {self.albedo_tint!r}")
-        object.__setattr__(self, "albedo_tint", tint)
+        need("penumbra_sigma_px", lambda v: 0 <= v <= 200, "in [0, 200] px")
+        if self.penumbra_end_px is not None:
+            need("penumbra_end_px", lambda v: 0 <= v <= 500, "in [0, 500] px or None")
+        if not (isinstance(self.stripes, (int, np.integer)) and 0 <= self.stripes <= 8):
+            raise ValueError(f"stripes must be an integer in [0, 8], got {self.stripes!r}")
+        need("stripe_albedo_factor", lambda v: 0 < v <= 4, "in (0, 4]")
+        if self.stripe_width_px is not None:
+            need("stripe_width_px", lambda v: 2 <= v <= 10000, "in [2, 10000] px or None")
+        need("sky_fraction", lambda v: 0 <= v <= 0.7, "in [0, 0.7]")
+        if self.image_circle is not None:
+            need("image_circle", lambda v: 0.3 < v <= 2, "in (0.3, 2] or None")
+        need("image_circle_glare", lambda v: 0 <= v <= 0.5, "in [0, 0.5]")
+        for name in ("albedo_tint", "stripe_tint"):
+            tint = tuple(float(v) for v in getattr(self, name))
+            if len(tint) != 2 or not all(0.5 <= v <= 2 for v in tint):
+                raise ValueError(f"{name} must be two multipliers in [0.5, 2], got {getattr(self, name)!r}")
+            object.__setattr__(self, name, tint)
+        object.__setattr__(self, "standing_object", bool(self.standing_object))
         if self.occluder not in OCCLUDERS:
             raise ValueError(f"occluder must be one of {', '.join(OCCLUDERS)}, got {self.occluder!r}")
         if self.sun_cct_k == self.sky_cct_k:
@@ -222,6 +282,7 @@ class SceneParams:
         d = asdict(self)
         d["size"] = list(self.size)
         d["albedo_tint"] = list(self.albedo_tint)
+        d["stripe_tint"] = list(self.stripe_tint)
         return d
 
 
@@ -287,6 +348,11 @@ class Frame:
     mosaic
         (H, W) uint16 CFA mosaic [DN], set by :func:`render_pair` /
         :func:`render_single`.
+    material
+        (H, W) uint8 index into ``tints`` of each pixel's material, or None
+        (every pixel the ground, tinted ``tint``).
+    tints
+        (n, 3) XYZ multipliers of each material [1]; row 0 is ``tint``.
     """
 
     albedo: np.ndarray
@@ -296,6 +362,8 @@ class Frame:
     light: Illumination
     exposure: Exposure
     mosaic: np.ndarray | None = None
+    material: np.ndarray | None = None
+    tints: np.ndarray | None = None
 
     def _plane(self, a, dy=None, dx=None):
         if np.ndim(a) == 0:
@@ -303,18 +371,30 @@ class Frame:
         return a if dy is None else a[dy::2, dx::2]
 
     def _signal(self, weights_sun, weights_sky, dy=None, dx=None):
+        """Signal of one channel: ``weights_*`` are scalars, or (n,) per material [cd m-2 per albedo]."""
         alb = self._plane(self.albedo, dy, dx)
         s = self._plane(self.sun_visibility, dy, dx)
         v = self._plane(self.sky_view, dy, dx)
-        k_sun = np.float32(weights_sun / np.pi)
-        k_sky = np.float32(weights_sky / np.pi)
+        if np.ndim(weights_sun) == 0:
+            k_sun = np.float32(weights_sun / np.pi)
+            k_sky = np.float32(weights_sky / np.pi)
+        else:
+            mat = self._plane(self.material, dy, dx)
+            k_sun = (np.asarray(weights_sun) / np.pi).astype(np.float32)[mat]
+            k_sky = (np.asarray(weights_sky) / np.pi).astype(np.float32)[mat]
         return alb * (s * k_sun + v * k_sky)
+
+    def _weights(self, to_channels):
+        """Per-channel sun and sky weights: (3,) for one material, (3, n) for several."""
+        if self.material is None or self.tints is None or len(self.tints) == 1:
+            return (to_channels @ (self.tint * self.light.E_sun_XYZ),
+                    to_channels @ (self.tint * self.light.E_sky_XYZ))
+        return (to_channels @ (self.tints * self.light.E_sun_XYZ).T,
+                to_channels @ (self.tints * self.light.E_sky_XYZ).T)
 
     def site_signal(self, camera):
         """Callable for :meth:`sunshade.synthetic.camera.CameraModel.expose`."""
-        m = camera.matrix
-        S_sun = m @ (self.tint * self.light.E_sun_XYZ)
-        S_sky = m @ (self.tint * self.light.E_sky_XYZ)
+        S_sun, S_sky = self._weights(camera.matrix)
         return lambda dy, dx, ch: self._signal(S_sun[ch], S_sky[ch], dy, dx)
 
     def rgb(self, camera) -> np.ndarray:
@@ -324,11 +404,9 @@ class Frame:
         white level of a camera-native channel at this image's exposure and
         values stay proportional to luminance * t * ISO / N^2.
         """
-        to_rgb = XYZ_to_RGB_BT709()
         f = self.exposure.luminance_exposure_s / camera.saturation_luminance_exposure
-        sun = f * (to_rgb @ (self.tint * self.light.E_sun_XYZ))
-        sky = f * (to_rgb @ (self.tint * self.light.E_sky_XYZ))
-        return np.stack([self._signal(sun[i], sky[i]) for i in range(3)], axis=-1)
+        sun, sky = self._weights(XYZ_to_RGB_BT709())
+        return np.stack([self._signal(f * sun[i], f * sky[i]) for i in range(3)], axis=-1)
 
     def expose(self, camera, *, noise="none", rng=None) -> np.ndarray:
         """Form, store and return the CFA mosaic (see :meth:`CameraModel.expose`)."""
@@ -507,6 +585,8 @@ def occluder_polygon(kind: str, size, rng: np.random.Generator, *, penumbra_px: 
         n = np.array([-d[1], d[0]])
         far = 4.0 * (w + h)
         return np.array([p - far * d, p + far * d, p + far * d + far * n, p - far * d + far * n])
+    if kind == "none":
+        return np.zeros((0, 2))
     raise ValueError(f"occluder must be one of {', '.join(OCCLUDERS)}, got {kind!r}")
 
 
@@ -591,29 +671,64 @@ def _disc_edge_fraction(u):
     return 0.5 + (u * np.sqrt(1.0 - u * u) + np.arcsin(u)) / np.pi
 
 
-def sun_visibility(polygon, size, penumbra_px: float) -> np.ndarray:
+#: The Gaussian tail of a blurred penumbra is computed out to this many sigma
+#: (1 - Phi(6) = 1e-9: far below any camera's quantisation).
+_TAIL_SIGMAS = 6.0
+
+
+def _blurred_edge_fraction(signed, width, sigma):
+    """Disc-edge visibility of penumbra width ``width`` [px] blurred by a Gaussian of ``sigma`` [px].
+
+    ``signed`` is the distance to the geometric edge [px] (+ outside the
+    shadow); ``width`` a scalar or an array like it.  Gauss–Hermite
+    quadrature of the convolution (48 nodes: exact to 1e-6 for the disc's
+    square-root edges); a plain erf when ``width`` is 0.
+    """
+    from scipy.special import erf
+
+    if np.all(np.asarray(width) <= 0):
+        return 0.5 * (1.0 + erf(signed / (sigma * np.sqrt(2.0))))
+    x, wq = np.polynomial.hermite.hermgauss(48)
+    half = np.maximum(np.asarray(width, dtype=np.float64) / 2.0, 1e-9)
+    out = np.zeros(np.shape(signed))
+    for xk, wk in zip(x, wq):
+        out += wk * _disc_edge_fraction((signed - np.sqrt(2.0) * sigma * xk) / half)
+    return out / np.sqrt(np.pi)
+
+
+def sun_visibility(polygon, size, penumbra_px: float, *, sigma_px: float = 0.0,
+                   width_at=None, max_width_px: float | None = None) -> np.ndarray:
     """Fraction of the sun disc visible from each pixel [1], float32 (H, W).
 
-    Inside ``polygon`` is the geometric shadow.  Only pixels within half a
-    penumbra of the outline are computed exactly (signed distance to the
-    polygon, disc-edge profile); the rest are 0 or 1, which keeps 24 MP
-    frames fast and the truth masks exact.
+    Inside ``polygon`` is the geometric shadow.  Only pixels within reach of
+    the outline (half the widest penumbra and six sigma of the blur) are
+    computed exactly (signed distance to the polygon, disc-edge profile,
+    blurred); the rest are 0 or 1, which keeps 24 MP frames fast and the
+    truth masks exact.
 
     Parameters
     ----------
     polygon
-        (n, 2) vertices [px].
+        (n, 2) vertices [px]; no vertex: no shadow.
     size
         (width, height) [px].
     penumbra_px
-        Full penumbra width [px]; 0 gives a hard shadow.
+        Full penumbra width [px]; 0 gives a hard shadow (or a pure erf with ``sigma_px``).
+    sigma_px
+        Gaussian blur of the penumbra profile [px] (long tails), >= 0.
+    width_at
+        Callable (x, y) [px] -> local penumbra width [px], for a penumbra
+        that widens along the edge; None: ``penumbra_px`` everywhere.
+    max_width_px
+        Largest width ``width_at`` returns [px] (it sets the reach).
     """
     from scipy import ndimage
 
     inside = rasterize_polygon(polygon, size)
     vis = (~inside).astype(np.float32)
-    r = penumbra_px / 2.0
-    if r <= 0:
+    widest = max(float(penumbra_px), float(max_width_px or 0.0))
+    r = widest / 2.0 + _TAIL_SIGMAS * float(sigma_px)
+    if r <= 0 or len(polygon) == 0:
         return vis
     reach = int(np.ceil(r)) + 1
     u8 = inside.view(np.uint8)
@@ -623,8 +738,152 @@ def sun_visibility(polygon, size, penumbra_px: float) -> np.ndarray:
         return vis
     d = _segment_distance(cols + 0.5, rows + 0.5, polygon, cutoff=2.0 * reach + 2.0)
     signed = np.where(inside[rows, cols], -d, d)
-    vis[rows, cols] = _disc_edge_fraction(signed / r).astype(np.float32)
+    width = penumbra_px if width_at is None else width_at(cols + 0.5, rows + 0.5)
+    if sigma_px > 0:
+        vis[rows, cols] = _blurred_edge_fraction(signed, width, float(sigma_px)).astype(np.float32)
+    else:
+        vis[rows, cols] = _disc_edge_fraction(signed / np.maximum(np.asarray(width) / 2.0, 1e-9)
+                                              ).astype(np.float32)
     return vis
+
+
+def _widening_width(params: SceneParams, polygon):
+    """Callable (x, y) [px] -> penumbra width [px], linear from ``penumbra_px`` at the shadow's base
+    to ``penumbra_end_px`` at its far end, or None for a constant width.
+
+    The base is where a pole stands (its shadow's start), one end of a wall's
+    straight edge across the frame, the left side of a blob.
+    """
+    if params.penumbra_end_px is None or len(polygon) == 0:
+        return None
+    w, h = params.size
+    p = np.asarray(polygon, dtype=np.float64)
+    if params.occluder == "pole":
+        base, tip = 0.5 * (p[0] + p[3]), 0.5 * (p[1] + p[2])
+        axis = tip - base
+        length = float(np.hypot(*axis))
+        axis = axis / length
+        t0, t1 = 0.0, length
+    else:
+        if params.occluder == "edge":
+            axis = p[1] - p[0]
+            axis = axis / float(np.hypot(*axis))
+        else:
+            axis = np.array([1.0, 0.0])
+        base = np.zeros(2)
+        corners = np.array([[0.0, 0.0], [w, 0.0], [0.0, h], [w, h]]) if params.occluder == "edge" else p
+        proj = corners @ axis
+        t0, t1 = float(proj.min()), float(proj.max())
+    w0, w1 = float(params.penumbra_px), float(params.penumbra_end_px)
+
+    def width_at(x, y):
+        t = ((x - base[0]) * axis[0] + (y - base[1]) * axis[1] - t0) / max(t1 - t0, 1e-9)
+        return w0 + (w1 - w0) * np.clip(t, 0.0, 1.0)
+
+    return width_at
+
+
+def _stripes(params: SceneParams, rng: np.random.Generator) -> tuple[np.ndarray | None, dict]:
+    """(H, W) mask of ``params.stripes`` parallel paint stripes, and their geometry."""
+    if not params.stripes:
+        return None, {}
+    w, h = params.size
+    width = params.stripe_width_px or 0.06 * min(w, h)
+    ang = float(rng.uniform(0.0, 180.0))
+    n = np.array([np.cos(np.deg2rad(ang)), np.sin(np.deg2rad(ang))])
+    corners = np.array([[0.0, 0.0], [w, 0.0], [0.0, h], [w, h]]) @ n
+    lo, hi = float(corners.min()), float(corners.max())
+    centres = np.sort(rng.uniform(lo + 0.1 * (hi - lo), hi - 0.1 * (hi - lo), params.stripes))
+    proj = (np.arange(w) + 0.5)[None, :] * n[0] + (np.arange(h) + 0.5)[:, None] * n[1]
+    mask = np.zeros((h, w), dtype=bool)
+    for c in centres:
+        mask |= np.abs(proj - c) < width / 2
+    return mask, {"angle_deg": ang, "width_px": float(width), "centres_px": [float(c) for c in centres],
+                  "albedo_factor": params.stripe_albedo_factor, "tint_XZ": list(params.stripe_tint)}
+
+
+def _object_base(params: SceneParams, polygon) -> np.ndarray:
+    """Where an object standing in the frame has its foot [px]: at its shadow's base."""
+    w, h = params.size
+    p = np.asarray(polygon, dtype=np.float64)
+    if params.occluder == "pole":
+        base, tip = 0.5 * (p[0] + p[3]), 0.5 * (p[1] + p[2])
+        d = tip - base
+        t = (h - 2.0 - base[1]) / d[1]
+        return base + t * d
+    if params.occluder == "edge":
+        return 0.5 * (p[0] + p[1])
+    if params.occluder == "blob":
+        return p.mean(axis=0)
+    return np.array([w / 2.0, h / 2.0])
+
+
+def _trap_layers(params: SceneParams, rng: np.random.Generator, albedo, vis, sky_view, polygon):
+    """Paint stripes, a standing object, the sky and a fisheye's image circle over the ground.
+
+    Returns
+    -------
+    albedo, vis, sky_view : numpy.ndarray
+        The maps with the traps drawn [1] (``vis`` and ``sky_view`` act as the
+        sun's and the sky's weights of each pixel's radiance).
+    material : numpy.ndarray or None
+        (H, W) uint8 index into ``tints`` (0 ground, 1 stripes, 2 object, 3 neutral).
+    tints : numpy.ndarray
+        (4, 3) XYZ multipliers of the materials [1].
+    ground : numpy.ndarray
+        (H, W) pixels that show the ground (not sky, object or outside the circle).
+    info : dict
+        The traps' geometry, for the truth.
+    """
+    w, h = params.size
+    traps = (params.stripes, params.standing_object, params.sky_fraction > 0, params.image_circle is not None)
+    ground = np.ones((h, w), dtype=bool)
+    if not any(traps):
+        return albedo, vis, sky_view, None, None, ground, {}
+    tint = [params.albedo_tint[0], 1.0, params.albedo_tint[1]]
+    tints = np.array([tint, [params.stripe_tint[0], 1.0, params.stripe_tint[1]],
+                      [OBJECT_TINT[0], 1.0, OBJECT_TINT[1]], [1.0, 1.0, 1.0]])
+    material = np.zeros((h, w), dtype=np.uint8)
+    vis = np.array(np.broadcast_to(vis, (h, w)), dtype=np.float32)
+    sky_view = np.array(np.broadcast_to(sky_view, (h, w)), dtype=np.float32)
+    info: dict = {}
+    mean_albedo = float(albedo.mean(dtype=np.float64))
+    stripes, info_s = _stripes(params, rng)
+    if stripes is not None:
+        albedo[stripes] = np.clip(albedo[stripes] * np.float32(params.stripe_albedo_factor), 1e-4, 0.99)
+        material[stripes] = 1
+        info["stripes"] = info_s
+    yy, xx = np.mgrid[:h, :w].astype(np.float32) + np.float32(0.5)
+    if params.standing_object:
+        bx, by = _object_base(params, polygon)
+        half = max(0.025 * min(w, h), 3.0)
+        obj = (np.abs(xx - bx) < half) & (yy <= by) & (yy >= by - 0.35 * h)
+        albedo[obj], vis[obj], sky_view[obj], material[obj] = 0.3, 0.35, 0.5, 2
+        ground &= ~obj
+        info["standing_object"] = {"base_px": [float(bx), float(by)], "width_px": 2 * half,
+                                   "height_px": 0.35 * h}
+    if params.sky_fraction > 0:
+        tilt = np.tan(np.deg2rad(float(rng.uniform(-3.0, 3.0))))
+        horizon = params.sky_fraction * h + tilt * (xx - w / 2)
+        sky = yy < horizon
+        # The sky's own radiance (pi L_sky * g / pi, g brighter toward the horizon), its own colour.
+        albedo[sky] = (1.0 + 0.25 * np.clip(yy / np.maximum(horizon, 1.0), 0, 1))[sky]
+        vis[sky], sky_view[sky], material[sky] = 0.0, 1.0, 3
+        ground &= ~sky
+        info["sky"] = {"fraction": params.sky_fraction, "tilt": float(tilt)}
+    if params.image_circle is not None:
+        radius = params.image_circle * min(w, h) / 2
+        r = np.hypot(xx - w / 2, yy - h / 2)
+        inside = np.clip(radius - r + 0.5, 0.0, 1.0).astype(np.float32)
+        glare = np.float32(params.image_circle_glare * mean_albedo)
+        albedo[...] = inside * albedo + (1 - inside) * glare
+        vis[...] = inside * vis + (1 - inside)
+        sky_view[...] = inside * sky_view + (1 - inside)
+        material[inside < 1] = np.where(inside[inside < 1] > 0, material[inside < 1], 0)
+        ground &= r < radius - 1.0
+        info["image_circle"] = {"radius_px": float(radius), "centre_px": [w / 2, h / 2],
+                                "glare": params.image_circle_glare}
+    return albedo, vis, sky_view, material, tints, ground, info
 
 
 # --------------------------------------------------------------------------- truth
@@ -769,19 +1028,25 @@ def render_single(params: SceneParams, camera, rng=None, *, exposure=None,
     SingleRender
         Frame with mosaic, the umbra/lit masks and the physics truth.
     """
-    g_tex, g_geo, g_noise = _generators(rng, 3)
+    g_tex, g_geo, g_noise, g_trap = _generators(rng, 4)
     exposure = _as_exposure(exposure)
     albedo, patch, info = albedo_map(params, g_tex)
-    polygon = occluder_polygon(params.occluder, params.size, g_geo, penumbra_px=params.penumbra_px)
-    vis = sun_visibility(polygon, params.size, params.penumbra_px)
+    polygon = occluder_polygon(params.occluder, params.size, g_geo,
+                               penumbra_px=max(params.penumbra_px, params.penumbra_end_px or 0.0))
+    vis = sun_visibility(polygon, params.size, params.penumbra_px, sigma_px=params.penumbra_sigma_px,
+                         width_at=_widening_width(params, polygon), max_width_px=params.penumbra_end_px)
     v, v_lit = np.float32(params.sky_view_factor), np.float32(params.sky_view_factor_lit)
     sky = v + (v_lit - v) * vis if v != v_lit else v
     light = illumination(params)
     tint = np.array([params.albedo_tint[0], 1.0, params.albedo_tint[1]])
-    frame = Frame(albedo, vis, sky, tint, light, exposure)
-    frame.expose(camera, noise=noise, rng=g_noise)
     umbra = vis == 0.0
     lit = vis == 1.0
+    albedo, vis, sky, material, tints, ground, trap_info = _trap_layers(params, g_trap, albedo, vis, sky,
+                                                                        polygon)
+    frame = Frame(albedo, vis, sky, tint, light, exposure, material=material, tints=tints)
+    frame.expose(camera, noise=noise, rng=g_noise)
+    umbra &= ground
+    lit &= ground
     truth = physics_truth(params, light, camera, sky_view_shadow=params.sky_view_factor,
                           sky_view_lit=params.sky_view_factor_lit)
     n = umbra.size
@@ -792,6 +1057,11 @@ def render_single(params: SceneParams, camera, rng=None, *, exposure=None,
                        "mean_in_lit": float(albedo[lit].mean(dtype=np.float64)) if lit.any() else None}
     truth["occluder"] = params.occluder
     truth["penumbra_px"] = params.penumbra_px
+    truth["penumbra_sigma_px"] = params.penumbra_sigma_px
+    truth["penumbra_end_px"] = params.penumbra_end_px
+    truth["cast_shadow"] = bool(umbra.any())
+    truth["traps"] = trap_info
+    truth["ground_fraction"] = float(ground.mean())
     truth["umbra_fraction"] = float(umbra.sum()) / n
     truth["lit_fraction"] = float(lit.sum()) / n
     truth["penumbra_fraction"] = 1.0 - truth["umbra_fraction"] - truth["lit_fraction"]
