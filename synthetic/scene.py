@@ -34,6 +34,8 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 
 from sunshade.image.exposure import Exposure
+from sunshade.physics.colours import daylight_xy
+from sunshade.physics.colours import xy_to_XYZ as physics_xy_to_XYZ
 from sunshade.physics.radiometry import true_sun_solid_angle
 from sunshade.synthetic.camera import DEFAULT_EXPOSURE
 
@@ -87,18 +89,15 @@ def CCT_to_xy(CCT: float) -> tuple[float, float]:
     >>> [round(v, 4) for v in CCT_to_xy(6504)]
     [0.3127, 0.3291]
     """
-    import colour
-
     if not 4000 <= float(CCT) <= 25000:
         raise ValueError(f"CCT must be in [4000, 25000] K (CIE daylight locus), got {CCT!r}")
-    xy = colour.temperature.CCT_to_xy_CIE_D(float(CCT))
+    xy = daylight_xy(float(CCT))
     return float(xy[0]), float(xy[1])
 
 
 def xy_to_XYZ(xy, Y: float = 1.0) -> np.ndarray:
     """Tristimulus values Y (x/y, 1, (1-x-y)/y) of chromaticity ``xy`` [1] at luminance ``Y``."""
-    x, y = (float(v) for v in xy)
-    return float(Y) * np.array([x / y, 1.0, (1.0 - x - y) / y])
+    return physics_xy_to_XYZ([float(v) for v in xy], float(Y))
 
 
 def XYZ_to_xy(XYZ) -> tuple[float, float]:

@@ -41,6 +41,7 @@ from sunshade.image.samples import cell_samples
 from sunshade.image.segment.bands import PairedBands, albedo_trend, paired_bands
 from sunshade.image.segment.classes import NoShadowError
 from sunshade.image.segment.core import Segmentation, check_grid, segment
+from sunshade.image.segment.evidence import NoCastShadowError
 from sunshade.image.segment.exclusions import frame_border_px, specular_mask
 from sunshade.image.segment.pairs import NoEdgePairsError
 from sunshade.image.segment.stats import ratio_replicates, texture_covariance
@@ -109,7 +110,7 @@ class AutoRequest:
                    SunParams.from_settings(st), RunRequest.from_settings(st))
 
 
-def _segment_options(req: AutoRequest, image) -> dict:
+def _segment_options(req: AutoRequest, image, params: SunParams | None = None) -> dict:
     scale = req.segment_scale
     if not scale:
         # The coarsest grid that keeps the benchmark's error bound (docs/performance.md).
@@ -119,8 +120,11 @@ def _segment_options(req: AutoRequest, image) -> dict:
             check_grid(image.width, image.height, image.unit, int(scale))
         except ValueError as exc:
             raise UsageError(f"{exc}; choose a smaller --segment-scale") from None
+    p = params if params is not None else req.params
+    # V and the zenith enter the edges' tests: the colour signature and the plausibility bound on k.
     opts = {"scale": int(scale), "penumbra_margin_px": req.penumbra_margin_px,
-            "clip_threshold": req.clip_threshold, "max_clipped_fraction": req.max_clipped_fraction}
+            "clip_threshold": req.clip_threshold, "max_clipped_fraction": req.max_clipped_fraction,
+            "sky_view": p.sky_view_factor, "sun_zenith_deg": p.zenith_deg}
     if req.band_width_px is not None:
         opts["band_px"] = req.band_width_px
     return opts
@@ -130,6 +134,8 @@ def _segment_options(req: AutoRequest, image) -> dict:
 _NO_SHADOW_HINT = ("; give --lit-roi X,Y,W,H and --shadow-roi X,Y,W,H, or photograph sunlit ground "
                    "with a shadow on it")
 _NO_PAIRS_HINT = "; give --penumbra-margin smaller or ROIs"
+_NO_CAST_SHADOW_HINT = ("; give --lit-roi X,Y,W,H and --shadow-roi X,Y,W,H (one surface in sun and in "
+                        "shade), and --plot FILE.png to see the edges rejected")
 
 
 def _segment(image, opts: dict):
@@ -140,6 +146,8 @@ def _segment(image, opts: dict):
         raise exc.with_hint(_NO_SHADOW_HINT) from exc
     except NoEdgePairsError as exc:
         raise exc.with_hint(_NO_PAIRS_HINT) from exc
+    except NoCastShadowError as exc:
+        raise exc.with_hint(_NO_CAST_SHADOW_HINT) from exc
 
 
 def _region_from_pairs(stats, lmean_rgb, camera_to_xyz):
@@ -205,7 +213,7 @@ def measure_auto(image, request: AutoRequest, *, exposure=None, params=None):
     """
     req = request
     warns: list[str] = []
-    seg, smp = _segment(image, _segment_options(req, image))
+    seg, smp = _segment(image, _segment_options(req, image, params))
 
     gradient = albedo_trend(seg, smp, image.camera_to_xyz)
     # The lit area's texture covariance needs only the segmentation and the
@@ -232,12 +240,12 @@ def _measure_pairs(image, req: AutoRequest, seg, smp, pairs, warns, exposure, pa
     if pairs.n < 20:
         warns.append(f"{name}: only {pairs.n} edge pairs: the bootstrap interval is "
                      "rough (a longer shadow edge gives a better one)")
-    if seg.margin_source == "measured" and seg.penumbra_width_px is not None and seg.profile and \
-            seg.margin_px > 0.5 * float(np.max(np.abs(seg.profile[0]))):
-        warns.append(f"{name}: the luminance across the detected edges does not level off within "
-                     f"{float(np.max(np.abs(seg.profile[0]))):.0f} px (margin {seg.margin_px:.0f} px): "
-                     "these look like material edges or a very soft shadow, not one surface in sun "
-                     "and shade; check --plot, or give --penumbra-margin or ROIs")
+    if seg.margins is not None and seg.margins.source == "converged" and not seg.margins.converged:
+        warns.append(f"{name}: k did not stop changing as the bands moved away from the edge (margins "
+                     f"{seg.margin_px:.0f} / {seg.shadow_margin_px:.0f} px): a very soft penumbra or "
+                     "albedo changing with the distance; check --plot, or give --penumbra-margin or ROIs")
+    for why in (seg.evidence.weak if seg.evidence is not None else ()):
+        warns.append(f"{name}: weak shadow evidence: {why}; the sun is not reported as resolved")
     lr = np.log(pairs.lit_mean / pairs.shadow_mean)
     scatter = MAD_TO_SIGMA * float(median(np.abs(lr - median(lr)))) if lr.size >= 3 else 0.0
     if scatter > 0.15:
@@ -256,12 +264,15 @@ def _measure_pairs(image, req: AutoRequest, seg, smp, pairs, warns, exposure, pa
     boot, boot_info = (ratio_replicates(seg, smp, image.camera_to_xyz, pairs, params.bootstrap, rng,
                                         covariance=covariance)
                        if params.bootstrap > 0 else (None, {}))
+    boot, boot_info = _with_margin_uncertainty(boot, boot_info, pairs.ratio, seg.margins)
     warns.extend(lit0.warnings)
     warns.extend(sh0.warnings)
     _, _, lrgb, srgb = pairs.weighted_means()
     lit = _region_from_pairs(lit0, lrgb, image.camera_to_xyz)
     shadow = _region_from_pairs(sh0, srgb, image.camera_to_xyz)
     sun = infer(lit, shadow, params, ratio_boot=boot)
+    if seg.evidence is not None and seg.evidence.weak:
+        sun = replace(sun, resolved=False)
     if boot is not None:
         sun = replace(sun, interval_method=(
             f"paired block bootstrap over {pairs.n} edge pairs ({seg.tile_px:g}-px tiles, "
@@ -269,10 +280,26 @@ def _measure_pairs(image, req: AutoRequest, seg, smp, pairs, warns, exposure, pa
             f"{seg.band_px:g} px further from the edge), {params.bootstrap} resamples of whole "
             "pairs, expanded percentile interval, widened x"
             f"{boot_info.get('inflation', 1.0):.2f} for texture correlated between pairs (lit-area "
-            "autocovariance)"))
+            f"autocovariance) and x{boot_info.get('margin_inflation', 1.0):.2f} for what the penumbra "
+            "margins leave uncertain (the last step's change of k, the profile's tail)"))
     warns.extend(sun.warnings)
     boot_info = dict(boot_info, global_means_ratio=global_k)
     return lit, shadow, sun, seg, pairs, warns, boot_info
+
+
+def _with_margin_uncertainty(boot, info: dict, k: float, margins):
+    """Replicates widened so their ln k variance also holds the margins' (:attr:`Margins.sd_ln_k`)."""
+    sd = margins.sd_ln_k if margins is not None else 0.0
+    info = dict(info, margin_sd_ln_k=sd, margin_inflation=1.0)
+    if boot is None or boot.size < 2 or not sd > 0:
+        return boot, info
+    lb = np.log(boot / k)
+    v = float(np.var(lb))
+    if not v > 0:
+        return boot, info
+    f = math.sqrt((v + sd * sd) / v)
+    info["margin_inflation"] = f
+    return k * np.exp(f * lb), info
 
 
 def _global_ratio(seg, smp, camera_to_xyz) -> float:
@@ -310,6 +337,8 @@ def _seg_extra(seg: Segmentation, pairs: PairedBands, global_k: float | None) ->
         "lit_band_samples": int(seg.lit_band.sum()) * seg.scale ** 2,
         "shadow_band_samples": int(seg.shadow_band.sum()) * seg.scale ** 2,
         "samples_excluded": dict(seg.excluded),
+        "penumbra_margins": seg.margins.as_dict() if seg.margins is not None else None,
+        "segment_px": seg.segment_px,
         "global_means_ratio": global_k,
     }
 
@@ -325,6 +354,7 @@ def _rows(seg, pairs, global_k, k):
                       else "") + f"margin {seg.margin_px:.1f} px lit / {seg.shadow_margin_px:.1f} px "
                                  f"shadow ({seg.margin_source}), "
                                  f"bands {seg.band_px:g} px deep"),
+        ("shadow evidence", _evidence_row(seg.evidence)),
         ("edge pairs", f"{pairs.n} pairs of {seg.tile_px:g}-px tiles ({pairs.rejected_outliers} outliers, "
                        f"{ex['pairs_dropped_clipped']} clipped dropped)"),
         ("excluded samples", excl or "none"),
@@ -333,6 +363,20 @@ def _rows(seg, pairs, global_k, k):
         rows.append(("global means k", f"{global_k:.5g} (paired bands: {k:.5g}; a difference means "
                                        "the albedo varies across the frame)"))
     return rows
+
+
+def _evidence_row(ev) -> str:
+    """One line: the accepted segments, their colour signature against daylight's, the rejected."""
+    if ev is None or ev.accepted_group is None:
+        return "not verified"
+    g = ev.accepted_group
+    rej = {k: v for k, v in ev.counts().items() if k != "accepted"}
+    tau = "/".join(f"{t:.3f}" for t in g.tau)
+    exp = "/".join(f"{t:.3f}" for t in ev.expected_tau)
+    return (f"{g.segments.size} edge segments accepted: signature R/G/B {tau} (daylight {exp}), "
+            f"penumbra sigma {g.sigma_px:.1f} px, ratio scatter {100 * g.scatter_ln_k:.1f} %; rejected "
+            + (", ".join(f"{v} {k.replace('_', ' ')}" for k, v in sorted(rej.items(), key=lambda kv: -kv[1]))
+               or "none") + (f"; WEAK: {'; '.join(ev.weak)}" if ev.weak else ""))
 
 
 def solve_auto(path, settings=None, *, truth: dict | None = None):
@@ -381,7 +425,8 @@ def solve_auto(path, settings=None, *, truth: dict | None = None):
     sol = Solution(lit=lit, shadow=shadow, sun=sun, kinds=(kind, kind), matrix_sources=(src, src),
                    warnings=warns, settings=st,
                    extra={"segmentation": dict(_seg_extra(seg, pairs, global_k), **{
-                       "interval_" + key: value for key, value in boot_info.items()})},
+                       "interval_" + key: value for key, value in boot_info.items()}),
+                          "shadow_evidence": seg.evidence.as_dict() if seg.evidence is not None else None},
                    extra_rows=rows)
     _set_artifacts(sol, {"segmentation": seg})
     _report_model(sol, req.run, model)
@@ -408,7 +453,7 @@ def _auto_region_mask(image, which: str, req: AutoRequest):
     try:
         seg, smp = segment(image, **opts)
         mask = seg.lit_far if which == "lit" else seg.shadow_far
-        return mask, seg, f"{which} class of a detected shadow edge", smp
+        return mask, seg, f"{which} class of a verified cast shadow's edge", smp
     except RegionError:
         pass
     s = cell_samples(image, opts["scale"], clip_threshold=req.clip_threshold)

@@ -34,9 +34,90 @@ import numpy as np
 from sunshade.errors import PhysicsError
 
 __all__ = [
+    "SUN_CCT_K",
+    "SKY_CCT_K",
+    "DAYLIGHT_SUN_CCT_RANGE_K",
+    "DAYLIGHT_SKY_CCT_RANGE_K",
+    "daylight_xy",
+    "xy_to_XYZ",
     "chromaticity",
     "illumination_colours",
 ]
+
+
+#: Nominal colours of direct sunlight and of a clear blue sky [K] (CIE daylight
+#: locus): the sun at mid elevations, a clear sky away from the sun.
+SUN_CCT_K = 5500.0
+SKY_CCT_K = 12000.0
+
+#: What real daylight spans [K]: the sun from low in a hazy sky (4000 K, the
+#: daylight locus's lower end) to high in a clean one (6500 K); the sky from a
+#: hazy white (6500 K) to a deep polar blue (25000 K, the locus's upper end).
+DAYLIGHT_SUN_CCT_RANGE_K = (4000.0, 6500.0)
+DAYLIGHT_SKY_CCT_RANGE_K = (6500.0, 25000.0)
+
+
+def daylight_xy(cct_k):
+    """Chromaticity of CIE daylight of correlated colour temperature ``cct_k``.
+
+    The CIE D-series daylight locus: x from a cubic in 1/T (two branches,
+    split at 7000 K), y = −3x² + 2.870x − 0.275.  numpy only (colour-science
+    gives the same, ``colour.temperature.CCT_to_xy_CIE_D``, but costs a second
+    to import).
+
+    Parameters
+    ----------
+    cct_k : float or array_like
+        Correlated colour temperature [K], in [4000, 25000].
+
+    Returns
+    -------
+    numpy.ndarray
+        (..., 2) CIE 1931 (x, y) [1].
+
+    Raises
+    ------
+    ValueError
+        A temperature outside the locus's range.
+
+    References
+    ----------
+    .. [1] CIE 015:2018, Colorimetry, 4th ed., Section 4.1.2 (daylight locus).
+
+    Examples
+    --------
+    >>> [round(float(v), 4) for v in daylight_xy(6504)]
+    [0.3127, 0.3291]
+    """
+    t = np.asarray(cct_k, dtype=np.float64)
+    if np.any(~np.isfinite(t)) or np.any((t < 4000.0) | (t > 25000.0)):
+        raise ValueError(f"cct_k must be in [4000, 25000] K (CIE daylight locus), got {cct_k!r}")
+    x = np.where(t <= 7000.0,
+                 -4.6070e9 / t ** 3 + 2.9678e6 / t ** 2 + 0.09911e3 / t + 0.244063,
+                 -2.0064e9 / t ** 3 + 1.9018e6 / t ** 2 + 0.24748e3 / t + 0.23704)
+    y = -3.0 * x ** 2 + 2.870 * x - 0.275
+    return np.stack([x, y], axis=-1)
+
+
+def xy_to_XYZ(xy, Y=1.0) -> np.ndarray:
+    """Tristimulus values Y (x/y, 1, (1 − x − y)/y) of chromaticity ``xy`` [1] at luminance ``Y``.
+
+    Parameters
+    ----------
+    xy : array_like
+        (..., 2) chromaticity [1], y > 0.
+    Y : float or array_like
+        Luminance [any unit].
+
+    Returns
+    -------
+    numpy.ndarray
+        (..., 3) XYZ [unit of ``Y``].
+    """
+    xy = np.asarray(xy, dtype=np.float64)
+    x, y = xy[..., 0], xy[..., 1]
+    Y = np.asarray(Y, dtype=np.float64)
+    return np.stack([Y * (x / y), Y * np.ones_like(x), Y * ((1.0 - x - y) / y)], axis=-1)
 
 
 def chromaticity(XYZ, *, cct_range_k=(1667.0, 25000.0)) -> dict:

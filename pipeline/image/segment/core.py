@@ -15,9 +15,17 @@ import numpy as np
 
 from sunshade.image.samples import cell_samples
 from sunshade.image.segment.classes import check_split, clean_classes, log_luminance
+from sunshade.image.segment.evidence import NoCastShadowError, verify_edges
 from sunshade.image.segment.exclusions import SPECULAR_FACTOR, excluded_counts, frame_border_px, specular_mask
-from sunshade.image.segment.margins import edge_margins
+from sunshade.image.segment.ground import find_ground
+from sunshade.image.segment.margins import (
+    class_distances,
+    converged_margins,
+    fixed_margins,
+    reach_bounds_px,
+)
 from sunshade.image.segment.pairs import paired_tiles
+from sunshade.image.segment.profiles import binned_sums, edge_cells, fit_profiles, segment_sums
 
 __all__ = [
     "Segmentation",
@@ -68,7 +76,7 @@ class Segmentation:
     penumbra_width_px
         Measured 10–90 % width of the edge profile [px] (None if not measured).
     margin_source
-        ``"flag"`` or ``"measured"``.
+        ``"flag"`` or ``"converged"``.
     excluded
         Sample counts excluded by reason (border, specular, clipped, floor,
         nonfinite, penumbra ...; a cell excluded excludes all its samples) and
@@ -78,7 +86,18 @@ class Segmentation:
     log_luminance
         (h, w) float32 smoothed log10 luminance on the cell grid (for plots).
     profile
-        (distance_px, normalised_luminance) of the edge profile (for plots).
+        (distance_px, normalised_luminance) of the accepted segments' mean edge profile (for plots).
+    evidence
+        :class:`sunshade.image.segment.evidence.ShadowEvidence`: every edge
+        segment's verdict, the accepted group and its colour signature.
+    ground
+        :class:`sunshade.image.segment.ground.Ground`: the sky and the outside
+        of a fisheye's image circle, taken out.
+    margins
+        :class:`sunshade.image.segment.margins.Margins`: each segment's
+        margins, the convergence steps and the uncertainty they leave.
+    segment_px
+        Side of an edge segment [px].
     """
 
     path: str
@@ -102,11 +121,15 @@ class Segmentation:
     tile_px: float = 0.0
     border_px: float = 0.0
     penumbra_width_px: float | None = None
-    margin_source: str = "measured"
+    margin_source: str = "converged"
     excluded: dict = field(default_factory=dict)
     histogram: tuple = field(default=(), repr=False)
     log_luminance: np.ndarray | None = field(default=None, repr=False)
     profile: tuple = field(default=(), repr=False)
+    evidence: object = field(default=None, repr=False)
+    ground: object = field(default=None, repr=False)
+    margins: object = field(default=None, repr=False)
+    segment_px: float = 0.0
 
     @property
     def contrast(self) -> float:
@@ -118,7 +141,8 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
             band_px: float = 16.0, tile_px: float | None = None, border_px: float | None = None,
             clip_threshold: float = 0.98, max_clipped_fraction: float = 0.02,
             specular_factor: float = SPECULAR_FACTOR, min_contrast: float = 1.5, max_valley: float = 0.5,
-            min_region_fraction: float = 0.002, smooth: float = 1.0) -> tuple[Segmentation, object]:
+            min_region_fraction: float = 0.002, smooth: float = 1.0, sky_view: float = 1.0,
+            sun_zenith_deg: float = 0.0) -> tuple[Segmentation, object]:
     """Find the lit and shadowed parts of one image and the paired bands to measure.
 
     Parameters
@@ -132,9 +156,9 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
         non-finite sample is not measured.
     penumbra_margin_px
         Measure only samples at least this far from the shadow edge [px]; None
-        measures the edge profile's 10 % and 90 % crossings and clears the
-        disc-edge penumbra they imply (full width W / 0.69 about their
-        midpoint) plus two segmentation cells, on each side separately.
+        chooses each edge segment's margins from its own fitted profile and
+        moves them outward until k stops changing within its noise
+        (:func:`sunshade.image.segment.margins.converged_margins`).
     band_px
         Depth of each measured band beyond the margin [px].
     tile_px
@@ -163,6 +187,11 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
     smooth
         Gaussian sigma of the linear-luminance smoothing before thresholding
         [segmentation cells].
+    sky_view
+        Sky view factor V of the shadowed ground [1] (the colour signature
+        and the plausibility bound use it).
+    sun_zenith_deg
+        Solar zenith [°] for the plausibility bound on k (0, the loosest, when unknown).
 
     Returns
     -------
@@ -173,8 +202,10 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
     Raises
     ------
     RegionError
-        No shadow (or no lit area) large enough (:class:`NoShadowError`), or
-        no pair survives the rejection (:class:`NoEdgePairsError`).
+        No shadow (or no lit area) large enough (:class:`NoShadowError`), no
+        edge passes the tests of a cast shadow on one surface
+        (:class:`~sunshade.image.segment.evidence.NoCastShadowError`), or no
+        pair survives the rejection (:class:`NoEdgePairsError`).
     ValueError
         A parameter is out of range, or the cells leave a grid under 8 × 8
         (:func:`check_grid`).
@@ -191,22 +222,47 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
     check_split(path, lum, cls, min_region_fraction=min_region_fraction, min_contrast=min_contrast,
                 max_valley=max_valley)
     specular = specular_mask(lum.luminance, 10 ** cls.lit_median_log10, specular_factor)
-    measurable = lum.inner & ~specular  # what the profile and the bands may use
-    margins, dist = edge_margins(lum, cls, measurable, s.unit, penumbra_margin_px=penumbra_margin_px,
-                                 band_px=band_px)
-    pairs = paired_tiles(path, s, lum.used, cls, dist, margins, measurable,
-                         tile_px=float(tile_px) if tile_px is not None else float(band_px),
+    ground = find_ground(lum.luminance, s.rgb, lum.used, s.clipped, cls.lit, cls.shadow_core, lum.inner,
+                         s.unit)
+    measurable = lum.inner & ~specular & ground.mask  # what the profiles and the bands may use
+    u = float(s.unit)
+    reach_px, _ = reach_bounds_px(u)
+    tile = float(tile_px) if tile_px is not None else float(band_px)
+    dist = class_distances(cls.lit, cls.shadow_core, u, reach_px + u)
+    edges = edge_cells(cls, dist, ground.mask, u, tile_px=tile, segment_px=max(4.0 * tile, 8.0 * u),
+                       reach_px=reach_px)
+    tile_sums = binned_sums(edges, lum.luminance, s.rgb, lum.used & measurable)
+    seg_sums = segment_sums(edges, tile_sums)
+    profiles = fit_profiles(seg_sums, u)
+    evidence, ratios = verify_edges(edges, seg_sums, profiles, image.camera_to_xyz, band_px=band_px,
+                                    sky_view=sky_view, zenith_deg=sun_zenith_deg)
+    common = dict(path=path, unit=s.unit, scale=scale, threshold_log10=lum.threshold_log10,
+                  lit_median_log10=cls.lit_median_log10, shadow_median_log10=cls.shadow_median_log10,
+                  separability=lum.separability, shadow=cls.shadow, lit=cls.lit, border_px=float(border_px),
+                  histogram=lum.histogram, log_luminance=lum.log_luminance, evidence=evidence, ground=ground,
+                  segment_px=max(4.0 * tile, 8.0 * u), tile_px=edges.tile_px)
+    if evidence.accepted_group is None:
+        none = np.zeros_like(cls.lit)
+        seg0 = Segmentation(lit_band=none, shadow_band=none, lit_far=none, shadow_far=none,
+                            tile=np.full(cls.lit.shape, -1, dtype=np.int32), tile_centres_px=np.zeros((0, 2)),
+                            **common)
+        raise NoCastShadowError(f"no verified cast shadow found: {evidence.why_not()}", path=path,
+                                evidence=evidence, segmentation=seg0)
+    if penumbra_margin_px is None:
+        margins = converged_margins(edges, tile_sums, seg_sums, profiles, evidence.accepted, ratios.k,
+                                    image.camera_to_xyz, band_px=band_px)
+    else:
+        margins = fixed_margins(penumbra_margin_px, band_px, edges.n_segments)
+    tile_ok = (edges.segment_of_tile >= 0) & evidence.accepted[np.maximum(edges.segment_of_tile, 0)]
+    pairs = paired_tiles(path, s, lum.used, cls, edges, margins, tile_ok, measurable,
                          max_clipped_fraction=max_clipped_fraction)
     seg = Segmentation(
-        path=path, unit=s.unit, scale=scale, threshold_log10=lum.threshold_log10,
-        lit_median_log10=cls.lit_median_log10, shadow_median_log10=cls.shadow_median_log10,
-        separability=lum.separability, shadow=cls.shadow, lit=cls.lit, lit_band=pairs.lit_band,
-        shadow_band=pairs.shadow_band, lit_far=pairs.lit_far, shadow_far=pairs.shadow_far,
-        tile=pairs.tile, tile_centres_px=pairs.tile_centres_px, margin_px=margins.lit_px,
-        shadow_margin_px=margins.shadow_px, band_px=margins.band_px, tile_px=pairs.tile_px,
-        border_px=float(border_px), penumbra_width_px=margins.width_px, margin_source=margins.source,
-        excluded=excluded_counts(s, lum, cls, dist, margins, specular, pairs),
-        histogram=lum.histogram, log_luminance=lum.log_luminance, profile=margins.profile)
+        lit_band=pairs.lit_band, shadow_band=pairs.shadow_band, lit_far=pairs.lit_far,
+        shadow_far=pairs.shadow_far, tile=pairs.tile, tile_centres_px=pairs.tile_centres_px,
+        margin_px=margins.lit_px, shadow_margin_px=margins.shadow_px, band_px=margins.band_px,
+        penumbra_width_px=margins.width_px, margin_source=margins.source,
+        excluded=excluded_counts(s, lum, cls, dist, margins, specular, pairs, ground), profile=margins.profile,
+        margins=margins, **common)
     return seg, s
 
 

@@ -73,7 +73,7 @@ def specular_mask(luminance: np.ndarray, lit_level: float, factor: float = SPECU
 
 
 def excluded_counts(cells, lum: LogLuminance, cls: Classes, dist: Distances, margins: Margins,
-                    specular: np.ndarray, pairs: Pairs) -> dict:
+                    specular: np.ndarray, pairs: Pairs, ground=None) -> dict:
     """Step 6: samples excluded by reason, and pairs dropped.
 
     Parameters
@@ -84,6 +84,9 @@ def excluded_counts(cells, lum: LogLuminance, cls: Classes, dist: Distances, mar
         From steps 1, 2, 4 and 5.
     specular : numpy.ndarray
         (h, w) hot-spot cells, from :func:`specular_mask` [bool].
+    ground : sunshade.image.segment.ground.Ground, optional
+        The sky and outside-the-image-circle cells, counted as ``sky`` and
+        ``outside_image_circle``.
 
     Returns
     -------
@@ -106,6 +109,9 @@ def excluded_counts(cells, lum: LogLuminance, cls: Classes, dist: Distances, mar
         "dark_specks": int(cls.dark_specks.sum()),
         "bright_specks": int(cls.bright_specks.sum()),
     }.items()}
+    if ground is not None:
+        excluded["sky"] = int((ground.sky & ~border).sum()) * cells.per_cell
+        excluded["outside_image_circle"] = int((ground.outside_circle & ~border).sum()) * cells.per_cell
     excluded.update(below_noise_floor_cells=int((lum.used & ~lum.positive).sum()),
                     pairs_dropped_clipped=pairs.dropped_clipped,
                     pairs_dropped_one_sided=pairs.dropped_one_sided)

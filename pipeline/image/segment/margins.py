@@ -1,31 +1,61 @@
-"""Step 4 of the segmentation: distances to the shadow edge and the penumbra margins.
+"""Distances to the shadow edge, and the penumbra margins: per edge segment, where the profile has converged.
 
 The distances come from bounded transforms (:func:`class_distances`), exact
-out to the distance asked for and recomputed further out only when a later
-step needs it.  The margins are either the flag's, or measured
-(:func:`edge_margins`): the edge profile's 10 % and 90 % crossings, with the
-profile's reach doubled until the margins they imply fit in half of it.  A
-shadow too thin for a full band past its margin gets a shorter band.
+out to the reach asked for.  The margins (:func:`converged_margins`) are
+chosen per edge segment of the accepted shadow group, not from one median
+profile of the frame (a widening or long-tailed penumbra would leave partial
+sun in the bands where it is wider):
+
+1. each segment's fitted profile ``S + (L − S) Φ((x − x0)/σ)``
+   (:func:`sunshade.image.segment.profiles.fit_profiles`) puts its bands
+   where the model leaves a bias below ``MODEL_BIAS`` in k
+   (:func:`model_margins`: the shadow side needs more, its partial sun is
+   amplified by k − 1); σ is at least the group's quartile, so a segment
+   whose fit came out narrow by noise does not stay inside its penumbra;
+2. the bands then move outward in steps of half a σ until k stops changing
+   within its noise (the paired per-tile changes' standard error) for two
+   steps in a row;
+3. what the choice leaves uncertain — the change over the last step and the
+   tail the profile fit extrapolates beyond the final bands — is a
+   variance of ln k the interval adds (:attr:`Margins.sd_ln_k`).
+
+``--penumbra-margin`` sets both margins instead (no convergence).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import partial
 
 import numpy as np
 
 from sunshade.concurrency import TWO_THREAD_MIN_CELLS, parallel, threads
-from sunshade.image.segment.classes import Classes, LogLuminance
-from sunshade.image.segment.edges import crossings_10_90, edge_profile, edt_near_edges, penumbra_margins
+from sunshade.image.colorimetry import camera_to_luminance
+from sunshade.image.robust import median
+from sunshade.image.segment.edges import edt_near_edges
+from sunshade.image.segment.profiles import band_sums
 
 __all__ = [
+    "MODEL_BIAS",
+    "ERF_10_90",
     "Distances",
     "Margins",
     "class_distances",
-    "edge_margins",
     "reach_bounds_px",
+    "model_margins",
+    "converged_margins",
+    "fixed_margins",
+    "band_masks",
 ]
+
+
+#: Relative bias of k the fitted profile may leave in the bands [1] (the
+#: starting margins; the convergence takes them further if k still moves).
+MODEL_BIAS = 1e-3
+
+#: 10–90 % width of an erf profile over its σ: 2 Φ⁻¹(0.9) [1].
+ERF_10_90 = 2.5631
 
 
 @dataclass(frozen=True)
@@ -52,21 +82,31 @@ class Distances:
 
 @dataclass(frozen=True)
 class Margins:
-    """The penumbra margins on each side of the edge and the band beyond them.
+    """The penumbra margins of the accepted segments, the bands beyond them, and their uncertainty.
 
     Attributes
     ----------
     lit_px, shadow_px
-        Margin on the lit and on the shadow side [px].
+        Median margin on the lit and on the shadow side over the accepted
+        segments [px] (for the report; each segment has its own).
+    segment_lit_px, segment_shadow_px
+        (n_segments,) margin of each segment [px] (NaN for segments not used).
     band_px
-        Depth of the measured bands beyond the margins [px] (shortened for a
-        thin shadow).
+        Depth of the measured bands beyond the margins [px].
     width_px
-        Measured 10–90 % width of the edge profile [px] (None if not measured).
+        10–90 % width of the widest accepted penumbrae (their 90th percentile) [px], or None.
     source
-        ``"flag"`` or ``"measured"``.
+        ``"converged"`` or ``"flag"``.
     profile
-        (distance_px, normalised_luminance) of the edge profile, () if none.
+        (distance_px, normalised_luminance) of the accepted segments' mean profile, () if none.
+    steps
+        ((offset_sigmas, k, standard error of the change), ...) of the convergence [1].
+    converged
+        k stopped changing within its noise before the bands ran out of reach.
+    last_change_ln_k
+        |Δ ln k| over the step past the chosen margins [1].
+    tail_ln_k
+        The bias of ln k the fitted profiles leave at the chosen margins [1].
     """
 
     lit_px: float
@@ -74,11 +114,28 @@ class Margins:
     band_px: float
     width_px: float | None
     source: str
-    profile: tuple = field(repr=False)
+    segment_lit_px: np.ndarray = field(repr=False, default=None)
+    segment_shadow_px: np.ndarray = field(repr=False, default=None)
+    profile: tuple = field(repr=False, default=())
+    steps: tuple = ()
+    converged: bool = True
+    last_change_ln_k: float = 0.0
+    tail_ln_k: float = 0.0
+
+    @property
+    def sd_ln_k(self) -> float:
+        """What the margin choice leaves uncertain, as a standard deviation of ln k [1]."""
+        return float(math.hypot(self.last_change_ln_k, self.tail_ln_k))
+
+    def as_dict(self) -> dict:
+        return {"source": self.source, "converged": self.converged,
+                "steps": [{"offset_sigmas": s, "k": k, "change_se_ln_k": e} for s, k, e in self.steps],
+                "last_change_ln_k": self.last_change_ln_k, "profile_tail_ln_k": self.tail_ln_k,
+                "sd_ln_k": self.sd_ln_k}
 
 
 def reach_bounds_px(unit_px: float) -> tuple[float, float]:
-    """First and largest reach of the edge profile [px].
+    """The profile's reach [px], and the largest the margins may grow to.
 
     Parameters
     ----------
@@ -88,11 +145,11 @@ def reach_bounds_px(unit_px: float) -> tuple[float, float]:
     Returns
     -------
     first, cap : float
-        16 px (at least 8 cells) to start with; 128 px (at least 16 cells) at
-        most: beyond it the profile is that of other edges in the scene, not of
-        this penumbra.
+        128 px (at least 16 cells) to start with: an erf penumbra of σ = 15 px
+        needs its shadow band beyond 55 px; 256 px (at least 32 cells) at
+        most: beyond it the profile is other edges', not this penumbra's.
     """
-    return max(16.0, 8.0 * unit_px), max(128.0, 16.0 * unit_px)
+    return max(128.0, 16.0 * unit_px), max(256.0, 32.0 * unit_px)
 
 
 def class_distances(lit: np.ndarray, shadow_core: np.ndarray, unit_px: float,
@@ -109,7 +166,7 @@ def class_distances(lit: np.ndarray, shadow_core: np.ndarray, unit_px: float,
         Distance out to which the transforms are exact [px].
     """
     if lit.size >= TWO_THREAD_MIN_CELLS and threads() >= 2:
-        # Two independent transforms of whole-grid numpy passes: two threads.
+        # Two independent transforms of whole-grid passes (scipy releases the GIL): two threads.
         (d_l, i_l), (d_s, i_s) = parallel(partial(edt_near_edges, lit, unit_px, reach_px),
                                           partial(edt_near_edges, shadow_core, unit_px, reach_px))
     else:
@@ -118,133 +175,223 @@ def class_distances(lit: np.ndarray, shadow_core: np.ndarray, unit_px: float,
     return Distances(lit_px=d_l, lit_nearest=i_l, shadow_px=d_s, shadow_nearest=i_s, reach_px=reach_px)
 
 
-def _reaching(dist: Distances, cls: Classes, unit_px: float, reach_px: float) -> Distances:
-    """``dist`` if it is exact out to ``reach_px`` [px], else the transforms recomputed out to it."""
-    if reach_px <= dist.reach_px:
-        return dist
-    return class_distances(cls.lit, cls.shadow_core, unit_px, reach_px)
+def model_margins(profiles, k, unit_px: float, *, bias: float = MODEL_BIAS, sigma_floor_px=0.0):
+    """(lit, shadow) margins [px] of each segment where its fitted profile leaves ``bias`` in k.
 
-
-def edge_margins(lum: LogLuminance, cls: Classes, measurable: np.ndarray, unit_px: float, *,
-                 penumbra_margin_px: float | None, band_px: float) -> tuple[Margins, Distances]:
-    """Step 4: the margins on each side of the edge, and distances that reach past the bands.
+    The lit band reads ``(1 − 1/k)(1 − Φ)`` too dark, the shadow band
+    ``(k − 1) Φ`` too bright, with Φ the profile's sun fraction there; each
+    margin is where that falls to ``bias``, plus half a cell (the cells'
+    own reach across the edge).
 
     Parameters
     ----------
-    lum, cls : LogLuminance, Classes
-        From steps 1 and 2.
-    measurable : numpy.ndarray
-        (h, w) cells neither in the border nor specular [bool].
+    profiles : sunshade.image.segment.profiles.Profiles
+        The segments' fits (σ on the cells, x0).
+    k : numpy.ndarray or float
+        The segments' lit/shadow ratio [1].
     unit_px : float
         Side of a cell [px].
-    penumbra_margin_px : float or None
-        Both margins [px]; None measures them from the edge profile.
+    bias : float
+        The relative bias allowed [1].
+    sigma_floor_px : float or numpy.ndarray
+        σ is at least this [px].
+    """
+    from scipy.special import ndtri
+
+    k = np.maximum(np.asarray(k, dtype=np.float64), 1.0 + 1e-6)
+    sig = np.fmax(np.asarray(profiles.sigma_cells_px, dtype=np.float64), sigma_floor_px)
+    x0 = np.asarray(profiles.x0_px, dtype=np.float64)
+    a_sh = -ndtri(np.clip(bias / (k - 1.0), 1e-15, 0.5))
+    a_lit = -ndtri(np.clip(bias * k / (k - 1.0), 1e-15, 0.5))
+    pad = 0.5 * float(unit_px)
+    return np.maximum(x0 + a_lit * sig, 0.0) + pad, np.maximum(a_sh * sig - x0, 0.0) + pad
+
+
+def _tile_bands(tile_sums, edges, seg_lit, seg_sh, band_px: float, tiles: np.ndarray, y_row: np.ndarray):
+    """Per tile in ``tiles``: pair weight and the lit and shadow band luminances at its segment's margins."""
+    seg = edges.segment_of_tile[tiles]
+    sub = type(tile_sums)(count=tile_sums.count[tiles], x=tile_sums.x[tiles], y=tile_sums.y[tiles],
+                          y2=tile_sums.y2[tiles], rgb=tile_sums.rgb[tiles])
+    n_l, n_s, rgb_l, rgb_s, _, _ = band_sums(sub, edges.unit_px, seg_lit[seg], seg_sh[seg], band_px)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        yl = (rgb_l @ y_row) / n_l
+        ys = (rgb_s @ y_row) / n_s
+    ok = (n_l > 0) & (n_s > 0) & (yl > 0) & (ys > 0)
+    w = np.where(ok, n_l * n_s / np.maximum(n_l + n_s, 1.0), 0.0)
+    return w, np.where(ok, yl, np.nan), np.where(ok, ys, np.nan), ok
+
+
+def _tail_ln_k(profiles, seg: np.ndarray, m_lit, m_sh, k: float, band_px: float, unit_px: float,
+               sigma_floor_px) -> float:
+    """Bias of ln k that the fitted profiles predict in the bands at these margins [1]."""
+    from scipy.special import ndtr
+
+    sig = np.fmax(profiles.sigma_cells_px[seg], sigma_floor_px)
+    x0 = profiles.x0_px[seg]
+    nb = max(int(round(band_px / unit_px)), 1)
+    offs = (np.arange(nb) + 0.5) * unit_px
+    j_l = np.ceil(m_lit[seg] / unit_px - 1e-9)[:, None] * unit_px + offs[None, :]
+    j_s = np.ceil(m_sh[seg] / unit_px - 1e-9)[:, None] * unit_px + offs[None, :]
+    lit_def = (1.0 - 1.0 / k) * (1.0 - ndtr((j_l - x0[:, None]) / sig[:, None])).mean(axis=1)
+    sh_exc = (k - 1.0) * ndtr((-j_s - x0[:, None]) / sig[:, None]).mean(axis=1)
+    return float(median(lit_def + sh_exc))
+
+
+def _group_profile(seg_sums, profiles, seg: np.ndarray) -> tuple:
+    """(distance_px, normalised luminance) averaged over the segments ``seg``, each by its own levels."""
+    cnt = np.concatenate([seg_sums.count[seg, 0, ::-1], seg_sums.count[seg, 1]], axis=1)
+    sx = np.concatenate([seg_sums.x[seg, 0, ::-1], seg_sums.x[seg, 1]], axis=1)
+    sy = np.concatenate([seg_sums.y[seg, 0, ::-1], seg_sums.y[seg, 1]], axis=1)
+    s_lv = profiles.shadow_level[seg][:, None]
+    step = np.maximum(profiles.lit_level[seg] - profiles.shadow_level[seg], 1e-30)[:, None]
+    norm = (sy - cnt * s_lv) / step
+    n = cnt.sum(axis=0)
+    ok = n > 0
+    if ok.sum() < 4:
+        return ()
+    return (sx.sum(axis=0)[ok] / n[ok], norm.sum(axis=0)[ok] / n[ok])
+
+
+def fixed_margins(margin_px: float, band_px: float, n_segments: int) -> Margins:
+    """``--penumbra-margin``: the same margin on both sides of every segment, no convergence.
+
+    Parameters
+    ----------
+    margin_px : float
+        The margin [px].
     band_px : float
-        Depth of each band beyond its margin [px].
+        Band depth [px].
+    n_segments : int
+        Number of edge segments [segments].
+    """
+    full = np.full(n_segments, float(margin_px))
+    return Margins(lit_px=float(margin_px), shadow_px=float(margin_px), band_px=float(band_px), width_px=None,
+                   source="flag", segment_lit_px=full, segment_shadow_px=full.copy())
+
+
+def converged_margins(edges, tile_sums, seg_sums, profiles, accepted: np.ndarray, k_segments,
+                      camera_to_xyz, *, band_px: float, step_sigmas: float = 0.5,
+                      max_steps: int = 12) -> Margins:
+    """Margins of the accepted segments: from their profiles, moved outward until k stops changing.
+
+    Parameters
+    ----------
+    edges : sunshade.image.segment.profiles.EdgeCells
+    tile_sums, seg_sums : sunshade.image.segment.profiles.BinnedSums
+        Per tile and per segment.
+    profiles : sunshade.image.segment.profiles.Profiles
+        The segments' fits.
+    accepted : numpy.ndarray
+        (n_segments,) the cast shadow's segments [bool].
+    k_segments : numpy.ndarray
+        (n_segments,) their lit/shadow ratio at the verification's bands [1].
+    camera_to_xyz : array_like
+        (3, 3) camera → XYZ.
+    band_px : float
+        Band depth [px].
+    step_sigmas : float
+        Step of the bands outward [σ of each segment].
+    max_steps : int
+        Most steps [1].
 
     Returns
     -------
+    Margins
+    """
+    u = edges.unit_px
+    y_row = np.asarray(camera_to_xyz, dtype=np.float64)[1]
+    seg = np.nonzero(accepted)[0]
+    n_seg = edges.n_segments
+    sig_all = profiles.sigma_cells_px
+    floor = float(np.percentile(sig_all[seg], 25)) if seg.size else 0.0
+    sig = np.fmax(sig_all, floor)
+    base_l, base_s = model_margins(profiles, k_segments, u, sigma_floor_px=floor)
+    in_acc = np.zeros(n_seg, dtype=bool)
+    in_acc[seg] = True
+    tiles = np.nonzero((edges.segment_of_tile >= 0) & in_acc[np.maximum(edges.segment_of_tile, 0)])[0]
+    limit = edges.reach_px - band_px
+    steps: list = []  # (offset [sigmas], k, standard error of the change, change of ln k)
+    prev, chosen, calm = None, None, 0
+    for j in range(max_steps + 1):
+        t = j * step_sigmas
+        m_l, m_s = base_l + t * sig, base_s + t * sig
+        if j and float(median(np.maximum(m_l[seg], m_s[seg]))) > limit:
+            break
+        w, yl, ys, ok = _tile_bands(tile_sums, edges, m_l, m_s, band_px, tiles, y_row)
+        if ok.sum() < 2:
+            break
+        k = float(np.sum(w[ok] * yl[ok]) / np.sum(w[ok] * ys[ok]))
+        if prev is None:
+            steps.append((t, k, math.nan, 0.0))
+            chosen = (j, m_l, m_s, k)
+        else:
+            both = ok & prev[3]
+            if both.sum() < 2:
+                break
+            ww = prev[0][both]
+            change = math.log(np.sum(ww * yl[both]) / np.sum(ww * ys[both])
+                              / (np.sum(ww * prev[1][both]) / np.sum(ww * prev[2][both])))
+            d = np.log(yl[both] / ys[both]) - np.log(prev[1][both] / prev[2][both])
+            # The weighted mean change's standard error, from the tiles' scatter of changes.
+            se = float(np.sqrt(np.sum(ww ** 2 * (d - np.average(d, weights=ww)) ** 2)) / ww.sum())
+            steps.append((t, k, se, change))
+            if abs(change) <= 2.0 * se:
+                calm += 1
+            else:
+                calm, chosen = 0, (j, m_l, m_s, k)
+        prev = (w, yl, ys, ok)
+        if calm >= 2:
+            break
+    if chosen is None:
+        chosen = (0, base_l, base_s, math.nan)
+    j_c, m_l, m_s, k_c = chosen
+    converged = calm >= 2
+    if not math.isfinite(k_c):
+        k_c = float(median(np.asarray(k_segments)[seg])) if seg.size else 2.0
+    after = [s for s in steps if s[0] > j_c * step_sigmas]
+    last = abs(after[0][3]) if after else 0.0
+    tail = _tail_ln_k(profiles, seg, m_l, m_s, max(k_c, 1.0 + 1e-6), band_px, u, floor) if seg.size else 0.0
+    seg_l = np.full(n_seg, np.nan)
+    seg_s = np.full(n_seg, np.nan)
+    seg_l[seg], seg_s[seg] = m_l[seg], m_s[seg]
+    width = float(np.percentile(profiles.sigma_px[seg], 90)) * ERF_10_90 if seg.size else None
+    return Margins(lit_px=float(median(m_l[seg])), shadow_px=float(median(m_s[seg])), band_px=float(band_px),
+                   width_px=width, source="converged", segment_lit_px=seg_l, segment_shadow_px=seg_s,
+                   profile=_group_profile(seg_sums, profiles, seg),
+                   steps=tuple((float(s[0]), float(s[1]), float(s[2])) for s in steps), converged=converged,
+                   last_change_ln_k=float(last), tail_ln_k=float(tail))
+
+
+def band_masks(edges, margins: Margins, tile_ok: np.ndarray, used: np.ndarray):
+    """(lit_band, shadow_band, lit_far, shadow_far) cell masks at each segment's margins.
+
+    Parameters
+    ----------
+    edges : sunshade.image.segment.profiles.EdgeCells
     margins : Margins
-    distances : Distances
-        Exact at least out to the larger margin plus the band and a cell.
+    tile_ok : numpy.ndarray
+        (n_tiles,) tiles whose bands are measured [bool].
+    used : numpy.ndarray
+        (h, w) cells that may be measured [bool].
     """
-    u = unit_px
-    first_px, cap_px = reach_bounds_px(u)
-    if penumbra_margin_px is None:
-        # One doubling of the reach (the usual case) is covered from the start.
-        dist = class_distances(cls.lit, cls.shadow_core, u, min(2 * first_px, cap_px) + u)
-        in_profile = lum.used & measurable & (cls.lit | cls.shadow_core)
-        profile, crossings, dist = _widening_profile(lum.luminance, in_profile, cls, dist, u,
-                                                     first_px, cap_px)
-        width = None if crossings is None else crossings[1] - crossings[0]
-        margin, margin_sh = penumbra_margins(crossings, 2.0 * u)  # pad: the edge's own jitter
-        source = "measured"
-    else:
-        dist = class_distances(cls.lit, cls.shadow_core, u, float(penumbra_margin_px) + band_px + u)
-        margin = margin_sh = float(penumbra_margin_px)
-        width, profile, source = None, (), "flag"
-    band = float(band_px)
-    dist = _reaching(dist, cls, u, max(margin, margin_sh) + band + u)
-    band = _thin_shadow_band_px(dist.shadow_px, measurable & cls.shadow_core, margin_sh, band, u)
-    return Margins(lit_px=margin, shadow_px=margin_sh, band_px=band, width_px=width, source=source,
-                   profile=profile), dist
-
-
-def _reach_limit_px(dist: Distances, first_px: float, cap_px: float) -> float:
-    """Largest useful reach of the profile [px]: ``cap_px``, or less for a thin shadow or lit strip.
-
-    A distance beyond the bounded transform reads inf: it is more than the
-    reach, which is all the profile's loop needs to know.
-    """
-    return max(min(float(dist.lit_px.max()), float(dist.shadow_px.max()), cap_px), first_px)
-
-
-def _widening_profile(y: np.ndarray, in_profile: np.ndarray, cls: Classes, dist: Distances,
-                      unit_px: float, first_px: float, cap_px: float):
-    """The edge profile, its reach doubled until the margins it implies fit in half of it.
-
-    Parameters
-    ----------
-    y : numpy.ndarray
-        (h, w) camera luminance of the cells [DN or file units].
-    in_profile : numpy.ndarray
-        (h, w) cells that enter the profile [bool].
-    cls : Classes
-        The classes (their distances are recomputed if the reach outgrows ``dist``).
-    dist : Distances
-        The distances computed so far.
-    unit_px, first_px, cap_px : float
-        Cell side, first reach and largest reach [px].
-
-    Returns
-    -------
-    profile : tuple
-        (distance_px, normalised_luminance) of the last profile measured, () if none.
-    crossings : tuple of float or None
-        Its 10 % and 90 % crossings [px].
-    dist : Distances
-        The distances, exact at least out to the last reach.
-    """
-    u = unit_px
-    pad = 2.0 * u  # the segmented edge's own jitter
-    reach, limit = first_px, _reach_limit_px(dist, first_px, cap_px)
-    profile, crossings, signed = (), None, None
-    while True:
-        if reach + u > dist.reach_px:
-            dist = class_distances(cls.lit, cls.shadow_core, u, reach + u)
-            limit = _reach_limit_px(dist, first_px, cap_px)
-            reach = min(reach, limit)
-            signed = None
-        if signed is None:
-            signed = np.where(cls.lit, dist.lit_px, np.where(cls.shadow_core, -dist.shadow_px, 0.0))
-        prof = edge_profile(y, in_profile, signed, u, reach)
-        if prof is None:
-            break
-        profile = prof
-        crossings = crossings_10_90(*prof)
-        if crossings is None or max(penumbra_margins(crossings, pad)) <= reach / 2 or reach >= limit:
-            break
-        reach = min(2 * reach, limit)
-    return profile, crossings, dist
-
-
-def _thin_shadow_band_px(shadow_px: np.ndarray, core: np.ndarray, margin_sh: float, band: float,
-                         unit_px: float) -> float:
-    """The band depth [px], shortened to what a thin shadow's core offers past its margin.
-
-    A thin shadow (a pole's) cannot hold a full band past the margin: it takes
-    what its core offers rather than nothing.
-
-    Parameters
-    ----------
-    shadow_px : numpy.ndarray
-        (h, w) distances of the shadow core's cells to the edge [px].
-    core : numpy.ndarray
-        (h, w) measurable cells of the shadow core [bool].
-    margin_sh, band, unit_px : float
-        Shadow-side margin, band depth and cell side [px].
-    """
-    deepest = float(shadow_px[core].max()) if core.any() else 0.0
-    if margin_sh + band > deepest + unit_px and deepest - margin_sh >= 2 * unit_px:
-        band = deepest - margin_sh + unit_px
-    return band
+    u = edges.unit_px
+    t = np.maximum(edges.tile, 0)
+    seg = np.where(edges.tile >= 0, edges.segment_of_tile[t], -1)
+    segc = np.maximum(seg, 0)
+    m_l = np.where(seg >= 0, margins.segment_lit_px[segc], np.nan)
+    m_s = np.where(seg >= 0, margins.segment_shadow_px[segc], np.nan)
+    j = np.floor(np.abs(np.nan_to_num(edges.x_px, nan=0.0)) / u)
+    nb = max(int(round(margins.band_px / u)), 1)
+    with np.errstate(invalid="ignore"):
+        j0_l = np.ceil(m_l / u - 1e-9)
+        j0_s = np.ceil(m_s / u - 1e-9)
+        beyond_l = (edges.side == 1) & (j >= j0_l)
+        beyond_s = (edges.side == -1) & (j >= j0_s)
+    kept = (edges.tile >= 0) & tile_ok[t] & used
+    lit_band = kept & beyond_l & (j < j0_l + nb)
+    sh_band = kept & beyond_s & (j < j0_s + nb)
+    # Far from the edges: beyond the margins, with the median margins near edges not used.
+    with np.errstate(invalid="ignore"):
+        far_l = beyond_l | ((edges.side == 1) & np.isnan(m_l) & (j >= math.ceil(margins.lit_px / u)))
+        far_s = beyond_s | ((edges.side == -1) & np.isnan(m_s) & (j >= math.ceil(margins.shadow_px / u)))
+    return lit_band, sh_band, far_l & used, far_s & used

@@ -14,7 +14,7 @@ import numpy as np
 
 from sunshade.errors import RegionError
 from sunshade.image.segment.classes import Classes
-from sunshade.image.segment.margins import Distances, Margins
+from sunshade.image.segment.margins import Margins, band_masks
 
 __all__ = [
     "NoEdgePairsError",
@@ -62,9 +62,9 @@ class Pairs:
     dropped_one_sided: int
 
 
-def paired_tiles(path: str, cells, used: np.ndarray, cls: Classes, dist: Distances, margins: Margins,
-                 measurable: np.ndarray, *, tile_px: float, max_clipped_fraction: float) -> Pairs:
-    """Step 5: the band cells of each side, grouped into pairs by edge tile.
+def paired_tiles(path: str, cells, used: np.ndarray, cls: Classes, edges, margins: Margins,
+                 tile_ok: np.ndarray, measurable: np.ndarray, *, max_clipped_fraction: float) -> Pairs:
+    """Step 8: the band cells of each side at their segment's margins, grouped into pairs by edge tile.
 
     Parameters
     ----------
@@ -74,12 +74,16 @@ def paired_tiles(path: str, cells, used: np.ndarray, cls: Classes, dist: Distanc
         The cells (their clipped flags and counts, ``unit`` [px] and ``per_cell`` [samples]).
     used : numpy.ndarray
         (h, w) cells whose value enters a mean [bool].
-    cls, dist, margins : Classes, Distances, Margins
-        From steps 2 and 4.
+    cls : Classes
+        The cleaned classes (for the refusal's message).
+    edges : sunshade.image.segment.profiles.EdgeCells
+        The cells near the edge, keyed by tile and distance.
+    margins : Margins
+        Each segment's margins and the band depth.
+    tile_ok : numpy.ndarray
+        (n_tiles,) tiles of the verified cast shadow's segments [bool].
     measurable : numpy.ndarray
-        (h, w) cells neither in the border nor specular [bool].
-    tile_px : float
-        Side of a pair tile along the edge [px], rounded to whole cells.
+        (h, w) cells neither in the border, specular nor off the ground [bool].
     max_clipped_fraction : float
         A pair whose lit or shadow band has more than this fraction of its
         samples clipped is dropped [1].
@@ -90,16 +94,14 @@ def paired_tiles(path: str, cells, used: np.ndarray, cls: Classes, dist: Distanc
         No pair is kept.
     """
     u = cells.unit
-    ts = max(int(round(tile_px / u)), 1)
-    m_lit, m_sh, band = margins.lit_px, margins.shadow_px, margins.band_px
-    lit_far = cls.lit & (dist.lit_px >= m_lit) & measurable
-    sh_far = cls.shadow_core & (dist.shadow_px >= m_sh) & measurable
-    lit_band_all = lit_far & (dist.lit_px < m_lit + band)
-    sh_band_all = sh_far & (dist.shadow_px < m_sh + band)
-    tile_map, ntx, nt = _tile_keys(lit_band_all, sh_band_all, dist, ts)
+    band = margins.band_px
+    lit_band_all, sh_band_all, lit_far, sh_far = band_masks(edges, margins, tile_ok, measurable)
+    tile_map = np.where(lit_band_all | sh_band_all, edges.tile, -1)
+    nt = edges.n_tiles
     keep, n_clipped, n_one_sided = _kept_pairs(tile_map, nt, lit_band_all, sh_band_all, used, cells,
                                                max_clipped_fraction)
     if not keep.any():
+        m_lit, m_sh = margins.lit_px, margins.shadow_px
         why = (f"{n_clipped} pairs were dropped as clipped (expose less)" if n_clipped
                else f"no edge tile has both a lit band {m_lit:.0f}-{m_lit + band:.0f} px and a shadow "
                     f"band {m_sh:.0f}-{m_sh + band:.0f} px from the edge (the shadow is too "
@@ -113,42 +115,10 @@ def paired_tiles(path: str, cells, used: np.ndarray, cls: Classes, dist: Distanc
     remap[kept_ids] = np.arange(kept_ids.size)
     tile_dense = np.full(tile_map.shape, -1, dtype=np.int32)
     tile_dense[kept_tile] = remap[tile_map[kept_tile]]
-    centres = np.column_stack([(kept_ids % ntx + 0.5) * ts * u, (kept_ids // ntx + 0.5) * ts * u])
     return Pairs(lit_far=lit_far, shadow_far=sh_far, lit_band=lit_band_all & kept_tile,
-                 shadow_band=sh_band_all & kept_tile, tile=tile_dense, tile_centres_px=centres,
-                 tile_px=ts * u, dropped_clipped=n_clipped, dropped_one_sided=n_one_sided)
-
-
-def _tile_keys(lit_band: np.ndarray, sh_band: np.ndarray, dist: Distances, ts: int):
-    """Tile index of each band cell's edge point, -1 off the bands.
-
-    Parameters
-    ----------
-    lit_band, sh_band : numpy.ndarray
-        (h, w) band cells before pairing [bool].
-    dist : Distances
-        Their nearest cells across the edge.
-    ts : int
-        Side of a tile [cells].
-
-    Returns
-    -------
-    tile_map : numpy.ndarray
-        (h, w) int64 tile index [tiles].
-    ntx, nt : int
-        Tiles per row and in all [tiles].
-    """
-    h, w = lit_band.shape
-    i_lit, i_sh = dist.lit_nearest, dist.shadow_nearest
-    ntx = -(-w // ts)
-    tile_map = np.full((h, w), -1, dtype=np.int64)
-    tile_map[lit_band] = (i_lit[0][lit_band] // ts) * ntx + i_lit[1][lit_band] // ts
-    # A shadow sample's nearest lit sample is taken on to *its* nearest dark
-    # sample, so both sides of a pair are keyed by the same edge point (the
-    # two nearest points lie on opposite sides of a tile edge otherwise).
-    rb, cb = i_sh[0][sh_band], i_sh[1][sh_band]
-    tile_map[sh_band] = (i_lit[0][rb, cb] // ts) * ntx + i_lit[1][rb, cb] // ts
-    return tile_map, ntx, (-(-h // ts)) * ntx
+                 shadow_band=sh_band_all & kept_tile, tile=tile_dense,
+                 tile_centres_px=edges.tile_centres_px(kept_ids), tile_px=edges.tile_px,
+                 dropped_clipped=n_clipped, dropped_one_sided=n_one_sided)
 
 
 def _kept_pairs(tile_map: np.ndarray, nt: int, lit_band: np.ndarray, sh_band: np.ndarray,
