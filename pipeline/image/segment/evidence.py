@@ -257,8 +257,8 @@ def segment_ratios(n_lit, n_shadow, rgb_lit, rgb_shadow, y2_lit, y2_shadow, came
 #: Grouping tolerances' floors: ln k and the ratio's chroma [1].  Why: the
 #: pairs of one surface scatter by texture (a few per cent in ln k), and a
 #: camera matrix and a real sky move the chroma by about a per cent.
-GROUP_FLOOR_LN_K = 0.12
-GROUP_FLOOR_CHROMA = 0.02
+GROUP_FLOOR_LN_K = 0.2
+GROUP_FLOOR_CHROMA = 0.04
 
 
 def group_segments(ratios: SegmentRatios, candidates: np.ndarray) -> np.ndarray:
@@ -633,6 +633,9 @@ def verify_edges(edges, seg_sums, profiles, camera_to_xyz, *, band_px: float, sk
     k_guess = np.where(profiles.fitted, profiles.lit_level / np.maximum(profiles.shadow_level, 1e-30), 2.0)
     m_l, m_s = model_margins(profiles, np.where(np.isfinite(k_guess) & (k_guess > 1.0), k_guess, 2.0),
                              edges.unit_px, bias=VERIFY_BIAS)
+    # A fit as wide as the reach (noise, or a neighbouring edge) must not leave no band at all.
+    top = max(edges.reach_px - band_px, edges.unit_px)
+    m_l, m_s = np.minimum(m_l, top), np.minimum(m_s, top)
     ratios = segment_ratios(*band_sums(seg_sums, edges.unit_px, m_l, m_s, band_px), camera_to_xyz)
     ok_t = edges.segment_of_tile >= 0
     seg_t = edges.segment_of_tile[ok_t]
