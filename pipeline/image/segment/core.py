@@ -229,7 +229,7 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
     reach_px, _ = reach_bounds_px(u)
     tile = float(tile_px) if tile_px is not None else float(band_px)
     dist = class_distances(cls.lit, cls.shadow_core, u, reach_px + u)
-    edges = edge_cells(cls, dist, ground.mask, u, tile_px=tile, segment_px=max(4.0 * tile, 8.0 * u),
+    edges = edge_cells(cls, dist, ground.mask, u, tile_px=tile, segment_px=max(2.0 * tile, 8.0 * u),
                        reach_px=reach_px)
     tile_sums = binned_sums(edges, lum.luminance, s.rgb, lum.used & measurable)
     seg_sums = segment_sums(edges, tile_sums)
@@ -240,7 +240,7 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
                   lit_median_log10=cls.lit_median_log10, shadow_median_log10=cls.shadow_median_log10,
                   separability=lum.separability, shadow=cls.shadow, lit=cls.lit, border_px=float(border_px),
                   histogram=lum.histogram, log_luminance=lum.log_luminance, evidence=evidence, ground=ground,
-                  segment_px=max(4.0 * tile, 8.0 * u), tile_px=edges.tile_px)
+                  segment_px=max(2.0 * tile, 8.0 * u), tile_px=edges.tile_px)
     if evidence.accepted_group is None:
         none = np.zeros_like(cls.lit)
         seg0 = Segmentation(lit_band=none, shadow_band=none, lit_far=none, shadow_far=none,

@@ -364,6 +364,7 @@ def fit_profiles(sums: BinnedSums, unit_px: float, *, min_cells: int = 4) -> Pro
     best_c = np.zeros(n_seg)
     best_lv = np.zeros((n_seg, 2))
     sse_of_sigma = np.full((sig_grid.size, n_seg), np.inf)
+    err = np.seterr(invalid="ignore", divide="ignore", over="ignore")  # empty bins give NaN, then inf SSE
     for k_sig, sg in enumerate(sig_grid):
         f = ndtr((xb[None, :, :] - c_grid[:, None, None] * sg) / sg)  # (nc, n_seg, nbin)
         swf = (wgt * f).sum(axis=2)
@@ -384,6 +385,7 @@ def fit_profiles(sums: BinnedSums, unit_px: float, *, min_cells: int = 4) -> Pro
         best_c = np.where(better, c_grid[i], best_c)
         best_lv[better, 0] = s_lv[i, np.arange(n_seg)][better]
         best_lv[better, 1] = (s_lv + d_lv)[i, np.arange(n_seg)][better]
+    np.seterr(**err)
     best_s = _refined_sigma(sig_grid, sse_of_sigma, best_s)
     both = ((wgt[:, :nbin // 2] > 0).sum(axis=1) >= 2) & ((wgt[:, nbin // 2:] > 0).sum(axis=1) >= 2)
     fitted = np.isfinite(best) & both & (best_lv[:, 1] > best_lv[:, 0])
@@ -415,8 +417,8 @@ def _refined_sigma(grid: np.ndarray, sse: np.ndarray, best: np.ndarray) -> np.nd
     i2 = np.clip(i + 1, 0, n_g - 1)
     s0, s1, s2 = sse[i0, idx], sse[i, idx], sse[i2, idx]
     ok = inner & np.isfinite(s0) & np.isfinite(s1) & np.isfinite(s2)
-    denom = s0 - 2.0 * s1 + s2
     with np.errstate(divide="ignore", invalid="ignore"):
+        denom = s0 - 2.0 * s1 + s2
         shift = np.where(ok & (denom > 0), 0.5 * (s0 - s2) / denom, 0.0)
     step = np.log(grid[1] / grid[0]) if n_g > 1 else 0.0
     return np.where(np.isfinite(s1), grid[i] * np.exp(np.clip(shift, -0.5, 0.5) * step), best)
