@@ -220,8 +220,9 @@ def segment_ratios(n_lit, n_shadow, rgb_lit, rgb_shadow, y2_lit, y2_shadow, came
 
     The noise of ln k is the band cells' own scatter over their number
     (doubled: neighbouring cells' texture is correlated), or the scatter of
-    the segment's tiles when given and larger; the chroma's is a quarter of
-    it (grey texture cancels between channels) with a floor.
+    the segment's tiles when given and larger; the chroma's is taken as the
+    same (grey texture cancels between channels, but the red and blue
+    channels' photon noise is larger than the luminance's).
 
     Parameters
     ----------
@@ -251,7 +252,7 @@ def segment_ratios(n_lit, n_shadow, rgb_lit, rgb_shadow, y2_lit, y2_shadow, came
     sd = np.where(ok, sd, np.inf)
     weight = np.where(ok, nl * ns / np.maximum(nl + ns, 1.0), 0.0)
     return SegmentRatios(lit_rgb=lrgb, shadow_rgb=srgb, n_lit=nl, n_shadow=ns, k=k, log_ratio=lr,
-                         sd_ln_k=sd, sd_chroma=0.25 * sd, weight=weight)
+                         sd_ln_k=sd, sd_chroma=sd, weight=weight)
 
 
 #: Grouping tolerances' floors: ln k and the ratio's chroma [1].  Why: the
@@ -586,10 +587,11 @@ def judge_groups(ratios: SegmentRatios, labels: np.ndarray, profiles, seg_of_pro
 
 #: Penumbrae whose own σ (the cells' blur taken out) is under this are sharp
 #: steps [px]: a material edge, or an object's outline in the frame.  Why
-#: 0.3 px: a sharp step fits σ ≈ 0 on the cells; a cast shadow's penumbra is the sun's
-#: 0.53° seen from its occluder, σ ≈ 0.27 × 9.3 mm per metre, over a pixel
-#: at any occluder more than a few tens of pixels' ground distance away.
-SHARP_SIGMA_PX = 0.3
+#: 0.15 px: a step fits σ ≈ 0 on the cells, while the sun's 0.53° seen from an
+#: occluder only ~200 px of ground away already gives a 2-px penumbra (σ ≈ 0.5
+#: px), whose fit on 2-px cells scatters down to 0.2 px with noise.  Below a
+#: cell's resolution the colour signature, not the width, tells a material edge.
+SHARP_SIGMA_PX = 0.15
 
 #: Relative bias of k allowed in the verification's bands [1] (the measurement's
 #: own margins are stricter: :data:`sunshade.image.segment.margins.MODEL_BIAS`).
