@@ -134,6 +134,10 @@ def _segment_options(req: AutoRequest, image, params: SunParams | None = None) -
 _NO_SHADOW_HINT = ("; give --lit-roi X,Y,W,H and --shadow-roi X,Y,W,H, or photograph sunlit ground "
                    "with a shadow on it")
 _NO_PAIRS_HINT = "; give --penumbra-margin smaller or ROIs"
+#: Largest robust sd of ln k between the edge pairs of one cast shadow [1].  Why 0.25:
+#: 16-px pairs on ground of 15 % texture scatter by about 0.1, on 30 % (gravel) by
+#: 0.14 (docs/segmentation.md); a landscape's rocks and slopes by 0.3 and more.
+MAX_PAIR_SCATTER_LN_K = 0.25
 _NO_CAST_SHADOW_HINT = ("; give --lit-roi X,Y,W,H and --shadow-roi X,Y,W,H (one surface in sun and in "
                         "shade), and --plot FILE.png to see the edges rejected")
 
@@ -248,6 +252,14 @@ def _measure_pairs(image, req: AutoRequest, seg, smp, pairs, warns, exposure, pa
         warns.append(f"{name}: weak shadow evidence: {why}; the sun is not reported as resolved")
     lr = np.log(pairs.lit_mean / pairs.shadow_mean)
     scatter = MAD_TO_SIGMA * float(median(np.abs(lr - median(lr)))) if lr.size >= 3 else 0.0
+    if scatter > MAX_PAIR_SCATTER_LN_K:
+        # Agreement along the edge is a test, not a warning: pairs this scattered are not one
+        # surface in sun and in shade (a landscape's rocks and slopes, mixed materials).
+        raise NoCastShadowError(
+            f"no verified cast shadow found: the {pairs.n} edge pairs of the edges that passed disagree "
+            f"(robust sd of their ratios {100 * scatter:.0f} %, one surface in sun and shade gives under "
+            f"{100 * MAX_PAIR_SCATTER_LN_K:.0f} %){_NO_CAST_SHADOW_HINT}", path=image.path,
+            evidence=seg.evidence, segmentation=seg)
     if scatter > 0.15:
         warns.append(f"{name}: the edge pairs disagree (robust sd of their ratios {100 * scatter:.0f} %): "
                      "the edges found are not all the same surface in sun and shade; check --plot")

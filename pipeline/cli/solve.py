@@ -16,10 +16,10 @@ from sunshade.app.plan import make_plan, requested_from_args
 from sunshade.app.result import read_truth
 from sunshade.app.solve import solve
 from sunshade.cli import COMMANDS
-from sunshade.errors import EXIT_PHYSICS, UsageError
+from sunshade.errors import EXIT_PHYSICS, RegionError, UsageError
 from sunshade.io.rows import dumps
 from sunshade.report.masks import save_masks
-from sunshade.report.plots import plot_solution
+from sunshade.report.plots import plot_refusal, plot_solution
 from sunshade.report.tables import format_table, timing_report
 
 __all__ = [
@@ -136,7 +136,14 @@ def run(args: argparse.Namespace) -> int:
     truth = read_truth(args.truth) if args.truth else None
     lit = args.images[0]
     shadow = args.images[1] if len(args.images) == 2 else None
-    sol = solve(lit, shadow, settings, truth=truth)
+    try:
+        sol = solve(lit, shadow, settings, truth=truth)
+    except RegionError as exc:
+        # A refusal still draws the edges it rejected, by reason, for --plot.
+        seg = getattr(exc, "segmentation", None)
+        if seg is not None and getattr(args, "plot", None):
+            plot_refusal(seg, args.plot)
+        raise
     if getattr(args, "plot", None):
         plot_solution(sol, args.plot)
     if getattr(args, "save_masks", None):

@@ -35,6 +35,7 @@ from sunshade.report.format import g
 __all__ = [
     "summary_lines",
     "plot_solution",
+    "plot_refusal",
     "plot_measurement",
     "plot_rows",
 ]
@@ -180,6 +181,7 @@ def _plot_auto(fig, sol, seg):
         b = seg.border_px
         ax.add_patch(Rectangle((b, b), w * u - 2 * b, h * u - 2 * b, fill=False, ec="white", lw=0.6,
                                ls=":"))
+    handles += _evidence_markers(ax, seg.evidence)
     ax.legend(handles=[x for x in handles if x is not None], loc="lower right", fontsize=7.5,
               framealpha=0.7)
     ax.set_title(f"{Path(seg.path).name}: log-luminance, regions measured", fontsize=10)
@@ -296,6 +298,87 @@ def _plot_regions(fig, sol):
     _text_panel(fig.add_subplot(gs[1, ncol]), summary_lines(sol))
 
 
+#: Marker colour of each edge verdict (the keys of sunshade.image.segment.evidence.REASONS).
+_REASON_COLOURS = {"accepted": "#b6ff3b", "not_ground": "#ffffff", "implausible": "#ff3bf5",
+                   "no_direct_sun": "#9e9e9e", "flat": "#ff8a00", "lit_bluer": "#00b3ff",
+                   "not_daylight": "#ffd400", "sharp": "#ff2d2d", "not_monotone": "#a0522d",
+                   "disagree": "#8a2be2", "too_small": "#00ffb3", "too_thin": "#5c5c5c",
+                   "other_shadow": "#2e8b57"}
+
+
+def _evidence_markers(ax, evidence) -> list:
+    """One marker per edge segment at its centre, coloured by its verdict; the legend handles."""
+    if evidence is None or not len(evidence.reasons):
+        return []
+    handles = []
+    reasons = np.asarray(evidence.reasons, dtype=object)
+    c = np.asarray(evidence.centres_px)
+    for key, colour in _REASON_COLOURS.items():
+        m = reasons == key
+        if m.any():
+            handles.append(ax.scatter(c[m, 0], c[m, 1], s=14 if key == "accepted" else 10, c=colour,
+                                      marker="o" if key == "accepted" else "x", linewidths=0.9,
+                                      label=f"{key.replace('_', ' ')} ({int(m.sum())})"))
+    return handles
+
+
+def plot_refusal(seg, path) -> Path:
+    """The picture of a refused frame: its log-luminance and every edge segment by why it was rejected.
+
+    Parameters
+    ----------
+    seg
+        The :class:`sunshade.image.segment.core.Segmentation` the refusal carries.
+    path
+        Destination ``.png``; written atomically.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    out = _checked_png(path)
+    fig = Figure(figsize=(11, 8), dpi=110)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(1, 1, 1)
+    h, w = seg.shadow.shape
+    u = seg.unit
+    extent = (0, w * u, h * u, 0)
+    st = _stride(seg.log_luminance.shape)
+    _show_log(ax, seg.log_luminance[::st, ::st], extent)
+    ms = _stride(seg.shadow.shape)
+    handles = [_outline(ax, seg.shadow[::ms, ::ms], extent, "#00e5ff", "dark class (not verified)", width=0.8,
+                        style="dashed")]
+    handles += _evidence_markers(ax, seg.evidence)
+    ax.legend(handles=[x for x in handles if x is not None], loc="lower right", fontsize=7.5, framealpha=0.7)
+    ax.set_title(f"{Path(seg.path).name}: no verified cast shadow; edge segments by why they were rejected",
+                 fontsize=10)
+    _save(fig, out, path)
+    return out
+
+
+def _checked_png(path) -> Path:
+    out = Path(path)
+    if out.suffix.lower() != ".png":
+        raise UsageError(f"--plot {path}: give a file name ending in .png")
+    if not out.parent.exists():
+        raise UsageError(f"--plot {path}: folder {out.parent} does not exist; create it first")
+    return out
+
+
+def _save(fig, out: Path, path) -> None:
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
+    try:
+        fig.savefig(tmp, format="png")
+        os.replace(tmp, out)
+    except OSError as exc:
+        raise UsageError(f"--plot {path}: cannot write ({exc.strerror})") from None
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
 def plot_solution(sol, path) -> Path:
     """Write the picture of a :class:`sunshade.app.result.Solution` as a PNG.
 
@@ -322,11 +405,7 @@ def plot_solution(sol, path) -> Path:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    out = Path(path)
-    if out.suffix.lower() != ".png":
-        raise UsageError(f"--plot {path}: give a file name ending in .png")
-    if not out.parent.exists():
-        raise UsageError(f"--plot {path}: folder {out.parent} does not exist; create it first")
+    out = _checked_png(path)
     fig = Figure(figsize=(15, 8.6), dpi=110)
     FigureCanvasAgg(fig)
     art = getattr(sol, "artifacts", None) or {}
@@ -336,15 +415,7 @@ def plot_solution(sol, path) -> Path:
     else:
         _plot_regions(fig, sol)
     fig.suptitle("sunshade: the sun's solid angle from a shadow", fontsize=12)
-    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
-    try:
-        fig.savefig(tmp, format="png")
-        os.replace(tmp, out)
-    except OSError as exc:
-        raise UsageError(f"--plot {path}: cannot write ({exc.strerror})") from None
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    _save(fig, out, path)
     return out
 
 

@@ -68,6 +68,8 @@ __all__ = [
     "judge_groups",
     "verify_edges",
     "SHARP_SIGMA_PX",
+    "MAX_SCATTER_LN_K",
+    "MIN_SEGMENTS",
 ]
 
 
@@ -166,6 +168,12 @@ def daylight_signatures(camera_to_xyz, *, n: int = 9) -> tuple[np.ndarray, np.nd
 #: Least colour difference of a clear sky and its sun [mired]: a hazy 7000 K sky over
 #: a 6000 K sun is 24 mired apart; sun and sky of one colour is an overcast sky, no sun.
 MIN_SKY_SUN_MIRED = 20.0
+
+#: Largest robust sd of ln k between the segments of one cast shadow [1].  Why
+#: 0.2: ground texture of 15 % gives 0.05-0.1 between segments, 30 % (gravel,
+#: cobbles) up to 0.15-0.2; edges of different materials differ by their albedo
+#: ratios, tens of per cent.
+MAX_SCATTER_LN_K = 0.2
 
 #: A cast shadow's edge spans at least this many edge segments [segments]: fewer
 #: cannot show the agreement along the edge (and a few chance material edges can).
@@ -552,7 +560,7 @@ def judge_groups(ratios: SegmentRatios, labels: np.ndarray, profiles, seg_of_pro
             reason = "sharp"
         elif float(np.mean(over > 0.15)) > 0.3:
             reason = "not_monotone"
-        elif scatter > max(0.15, 2.0 * noise):
+        elif scatter > max(MAX_SCATTER_LN_K, 2.0 * noise):
             reason = "disagree"
         elif seg.size < MIN_SEGMENTS:
             reason = "too_small"

@@ -13,8 +13,8 @@ sun in the bands where it is wider):
    amplified by k − 1); σ is at least the group's quartile, so a segment
    whose fit came out narrow by noise does not stay inside its penumbra;
 2. the bands then move outward in steps of half a σ until k stops changing
-   within its noise (the paired per-tile changes' standard error) for two
-   steps in a row;
+   within its noise (the paired per-tile changes' standard error) or by
+   less than ``MODEL_BIAS`` for two steps in a row;
 3. what the choice leaves uncertain — the change over the last step and the
    tail the profile fit extrapolates beyond the final bands — is a
    variance of ln k the interval adds (:attr:`Margins.sd_ln_k`).
@@ -335,7 +335,9 @@ def converged_margins(edges, tile_sums, seg_sums, profiles, accepted: np.ndarray
             # The weighted mean change's standard error, from the tiles' scatter of changes.
             se = float(np.sqrt(np.sum(ww ** 2 * (d - np.average(d, weights=ww)) ** 2)) / ww.sum())
             steps.append((t, k, se, change))
-            if abs(change) <= 2.0 * se:
+            # Calm: within the noise, or under MODEL_BIAS (an albedo gradient across the edge
+            # moves k steadily as the bands move apart: that is not partial sun).
+            if abs(change) <= max(2.0 * se, MODEL_BIAS):
                 calm += 1
             else:
                 calm, chosen = 0, (j, m_l, m_s, k)
