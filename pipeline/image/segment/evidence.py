@@ -582,6 +582,9 @@ def judge_groups(ratios: SegmentRatios, labels: np.ndarray, profiles, seg_of_pro
     if chosen is not None:
         if chosen.segments.size < 2 * MIN_SEGMENTS:
             weak.append(f"only {chosen.segments.size} edge segments in the shadow group")
+        if chosen.scatter_ln_k > 0.75 * MAX_SCATTER_LN_K:
+            weak.append(f"the edge segments' ratios scatter by {100 * chosen.scatter_ln_k:.0f} %, near the "
+                        f"{100 * MAX_SCATTER_LN_K:.0f} % a cast shadow on one surface may show")
         if any(x.reason == "other_shadow" and x.weight > 0.5 * chosen.weight for x in final):
             weak.append("another group of edges passes the tests with a different k")
     accepted = np.zeros(out.shape, dtype=bool)
