@@ -15,7 +15,10 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from sunshade.app import auto as segment
 from sunshade.app.config import Settings
@@ -23,7 +26,10 @@ from sunshade.app.realsky import RunRequest, prepare_run, report_run
 from sunshade.app.result import Solution, compare_with_truth, reconcile_exposures
 from sunshade.app.sun import SunParams, infer
 from sunshade.image.exposure import apply_overrides
-from sunshade.image.regions import measure
+from sunshade.image.colorimetry import camera_to_luminance
+from sunshade.image.regions import align_roi, measure
+from sunshade.image.samples import samples
+from sunshade.image.segment.evidence import REASONS, bimodal_region, pair_signature
 from sunshade.io.decode import read_image
 from sunshade.io.response import parse_tone_curve
 
@@ -119,6 +125,7 @@ def solve(lit_path, shadow_path=None, settings: Settings | None = None, *,
         r = measure(img, name=name, roi=roi, exposure=exposure, clip_threshold=st.clip_threshold,
                     max_clipped_fraction=st.max_clipped_fraction)
         warnings.extend(r.warnings)
+        warnings.extend(_bimodal_warning(img, name, roi, st.clip_threshold))
         return r
 
     req = _PairRequest.from_settings(st)
@@ -147,6 +154,29 @@ def solve(lit_path, shadow_path=None, settings: Settings | None = None, *,
             return finished(_finish(lit_img, pending, req, warnings, stats, load, shadow_path))
         finally:
             pending.cancel()
+
+
+def _bimodal_warning(img, name: str, roi, clip_threshold: float) -> list[str]:
+    """A warning if an ROI's luminance has two modes: part of it lit (or part in shade)."""
+    if roi is None:
+        return []
+    s = samples(img, align_roi(roi, img, name=name), clip_threshold=clip_threshold)
+    y = camera_to_luminance(s.rgb, np.asarray(img.camera_to_xyz, dtype=np.float32))
+    good = ~(s.clipped | s.floor | s.nonfinite)
+    factor = bimodal_region(y[good])
+    if factor is None:
+        return []
+    return [f"{Path(str(img.path)).name}: the {name} region's luminance has two modes x{factor:.2f} apart: "
+            f"part of it is probably {'in shade' if name == 'lit' else 'lit'}; choose a region of one light"]
+
+
+def _signature_warning(lit, shadow, camera_to_xyz, sky_view: float) -> list[str]:
+    """A warning if the lit/shadow colour ratio is not the one sun and sky give (different materials)."""
+    reason, tau = pair_signature(lit.mean_rgb, shadow.mean_rgb, camera_to_xyz, sky_view=sky_view)
+    if reason in (None, "no_direct_sun"):
+        return []
+    return [f"the lit and shadow regions' colour ratio (R/G/B {'/'.join(f'{t:.3f}' for t in tau)}) is not "
+            f"the one sunlight and skylight give: {REASONS[reason]}; check they are the same surface"]
 
 
 class _Deferred:
@@ -193,6 +223,7 @@ def _finish(lit_img, pending, req: _PairRequest, warnings, stats, load, shadow_p
         sh_img.release()
     sun = infer(lit, shadow, replace(req.params, **real_sky.sun_params()))
     warnings.extend(sun.warnings)
+    warnings.extend(_signature_warning(lit, shadow, sh_img.camera_to_xyz, sun.params.sky_view_factor))
     if single:
         lit_img_kind, lit_src = lit_img.kind, lit_img.matrix_source
     kinds = (lit_img_kind, sh_img.kind)

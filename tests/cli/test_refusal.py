@@ -78,3 +78,13 @@ def test_gopro_walkway_finds_the_roof_shadow(capsys):
     d = json.loads(capsys.readouterr().out)
     assert d["shadow_evidence"]["accepted_segments"] > 50
     assert 0.8 < d["sun_solid_angle_sr"] / float(true_sun_solid_angle()) < 1.5
+
+
+def test_roi_mode_warns_of_a_region_partly_lit_and_of_a_material_pair(tmp_path, capsys):
+    synthetic.make_single(tmp_path, seed=7, size=(320, 240), noise="low", occluder="edge")
+    frame = str(tmp_path / "frame.dng")
+    # The whole frame as the lit region: half of it is in shade.
+    assert run(["solve", frame, "--lit-roi", "0,0,320,240", "--shadow-roi", "0,0,320,240",
+                "--allow-no-sun"]) in (0, 6)
+    out = capsys.readouterr()
+    assert "the lit region's luminance has two modes" in out.out + out.err

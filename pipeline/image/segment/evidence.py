@@ -41,6 +41,7 @@ import numpy as np
 from sunshade.errors import RegionError
 from sunshade.image.colorimetry import camera_to_luminance
 from sunshade.image.robust import MAD_TO_SIGMA, median
+from sunshade.image.segment.classes import histogram_valley
 from sunshade.image.segment.margins import model_margins
 from sunshade.image.segment.profiles import EDGE_NOT_GROUND, band_sums
 from sunshade.physics.radiometry import true_sun_solid_angle
@@ -70,6 +71,8 @@ __all__ = [
     "SHARP_SIGMA_PX",
     "MAX_SCATTER_LN_K",
     "MIN_SEGMENTS",
+    "bimodal_region",
+    "pair_signature",
 ]
 
 
@@ -677,3 +680,74 @@ def _segment_centres(edges) -> np.ndarray:
     cnt = np.maximum(np.bincount(seg, minlength=n), 1)
     return np.column_stack([np.bincount(seg, weights=c[:, 0], minlength=n) / cnt,
                             np.bincount(seg, weights=c[:, 1], minlength=n) / cnt])[:edges.n_segments]
+
+
+def bimodal_region(luminance: np.ndarray, *, min_contrast: float = 1.5, max_valley: float = 0.5,
+                   min_fraction: float = 0.05) -> float | None:
+    """The factor between the two modes of a region's luminance if it has two (part lit), else None.
+
+    Split at the midpoint (in log10) of the 5th and 95th percentiles — not
+    Otsu's threshold: a region measured with ROIs imports no scikit-image —
+    and judged as the segmentation's split check
+    (:func:`sunshade.image.segment.classes.check_split`): the two parts at
+    least ``min_contrast`` apart, a valley at the split at most ``max_valley``
+    of the smaller peak, and the smaller part at least ``min_fraction`` of
+    the region.
+
+    Parameters
+    ----------
+    luminance : numpy.ndarray
+        The region's usable sample luminances [DN or file units].
+    min_contrast, max_valley, min_fraction : float
+        See above [1].
+    """
+    y = np.asarray(luminance, dtype=np.float64).ravel()
+    y = y[np.isfinite(y) & (y > 0)]
+    if y.size < 64:
+        return None
+    v = np.log10(y)
+    if float(v.max() - v.min()) <= 0:
+        return None
+    p5, p95 = np.percentile(v, [5, 95])
+    t = 0.5 * float(p5 + p95)
+    lo, hi = v[v < t], v[v >= t]
+    if min(lo.size, hi.size) < min_fraction * v.size:
+        return None
+    contrast = float(10 ** (median(hi) - median(lo)))
+    counts, edges = np.histogram(v, bins=64)
+    if contrast >= min_contrast and histogram_valley(counts, edges, t) <= max_valley:
+        return contrast
+    return None
+
+
+def pair_signature(lit_rgb, shadow_rgb, camera_to_xyz, *, sky_view: float = 1.0) -> tuple[str | None, tuple]:
+    """The illuminant signature of a lit and a shadow region: None if daylight's, else why not.
+
+    Parameters
+    ----------
+    lit_rgb, shadow_rgb : array_like
+        (3,) mean camera RGB of the two regions [DN].
+    camera_to_xyz : array_like
+        (3, 3) camera → XYZ [1].
+    sky_view : float
+        V of the shadow region [1].
+
+    Returns
+    -------
+    reason : str or None
+        A key of :data:`REASONS` (``"flat"``, ``"lit_bluer"``, ``"not_daylight"``,
+        ``"no_direct_sun"``), or None.
+    tau : tuple
+        (3,) the measured τ [1].
+    """
+    m = np.asarray(camera_to_xyz, dtype=np.float64)
+    lr = np.asarray(lit_rgb, dtype=np.float64)
+    sr = np.asarray(shadow_rgb, dtype=np.float64)
+    if not (np.all(lr > 0) and np.all(sr > 0)):
+        return None, (math.nan,) * 3
+    k = float(m[1] @ lr / (m[1] @ sr))
+    if not k * sky_view > 1:
+        return "no_direct_sun", (math.nan,) * 3
+    tau = (sky_view * lr / sr - 1.0) / (sky_view * k - 1.0)
+    reason, _ = signature_test(tau, 0.01, daylight_signatures(m)[1])
+    return reason, tuple(float(t) for t in tau)

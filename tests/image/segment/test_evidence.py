@@ -127,3 +127,27 @@ def test_the_cast_shadow_is_chosen_among_the_traps(trap):
         assert sum(counts.get(r, 0) for r in ("flat", "lit_bluer", "not_daylight", "not_ground")) > 0, counts
     if trap.get("image_circle"):
         assert counts.get("not_ground", 0) > 0, counts
+
+
+def test_bimodal_region_finds_a_region_partly_lit():
+    from sunshade.image.segment.evidence import bimodal_region
+
+    rng = np.random.default_rng(0)
+    one = 100 * np.exp(0.1 * rng.standard_normal(4000))
+    assert bimodal_region(one) is None
+    two = np.concatenate([one, 6 * one[:1500]])
+    assert 5 < bimodal_region(two) < 7
+
+
+def test_pair_signature_tells_a_material_pair_from_sun_and_shade():
+    from sunshade.image.segment.evidence import pair_signature
+
+    m = _camera_to_xyz()
+    nominal, _ = daylight_signatures(m)
+    shadow = np.array([200.0, 300.0, 250.0])
+    k = 5.0
+    # Sun + sky over sky: r_c = 1 + (k - 1) tau_c (V = 1), scaled so Y of the ratio is k.
+    lit = shadow * (1 + (k - 1) * nominal)
+    assert pair_signature(lit, shadow, m)[0] is None
+    assert pair_signature(shadow * 3.0, shadow, m)[0] == "flat"
+    assert pair_signature(shadow * 0.9, shadow, m)[0] == "no_direct_sun"
