@@ -208,8 +208,9 @@ def model_margins(profiles, k, unit_px: float, *, bias: float = MODEL_BIAS, sigm
 
 
 def _tile_bands(tile_sums, edges, seg_lit, seg_sh, band_px: float, tiles: np.ndarray, y_row: np.ndarray):
-    """Per tile in ``tiles``: pair weight and the lit and shadow band luminances at its segment's margins."""
-    seg = edges.segment_of_tile[tiles]
+    """Per row ``tiles`` of the tile sums: pair weight and the lit and shadow band luminances at its
+    segment's margins."""
+    seg = edges.segment_of_tile[tile_sums.rows[tiles]]
     sub = type(tile_sums)(count=tile_sums.count[tiles], x=tile_sums.x[tiles], y=tile_sums.y[tiles],
                           y2=tile_sums.y2[tiles], rgb=tile_sums.rgb[tiles])
     n_l, n_s, rgb_l, rgb_s, _, _ = band_sums(sub, edges.unit_px, seg_lit[seg], seg_sh[seg], band_px)
@@ -308,7 +309,8 @@ def converged_margins(edges, tile_sums, seg_sums, profiles, accepted: np.ndarray
     base_l, base_s = model_margins(profiles, k_segments, u, sigma_floor_px=floor)
     in_acc = np.zeros(n_seg, dtype=bool)
     in_acc[seg] = True
-    tiles = np.nonzero((edges.segment_of_tile >= 0) & in_acc[np.maximum(edges.segment_of_tile, 0)])[0]
+    seg_rows = edges.segment_of_tile[tile_sums.rows]
+    tiles = np.nonzero((seg_rows >= 0) & in_acc[np.maximum(seg_rows, 0)])[0]  # rows of the tile sums
     limit = edges.reach_px - band_px
     steps: list = []  # (offset [sigmas], k, standard error of the change, change of ln k)
     prev, chosen, calm = None, None, 0

@@ -123,6 +123,10 @@ class BinnedSums:
         Sums of the camera luminance and of its square [DN, DN²].
     rgb
         Sums of the camera RGB [DN].
+    rows
+        (n,) the tile of each row, for sums per tile (only the tiles that hold
+        usable cells have a row: a 24 MP frame has ~10⁵ tiles, most far from
+        any edge); None when row i is segment i.
     """
 
     count: np.ndarray = field(repr=False)
@@ -130,6 +134,7 @@ class BinnedSums:
     y: np.ndarray = field(repr=False)
     y2: np.ndarray = field(repr=False)
     rgb: np.ndarray = field(repr=False)
+    rows: np.ndarray | None = field(repr=False, default=None)
 
     @property
     def n(self) -> int:
@@ -278,13 +283,15 @@ def binned_sums(edges: EdgeCells, y: np.ndarray, rgb: np.ndarray, usable: np.nda
         (h, w) cells whose value may enter a mean (not clipped, floor, border
         or specular) [bool].
     """
-    nb, nt = edges.nbins, edges.n_tiles
+    nb = edges.nbins
     m = usable & (edges.side != 0) & np.isfinite(y)
-    t = edges.tile[m]
+    rows, t = np.unique(edges.tile[m], return_inverse=True)
+    t = t.ravel()
     s01 = (edges.side[m] > 0).astype(np.int64)
     x = edges.x_px[m].astype(np.float64)
     j = np.minimum((np.abs(x) / edges.unit_px).astype(np.int64), nb - 1)
     key = (t * 2 + s01) * nb + j
+    nt = int(rows.size)
     size = nt * 2 * nb
     yv = y[m].astype(np.float64)
 
@@ -292,20 +299,25 @@ def binned_sums(edges: EdgeCells, y: np.ndarray, rgb: np.ndarray, usable: np.nda
         return np.bincount(key, weights=weights, minlength=size).reshape(nt, 2, nb)
 
     rgb_m = rgb[m].astype(np.float64)
-    return BinnedSums(count=acc(), x=acc(x), y=acc(yv), y2=acc(yv * yv),
-                      rgb=np.stack([acc(rgb_m[:, c]) for c in range(3)], axis=-1))
+    rgb_s = np.empty((nt, 2, nb, 3))
+    for c in range(3):
+        rgb_s[..., c] = acc(rgb_m[:, c])
+    return BinnedSums(count=acc(), x=acc(x), y=acc(yv), y2=acc(yv * yv), rgb=rgb_s, rows=rows)
 
 
 def segment_sums(edges: EdgeCells, sums: BinnedSums) -> BinnedSums:
     """The tiles' sums added up per segment: (n_segments, 2, nbins) arrays."""
-    ok = edges.segment_of_tile >= 0
-    seg = edges.segment_of_tile[ok]
+    seg_all = edges.segment_of_tile[sums.rows] if sums.rows is not None else edges.segment_of_tile
+    ok = seg_all >= 0
+    seg = seg_all[ok]
     n = edges.n_segments
 
     def add(a):
-        out = np.zeros((n,) + a.shape[1:])
-        np.add.at(out, seg, a[ok])
-        return out
+        flat = a[ok].reshape(seg.size, -1)
+        out = np.zeros((n, flat.shape[1]))
+        for col in range(flat.shape[1]):
+            out[:, col] = np.bincount(seg, weights=flat[:, col], minlength=n)
+        return out.reshape((n,) + a.shape[1:])
 
     return BinnedSums(count=add(sums.count), x=add(sums.x), y=add(sums.y), y2=add(sums.y2),
                       rgb=add(sums.rgb))
