@@ -72,5 +72,9 @@ def test_real_walkway_photo_is_measured_with_honest_warnings():
                                                       "segment_scale": 2}))
     seg = sol.extra["segmentation"]
     assert seg["class_contrast"] > 2 and seg["pairs"] >= 2
-    # Mural, gravel and paving edges are not one surface in sun and shade: the tool says so.
-    assert any("material edges" in w or "disagree" in w for w in sol.warnings)
+    # Mural, gravel and paving edges are not one surface in sun and shade: they are rejected by
+    # their colour ratio, and the roof's cast shadows are what is measured.
+    ev = sol.extra["shadow_evidence"]
+    rej = ev["rejected_segments"]
+    assert ev["accepted_segments"] > 50
+    assert sum(rej.get(r, 0) for r in ("flat", "lit_bluer", "not_daylight")) > ev["accepted_segments"]

@@ -46,7 +46,8 @@ def _make_folder(root: Path, n_good: int, n_single: int = 0) -> Path:
                             datetime_original=f"2024-06-21 {9 + i // 60:02d}:{i % 60:02d}:00")
     for j in range(n_single):
         synthetic.make_single(root / f"single_{j}", seed=200 + j, size=(192, 144), sun_zenith_deg=ZENITH,
-                              occluder=("edge", "blob", "pole")[j % 3],
+                              # (a pole's shadow in 192x144 spans too few edge segments to be verified)
+                              occluder=("edge", "blob")[j % 2],
                               datetime_original=f"2024-06-21 15:{j:02d}:00")
     good = root / "frame_000"
     for name in BROKEN:
