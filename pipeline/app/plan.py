@@ -442,8 +442,14 @@ def _auto_region_stages(r: PlanRequest) -> tuple[list[Stage], int | None]:
                   f" (default: the benchmark's coarsest grid with >= {SEGMENT_MIN_CELLS:,} "
                   "cells: 4 for 24 MP, 2 for 6 MP, 1 below); image primitives from scipy.ndimage and "
                   "scikit-image, imported while LibRaw unpacks"), modules=("scipy", "skimage")),
-        _stage("regions", True, "the paired edge bands are measured on the same cells: exact cell means "
-                                "from integer block sums of the mosaic, no full-resolution float plane"),
+        _stage("edge verification", True,
+               "every edge segment is tested as a cast shadow on one surface (colour ratio of sun and sky "
+               "through the camera matrix, soft monotone penumbra, agreement along the edge, k a clear "
+               "sky can give, both sides on the ground: not sky, not outside a fisheye's circle); none "
+               "passes: exit 5 (JSON shadow_evidence: each reason's count and the signature)"),
+        _stage("regions", True, "the paired edge bands are measured on the same cells, beyond each "
+                                "segment's own penumbra: exact cell means from integer block sums of the "
+                                "mosaic, no full-resolution float plane"),
     ], scale
 
 
