@@ -25,8 +25,8 @@ from sunshade.app.config import Settings
 from sunshade.app.realsky import RunRequest, prepare_run, report_run
 from sunshade.app.result import Solution, compare_with_truth, reconcile_exposures
 from sunshade.app.sun import SunParams, infer
-from sunshade.image.exposure import apply_overrides
 from sunshade.image.colorimetry import camera_to_luminance
+from sunshade.image.exposure import apply_overrides
 from sunshade.image.regions import align_roi, measure
 from sunshade.image.samples import samples
 from sunshade.image.segment.evidence import REASONS, bimodal_region, pair_signature

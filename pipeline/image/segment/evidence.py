@@ -44,7 +44,6 @@ from sunshade.image.robust import MAD_TO_SIGMA, median
 from sunshade.image.segment.classes import histogram_valley
 from sunshade.image.segment.margins import model_margins
 from sunshade.image.segment.profiles import EDGE_NOT_GROUND, band_sums
-from sunshade.physics.radiometry import true_sun_solid_angle
 from sunshade.physics.colours import (
     DAYLIGHT_SKY_CCT_RANGE_K,
     DAYLIGHT_SUN_CCT_RANGE_K,
@@ -53,6 +52,7 @@ from sunshade.physics.colours import (
     daylight_xy,
     xy_to_XYZ,
 )
+from sunshade.physics.radiometry import true_sun_solid_angle
 
 __all__ = [
     "RHO_MAX",

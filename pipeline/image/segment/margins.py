@@ -31,7 +31,6 @@ from functools import partial
 import numpy as np
 
 from sunshade.concurrency import TWO_THREAD_MIN_CELLS, parallel, threads
-from sunshade.image.colorimetry import camera_to_luminance
 from sunshade.image.robust import median
 from sunshade.image.segment.edges import edt_near_edges
 from sunshade.image.segment.profiles import band_sums
