@@ -255,7 +255,7 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
         margins = fixed_margins(penumbra_margin_px, band_px, edges.n_segments)
     tile_ok = (edges.segment_of_tile >= 0) & evidence.accepted[np.maximum(edges.segment_of_tile, 0)]
     pairs = paired_tiles(path, s, lum.used, cls, edges, margins, tile_ok, measurable,
-                         max_clipped_fraction=max_clipped_fraction)
+                         max_clipped_fraction=max_clipped_fraction, dist=dist)
     seg = Segmentation(
         lit_band=pairs.lit_band, shadow_band=pairs.shadow_band, lit_far=pairs.lit_far,
         shadow_far=pairs.shadow_far, tile=pairs.tile, tile_centres_px=pairs.tile_centres_px,

@@ -19,6 +19,7 @@ from sunshade.image.segment.margins import Margins, band_masks
 __all__ = [
     "NoEdgePairsError",
     "Pairs",
+    "far_masks",
     "paired_tiles",
 ]
 
@@ -63,7 +64,8 @@ class Pairs:
 
 
 def paired_tiles(path: str, cells, used: np.ndarray, cls: Classes, edges, margins: Margins,
-                 tile_ok: np.ndarray, measurable: np.ndarray, *, max_clipped_fraction: float) -> Pairs:
+                 tile_ok: np.ndarray, measurable: np.ndarray, *, max_clipped_fraction: float,
+                 dist=None) -> Pairs:
     """Step 8: the band cells of each side at their segment's margins, grouped into pairs by edge tile.
 
     Parameters
@@ -87,6 +89,9 @@ def paired_tiles(path: str, cells, used: np.ndarray, cls: Classes, edges, margin
     max_clipped_fraction : float
         A pair whose lit or shadow band has more than this fraction of its
         samples clipped is dropped [1].
+    dist : sunshade.image.segment.margins.Distances, optional
+        The classes' distances to the edge: with them the far masks reach
+        beyond the edge cells (see :func:`far_masks`).
 
     Raises
     ------
@@ -115,10 +120,56 @@ def paired_tiles(path: str, cells, used: np.ndarray, cls: Classes, edges, margin
     remap[kept_ids] = np.arange(kept_ids.size)
     tile_dense = np.full(tile_map.shape, -1, dtype=np.int32)
     tile_dense[kept_tile] = remap[tile_map[kept_tile]]
+    if dist is not None:
+        lit_far, sh_far = far_masks(cls, dist, edges, margins, measurable, lit_far, sh_far,
+                                    lit_band_all & kept_tile, sh_band_all & kept_tile)
     return Pairs(lit_far=lit_far, shadow_far=sh_far, lit_band=lit_band_all & kept_tile,
                  shadow_band=sh_band_all & kept_tile, tile=tile_dense,
                  tile_centres_px=edges.tile_centres_px(kept_ids), tile_px=edges.tile_px,
                  dropped_clipped=n_clipped, dropped_one_sided=n_one_sided)
+
+
+def far_masks(cls: Classes, dist, edges, margins: Margins, measurable: np.ndarray, near_lit: np.ndarray,
+              near_shadow: np.ndarray, lit_band: np.ndarray, shadow_band: np.ndarray):
+    """(lit_far, shadow_far): every measurable cell of the verified shadow's surface beyond the margins.
+
+    The edge cells (within the profiles' reach) are far beyond their own
+    segment's margins (``near_*``, from :func:`band_masks`); the cells beyond
+    that reach are far by their distance to the edge.  Only the connected
+    parts of each class that hold a measured band count: they are the
+    surface the verified shadow falls on and that shadow (a paint stripe, a
+    dark object elsewhere in the frame is not).  The albedo gradient and the
+    texture between pairs are estimated over these masks; a strip of 128 px
+    along the edge would see neither the surface's slope over the frame nor
+    its texture at the scale of the shadow (the strip's own mean takes it out).
+
+    Parameters
+    ----------
+    cls : Classes
+    dist : sunshade.image.segment.margins.Distances
+    edges : sunshade.image.segment.profiles.EdgeCells
+    margins : Margins
+    measurable : numpy.ndarray
+        (h, w) cells that may be measured [bool].
+    near_lit, near_shadow : numpy.ndarray
+        (h, w) the edge cells beyond their segment's margins [bool].
+    lit_band, shadow_band : numpy.ndarray
+        (h, w) the kept pairs' band cells [bool].
+    """
+    from scipy import ndimage
+
+    off_edge = edges.side == 0
+    out = []
+    for cl, d, m_px, near, band in ((cls.lit, dist.lit_px, margins.lit_px, near_lit, lit_band),
+                                    (cls.shadow_core, dist.shadow_px, margins.shadow_px, near_shadow,
+                                     shadow_band)):
+        far = near | (cl & off_edge & measurable & (d >= m_px))
+        lab, n = ndimage.label(cl)
+        hold = np.zeros(n + 1, dtype=bool)
+        hold[np.unique(lab[band])] = True
+        hold[0] = False
+        out.append(far & hold[lab])
+    return out[0], out[1]
 
 
 def _kept_pairs(tile_map: np.ndarray, nt: int, lit_band: np.ndarray, sh_band: np.ndarray,
