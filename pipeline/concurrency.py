@@ -108,18 +108,27 @@ class background:
         self._thread.join()
 
 
-def preload(*modules: str) -> None:
+def preload(*modules: str):
     """Import ``modules`` on a background thread (e.g. while LibRaw unpacks a file).
 
     Only modules the caller will import anyway, and only later: an import
     error is left for that later import to raise, with its own message.
+
+    Returns
+    -------
+    threading.Thread or None
+        The importing thread (None if nothing is left to import): join it
+        before the caller's own thread imports any of these packages, since
+        two threads importing one package's modules at once can leave one of
+        them with a partially initialised module (CPython's per-module import
+        locks do not order a package's circular imports across threads).
     """
     import sys
     import threading
 
     todo = [m for m in modules if m not in sys.modules]
     if not todo or threads() < 2:
-        return
+        return None
 
     def run():
         import importlib
@@ -130,7 +139,9 @@ def preload(*modules: str) -> None:
             except Exception:  # the caller's own import reports it
                 pass
 
-    threading.Thread(target=run, name="sunshade-preload", daemon=True).start()
+    thread = threading.Thread(target=run, name="sunshade-preload", daemon=True)
+    thread.start()
+    return thread
 
 
 #: Environment variables that set BLAS/OpenMP thread pools: pinned to 1 in a batch

@@ -327,8 +327,7 @@ def _read_raw(path: Path, *, max_megapixels: float, preload: tuple[str, ...] = (
                 f"{max_megapixels:g} MP limit; raise --max-megapixels if the file is genuine", path=path)
         if sizes.width == 0 or sizes.height == 0:
             raise UnreadableFileError("RAW file declares an empty image", path=path)
-        if preload:
-            _preload(*preload)
+        loader = _preload(*preload) if preload else None
         try:
             raw.unpack()
             mosaic = raw.raw_image_visible
@@ -377,6 +376,8 @@ def _read_raw(path: Path, *, max_megapixels: float, preload: tuple[str, ...] = (
                 black=black, white=white)
     if p != q:
         raise UnreadableFileError(f"non-square CFA tile {p}x{q} is not supported", path=path)
+    if loader is not None:
+        loader.join()  # the caller imports the same packages next (see preload)
     return img
 
 
