@@ -398,8 +398,7 @@ def _decode_raw(rawpy, path: Path, name: str, tags: dict, info, dng: bool, *, ma
                 f"{max_megapixels:g} MP limit; raise --max-megapixels if the file is genuine", path=path)
         if sizes.width == 0 or sizes.height == 0:
             raise UnreadableFileError("RAW file declares an empty image", path=path)
-        if preload:
-            _preload(*preload)
+        loader = _preload(*preload) if preload else None
         with native_stderr(name) as said:
             try:
                 raw.unpack()
@@ -470,6 +469,8 @@ def _decode_raw(rawpy, path: Path, name: str, tags: dict, info, dng: bool, *, ma
                 warnings=warnings)
     if p != q:
         raise UnreadableFileError(f"non-square CFA tile {p}x{q} is not supported", path=path)
+    if loader is not None:
+        loader.join()  # the caller imports the same packages next (see preload)
     return img
 
 

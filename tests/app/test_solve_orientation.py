@@ -99,15 +99,32 @@ def test_gopro_is_mirrored(samples_dir):
     assert json.loads(json.dumps(sol.to_dict()))["lit"]["roi_sensor"] == [3900, 0, 100, 100]
 
 
+#: Large enough for the edge verification to see enough edge segments (issue 14), odd so
+#: that mirroring moves the CFA phase.
+AUTO_SIZE = (482, 362)
+
+
+@pytest.fixture(scope="module")
+def auto_scenes(tmp_path_factory):
+    out = {}
+    for o in (1, 6, 7):
+        d = tmp_path_factory.mktemp(f"auto{o}")
+        truth = synthetic.make_single(d, formats="dng", noise="none", seed=5, size=AUTO_SIZE,
+                                      occluder="edge", sun_zenith_deg=30.0, orientation=o,
+                                      albedo_gradient=0.0, texture_amplitude=0.02)
+        out[o] = (d, truth)
+    return out
+
+
 @pytest.mark.parametrize("orientation", [1, 6, 7])
-def test_automatic_regions_and_masks_in_viewer_orientation(scenes, orientation, tmp_path):
+def test_automatic_regions_and_masks_in_viewer_orientation(auto_scenes, orientation, tmp_path):
     """The automatic segmentation runs on the sensor; its masks come out as a viewer shows the photo."""
     import matplotlib.image as mpimg
 
     from sunshade.report.masks import save_masks
     from sunshade.report.plots import plot_solution
 
-    d, truth = scenes[orientation]
+    d, truth = auto_scenes[orientation]
     png, masks = tmp_path / "plot.png", tmp_path / "masks"
     sol = solve(d / "frame.dng", settings=Settings(sun_zenith_deg=30.0, bootstrap=0), truth=truth)
     assert abs(sol.truth["sun_solid_angle_error_percent"]) < 2.5, sol.truth

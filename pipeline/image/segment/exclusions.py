@@ -9,8 +9,6 @@ segmentation's bands and from the whole-frame fallback region of
 from __future__ import annotations
 
 import numpy as np
-
-from sunshade.image import ndi
 from sunshade.image.segment.classes import Classes, LogLuminance
 from sunshade.image.segment.edges import disk_footprint
 from sunshade.image.segment.margins import Distances, Margins
@@ -68,12 +66,14 @@ def specular_mask(luminance: np.ndarray, lit_level: float, factor: float = SPECU
     factor : float
         See :data:`SPECULAR_FACTOR` [1].
     """
+    from scipy import ndimage
+
     hot = (luminance > factor * lit_level) & np.isfinite(luminance)
-    return ndi.binary_dilation(hot, disk_footprint(2)) if hot.any() else hot
+    return ndimage.binary_dilation(hot, disk_footprint(2)) if hot.any() else hot
 
 
 def excluded_counts(cells, lum: LogLuminance, cls: Classes, dist: Distances, margins: Margins,
-                    specular: np.ndarray, pairs: Pairs) -> dict:
+                    specular: np.ndarray, pairs: Pairs, ground=None) -> dict:
     """Step 6: samples excluded by reason, and pairs dropped.
 
     Parameters
@@ -84,6 +84,9 @@ def excluded_counts(cells, lum: LogLuminance, cls: Classes, dist: Distances, mar
         From steps 1, 2, 4 and 5.
     specular : numpy.ndarray
         (h, w) hot-spot cells, from :func:`specular_mask` [bool].
+    ground : sunshade.image.segment.ground.Ground, optional
+        The sky and outside-the-image-circle cells, counted as ``sky`` and
+        ``outside_image_circle``.
 
     Returns
     -------
@@ -109,6 +112,9 @@ def excluded_counts(cells, lum: LogLuminance, cls: Classes, dist: Distances, mar
     }.items()}
     if cells.negative is not None:  # a float file's negative luminances (image.samples)
         excluded["negative"] = int((cells.negative & ~border).sum()) * cells.per_cell
+    if ground is not None:
+        excluded["sky"] = int((ground.sky & ~border).sum()) * cells.per_cell
+        excluded["outside_image_circle"] = int((ground.outside_circle & ~border).sum()) * cells.per_cell
     excluded.update(below_noise_floor_cells=int((lum.used & ~lum.positive).sum()),
                     pairs_dropped_clipped=pairs.dropped_clipped,
                     pairs_dropped_one_sided=pairs.dropped_one_sided)
