@@ -239,7 +239,8 @@ def test_lens_profile_corrects_a_raw_frame(tmp_path, monkeypatch):
 
     monkeypatch.setattr(solve_module, "read_image", read_with_lens_exif)
     lit_roi, sh_roi = centre_and_corner_rois(tmp_path)
-    base = dict(lit_roi=lit_roi, shadow_roi=sh_roi, sun_zenith_deg=30.0, bootstrap=0)
+    # full_decode: the lens EXIF is patched into read_image's result (a partial read would bypass it).
+    base = dict(lit_roi=lit_roi, shadow_roi=sh_roi, sun_zenith_deg=30.0, bootstrap=0, full_decode=True)
     plain = solve(path, settings=settings_from_keywords(base), truth=truth)
     assert plain.truth["sun_solid_angle_error_percent"] > 10
     sol = solve(path, settings=settings_from_keywords(dict(base, lens_profile="EF24-70mm f/2.8L II USM")),

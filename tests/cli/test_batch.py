@@ -478,8 +478,9 @@ def test_exr_header_time_is_the_rows_time(tmp_path):
     from tests.conftest import sample
 
     out = tmp_path / "tam.jsonl"
+    # Fixed regions: automatic ones are refused on this frame (its edge pairs disagree by 28 %).
     assert cli(["batch", str(sample("mt-tam-west.exr")), "--out", str(out), "-j", "1", "-q",
-                "--bootstrap", "0"]) == 0
+                "--bootstrap", "0", "--lit-roi", "900,600,40,40", "--shadow-roi", "300,600,40,40"]) == 0
     (row,) = read_rows(out)
     assert (row["time"], row["time_source"]) == ("2002-06-23T16:00:00-07:00", "header+offset")
     assert row["sun_position_source"] == "header+offset" and "gps" not in row
