@@ -288,13 +288,21 @@ class GainField:
             if not comp.gain.acts_on(p):
                 continue
             sr, sc = rows + comp.offset[0], cols + comp.offset[1]
-            g = comp.gain.gain(sr + shift[0], sc + shift[1], comp.shape, p)
             if isinstance(comp.gain, GainMap):
+                # Evaluated only where the map's area and pitch touch: a phone's or GoPro's four
+                # per-site maps each touch one site in four, and the rest would be thrown away.
                 m = comp.gain
                 tr = m.touched(sr, m.top, m.bottom, m.row_pitch, comp.shape[0])
                 tc = m.touched(sc, m.left, m.right, m.col_pitch, comp.shape[1])
-                g = np.where(tr[:, None] & tc[None, :], g, 1.0)
-            out *= g
+                if not (tr.any() and tc.any()):
+                    continue
+                g = m.gain(sr[tr] + shift[0], sc[tc] + shift[1], comp.shape, p)
+                if tr.all() and tc.all():
+                    out *= g
+                else:
+                    out[np.ix_(tr, tc)] *= g
+                continue
+            out *= comp.gain.gain(sr + shift[0], sc + shift[1], comp.shape, p)
         return out
 
     def corrected(self, dark, black: float, rows, cols, **where) -> np.ndarray:
