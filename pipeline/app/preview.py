@@ -89,7 +89,7 @@ class FrameLuminance:
     clipped
         (h, w) bool: a site at or above the clip level (excluded by ``solve``).
     excluded
-        (h, w) bool: at the ADC floor or not finite (also excluded; not clipped).
+        (h, w) bool: at the ADC floor, not finite, or a negative luminance in a float file (also excluded; not clipped).
     unit
         Side of a sample [px] (2 for Bayer RAW, 1 for RGB images).
     orientation
@@ -180,7 +180,7 @@ def frame_luminance(path, request: PreviewRequest = PreviewRequest()) -> FrameLu
         s = samples(img, None, clip_threshold=request.clip_threshold)
         scale = np.float32(img.exposure.scale)
         lum = camera_to_luminance(s.rgb, img.camera_to_xyz.astype(np.float32)) * scale
-        excluded = s.floor | s.nonfinite
+        excluded = s.unmeasurable
         lum = np.where(excluded, np.float32(0.0), lum).astype(np.float32)
         meta = img.metadata or {}
         e = img.exposure

@@ -221,7 +221,7 @@ def _bimodal_warning(img, name: str, roi, clip_threshold: float, coords: str) ->
         return []
     s = samples(img, place_roi(roi, img, name=name, coords=coords).sensor, clip_threshold=clip_threshold)
     y = camera_to_luminance(s.rgb, np.asarray(img.camera_to_xyz, dtype=np.float32))
-    good = ~(s.clipped | s.floor | s.nonfinite)
+    good = ~s.rejected
     factor = bimodal_region(y[good])
     if factor is None:
         return []

@@ -78,10 +78,15 @@ class Samples:
     negative: np.ndarray | None = None
 
     @property
+    def unmeasurable(self) -> np.ndarray:
+        """(h, w) bool: the samples rejected for another reason than clipping (floor, non-finite, negative)."""
+        bad = self.floor | self.nonfinite
+        return bad if self.negative is None else bad | self.negative
+
+    @property
     def rejected(self) -> np.ndarray:
         """(h, w) bool: the samples no statistic uses (clipped, floor, non-finite, negative)."""
-        bad = self.clipped | self.floor | self.nonfinite
-        return bad if self.negative is None else bad | self.negative
+        return self.clipped | self.unmeasurable
 
     def count(self, which: str, mask: np.ndarray) -> int:
         """Samples that are ``which`` ("clipped" or "at_floor") under ``mask``."""

@@ -147,3 +147,16 @@ def test_rect_stats_refuses_rectangles_off_the_grid(frame_dir):
     assert rect_stats(g, (0, 0, g.width_px, g.height_px)).total == g.total.sum()
     with pytest.raises(ValueError):
         stats_grid(frame_luminance(frame_dir / "frame.dng"), max_cells=0)
+
+
+def test_negative_float_pixels_are_excluded_as_solve_excludes_them(tmp_path):
+    """A float file's negative luminances are no radiance: the page leaves them out of its means, as solve does."""
+    from tests.cli.test_hostile import write_exr
+
+    rgb = np.ones((48, 64, 3), np.float32)
+    rgb[:, :32] = 5.0
+    rgb[:10, :10] = -3.0                    # 100 samples of negative luminance
+    rgb[20:22, 0:2] = (-0.1, 1.0, 1.0)      # out of gamut, positive luminance: kept
+    f = frame_luminance(write_exr(tmp_path / "neg.exr", rgb))
+    assert int(f.excluded.sum()) == 100 and not f.clipped.any()
+    assert int(f.used[:, :32].sum()) == 32 * 48 - 100
