@@ -37,7 +37,7 @@ from sunshade.physics.skymodel import cie_relative_luminance
 from sunshade.synthetic import writers
 from sunshade.synthetic.camera import SATURATION_LUMINANCE_EXPOSURE, get_camera
 from sunshade.synthetic.lens import phone_gain_maps, relative_illumination
-from sunshade.synthetic.scene import xy_to_XYZ
+from sunshade.synthetic.scene import CCT_to_xy, xy_to_XYZ
 
 __all__ = [
     "FASTEST_SHUTTER_S",
@@ -95,6 +95,9 @@ class SkyBracketSpec:
         undo it written in each DNG; None for a lens without falloff [1].
     tilt_deg, tilt_azimuth_deg
         Camera tilt from the zenith and its azimuth [°].
+    sun_cct_k, sky_cct_k
+        Daylight-locus CCT of the sun and of the sky [K]; None: the fixed
+        chromaticities of a blue sky and a 5500 K-like sun (x, y) below.
     seed
         Random seed.
     """
@@ -121,7 +124,17 @@ class SkyBracketSpec:
     falloff_corner: float | None = None
     tilt_deg: float = 0.0
     tilt_azimuth_deg: float = 0.0
+    sun_cct_k: float | None = None
+    sky_cct_k: float | None = None
     seed: int = 0
+
+    def sun_chromaticity(self) -> tuple[float, float]:
+        """The sun's chromaticity [1]."""
+        return _SUN_XY if self.sun_cct_k is None else CCT_to_xy(self.sun_cct_k)
+
+    def sky_chromaticity(self) -> tuple[float, float]:
+        """The sky's chromaticity [1] (the whole sky one colour)."""
+        return _SKY_XY if self.sky_cct_k is None else CCT_to_xy(self.sky_cct_k)
 
     def exposure_times_s(self) -> list[float]:
         """Longest first [s]: the zenith at ``sky_level`` in the longest frame, unless that
@@ -168,6 +181,8 @@ def sky_truth(spec: SkyBracketSpec, *, rows: int = 2048) -> dict:
             "sun_fraction": e_sun / (e_sun + e_sky), "sky_mean_luminance": l_mean,
             "sun_sky_luminance_ratio": spec.sun_luminance / l_mean,
             "sun_sky_luminance_ratio_equivalent": spec.sun_luminance / (e_sky / math.pi),
+            "sun_xy": list(spec.sun_chromaticity()), "sky_xy": list(spec.sky_chromaticity()),
+            "sun_cct_k": spec.sun_cct_k, "sky_cct_k": spec.sky_cct_k,
             "exposure_times_s": spec.exposure_times_s(), "nd_stops_shortest": spec.nd(),
             "spec": asdict(spec)}
 
@@ -198,8 +213,8 @@ def _sun_image_xy(spec, R, half, tilt):
 def _radiance_xyz(spec, R, half, tilt, sun_xy):
     """f(rows, cols) -> (X, Y, Z) [cd m⁻²] of the frame's pixels at full-resolution coordinates."""
     cx, cy = spec.width / 2.0, spec.height / 2.0
-    sky_xyz = xy_to_XYZ(_SKY_XY)
-    sun_xyz = xy_to_XYZ(_SUN_XY)
+    sky_xyz = xy_to_XYZ(spec.sky_chromaticity())
+    sun_xyz = xy_to_XYZ(spec.sun_chromaticity())
     ground_xyz = xy_to_XYZ(_GROUND_XY) * spec.ground_luminance
     sz, sa = math.radians(spec.sun_zenith_deg), math.radians(spec.sun_azimuth_deg)
     # The sun's flux (normal irradiance) spread over the pixels by the PSF, conserved exactly.

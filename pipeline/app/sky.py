@@ -66,6 +66,7 @@ from sunshade.errors import PhysicsError, UsageError, quote, usage_error
 from sunshade.image.colorimetry import SRGB_TO_XYZ
 from sunshade.io.panorama import read_panorama
 from sunshade.io.rows import json_safe
+from sunshade.physics.colours import chromaticity
 from sunshade.physics.radiometry import true_sun_solid_angle
 from sunshade.physics.skygrid import PROJECTIONS, SkyGrid, check_fisheye, fisheye_grid, latlong_grid
 
@@ -84,6 +85,7 @@ __all__ = [
     "measure_panorama",
     "measure_sky",
     "sky_luminance",
+    "sun_and_sky_colours",
     "sun_flux",
 ]
 
@@ -152,6 +154,7 @@ class SkyMeasurement:
     not_sun: tuple[str, ...] = field(default=())
     bracket: dict | None = field(default=None, compare=False)
     sun_background_rgb: tuple | None = field(default=None, compare=False)
+    colours: dict | None = field(default=None, compare=False)
     sun_mask: np.ndarray | None = field(default=None, repr=False, compare=False)
     luminance: np.ndarray | None = field(default=None, repr=False, compare=False)
 
@@ -229,6 +232,8 @@ class SkyMeasurement:
         }
         if self.projection != "latlong":
             out["fov_deg"] = self.fov_deg
+        if self.colours is not None:
+            out["colours"] = self.colours
         if self.bracket is not None:
             out.update(self.bracket)
         return json_safe(out)
@@ -969,6 +974,67 @@ def integrate_sun_and_sky(sky: SkyLuminance, sun: SunRegion, fill: SunFill,
         sun_fraction=e_sun_h / total if total else math.nan, energy_budget_residual=float(residual))
 
 
+# --------------------------------------------------------------------------- colours (--colour)
+
+
+def sun_and_sky_colours(sky: SkyLuminance, sun: SunRegion, fill: SunFill, camera_to_xyz=None) -> dict:
+    """Chromaticity and CCT of the sun's and the sky's light on a horizontal plane.
+
+    Each is the tristimulus value of its horizontal irradiance,
+    :math:`M \\sum RGB\\,\\cos\\theta\\,\\Omega` over its pixels, in the same split as
+    :func:`integrate_sun_and_sky`: the sun is its pixels' excess over the sky
+    behind it (:attr:`SunRegion.background_rgb`), which belongs to the sky.
+    The colour is that of the light a horizontal surface receives — what the
+    shadow method's lit and shadowed regions see — not of a single direction.
+
+    Parameters
+    ----------
+    sky, sun, fill
+        Steps 1-3 of :func:`measure_sky`.
+    camera_to_xyz
+        (3, 3) RGB→XYZ [1] (default linear sRGB/BT.709).
+
+    Returns
+    -------
+    dict
+        ``sun`` and ``sky`` (each a :func:`sunshade.physics.colours.chromaticity`
+        dict, or None with the reason in ``warnings``), ``sun_warmer_than_sky``,
+        ``method``, ``warnings``.
+    """
+    m = np.asarray(SRGB_TO_XYZ if camera_to_xyz is None else camera_to_xyz, dtype=np.float64)
+    out = {"method": "CIE 1960 uv, CCT and Duv by Ohno 2013 (colour-science) of the horizontal "
+                     "irradiance's XYZ: sum of RGB x cos(zenith) x solid angle through the colour matrix; "
+                     "the sun is its pixels' excess over the sky behind it",
+           "sun": None, "sky": None, "sun_warmer_than_sky": None, "warnings": []}
+    if sky.rgb is None:
+        out["warnings"].append("the image has no colour channels: no colours")
+        return out
+    cw = sky.cosine_weight_sr
+    bg = np.asarray(sun.background_rgb if sun.background_rgb is not None else (0.0, 0.0, 0.0))
+    w_sky = np.where(sky.upper & ~sun.mask, cw, 0.0)
+    sky_rgb = np.einsum("ij,ijc->c", w_sky, sky.rgb, dtype=np.float64)
+    sky_rgb = sky_rgb + bg * float(np.sum(cw[sky.upper & sun.mask]))
+    try:
+        out["sky"] = chromaticity(m @ sky_rgb)
+    except PhysicsError as exc:
+        out["warnings"].append(f"sky colour not reported: {exc.message}")
+    if not sun.found:
+        out["warnings"].append("no sun: no sun colour")
+    elif fill.clipped:
+        # Clipped channels hold the white level, not the sun's colour.
+        out["warnings"].append("sun colour not reported: the sun is clipped (" + "; ".join(fill.clip_reasons) + ")")
+    else:
+        w_sun = np.where(sun.mask, cw, 0.0)
+        sun_rgb = np.einsum("ij,ijc->c", w_sun, sky.rgb, dtype=np.float64) - bg * float(np.sum(w_sun))
+        try:
+            out["sun"] = chromaticity(m @ sun_rgb)
+        except PhysicsError as exc:
+            out["warnings"].append(f"sun colour not reported: {exc.message}")
+    if out["sun"] is not None and out["sky"] is not None:
+        out["sun_warmer_than_sky"] = bool(out["sun"]["cct_k"] < out["sky"]["cct_k"])
+    return out
+
+
 # --------------------------------------------------------------------------- the four steps
 
 
@@ -976,7 +1042,7 @@ def measure_sky(rgb, grid: SkyGrid, *, camera_to_xyz=None, threshold: float = 10
                 max_sun_radius_deg: float = 5.0, measured_illuminance: float | None = None,
                 format_max: float | None = None, up: str = "y", colourspace: str = "sRGB",
                 path=None, keep_arrays: bool = False, clipped_mask=None,
-                lens_spread_deg: float = 1.0) -> SkyMeasurement:
+                lens_spread_deg: float = 1.0, colour: bool = False) -> SkyMeasurement:
     r"""Split a panorama into sun and sky and integrate both exactly.
 
     The steps: :func:`sky_luminance`, :func:`detect_sun`,
@@ -1016,6 +1082,9 @@ def measure_sky(rgb, grid: SkyGrid, *, camera_to_xyz=None, threshold: float = 10
         (H, W) pixels known to be clipped [bool] (a raw bracket's), or None.
     lens_spread_deg
         How far the lens spreads the sun's disc [°]; a larger "sun" is not the sun.
+    colour
+        Also report the sun's and the sky's chromaticity and CCT
+        (:func:`sun_and_sky_colours`; imports colour-science) [-].
 
     Returns
     -------
@@ -1033,6 +1102,7 @@ def measure_sky(rgb, grid: SkyGrid, *, camera_to_xyz=None, threshold: float = 10
     fill = fill_clipped_sun(sky, sun, measured_illuminance=measured_illuminance, format_max=format_max,
                             clipped_mask=clipped_mask)
     parts = integrate_sun_and_sky(sky, sun, fill, grid)
+    colours = sun_and_sky_colours(sky, sun, fill, camera_to_xyz) if colour else None
     flux, d = parts.sun, sun.direction_enu
     return SkyMeasurement(
         path=None if path is None else str(path), projection=grid.projection, shape=fill.luminance.shape,
@@ -1058,7 +1128,7 @@ def measure_sky(rgb, grid: SkyGrid, *, camera_to_xyz=None, threshold: float = 10
         sun_fill_factor=fill.fill_factor, hemisphere_coverage=sky.hemisphere_coverage,
         energy_budget_residual=parts.energy_budget_residual,
         warnings=sky.warnings + sun.warnings + fill.warnings + flux.warnings, not_sun=sun.not_sun,
-        sun_background_rgb=sun.background_rgb,
+        sun_background_rgb=sun.background_rgb, colours=colours,
         sun_mask=sun.mask if keep_arrays else None, luminance=fill.luminance if keep_arrays else None,
     )
 
@@ -1117,7 +1187,8 @@ def measure_panorama(path, *, projection: str = "latlong", fov_deg: float = 180.
                      up: str | None = None, rotate_deg: float = 0.0, colourspace: str = "sRGB",
                      threshold: float = 1000.0, max_sun_radius_deg: float = 5.0,
                      measured_illuminance: float | None = None, max_megapixels: float = 400.0,
-                     keep_arrays: bool = False, return_rgb: bool = False, lens_spread_deg: float = 1.0):
+                     keep_arrays: bool = False, return_rgb: bool = False, lens_spread_deg: float = 1.0,
+                     colour: bool = False):
     """Read a panorama file and :func:`measure_sky` it.
 
     Parameters
@@ -1143,8 +1214,8 @@ def measure_panorama(path, *, projection: str = "latlong", fov_deg: float = 180.
     return_rgb
         Also return the (H, W, 3) RGB and the RGB→XYZ matrix (for plotting and
         rendering) [-].
-    lens_spread_deg
-        As :func:`measure_sky` [°].
+    lens_spread_deg, colour
+        As :func:`measure_sky` [°], [-].
 
     Returns
     -------
@@ -1162,7 +1233,7 @@ def measure_panorama(path, *, projection: str = "latlong", fov_deg: float = 180.
                            max_sun_radius_deg=max_sun_radius_deg,
                            measured_illuminance=measured_illuminance, format_max=info["format_max"],
                            up=up, colourspace=colourspace, path=path, keep_arrays=keep_arrays,
-                           lens_spread_deg=lens_spread_deg)
+                           lens_spread_deg=lens_spread_deg, colour=colour)
     except PhysicsError as exc:
         if exc.path is not None:
             raise

@@ -88,6 +88,9 @@ class BracketRequest:
         The lens falloff correction (:class:`sunshade.app.falloff.FalloffRequest`).
     max_megapixels
         Refuse larger frames [MP].
+    colour
+        Also report the sun's and the sky's CCT (``--colour``), from the
+        merged CFA sites through the camera's colour matrix [-].
     """
 
     projection: str = "equisolid"
@@ -106,6 +109,7 @@ class BracketRequest:
     floor_sigmas: float = 3.0
     falloff: FalloffRequest = field(default_factory=FalloffRequest)
     max_megapixels: float = 400.0
+    colour: bool = False
 
 
 @dataclass(frozen=True, eq=False)
@@ -404,7 +408,7 @@ def measure_bracket(paths, req: BracketRequest, *, keep_arrays: bool = False, re
                        measured_illuminance=req.measured_illuminance, up="z",
                        colourspace="camera RGB (the file's colour matrix)", path=str(paths[0]),
                        keep_arrays=keep_arrays, clipped_mask=br.clipped,
-                       lens_spread_deg=req.lens_spread_deg)
+                       lens_spread_deg=req.lens_spread_deg, colour=req.colour)
     extra = {
         "input": "raw bracket" if len(paths) > 1 else "raw frame",
         "paths": [str(p) for p in paths],

@@ -61,6 +61,9 @@ def add_parser(subparsers, *, name: str = "sky", parents=()):
     p.add_argument("--measured-illuminance", dest="measured_illuminance", type=float, default=None,
                    metavar="LUX", help="horizontal illuminance measured at the camera [lx]: fill a "
                                        "clipped sun's disc to match it (panorama in cd/m^2)")
+    p.add_argument("--colour", "--color", dest="colour", action="store_true",
+                   help="also report the chromaticity and CCT of the sun's and the sky's light "
+                        "(RAW: from the merged CFA sites through the camera's colour matrix)")
     p.add_argument("--max-megapixels", dest="max_megapixels", type=float, default=400.0, metavar="MP",
                    help="refuse larger frames (default 400)")
     raw = p.add_argument_group("RAW brackets")
@@ -144,7 +147,7 @@ def _bracket(args):
         lens_spread_deg=args.lens_spread, measured_illuminance=args.measured_illuminance,
         falloff=FalloffRequest(gainmap=args.gainmap, flat=args.flat, lens_profile=args.lens_profile,
                                max_megapixels=args.max_megapixels),
-        max_megapixels=args.max_megapixels)
+        max_megapixels=args.max_megapixels, colour=args.colour)
     return measure_bracket(files, req, keep_arrays=bool(args.plot), return_rgb=True)
 
 
@@ -179,7 +182,7 @@ def run(args: argparse.Namespace) -> int:
             rotate_deg=args.rotate, colourspace=args.colourspace, threshold=args.threshold,
             max_sun_radius_deg=args.max_sun_radius, measured_illuminance=args.measured_illuminance,
             max_megapixels=args.max_megapixels, keep_arrays=bool(args.plot), return_rgb=True,
-            lens_spread_deg=args.lens_spread)
+            lens_spread_deg=args.lens_spread, colour=args.colour)
         if args.plot:
             plot_measurement(meas, rgb, args.plot, camera_to_xyz=m)
     print(dumps(meas.to_dict()) if args.json else format_measurement(meas))

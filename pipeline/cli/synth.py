@@ -7,6 +7,7 @@ colour-science load inside :func:`run`.
 
 from __future__ import annotations
 
+import math
 import re
 from pathlib import Path
 
@@ -61,9 +62,11 @@ def add_parser(subparsers, name: str = "synth", parents=()):
     )
     p.add_argument("outdir", metavar="OUTDIR", help="output folder (created)")
     g = p.add_argument_group("output")
-    g.add_argument("--kind", default="pair", metavar="pair|single",
+    g.add_argument("--kind", default="pair", metavar="pair|single|day",
                    help="pair: lit.* and shadow.* of the same target; single: frame.* with a "
-                        "cast shadow and truth masks (default: pair)")
+                        "cast shadow and truth masks; day: a fisheye RAW sky bracket (sky/) and a "
+                        "pair (ground/) under that same CIE sky and sun, for 'sunshade sky' then "
+                        "'sunshade solve' (default: pair)")
     g.add_argument("--formats", default="dng", metavar="LIST",
                    help="comma-separated: dng, exr, exr-half, tiff, tiff-float, jpeg (default: dng)")
     g.add_argument("--size", default="640x480", metavar="WxH",
@@ -128,8 +131,31 @@ def add_parser(subparsers, name: str = "synth", parents=()):
                    help="shadow caster for --kind single (default: blob)")
     s.add_argument("--penumbra", type=float, default=8.0, metavar="PX",
                    help="penumbra width [px] for --kind single (default: 8)")
+    d = p.add_argument_group("day (--kind day: the sky's bracket; --size is the ground's photos)")
+    d.add_argument("--sky-type", default="clear", metavar="clear|uniform|N",
+                   help="CIE general sky type: clear (12), uniform (5) or 1-15 (default: clear); "
+                        "--sky-luminance is its zenith luminance and --sun-sky-ratio the sun's "
+                        "luminance over it")
+    d.add_argument("--sun-azimuth", type=float, default=135.0, metavar="DEG",
+                   help="sun azimuth, clockwise from north (the top of the fisheye frame) [deg] "
+                        "(default: 135)")
+    d.add_argument("--sky-size", default="768x512", metavar="WxH",
+                   help="the sky frames' size, the image circle inscribed (default: 768x512)")
+    d.add_argument("--projection", default="equisolid", choices=("equisolid", "equidistant", "stereographic"),
+                   help="the fisheye's projection (default: equisolid)")
+    d.add_argument("--fov", type=float, default=180.0, metavar="DEG",
+                   help="the fisheye's field of view across the circle [deg] (default: 180)")
+    d.add_argument("--bracket-frames", type=int, default=3, metavar="N",
+                   help="frames in the bracket, 1-9 (default: 3)")
+    d.add_argument("--bracket-stops", type=float, default=3.0, metavar="EV",
+                   help="spacing of the bracket's frames [EV] (default: 3); the shortest frame has "
+                        "an ND filter that keeps the sun unclipped")
     p.set_defaults(func=run)
     return p
+
+
+#: ``--sky-type`` names → CIE general sky types.
+_SKY_TYPES = {"clear": 12, "uniform": 5}
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -163,8 +189,8 @@ def _flagged(exc: Exception) -> UsageError:
 
 def _options(args) -> dict:
     kind = str(args.kind).lower()
-    if kind not in ("pair", "single"):
-        raise UsageError(f"--kind must be pair or single, got {quote(args.kind)}")
+    if kind not in ("pair", "single", "day"):
+        raise UsageError(f"--kind must be pair, single or day, got {quote(args.kind)}")
     noise = str(args.noise).lower()
     if noise not in ("none", "low", "iso"):
         raise UsageError(f"--noise must be none, low or iso, got {quote(args.noise)}")
@@ -249,9 +275,83 @@ def _options(args) -> dict:
                   **scene)
     if args.dng_tile is not None and (args.dng_tile < 16 or args.dng_tile % 16):
         raise UsageError(f"--dng-tile must be a multiple of 16 pixels, got {args.dng_tile}")
-    if kind == "pair":
+    if kind in ("pair", "day"):
         common["shadow_exposure"] = shadow
     return kind, common
+
+
+def _day_spec(args, options: dict):
+    """The :class:`SkyBracketSpec` of ``--kind day`` and the ground's remaining options."""
+    from sunshade.synthetic.skybracket import SkyBracketSpec
+
+    for flag, value in (("--cfa", args.cfa), ("--bits", args.bits), ("--sun-solid-angle", args.sun_solid_angle),
+                        ("--dng-tile", args.dng_tile), ("--dng-compression", args.dng_compression)):
+        if value is not None:
+            raise UsageError(f"{flag} is not for --kind day: the day is the true sun, shot by the "
+                             "camera preset's own sensor")
+    text = str(args.sky_type).lower()
+    sky_type = _SKY_TYPES.get(text)
+    if sky_type is None:
+        try:
+            sky_type = int(text)
+        except ValueError:
+            sky_type = None
+        if sky_type is None or not 1 <= sky_type <= 15:
+            raise UsageError(f"--sky-type must be clear, uniform or a CIE type 1-15, got {quote(args.sky_type)}")
+    if not 1 <= args.bracket_frames <= 9:
+        raise UsageError(f"--bracket-frames must be 1-9, got {args.bracket_frames}")
+    if not 0 < args.bracket_stops <= 8:
+        raise UsageError(f"--bracket-stops must be in (0, 8] EV, got {args.bracket_stops:g}")
+    if not 0 <= args.sun_zenith < 85:
+        # The bracket's sun must clear the horizon by more than the lens's spread.
+        raise UsageError(f"--sun-zenith must be in [0, 85) degrees for --kind day, got {args.sun_zenith:g}")
+    if not math.isfinite(args.sun_azimuth):
+        raise UsageError(f"--sun-azimuth must be a finite number of degrees, got {args.sun_azimuth:g}")
+    if not 90 <= args.fov <= 230:
+        raise UsageError(f"--fov must be in [90, 230] degrees for the day's fisheye, got {args.fov:g}")
+    sw, sh = _size(args.sky_size)
+    if sw * sh > 60_000_000:
+        raise UsageError(f"--sky-size must be at most 60 MP, got {quote(args.sky_size)}")
+    for flag, value in (("--sky-luminance", args.sky_luminance), ("--sun-sky-ratio", args.sun_sky_ratio)):
+        if not (math.isfinite(value) and value > 0):
+            raise UsageError(f"{flag} must be a positive number, got {value:g}")
+    spec = SkyBracketSpec(width=sw, height=sh, projection=args.projection, fov_deg=args.fov,
+                          sun_zenith_deg=args.sun_zenith, sun_azimuth_deg=args.sun_azimuth % 360.0,
+                          sky_type=sky_type, zenith_luminance=args.sky_luminance,
+                          sun_luminance=args.sun_sky_ratio * args.sky_luminance, frames=args.bracket_frames,
+                          stops=args.bracket_stops, noise=options["noise"], camera=options["camera"],
+                          sun_cct_k=args.sun_cct, sky_cct_k=args.sky_cct, seed=args.seed)
+    pair = {k: v for k, v in options.items()
+            if k not in ("camera", "cfa", "bits", "noise", "seed", "size", "dng_tile", "dng_compression",
+                         "sun_sky_luminance_ratio", "sky_luminance_cd_m2", "sun_zenith_deg", "sun_cct_k",
+                         "sky_cct_k", "sky_view_factor", "sun_solid_angle_sr")}
+    return spec, pair
+
+
+def _run_day(args, options, outdir: Path) -> int:
+    from sunshade.synthetic.skyday import render_sky_day
+
+    spec, pair = _day_spec(args, options)
+    try:
+        truth = render_sky_day(outdir, spec, size=options["size"], sky_view_factor=args.sky_view_factor, **pair)
+    except ValueError as exc:
+        raise _flagged(exc) from None
+    except OSError as exc:
+        raise UsageError(f"OUTDIR {outdir}: cannot write: {exc}") from None
+    sky = [str(outdir / f) for f in truth["sky_files"]]
+    nd = " ".join(f"--nd {Path(k).name}={v:g}" for k, v in truth["nd"].items())
+    print(f"sunshade synth: wrote a day to {outdir}/: {len(sky)} sky frames in sky/, lit and shadow in ground/")
+    print(f"truth: Omega = {truth['sun_solid_angle_sr']:.4e} sr, zenith {truth['sun_zenith_deg']:g} deg, "
+          f"CIE sky type {truth['sky_type']} (E_sky / (pi mean L_sky) = {truth['sky_uniformity']:.3f}), "
+          f"k = {truth['ratio_lit_shadow']:.4f}, V = {truth['sky_view_factor']:g}")
+    print(f"       rho for solve ({truth['rho_key']}) = {truth['rho_for_solve']:.6g}; "
+          f"the mean-sky rho = {truth['rho_mean_sky']:.6g}")
+    print("measure the sky, then give its rho to solve:")
+    print(f"  sunshade sky {' '.join(sky)} --projection {truth['projection']} --fov {truth['fov_deg']:g} {nd} --json")
+    print(f"  sunshade solve {outdir / truth['lit']} {outdir / truth['shadow']} --sun-sky-ratio "
+          f"<its {truth['rho_key']}> --sun-zenith <its sun_zenith_deg>"
+          + (f" --sky-view-factor {truth['sky_view_factor']:g}" if truth["sky_view_factor"] != 1 else ""))
+    return 0
 
 
 def _fmt_exposure(d: dict) -> str:
@@ -266,6 +366,9 @@ def run(args) -> int:
     outdir = Path(args.outdir)
     if outdir.exists() and not outdir.is_dir():
         raise UsageError(f"OUTDIR {outdir} exists and is not a folder")
+
+    if kind == "day":
+        return _run_day(args, options, outdir)
 
     import numpy as np
 

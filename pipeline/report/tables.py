@@ -202,6 +202,11 @@ def format_measurement(m: SkyMeasurement) -> str:
     if m.sun_fill_factor is not None:
         rows.append(("sun disc fill", f"x{m.sun_fill_factor:.4g} to match {m.measured_illuminance:g} lx"))
     rows += [("not the sun", w) for w in m.not_sun]
+    if m.colours is not None:
+        parts = [f"{name} {m.colours[name]['cct_k']:.0f} K (Duv {m.colours[name]['duv']:+.4f})"
+                 for name in ("sun", "sky") if m.colours.get(name)]
+        rows.append(("colours", ", ".join(parts) or "none"))
+        rows += [("colour note", w) for w in m.colours["warnings"]]
     rows += _bracket_rows(m)
     width = max(len(k) for k, _ in rows)
     source = "an HDR panorama" if m.bracket is None else f"a {m.bracket['input']} (cd/m^2, lx)"
