@@ -10,11 +10,12 @@ From Python::
 
     frame = sunshade.solve_frame("shadow-on-ground.dng", sun_zenith_deg=30)  # automatic regions
     sky = sunshade.measure_sky("sky.exr")                    # E_sun, E_sky, rho from a panorama
+    raw = sunshade.measure_sky_bracket(["s0.dng", "s1.dng"], fov_deg=180)  # ... from a RAW bracket
     sunshade.lab("spherical_cap_area", theta0=0.3)           # closed form vs numerical
     sunshade.radiometry.sun_solid_angle(300_000, 5.0)         # the lab's closed forms
 
 Entry points (:mod:`sunshade.api`): :func:`solve_pair`, :func:`solve_frame`,
-:func:`measure_sky`, :func:`lab`, :func:`settings`; their keyword arguments
+:func:`measure_sky`, :func:`measure_sky_bracket`, :func:`lab`, :func:`settings`; their keyword arguments
 carry their units in their names, and each result has ``to_dict()``.
 Submodules: :mod:`sunshade.radiometry` (the closed forms), :mod:`sunshade.errors`
 (the exceptions), :mod:`sunshade.synthetic` (scenes with known answers).
@@ -37,6 +38,7 @@ __all__ = [
     "solve_pair",
     "solve_frame",
     "measure_sky",
+    "measure_sky_bracket",
     "lab",
     "settings",
     "radiometry",
@@ -49,6 +51,7 @@ _LAZY = {
     "solve_pair": ("sunshade.api", "solve_pair"),
     "solve_frame": ("sunshade.api", "solve_frame"),
     "measure_sky": ("sunshade.api", "measure_sky"),
+    "measure_sky_bracket": ("sunshade.api", "measure_sky_bracket"),
     "lab": ("sunshade.api", "lab"),
     "settings": ("sunshade.api", "settings"),
     "radiometry": ("sunshade.physics.radiometry", None),

@@ -18,12 +18,15 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from sunshade.app.config import Settings, load_config, settings_from_keywords
+from sunshade.app.falloff import FalloffRequest
 from sunshade.app.lab import LabRow, evaluate, run_table
 from sunshade.app.result import Solution, read_truth
 from sunshade.app.sky import SkyMeasurement, measure_panorama
+from sunshade.app.skyraw import BracketRequest, measure_bracket
 from sunshade.app.solve import solve
+from sunshade.cli.sky import check_bracket_tables
 
-__all__ = ["solve_pair", "solve_frame", "measure_sky", "lab", "settings"]
+__all__ = ["solve_pair", "solve_frame", "measure_sky", "measure_sky_bracket", "lab", "settings"]
 
 
 def settings(*, config: str | Path | None = None, **keywords: Any) -> Settings:
@@ -109,7 +112,7 @@ def measure_sky(path: str | Path, *, projection: str = "latlong", fov_deg: float
                 rotate_deg: float = 0.0, up: str | None = None, colourspace: str = "sRGB",
                 threshold: float = 1000.0, max_sun_radius_deg: float = 5.0,
                 measured_illuminance_lx: float | None = None,
-                max_megapixels: float = 400.0) -> SkyMeasurement:
+                max_megapixels: float = 400.0, colour: bool = False) -> SkyMeasurement:
     """The sun and the sky of a calibrated HDR panorama: E_sun, E_sky and ρ = L_sun/L_sky.
 
     Parameters
@@ -134,6 +137,8 @@ def measure_sky(path: str | Path, *, projection: str = "latlong", fov_deg: float
         A measured horizontal illuminance that fills a clipped sun's disc [lx].
     max_megapixels
         Refuse larger files [MP].
+    colour
+        Also report the sun's and the sky's chromaticity and CCT (``.colours``) [-].
 
     Returns
     -------
@@ -143,7 +148,74 @@ def measure_sky(path: str | Path, *, projection: str = "latlong", fov_deg: float
     return measure_panorama(path, projection=projection, fov_deg=fov_deg, up=up, rotate_deg=rotate_deg,
                             colourspace=colourspace, threshold=threshold,
                             max_sun_radius_deg=max_sun_radius_deg,
-                            measured_illuminance=measured_illuminance_lx, max_megapixels=max_megapixels)
+                            measured_illuminance=measured_illuminance_lx, max_megapixels=max_megapixels,
+                            colour=colour)
+
+
+def measure_sky_bracket(paths, *, projection: str = "equisolid", fov_deg: float = 180.0,
+                        circle_px: tuple[float, float, float] | None = None, rotate_deg: float = 0.0,
+                        camera_tilt_deg: float = 0.0, camera_azimuth_deg: float = 0.0,
+                        nd_stops: Mapping[str, float] | None = None,
+                        exposure_time_s: Mapping[str, float] | None = None, threshold: float = 1000.0,
+                        max_sun_radius_deg: float = 5.0, lens_spread_deg: float = 1.0,
+                        measured_illuminance_lx: float | None = None, flat: str | Path | None = None,
+                        lens_profile: str | None = None, gainmap: bool = True, colour: bool = False,
+                        max_megapixels: float = 400.0) -> SkyMeasurement:
+    """The sun and the sky from your own camera's RAW bracket (or one RAW frame), merged per CFA site.
+
+    ``sunshade sky F0.dng F1.dng … --projection P --fov DEG`` from Python:
+    the same request and the same result.
+
+    Parameters
+    ----------
+    paths
+        The RAW frames of one bracket [paths], one or more.
+    projection
+        The lens: ``"equisolid"``, ``"equidistant"``, ``"stereographic"`` or ``"rectilinear"``.
+    fov_deg
+        Field of view across the image circle [°].
+    circle_px
+        The image circle (cx, cy, r) in viewer pixels [px]; None: detected.
+    rotate_deg
+        Compass bearing of the top of the level frame [°].
+    camera_tilt_deg, camera_azimuth_deg
+        The optical axis's angle from the zenith and the azimuth it tilts toward [°].
+    nd_stops
+        {frame (path or file name): ND filter} [EV].
+    exposure_time_s
+        {frame: exposure time} replacing the EXIF one [s].
+    threshold, max_sun_radius_deg, lens_spread_deg
+        As :func:`measure_sky` [1], [°], [°].
+    measured_illuminance_lx
+        A horizontal illuminance that fills a sun clipped in every frame [lx].
+    flat, lens_profile, gainmap
+        The falloff correction: a flat-field frame [path], lensfun's profile
+        (``"auto"`` or a name), and whether to apply the DNG's GainMap [-].
+    colour
+        Also report the sun's and the sky's chromaticity and CCT [-].
+    max_megapixels
+        Refuse larger frames [MP].
+
+    Returns
+    -------
+    SkyMeasurement
+        ``.to_dict()`` is ``sky --json``'s object (with the per-frame statistics);
+        ``.sun_sky_luminance_ratio_equivalent`` is the ρ to give :func:`solve_pair`
+        as ``sun_sky_ratio`` (README, "The closed loop").
+    """
+    files = [str(p) for p in ([paths] if isinstance(paths, (str, Path)) else paths)]
+    nd = {str(k): float(v) for k, v in (nd_stops or {}).items()}
+    ex = {str(k): float(v) for k, v in (exposure_time_s or {}).items()}
+    check_bracket_tables(files, nd, ex, flat=flat, lens_profile=lens_profile)
+    req = BracketRequest(
+        projection=projection, fov_deg=fov_deg, circle=None if circle_px is None else tuple(circle_px),
+        rotate_deg=rotate_deg, camera_tilt_deg=camera_tilt_deg, camera_azimuth_deg=camera_azimuth_deg,
+        nd_stops=nd, exposure_time_s=ex, threshold=threshold, max_sun_radius_deg=max_sun_radius_deg,
+        lens_spread_deg=lens_spread_deg, measured_illuminance=measured_illuminance_lx,
+        falloff=FalloffRequest(gainmap=gainmap, flat=None if flat is None else str(flat),
+                               lens_profile=lens_profile, max_megapixels=max_megapixels),
+        max_megapixels=max_megapixels, colour=colour)
+    return measure_bracket(files, req)
 
 
 def lab(exercise: str | None = None, **params: Any) -> list[LabRow] | LabRow:

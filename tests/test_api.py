@@ -129,3 +129,28 @@ def test_lab_closed_forms_and_numerics():
         sunshade.lab(theta0=0.3)
     # Levoy's exercise in one call: the seed's 80/20 split, rho = 300000, sun overhead.
     assert sunshade.radiometry.sun_solid_angle(300_000.0, 5.0) == pytest.approx(4 * math.pi / 300_000)
+
+
+def test_measure_sky_bracket_closes_the_loop_and_equals_the_cli(tmp_path):
+    from sunshade.synthetic.skybracket import SkyBracketSpec
+    from sunshade.synthetic.skyday import render_sky_day
+
+    truth = render_sky_day(tmp_path, SkyBracketSpec(width=480, height=320, sun_zenith_deg=40.0, seed=4),
+                           size=(256, 192))
+    frames = [tmp_path / f for f in truth["sky_files"]]
+    nd = {k.split("/")[-1]: v for k, v in truth["nd"].items()}
+    m = sunshade.measure_sky_bracket(frames, projection="equisolid", fov_deg=180, nd_stops=nd, colour=True)
+    assert isinstance(m, SkyMeasurement) and m.bracket["input"] == "raw bracket"
+    assert m.sun_zenith_deg == pytest.approx(40.0, abs=0.3)
+    assert m.colours["sun"]["cct_k"] == pytest.approx(5500.0, rel=0.02)
+    cli = _cli_json("sky", *frames, "--projection", "equisolid", "--fov", "180",
+                    *[f"--nd={k}={v:g}" for k, v in nd.items()], "--colour")
+    assert json.loads(json.dumps(m.to_dict())) == cli
+    # The measured rho, as solve's sun_sky_ratio, gives the true sun.
+    r = sunshade.solve_pair(tmp_path / truth["lit"], tmp_path / truth["shadow"],
+                            sun_sky_ratio=m.sun_sky_luminance_ratio_equivalent, sun_zenith_deg=m.sun_zenith_deg)
+    assert r.sun.sun_solid_angle_sr == pytest.approx(truth["sun_solid_angle_sr"], rel=0.02)
+    with pytest.raises(UsageError, match="--nd nope.dng: not one of the frames given"):
+        sunshade.measure_sky_bracket(frames, nd_stops={"nope.dng": 10})
+    with pytest.raises(UsageError, match="latlong is for merged panoramas"):
+        sunshade.measure_sky_bracket(frames, projection="latlong")

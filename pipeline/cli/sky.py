@@ -20,6 +20,7 @@ from sunshade.report.tables import format_measurement
 
 __all__ = [
     "add_parser",
+    "check_bracket_tables",
     "parse_assignments",
     "run",
 ]
@@ -126,6 +127,17 @@ def _circle(text):
     return cx, cy, r
 
 
+def check_bracket_tables(files, nd: dict, exposure: dict, *, flat=None, lens_profile=None) -> None:
+    """Every ``--nd``/``--exposure`` names a frame given, and one falloff source at most (CLI and API)."""
+    names = {str(f) for f in files} | {Path(f).name for f in files}
+    for flag, table in (("--nd", nd), ("--exposure", exposure)):
+        for key in table:
+            if key not in names:
+                raise UsageError(f"{flag} {key}: not one of the frames given")
+    if flat is not None and lens_profile is not None:
+        raise UsageError("give one of --flat and --lens-profile: both correct the same falloff")
+
+
 def _bracket(args):
     files = [str(f) for f in args.panorama]
     if args.projection is None:
@@ -133,13 +145,7 @@ def _bracket(args):
                          "--projection equisolid|equidistant|stereographic|rectilinear and --fov DEG")
     nd = parse_assignments(args.nd, "--nd", allow_zero=True)
     ex = parse_assignments(args.exposure, "--exposure")
-    names = {f for f in files} | {Path(f).name for f in files}
-    for flag, table in (("--nd", nd), ("--exposure", ex)):
-        for key in table:
-            if key not in names:
-                raise UsageError(f"{flag} {key}: not one of the frames given")
-    if args.flat is not None and args.lens_profile is not None:
-        raise UsageError("give one of --flat and --lens-profile: both correct the same falloff")
+    check_bracket_tables(files, nd, ex, flat=args.flat, lens_profile=args.lens_profile)
     req = BracketRequest(
         projection=args.projection, fov_deg=args.fov, circle=_circle(args.circle), rotate_deg=args.rotate,
         camera_tilt_deg=args.camera_tilt, camera_azimuth_deg=args.camera_azimuth, nd_stops=nd,
