@@ -3,10 +3,13 @@
 Accuracy: synthetic fisheye brackets (:mod:`sunshade.synthetic.skybracket`,
 768x512, equisolid 180°, shot and read noise, the shortest frame through an
 ND filter that keeps the sun unclipped) at 2–5 frames and 1–4 stops spacing,
-under a CIE clear sky (sun at 35°) and a uniform sky (sun at 60°); each row
-gives the errors of ρ, the sun's zenith and its share of the horizontal
-light against the truth, and the seconds the measurement took.  Writes
-``benchmarks/results/skyraw_accuracy.csv``.
+under a CIE clear sky (sun at 35°) and a uniform sky (sun at 60°), both skies
+with the sun at 15°, 35° and 60°, and one frame without ND (the sun clipped,
+which must be flagged); each row gives the errors of ρ (mean-sky and
+equivalent), the sun's zenith and its share of the horizontal light against
+the truth, and the seconds the measurement took.  Writes
+``benchmarks/results/skyraw_accuracy.csv`` and, per bracket count, the
+seconds against the ρ error, ``benchmarks/results/skyraw_time_error.csv``.
 
 Speed: a 5-frame 24 MP bracket (6000x4000, 2 stops apart; rendered once
 into ``benchmarks/.cache/skyraw24``) measured by ``measure_bracket`` next to
@@ -39,7 +42,10 @@ from sunshade.synthetic.skybracket import SkyBracketSpec, render_sky_bracket  # 
 RESULTS = ROOT / "benchmarks" / "results"
 CACHE = ROOT / "benchmarks" / ".cache" / "skyraw24"
 ACC_FIELDS = ("case", "sky", "sun_zenith_deg", "frames", "stops", "nd_stops", "rho_error_percent",
-              "zenith_error_deg", "share_error_percent", "sky_error_percent", "seconds")
+              "zenith_error_deg", "share_error_percent", "sky_error_percent", "seconds",
+              "rho_equivalent_error_percent", "sun_clipped", "sun_lower_bound")
+TIME_FIELDS = ("frames", "cases", "seconds_median", "seconds_max", "rho_abs_error_median_percent",
+               "rho_abs_error_worst_percent", "sun_clipped_cases")
 SPEED_FIELDS = ("case", "size_mp", "frames", "floor_median_s", "time_median_s", "ratio_median",
                 "ratio_min", "runs", "rho_error_percent", "target_ratio", "pass")
 
@@ -54,22 +60,31 @@ def _measure(spec: SkyBracketSpec, tmp: Path):
 
 
 def accuracy(quick: bool) -> list[dict]:
-    cases = [("cie-clear", 12, 35.0, n, s) for n in (2, 3, 4, 5) for s in (1.0, 2.0, 3.0, 4.0)]
-    cases += [("uniform", 5, 60.0, n, s) for n in (2, 5) for s in (1.0, 4.0)]
+    cases = [("cie-clear", 12, 35.0, n, s, None) for n in (2, 3, 4, 5) for s in (1.0, 2.0, 3.0, 4.0)]
+    cases += [("uniform", 5, 60.0, n, s, None) for n in (2, 5) for s in (1.0, 4.0)]
+    # Both skies at three sun zeniths (the default 3 frames 3 EV apart).
+    cases += [(sky, t, z, 3, 3.0, None) for sky, t in (("cie-clear", 12), ("uniform", 5))
+              for z in (15.0, 35.0, 60.0) if (sky, z) != ("cie-clear", 35.0)]
+    # One frame, no ND: the sun is clipped, and must be flagged (sun_clipped, sun_lower_bound).
+    cases += [("cie-clear", 12, 35.0, 1, 0.0, 0.0)]
     if quick:
-        cases = cases[::5]
+        cases = cases[::5] + cases[-1:]
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        for i, (sky, sky_type, zen, n, stops) in enumerate(cases):
+        for i, (sky, sky_type, zen, n, stops, nd) in enumerate(cases):
             spec = SkyBracketSpec(sky_type=sky_type, sun_zenith_deg=zen, sun_azimuth_deg=150.0, frames=n,
-                                  stops=stops, seed=i)
+                                  stops=stops, nd_stops=nd, seed=i)
             d = Path(tmp) / f"c{i}"
             m, truth, dt = _measure(spec, d)
             shutil.rmtree(d, ignore_errors=True)
-            rho = m.sun_sky_luminance_ratio
+            rho, rho_eq = m.sun_sky_luminance_ratio, m.sun_sky_luminance_ratio_equivalent
             rows.append({
-                "case": f"{sky} z{zen:g} {n}x{stops:g}EV", "sky": sky, "sun_zenith_deg": zen, "frames": n,
+                "case": f"{sky} z{zen:g} {n}x{stops:g}EV" + (" clipped sun" if m.sun_clipped else ""),
+                "sky": sky, "sun_zenith_deg": zen, "frames": n,
                 "stops": stops, "nd_stops": truth["nd_stops_shortest"],
+                "sun_clipped": m.sun_clipped, "sun_lower_bound": m.to_dict()["sun_lower_bound"],
+                "rho_equivalent_error_percent": (100 * (rho_eq / truth["sun_sky_luminance_ratio_equivalent"] - 1)
+                                                 if rho_eq else float("nan")),
                 "rho_error_percent": 100 * (rho / truth["sun_sky_luminance_ratio"] - 1) if rho else float("nan"),
                 "zenith_error_deg": (m.sun_zenith_deg - zen) if m.sun_found else float("nan"),
                 "share_error_percent": 100 * (m.sun_fraction - truth["sun_fraction"]),
@@ -79,6 +94,22 @@ def accuracy(quick: bool) -> list[dict]:
                   f"{rows[-1]['zenith_error_deg']:+.3f}°  share {rows[-1]['share_error_percent']:+.3f} %  "
                   f"{dt:.2f} s", flush=True)
     return rows
+
+
+def time_against_error(rows: list[dict]) -> list[dict]:
+    """Per bracket count: the seconds a measurement took and the ρ error it reached (the clipped
+    single frame apart: its ρ is a flagged lower bound, not an error)."""
+    out = []
+    for n in sorted({r["frames"] for r in rows}):
+        group = [r for r in rows if r["frames"] == n]
+        ok = [abs(r["rho_error_percent"]) for r in group if not r["sun_clipped"]]
+        secs = [r["seconds"] for r in group]
+        out.append({"frames": n, "cases": len(group), "seconds_median": statistics.median(secs),
+                    "seconds_max": max(secs),
+                    "rho_abs_error_median_percent": statistics.median(ok) if ok else float("nan"),
+                    "rho_abs_error_worst_percent": max(ok) if ok else float("nan"),
+                    "sun_clipped_cases": sum(bool(r["sun_clipped"]) for r in group)})
+    return out
 
 
 def _floor(paths) -> float:
@@ -137,10 +168,14 @@ def main(argv=None) -> int:
     print("accuracy (768x512 equisolid fisheye brackets, noise on):", flush=True)
     acc = accuracy(args.quick)
     _write(RESULTS / "skyraw_accuracy.csv", ACC_FIELDS, acc)
-    worst = max(abs(r["rho_error_percent"]) for r in acc)
+    _write(RESULTS / "skyraw_time_error.csv", TIME_FIELDS, time_against_error(acc))
+    good = [r for r in acc if not r["sun_clipped"]]
+    worst = max(abs(r["rho_error_percent"]) for r in good)
     print(f"worst |rho error| {worst:.3f} % (target 2 %), worst |zenith error| "
-          f"{max(abs(r['zenith_error_deg']) for r in acc):.3f}° (target 0.3°), worst |share error| "
-          f"{max(abs(r['share_error_percent']) for r in acc):.3f} % (target 1 %)")
+          f"{max(abs(r['zenith_error_deg']) for r in good):.3f}° (target 0.3°), worst |share error| "
+          f"{max(abs(r['share_error_percent']) for r in good):.3f} % (target 1 %); "
+          f"{sum(r['sun_clipped'] for r in acc)} clipped-sun case(s), all flagged as lower bounds: "
+          f"{all(r['sun_lower_bound'] for r in acc if r['sun_clipped'])}")
     print("speed:", flush=True)
     sp = speed(args.quick)
     _write(RESULTS / "skyraw_speed.csv", SPEED_FIELDS, [sp])
