@@ -19,6 +19,8 @@ Submodules
     ``make_pair``, ``make_single``: files plus ``truth.json``.
 :mod:`sunshade.synthetic.ibl`, :mod:`sunshade.synthetic.realsky`
     Scenes lit by a real panorama, and under a real (CIE) sky.
+:mod:`sunshade.synthetic.skybracket`, :mod:`sunshade.synthetic.skyday`
+    Fisheye RAW sky brackets, and a day: a bracket and a shadow pair under the same sky.
 
 The command ``sunshade synth`` is :mod:`sunshade.cli.synth`.
 
@@ -45,7 +47,7 @@ __all__ = ["make_pair", "make_single", "camera", "scene", "writers", "make"]
 
 _LAZY = {"make_pair": ("sunshade.synthetic.make", "make_pair"),
          "make_single": ("sunshade.synthetic.make", "make_single")}
-_SUBMODULES = {"camera", "scene", "writers", "make", "ibl", "realsky"}
+_SUBMODULES = {"camera", "scene", "writers", "make", "ibl", "realsky", "skybracket", "skyday"}
 
 
 def __getattr__(name):

@@ -16,6 +16,8 @@ from sunshade.cli import COMMANDS
 from sunshade.errors import UsageError, quote
 from sunshade.image.exposure import Exposure
 from sunshade.synthetic.make import make_pair, make_single
+from sunshade.synthetic.skybracket import SkyBracketSpec
+from sunshade.synthetic.skyday import render_sky_day
 
 __all__ = [
     "add_parser",
@@ -282,8 +284,6 @@ def _options(args) -> dict:
 
 def _day_spec(args, options: dict):
     """The :class:`SkyBracketSpec` of ``--kind day`` and the ground's remaining options."""
-    from sunshade.synthetic.skybracket import SkyBracketSpec
-
     for flag, value in (("--cfa", args.cfa), ("--bits", args.bits), ("--sun-solid-angle", args.sun_solid_angle),
                         ("--dng-tile", args.dng_tile), ("--dng-compression", args.dng_compression)):
         if value is not None:
@@ -329,8 +329,6 @@ def _day_spec(args, options: dict):
 
 
 def _run_day(args, options, outdir: Path) -> int:
-    from sunshade.synthetic.skyday import render_sky_day
-
     spec, pair = _day_spec(args, options)
     try:
         truth = render_sky_day(outdir, spec, size=options["size"], sky_view_factor=args.sky_view_factor, **pair)

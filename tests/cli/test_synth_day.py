@@ -42,7 +42,7 @@ def test_sky_then_solve_gives_the_true_sun(tmp_path, capsys, sky_type, zenith):
     solve = _json(capsys, ["solve", str(out / truth["lit"]), str(out / truth["shadow"]), "--sun-sky-ratio",
                            repr(rho), "--sun-zenith", repr(sky["sun_zenith_deg"]), "--json"])
     assert solve["sun_solid_angle_sr"] == pytest.approx(truth["sun_solid_angle_sr"], rel=0.02)
-    # The mean-luminance rho is off by the sky's uniformity E_sky/(pi mean L): 0.84 for the
+    # The mean-luminance rho is off by the sky's uniformity E_sky/(pi mean L): 0.86 for the
     # clear sky at 50° (1.06 overhead, 0.79 at 60°), so it would miss the sun by that much;
     # the uniform sky has none.
     uniformity = sky["sky_uniformity"]
