@@ -12,6 +12,8 @@ ND frame's sun: over seeds it scatters by up to 1.7 mired, hence 3 mired
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -79,3 +81,17 @@ def test_a_clipped_sun_has_no_colour(tmp_path):
     assert m.sun_clipped
     assert m.colours["sun"] is None and "clipped" in m.colours["warnings"][0]
     assert abs(_mired_error(m.colours["sky"]["cct_k"], 12000.0)) < 1.0
+
+
+def test_colour_science_loads_only_for_colour(tmp_path):
+    from tests.conftest import run_cli
+
+    paths, truth = render_sky_bracket(SkyBracketSpec(width=384, height=256, frames=2), tmp_path)
+    nd = [f"--nd={k}={v:g}" for k, v in truth["nd"].items()]
+    base = ["sky", *paths, "--projection", "equisolid", *nd, "--json"]
+    code, out, err, mods = run_cli(*base)
+    assert code == 0, err
+    assert "colour" not in mods and "colours" not in json.loads(out)
+    code, out, err, mods = run_cli(*base, "--colour")
+    assert code == 0, err
+    assert "colour" in mods and json.loads(out)["colours"]["sky"]["cct_k"] > 6500
