@@ -1011,9 +1011,13 @@ def sun_and_sky_colours(sky: SkyLuminance, sun: SunRegion, fill: SunFill, camera
         return out
     cw = sky.cosine_weight_sr
     bg = np.asarray(sun.background_rgb if sun.background_rgb is not None else (0.0, 0.0, 0.0))
-    w_sky = np.where(sky.upper & ~sun.mask, cw, 0.0)
-    sky_rgb = np.einsum("ij,ijc->c", w_sky, sky.rgb, dtype=np.float64)
-    sky_rgb = sky_rgb + bg * float(np.sum(cw[sky.upper & sun.mask]))
+
+    def irradiance_rgb(mask):
+        # As integrate_sun_and_sky sums: float64 products, then the masked sum (einsum's
+        # SIMD order depends on the arrays' alignment, so its last bits differ run to run).
+        return np.array([np.sum((np.asarray(sky.rgb[..., c], dtype=np.float64) * cw)[mask]) for c in range(3)])
+
+    sky_rgb = irradiance_rgb(sky.upper & ~sun.mask) + bg * float(np.sum(cw[sky.upper & sun.mask]))
     try:
         out["sky"] = chromaticity(m @ sky_rgb)
     except PhysicsError as exc:
@@ -1024,8 +1028,7 @@ def sun_and_sky_colours(sky: SkyLuminance, sun: SunRegion, fill: SunFill, camera
         # Clipped channels hold the white level, not the sun's colour.
         out["warnings"].append("sun colour not reported: the sun is clipped (" + "; ".join(fill.clip_reasons) + ")")
     else:
-        w_sun = np.where(sun.mask, cw, 0.0)
-        sun_rgb = np.einsum("ij,ijc->c", w_sun, sky.rgb, dtype=np.float64) - bg * float(np.sum(w_sun))
+        sun_rgb = irradiance_rgb(sun.mask) - bg * float(np.sum(cw[sun.mask]))
         try:
             out["sun"] = chromaticity(m @ sun_rgb)
         except PhysicsError as exc:
