@@ -119,6 +119,31 @@ class GainMap:
         lo, hi = max(start, 0), min(stop, size)
         return (idx >= lo) & (idx < hi) & ((idx - start) % pitch == 0)
 
+    def row_weights(self, rows, height: int):
+        """Bilinear weights of the map's rows at pixel centres ``rows`` [px] of a stage ``height`` px high.
+
+        Returns
+        -------
+        (i0, i1, f)
+            Map rows and the weight ``f`` of ``i1`` (``1 - f`` of ``i0``) for each row [1].
+        """
+        rel = (np.asarray(rows, dtype=np.float64) + 0.5) / height
+        return _axis(rel, self.origin_v, self.spacing_v, self.points_v)
+
+    def column_gains(self, cols, width: int, plane: int) -> np.ndarray:
+        """The map's rows interpolated to pixel centres ``cols`` [px] of a stage ``width`` px wide.
+
+        Returns
+        -------
+        numpy.ndarray
+            (points_v, len(cols)) float64 [1]: the gain at (map row a, column j)
+            is ``out[a, j]``; :meth:`gain` blends two of its rows.
+        """
+        g = self.gains[:, :, min(int(plane), self.map_planes - 1)]
+        c0, c1, fc = _axis((np.asarray(cols, dtype=np.float64) + 0.5) / width, self.origin_h,
+                           self.spacing_h, self.points_h)
+        return g[:, c0] * (1 - fc) + g[:, c1] * fc
+
     def gain(self, rows, cols, shape, plane: int) -> np.ndarray:
         """Gain at pixel centres ``rows`` x ``cols`` (stage coordinates, float allowed) [1].
 
@@ -137,14 +162,16 @@ class GainMap:
             (len(rows), len(cols)) float64, bilinear between map points and
             constant beyond them.
         """
-        g = self.gains[:, :, min(int(plane), self.map_planes - 1)]
         h, w = shape
-        r0, r1, fr = _axis((np.asarray(rows, dtype=np.float64) + 0.5) / h, self.origin_v, self.spacing_v,
-                           self.points_v)
-        c0, c1, fc = _axis((np.asarray(cols, dtype=np.float64) + 0.5) / w, self.origin_h, self.spacing_h,
-                           self.points_h)
-        gc = g[:, c0] * (1 - fc) + g[:, c1] * fc
-        return gc[r0] * (1 - fr)[:, None] + gc[r1] * fr[:, None]
+        gc = self.column_gains(cols, w, plane)
+        r0, r1, fr = self.row_weights(rows, h)
+        # In place: two planes of the output's size, not five.
+        out = gc[r0]
+        out *= (1 - fr)[:, None]
+        other = gc[r1]
+        other *= fr[:, None]
+        out += other
+        return out
 
     def range(self) -> tuple[float, float]:
         """(smallest, largest) gain of the map [1]."""
@@ -280,11 +307,11 @@ class GainField:
         """
         rows = np.asarray(rows, dtype=np.int64)
         cols = np.asarray(cols, dtype=np.int64)
-        out = np.ones((rows.size, cols.size), dtype=np.float64)
+        out = None  # all ones, until a gain touches the pixels
         for comp in self.components:
             if stored is not None and comp.on_stored != stored:
                 continue
-            p = colour if (comp.by_colour and self.cfa) else (plane if not self.cfa or comp.by_colour else 0)
+            p = self._plane(comp, plane, colour)
             if not comp.gain.acts_on(p):
                 continue
             sr, sc = rows + comp.offset[0], cols + comp.offset[1]
@@ -298,12 +325,14 @@ class GainField:
                     continue
                 g = m.gain(sr[tr] + shift[0], sc[tc] + shift[1], comp.shape, p)
                 if tr.all() and tc.all():
-                    out *= g
+                    out = g if out is None else out * g
                 else:
+                    out = np.ones((rows.size, cols.size)) if out is None else out
                     out[np.ix_(tr, tc)] *= g
                 continue
-            out *= comp.gain.gain(sr + shift[0], sc + shift[1], comp.shape, p)
-        return out
+            g = comp.gain.gain(sr + shift[0], sc + shift[1], comp.shape, p)
+            out = g if out is None else out * g
+        return np.ones((rows.size, cols.size)) if out is None else out
 
     def corrected(self, dark, black: float, rows, cols, **where) -> np.ndarray:
         """Black-subtracted values ``dark`` of the pixels ``rows`` x ``cols``, corrected [DN].
@@ -317,6 +346,134 @@ class GainField:
             return dark * self.gain(rows, cols, **where)
         g1 = self.gain(rows, cols, stored=True, **where)
         return self.gain(rows, cols, stored=False, **where) * (g1 * dark + (g1 - 1.0) * black)
+
+    def _plane(self, comp: GainComponent, plane: int, colour: int) -> int:
+        """The stage plane a component sees for image plane ``plane`` / site colour ``colour``."""
+        return colour if (comp.by_colour and self.cfa) else (plane if not self.cfa or comp.by_colour else 0)
+
+    def corrected_block_sums(self, values, black: float, rows, cols, block: int, *, used=None,
+                             plane: int = 0, colour: int = 0) -> np.ndarray:
+        """Per-block sums of :meth:`corrected` ``(values - black)`` over one plane's pixels [DN].
+
+        The sums a region's mean and its bootstrap blocks need, without a gain
+        per pixel: where the maps that touch the pixels are GainMaps on
+        disjoint sets of them (the GoPro's and the phones' four per-site maps,
+        a flat field), the gain is separable, ``g_ij = Σ_a W_ia · gc_aj``
+        (``W`` the two-point bilinear row weights, ``gc`` the map's rows
+        interpolated to the columns, :meth:`GainMap.column_gains`), so a block's
+        sum is ``Σ_j Σ_a (Wᵀ·D)_aj · gc_aj``: one small product per band of
+        rows.  Anything else (a radial model, maps that overlap, OpcodeList1
+        gains) is evaluated pixel by pixel with :meth:`corrected`.  Both agree
+        to float64 rounding.
+
+        Parameters
+        ----------
+        values
+            (len(rows), len(cols)) stored values of the pixels (an integer
+            mosaic's site view, or floats) [DN].
+        black
+            Black level of the pixels [DN].
+        rows, cols
+            1-D integer visible-frame coordinates of the pixels [px].
+        block
+            Side of a block [pixels of ``values``]; the last row and column of
+            blocks may be partial.
+        used
+            (len(rows), len(cols)) bool, the pixels summed; None for all.
+        plane, colour
+            See :meth:`gain`.
+
+        Returns
+        -------
+        numpy.ndarray
+            (ceil(len(rows) / block), ceil(len(cols) / block)) float64 [DN].
+        """
+        rows = np.asarray(rows, dtype=np.int64)
+        cols = np.asarray(cols, dtype=np.int64)
+        h, w = rows.size, cols.size
+        starts = np.arange(0, w, block)
+        parts = self._separable_parts(rows, cols, plane, colour)
+        out = np.empty((-(-h // block), starts.size))
+        if parts is None:
+            g = self.gain(rows, cols, plane=plane, colour=colour) if not self.on_stored else None
+            for k, r in enumerate(range(0, h, block)):
+                dark = np.asarray(values[r:r + block], dtype=np.float64) - black
+                v = (dark * g[r:r + block] if g is not None else
+                     self.corrected(dark, black, rows[r:r + block], cols, plane=plane, colour=colour))
+                if used is not None:
+                    v = np.where(used[r:r + block], v, 0.0)
+                out[k] = np.add.reduceat(v.sum(axis=0), starts)
+            return out
+        parts, whole = parts
+        # Each map's row weights as a (map rows x pixel rows) matrix, so that a band of rows' weighted
+        # sums, Wᵀ·D, is one product on the few map rows the band reaches.
+        mats = []
+        for gcx, i0, i1, w0, w1 in parts:
+            wm = np.zeros((gcx.shape[0], h))
+            wm[i0, np.arange(h)] += w0
+            wm[i1, np.arange(h)] += w1
+            mats.append((gcx, wm, i0, i1))
+        # Rows per band: about half a MB of float64, read from cache by every step.
+        step = max(1, min(block, (1 << 16) // max(w, 1)))
+        for k, r in enumerate(range(0, h, block)):
+            col_sums = np.zeros(w)
+            for a in range(r, min(r + block, h), step):
+                b = min(a + step, r + block, h)
+                dark = np.subtract(values[a:b], black, dtype=np.float64)
+                if used is not None:
+                    dark *= used[a:b]
+                if not whole:
+                    col_sums += dark.sum(axis=0)
+                for gcx, wm, i0, i1 in mats:
+                    lo, hi = int(i0[a:b].min()), int(i1[a:b].max()) + 1
+                    col_sums += np.einsum("aj,aj->j", wm[lo:hi, a:b] @ dark, gcx[lo:hi])
+            out[k] = np.add.reduceat(col_sums, starts)
+        return out
+
+    def _separable_parts(self, rows, cols, plane: int, colour: int):
+        """The separable form of the gain of pixels ``rows`` x ``cols``, or None.
+
+        Returns
+        -------
+        None
+            Some gain that touches the pixels is not a GainMap, acts on the
+            stored values, or overlaps another's pixels: the product of two
+            bilinear maps is not one.
+        (parts, whole)
+            ``parts``: per GainMap that touches the pixels, (gc, i0, i1, w0,
+            w1): its rows interpolated to the columns (:meth:`GainMap.column_gains`),
+            and each pixel row's two map rows and their weights (0 for a row it
+            does not touch).  ``whole``: one map touches every pixel, and
+            ``gc`` is its gain; otherwise ``gc`` is the gain less 1 (0 on the
+            columns a map does not touch), to be added to the plain values.
+        """
+        found, seen = [], []
+        for comp in self.components:
+            p = self._plane(comp, plane, colour)
+            if not comp.gain.acts_on(p):
+                continue
+            if not isinstance(comp.gain, GainMap) or comp.on_stored:
+                return None
+            m = comp.gain
+            sr, sc = rows + comp.offset[0], cols + comp.offset[1]
+            tr = m.touched(sr, m.top, m.bottom, m.row_pitch, comp.shape[0])
+            tc = m.touched(sc, m.left, m.right, m.col_pitch, comp.shape[1])
+            if not (tr.any() and tc.any()):
+                continue
+            if any((tr & r).any() and (tc & c).any() for r, c in seen):
+                return None
+            seen.append((tr, tc))
+            found.append((m, p, sr, sc, tr, tc, comp.shape))
+        whole = len(found) == 1 and found[0][4].all() and found[0][5].all()
+        parts = []
+        for m, p, sr, sc, tr, tc, shape in found:
+            gc = m.column_gains(sc, shape[1], p)
+            if not whole:
+                gc -= 1.0
+                gc[:, ~tc] = 0.0
+            i0, i1, f = m.row_weights(sr, shape[0])
+            parts.append((gc, i0, i1, np.where(tr, 1.0 - f, 0.0), np.where(tr, f, 0.0)))
+        return parts, whole
 
     @property
     def on_stored(self) -> bool:

@@ -440,24 +440,20 @@ def _mean_site_gain(image, p, hs, ws, used, x0, y0, site_weight) -> float:
     return total / float(site_weight.sum())
 
 
-def _corrected_site_sums(image, sub, p, hs, ws, b, nbx, nb, used, x0, y0) -> np.ndarray:
+def _corrected_site_sums(image, sub, p, hs, ws, b, nb, used, x0, y0) -> np.ndarray:
     """(nb, p, p) per-block sums of each site's black-subtracted values times its falloff gain.
 
-    One float plane per site of the ROI (never of the whole frame): the gain
-    differs from site to site, so the sums are of the corrected values.
+    The gain differs from site to site, so the sums are of the corrected
+    values (:meth:`sunshade.image.falloff.GainField.corrected_block_sums`).
     """
     fld = image.falloff
-    bid = ((np.arange(hs) // b)[:, None] * nbx + (np.arange(ws) // b)[None, :]).ravel()
     out = np.zeros((nb, p, p))
     for i in range(p):
         for j in range(p):
-            black = float(image.black[i, j])
             rows, cols = y0 + i + p * np.arange(hs), x0 + j + p * np.arange(ws)
-            dark = sub[i::p, j::p][:hs, :ws].astype(np.float64) - black
-            v = fld.corrected(dark, black, rows, cols, colour=int(image.pattern[i, j]))
-            if used is not None:
-                v = np.where(used, v, 0.0)
-            out[:, i, j] = np.bincount(bid, weights=v.ravel(), minlength=nb)
+            out[:, i, j] = fld.corrected_block_sums(sub[i::p, j::p][:hs, :ws], float(image.black[i, j]),
+                                                    rows, cols, b, used=used,
+                                                    colour=int(image.pattern[i, j])).ravel()
     return out
 
 
@@ -540,7 +536,7 @@ def _measure_raw(image, *, name, rect, mask, exposure, clip_threshold, max_clipp
     if getattr(image, "falloff", None) is not None:
         totals = dark.sum(axis=0)
         plain = np.array([totals[pattern == c].sum() for c in range(3)]) / per_colour / n_used
-        dark = _corrected_site_sums(image, sub, p, hs, ws, b, nbx, nb, used, x0, y0)
+        dark = _corrected_site_sums(image, sub, p, hs, ws, b, nb, used, x0, y0)
     totals = dark.sum(axis=0)
     mean_rgb = np.array([totals[pattern == c].sum() for c in range(3)]) / per_colour / n_used
     site_weight = y_row[pattern] / per_colour[pattern]

@@ -170,6 +170,29 @@ def test_gopro_gainmaps_before_and_after(samples_dir):
                                                                                rel=0.01)
 
 
+def test_gopro_separable_sums_equal_the_per_pixel_gain(samples_dir, monkeypatch):
+    """The region sums from the separable GainMap (no gain per pixel) equal those from the gain of
+    every pixel on the GoPro's four per-site maps: whole frame, and viewer ROIs at odd offsets on
+    the mirrored frame; mean, falloff gain and every bootstrap block to float64 rounding."""
+    from sunshade.image.falloff import GainField
+    from sunshade.image.regions import measure
+    from sunshade.io.decode import read_image
+
+    img = read_image(samples_dir / "gopro-hero6-walkway.dng")
+    img.falloff = img.opcodes.field
+    assert img.orientation == 2 and len(img.falloff.components) == 4
+    cases = [{}, {"roi": (101, 201, 301, 299)}, {"roi": (2001, 1501, 401, 399)},
+             {"roi": (3, 2001, 2501, 801), "block_size": 7}]
+    fast = [measure(img, name="r", coords="viewer", **c) for c in cases]
+    monkeypatch.setattr(GainField, "_separable_parts", lambda *a: None)
+    slow = [measure(img, name="r", coords="viewer", **c) for c in cases]
+    for a, b in zip(fast, slow):
+        assert a.mean_value == pytest.approx(b.mean_value, rel=1e-13)
+        assert a.falloff_gain == pytest.approx(b.falloff_gain, rel=1e-13) and a.falloff_gain > 1.005
+        np.testing.assert_allclose(a.block_sums, b.block_sums, rtol=1e-12)
+        assert np.array_equal(a.block_counts, b.block_counts)
+
+
 def test_lens_profile_is_strict(tmp_path):
     pytest.importorskip("lensfunpy")
     from types import SimpleNamespace

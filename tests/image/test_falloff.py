@@ -120,3 +120,115 @@ def test_radial_models():
     lf = RadialGain("lensfun", (-0.3, 0.0, 0.0))
     g = lf.gain(np.arange(h), np.arange(w), (h, w))
     assert g[0, 0] == pytest.approx(1 / 0.7) and g[h // 2, w // 2] == pytest.approx(1.0)
+
+
+# ------------------------------------------------------------------ region sums without a gain per pixel
+
+
+def reference_block_sums(fld, values, black, rows, cols, block, used, **where):
+    """Per-block sums of :meth:`GainField.corrected` evaluated pixel by pixel (the reference)."""
+    v = fld.corrected(values.astype(np.float64) - black, black, rows, cols, **where)
+    if used is not None:
+        v = np.where(used, v, 0.0)
+    out = np.zeros((-(-v.shape[0] // block), -(-v.shape[1] // block)))
+    np.add.at(out, (np.arange(v.shape[0])[:, None] // block, np.arange(v.shape[1])[None, :] // block), v)
+    return out
+
+
+def per_site_maps(rng, stage, points=(5, 7), pitch=2):
+    """Four GainMaps, one per site of a 2x2 CFA tile, as a GoPro's or a phone's OpcodeList2 has."""
+    return tuple(random_map(rng, top=i, left=j, bottom=stage[0], right=stage[1], plane=0, planes=1,
+                            row_pitch=pitch, col_pitch=pitch, points=(*points, 1),
+                            spacing_v=1 / (points[0] - 1), spacing_h=1 / (points[1] - 1),
+                            origin_v=0.0, origin_h=0.0)
+                 for i in range(2) for j in range(2))
+
+
+def one_plane(rng, **kw) -> GainMap:
+    """A pitch-1 map on plane 0; an axis of one point gets the spacing and origin the parser sets."""
+    kw = {"plane": 0, "planes": 1, "row_pitch": 1, "col_pitch": 1, **kw}
+    pv, ph, _ = kw.get("points", (4, 5, 2))
+    if pv == 1:
+        kw.update(spacing_v=1.0, origin_v=0.0)
+    if ph == 1:
+        kw.update(spacing_h=1.0, origin_h=0.0)
+    return random_map(rng, **kw)
+
+
+def _fields(rng):
+    stage = (64, 90)
+    whole = {"top": 0, "left": 0, "bottom": 0, "right": 0}
+    four = per_site_maps(rng, stage)
+    left = one_plane(rng, top=0, left=0, bottom=64, right=40)
+    right = one_plane(rng, top=0, left=40, bottom=64, right=90)
+
+    def field(*maps, offset=(0, 0), **kw):
+        return GainField("gainmap", tuple(GainComponent(m, offset, stage, **kw) for m in maps))
+
+    return {
+        # separable: each site plane is touched by at most one map, or by maps on disjoint pixels
+        "per-site maps, pitch 2": (field(*four, offset=(2, 6)), True),
+        "MapPointsV = 1": (field(one_plane(rng, points=(1, 4, 1), **whole)), True),
+        "MapPointsH = 1": (field(one_plane(rng, points=(3, 1, 1), **whole)), True),
+        "MapPoints 1 x 1": (field(one_plane(rng, points=(1, 1, 1), **whole)), True),
+        "area inside the frame": (field(one_plane(rng, top=5, left=3, bottom=23, right=31)), True),
+        "pitch 3 across sites": (field(one_plane(rng, top=1, left=0, bottom=60, right=80, row_pitch=3,
+                                                 col_pitch=3), offset=(1, 0)), True),
+        "clamped beyond the map": (field(one_plane(rng, origin_v=0.45, spacing_v=0.05, spacing_h=2.0,
+                                                   **whole)), True),
+        "two maps side by side": (field(left, right), True),
+        "OpcodeList3 per colour": (field(one_plane(rng, planes=3, points=(4, 5, 3), **whole), offset=(2, 6),
+                                         by_colour=True), True),
+        "RGB planes": (GainField("gainmap", (GainComponent(
+            one_plane(rng, planes=3, points=(4, 5, 3), **whole), (0, 0), stage),), cfa=False), True),
+        # not separable: evaluated pixel by pixel
+        "overlapping maps": (field(left, one_plane(rng, **whole)), False),
+        "radial": (GainField("lensfun", (GainComponent(RadialGain("lensfun", (-0.3, 0.05)), (0, 0), stage),)),
+                   False),
+        "OpcodeList1": (field(four[3], offset=(2, 6), on_stored=True), False),
+    }
+
+
+@pytest.mark.parametrize("name", list(_fields(np.random.default_rng(0))))
+@pytest.mark.parametrize("block", [1, 5, 1000])
+@pytest.mark.parametrize("masked", [False, True])
+def test_corrected_block_sums_equal_the_per_pixel_gain(name, block, masked):
+    """The separable sums agree with the per-pixel gain to float64 rounding, for every site of a
+    2x2 CFA region at an odd offset, partial blocks, a rejection mask, every map shape."""
+    rng = np.random.default_rng(5)
+    fld, separable = _fields(np.random.default_rng(0))[name]
+    y0, x0, hs, ws = 3, 5, 29, 41
+    mosaic = rng.integers(0, 4096, size=(2 * hs + y0, 2 * ws + x0)).astype(np.uint16)
+    used = rng.random((hs, ws)) > 0.2 if masked else None
+    worst = 0.0
+    for i in range(2):
+        for j in range(2):
+            rows, cols = y0 + i + 2 * np.arange(hs), x0 + j + 2 * np.arange(ws)
+            values = mosaic[y0 + i::2, x0 + j::2][:hs, :ws]
+            where = {"colour": (i + j) % 3, "plane": (i + 2 * j) % 3}
+            parts = fld._separable_parts(rows, cols, where["plane"], where["colour"])
+            assert (parts is not None) == separable
+            ours = fld.corrected_block_sums(values, 64.0, rows, cols, block, used=used, **where)
+            ref = reference_block_sums(fld, values, 64.0, rows, cols, block, used, **where)
+            assert ours.shape == ref.shape
+            worst = max(worst, float(np.max(np.abs(ours - ref) / np.maximum(np.abs(ref), 1.0))))
+    assert worst < 1e-12
+
+
+def test_corrected_block_sums_read_wide_planes_in_chunks():
+    """A plane wider than a chunk is summed in row bands inside each block (the GoPro's 2000 columns)."""
+    rng = np.random.default_rng(2)
+    stage = (80, 9000)
+    fld = GainField("gainmap", tuple(GainComponent(m, (0, 0), stage)
+                                     for m in per_site_maps(rng, stage, points=(23, 23))))
+    hs, ws = 40, 4500
+    mosaic = rng.integers(0, 65535, size=(2 * hs, 2 * ws)).astype(np.uint16)
+    for i, j in ((0, 0), (1, 1)):
+        rows, cols = i + 2 * np.arange(hs), j + 2 * np.arange(ws)
+        values = mosaic[i::2, j::2]
+        ours = fld.corrected_block_sums(values, 512.0, rows, cols, 13)
+        ref = reference_block_sums(fld, values, 512.0, rows, cols, 13, None)
+        np.testing.assert_allclose(ours, ref, rtol=1e-12)
+        # The gains are not trivially 1: the map moves the sums.
+        plain = reference_block_sums(GainField("none", ()), values, 512.0, rows, cols, 13, None)
+        assert np.max(np.abs(ref / plain - 1)) > 0.05
