@@ -59,6 +59,11 @@ __all__ = [
 ]
 
 
+#: Values per band of rows in :meth:`GainField.corrected_block_sums`: half a MB of float64, so
+#: every step of a band reads it from cache.
+_BAND_VALUES = 1 << 16
+
+
 def _axis(rel, origin: float, spacing: float, n: int):
     """Index pair and fraction along one map axis, clamped to the map (edge replication)."""
     f = np.clip((rel - origin) / spacing, 0.0, n - 1)
@@ -165,12 +170,20 @@ class GainMap:
         h, w = shape
         gc = self.column_gains(cols, w, plane)
         r0, r1, fr = self.row_weights(rows, h)
-        # In place: two planes of the output's size, not five.
-        out = gc[r0]
-        out *= (1 - fr)[:, None]
-        other = gc[r1]
-        other *= fr[:, None]
-        out += other
+        cut = np.flatnonzero((np.diff(r0) != 0) | (np.diff(r1) != 0)) + 1
+        if cut.size > 64 or fr.size == 0:  # rows in no order: gather the map rows
+            out = gc[r0]
+            out *= (1 - fr)[:, None]
+            other = gc[r1]
+            other *= fr[:, None]
+            out += other
+            return out
+        # Rows between two map rows (sorted rows: a few dozen runs) broadcast those two map rows,
+        # the same products as gathering them, without the copies.
+        out = np.empty((fr.size, gc.shape[1]))
+        for a, b in zip(np.r_[0, cut], np.r_[cut, fr.size]):
+            np.multiply(gc[r0[a]], (1 - fr[a:b])[:, None], out=out[a:b])
+            out[a:b] += gc[r1[a]] * fr[a:b, None]
         return out
 
     def range(self) -> tuple[float, float]:
@@ -413,8 +426,7 @@ class GainField:
             wm[i0, np.arange(h)] += w0
             wm[i1, np.arange(h)] += w1
             mats.append((gcx, wm, i0, i1))
-        # Rows per band: about half a MB of float64, read from cache by every step.
-        step = max(1, min(block, (1 << 16) // max(w, 1)))
+        step = max(1, min(block, _BAND_VALUES // max(w, 1)))
         for k, r in enumerate(range(0, h, block)):
             col_sums = np.zeros(w)
             for a in range(r, min(r + block, h), step):

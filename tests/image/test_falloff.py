@@ -82,6 +82,19 @@ def test_gain_map_matches_the_sdk_pixel_by_pixel(case):
         assert np.all(fld.gain(rows, cols, plane=0) == 1.0)
 
 
+def test_gain_of_rows_in_any_order():
+    """Sorted rows broadcast each pair of map rows, rows in no order gather them: the same gains, bit
+    for bit, and none for no rows."""
+    rng = np.random.default_rng(4)
+    m = random_map(rng, points=(40, 6, 1), spacing_v=1 / 39)
+    shape = (400, 30)
+    rows, cols = np.arange(400), np.arange(30)
+    g = m.gain(rows, cols, shape, 1)
+    order = rng.permutation(400)
+    assert np.array_equal(m.gain(rows[order], cols, shape, 1), g[order])
+    assert m.gain(rows[:0], cols, shape, 1).shape == (0, 30)
+
+
 def test_stage_offset_and_cfa_planes():
     """OpcodeList2 acts in ActiveArea coordinates on one plane; OpcodeList3 per colour."""
     rng = np.random.default_rng(3)
