@@ -6,12 +6,14 @@ in a SubIFD (phones put a preview in IFD0), and its ActiveArea, per-sample
 BlackLevel/WhiteLevel, LinearizationTable and the OpcodeList1/2/3 byte
 blocks live there.  LibRaw applies the levels and the table but exposes
 neither the per-sample white levels nor the opcode lists, so this module
-reads them: stdlib only, about a millisecond, every offset checked against
-the file size, and never an exception (:func:`read_dng_info` returns None
-for anything it cannot read, and the decoder goes on without).
+reads them with tifffile (its IFD chain, SubIFDs and tag values; every value
+offset checked against the file size), and never raises
+(:func:`read_dng_info` returns None for anything it cannot read, and the
+decoder goes on without).
 
-The raw IFD is the one with ``NewSubfileType == 0`` among IFD0 and its
-SubIFDs (tag 330), as the DNG specification defines the main image.
+The raw IFD (:func:`raw_page`) is the one with ``NewSubfileType == 0``
+among IFD0 and its SubIFDs (tag 330), as the DNG specification defines the
+main image; :mod:`sunshade.io.partial` reads the same one.
 
 References
 ----------
@@ -20,26 +22,31 @@ References
 
 from __future__ import annotations
 
-import os
-import struct
+import math
 from dataclasses import dataclass, field
 
+from sunshade.io.tifftags import tifffile_messages
+
 __all__ = [
+    "CFA_PHOTOMETRIC",
+    "LINEAR_RAW_PHOTOMETRIC",
     "MAX_OPCODE_BYTES",
     "DngInfo",
+    "damaged_tags",
+    "numbers",
+    "raw_page",
     "read_dng_info",
 ]
 
 
+CFA_PHOTOMETRIC = 32803
+
+
+LINEAR_RAW_PHOTOMETRIC = 34892
+
+
 #: Largest opcode list read [bytes] (LibRaw's own cap).
 MAX_OPCODE_BYTES = 4 << 20
-
-
-_TYPES = {1: (1, "B"), 2: (1, "s"), 3: (2, "H"), 4: (4, "I"), 5: (8, "I"), 6: (1, "b"), 7: (1, "B"),
-          8: (2, "h"), 9: (4, "i"), 10: (8, "i"), 11: (4, "f"), 12: (8, "d"), 13: (4, "I")}
-
-
-_MAX_VALUES = 1 << 20  #: values of one numeric entry (a LinearizationTable has at most 65536)
 
 
 @dataclass(frozen=True)
@@ -104,125 +111,95 @@ class DngInfo:
     @property
     def linear_raw(self) -> bool:
         """PhotometricInterpretation LinearRaw (34892): demosaiced camera RGB."""
-        return self.photometric == 34892
+        return self.photometric == LINEAR_RAW_PHOTOMETRIC
 
 
-class _Bad(Exception):
-    pass
+def numbers(tag) -> tuple[float, ...]:
+    """A tifffile tag's values as floats; tifffile gives (S)RATIONAL as flat (num, den, ...) pairs.
+
+    A zero denominator is NaN (the callers treat it as a missing value).
+    """
+    v = tag.value
+    if isinstance(v, (bytes, str)):
+        raise TypeError(f"tag {tag.code} is not numeric")
+    flat = [v] if isinstance(v, (int, float)) else list(v.ravel() if hasattr(v, "ravel") else v)
+    if tag.dtype in (5, 10):
+        return tuple(flat[i] / flat[i + 1] if flat[i + 1] else math.nan for i in range(0, len(flat) - 1, 2))
+    return tuple(float(x) for x in flat)
 
 
-class _File:
-    def __init__(self, fh):
-        self.fh = fh
-        self.size = os.fstat(fh.fileno()).st_size
-        head = self.get(0, 8)
-        if head[:4] == b"II*\0":
-            self.e = "<"
-        elif head[:4] == b"MM\0*":
-            self.e = ">"
-        else:
-            raise _Bad("not a classic TIFF")
-        self.ifd0 = struct.unpack(self.e + "I", head[4:8])[0]
-
-    def get(self, at: int, n: int) -> bytes:
-        if at < 0 or n < 0 or at + n > self.size:
-            raise _Bad("past the end")
-        self.fh.seek(at)
-        b = self.fh.read(n)
-        if len(b) != n:
-            raise _Bad("short read")
-        return b
-
-    def entries(self, ifd: int) -> dict[int, tuple[int, int, int]]:
-        """{tag: (type, count, value offset)} of one IFD."""
-        n = struct.unpack(self.e + "H", self.get(ifd, 2))[0]
-        if n > 4096:
-            raise _Bad("too many entries")
-        block = self.get(ifd + 2, 12 * n)
-        out = {}
-        for k in range(n):
-            tag, typ, count = struct.unpack_from(self.e + "HHI", block, 12 * k)
-            spec = _TYPES.get(typ)
-            if spec is None:
-                continue
-            nbytes = count * spec[0]
-            at = struct.unpack_from(self.e + "I", block, 12 * k + 8)[0] if nbytes > 4 \
-                else ifd + 10 + 12 * k
-            out[tag] = (typ, count, at)
-        return out
-
-    def raw_bytes(self, entry, limit: int) -> bytes:
-        typ, count, at = entry
-        n = count * _TYPES[typ][0]
-        if n > limit:
-            raise _Bad("value too large")
-        return self.get(at, n)
-
-    def numbers(self, entry) -> tuple:
-        typ, count, at = entry
-        if count > _MAX_VALUES or typ == 2:
-            raise _Bad("not numeric")
-        size, code = _TYPES[typ]
-        if typ in (5, 10):
-            v = struct.unpack(f"{self.e}{2 * count}{code}", self.get(at, 8 * count))
-            return tuple(v[k] / v[k + 1] if v[k + 1] else float("nan") for k in range(0, 2 * count, 2))
-        return struct.unpack(f"{self.e}{count}{code}", self.get(at, size * count))
-
-
-def _one(f: _File, e: dict, tag: int, default):
-    if tag not in e:
+def _one(tags, code: int, default):
+    if code not in tags:
         return default
-    v = f.numbers(e[tag])
+    v = numbers(tags[code])
     return v[0] if v else default
 
 
-def _raw_ifd(f: _File, e0: dict) -> dict:
-    """The entries of the main image: NewSubfileType 0 among IFD0 and its SubIFDs."""
-    if _one(f, e0, 254, 0) == 0:
-        return e0
-    if 330 in e0:
-        for off in f.numbers(e0[330])[:16]:
-            e = f.entries(int(off))
-            if _one(f, e, 254, 0) == 0:
-                return e
-    raise _Bad("no main image IFD")
+def raw_page(tf):
+    """The main image's page of an open :class:`tifffile.TiffFile`, or None.
+
+    ``NewSubfileType == 0`` in IFD0 or a SubIFD (two levels deep); of several,
+    a CFA or LinearRaw one, the largest.  tifffile follows the SubIFDs; it
+    does not pick the main image of a DNG (its ``series`` are of another kind).
+    """
+    found = []
+
+    def visit(page, depth):
+        if int(page.tags.valueof(254, 0)) == 0:
+            found.append(page)
+        if depth < 2:
+            for sub in page.pages or ():
+                visit(sub, depth + 1)
+
+    for page in tf.pages[:1]:
+        visit(page, 0)
+    raw = [p for p in found if int(p.photometric) in (CFA_PHOTOMETRIC, LINEAR_RAW_PHOTOMETRIC)]
+    if raw:
+        return max(raw, key=lambda p: p.imagewidth * p.imagelength)
+    return found[0] if found else None
 
 
-def _info(f: _File) -> DngInfo:
-    e0 = f.entries(f.ifd0)
+def _info(tf) -> DngInfo | None:
+    e0 = tf.pages[0].tags
     if 50706 not in e0:  # DNGVersion: not a DNG
-        raise _Bad("no DNGVersion")
-    e = _raw_ifd(f, e0)
-    w, h = int(_one(f, e, 256, 0)), int(_one(f, e, 257, 0))
-    spp = int(_one(f, e, 277, 1))
-    aa = tuple(int(v) for v in f.numbers(e[50829]))[:4] if 50829 in e else (0, 0, h, w)
+        return None
+    page = raw_page(tf)
+    if page is None:
+        return None
+    e = page.tags
+    w, h = int(page.imagewidth), int(page.imagelength)
+    aa = tuple(int(v) for v in numbers(e[50829]))[:4] if 50829 in e else (0, 0, h, w)
     if len(aa) != 4:
         aa = (0, 0, h, w)
     crop = None
     if 50719 in e and 50720 in e:
-        o, s = f.numbers(e[50719]), f.numbers(e[50720])
+        o, s = numbers(e[50719]), numbers(e[50720])
         if len(o) == 2 and len(s) == 2:
             crop = (float(o[0]), float(o[1]), float(s[0]), float(s[1]))
     lists = {}
-    for number, tag in ((1, 51008), (2, 51009), (3, 51022)):
-        if tag in e:
-            lists[number] = f.raw_bytes(e[tag], MAX_OPCODE_BYTES)
-    repeat = tuple(int(v) for v in f.numbers(e[50713]))[:2] if 50713 in e else (1, 1)
+    for number, code in ((1, 51008), (2, 51009), (3, 51022)):
+        if code in e:
+            if e[code].valuebytecount > MAX_OPCODE_BYTES:
+                return None
+            lists[number] = bytes(e[code].value)
+    repeat = tuple(int(v) for v in numbers(e[50713]))[:2] if 50713 in e else (1, 1)
+
+    def floats(code):
+        return tuple(float(v) for v in numbers(e[code])) if code in e else ()
+
     return DngInfo(
-        orientation=int(_one(f, e0, 274, 1)),
-        photometric=int(_one(f, e, 262, 32803)),
-        width=w, height=h, samples_per_pixel=spp,
-        bits_per_sample=int(_one(f, e, 258, 16)),
-        compression=int(_one(f, e, 259, 1)),
+        orientation=int(_one(e0, 274, 1)),
+        photometric=int(_one(e, 262, CFA_PHOTOMETRIC)),
+        width=w, height=h, samples_per_pixel=int(_one(e, 277, 1)),
+        bits_per_sample=int(_one(e, 258, 16)),
+        compression=int(_one(e, 259, 1)),
         tiled=322 in e,
-        sample_format=int(_one(f, e, 339, 1)),
+        sample_format=int(_one(e, 339, 1)),
         active_area=aa,  # type: ignore[arg-type]
         black_repeat=repeat if len(repeat) == 2 else (1, 1),  # type: ignore[arg-type]
-        black_level=tuple(float(v) for v in f.numbers(e[50714])) if 50714 in e else (),
-        black_delta_h=tuple(float(v) for v in f.numbers(e[50715])) if 50715 in e else (),
-        black_delta_v=tuple(float(v) for v in f.numbers(e[50716])) if 50716 in e else (),
-        white_level=tuple(float(v) for v in f.numbers(e[50717])) if 50717 in e else (),
-        linearization_table=tuple(int(v) for v in f.numbers(e[50712])) if 50712 in e else (),
+        black_level=floats(50714), black_delta_h=floats(50715), black_delta_v=floats(50716),
+        white_level=floats(50717),
+        linearization_table=tuple(int(v) for v in numbers(e[50712])) if 50712 in e else (),
         default_crop=crop,
         opcode_lists=lists,
     )
@@ -242,8 +219,21 @@ def read_dng_info(path) -> DngInfo | None:
         None when the file is not a classic-TIFF DNG or its structure cannot
         be read (damaged, truncated); never raises.
     """
+    import tifffile
+
     try:
-        with open(path, "rb") as fh:
-            return _info(_File(fh))
-    except Exception:  # _Bad, OSError, struct.error, MemoryError: the decoder goes on without
+        with tifffile_messages() as log, tifffile.TiffFile(path) as tf:
+            info = _info(tf) if not tf.is_bigtiff else None
+    except Exception:  # TiffFileError, OSError, ValueError on odd values: the decoder goes on without
         return None
+    return None if damaged_tags(log) else info
+
+
+def damaged_tags(messages) -> bool:
+    """Whether tifffile dropped a tag it could not read (a value past the end of the file ...).
+
+    tifffile logs such a tag and reads on without it; a missing BlackLevel or
+    ActiveArea would then pass for an absent one.  An entry of an unknown type
+    is skipped as the TIFF specification says readers should.
+    """
+    return any("TiffTag" in m and "invalid data type" not in m for m in messages)

@@ -49,6 +49,9 @@ from pathlib import Path
 
 import numpy as np
 
+from sunshade.io.dngtags import CFA_PHOTOMETRIC, LINEAR_RAW_PHOTOMETRIC, damaged_tags, numbers, raw_page
+from sunshade.io.tifftags import tifffile_messages
+
 __all__ = [
     "CFA_PHOTOMETRIC",
     "FullDecodeNeeded",
@@ -57,12 +60,6 @@ __all__ = [
     "open_layout",
     "read_rects",
 ]
-
-
-CFA_PHOTOMETRIC = 32803
-
-
-_LINEAR_RAW = 34892
 
 
 #: Bits per sample of uncompressed data this reader unpacks (checked against LibRaw).
@@ -210,32 +207,6 @@ class RawLayout:
                        total_rows=0 if self.tiled else self.height, nbytes=int(nbytes), total_bytes=total)
 
 
-def _values(tag) -> list[float]:
-    """A tag's numbers; tifffile returns (S)RATIONAL as flat (num, den, ...) pairs."""
-    v = tag.value
-    if tag.dtype in (5, 10):
-        return [v[i] / v[i + 1] if v[i + 1] else math.nan for i in range(0, len(v), 2)]
-    return [float(a) for a in np.atleast_1d(v)]
-
-
-def _raw_page(tf):
-    """The main image: NewSubfileType 0 in IFD0 or a SubIFD (the largest if several)."""
-    found = []
-
-    def visit(page, depth):
-        if int(page.tags.valueof(254, 0)) == 0 and page.photometric in (CFA_PHOTOMETRIC, _LINEAR_RAW):
-            found.append(page)
-        if depth < 2:
-            for sub in page.pages or ():
-                visit(sub, depth + 1)
-
-    for page in tf.pages:
-        visit(page, 0)
-    if not found:
-        raise FullDecodeNeeded("no CFA raw image found by tifffile")
-    return max(found, key=lambda p: p.imagewidth * p.imagelength)
-
-
 def _jpeg_frame(head: bytes) -> int:
     """The SOF marker's number (0xC0 + n) of a JPEG stream, or -1."""
     i = 2
@@ -295,7 +266,7 @@ def _black(tags) -> np.ndarray:
     dim = [int(v) for v in np.atleast_1d(tags.valueof(50713, (1, 1)))]
     if len(dim) != 2 or dim[0] not in (1, 2) or dim[1] not in (1, 2):
         raise FullDecodeNeeded(f"BlackLevelRepeatDim {dim}")
-    vals = np.asarray(_values(tags[50714]) if 50714 in tags else [0.0])
+    vals = np.asarray(list(numbers(tags[50714])) if 50714 in tags else [0.0])
     if not np.all(np.isfinite(vals)):
         raise FullDecodeNeeded("a BlackLevel that is not a number")
     n = dim[0] * dim[1]
@@ -303,7 +274,7 @@ def _black(tags) -> np.ndarray:
     add = 0
     for code in (50715, 50716):  # BlackLevelDeltaH/V: LibRaw adds their rounded means everywhere
         if code in tags:
-            deltas = _values(tags[code])
+            deltas = numbers(tags[code])
             if deltas:
                 add += math.floor(float(np.mean(deltas)) + 0.5)
     return np.array([[pattern[i % pattern.shape[0], j % pattern.shape[1]] + add for j in range(2)]
@@ -331,10 +302,12 @@ def open_layout(path) -> RawLayout:
 
     p = Path(path)
     try:
-        with tifffile.TiffFile(p) as tf:
+        with tifffile_messages() as log, tifffile.TiffFile(p) as tf:
             if not tf.is_dng:
                 raise FullDecodeNeeded("not a DNG")
-            page = _raw_page(tf)
+            page = raw_page(tf)
+            if page is None or int(page.photometric) not in (CFA_PHOTOMETRIC, LINEAR_RAW_PHOTOMETRIC):
+                raise FullDecodeNeeded("no CFA raw image found by tifffile")
             tags = page.tags
             comp = _check_page(page, tags)
             cfa = _cfa_codes(tags)
@@ -361,6 +334,8 @@ def open_layout(path) -> RawLayout:
         raise
     except Exception as exc:  # tifffile on a damaged header: LibRaw decides and says what is wrong
         raise FullDecodeNeeded(f"tifffile cannot read the structure ({type(exc).__name__})") from None
+    if damaged_tags(log):
+        raise FullDecodeNeeded("tifffile dropped a damaged tag of the raw image")
     _check_counts(layout)
     if comp == 7:
         with open(p, "rb") as fh:

@@ -1,61 +1,64 @@
-"""A small, stdlib-only TIFF/DNG tag reader: the tags sunshade uses, as exifread names them.
+"""The tags sunshade uses of a classic TIFF (DNG, TIFF, TIFF-based RAW), as exifread names them.
 
 :func:`sunshade.io.exif.read_metadata` used to hand every file to exifread,
 whose import and full parse (~12 ms on a warm disk cache, more on a cold one)
-are a measurable part of a RAW solve that should cost little more than
-LibRaw's unpack; this module takes ~2 ms, most of it ``import fractions``.  For a classic TIFF (``II*\\0``
-or ``MM\\0*``: DNG, TIFF, and TIFF-based RAW such as NEF, CR2, ARW, PEF) this
-module reads only the IFD entries that matter and returns the same
-``{name: values}`` pairs that ``exifread.process_file(fh, details=False,
-strict=False)`` gives for the keys in :data:`KEYS` -- and no other key.
+are a measurable part of a RAW solve.  tifffile -- which the partial reader
+and the DNG raw-IFD reader (:mod:`sunshade.io.dngtags`) open anyway -- reads
+the structure here: the header, the IFD chain (ending at a loop as exifread
+does), every entry (code, type, count, where its value is; offsets checked
+against the file size) and the numeric values.  What this module adds is
+what tifffile does not do, so that :func:`read_tags` returns the same
+``{name: values}`` pairs as ``exifread.process_file(fh, details=False,
+strict=False)`` for the keys in :data:`KEYS` -- and no other key:
 
-What it reproduces of exifread 3.5.1 (read against its source):
-
-* Names: IFD0 is ``"Image"``, the EXIF IFD (0x8769 in IFD0) ``"EXIF"``, the
-  GPS IFD (0x8825) ``"GPS"``; tags exifread does not know are
-  ``"Tag 0xNNNN"`` (upper-case hex), e.g. ``"Image Tag 0xC621"``.  IFD1 and
-  later IFDs of the chain are ``"Thumbnail"``, ``"IFD 2"``, ...; SubIFDs
-  (0x014A) are not followed with ``details=False``, so a DNG's raw-image
-  SubIFD contributes nothing.  ``PhotographicSensitivity`` is no exifread name
-  (0x8827 is ``ISOSpeedRatings``): those keys never appear, from either reader.
-* Order, hence which IFD wins: the IFD chain in order; the GPS IFD is read at
-  the point a 0x8825 entry is met in any IFD of the chain or in the EXIF IFD
-  (a later one overwrites an earlier one's keys); the EXIF IFD after the
-  whole chain.  Within an IFD a repeated tag: the last entry wins.
-* Values: ASCII as ``str`` up to the first NUL (``bytes`` when not UTF-8,
-  ``""`` for a zero count); every other type a list -- ``int`` for the
-  integer types, :class:`fractions.Fraction` for (S)RATIONAL, and, as
-  exifread has it, a one-element ``tuple`` per FLOAT/DOUBLE value; an empty
-  list for a count of 0 or of 1000 and more (exifread does not read those).
-  A zero denominator gives a :class:`ZeroDenominator` (``n/0``) whose
-  ``float()`` raises ZeroDivisionError like exifread's ``Ratio``.
-* Entries of an unknown field type, and the tags exifread skips without
+* exifread's names (tifffile's are TIFF's own) and the IFDs it visits, in
+  its order: IFD0 is ``"Image"``, the EXIF IFD (0x8769 in IFD0) ``"EXIF"``,
+  the GPS IFD (0x8825) ``"GPS"``; unknown tags ``"Tag 0xNNNN"``, e.g.
+  ``"Image Tag 0xC621"``.  IFD1 and later IFDs of the chain are
+  ``"Thumbnail"``, ``"IFD 2"``, ...; SubIFDs are not followed with
+  ``details=False``.  The GPS IFD is read where a 0x8825 entry is met in any
+  IFD of the chain or in the EXIF IFD (a later one overwrites an earlier
+  one's keys); the EXIF IFD after the whole chain; a repeated tag: the last
+  entry wins.  ``PhotographicSensitivity`` is no exifread name (0x8827 is
+  ``ISOSpeedRatings``).
+* exifread's values: ASCII as ``str`` up to the first NUL (``bytes`` when
+  not UTF-8, ``""`` for a zero count) -- read from the entry's bytes, since
+  tifffile strips and re-decodes text; every other type a list: ``int``,
+  :class:`fractions.Fraction` for (S)RATIONAL (:class:`ZeroDenominator` for
+  ``n/0``), a one-element ``tuple`` per FLOAT/DOUBLE value; an empty list for
+  a count of 0 or of 1000 and more (exifread reads none of those).  A pointer
+  (EXIF, GPS, Interoperability IFD) is the entry's first value of any integer
+  type, as exifread takes it (tifffile reads the sub-IFD itself, into a
+  ``{name: value}`` dict without the types exifread's values need).
+* Entries of a type exifread does not know, and the tags it skips without
   details (0x02BC, 0x927C, 0x9286), are skipped.
 
-Robustness: every offset and count is checked against the file size; entry
-counts, chained IFDs and string lengths are capped; an IFD loop ends the
-chain as it ends exifread's.  Wherever exifread's behaviour would depend on
-bytes past the end of the file (it reads zeros there), on an odd pointer tag
-(wrong type, no value) or on a layout this reader does not model, it gives
-up: :func:`read_tags` then returns None and the caller uses exifread, so the
-result never depends on which reader ran.  :func:`read_tags` never raises.
+Wherever exifread's result would depend on bytes past the end of the file
+(it reads zeros there), on an odd pointer entry, or on anything tifffile
+reports as damaged (it logs and goes on), this reader gives up:
+:func:`read_tags` returns None and the caller uses exifread, so the result
+never depends on which reader ran.  :func:`read_tags` never raises.
 """
 
 from __future__ import annotations
 
-import os
+import logging
 import struct
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 from fractions import Fraction
-from typing import Any
+from typing import Any, NamedTuple
 
 __all__ = [
     "KEYS",
+    "MAX_ASCII",
     "MAX_ENTRIES",
     "MAX_IFDS",
-    "MAX_ASCII",
     "GiveUp",
     "ZeroDenominator",
     "read_tags",
+    "tifffile_messages",
 ]
 
 
@@ -125,10 +128,9 @@ _WANTED: dict[str, dict[int, str]] = {
 KEYS = frozenset(k for names in _WANTED.values() for k in names.values())
 
 
-#: TIFF field type -> (bytes per value, struct code); ASCII has no code.
-_TYPES = {1: (1, "B"), 2: (1, ""), 3: (2, "H"), 4: (4, "I"), 5: (8, "I"), 6: (1, "b"),
-          7: (1, "B"), 8: (2, "h"), 9: (4, "i"), 10: (8, "i"), 11: (4, "f"), 12: (8, "d"),
-          13: (4, "I")}
+#: TIFF field types exifread knows -> struct code of one value (ASCII: bytes).
+_TYPES = {1: "B", 2: "s", 3: "H", 4: "I", 5: "2I", 6: "b", 7: "B", 8: "h", 9: "i", 10: "2i", 11: "f",
+          12: "d", 13: "I"}
 
 
 _ASCII = 2
@@ -159,6 +161,17 @@ _JPEG_OFFSET, _JPEG_LENGTH = 0x0201, 0x0202
 _EXIFREAD_MAX_COUNT = 1000
 
 
+#: How tifffile's messages about the IFD chain begin (a bad link, a corrupted
+#: IFD: the chain is cut short where exifread reads zeros or fails).  Its
+#: messages about the image structure (strips, required tags) concern no tag
+#: value, and the entries are decoded again here, validated.
+_CHAIN_MESSAGE = "<tifffile.TiffPages"
+
+
+#: ... but a loop ends exifread's chain too.
+_LOOP_MESSAGE = "circular reference"
+
+
 MAX_ENTRIES = 2048  #: entries of one IFD (real files: tens to a few hundred)
 
 
@@ -166,9 +179,6 @@ MAX_IFDS = 32  #: IFDs in the chain
 
 
 MAX_ASCII = 1 << 16  #: bytes of one ASCII value that is kept
-
-
-_HEAD = 1 << 16  #: bytes read at once from the start of the file
 
 
 class GiveUp(Exception):
@@ -191,89 +201,139 @@ class ZeroDenominator(Fraction):
         return self
 
 
+class _Entry(NamedTuple):
+    """One IFD entry: its tag, type, count, where it is [byte offset] and its 12 bytes."""
+
+    code: int
+    dtype: int
+    count: int
+    offset: int
+    header: bytes
+
+
+class _Messages(logging.Filter):
+    """Keeps, instead of printing, what tifffile logs on a thread inside :func:`tifffile_messages`."""
+
+    local = threading.local()
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        kept = getattr(self.local, "kept", None)
+        if kept is None:
+            return True
+        kept.append(record.getMessage())
+        return False
+
+
+_FILTER = _Messages()
+
+
+@contextmanager
+def tifffile_messages() -> Iterator[list[str]]:
+    """The messages tifffile logs on this thread meanwhile (it logs damage and goes on), unprinted."""
+    log = logging.getLogger("tifffile")
+    if _FILTER not in log.filters:
+        log.addFilter(_FILTER)
+    outer = getattr(_Messages.local, "kept", None)
+    _Messages.local.kept = kept = []
+    try:
+        yield kept
+    finally:
+        _Messages.local.kept = outer
+
+
 class _Reader:
-    def __init__(self, fh):
-        self.fh = fh
-        self.size = os.fstat(fh.fileno()).st_size
-        self.head = fh.read(min(self.size, _HEAD))
-        if len(self.head) < 8:
-            raise GiveUp("shorter than a TIFF header")
-        magic = self.head[:4]
-        if magic == b"II*\0":
-            self.e = "<"
-        elif magic == b"MM\0*":
-            self.e = ">"
-        else:
+    def __init__(self, tf):
+        if tf.is_bigtiff or tf.tiff.version != 42:
             raise GiveUp("not a classic TIFF")
+        self.tf = tf
+        self.fh = tf.filehandle
+        self.size = self.fh.size
+        self.e = tf.byteorder
         self.out: dict[str, Any] = {}
         self.exif_entry = None
-        self.thumb: dict[int, tuple] = {}
+        self.thumb: dict[int, Any] = {}
 
-    # -- bytes
-    def get(self, at: int, n: int) -> bytes:
-        end = at + n
-        if at < 0 or end > self.size:
+    # -- structure (tifffile)
+    def chain(self) -> list[int]:
+        """The IFD chain's offsets; tifffile ends it at a loop, as exifread's ``list_ifd`` does."""
+        pages = self.tf.pages
+        if len(pages) > MAX_IFDS:
+            raise GiveUp("too many IFDs")
+        return [pages[i].offset for i in range(len(pages))]
+
+    def entries(self, ifd: int) -> list[_Entry]:
+        """Every entry of one IFD that exifread reads, in file order."""
+        tiff = self.tf.tiff
+        (n,) = struct.unpack(tiff.tagnoformat, self._read(ifd, tiff.tagnosize))
+        if n > MAX_ENTRIES:
+            raise GiveUp("too many IFD entries")
+        block = self._read(ifd + tiff.tagnosize, tiff.tagsize * n)
+        out = []
+        for k in range(n):
+            header = block[tiff.tagsize * k:tiff.tagsize * (k + 1)]
+            code, typ, count, value = struct.unpack(tiff.tagheaderformat, header)
+            if code in _IGNORED or typ not in _TYPES:  # exifread skips unknown (and type-0) entries
+                continue
+            entry = _Entry(code, typ, count, ifd + tiff.tagnosize + tiff.tagsize * k, header)
+            nbytes = count * struct.calcsize(_TYPES[typ])
+            at = struct.unpack(self.e + "I", value)[0] if nbytes > tiff.tagoffsetthreshold else entry.offset + 8
+            # exifread reads these bytes of every entry, kept or not (zeros past the end;
+            # a short float read raises): a file whose entries point outside it is left to it.
+            if (typ == _ASCII or count < _EXIFREAD_MAX_COUNT) and at + nbytes > self.size:
+                raise GiveUp("entry points past the end of the file")
+            out.append(entry)
+        return out
+
+    def _read(self, at: int, n: int) -> bytes:
+        if at < 0 or at + n > self.size:
             raise GiveUp("past the end of the file")
-        if end <= len(self.head):
-            return self.head[at:end]
         self.fh.seek(at)
         b = self.fh.read(n)
         if len(b) != n:
             raise GiveUp("short read")
         return b
 
-    def u16(self, at: int) -> int:
-        return struct.unpack(self.e + "H", self.get(at, 2))[0]
+    # -- values (exifread's)
+    def raw(self, tag: _Entry) -> bytes:
+        """The entry's value bytes as stored."""
+        n = tag.count * struct.calcsize(_TYPES[tag.dtype])
+        if n <= self.tf.tiff.tagoffsetthreshold:
+            return self._read(tag.offset + 8, n)  # in the entry itself
+        (at,) = struct.unpack(self.e + "I", self._read(tag.offset + 8, 4))
+        return self._read(at, n)
 
-    def u32(self, at: int) -> int:
-        return struct.unpack(self.e + "I", self.get(at, 4))[0]
-
-    # -- structure
-    def chain(self) -> list[int]:
-        """exifread's ``list_ifd``: follow next-IFD links; a link to itself or a loop ends it."""
-        ifds: list[int] = []
-        seen = set()
-        i = self.u32(4)
-        while i:
-            if i in seen:
-                break
-            if len(ifds) >= MAX_IFDS:
-                raise GiveUp("too many IFDs")
-            seen.add(i)
-            ifds.append(i)
-            n = self.u16(i)
-            nxt = self.u32(i + 2 + 12 * n)
-            i = 0 if nxt == i else nxt
-        return ifds
-
-    def values(self, typ: int, count: int, at: int):
+    def values(self, tag: _Entry):
         """An entry's values as exifread's ``IfdTag.values`` has them."""
-        if typ == _ASCII:
-            if count == 0:
+        if tag.dtype == _ASCII:
+            if tag.count == 0:
                 return ""
-            if count > MAX_ASCII:
+            if tag.count > MAX_ASCII:
                 raise GiveUp("ASCII value too long")
-            raw = self.get(at, count).split(b"\0", 1)[0]
+            raw = self.raw(tag).split(b"\0", 1)[0]
             try:
                 return raw.decode("utf-8")
             except UnicodeDecodeError:
                 return raw
-        if count == 0 or count >= _EXIFREAD_MAX_COUNT:
+        if tag.count == 0 or tag.count >= _EXIFREAD_MAX_COUNT:
             return []
-        size, code = _TYPES[typ]
-        if typ in _RATIONAL:
-            v = struct.unpack(f"{self.e}{2 * count}{code}", self.get(at, 8 * count))
-            return [Fraction(v[k], v[k + 1]) if v[k + 1] else ZeroDenominator(v[k])
-                    for k in range(0, 2 * count, 2)]
-        v = struct.unpack(f"{self.e}{count}{code}", self.get(at, size * count))
-        if typ in _FLOAT:
-            return [(x,) for x in v]
-        return list(v)
+        import tifffile
 
-    def pointer(self, typ: int, count: int, at: int) -> int:
-        if typ not in _POINTER_TYPES or not 0 < count < _EXIFREAD_MAX_COUNT:
+        # tifffile decodes the numbers: a scalar, a tuple (flat (num, den) pairs), bytes, an enum.
+        v = tifffile.TiffTag.fromfile(self.tf, offset=tag.offset, header=tag.header).value
+        flat = list(v) if isinstance(v, (tuple, list, bytes)) else [v]
+        if tag.dtype in _RATIONAL:
+            return [Fraction(int(flat[k]), int(flat[k + 1])) if flat[k + 1] else ZeroDenominator(int(flat[k]))
+                    for k in range(0, len(flat), 2)]
+        if tag.dtype in _FLOAT:
+            return [(float(x),) for x in flat]
+        return [int(x) for x in flat]
+
+    def pointer(self, tag) -> int:
+        """exifread's IFD pointer: the entry's first value, read from its bytes (tifffile would
+        follow it into a ``{name: value}`` dict, and reads a SHORT pointer as a LONG)."""
+        if tag.dtype not in _POINTER_TYPES or not 0 < tag.count < _EXIFREAD_MAX_COUNT:
             raise GiveUp("odd pointer entry")
-        return self.values(typ, count, at)[0]
+        return struct.unpack_from(self.e + _TYPES[tag.dtype], self.raw(tag))[0]
 
     def dump(self, ifd: int, name: str, main: bool) -> None:
         """exifread's ``dump_ifd`` for one IFD, keeping only the wanted keys.
@@ -281,50 +341,34 @@ class _Reader:
         ``main``: the IFD is read with exifread's EXIF_TAGS (the chain and the
         EXIF IFD), where 0x8825 opens the GPS IFD; the GPS IFD is not.
         """
-        e = self.e
-        n = self.u16(ifd)
-        if n > MAX_ENTRIES:
-            raise GiveUp("too many IFD entries")
-        block = self.get(ifd + 2, 12 * n)
         wanted = _WANTED.get(name)
-        for k in range(n):
-            tag, typ, count = struct.unpack_from(e + "HHI", block, 12 * k)
-            if tag in _IGNORED:
-                continue
-            spec = _TYPES.get(typ)
-            if spec is None:  # exifread skips unknown (and type-0) entries
-                continue
-            nbytes = count * spec[0]
-            at = struct.unpack_from(e + "I", block, 12 * k + 8)[0] if nbytes > 4 else ifd + 10 + 12 * k
-            # exifread reads these bytes (zeros past the end, a float short read
-            # raises): a file whose entries point outside it is left to exifread.
-            if (typ == _ASCII or count < _EXIFREAD_MAX_COUNT) and at + nbytes > self.size:
-                raise GiveUp("entry points past the end of the file")
-            if main and tag == _GPS_IFD:
-                self.dump(self.pointer(typ, count, at), "GPS", main=False)
-            elif main and tag == _INTEROP_IFD:
+        for tag in self.entries(ifd):
+            code = tag.code
+            if main and code == _GPS_IFD:
+                self.dump(self.pointer(tag), "GPS", main=False)
+            elif main and code == _INTEROP_IFD:
                 # exifread reads the Interoperability IFD too; nothing of it is kept,
                 # and with an unsigned offset that read cannot fail.
-                self.pointer(typ, count, at)
-            if name == "Image" and tag == _EXIF_IFD:
-                self.exif_entry = (typ, count, at)
-            elif name == "Thumbnail" and tag in (_JPEG_OFFSET, _JPEG_LENGTH):
-                self.thumb[tag] = (typ, count, at)
+                self.pointer(tag)
+            if name == "Image" and code == _EXIF_IFD:
+                self.exif_entry = tag
+            elif name == "Thumbnail" and code in (_JPEG_OFFSET, _JPEG_LENGTH):
+                self.thumb[code] = tag
             if wanted is not None:
-                key = wanted.get(tag)
+                key = wanted.get(code)
                 if key is not None:
-                    self.out[key] = self.values(typ, count, at)
+                    self.out[key] = self.values(tag)
 
     def run(self) -> dict[str, Any]:
         ifds = self.chain()
         for i, ifd in enumerate(ifds):
             self.dump(ifd, "Image" if i == 0 else "Thumbnail" if i == 1 else f"IFD {i}", main=True)
         if self.exif_entry is not None:
-            self.dump(self.pointer(*self.exif_entry), "EXIF", main=True)
+            self.dump(self.pointer(self.exif_entry), "EXIF", main=True)
         # exifread then copies IFD1's JPEG thumbnail (nothing kept; it must not fail).
         if len(ifds) > 1 and _JPEG_OFFSET in self.thumb and _JPEG_LENGTH in self.thumb:
-            off = self.pointer(*self.thumb[_JPEG_OFFSET])
-            length = self.pointer(*self.thumb[_JPEG_LENGTH])
+            off = self.pointer(self.thumb[_JPEG_OFFSET])
+            length = self.pointer(self.thumb[_JPEG_LENGTH])
             if off + length > self.size:
                 raise GiveUp("thumbnail past the end of the file")
         return self.out
@@ -341,7 +385,12 @@ def read_tags(path) -> dict[str, Any] | None:
         unmodelled layout): read it with exifread then.  Never raises.
     """
     try:
-        with open(path, "rb") as fh:
-            return _Reader(fh).run()
-    except Exception:  # GiveUp, OSError, struct.error, MemoryError, anything: exifread decides
+        import tifffile
+
+        with tifffile_messages() as damage, tifffile.TiffFile(path) as tf:
+            out = _Reader(tf).run()
+        if any(m.startswith(_CHAIN_MESSAGE) and _LOOP_MESSAGE not in m for m in damage):
+            return None  # tifffile cut the chain short at a damaged link
+        return out
+    except Exception:  # GiveUp, TiffFileError, OSError, struct.error, anything: exifread decides
         return None
