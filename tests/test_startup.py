@@ -7,6 +7,7 @@ needs them.  What a run loads against its plan is ``tests/cli/test_solve.py``'s.
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 
@@ -74,15 +75,21 @@ def test_cli_import_is_light():
     assert out.stdout.strip() == "[]"
 
 
-def test_partial_read_solve_imports_no_decoder(demo_pair):
-    """Issue 18: a DNG pair with ROIs is read in part: no rawpy, no colour-science, no exifread."""
+@pytest.mark.parametrize("sun", [["--sun-zenith", "30"], []], ids=["sun-zenith", "sun-from-the-files"])
+def test_partial_read_solve_imports_no_decoder(demo_pair, sun):
+    """Issue 18: a DNG pair with ROIs is read in part: no rawpy, no colour-science, no exifread.
+
+    With the sun's zenith given, and with the sun placed from the files' own time and GPS (as
+    benchmarks/bench_partial.py runs it); tifffile reads the headers, rawpy only with --full-decode.
+    """
     d, _ = demo_pair
-    code, out, err, mods = run_cli("solve", d / "lit.dng", d / "shadow.dng", "--lit-roi", "20,20,60,40",
-                                   "--shadow-roi", "100,60,60,40", "--sun-zenith", "30", "--json")
+    argv = ["solve", d / "lit.dng", d / "shadow.dng", "--lit-roi", "20,20,60,40", "--shadow-roi",
+            "100,60,60,40", *sun, "--json"]
+    code, out, err, mods = run_cli(*argv)
     assert code in (0, 6), err
-    heavy = {"rawpy", "colour", "OpenImageIO", "exifread", "scipy", "matplotlib", "skimage"}
+    assert json.loads(out)["ratio_lit_shadow"] > 0
+    heavy = {"rawpy", "colour", "OpenImageIO", "exifread", "scipy", "matplotlib", "skimage", "pvlib"}
     assert not (mods & heavy), sorted(mods & heavy)
-    code, out, err, mods = run_cli("solve", d / "lit.dng", d / "shadow.dng", "--lit-roi", "20,20,60,40",
-                                   "--shadow-roi", "100,60,60,40", "--sun-zenith", "30", "--json",
-                                   "--full-decode")
-    assert "rawpy" in mods and "colour" not in mods
+    assert "tifffile" in mods
+    code, out, err, mods = run_cli(*argv, "--full-decode")
+    assert "rawpy" in mods and "colour" not in mods and "exifread" not in mods

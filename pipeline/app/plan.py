@@ -390,15 +390,15 @@ def _decode_stages(r: PlanRequest) -> list[Stage]:
     stages = []
     if r.raw and all(p in done for p, k in zip(r.paths, r.kinds) if k == "raw"):
         stages.append(_stage("decode-raw", False, "every RAW input's regions are read in part "
-                             "(read-regions): LibRaw not needed; tags by tifffile and "
-                             "sunshade.io.tifftags"))
+                             "(read-regions): LibRaw not needed; tags by tifffile (exifread's names and "
+                             "values: sunshade.io.tifftags)"))
     elif r.raw:
         tiff = all(Path(p).suffix.lower() in TIFF_RAW_SUFFIXES
                    for p, k in zip(r.paths, r.kinds) if k == "raw")
         stages.append(_stage(
             "decode-raw", True, "LibRaw unpacks the CFA mosaic; statistics read it in place (no copy, "
-            "no float frame); tags " + ("by the built-in TIFF reader (sunshade.io.tifftags, the DNG raw "
-                                        "IFD by sunshade.io.dngtags)" if tiff else
+            "no float frame); tags " + ("by tifffile (sunshade.io.tifftags in exifread's names, the DNG "
+                                        "raw IFD by sunshade.io.dngtags)" if tiff else
                                         "by exifread (not a TIFF-structured RAW)")
             + "; a LinearRaw DNG or sRAW is read as camera RGB per pixel (LibRaw, or tifffile and "
               "imagecodecs for files LibRaw refuses)",
@@ -520,10 +520,17 @@ def _given_region_stages(r: PlanRequest) -> list[Stage]:
             touched += "; the other image's whole frame"
     else:
         touched = "the whole frame of each image"
-    how = ("integer per-site sums of the uint16 mosaic, rejection masks only if min/max reach "
-           "the clip level or 0" if r.raw and not r.rgb else
-           "float64 sums with clipping/non-finite masks" if not r.raw else
-           "CFA-domain integer sums (RAW) and float64 sums (RGB)")
+    # A falloff correction weights every sample by its gain: the per-site sums are then float64.
+    if getattr(st, "flat", None) or getattr(st, "lens_profile", None):
+        raw_sums = "gain-weighted float64 per-site sums of the uint16 mosaic (the falloff correction)"
+    elif getattr(st, "gainmap", True):
+        raw_sums = ("integer per-site sums of the uint16 mosaic (gain-weighted float64 sums where the "
+                    "DNG's GainMap applies)")
+    else:
+        raw_sums = "integer per-site sums of the uint16 mosaic"
+    how = (f"{raw_sums}, rejection masks only if min/max reach the clip level or 0" if r.raw and not r.rgb
+           else "float64 sums with clipping/non-finite masks" if not r.raw else
+           f"CFA-domain {raw_sums.replace(' of the uint16 mosaic', '')} (RAW) and float64 sums (RGB)")
     return [_stage("segmentation", False, f"{why}: no automatic regions"),
             _stage("regions", True, f"{touched}: {how}")]
 

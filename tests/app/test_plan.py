@@ -43,6 +43,21 @@ def test_plan_raw_with_rois_touches_only_the_rois():
     assert p.runs("solar-position") is False and "pvlib" in p.modules_skipped
 
 
+@pytest.mark.parametrize(("falloff", "sums"), [
+    ({}, "integer per-site sums of the uint16 mosaic (gain-weighted float64 sums where the DNG's GainMap"),
+    ({"gainmap": False}, "integer per-site sums of the uint16 mosaic, rejection"),
+    ({"flat": "flat.dng"}, "gain-weighted float64 per-site sums"),
+    ({"lens_profile": "auto"}, "gain-weighted float64 per-site sums"),
+])
+def test_plan_says_when_a_falloff_makes_the_region_sums_float(falloff, sums):
+    """A falloff correction weights each sample by its gain: the sums are no longer integers."""
+    reason = _plan(["lit.dng", "shadow.dng"], lit_roi=(0, 0, 8, 8), shadow_roi=(8, 0, 8, 8),
+                   **falloff).stage("regions").reason
+    assert sums in reason, reason
+    if falloff.get("flat") or falloff.get("lens_profile"):
+        assert "integer" not in reason
+
+
 def test_plan_single_raw_auto_segments_on_the_default_grid():
     p = _plan(["frame.dng"])
     assert p.mode == "single-auto" and p.runs("segmentation")
