@@ -16,7 +16,6 @@ from pathlib import Path
 from sunshade.app.config import Settings
 from sunshade.errors import SunshadeError
 from sunshade.image.regions import place_roi
-from sunshade.io.dngtags import read_dng_info
 from sunshade.io.formats import image_kind
 from sunshade.io.partial import FullDecodeNeeded, RawLayout, Touched, open_layout
 
@@ -151,7 +150,7 @@ def choose_reader(path, regions, *, coords: str = "viewer", full_decode: bool = 
         return ReadChoice(p, False, f"LibRaw decodes the whole frame: {exc}")
     except OSError as exc:
         return ReadChoice(p, False, f"header unreadable ({type(exc).__name__}): LibRaw decides")
-    info = read_dng_info(p)
+    info = layout.info
     orientation = info.orientation if info is not None and 1 <= info.orientation <= 8 else 1
     frame = _Frame(Path(p), layout.shape[1], layout.shape[0], 2, orientation)
     try:

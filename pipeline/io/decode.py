@@ -901,8 +901,9 @@ def read_raw_regions(path: str | Path, regions, *, coords: str = "viewer",
     if image_kind(p) != "raw" or p.suffix.lower() != ".dng":
         raise FullDecodeNeeded("not a DNG")
     layout = layout or open_layout(p)
-    tags = read_metadata(p)
-    info = read_dng_info(p)
+    # Read with the layout from the same open file; exifread where the TIFF reader gave up.
+    tags = layout.tags if layout.tags is not None else read_metadata(p)
+    info = layout.info
     if info is None:
         raise FullDecodeNeeded("the DNG's raw IFD tags cannot be read")
     _check_dng_cfa(tags, p)

@@ -33,6 +33,7 @@ __all__ = [
     "MAX_OPCODE_BYTES",
     "DngInfo",
     "damaged_tags",
+    "dng_info_of",
     "numbers",
     "raw_page",
     "read_dng_info",
@@ -222,11 +223,24 @@ def read_dng_info(path) -> DngInfo | None:
     import tifffile
 
     try:
-        with tifffile_messages() as log, tifffile.TiffFile(path) as tf:
-            info = _info(tf) if not tf.is_bigtiff else None
+        with tifffile_messages() as messages, tifffile.TiffFile(path) as tf:
+            return dng_info_of(tf, messages)
+    except Exception:  # TiffFileError, OSError: the decoder goes on without
+        return None
+
+
+def dng_info_of(tf, messages) -> DngInfo | None:
+    """:func:`read_dng_info` of a file already open (a :class:`tifffile.TiffFile`).
+
+    ``messages``: what tifffile logged since it was opened
+    (:func:`sunshade.io.tifftags.tifffile_messages`); a tag it dropped makes
+    this None.  Never raises.
+    """
+    try:
+        info = _info(tf) if not tf.is_bigtiff else None
     except Exception:  # TiffFileError, OSError, ValueError on odd values: the decoder goes on without
         return None
-    return None if damaged_tags(log) else info
+    return None if damaged_tags(messages) else info
 
 
 def damaged_tags(messages) -> bool:

@@ -49,8 +49,16 @@ from pathlib import Path
 
 import numpy as np
 
-from sunshade.io.dngtags import CFA_PHOTOMETRIC, LINEAR_RAW_PHOTOMETRIC, damaged_tags, numbers, raw_page
-from sunshade.io.tifftags import tifffile_messages
+from sunshade.io.dngtags import (
+    CFA_PHOTOMETRIC,
+    LINEAR_RAW_PHOTOMETRIC,
+    DngInfo,
+    damaged_tags,
+    dng_info_of,
+    numbers,
+    raw_page,
+)
+from sunshade.io.tifftags import tags_of, tifffile_messages
 
 __all__ = [
     "CFA_PHOTOMETRIC",
@@ -148,6 +156,13 @@ class RawLayout:
         White level [DN].
     linearization
         The LinearizationTable, or None.
+    info
+        The raw IFD's tags (:class:`sunshade.io.dngtags.DngInfo`), read with the
+        layout, or None when they could not be read.
+    tags
+        The capture metadata as :func:`sunshade.io.exif.read_metadata` has them
+        (:func:`sunshade.io.tifftags.tags_of`), read with the layout, or None when
+        that reader gave up on the file (exifread reads it then).
     """
 
     path: Path
@@ -166,6 +181,8 @@ class RawLayout:
     black: np.ndarray
     white: float
     linearization: np.ndarray | None
+    info: DngInfo | None = None
+    tags: dict | None = None
 
     def _row_bytes(self) -> int:
         return (self.segment_shape[1] * self.bits + 7) // 8
@@ -329,7 +346,9 @@ def open_layout(path) -> RawLayout:
                 counts=tuple(int(v) for v in page.databytecounts),
                 origin=(top, left), shape=(aa[2] - top, aa[3] - left),
                 cfa=np.roll(cfa, (-(top - aa[0]), -(left - aa[1])), axis=(0, 1)),
-                black=black, white=float(white_v[0]), linearization=lin)
+                black=black, white=float(white_v[0]), linearization=lin,
+                # The same open file gives the raw IFD's tags and the metadata: one header read.
+                info=dng_info_of(tf, log), tags=tags_of(tf, log))
     except FullDecodeNeeded:
         raise
     except Exception as exc:  # tifffile on a damaged header: LibRaw decides and says what is wrong

@@ -58,6 +58,7 @@ __all__ = [
     "GiveUp",
     "ZeroDenominator",
     "read_tags",
+    "tags_of",
     "tifffile_messages",
 ]
 
@@ -387,10 +388,32 @@ def read_tags(path) -> dict[str, Any] | None:
     try:
         import tifffile
 
-        with tifffile_messages() as damage, tifffile.TiffFile(path) as tf:
-            out = _Reader(tf).run()
-        if any(m.startswith(_CHAIN_MESSAGE) and _LOOP_MESSAGE not in m for m in damage):
-            return None  # tifffile cut the chain short at a damaged link
-        return out
+        with tifffile_messages() as messages, tifffile.TiffFile(path) as tf:
+            return tags_of(tf, messages)
+    except Exception:  # TiffFileError, OSError, anything: exifread decides
+        return None
+
+
+def tags_of(tf, messages) -> dict[str, Any] | None:
+    """:func:`read_tags` of a file already open (a :class:`tifffile.TiffFile`).
+
+    Parameters
+    ----------
+    tf
+        The open file.
+    messages
+        What tifffile logged since it was opened (:func:`tifffile_messages`), so
+        far: damage it reported in the IFD chain makes this reader give up.
+
+    Returns
+    -------
+    dict or None
+        As :func:`read_tags`; never raises.
+    """
+    try:
+        out = _Reader(tf).run()
     except Exception:  # GiveUp, TiffFileError, OSError, struct.error, anything: exifread decides
         return None
+    if any(m.startswith(_CHAIN_MESSAGE) and _LOOP_MESSAGE not in m for m in messages):
+        return None  # tifffile cut the chain short at a damaged link
+    return out
