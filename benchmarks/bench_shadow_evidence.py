@@ -19,11 +19,17 @@ of family:
   of several albedos and hues; a fisheye's dark ring; plain ground) — they
   must be refused (a region error, exit 5).
 
-Writes ``benchmarks/results/shadow_evidence.csv`` and prints the table.
+``z_rms`` is the rms of the error in ln k over the interval's standard
+deviation (its half-width / 1.96): 1 for an honest interval, above 1 for
+one too narrow.
+
+Writes ``benchmarks/results/shadow_evidence.csv`` (and ``_scenes.csv``, one
+row per scene) and prints the table.
 
 Usage::
 
-    .venv/bin/python benchmarks/bench_shadow_evidence.py [--n 50] [--jobs 2]
+    .venv/bin/python benchmarks/bench_shadow_evidence.py [--n 50] [--jobs 2] [--size 1600x1200]
+        [--only disc erf_tail] [--out STEM]
 """
 
 from __future__ import annotations
@@ -96,9 +102,10 @@ def scene_options(family: str, i: int) -> tuple[dict, str, float]:
     return {**base, **opts}, noise, iso
 
 
-def solve_one(job: tuple[str, int]) -> dict:
-    """Render and solve one scene; its outcome as a row."""
-    family, i = job
+def solve_one(job: tuple) -> dict:
+    """Render and solve one scene (``(family, i)`` or ``(family, i, (width, height))``); its outcome as a row."""
+    family, i = job[:2]
+    size = tuple(job[2]) if len(job) > 2 else (640, 480)
     sys.path.insert(0, str(ROOT))
     import numpy as np
 
@@ -108,11 +115,12 @@ def solve_one(job: tuple[str, int]) -> dict:
     from tests.image.conftest import scene_image
 
     opts, noise, iso = scene_options(family, i)
-    img, res = scene_image(1400 + i, size=(640, 480), noise=noise, iso=iso, **opts)
+    img, res = scene_image(1400 + i, size=size, noise=noise, iso=iso, **opts)
     truth = res.truth
     st = Settings(sun_zenith_deg=opts["sun_zenith_deg"])
     t0 = time.perf_counter()
-    row = {"family": family, "i": i, "noise": f"{noise}@{iso:g}", "texture": opts["texture_amplitude"]}
+    row = {"family": family, "i": i, "noise": f"{noise}@{iso:g}", "texture": opts["texture_amplitude"],
+           "size": f"{size[0]}x{size[1]}"}
     try:
         _, _, sun, seg, pairs, _, _ = measure_auto(img, AutoRequest.from_settings(st))
     except RegionError as exc:
@@ -120,7 +128,10 @@ def solve_one(job: tuple[str, int]) -> dict:
         return row
     om_true = truth["sun_solid_angle_sr"]
     lo, hi = sun.sun_solid_angle_ci_sr
-    row.update(refused=0, err=sun.sun_solid_angle_sr / om_true - 1, covered=int(lo <= om_true <= hi),
+    k_lo, k_hi = sun.ratio_lit_shadow_ci
+    # The error in ln k in units of the interval's sd (its half-width / 1.96): about N(0, 1) when honest.
+    z = math.log(sun.ratio_lit_shadow / truth["ratio_lit_shadow"]) / (math.log(k_hi / k_lo) / (2 * 1.96))
+    row.update(refused=0, err=sun.sun_solid_angle_sr / om_true - 1, covered=int(lo <= om_true <= hi), z_ln_k=z,
                half_width=0.5 * (hi - lo) / sun.sun_solid_angle_sr, resolved=int(sun.resolved),
                margin_lit_px=seg.margin_px, margin_shadow_px=seg.shadow_margin_px, pairs=pairs.n,
                margin_sd_ln_k=seg.margins.sd_ln_k if seg.margins is not None else float("nan"),
@@ -146,7 +157,8 @@ def summarise(rows: list[dict]) -> list[dict]:
                         within_2pct=sum(e <= 0.02 for e in errs) / len(errs),
                         within_1pct=sum(e <= 0.01 for e in errs) / len(errs),
                         coverage=sum(r["covered"] for r in solved) / len(solved),
-                        half_width_median_pct=100 * statistics.median(r["half_width"] for r in solved))
+                        half_width_median_pct=100 * statistics.median(r["half_width"] for r in solved),
+                        z_rms=math.sqrt(statistics.fmean(r["z_ln_k"] ** 2 for r in solved)))
         line["seconds_median"] = statistics.median(r["seconds"] for r in rs)
         if check == "refusal":
             line["pass"] = line["refused"] == len(rs)
@@ -163,9 +175,14 @@ def main(argv=None) -> int:
     ap.add_argument("--n", type=int, default=50, help="scenes per family (the issue asks >= 50)")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--only", nargs="*", default=None, help="families to run")
+    ap.add_argument("--size", default="640x480",
+                    help="frame WIDTHxHEIGHT [px] (default 640x480; a real photo is 4000x3000 and more)")
+    ap.add_argument("--out", default="shadow_evidence",
+                    help="stem of the csv files in benchmarks/results (default shadow_evidence)")
     args = ap.parse_args(argv)
+    size = tuple(int(v) for v in args.size.lower().split("x"))
     fams = [f for f in FAMILIES if args.only is None or f[0] in args.only]
-    jobs = [(f[0], i) for f in fams for i in range(args.n)]
+    jobs = [(f[0], i, size) for f in fams for i in range(args.n)]
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=args.jobs, mp_context=get_context("spawn")) as ex:
         rows = list(ex.map(solve_one, jobs, chunksize=4))
@@ -173,12 +190,12 @@ def main(argv=None) -> int:
     RESULTS.mkdir(parents=True, exist_ok=True)
     cols = ["family", "check", "n", "refused", "refusal_rate", "err_median_pct", "err_max_pct",
             "err_mean_signed_pct", "within_1pct", "within_2pct", "coverage", "half_width_median_pct",
-            "seconds_median", "pass"]
-    with open(RESULTS / "shadow_evidence.csv", "w", newline="") as fh:
+            "z_rms", "seconds_median", "pass"]
+    with open(RESULTS / f"{args.out}.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=cols, extrasaction="ignore")
         w.writeheader()
         w.writerows(summary)
-    with open(RESULTS / "shadow_evidence_scenes.csv", "w", newline="") as fh:
+    with open(RESULTS / f"{args.out}_scenes.csv", "w", newline="") as fh:
         keys = sorted({k for r in rows for k in r})
         w = csv.DictWriter(fh, fieldnames=keys)
         w.writeheader()

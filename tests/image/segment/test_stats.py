@@ -57,3 +57,39 @@ def test_noisier_scene_gives_a_wider_interval():
     assert widths[1] > 2 * widths[0], widths
 
 
+
+
+def test_texture_variance_matches_a_correlated_field_of_known_statistics():
+    """A straight shadow edge, the same segmentation, 200 log-normal albedo fields correlated over
+    ~30 px (a Gaussian-filtered white field, sd 0.1 in ln units): the variance of ln k over the
+    fields is what :func:`texture_variance` predicts from one field's own autocovariance (its
+    plane and its shadow noise included), while the pair bootstrap alone sees a fraction of it
+    (neighbouring pairs share the texture)."""
+    from dataclasses import replace
+
+    from scipy.ndimage import gaussian_filter
+
+    from sunshade.image.segment.bands import paired_bands
+    from sunshade.image.segment.stats import texture_variance
+
+    img, _ = scene_image(31, occluder="edge", size=(480, 360), texture_amplitude=0.0, penumbra_px=4.0,
+                         albedo_gradient=0.0)
+    seg, smp, _ = segment_pairs(img)
+    rng = np.random.default_rng(5)
+    ln_k, est, boot = [], [], []
+    for r in range(200):
+        f = gaussian_filter(rng.standard_normal(smp.rgb.shape[:2]), 15.0 / seg.unit, mode="wrap")
+        f *= 0.1 / f.std()
+        s2 = replace(smp, rgb=(smp.rgb * np.exp(f)[..., None]).astype(np.float32))
+        p2 = paired_bands(seg, s2, img.camera_to_xyz)
+        ln_k.append(np.log(p2.ratio))
+        if r < 30:
+            est.append(texture_variance(seg, s2, img.camera_to_xyz, p2)["total"])
+            b = bootstrap_pairs(p2, 300, np.random.default_rng(r), expand=False)
+            boot.append(np.var(np.log(b / p2.ratio)))
+    mc = float(np.var(ln_k))
+    ratio, boot_ratio = float(np.mean(est)) / mc, float(np.mean(boot)) / mc
+    print(f"sd of ln k over the fields {np.sqrt(mc):.4f}; predicted / true variance {ratio:.2f}, "
+          f"pair bootstrap / true {boot_ratio:.2f}")
+    assert 0.75 <= ratio <= 1.35, ratio
+    assert boot_ratio < 0.6, boot_ratio
