@@ -570,7 +570,9 @@ def occluder_polygon(kind: str, size, rng: np.random.Generator, *, penumbra_px: 
     if kind == "pole":
         width = max(0.12 * base, 2.5 * penumbra_px + 6.0)
         x0 = rng.uniform(0.2, 0.45) * w
-        start = np.array([x0, h + 2 * width])
+        # The base starts below the frame by half its width (its corners) and 0.18 of the frame's
+        # side (its end's penumbra): a wide pole's shadow still crosses the frame.
+        start = np.array([x0, h + 0.5 * width + 0.18 * base])
         ang = np.deg2rad(rng.uniform(-70.0, -35.0))  # towards the upper right
         length = rng.uniform(0.7, 0.9) * np.hypot(w, h)
         d = np.array([np.cos(ang), np.sin(ang)])
@@ -1030,8 +1032,11 @@ def render_single(params: SceneParams, camera, rng=None, *, exposure=None,
     g_tex, g_geo, g_noise, g_trap = _generators(rng, 4)
     exposure = _as_exposure(exposure)
     albedo, patch, info = albedo_map(params, g_tex)
+    # The pole is made wider than its penumbra so that it keeps an umbra: an erf tail reaches
+    # about 3 sigma each side (1 - Phi(3) = 0.13 %), so it counts as a penumbra of 6 sigma.
     polygon = occluder_polygon(params.occluder, params.size, g_geo,
-                               penumbra_px=max(params.penumbra_px, params.penumbra_end_px or 0.0))
+                               penumbra_px=max(params.penumbra_px, params.penumbra_end_px or 0.0,
+                                               6.0 * params.penumbra_sigma_px))
     vis = sun_visibility(polygon, params.size, params.penumbra_px, sigma_px=params.penumbra_sigma_px,
                          width_at=_widening_width(params, polygon), max_width_px=params.penumbra_end_px)
     v, v_lit = np.float32(params.sky_view_factor), np.float32(params.sky_view_factor_lit)

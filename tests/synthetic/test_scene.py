@@ -166,3 +166,23 @@ def test_albedo_map_gradient_and_texture():
 def test_scene_params_validation(kwargs, match):
     with pytest.raises(ValueError, match=match):
         SceneParams(**kwargs)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_pole_keeps_an_umbra_and_crosses_the_frame_whatever_its_penumbra(seed):
+    """A pole's shadow is made wider than its penumbra (an erf tail counts as 6 sigma), and its
+    base starts just below the frame: with sigma 15 px it still has an umbra wider than the tail
+    needs, and a pole widened for an 80-px penumbra still crosses a good part of the frame."""
+    cam = get_camera("canon-eos-5d-mark-ii")
+    erf = render_single(SceneParams(size=(640, 480), occluder="pole", penumbra_px=0.0,
+                                    penumbra_sigma_px=15.0, texture_amplitude=0.0), cam, seed)
+    # Sun visibility under 1e-4 (1e-9 is the renderer's umbra, 6 sigma in).
+    dark = float(np.mean(np.asarray(erf.frame.sun_visibility) < 1e-4))
+    assert erf.truth["cast_shadow"] and dark > 0.03, dark
+    default = render_single(SceneParams(size=(640, 480), occluder="pole", penumbra_px=8.0,
+                                        texture_amplitude=0.0), cam, seed)
+    wide = render_single(SceneParams(size=(640, 480), occluder="pole", penumbra_px=4.0, penumbra_end_px=80.0,
+                                     texture_amplitude=0.0), cam, seed)
+    assert wide.truth["umbra_fraction"] > 0.05, wide.truth["umbra_fraction"]
+    # The default pole (0.12 of the frame's side wide) starts where it always did: 2 widths below.
+    assert np.mean(default.polygon[[0, 3], 1]) == pytest.approx(480 + 2 * 0.12 * 480)
