@@ -19,6 +19,9 @@ of family:
   of several albedos and hues; a fisheye's dark ring; plain ground) — they
   must be refused (a region error, exit 5).
 
+``half_width_bootstrap_median_pct`` is what the half-width would be with
+the pair bootstrap alone (the interval divided by its widening for the
+ground's texture and for the margins): the difference is what honesty costs.
 ``z_rms`` is the rms of the error in ln k over the interval's standard
 deviation (its half-width / 1.96): 1 for an honest interval, above 1 for
 one too narrow.
@@ -122,7 +125,7 @@ def solve_one(job: tuple) -> dict:
     row = {"family": family, "i": i, "noise": f"{noise}@{iso:g}", "texture": opts["texture_amplitude"],
            "size": f"{size[0]}x{size[1]}"}
     try:
-        _, _, sun, seg, pairs, _, _ = measure_auto(img, AutoRequest.from_settings(st))
+        _, _, sun, seg, pairs, _, info = measure_auto(img, AutoRequest.from_settings(st))
     except RegionError as exc:
         row.update(refused=1, reason=str(exc)[:160], seconds=time.perf_counter() - t0)
         return row
@@ -135,6 +138,7 @@ def solve_one(job: tuple) -> dict:
                half_width=0.5 * (hi - lo) / sun.sun_solid_angle_sr, resolved=int(sun.resolved),
                margin_lit_px=seg.margin_px, margin_shadow_px=seg.shadow_margin_px, pairs=pairs.n,
                margin_sd_ln_k=seg.margins.sd_ln_k if seg.margins is not None else float("nan"),
+               widening=info.get("inflation", 1.0) * info.get("margin_inflation", 1.0),
                seconds=time.perf_counter() - t0)
     del np
     return row
@@ -158,6 +162,8 @@ def summarise(rows: list[dict]) -> list[dict]:
                         within_1pct=sum(e <= 0.01 for e in errs) / len(errs),
                         coverage=sum(r["covered"] for r in solved) / len(solved),
                         half_width_median_pct=100 * statistics.median(r["half_width"] for r in solved),
+                        half_width_bootstrap_median_pct=100 * statistics.median(
+                            r["half_width"] / r["widening"] for r in solved),
                         z_rms=math.sqrt(statistics.fmean(r["z_ln_k"] ** 2 for r in solved)))
         line["seconds_median"] = statistics.median(r["seconds"] for r in rs)
         if check == "refusal":
@@ -190,7 +196,7 @@ def main(argv=None) -> int:
     RESULTS.mkdir(parents=True, exist_ok=True)
     cols = ["family", "check", "n", "refused", "refusal_rate", "err_median_pct", "err_max_pct",
             "err_mean_signed_pct", "within_1pct", "within_2pct", "coverage", "half_width_median_pct",
-            "z_rms", "seconds_median", "pass"]
+            "half_width_bootstrap_median_pct", "z_rms", "seconds_median", "pass"]
     with open(RESULTS / f"{args.out}.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=cols, extrasaction="ignore")
         w.writeheader()

@@ -295,8 +295,9 @@ def _measure_pairs(image, req: AutoRequest, seg, smp, pairs, warns, exposure, pa
             f"bands from {seg.margin_px:.1f} (lit) / {seg.shadow_margin_px:.1f} (shadow) px to "
             f"{seg.band_px:g} px further from the edge), {params.bootstrap} resamples of whole "
             "pairs, expanded percentile interval, widened x"
-            f"{boot_info.get('inflation', 1.0):.2f} for texture correlated between pairs (lit-area "
-            f"autocovariance) and x{boot_info.get('margin_inflation', 1.0):.2f} for what the penumbra "
+            f"{boot_info.get('inflation', 1.0):.2f} to the variance the ground's texture gives k (its "
+            "autocovariance over every band cell, within and between pairs) and "
+            f"x{boot_info.get('margin_inflation', 1.0):.2f} for what the penumbra "
             "margins leave uncertain (the last step's change of k, the profile's tail)"))
     warns.extend(sun.warnings)
     boot_info = dict(boot_info, global_means_ratio=global_k)
@@ -332,7 +333,7 @@ def _global_ratio(seg, smp, camera_to_xyz) -> float:
 def _seg_extra(seg: Segmentation, pairs: PairedBands, global_k: float | None) -> dict:
     return {
         "method": ("Otsu threshold on smoothed log10 luminance; paired edge bands; pair bootstrap "
-                   "widened for texture correlated between pairs"),
+                   "widened to the variance of the ground's texture covariance"),
         "segment_scale": seg.scale,
         "sample_px": seg.unit // seg.scale,
         "cell_px": seg.unit,
@@ -441,7 +442,7 @@ def solve_auto(path, settings=None, *, truth: dict | None = None):
     rows = [*_rows(seg, pairs, global_k, sun.ratio_lit_shadow), *report_rows(lit, shadow, falloff_json)]
     if boot_info.get("texture_var_ln_k") is not None:
         rows.append(("interval", f"pair bootstrap sd of ln k {math.sqrt(boot_info['bootstrap_var_ln_k']):.4f}"
-                                 f", texture between pairs {math.sqrt(boot_info['texture_var_ln_k']):.4f}: "
+                                 f", from the ground's texture covariance {math.sqrt(boot_info['texture_var_ln_k']):.4f}: "
                                  f"widened x{boot_info['inflation']:.2f}"))
     sol = Solution(lit=lit, shadow=shadow, sun=sun, kinds=(kind, kind), matrix_sources=(src, src),
                    warnings=warns, settings=st,

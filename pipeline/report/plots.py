@@ -101,7 +101,7 @@ def summary_lines(sol) -> list[str]:
             f"shadow; bands {seg['band_px']:g} px deep",
             f"{seg['pairs']} edge pairs ({seg['tile_px']:g}-px tiles), "
             f"{seg['pairs_rejected_outliers']} outliers, {ex.get('pairs_dropped_clipped', 0)} clipped",
-            f"interval widened x{seg.get('interval_inflation') or 1:.2f} for texture between pairs",
+            f"interval widened x{seg.get('interval_inflation') or 1:.2f} for correlated texture",
             "excluded samples: " + ", ".join(
                 f"{v} {k.replace('_', ' ')}" for k, v in ex.items()
                 if v and k in ("border", "specular", "clipped", "floor", "nonfinite")),

@@ -1,9 +1,10 @@
-"""The interval of k from the pairs: block bootstrap, Student-t quantile, texture between pairs.
+"""The interval of k from the pairs: block bootstrap, Student-t quantile, the ground's texture covariance.
 
 :func:`ratio_replicates` is the entry point: the pair bootstrap of
-:func:`bootstrap_pairs`, widened by the variance of texture correlated
-between pairs (:func:`texture_variance`, from the lit area's autocovariance,
-:func:`texture_covariance`).
+:func:`bootstrap_pairs`, widened to the variance of ln k that the ground's
+own texture gives the estimator (:func:`texture_variance`, from the lit
+area's autocovariance, :func:`texture_covariance`): neighbouring pairs
+share the texture, so the pairs' scatter alone understates it.
 """
 
 from __future__ import annotations
