@@ -93,3 +93,23 @@ def test_texture_variance_matches_a_correlated_field_of_known_statistics():
           f"pair bootstrap / true {boot_ratio:.2f}")
     assert 0.75 <= ratio <= 1.35, ratio
     assert boot_ratio < 0.6, boot_ratio
+
+
+@pytest.mark.slow
+def test_interval_is_honest_on_mottled_ground_along_a_straight_edge():
+    """20 straight shadow edges on ground of 15 % texture (mottled at 1/3, 1/12 and 1/48 of the
+    frame): the error of ln k over the interval's sd has the median |z| of a standard normal (0.67)
+    and 95 % intervals cover."""
+    z, hits = [], 0
+    for seed in range(20):
+        img, res = scene_image(7100 + seed, occluder="edge", size=(640, 480), texture_amplitude=0.15,
+                               penumbra_px=(4, 10, 20)[seed % 3], albedo_gradient=0.1)
+        seg, smp, pairs = segment_pairs(img)
+        boot, _ = ratio_replicates(seg, smp, img.camera_to_xyz, pairs, 400, np.random.default_rng(seed))
+        lo, hi = np.percentile(boot, [2.5, 97.5])
+        k = res.truth["ratio_lit_shadow"]
+        hits += bool(lo <= k <= hi)
+        z.append(np.log(pairs.ratio / k) / (np.log(hi / lo) / (2 * 1.96)))
+    med = float(np.median(np.abs(z)))
+    print(f"median |z| {med:.2f} (0.67 for an honest interval), coverage {hits}/20", np.round(z, 2))
+    assert 0.45 <= med <= 0.95 and hits >= 17, (med, hits)
