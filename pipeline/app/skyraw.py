@@ -181,22 +181,26 @@ def _exposure_factor(img, req: BracketRequest, *, single: bool, warnings: list) 
                     "exposure_factor_s": factor}
 
 
-def _frame_planes(img):
-    """(planes, black, clip levels, colours, range) of a RAW or LinearRaw frame."""
+def _frame_samples(img):
+    """(samples, tile, black, span, colours, sites) of a RAW or LinearRaw frame.
+
+    The samples are the frame's own array, no copy: a CFA mosaic cropped to whole
+    tiles, or a LinearRaw frame's RGB as (h, 3w) interleaved channels (a tile of 1 x 3).
+    """
     if img.kind == "raw" and img.mosaic is not None:
         p, q = img.pattern.shape
         h, w = (img.height // p) * p, (img.width // q) * q
         sites = [(dy, dx) for dy in range(p) for dx in range(q)]
-        planes = tuple(img.mosaic[dy:h:p, dx:w:q] for dy, dx in sites)
         black = tuple(float(img.black[dy, dx]) for dy, dx in sites)
         span = tuple(float(img.white) - b for b in black)
         colours = tuple(int(img.pattern[dy, dx]) for dy, dx in sites)
-        return planes, black, span, colours, sites
+        return img.mosaic[:h, :w], (p, q), black, span, colours, sites
     if img.rgb is not None and img.floor_level is not None:
         # A LinearRaw frame's RGB is already black-subtracted; clip_level is white - black.
         span = np.broadcast_to(np.asarray(img.clip_level, dtype=np.float64), (3,))
-        planes = tuple(img.rgb[..., c] for c in range(3))
-        return planes, (0.0, 0.0, 0.0), tuple(float(v) for v in span), (0, 1, 2), [(0, 0)] * 3
+        h, w = img.rgb.shape[:2]
+        return (img.rgb.reshape(h, 3 * w), (1, 3), (0.0, 0.0, 0.0), tuple(float(v) for v in span), (0, 1, 2),
+                [(0, 0)] * 3)
     raise UnreadableFileError("is not a camera RAW frame (a CFA mosaic or LinearRaw DNG): a bracket "
                               "is merged from RAW files; measure a merged HDR panorama on its own",
                               path=img.path)
@@ -268,11 +272,11 @@ def read_bracket(paths, req: BracketRequest, *, locate=None) -> Bracket:
     run.prepare(images[0], warnings)
     frames, infos = [], []
     for img in images:
-        planes, black, span, colours, sites = _frame_planes(img)
+        samples, tile, black, span, colours, sites = _frame_samples(img)
         k, info = _exposure_factor(img, req, single=len(images) == 1, warnings=warnings)
         noise = typical_noise(max(span), img.exposure.iso)
         clip = tuple(b + req.clip_threshold * s for b, s in zip(black, span))
-        frames.append(BracketFrame(planes=planes, black=black, clip=clip, exposure=k, noise=noise,
+        frames.append(BracketFrame(samples=samples, tile=tile, black=black, clip=clip, exposure=k, noise=noise,
                                    floor_dn=req.floor_sigmas * math.sqrt(noise.read_var_dn2)))
         infos.append(info)
     gains = _gain_planes(images[0], sites, colours, frames[0].planes[0].shape, warnings)
@@ -282,10 +286,10 @@ def read_bracket(paths, req: BracketRequest, *, locate=None) -> Bracket:
     if locate is not None:
         view = locate(_preview_luminance(frames, colours, ref.camera_to_xyz, ref.orientation), unit)
         inside = np.ascontiguousarray(to_sensor(view, ref.orientation))
-    merged = merge_bracket(frames, gains=gains, inside=inside, threads=threads())
     # DN per exposure [DN / s] → cd/m^2: full scale is the saturation luminance exposure.
-    planes = [pl * np.float32(SATURATION_LUMINANCE_EXPOSURE / s) for pl, s in zip(merged.planes, span)]
-    rgb, clipped = tile_rgb(planes, colours, clipped=merged.clipped_all)
+    merged = merge_bracket(frames, gains=gains, inside=inside, threads=threads(),
+                           scale=[SATURATION_LUMINANCE_EXPOSURE / s for s in span])
+    rgb, clipped = tile_rgb(merged.planes, colours, clipped=merged.clipped_all)
     for info, use in zip(infos, merged.usage):
         info.update(use.as_dict())
     if merged.gap_fraction > GAP_WARN_FRACTION:
@@ -386,7 +390,8 @@ def measure_bracket(paths, req: BracketRequest, *, keep_arrays: bool = False, re
         found["grid"] = fisheye_grid(h, w, projection=req.projection, fov_deg=req.fov_deg,
                                      rotate_deg=req.rotate_deg, circle=circle,
                                      tilt_deg=req.camera_tilt_deg, tilt_azimuth_deg=req.camera_azimuth_deg,
-                                     nodes=1 if big else 4, edge_subdivisions=8 if big else 24)
+                                     nodes=1 if big else 4, edge_subdivisions=8 if big else 24,
+                                     threads=threads())
         return found["grid"].solid_angle > 0
 
     br = read_bracket(paths, req, locate=locate)

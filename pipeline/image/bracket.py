@@ -38,6 +38,7 @@ References
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -91,30 +92,45 @@ def typical_noise(white_minus_black: float, iso: float | None, *, full_well_e: f
 
 @dataclass(frozen=True, eq=False)
 class BracketFrame:
-    """One frame of a bracket, as planes of samples.
+    """One frame of a bracket: a mosaic of sample sites repeating in tiles.
 
     Attributes
     ----------
-    planes
-        The frame's sample planes (CFA sub-grids or channels), all the same shape [DN].
+    samples
+        (H, W) the frame's samples [DN]: a CFA mosaic (tile = the CFA pattern),
+        a LinearRaw frame's (h, 3w) interleaved channels (tile (1, 3)), or one plane
+        (tile (1, 1)); H and W are multiples of the tile.
     black
-        Black level of each plane [DN].
+        Black level of each site of the tile, row by row [DN].
     clip
-        Value at or above which a stored sample is clipped, per plane [DN].
+        Value at or above which a stored sample is clipped, per site [DN].
     exposure
         Exposure factor :math:`k` (relative; :math:`t S/N^2 \\cdot 2^{-ND}`) [s].
     noise
         Its :class:`FrameNoise`.
     floor_dn
         Dark-subtracted values at or below this are near black [DN].
+    tile
+        (p, q): rows and columns of the repeating tile [1].
     """
 
-    planes: tuple[np.ndarray, ...]
+    samples: np.ndarray
     black: tuple[float, ...]
     clip: tuple[float, ...]
     exposure: float
     noise: FrameNoise
     floor_dn: float
+    tile: tuple[int, int] = (1, 1)
+
+    @property
+    def planes(self) -> tuple[np.ndarray, ...]:
+        """The sub-grid of each site of the tile, row by row (views) [DN]."""
+        return _planes(self.samples, self.tile)
+
+
+def _planes(mosaic, tile) -> tuple:
+    p, q = tile
+    return tuple(mosaic[dy::p, dx::q] for dy in range(p) for dx in range(q))
 
 
 @dataclass(frozen=True)
@@ -166,78 +182,173 @@ class MergedBracket:
     gap_fraction: float = 0.0
 
 
-#: Samples per piece of a plane merged at once: its temporaries stay in the cache.
-CHUNK_SAMPLES = 1 << 18
+#: Samples per piece of the mosaic merged at once: the pieces of every frame and their
+#: temporaries (about 50 bytes a sample for five frames: 3 MB) stay in the cache, and the
+#: few dozen numpy calls per piece cost little beside the arithmetic.
+CHUNK_SAMPLES = 1 << 16
 
 
-def _merge_rows(frames, p, rows: slice, inside):
-    """Merge rows ``rows`` of plane p; (x, clipped_all, dark_all, counts (F, 3), energy (F,))."""
-    order = sorted(range(len(frames)), key=lambda i: frames[i].exposure)
-    raws = [fr.planes[p][rows] for fr in frames]
-    unclipped = [r < fr.clip[p] for r, fr in zip(raws, frames)]
-    inside = inside[rows]
+def _site_row(values, tile, width: int, dtype):
+    """Per-site constants as a (p, W) row pattern that broadcasts over a (n/p, p, W)
+    piece of the mosaic, or a scalar when every site has the same value."""
+    values = [float(v) for v in values]
+    if all(v == values[0] for v in values):
+        return np.dtype(dtype).type(values[0])
+    p, q = tile
+    return np.tile(np.asarray(values, dtype=dtype).reshape(p, q), (1, width // q))
+
+
+def _clip_threshold(values, tile, width: int, dtype):
+    """(threshold, all_below): ``samples < threshold`` is unclipped.  For an integer mosaic
+    the threshold is an integer of its own type (v < c <=> v < ceil(c)), so the comparison
+    needs no float conversion; all_below says every value is below the clip level."""
+    if np.dtype(dtype).kind not in "ui":
+        return _site_row(values, tile, width, np.float64), False
+    info = np.iinfo(dtype)
+    t = [min(max(math.ceil(v), int(info.min)), int(info.max) + 1) for v in values]
+    if all(v > info.max for v in t):
+        return None, True
+    if any(v > info.max for v in t):
+        return _site_row(t, tile, width, np.int64), False
+    return _site_row(t, tile, width, dtype), False
+
+
+@dataclass(frozen=True)
+class _Frame:
+    """One frame's constants as the merge's float32 passes use them."""
+
+    black: object       # per site [DN]: float32 or a (p, W) row pattern
+    clip: object        # samples < clip are unclipped (None: all are)
+    inv_k: np.float32
+    k: np.float32
+    floor: np.float32   # near-black floor over k [DN per unit exposure]
+    shot: np.float32    # shot-noise coefficient [DN per DN]
+    read_over_k: np.float32  # read-noise variance over k [DN² per unit exposure]
+
+
+class _Workspace:
+    """One thread's buffers for a piece of the mosaic, reused piece after piece."""
+
+    def __init__(self, n_frames: int, size: int):
+        f32 = np.float32
+        self.d = [np.empty(size, f32) for _ in range(n_frames)]
+        self.u = [np.empty(size, bool) for _ in range(n_frames)]
+        self.f = {name: np.empty(size, f32) for name in ("ref", "wsum", "acc", "var", "q")}
+        self.b = {name: np.empty(size, bool) for name in ("have", "new", "dark", "allu", "used", "tmp")}
+
+    def views(self, shape):
+        n = math.prod(shape)
+        return ([a[:n].reshape(shape) for a in self.d], [a[:n].reshape(shape) for a in self.u],
+                {k: a[:n].reshape(shape) for k, a in self.f.items()},
+                {k: a[:n].reshape(shape) for k, a in self.b.items()})
+
+
+def _merge_piece(raws, consts, order, ins, ws: _Workspace, out, lower_bound, scale):
+    """Merge one piece of the mosaic (arrays (n/p, p, W)) into ``out`` = (x, clipped_all, dark_all).
+
+    Returns (counts (F, 3), energy (F,), gap sites) over ``ins`` (None: every site).
+    """
+    x_out, clipped_out, dark_out = out
+    shape = x_out.shape
+    d, u, f, b = ws.views(shape)
+    n_in = math.prod(shape) if ins is None else int(np.count_nonzero(ins))
+    ref, have, new, dark, allu, tmp = f["ref"], b["have"], b["new"], b["dark"], b["allu"], b["tmp"]
+    ref.fill(0.0)
+    have.fill(False)
+    dark.fill(False)
+    allu.fill(True)
     # The longest unclipped frame's reading predicts every frame's signal: a sample is near
     # black when its *predicted* signal is, so the choice does not follow its own noise;
-    # the same prediction sets the weights.
-    ref = np.zeros(raws[0].shape, dtype=np.float32)
-    ref_floor = np.full(ref.shape, np.inf, dtype=np.float32)
-    for i in order:
-        fr = frames[i]
-        u = unclipped[i]
-        np.copyto(ref, np.subtract(raws[i], np.float32(fr.black[p]), dtype=np.float32)
-                  * np.float32(1.0 / fr.exposure), where=u)
-        np.copyto(ref_floor, np.float32(fr.floor_dn / fr.exposure), where=u)
-    clipped_all = np.isinf(ref_floor)
-    dark_all = ~clipped_all & (ref <= ref_floor)
+    # the same prediction sets the weights.  Longest first: the first unclipped reading of
+    # a site is its prediction.  Selections are products with 0/1 masks (exact), not
+    # masked loops, which are many times slower on the noisy masks of dark areas.
+    v = f["var"]
+    for i in reversed(order):
+        c = consts[i]
+        np.subtract(raws[i], c.black, out=d[i], dtype=np.float32)
+        if c.clip is None:
+            u[i].fill(True)
+        else:
+            np.less(raws[i], c.clip, out=u[i])
+        np.logical_not(have, out=new)
+        new &= u[i]
+        np.multiply(d[i], c.inv_k, out=v)
+        v *= new
+        ref += v
+        np.less_equal(v, c.floor, out=tmp)
+        tmp &= new
+        dark |= tmp
+        have |= u[i]
+        allu &= u[i]
+    clipped_all = np.logical_not(have, out=clipped_out)
+    dark_all = dark
+    np.copyto(dark_out, dark_all)
     # Clipped in a longer frame, near black in every shorter one: a gap in the bracket.
-    gap = dark_all & ~np.logical_and.reduce(unclipped)
+    np.logical_not(allu, out=allu)
+    allu &= dark_all
+    if ins is not None:
+        allu &= ins
+    n_gap = int(np.count_nonzero(allu))
     np.maximum(ref, 0, out=ref)
-    wsum = np.zeros_like(ref)
-    acc = np.zeros_like(ref)
-    contribs = []
-    counts = np.zeros((len(frames), 3))
-    for n, (fr, raw, u) in enumerate(zip(frames, raws, unclipped)):
-        k = np.float32(fr.exposure)
-        used = u & ((ref > np.float32(fr.floor_dn / fr.exposure)) | dark_all)
-        var = ref * (k * np.float32(fr.noise.shot_dn))
-        var += np.float32(fr.noise.read_var_dn2)
-        # w d / k with w = k² / var: (d · k) / var.
-        w = np.divide(k * k, var, where=used, out=np.zeros_like(ref))
-        c = np.subtract(raw, np.float32(fr.black[p]), dtype=np.float32)
-        c *= w
-        c *= np.float32(1.0 / fr.exposure)
-        wsum += w
-        acc += c
-        contribs.append(c)
-        counts[n] = (np.count_nonzero(~u & inside), np.count_nonzero(u & ~used & inside),
-                     np.count_nonzero(used & inside))
-    x = np.zeros_like(ref)
-    live = wsum > 0
-    np.divide(acc, wsum, out=x, where=live)
-    inv = np.zeros_like(ref)
-    np.divide(1.0, wsum, out=inv, where=live & inside)
-    energy = np.array([float(np.dot(c.ravel(), inv.ravel())) for c in contribs])
+    wsum, acc, var, q, used = f["wsum"], f["acc"], f["var"], f["q"], b["used"]
+    wsum.fill(0.0)
+    acc.fill(0.0)
+    counts = np.zeros((len(consts), 3))
+    for n, c in enumerate(consts):
+        np.greater(ref, c.floor, out=used)
+        used |= dark_all
+        used &= u[n]
+        # w = k² / var and w d / k = d k / var with var = k shot ref + read: one
+        # quotient q = 1 / (shot ref + read / k) makes both, w = k q and w d / k = d q.
+        np.multiply(ref, c.shot, out=var)
+        var += c.read_over_k
+        np.reciprocal(var, out=q)
+        q *= used
+        np.multiply(d[n], q, out=d[n])
+        acc += d[n]
+        q *= c.k
+        wsum += q
+        if ins is None:
+            n_u, n_used = np.count_nonzero(u[n]), np.count_nonzero(used)
+        else:
+            n_u = np.count_nonzero(np.logical_and(u[n], ins, out=tmp))
+            n_used = np.count_nonzero(np.logical_and(used, ins, out=tmp))
+        # used is a part of unclipped: clipped, near black and used add up to the inside.
+        counts[n] = (n_in - n_u, n_u - n_used, n_used)
+    # Sites no frame measured (wsum 0) divide by 1: their sum is 0 too.
+    np.less_equal(wsum, 0, out=tmp)
+    wsum += tmp
+    np.divide(acc, wsum, out=x_out)
+    np.reciprocal(wsum, out=q)
+    if ins is not None:
+        q *= ins
+    flat_q = q.reshape(-1)
+    energy = np.array([float(np.dot(c.reshape(-1), flat_q)) for c in d])
+    x_out *= scale
     if clipped_all.any():
         # The tightest lower bound: the largest clip level over k among the frames.
-        lb = max((fr.clip[p] - fr.black[p]) / fr.exposure for fr in frames)
-        x[clipped_all] = np.float32(lb)
-    return x, clipped_all, dark_all, counts, energy, int(np.count_nonzero(gap & inside))
+        np.multiply(clipped_all, lower_bound, out=var)
+        x_out += var
+    return counts, energy, n_gap
 
 
-def merge_bracket(frames, *, inside=None, gains=None, threads: int = 1) -> MergedBracket:
-    """Merge a bracket per plane with noise-optimal weights (module docstring).
+def merge_bracket(frames, *, inside=None, gains=None, scale=None, threads: int = 1) -> MergedBracket:
+    """Merge a bracket per sample site with noise-optimal weights (module docstring).
 
     Parameters
     ----------
     frames
-        :class:`BracketFrame` s of one scene, planes of equal shapes.
+        :class:`BracketFrame` s of one scene, of equal mosaics and tiles.
     inside
         (h, w) plane-shaped mask of the sites the usage statistics count [bool]
         (None: all).
     gains
         Per plane, a falloff gain to multiply the merged radiance by [1], or None.
+    scale
+        Per plane, a factor from DN per unit exposure to the caller's unit, applied
+        in the same pass [unit per DN s⁻¹], or None (DN per unit exposure).
     threads
-        Threads to merge on [1] (numpy releases the GIL; pieces of rows each).
+        Threads to merge on [1] (numpy releases the GIL; bands of rows each).
 
     Returns
     -------
@@ -246,49 +357,80 @@ def merge_bracket(frames, *, inside=None, gains=None, threads: int = 1) -> Merge
     Raises
     ------
     ValueError
-        No frames, frames whose planes differ, or a non-positive exposure.
+        No frames, frames whose mosaics differ, or a non-positive exposure.
     """
     frames = list(frames)
     if not frames:
         raise ValueError("a bracket needs at least one frame")
-    n_planes = len(frames[0].planes)
-    shape = frames[0].planes[0].shape
+    ref = frames[0]
+    p, q = ref.tile
+    H, W = ref.samples.shape
     for fr in frames:
-        if len(fr.planes) != n_planes or any(pl.shape != shape for pl in fr.planes):
+        if (fr.samples.shape != (H, W) or fr.tile != ref.tile or fr.samples.dtype != ref.samples.dtype
+                or H % p or W % q or len(fr.black) != p * q or len(fr.clip) != p * q):
             raise ValueError("every frame of a bracket must have the same planes and size")
         if not fr.exposure > 0:
             raise ValueError(f"exposure must be positive, got {fr.exposure!r}")
-    inside = np.ones(shape, dtype=bool) if inside is None else np.asarray(inside, dtype=bool)
-    n_inside = max(int(np.count_nonzero(inside)) * n_planes, 1)
-    planes = [np.empty(shape, dtype=np.float32) for _ in range(n_planes)]
-    clipped = [np.empty(shape, dtype=bool) for _ in range(n_planes)]
-    dark = [np.empty(shape, dtype=bool) for _ in range(n_planes)]
-    step = max(1, CHUNK_SAMPLES // max(shape[1], 1))
-    tasks = [(p, slice(r, min(r + step, shape[0]))) for p in range(n_planes) for r in range(0, shape[0], step)]
-    counts = np.zeros((len(frames), 3))
-    energy = np.zeros(len(frames))
-    gaps = [0] * len(tasks)
+    n_planes = p * q
+    plane_shape = (H // p, W // q)
+    if inside is not None:
+        inside = np.asarray(inside, dtype=bool)
+        if inside.shape != plane_shape:
+            raise ValueError(f"inside is {inside.shape}, the planes are {plane_shape}")
+    n_inside = max((plane_shape[0] * plane_shape[1] if inside is None else int(np.count_nonzero(inside)))
+                   * n_planes, 1)
+    scale = [1.0] * n_planes if scale is None else [float(v) for v in scale]
+    dtype = ref.samples.dtype
+    consts = []
+    for fr in frames:
+        clip, all_below = _clip_threshold(fr.clip, ref.tile, W, dtype)
+        consts.append(_Frame(black=_site_row(fr.black, ref.tile, W, np.float32),
+                             clip=None if all_below else clip,
+                             inv_k=np.float32(1.0 / fr.exposure), k=np.float32(fr.exposure),
+                             floor=np.float32(fr.floor_dn / fr.exposure), shot=np.float32(fr.noise.shot_dn),
+                             read_over_k=np.float32(fr.noise.read_var_dn2 / fr.exposure)))
+    lower = [max((fr.clip[s] - fr.black[s]) / fr.exposure for fr in frames) * scale[s] for s in range(n_planes)]
+    lower_row = _site_row(lower, ref.tile, W, np.float32)
+    scale_row = _site_row(scale, ref.tile, W, np.float32)
+    order = sorted(range(len(frames)), key=lambda i: frames[i].exposure)
+    ins_mosaic = None if inside is None else np.repeat(np.repeat(inside, p, axis=0), q, axis=1)
+    x = np.empty((H, W), dtype=np.float32)
+    clipped = np.empty((H, W), dtype=bool)
+    dark = np.empty((H, W), dtype=bool)
+    step = max(p, CHUNK_SAMPLES // max(W, 1) // p * p)
+    bands = [(r, min(r + step, H)) for r in range(0, H, step)]
 
     def work(part):
-        c, e = np.zeros_like(counts), np.zeros_like(energy)
-        for t, (p, rows) in part:
-            x, c_all, d_all, cnt, en, gaps[t] = _merge_rows(frames, p, rows, inside)
-            if gains is not None and gains[p] is not None:
-                x *= np.asarray(gains[p][rows], dtype=np.float32)
-            planes[p][rows], clipped[p][rows], dark[p][rows] = x, c_all, d_all
+        ws = _Workspace(len(frames), step * W)
+        c, e, g = np.zeros((len(frames), 3)), np.zeros(len(frames)), 0
+        for a, z in part:
+            shape = ((z - a) // p, p, W)
+            raws = [fr.samples[a:z].reshape(shape) for fr in frames]
+            ins = None if ins_mosaic is None else ins_mosaic[a:z].reshape(shape)
+            out = (x[a:z].reshape(shape), clipped[a:z].reshape(shape), dark[a:z].reshape(shape))
+            cnt, en, gap = _merge_piece(raws, consts, order, ins, ws, out, lower_row, scale_row)
+            if gains is not None:
+                for (dy, dx), gain in zip(((i, j) for i in range(p) for j in range(q)), gains):
+                    if gain is not None:
+                        x[a + dy:z:p, dx::q] *= np.asarray(gain[a // p:z // p], dtype=np.float32)
             c += cnt
             e += en
-        return c, e
+            g += gap
+        return c, e, g
 
-    n = max(1, min(int(threads), len(tasks)))
-    numbered = list(enumerate(tasks))
-    for c, e in parallel(*[(lambda part=numbered[i::n]: work(part)) for i in range(n)]):
+    n = max(1, min(int(threads), len(bands)))
+    # Each thread a contiguous share of the bands: its rows stay in its own core's cache.
+    cuts = [len(bands) * i // n for i in range(n + 1)]
+    counts, energy, gaps = np.zeros((len(frames), 3)), np.zeros(len(frames)), 0
+    for c, e, g in parallel(*[(lambda part=bands[cuts[i]:cuts[i + 1]]: work(part)) for i in range(n)]):
         counts += c
         energy += e
+        gaps += g
     total = float(energy.sum()) or 1.0
     usage = tuple(FrameUsage(float(c[0] / n_inside), float(c[1] / n_inside), float(c[2] / n_inside),
                              float(e / total)) for c, e in zip(counts, energy))
-    return MergedBracket(tuple(planes), tuple(clipped), tuple(dark), usage, sum(gaps) / n_inside)
+    return MergedBracket(_planes(x, ref.tile), _planes(clipped, ref.tile), _planes(dark, ref.tile), usage,
+                         gaps / n_inside)
 
 
 def tile_rgb(planes, channels, *, clipped=None) -> tuple[np.ndarray, np.ndarray | None]:

@@ -13,8 +13,11 @@ those of :mod:`sunshade.app.sky` (docs/sky.md).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import pairwise
 
 import numpy as np
+
+from sunshade.concurrency import parallel
 
 __all__ = [
     "PROJECTIONS",
@@ -293,13 +296,21 @@ def camera_rotation(tilt_deg: float, tilt_azimuth_deg: float) -> np.ndarray:
     return np.eye(3) + np.sin(t) * kx + (1.0 - np.cos(t)) * (kx @ kx)
 
 
+def _wrap_2pi(phi):
+    """``phi`` in [0, 2π) [rad], in place: arctan2's range plus a rotation needs one turn at most."""
+    np.add(phi, 2 * np.pi, out=phi, where=phi < 0)
+    np.subtract(phi, 2 * np.pi, out=phi, where=phi >= 2 * np.pi)
+    return phi
+
+
 def lens_directions(px, py, projection, R, half, rot, tilt):
     """Where a lens image's points look.
 
     Parameters
     ----------
     px, py
-        Offsets from the image circle's centre, x right and y down [px].
+        Offsets from the image circle's centre, x right and y down [px]
+        (arrays that broadcast: a row of x and a column of y make the grid).
     projection
         One of :data:`PROJECTIONS` but ``latlong``.
     R
@@ -318,22 +329,31 @@ def lens_directions(px, py, projection, R, half, rot, tilt):
         (clockwise from the azimuth origin seen from above) [rad], and the
         Jacobian dω/dA [sr px⁻²].
     """
-    r = np.hypot(px, py)
-    theta, jac = _fisheye_theta(np.minimum(r, R) if projection != "rectilinear" else r,
+    px, py = np.asarray(px, dtype=np.float64), np.asarray(py, dtype=np.float64)
+    # sqrt(x² + y²), not hypot: a tenth of the time, and x, y are pixel offsets far from overflow.
+    r = np.sqrt(np.square(px) + np.square(py))
+    theta, jac = _fisheye_theta(np.minimum(r, R, out=r) if projection != "rectilinear" else r,
                                 projection, R, half)
-    phi = np.arctan2(-px, -py) + rot
+    # rot in [0, 2π) keeps arctan2 + rot within one turn of [0, 2π).
+    phi = _wrap_2pi(np.arctan2(-px, -py) + float(np.mod(rot, 2 * np.pi)))
     if tilt is None:
-        return theta, theta, np.mod(phi, 2 * np.pi), jac
+        return theta, theta, phi, jac
     s = np.sin(theta)
     d = np.stack([s * np.sin(phi), s * np.cos(phi), np.cos(theta)], axis=-1) @ tilt.T
     zen = np.arccos(np.clip(d[..., 2], -1.0, 1.0))
-    return theta, zen, np.mod(np.arctan2(d[..., 0], d[..., 1]), 2 * np.pi), jac
+    return theta, zen, _wrap_2pi(np.arctan2(d[..., 0], d[..., 1])), jac
+
+
+def _within(offsets, reach):
+    """The slice of the pixels whose centre ``offsets`` lie within ``reach`` of 0 [px]."""
+    idx = np.nonzero(np.abs(offsets) < reach)[0]
+    return slice(int(idx[0]), int(idx[-1]) + 1) if idx.size else slice(0, 0)
 
 
 def fisheye_grid(height: int, width: int, *, projection: str, fov_deg: float = 180.0,
                  rotate_deg: float = 0.0, nodes: int = 6, edge_subdivisions: int = 48,
                  circle: tuple[float, float, float] | None = None, tilt_deg: float = 0.0,
-                 tilt_azimuth_deg: float = 0.0) -> SkyGrid:
+                 tilt_azimuth_deg: float = 0.0, threads: int = 1) -> SkyGrid:
     r"""The :class:`SkyGrid` of a fisheye (or rectilinear) image, zenith-looking or tilted.
 
     The image circle (by default inscribed in the frame: radius :math:`R` =
@@ -368,6 +388,8 @@ def fisheye_grid(height: int, width: int, *, projection: str, fov_deg: float = 1
     tilt_deg, tilt_azimuth_deg
         The optical axis's angle from the zenith and the compass azimuth it
         tilts toward [°] (:func:`camera_rotation`).
+    threads
+        Threads to compute it on [1] (bands of rows; numpy releases the GIL).
     """
     check_fisheye(projection, fov_deg)
     if circle is None:
@@ -382,25 +404,54 @@ def fisheye_grid(height: int, width: int, *, projection: str, fov_deg: float = 1
     shape = (height, width)
     x = np.arange(width) + 0.5 - cx
     y = np.arange(height) + 0.5 - cy
-    X, Y = np.meshgrid(x, y)
-    if projection == "rectilinear":
-        full = np.ones(shape, dtype=bool)
-        cut = np.zeros(shape, dtype=bool)
-    else:
-        # Pixels wholly inside / cut by the circle: corner radii bound the pixel's radii.
-        ax, ay = np.abs(X), np.abs(Y)
-        r_near = np.hypot(np.maximum(ax - 0.5, 0), np.maximum(ay - 0.5, 0))
-        full = np.hypot(ax + 0.5, ay + 0.5) <= R
-        cut = (r_near < R) & ~full
-        del ax, ay, r_near
-    # A cut pixel whose centre lies outside the circle looks along the rim.
-    _, zen, az, jac_c = lens_directions(X, Y, projection, R, half, rot, tilt)
-    inside = full | cut
-    zen = np.where(inside, zen, np.nan)
-    az = np.where(inside, az, np.nan)
+    zen = np.full(shape, np.nan)
+    az = np.full(shape, np.nan)
     omega = np.zeros(shape)
     upper = np.zeros(shape)
     cosw = np.zeros(shape)
+    # Only the box round the circle holds pixels it touches: outside it the arrays stay NaN and 0.
+    if projection == "rectilinear":
+        rows, cols = slice(0, height), slice(0, width)
+    else:
+        rows, cols = _within(y, R + 0.5), _within(x, R + 0.5)
+    bands = [slice(a, b) for a, b in _bands(rows, threads)]
+    parallel(*[(lambda band=band: _fisheye_band(
+        band, cols, x, y, projection, R, half, rot, tilt, int(nodes), int(edge_subdivisions),
+        (zen, az, omega, upper, cosw))) for band in bands])
+    return SkyGrid(projection=projection, zenith=zen, azimuth=az, solid_angle=omega,
+                   upper_solid_angle=upper, cosine_weight=cosw, rotate_deg=float(rotate_deg),
+                   fov_deg=float(fov_deg), circle_radius_px=float(R))
+
+
+def _bands(rows: slice, n: int) -> list[tuple[int, int]]:
+    """``rows`` cut into ``n`` bands of about equal height (none empty)."""
+    a, b = rows.start, rows.stop
+    n = max(1, min(int(n), b - a))
+    edges = [a + (b - a) * i // n for i in range(n + 1)]
+    return list(pairwise(edges))
+
+
+def _fisheye_band(rows, cols, x, y, projection, R, half, rot, tilt, nodes, edge_subdivisions, out):
+    """Fill rows ``rows`` × columns ``cols`` of :func:`fisheye_grid`'s arrays ``out`` in place."""
+    zen, az, omega, upper, cosw = (a[rows, cols] for a in out)
+    xb, yb = x[cols], y[rows]
+    if projection == "rectilinear":
+        full = np.ones(zen.shape, dtype=bool)
+        cut = np.zeros(zen.shape, dtype=bool)
+    else:
+        # Pixels wholly inside / cut by the circle: corner radii bound the pixel's radii.
+        ax, ay = np.abs(xb), np.abs(yb)
+        r2 = R * R
+        full = np.square(ax + 0.5)[None, :] + np.square(ay + 0.5)[:, None] <= r2
+        near = np.square(np.maximum(ax - 0.5, 0.0))[None, :] + np.square(np.maximum(ay - 0.5, 0.0))[:, None]
+        cut = (near < r2) & ~full
+        del near
+    # A cut pixel whose centre lies outside the circle looks along the rim.
+    _, zen_c, az_c, jac_c = lens_directions(xb[None, :], yb[:, None], projection, R, half, rot, tilt)
+    inside = full | cut
+    np.copyto(zen, zen_c, where=inside)
+    np.copyto(az, np.broadcast_to(az_c, zen.shape), where=inside)
+    del az_c
 
     def integrate(mask, offs, wts, clip):
         idx = np.nonzero(mask)
@@ -409,29 +460,28 @@ def fisheye_grid(height: int, width: int, *, projection: str, fov_deg: float = 1
         step = max(1, 400000 // offs.size ** 2)
         for start in range(0, idx[0].size, step):
             ii, jj = idx[0][start:start + step], idx[1][start:start + step]
-            px = X[ii, jj][:, None, None] + offs[None, :, None]
-            py = Y[ii, jj][:, None, None] + offs[None, None, :]
+            px = xb[jj][:, None, None] + offs[None, :, None]
+            py = yb[ii][:, None, None] + offs[None, None, :]
             _, zw, _, jac = lens_directions(px, py, projection, R, half, rot, tilt)
             w = jac * wts[None, :, None] * wts[None, None, :]
             if clip:
-                w = np.where(np.hypot(px, py) <= R, w, 0.0)
+                w = np.where(np.square(px) + np.square(py) <= R * R, w, 0.0)
             above = zw < np.pi / 2
             omega[ii, jj] = w.sum(axis=(1, 2))
             upper[ii, jj] = np.where(above, w, 0.0).sum(axis=(1, 2))
             cosw[ii, jj] = np.where(above, w * np.cos(zw), 0.0).sum(axis=(1, 2))
 
-    if int(nodes) == 1:
+    if nodes == 1:
         # One Gauss point is the pixel's centre, already computed.
-        above = full & (zen < np.pi / 2)
-        omega = np.where(full, jac_c, 0.0)
-        upper = np.where(above, jac_c, 0.0)
-        cosw = np.where(above, jac_c * np.cos(np.where(above, zen, 0.0)), 0.0)
+        above = full & (zen_c < np.pi / 2)
+        jac_c = np.broadcast_to(jac_c, zen.shape)
+        np.copyto(omega, jac_c, where=full)
+        np.copyto(upper, jac_c, where=above)
+        np.cos(zen_c, out=cosw, where=above)
+        np.multiply(cosw, jac_c, out=cosw, where=above)
     else:
-        g, gw = np.polynomial.legendre.leggauss(int(nodes))
+        g, gw = np.polynomial.legendre.leggauss(nodes)
         integrate(full, 0.5 * g, 0.5 * gw, clip=False)
-    m = int(edge_subdivisions)
+    m = edge_subdivisions
     mid = (np.arange(m) + 0.5) / m - 0.5
     integrate(cut, mid, np.full(m, 1.0 / m), clip=True)
-    return SkyGrid(projection=projection, zenith=zen, azimuth=az, solid_angle=omega,
-                   upper_solid_angle=upper, cosine_weight=cosw, rotate_deg=float(rotate_deg),
-                   fov_deg=float(fov_deg), circle_radius_px=float(R))

@@ -20,7 +20,7 @@ def _frames(x, ks, *, rng=None, floor=6.0):
             d = rng.poisson(np.clip(d / NOISE.shot_dn, 0, None)) * NOISE.shot_dn \
                 + rng.normal(0, np.sqrt(NOISE.read_var_dn2), d.shape)
         raw = np.clip(np.rint(d + BLACK), 0, WHITE).astype(np.uint16)
-        out.append(BracketFrame(planes=(raw,), black=(BLACK,), clip=(BLACK + 0.98 * (WHITE - BLACK),),
+        out.append(BracketFrame(samples=raw, black=(BLACK,), clip=(BLACK + 0.98 * (WHITE - BLACK),),
                                 exposure=k, noise=NOISE, floor_dn=floor))
     return out
 
