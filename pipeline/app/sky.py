@@ -238,13 +238,16 @@ class SkyMeasurement:
 MEDIAN_SAMPLE = 1_000_000
 
 
-def _weighted_median(values, weights):
-    if values.size > MEDIAN_SAMPLE:
+def _weighted_median(values, weights, mask):
+    """The ``weights``-weighted median of ``values`` where ``mask`` [values' unit]."""
+    idx = np.flatnonzero(mask)
+    if idx.size > MEDIAN_SAMPLE:
         # A regular lattice of the pixels: the median of a sky moves by far less than the
         # threshold's factor of 1000 cares about, and a full sort of 10^7 values costs seconds.
-        step = -(-values.size // MEDIAN_SAMPLE)
-        values, weights = values[::step], weights[::step]
-    order = np.argsort(values, kind="stable")
+        idx = idx[::-(-idx.size // MEDIAN_SAMPLE)]
+    values, weights = np.ravel(values)[idx], np.ravel(weights)[idx]
+    # Any sort order gives the same value: equal values are one run wherever they sit in it.
+    order = np.argsort(values)
     c = np.cumsum(weights[order])
     return float(values[order][min(np.searchsorted(c, 0.5 * c[-1]), values.size - 1)])
 
@@ -559,7 +562,7 @@ def detect_sun(sky: SkyLuminance, grid: SkyGrid, *, threshold: float = 1000.0,
     SunRegion
     """
     lum, upper = sky.luminance, sky.upper
-    ref = _weighted_median(lum[upper], sky.upper_solid_angle_sr[upper])
+    ref = _weighted_median(lum, sky.upper_solid_angle_sr, upper)
     if not ref > 0:
         ref = float(np.mean(lum[upper][lum[upper] > 0]))
     cand = upper & (lum > threshold * ref)

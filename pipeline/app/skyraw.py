@@ -228,9 +228,19 @@ def _gain_planes(img, sites, colours, shape, warnings):
 def _preview_luminance(frames, colours, camera_to_xyz, orientation):
     """CIE Y per tile of the longest frame alone, as a viewer shows it [relative]: where the image is."""
     fr = max(frames, key=lambda f: f.exposure)
-    planes = [np.subtract(pl, np.float32(b), dtype=np.float32) for pl, b in zip(fr.planes, fr.black)]
-    rgb, _ = tile_rgb(planes, colours)
-    return to_viewer(rgb @ np.asarray(camera_to_xyz, dtype=np.float32)[1], orientation)
+    # Y = Σ_sites y[colour] (sample - black) / (sites of that colour): the tile's mean camera
+    # RGB through the matrix's Y row, one pass per site, no RGB array.
+    y_row = np.asarray(camera_to_xyz, dtype=np.float64)[1]
+    n = np.bincount(np.asarray(colours), minlength=3)
+    lum = None
+    for pl, b, ch in zip(fr.planes, fr.black, colours):
+        term = np.subtract(pl, np.float32(b), dtype=np.float32)
+        term *= np.float32(y_row[ch] / n[ch])
+        if lum is None:
+            lum = term
+        else:
+            lum += term
+    return to_viewer(lum, orientation)
 
 
 def read_bracket(paths, req: BracketRequest, *, locate=None) -> Bracket:
@@ -329,23 +339,34 @@ MIN_RIM_COVERAGE = 0.25
 
 
 def _rim_coverage(grid, circle, req: BracketRequest):
-    """The grid without the tiles the rim barely touches, and each tile's lit share [1]."""
+    """The grid without the tiles the rim barely touches, and the rim tiles with each one's lit share.
+
+    Returns
+    -------
+    tuple
+        (grid, (rows, cols, share)): the tiles the rim cuts that are kept and their lit share [1].
+    """
     h, w = grid.shape
-    cover = np.ones((h, w), dtype=np.float32)
+    none = (np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.float32))
     if req.projection == "rectilinear":
-        return grid, cover
+        return grid, none
     cx, cy, r = circle
-    # Only the tiles within a half-diagonal of the rim can be cut by it.
+    # Only the tiles within a half-diagonal of the rim can be cut by it: |dist - r| < 0.75,
+    # compared as squares (no square root per tile).
     x, y = np.arange(w) + 0.5 - cx, np.arange(h) + 0.5 - cy
-    dist = np.hypot(x[None, :], y[:, None])
-    ii, jj = np.nonzero(np.abs(dist - r) < 0.75)
+    d2 = np.square(x)[None, :] + np.square(y)[:, None]
+    near = d2 < (r + 0.75) ** 2
+    near &= d2 > max(r - 0.75, 0.0) ** 2
+    ii, jj = np.nonzero(near)
+    del d2, near
     _, _, _, jac = lens_directions(x[jj], y[ii], req.projection, r, math.radians(req.fov_deg) / 2, 0.0, None)
     with np.errstate(invalid="ignore", divide="ignore"):
         share = np.clip(grid.solid_angle[ii, jj] / jac, 0.0, 1.0)
     cut = (share < 0.999) & (grid.solid_angle[ii, jj] > 0)
-    drop = cut & (share < MIN_RIM_COVERAGE)
+    # A rim tile with exactly a quarter of its grid's sub-points lit (16 of 8 x 8) sits on the
+    # threshold: rounding in the sum of its solid angle must not decide whether it is kept.
+    drop = cut & (share < MIN_RIM_COVERAGE - 1e-9)
     keep = cut & ~drop
-    cover[ii[keep], jj[keep]] = share[keep]
     if drop.any():
         di, dj = ii[drop], jj[drop]
         arrays = {name: np.array(getattr(grid, name)) for name in ("solid_angle", "upper_solid_angle",
@@ -353,7 +374,7 @@ def _rim_coverage(grid, circle, req: BracketRequest):
         for a in arrays.values():
             a[di, dj] = 0.0
         grid = replace(grid, **arrays)
-    return grid, cover
+    return grid, (ii[keep], jj[keep], share[keep].astype(np.float32))
 
 
 def measure_bracket(paths, req: BracketRequest, *, keep_arrays: bool = False, return_rgb: bool = False):
@@ -395,15 +416,15 @@ def measure_bracket(paths, req: BracketRequest, *, keep_arrays: bool = False, re
         return found["grid"].solid_angle > 0
 
     br = read_bracket(paths, req, locate=locate)
-    grid, cover = _rim_coverage(found["grid"], found["circle_px"], req)
+    grid, (ri, rj, share) = _rim_coverage(found["grid"], found["circle_px"], req)
     circle_info = found["circle"]
     m = br.camera_to_xyz
     # Outside the image there is only noise: it is no part of the sky.  A tile the rim cuts
     # recorded its lit part's light spread over the whole tile: over its lit share, it is
     # the sky's luminance there.
     rgb = br.rgb
-    rgb /= cover[..., None]
-    rgb *= (grid.solid_angle > 0)[..., None]
+    rgb[ri, rj] /= share[:, None]
+    rgb[~(grid.solid_angle > 0)] = 0.0
     meas = measure_sky(rgb, grid, camera_to_xyz=m, threshold=req.threshold,
                        max_sun_radius_deg=req.max_sun_radius_deg,
                        measured_illuminance=req.measured_illuminance, up="z",

@@ -452,13 +452,17 @@ def tile_rgb(planes, channels, *, clipped=None) -> tuple[np.ndarray, np.ndarray 
         clipped in every frame (None without ``clipped``).
     """
     h, w = planes[0].shape
-    rgb = np.zeros((h, w, 3), dtype=np.float32)
-    n = np.zeros(3)
-    for pl, ch in zip(planes, channels):
-        rgb[..., ch] += pl
-        n[ch] += 1
-    if not (n > 0).all():
+    n = np.bincount(np.asarray(channels, dtype=np.intp), minlength=3)
+    if not (n[:3] > 0).all() or n.size > 3:
         raise ValueError(f"the planes' colours {tuple(channels)} do not cover R, G and B")
+    rgb = np.empty((h, w, 3), dtype=np.float32)
+    seen = [False] * 3
+    for pl, ch in zip(planes, channels):
+        if seen[ch]:
+            rgb[..., ch] += pl
+        else:
+            rgb[..., ch] = pl
+            seen[ch] = True
     for ch in range(3):
         if n[ch] != 1:
             rgb[..., ch] /= np.float32(n[ch])

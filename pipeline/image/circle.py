@@ -115,12 +115,17 @@ def detect_image_circle(luminance, *, level_fraction: float = 0.02,
     RegionError
         The frame is dark, or the rim points do not lie on a circle.
     """
-    lum = np.asarray(luminance, dtype=np.float64)
-    pos = lum[np.isfinite(lum) & (lum > 0)]
+    lum = np.asarray(luminance)
+    if lum.dtype.kind != "f":
+        lum = lum.astype(np.float64)
+    # In its own float type (a raw frame's float32: no float64 copy of the frame); lum > 0
+    # leaves NaN out, and +inf is no level.
+    pos = lum[lum > 0]
+    pos = pos[pos < np.inf]
     if pos.size == 0:
         raise RegionError("the frame is black: no image circle to find")
     level = level_fraction * float(np.median(pos[pos >= np.percentile(pos, 50)]))
-    lit = np.isfinite(lum) & (lum > level)
+    lit = (lum > level) & (lum < np.inf)
     if 1.0 - lit.mean() < min_dark_fraction:
         return None
     x, y = _rim_points(lit, lum)

@@ -80,7 +80,10 @@ def summary(m) -> dict:
     return out
 
 
-#: Measured by main at b3ed89c (before the speed work) with ``summary``.
+#: Measured by main at b3ed89c (before the speed work) with ``summary``, with one rule made
+#: robust first: a rim tile exactly a quarter lit (16 of its 8 x 8 sub-points) is kept, where
+#: main let the last bit of its solid angle's sum decide (it dropped two such tiles of
+#: clipped-single: rho 535.7491 there, 535.7400 with the rule; the other cases are unchanged).
 PINNED: dict = {'circle-given': {'circle': [288.0, 192.0, 191.0],
                   'frames': [[0.16897222987872107, 0.0, 0.8310277701212789, 0.2452461983719742],
                              [0.0008355154355016538,
@@ -112,26 +115,26 @@ PINNED: dict = {'circle-given': {'circle': [288.0, 192.0, 191.0],
  'clipped-single': {'circle': [288.21226516528657, 192.17869417419453, 192.01339924753157],
                     'frames': [[0.006363667383219026, 0.0, 0.993636332616781, 1.0]],
                     'gap': 0.0,
-                    'hemisphere_coverage': 0.9992011327801359,
-                    'sky_irradiance_horizontal': 18424.12562422006,
-                    'sky_mean_luminance': 6161.274552270023,
+                    'hemisphere_coverage': 0.9992183997865689,
+                    'sky_irradiance_horizontal': 18424.12977714348,
+                    'sky_mean_luminance': 6161.379846507174,
                     'sky_median_luminance': 5375.683904465309,
-                    'sky_solid_angle_sr': 6.2781658764013475,
+                    'sky_solid_angle_sr': 6.278274368202467,
                     'sun_apparent_solid_angle_sr': 0.07811409680582102,
                     'sun_azimuth_deg': 134.9158946273243,
                     'sun_background_luminance': 15517.771564263483,
                     'sun_clipped': True,
                     'sun_found': True,
-                    'sun_fraction': 0.009728229824144955,
+                    'sun_fraction': 0.009728227652668323,
                     'sun_irradiance_horizontal': 180.99488825123433,
                     'sun_irradiance_normal': 224.2732263605363,
                     'sun_peak_luminance': 29519.507577128017,
                     'sun_pixels': 360,
-                    'sun_sky_luminance_ratio': 535.7491190004796,
-                    'sun_sky_luminance_ratio_apparent': 0.4659909189300654,
-                    'sun_sky_luminance_ratio_equivalent': 562.8530371200104,
+                    'sun_sky_luminance_ratio': 535.739963373624,
+                    'sun_sky_luminance_ratio_apparent': 0.46598295542845536,
+                    'sun_sky_luminance_ratio_equivalent': 562.8529102491303,
                     'sun_zenith_deg': 36.98103664096179,
-                    'total_irradiance_horizontal': 18605.120512471294},
+                    'total_irradiance_horizontal': 18605.124665394713},
  'gainmap': {'circle': [288.1960752034477, 192.1939715415938, 192.01797655796622],
              'frames': [[0.0012455212421088552, 0.0, 0.9987544787578911, 0.21197021033634778],
                         [0.0009213444804640846, 0.0026616618324518, 0.9964169936870841, 0.026880066355623657],
