@@ -11,8 +11,9 @@ light against the truth, and the seconds the measurement took.  Writes
 Speed: a 5-frame 24 MP bracket (6000x4000, 2 stops apart; rendered once
 into ``benchmarks/.cache/skyraw24``) measured by ``measure_bracket`` next to
 the floor of unpacking the five files with rawpy (open, unpack, touch the
-mosaic), alternating, in one warm process, median of the runs.  Target:
-≤ 1.5x the floor.  Writes ``benchmarks/results/skyraw_speed.csv``.
+mosaic), alternating, in one warm process, median of five runs, in wall and in
+process CPU seconds.  Target: ≤ 1.5x the floor (wall).  Writes
+``benchmarks/results/skyraw_speed.csv`` (``--speed-only``: only this part).
 
 Standalone: ``.venv/bin/python benchmarks/bench_skyraw.py [--quick]``.
 """
@@ -91,6 +92,11 @@ def _floor(paths) -> float:
     return time.perf_counter() - t0
 
 
+#: The same times in process CPU seconds (user + system, both threads of the measurement):
+#: on a machine shared with other work the wall clock of each waits for the CPU.
+SPEED_CPU_FIELDS = ("floor_cpu_median_s", "time_cpu_median_s", "cpu_ratio_median")
+
+
 def speed(quick: bool) -> dict:
     spec = SkyBracketSpec(width=6000, height=4000, frames=5, stops=2.0, seed=1)
     stamp = CACHE / "spec.json"
@@ -105,12 +111,16 @@ def speed(quick: bool) -> dict:
     req = BracketRequest(projection="equisolid", nd_stops=truth["nd"])
     measure_bracket(paths, req)  # warm: imports and the page cache, as the floor's
     _floor(paths)
-    floors, times, m = [], [], None
-    for _ in range(1 if quick else 3):
+    floors, times, cpu_floors, cpu_times, m = [], [], [], [], None
+    for _ in range(1 if quick else 5):
+        c0 = time.process_time()
         floors.append(_floor(paths))
+        c1 = time.process_time()
         t0 = time.perf_counter()
         m = measure_bracket(paths, req)
         times.append(time.perf_counter() - t0)
+        cpu_floors.append(c1 - c0)
+        cpu_times.append(time.process_time() - c1)
     ratios = [t / f for t, f in zip(times, floors)]
     row = {"case": "5-frame 24 MP bracket, 2 EV", "size_mp": 24.0, "frames": 5,
            "floor_median_s": statistics.median(floors), "time_median_s": statistics.median(times),
@@ -118,7 +128,15 @@ def speed(quick: bool) -> dict:
            "rho_error_percent": 100 * (m.sun_sky_luminance_ratio / truth["sun_sky_luminance_ratio"] - 1),
            "target_ratio": 1.5}
     row["pass"] = row["ratio_median"] <= 1.5
+    row.update(floor_cpu_median_s=statistics.median(cpu_floors), time_cpu_median_s=statistics.median(cpu_times),
+               cpu_ratio_median=statistics.median(t / f for t, f in zip(cpu_times, cpu_floors)))
     return row
+
+
+def _speed_line(sp: dict) -> str:
+    return (f"  floor {sp['floor_median_s']:.2f} s, measure {sp['time_median_s']:.2f} s: "
+            f"{sp['ratio_median']:.2f}x the unpack floor ({'PASS' if sp['pass'] else 'FAIL'}, target 1.5x); "
+            f"CPU {sp['floor_cpu_median_s']:.2f} s and {sp['time_cpu_median_s']:.2f} s: {sp['cpu_ratio_median']:.2f}x")
 
 
 def _write(path: Path, fields, rows) -> None:
@@ -132,8 +150,14 @@ def _write(path: Path, fields, rows) -> None:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="a few cases and one timed run")
+    ap.add_argument("--speed-only", action="store_true", help="only the 24 MP speed part")
     args = ap.parse_args(argv)
     RESULTS.mkdir(parents=True, exist_ok=True)
+    if args.speed_only:
+        sp = speed(args.quick)
+        _write(RESULTS / "skyraw_speed.csv", SPEED_FIELDS + SPEED_CPU_FIELDS, [sp])
+        print(_speed_line(sp))
+        return 0
     print("accuracy (768x512 equisolid fisheye brackets, noise on):", flush=True)
     acc = accuracy(args.quick)
     _write(RESULTS / "skyraw_accuracy.csv", ACC_FIELDS, acc)
@@ -143,9 +167,8 @@ def main(argv=None) -> int:
           f"{max(abs(r['share_error_percent']) for r in acc):.3f} % (target 1 %)")
     print("speed:", flush=True)
     sp = speed(args.quick)
-    _write(RESULTS / "skyraw_speed.csv", SPEED_FIELDS, [sp])
-    print(f"  floor {sp['floor_median_s']:.2f} s, measure {sp['time_median_s']:.2f} s: "
-          f"{sp['ratio_median']:.2f}x the unpack floor ({'PASS' if sp['pass'] else 'FAIL'}, target 1.5x)")
+    _write(RESULTS / "skyraw_speed.csv", SPEED_FIELDS + SPEED_CPU_FIELDS, [sp])
+    print(_speed_line(sp))
     return 0
 
 

@@ -377,6 +377,37 @@ def _rim_coverage(grid, circle, req: BracketRequest):
     return grid, (ii[keep], jj[keep], share[keep].astype(np.float32))
 
 
+def _box(mask) -> tuple[slice, slice]:
+    """The rows and columns of ``mask``'s bounding box (the whole array when it is empty)."""
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    if rows.size == 0:
+        return slice(None), slice(None)
+    return slice(int(rows[0]), int(rows[-1]) + 1), slice(int(cols[0]), int(cols[-1]) + 1)
+
+
+def _crop(grid, box):
+    """``grid`` on ``box`` (views)."""
+    return replace(grid, **{name: getattr(grid, name)[box] for name in (
+        "zenith", "azimuth", "solid_angle", "upper_solid_angle", "cosine_weight")})
+
+
+def _uncrop(meas, box, shape):
+    """A measurement made on ``box`` in the coordinates of the whole (h, w) tile grid."""
+    r0, c0 = box[0].start or 0, box[1].start or 0
+
+    def pad(a, fill):
+        if a is None:
+            return None
+        out = np.full(shape, fill, dtype=a.dtype)
+        out[box] = a
+        return out
+
+    centroid = meas.sun_centroid_px
+    return replace(meas, shape=tuple(shape),
+                   sun_centroid_px=None if centroid is None else (centroid[0] + c0, centroid[1] + r0),
+                   sun_mask=pad(meas.sun_mask, False), luminance=pad(meas.luminance, 0.0))
+
+
 def measure_bracket(paths, req: BracketRequest, *, keep_arrays: bool = False, return_rgb: bool = False):
     """Merge a RAW bracket and measure its sun and sky.
 
@@ -424,12 +455,15 @@ def measure_bracket(paths, req: BracketRequest, *, keep_arrays: bool = False, re
     # the sky's luminance there.
     rgb = br.rgb
     rgb[ri, rj] /= share[:, None]
-    rgb[~(grid.solid_angle > 0)] = 0.0
-    meas = measure_sky(rgb, grid, camera_to_xyz=m, threshold=req.threshold,
+    seen = grid.solid_angle > 0
+    rgb[~seen] = 0.0
+    # The sky is measured on the box round the image circle: outside it nothing is seen.
+    box = _box(seen)
+    meas = measure_sky(rgb[box], _crop(grid, box), camera_to_xyz=m, threshold=req.threshold,
                        max_sun_radius_deg=req.max_sun_radius_deg,
                        measured_illuminance=req.measured_illuminance, up="z",
                        colourspace="camera RGB (the file's colour matrix)", path=str(paths[0]),
-                       keep_arrays=keep_arrays, clipped_mask=br.clipped,
+                       keep_arrays=keep_arrays, clipped_mask=br.clipped[box],
                        lens_spread_deg=req.lens_spread_deg)
     extra = {
         "input": "raw bracket" if len(paths) > 1 else "raw frame",
@@ -444,7 +478,7 @@ def measure_bracket(paths, req: BracketRequest, *, keep_arrays: bool = False, re
         "units": "cd/m^2 (luminance) and lx (irradiance) on the ISO 12232 saturation scale: exact for "
                  "sunshade's synthetic camera, nominal for a real one; rho and sun_fraction are ratios",
     }
-    meas = replace(meas, bracket=extra, warnings=br.warnings + meas.warnings)
+    meas = replace(_uncrop(meas, box, grid.shape), bracket=extra, warnings=br.warnings + meas.warnings)
     if return_rgb:
         return meas, rgb, m, grid
     return meas
