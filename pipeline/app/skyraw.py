@@ -32,12 +32,14 @@ import numpy as np
 
 from sunshade.app.falloff import FalloffRequest, FalloffRun
 from sunshade.app.sky import check_options, measure_sky
-from sunshade.concurrency import parallel, threads
+from sunshade.concurrency import background, parallel, threads
 from sunshade.errors import MetadataError, RegionError, UnreadableFileError, UsageError
-from sunshade.image.bracket import BracketFrame, merge_bracket, tile_rgb, typical_noise
+from sunshade.image.bracket import BracketFrame, merge_bracket, typical_noise
 from sunshade.image.circle import detect_image_circle
+from sunshade.image.exposure import exposure_from_exif
 from sunshade.image.orient import to_sensor, to_viewer
 from sunshade.io.decode import read_image
+from sunshade.io.exif import read_metadata
 from sunshade.physics.skygrid import check_fisheye, fisheye_grid, lens_directions
 
 __all__ = [
@@ -225,15 +227,14 @@ def _gain_planes(img, sites, colours, shape, warnings):
     return out
 
 
-def _preview_luminance(frames, colours, camera_to_xyz, orientation):
-    """CIE Y per tile of the longest frame alone, as a viewer shows it [relative]: where the image is."""
-    fr = max(frames, key=lambda f: f.exposure)
+def _preview_luminance(planes, black, colours, camera_to_xyz, orientation):
+    """CIE Y per tile of one frame (the longest) alone, as a viewer shows it [relative]: where the image is."""
     # Y = Σ_sites y[colour] (sample - black) / (sites of that colour): the tile's mean camera
     # RGB through the matrix's Y row, one pass per site, no RGB array.
     y_row = np.asarray(camera_to_xyz, dtype=np.float64)[1]
     n = np.bincount(np.asarray(colours), minlength=3)
     lum = None
-    for pl, b, ch in zip(fr.planes, fr.black, colours):
+    for pl, b, ch in zip(planes, black, colours):
         term = np.subtract(pl, np.float32(b), dtype=np.float32)
         term *= np.float32(y_row[ch] / n[ch])
         if lum is None:
@@ -241,6 +242,56 @@ def _preview_luminance(frames, colours, camera_to_xyz, orientation):
         else:
             lum += term
     return to_viewer(lum, orientation)
+
+
+def _located(img, ref, locate):
+    """``locate`` on ``img``'s preview with ``ref``'s matrix and orientation: the sensor mask of the image."""
+    samples, tile, black, _, colours, _ = _frame_samples(img)
+    unit = 1 if ref.kind != "raw" else int(ref.pattern.shape[0])
+    planes = BracketFrame(samples=samples, tile=tile, black=black, clip=black, exposure=1.0, noise=None,
+                          floor_dn=0.0).planes
+    view = locate(_preview_luminance(planes, black, colours, ref.camera_to_xyz, ref.orientation), unit)
+    return np.ascontiguousarray(to_sensor(view, ref.orientation))
+
+
+def _located_key(img, ref) -> tuple:
+    """What :func:`_located` depends on: the frame, the reference's matrix and orientation, the levels."""
+    _, _, black, _, colours, _ = _frame_samples(img)
+    return (img.path, np.array(ref.camera_to_xyz, dtype=np.float64), ref.orientation, colours, black)
+
+
+def _same_key(a, b) -> bool:
+    return (a[0] == b[0] and np.array_equal(a[1], b[1]) and a[2] == b[2] and a[3] == b[3]
+            and a[4] == b[4])
+
+
+def _longest_by_exif(paths, req: BracketRequest):
+    """Index of the frame the EXIF (and the flags) say is the longest, or None when one lacks a time.
+
+    Only a guess to decode that frame first: the merge checks it against the decoded exposures.
+    """
+    factors = []
+    for p in paths:
+        path = Path(p)
+        ex = exposure_from_exif(read_metadata(path))
+        t = _lookup(req.exposure_time_s, path)
+        t = ex.exposure_time_s if t is None else float(t)
+        if t is None or not (math.isfinite(t) and t > 0):
+            return None
+        ex = replace(ex, exposure_time_s=t)
+        factors.append(ex.luminance_exposure_s * 2.0 ** (-float(_lookup(req.nd_stops, path) or 0.0)))
+    return max(range(len(factors)), key=factors.__getitem__)
+
+
+def _decode(paths, req: BracketRequest, n: int) -> list:
+    """Decode ``paths`` on ``n`` threads (LibRaw's unpack releases the GIL), in order."""
+    n = max(1, min(n, len(paths)))
+    parts = parallel(*[(lambda part=paths[i::n]: [read_image(p, max_megapixels=req.max_megapixels)
+                                                  for p in part]) for i in range(n)])
+    images = [None] * len(paths)
+    for i, part in enumerate(parts):
+        images[i::n] = part
+    return images
 
 
 def read_bracket(paths, req: BracketRequest, *, locate=None) -> Bracket:
@@ -267,13 +318,26 @@ def read_bracket(paths, req: BracketRequest, *, locate=None) -> Bracket:
         Frames of different cameras, a non-RAW file, a missing exposure time.
     """
     paths = list(paths)
-    n = max(1, min(threads(), len(paths)))
-    # LibRaw's unpack releases the GIL: the frames decode two at a time.
-    parts = parallel(*[(lambda part=paths[i::n]: [read_image(p, max_megapixels=req.max_megapixels)
-                                                  for p in part]) for i in range(n)])
-    images = [None] * len(paths)
-    for i, part in enumerate(parts):
-        images[i::n] = part
+    first = _longest_by_exif(paths, req) if locate is not None and len(paths) > 1 and threads() > 1 else None
+    early = None
+    if first is None:
+        images = _decode(paths, req, threads())
+    else:
+        # The longest frame first: while the others decode on another thread, its preview
+        # finds the image circle and the lens grid is computed.
+        rest = background(lambda: _decode(paths[:first] + paths[first + 1:], req, threads() - 1))
+        try:
+            img = read_image(paths[first], max_megapixels=req.max_megapixels)
+            # Its own matrix and orientation stand for the first frame's, checked below; what
+            # it raises counts only if the guess was right.
+            try:
+                early = (_located(img, img, locate), _located_key(img, img))
+            except Exception as exc:  # noqa: BLE001 - re-raised below when the guess was right
+                early = (exc, _located_key(img, img))
+        finally:
+            rest.wait()
+        others = rest.result()
+        images = others[:first] + [img] + others[first:]
     _check_matching(images)
     warnings: list[str] = []
     for img in images:
@@ -294,12 +358,17 @@ def read_bracket(paths, req: BracketRequest, *, locate=None) -> Bracket:
     unit = 1 if ref.kind != "raw" else int(ref.pattern.shape[0])
     inside = None
     if locate is not None:
-        view = locate(_preview_luminance(frames, colours, ref.camera_to_xyz, ref.orientation), unit)
-        inside = np.ascontiguousarray(to_sensor(view, ref.orientation))
+        longest = max(range(len(frames)), key=lambda i: frames[i].exposure)
+        if early is not None and _same_key(early[1], _located_key(images[longest], ref)):
+            if isinstance(early[0], Exception):
+                raise early[0]
+            inside = early[0]
+        else:
+            inside = _located(images[longest], ref, locate)
     # DN per exposure [DN / s] → cd/m^2: full scale is the saturation luminance exposure.
-    merged = merge_bracket(frames, gains=gains, inside=inside, threads=threads(),
+    merged = merge_bracket(frames, gains=gains, inside=inside, threads=threads(), colours=colours,
                            scale=[SATURATION_LUMINANCE_EXPOSURE / s for s in span])
-    rgb, clipped = tile_rgb(merged.planes, colours, clipped=merged.clipped_all)
+    rgb, clipped = merged.rgb, merged.clipped_tiles
     for info, use in zip(infos, merged.usage):
         info.update(use.as_dict())
     if merged.gap_fraction > GAP_WARN_FRACTION:

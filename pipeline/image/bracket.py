@@ -173,6 +173,9 @@ class MergedBracket:
     gap_fraction
         Share of the sites (of ``inside``) clipped in a longer frame and near
         black in every shorter one: measured only by noise [1].
+    rgb, clipped_tiles
+        With ``colours``: :func:`tile_rgb` of the planes and of ``clipped_all``,
+        made piece by piece in the merge's own pass [radiance units, bool].
     """
 
     planes: tuple[np.ndarray, ...]
@@ -180,6 +183,8 @@ class MergedBracket:
     dark_all: tuple[np.ndarray, ...]
     usage: tuple[FrameUsage, ...] = field(default=())
     gap_fraction: float = 0.0
+    rgb: np.ndarray | None = None
+    clipped_tiles: np.ndarray | None = None
 
 
 #: Samples per piece of the mosaic merged at once: the pieces of every frame and their
@@ -332,7 +337,8 @@ def _merge_piece(raws, consts, order, ins, ws: _Workspace, out, lower_bound, sca
     return counts, energy, n_gap
 
 
-def merge_bracket(frames, *, inside=None, gains=None, scale=None, threads: int = 1) -> MergedBracket:
+def merge_bracket(frames, *, inside=None, gains=None, scale=None, colours=None,
+                  threads: int = 1) -> MergedBracket:
     """Merge a bracket per sample site with noise-optimal weights (module docstring).
 
     Parameters
@@ -347,6 +353,9 @@ def merge_bracket(frames, *, inside=None, gains=None, scale=None, threads: int =
     scale
         Per plane, a factor from DN per unit exposure to the caller's unit, applied
         in the same pass [unit per DN s⁻¹], or None (DN per unit exposure).
+    colours
+        Colour of each site (0 R, 1 G, 2 B) to make :attr:`MergedBracket.rgb`
+        per tile while each piece is in the cache [1], or None.
     threads
         Threads to merge on [1] (numpy releases the GIL; bands of rows each).
 
@@ -397,6 +406,8 @@ def merge_bracket(frames, *, inside=None, gains=None, scale=None, threads: int =
     x = np.empty((H, W), dtype=np.float32)
     clipped = np.empty((H, W), dtype=bool)
     dark = np.empty((H, W), dtype=bool)
+    rgb = None if colours is None else np.empty(plane_shape + (3,), dtype=np.float32)
+    tiles = None if colours is None else np.empty(plane_shape, dtype=bool)
     step = max(p, CHUNK_SAMPLES // max(W, 1) // p * p)
     bands = [(r, min(r + step, H)) for r in range(0, H, step)]
 
@@ -413,6 +424,9 @@ def merge_bracket(frames, *, inside=None, gains=None, scale=None, threads: int =
                 for (dy, dx), gain in zip(((i, j) for i in range(p) for j in range(q)), gains):
                     if gain is not None:
                         x[a + dy:z:p, dx::q] *= np.asarray(gain[a // p:z // p], dtype=np.float32)
+            if colours is not None:
+                tile_rgb(_planes(x[a:z], ref.tile), colours, clipped=_planes(clipped[a:z], ref.tile),
+                         out=(rgb[a // p:z // p], tiles[a // p:z // p]))
             c += cnt
             e += en
             g += gap
@@ -430,10 +444,10 @@ def merge_bracket(frames, *, inside=None, gains=None, scale=None, threads: int =
     usage = tuple(FrameUsage(float(c[0] / n_inside), float(c[1] / n_inside), float(c[2] / n_inside),
                              float(e / total)) for c, e in zip(counts, energy))
     return MergedBracket(_planes(x, ref.tile), _planes(clipped, ref.tile), _planes(dark, ref.tile), usage,
-                         gaps / n_inside)
+                         gaps / n_inside, rgb, tiles)
 
 
-def tile_rgb(planes, channels, *, clipped=None) -> tuple[np.ndarray, np.ndarray | None]:
+def tile_rgb(planes, channels, *, clipped=None, out=None) -> tuple[np.ndarray, np.ndarray | None]:
     """Camera RGB per CFA tile: the mean of each colour's planes (no interpolation).
 
     Parameters
@@ -444,6 +458,8 @@ def tile_rgb(planes, channels, *, clipped=None) -> tuple[np.ndarray, np.ndarray 
         Colour of each plane (0 R, 1 G, 2 B) [1].
     clipped
         Per plane, sites clipped in every frame [bool], or None.
+    out
+        (rgb, tiles) arrays to write into instead of new ones (tiles may be None).
 
     Returns
     -------
@@ -455,7 +471,7 @@ def tile_rgb(planes, channels, *, clipped=None) -> tuple[np.ndarray, np.ndarray 
     n = np.bincount(np.asarray(channels, dtype=np.intp), minlength=3)
     if not (n[:3] > 0).all() or n.size > 3:
         raise ValueError(f"the planes' colours {tuple(channels)} do not cover R, G and B")
-    rgb = np.empty((h, w, 3), dtype=np.float32)
+    rgb = np.empty((h, w, 3), dtype=np.float32) if out is None else out[0]
     seen = [False] * 3
     for pl, ch in zip(planes, channels):
         if seen[ch]:
@@ -468,7 +484,8 @@ def tile_rgb(planes, channels, *, clipped=None) -> tuple[np.ndarray, np.ndarray 
             rgb[..., ch] /= np.float32(n[ch])
     tiles_clipped = None
     if clipped is not None:
-        tiles_clipped = np.zeros((h, w), dtype=bool)
-        for c in clipped:
+        tiles_clipped = np.zeros((h, w), dtype=bool) if out is None or out[1] is None else out[1]
+        tiles_clipped[...] = clipped[0]
+        for c in clipped[1:]:
             tiles_clipped |= c
     return rgb, tiles_clipped

@@ -278,3 +278,16 @@ def test_numbers_are_those_of_the_reference_merge(tmp_path, name):
     assert got["gap"] == pytest.approx(want["gap"], rel=1e-6, abs=1e-9)
     assert got["circle"] == pytest.approx(want["circle"], abs=1e-6)
     assert np.asarray(got["frames"]) == pytest.approx(np.asarray(want["frames"]), rel=1e-5, abs=1e-9)
+
+
+def test_a_wrong_guess_of_the_longest_frame_changes_nothing(tmp_path, monkeypatch):
+    # The frame decoded first (for the circle, while the others decode) is a guess from the
+    # EXIF; when it is not the longest, the circle is found again on the longest one.
+    from sunshade.app import skyraw
+
+    monkeypatch.setattr(skyraw, "_longest_by_exif", lambda paths, req: len(paths) - 1)
+    got = summary(measure_case("nd-bracket", tmp_path))
+    want = PINNED["nd-bracket"]
+    assert got["circle"] == pytest.approx(want["circle"], abs=1e-6)
+    assert got["sun_sky_luminance_ratio"] == pytest.approx(want["sun_sky_luminance_ratio"], rel=1e-5)
+    assert np.asarray(got["frames"]) == pytest.approx(np.asarray(want["frames"]), rel=1e-5, abs=1e-9)

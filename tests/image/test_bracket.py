@@ -119,3 +119,26 @@ def test_a_gap_in_the_bracket_is_counted():
     merged = merge_bracket(_frames(x, [8.0, 1e-3]))
     assert merged.gap_fraction == pytest.approx(0.5)
     assert merge_bracket(_frames(x, [8.0, 1.0])).gap_fraction == 0.0
+
+
+def test_a_bayer_mosaic_merges_per_site_and_tiles_in_the_same_pass():
+    # A 2x2 RGGB mosaic whose sites have their own black levels and radiances: each site is
+    # merged with its own constants, and the RGB per tile is the mean of each colour's sites.
+    rng = np.random.default_rng(11)
+    x = np.array([[40.0, 100.0], [120.0, 20.0]])  # R, G1 / G2, B [DN per unit k]
+    black = (1000.0, 1010.0, 990.0, 1005.0)
+    ks = [4.0, 1.0]
+    frames = []
+    for k in ks:
+        d = np.tile(x * k, (16, 24)) + rng.normal(0, 2.0, (32, 48))
+        raw = np.clip(np.rint(d + np.tile(np.reshape(black, (2, 2)), (16, 24))), 0, WHITE).astype(np.uint16)
+        frames.append(BracketFrame(samples=raw, tile=(2, 2), black=black,
+                                   clip=tuple(b + 0.98 * (WHITE - b) for b in black), exposure=k,
+                                   noise=NOISE, floor_dn=6.0))
+    merged = merge_bracket(frames, colours=(0, 1, 1, 2), scale=(2.0, 2.0, 2.0, 2.0), threads=2)
+    for plane, want in zip(merged.planes, x.ravel()):
+        assert plane.shape == (16, 24)
+        assert float(plane.mean()) == pytest.approx(2.0 * want, rel=0.01)
+    rgb, clipped = tile_rgb(merged.planes, (0, 1, 1, 2), clipped=merged.clipped_all)
+    assert np.array_equal(merged.rgb, rgb) and np.array_equal(merged.clipped_tiles, clipped)
+    assert float(rgb[..., 1].mean()) == pytest.approx(2.0 * 110.0, rel=0.01)
