@@ -20,6 +20,7 @@ from sunshade.report.tables import format_measurement
 
 __all__ = [
     "add_parser",
+    "check_bracket_tables",
     "parse_assignments",
     "run",
 ]
@@ -61,6 +62,9 @@ def add_parser(subparsers, *, name: str = "sky", parents=()):
     p.add_argument("--measured-illuminance", dest="measured_illuminance", type=float, default=None,
                    metavar="LUX", help="horizontal illuminance measured at the camera [lx]: fill a "
                                        "clipped sun's disc to match it (panorama in cd/m^2)")
+    p.add_argument("--colour", "--color", dest="colour", action="store_true",
+                   help="also report the chromaticity and CCT of the sun's and the sky's light "
+                        "(RAW: from the merged CFA sites through the camera's colour matrix)")
     p.add_argument("--max-megapixels", dest="max_megapixels", type=float, default=400.0, metavar="MP",
                    help="refuse larger frames (default 400)")
     raw = p.add_argument_group("RAW brackets")
@@ -123,6 +127,17 @@ def _circle(text):
     return cx, cy, r
 
 
+def check_bracket_tables(files, nd: dict, exposure: dict, *, flat=None, lens_profile=None) -> None:
+    """Every ``--nd``/``--exposure`` names a frame given, and one falloff source at most (CLI and API)."""
+    names = {str(f) for f in files} | {Path(f).name for f in files}
+    for flag, table in (("--nd", nd), ("--exposure", exposure)):
+        for key in table:
+            if key not in names:
+                raise UsageError(f"{flag} {key}: not one of the frames given")
+    if flat is not None and lens_profile is not None:
+        raise UsageError("give one of --flat and --lens-profile: both correct the same falloff")
+
+
 def _bracket(args):
     files = [str(f) for f in args.panorama]
     if args.projection is None:
@@ -130,13 +145,7 @@ def _bracket(args):
                          "--projection equisolid|equidistant|stereographic|rectilinear and --fov DEG")
     nd = parse_assignments(args.nd, "--nd", allow_zero=True)
     ex = parse_assignments(args.exposure, "--exposure")
-    names = {f for f in files} | {Path(f).name for f in files}
-    for flag, table in (("--nd", nd), ("--exposure", ex)):
-        for key in table:
-            if key not in names:
-                raise UsageError(f"{flag} {key}: not one of the frames given")
-    if args.flat is not None and args.lens_profile is not None:
-        raise UsageError("give one of --flat and --lens-profile: both correct the same falloff")
+    check_bracket_tables(files, nd, ex, flat=args.flat, lens_profile=args.lens_profile)
     req = BracketRequest(
         projection=args.projection, fov_deg=args.fov, circle=_circle(args.circle), rotate_deg=args.rotate,
         camera_tilt_deg=args.camera_tilt, camera_azimuth_deg=args.camera_azimuth, nd_stops=nd,
@@ -144,7 +153,7 @@ def _bracket(args):
         lens_spread_deg=args.lens_spread, measured_illuminance=args.measured_illuminance,
         falloff=FalloffRequest(gainmap=args.gainmap, flat=args.flat, lens_profile=args.lens_profile,
                                max_megapixels=args.max_megapixels),
-        max_megapixels=args.max_megapixels)
+        max_megapixels=args.max_megapixels, colour=args.colour)
     return measure_bracket(files, req, keep_arrays=bool(args.plot), return_rgb=True)
 
 
@@ -179,7 +188,7 @@ def run(args: argparse.Namespace) -> int:
             rotate_deg=args.rotate, colourspace=args.colourspace, threshold=args.threshold,
             max_sun_radius_deg=args.max_sun_radius, measured_illuminance=args.measured_illuminance,
             max_megapixels=args.max_megapixels, keep_arrays=bool(args.plot), return_rgb=True,
-            lens_spread_deg=args.lens_spread)
+            lens_spread_deg=args.lens_spread, colour=args.colour)
         if args.plot:
             plot_measurement(meas, rgb, args.plot, camera_to_xyz=m)
     print(dumps(meas.to_dict()) if args.json else format_measurement(meas))
