@@ -252,8 +252,8 @@ def _located(img, ref, locate):
     """``locate`` on ``img``'s preview with ``ref``'s matrix and orientation: the sensor mask of the image."""
     samples, tile, black, _, colours, _ = _frame_samples(img)
     unit = 1 if ref.kind != "raw" else int(ref.pattern.shape[0])
-    planes = BracketFrame(samples=samples, tile=tile, black=black, clip=black, exposure=1.0, noise=None,
-                          floor_dn=0.0).planes
+    p, q = tile
+    planes = [samples[dy::p, dx::q] for dy in range(p) for dx in range(q)]
     view = locate(_preview_luminance(planes, black, colours, ref.camera_to_xyz, ref.orientation), unit)
     return np.ascontiguousarray(to_sensor(view, ref.orientation))
 
