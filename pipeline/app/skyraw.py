@@ -32,12 +32,14 @@ import numpy as np
 
 from sunshade.app.falloff import FalloffRequest, FalloffRun
 from sunshade.app.sky import check_options, measure_sky
-from sunshade.concurrency import parallel, threads
+from sunshade.concurrency import background, parallel, threads
 from sunshade.errors import MetadataError, RegionError, UnreadableFileError, UsageError
-from sunshade.image.bracket import BracketFrame, merge_bracket, tile_rgb, typical_noise
+from sunshade.image.bracket import BracketFrame, merge_bracket, typical_noise
 from sunshade.image.circle import detect_image_circle
+from sunshade.image.exposure import exposure_from_exif
 from sunshade.image.orient import to_sensor, to_viewer
 from sunshade.io.decode import read_image
+from sunshade.io.exif import read_metadata
 from sunshade.physics.skygrid import check_fisheye, fisheye_grid, lens_directions
 
 __all__ = [
@@ -185,22 +187,26 @@ def _exposure_factor(img, req: BracketRequest, *, single: bool, warnings: list) 
                     "exposure_factor_s": factor}
 
 
-def _frame_planes(img):
-    """(planes, black, clip levels, colours, range) of a RAW or LinearRaw frame."""
+def _frame_samples(img):
+    """(samples, tile, black, span, colours, sites) of a RAW or LinearRaw frame.
+
+    The samples are the frame's own array, no copy: a CFA mosaic cropped to whole
+    tiles, or a LinearRaw frame's RGB as (h, 3w) interleaved channels (a tile of 1 x 3).
+    """
     if img.kind == "raw" and img.mosaic is not None:
         p, q = img.pattern.shape
         h, w = (img.height // p) * p, (img.width // q) * q
         sites = [(dy, dx) for dy in range(p) for dx in range(q)]
-        planes = tuple(img.mosaic[dy:h:p, dx:w:q] for dy, dx in sites)
         black = tuple(float(img.black[dy, dx]) for dy, dx in sites)
         span = tuple(float(img.white) - b for b in black)
         colours = tuple(int(img.pattern[dy, dx]) for dy, dx in sites)
-        return planes, black, span, colours, sites
+        return img.mosaic[:h, :w], (p, q), black, span, colours, sites
     if img.rgb is not None and img.floor_level is not None:
         # A LinearRaw frame's RGB is already black-subtracted; clip_level is white - black.
         span = np.broadcast_to(np.asarray(img.clip_level, dtype=np.float64), (3,))
-        planes = tuple(img.rgb[..., c] for c in range(3))
-        return planes, (0.0, 0.0, 0.0), tuple(float(v) for v in span), (0, 1, 2), [(0, 0)] * 3
+        h, w = img.rgb.shape[:2]
+        return (img.rgb.reshape(h, 3 * w), (1, 3), (0.0, 0.0, 0.0), tuple(float(v) for v in span), (0, 1, 2),
+                [(0, 0)] * 3)
     raise UnreadableFileError("is not a camera RAW frame (a CFA mosaic or LinearRaw DNG): a bracket "
                               "is merged from RAW files; measure a merged HDR panorama on its own",
                               path=img.path)
@@ -225,12 +231,71 @@ def _gain_planes(img, sites, colours, shape, warnings):
     return out
 
 
-def _preview_luminance(frames, colours, camera_to_xyz, orientation):
-    """CIE Y per tile of the longest frame alone, as a viewer shows it [relative]: where the image is."""
-    fr = max(frames, key=lambda f: f.exposure)
-    planes = [np.subtract(pl, np.float32(b), dtype=np.float32) for pl, b in zip(fr.planes, fr.black)]
-    rgb, _ = tile_rgb(planes, colours)
-    return to_viewer(rgb @ np.asarray(camera_to_xyz, dtype=np.float32)[1], orientation)
+def _preview_luminance(planes, black, colours, camera_to_xyz, orientation):
+    """CIE Y per tile of one frame (the longest) alone, as a viewer shows it [relative]: where the image is."""
+    # Y = Σ_sites y[colour] (sample - black) / (sites of that colour): the tile's mean camera
+    # RGB through the matrix's Y row, one pass per site, no RGB array.
+    y_row = np.asarray(camera_to_xyz, dtype=np.float64)[1]
+    n = np.bincount(np.asarray(colours), minlength=3)
+    lum = None
+    for pl, b, ch in zip(planes, black, colours):
+        term = np.subtract(pl, np.float32(b), dtype=np.float32)
+        term *= np.float32(y_row[ch] / n[ch])
+        if lum is None:
+            lum = term
+        else:
+            lum += term
+    return to_viewer(lum, orientation)
+
+
+def _located(img, ref, locate):
+    """``locate`` on ``img``'s preview with ``ref``'s matrix and orientation: the sensor mask of the image."""
+    samples, tile, black, _, colours, _ = _frame_samples(img)
+    unit = 1 if ref.kind != "raw" else int(ref.pattern.shape[0])
+    p, q = tile
+    planes = [samples[dy::p, dx::q] for dy in range(p) for dx in range(q)]
+    view = locate(_preview_luminance(planes, black, colours, ref.camera_to_xyz, ref.orientation), unit)
+    return np.ascontiguousarray(to_sensor(view, ref.orientation))
+
+
+def _located_key(img, ref) -> tuple:
+    """What :func:`_located` depends on: the frame, the reference's matrix and orientation, the levels."""
+    _, _, black, _, colours, _ = _frame_samples(img)
+    return (img.path, np.array(ref.camera_to_xyz, dtype=np.float64), ref.orientation, colours, black)
+
+
+def _same_key(a, b) -> bool:
+    return (a[0] == b[0] and np.array_equal(a[1], b[1]) and a[2] == b[2] and a[3] == b[3]
+            and a[4] == b[4])
+
+
+def _longest_by_exif(paths, req: BracketRequest):
+    """Index of the frame the EXIF (and the flags) say is the longest, or None when one lacks a time.
+
+    Only a guess to decode that frame first: the merge checks it against the decoded exposures.
+    """
+    factors = []
+    for p in paths:
+        path = Path(p)
+        ex = exposure_from_exif(read_metadata(path))
+        t = _lookup(req.exposure_time_s, path)
+        t = ex.exposure_time_s if t is None else float(t)
+        if t is None or not (math.isfinite(t) and t > 0):
+            return None
+        ex = replace(ex, exposure_time_s=t)
+        factors.append(ex.luminance_exposure_s * 2.0 ** (-float(_lookup(req.nd_stops, path) or 0.0)))
+    return max(range(len(factors)), key=factors.__getitem__)
+
+
+def _decode(paths, req: BracketRequest, n: int) -> list:
+    """Decode ``paths`` on ``n`` threads (LibRaw's unpack releases the GIL), in order."""
+    n = max(1, min(n, len(paths)))
+    parts = parallel(*[(lambda part=paths[i::n]: [read_image(p, max_megapixels=req.max_megapixels)
+                                                  for p in part]) for i in range(n)])
+    images = [None] * len(paths)
+    for i, part in enumerate(parts):
+        images[i::n] = part
+    return images
 
 
 def read_bracket(paths, req: BracketRequest, *, locate=None) -> Bracket:
@@ -257,13 +322,26 @@ def read_bracket(paths, req: BracketRequest, *, locate=None) -> Bracket:
         Frames of different cameras, a non-RAW file, a missing exposure time.
     """
     paths = list(paths)
-    n = max(1, min(threads(), len(paths)))
-    # LibRaw's unpack releases the GIL: the frames decode two at a time.
-    parts = parallel(*[(lambda part=paths[i::n]: [read_image(p, max_megapixels=req.max_megapixels)
-                                                  for p in part]) for i in range(n)])
-    images = [None] * len(paths)
-    for i, part in enumerate(parts):
-        images[i::n] = part
+    first = _longest_by_exif(paths, req) if locate is not None and len(paths) > 1 and threads() > 1 else None
+    early = None
+    if first is None:
+        images = _decode(paths, req, threads())
+    else:
+        # The longest frame first: while the others decode on another thread, its preview
+        # finds the image circle and the lens grid is computed.
+        rest = background(lambda: _decode(paths[:first] + paths[first + 1:], req, threads() - 1))
+        try:
+            img = read_image(paths[first], max_megapixels=req.max_megapixels)
+            # Its own matrix and orientation stand for the first frame's, checked below; what
+            # it raises counts only if the guess was right.
+            try:
+                early = (_located(img, img, locate), _located_key(img, img))
+            except Exception as exc:  # noqa: BLE001 - re-raised below when the guess was right
+                early = (exc, _located_key(img, img))
+        finally:
+            rest.wait()
+        others = rest.result()
+        images = others[:first] + [img] + others[first:]
     _check_matching(images)
     warnings: list[str] = []
     for img in images:
@@ -272,11 +350,11 @@ def read_bracket(paths, req: BracketRequest, *, locate=None) -> Bracket:
     run.prepare(images[0], warnings)
     frames, infos = [], []
     for img in images:
-        planes, black, span, colours, sites = _frame_planes(img)
+        samples, tile, black, span, colours, sites = _frame_samples(img)
         k, info = _exposure_factor(img, req, single=len(images) == 1, warnings=warnings)
         noise = typical_noise(max(span), img.exposure.iso)
         clip = tuple(b + req.clip_threshold * s for b, s in zip(black, span))
-        frames.append(BracketFrame(planes=planes, black=black, clip=clip, exposure=k, noise=noise,
+        frames.append(BracketFrame(samples=samples, tile=tile, black=black, clip=clip, exposure=k, noise=noise,
                                    floor_dn=req.floor_sigmas * math.sqrt(noise.read_var_dn2)))
         infos.append(info)
     gains = _gain_planes(images[0], sites, colours, frames[0].planes[0].shape, warnings)
@@ -284,12 +362,17 @@ def read_bracket(paths, req: BracketRequest, *, locate=None) -> Bracket:
     unit = 1 if ref.kind != "raw" else int(ref.pattern.shape[0])
     inside = None
     if locate is not None:
-        view = locate(_preview_luminance(frames, colours, ref.camera_to_xyz, ref.orientation), unit)
-        inside = np.ascontiguousarray(to_sensor(view, ref.orientation))
-    merged = merge_bracket(frames, gains=gains, inside=inside, threads=threads())
+        longest = max(range(len(frames)), key=lambda i: frames[i].exposure)
+        if early is not None and _same_key(early[1], _located_key(images[longest], ref)):
+            if isinstance(early[0], Exception):
+                raise early[0]
+            inside = early[0]
+        else:
+            inside = _located(images[longest], ref, locate)
     # DN per exposure [DN / s] → cd/m^2: full scale is the saturation luminance exposure.
-    planes = [pl * np.float32(SATURATION_LUMINANCE_EXPOSURE / s) for pl, s in zip(merged.planes, span)]
-    rgb, clipped = tile_rgb(planes, colours, clipped=merged.clipped_all)
+    merged = merge_bracket(frames, gains=gains, inside=inside, threads=threads(), colours=colours,
+                           scale=[SATURATION_LUMINANCE_EXPOSURE / s for s in span])
+    rgb, clipped = merged.rgb, merged.clipped_tiles
     for info, use in zip(infos, merged.usage):
         info.update(use.as_dict())
     if merged.gap_fraction > GAP_WARN_FRACTION:
@@ -329,23 +412,34 @@ MIN_RIM_COVERAGE = 0.25
 
 
 def _rim_coverage(grid, circle, req: BracketRequest):
-    """The grid without the tiles the rim barely touches, and each tile's lit share [1]."""
+    """The grid without the tiles the rim barely touches, and the rim tiles with each one's lit share.
+
+    Returns
+    -------
+    tuple
+        (grid, (rows, cols, share)): the tiles the rim cuts that are kept and their lit share [1].
+    """
     h, w = grid.shape
-    cover = np.ones((h, w), dtype=np.float32)
+    none = (np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.float32))
     if req.projection == "rectilinear":
-        return grid, cover
+        return grid, none
     cx, cy, r = circle
-    # Only the tiles within a half-diagonal of the rim can be cut by it.
+    # Only the tiles within a half-diagonal of the rim can be cut by it: |dist - r| < 0.75,
+    # compared as squares (no square root per tile).
     x, y = np.arange(w) + 0.5 - cx, np.arange(h) + 0.5 - cy
-    dist = np.hypot(x[None, :], y[:, None])
-    ii, jj = np.nonzero(np.abs(dist - r) < 0.75)
+    d2 = np.square(x)[None, :] + np.square(y)[:, None]
+    near = d2 < (r + 0.75) ** 2
+    near &= d2 > max(r - 0.75, 0.0) ** 2
+    ii, jj = np.nonzero(near)
+    del d2, near
     _, _, _, jac = lens_directions(x[jj], y[ii], req.projection, r, math.radians(req.fov_deg) / 2, 0.0, None)
     with np.errstate(invalid="ignore", divide="ignore"):
         share = np.clip(grid.solid_angle[ii, jj] / jac, 0.0, 1.0)
     cut = (share < 0.999) & (grid.solid_angle[ii, jj] > 0)
-    drop = cut & (share < MIN_RIM_COVERAGE)
+    # A rim tile with exactly a quarter of its grid's sub-points lit (16 of 8 x 8) sits on the
+    # threshold: rounding in the sum of its solid angle must not decide whether it is kept.
+    drop = cut & (share < MIN_RIM_COVERAGE - 1e-9)
     keep = cut & ~drop
-    cover[ii[keep], jj[keep]] = share[keep]
     if drop.any():
         di, dj = ii[drop], jj[drop]
         arrays = {name: np.array(getattr(grid, name)) for name in ("solid_angle", "upper_solid_angle",
@@ -353,7 +447,38 @@ def _rim_coverage(grid, circle, req: BracketRequest):
         for a in arrays.values():
             a[di, dj] = 0.0
         grid = replace(grid, **arrays)
-    return grid, cover
+    return grid, (ii[keep], jj[keep], share[keep].astype(np.float32))
+
+
+def _box(mask) -> tuple[slice, slice]:
+    """The rows and columns of ``mask``'s bounding box (the whole array when it is empty)."""
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    if rows.size == 0:
+        return slice(None), slice(None)
+    return slice(int(rows[0]), int(rows[-1]) + 1), slice(int(cols[0]), int(cols[-1]) + 1)
+
+
+def _crop(grid, box):
+    """``grid`` on ``box`` (views)."""
+    return replace(grid, **{name: getattr(grid, name)[box] for name in (
+        "zenith", "azimuth", "solid_angle", "upper_solid_angle", "cosine_weight")})
+
+
+def _uncrop(meas, box, shape):
+    """A measurement made on ``box`` in the coordinates of the whole (h, w) tile grid."""
+    r0, c0 = box[0].start or 0, box[1].start or 0
+
+    def pad(a, fill):
+        if a is None:
+            return None
+        out = np.full(shape, fill, dtype=a.dtype)
+        out[box] = a
+        return out
+
+    centroid = meas.sun_centroid_px
+    return replace(meas, shape=tuple(shape),
+                   sun_centroid_px=None if centroid is None else (centroid[0] + c0, centroid[1] + r0),
+                   sun_mask=pad(meas.sun_mask, False), luminance=pad(meas.luminance, 0.0))
 
 
 def measure_bracket(paths, req: BracketRequest, *, keep_arrays: bool = False, return_rgb: bool = False):
@@ -390,24 +515,28 @@ def measure_bracket(paths, req: BracketRequest, *, keep_arrays: bool = False, re
         found["grid"] = fisheye_grid(h, w, projection=req.projection, fov_deg=req.fov_deg,
                                      rotate_deg=req.rotate_deg, circle=circle,
                                      tilt_deg=req.camera_tilt_deg, tilt_azimuth_deg=req.camera_azimuth_deg,
-                                     nodes=1 if big else 4, edge_subdivisions=8 if big else 24)
+                                     nodes=1 if big else 4, edge_subdivisions=8 if big else 24,
+                                     threads=threads())
         return found["grid"].solid_angle > 0
 
     br = read_bracket(paths, req, locate=locate)
-    grid, cover = _rim_coverage(found["grid"], found["circle_px"], req)
+    grid, (ri, rj, share) = _rim_coverage(found["grid"], found["circle_px"], req)
     circle_info = found["circle"]
     m = br.camera_to_xyz
     # Outside the image there is only noise: it is no part of the sky.  A tile the rim cuts
     # recorded its lit part's light spread over the whole tile: over its lit share, it is
     # the sky's luminance there.
     rgb = br.rgb
-    rgb /= cover[..., None]
-    rgb *= (grid.solid_angle > 0)[..., None]
-    meas = measure_sky(rgb, grid, camera_to_xyz=m, threshold=req.threshold,
+    rgb[ri, rj] /= share[:, None]
+    seen = grid.solid_angle > 0
+    rgb[~seen] = 0.0
+    # The sky is measured on the box round the image circle: outside it nothing is seen.
+    box = _box(seen)
+    meas = measure_sky(rgb[box], _crop(grid, box), camera_to_xyz=m, threshold=req.threshold,
                        max_sun_radius_deg=req.max_sun_radius_deg,
                        measured_illuminance=req.measured_illuminance, up="z",
                        colourspace="camera RGB (the file's colour matrix)", path=str(paths[0]),
-                       keep_arrays=keep_arrays, clipped_mask=br.clipped,
+                       keep_arrays=keep_arrays, clipped_mask=br.clipped[box],
                        lens_spread_deg=req.lens_spread_deg, colour=req.colour)
     extra = {
         "input": "raw bracket" if len(paths) > 1 else "raw frame",
@@ -422,7 +551,7 @@ def measure_bracket(paths, req: BracketRequest, *, keep_arrays: bool = False, re
         "units": "cd/m^2 (luminance) and lx (irradiance) on the ISO 12232 saturation scale: exact for "
                  "sunshade's synthetic camera, nominal for a real one; rho and sun_fraction are ratios",
     }
-    meas = replace(meas, bracket=extra, warnings=br.warnings + meas.warnings)
+    meas = replace(_uncrop(meas, box, grid.shape), bracket=extra, warnings=br.warnings + meas.warnings)
     if return_rgb:
         return meas, rgb, m, grid
     return meas
