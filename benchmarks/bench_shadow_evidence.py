@@ -163,6 +163,8 @@ def main(argv=None) -> int:
     ap.add_argument("--n", type=int, default=50, help="scenes per family (the issue asks >= 50)")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--only", nargs="*", default=None, help="families to run")
+    ap.add_argument("--name", default="shadow_evidence",
+                    help="results file stem (a run of some families only writes its own csv, not the table's)")
     args = ap.parse_args(argv)
     fams = [f for f in FAMILIES if args.only is None or f[0] in args.only]
     jobs = [(f[0], i) for f in fams for i in range(args.n)]
@@ -174,11 +176,11 @@ def main(argv=None) -> int:
     cols = ["family", "check", "n", "refused", "refusal_rate", "err_median_pct", "err_max_pct",
             "err_mean_signed_pct", "within_1pct", "within_2pct", "coverage", "half_width_median_pct",
             "seconds_median", "pass"]
-    with open(RESULTS / "shadow_evidence.csv", "w", newline="") as fh:
+    with open(RESULTS / f"{args.name}.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=cols, extrasaction="ignore")
         w.writeheader()
         w.writerows(summary)
-    with open(RESULTS / "shadow_evidence_scenes.csv", "w", newline="") as fh:
+    with open(RESULTS / f"{args.name}_scenes.csv", "w", newline="") as fh:
         keys = sorted({k for r in rows for k in r})
         w = csv.DictWriter(fh, fieldnames=keys)
         w.writeheader()

@@ -259,11 +259,13 @@ def _measure_pairs(image, req: AutoRequest, seg, smp, pairs, warns, exposure, pa
     if scatter > MAX_PAIR_SCATTER_LN_K:
         # Agreement along the edge is a test, not a warning: pairs this scattered are not one
         # surface in sun and in shade (a landscape's rocks and slopes, mixed materials).
+        others = seg.evidence.why_not() if seg.evidence is not None else ""
         raise NoCastShadowError(
             f"no verified cast shadow found: the {pairs.n} edge pairs of the edges that passed disagree "
             f"(robust sd of their ratios {100 * scatter:.0f} %, one surface in sun and shade gives under "
-            f"{100 * MAX_PAIR_SCATTER_LN_K:.0f} %){_NO_CAST_SHADOW_HINT}", path=image.path,
-            evidence=seg.evidence, segmentation=seg)
+            f"{100 * MAX_PAIR_SCATTER_LN_K:.0f} %); of the other edge segments, {others}"
+            f"{_NO_CAST_SHADOW_HINT}", path=image.path, evidence=seg.evidence, segmentation=seg,
+            after_tests=f"their {pairs.n} pairs disagree")
     if scatter > 0.15:
         warns.append(f"{name}: the edge pairs disagree (robust sd of their ratios {100 * scatter:.0f} %): "
                      "the edges found are not all the same surface in sun and shade; check --plot")

@@ -156,7 +156,7 @@ def run(args: argparse.Namespace) -> int:
         # A refusal still draws the edges it rejected, by reason, for --plot.
         seg = getattr(exc, "segmentation", None)
         if seg is not None and getattr(args, "plot", None):
-            plot_refusal(seg, args.plot)
+            plot_refusal(seg, args.plot, why=getattr(exc, "after_tests", None))
         raise
     if getattr(args, "plot", None):
         plot_solution(sol, args.plot)

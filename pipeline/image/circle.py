@@ -91,8 +91,8 @@ def _rim_points(lit: np.ndarray, lum: np.ndarray):
     return np.concatenate(xs), np.concatenate(ys)
 
 
-def detect_image_circle(luminance, *, level_fraction: float = 0.02,
-                        min_dark_fraction: float = 0.02) -> ImageCircle | None:
+def detect_image_circle(luminance, *, level_fraction: float = 0.02, min_dark_fraction: float = 0.02,
+                        level: float | None = None) -> ImageCircle | None:
     """The image circle of a fisheye frame, or None when the frame has no dark surround.
 
     Parameters
@@ -105,6 +105,10 @@ def detect_image_circle(luminance, *, level_fraction: float = 0.02,
     min_dark_fraction
         Below this share of dark pixels the frame is filled by the image (a
         full-frame fisheye or a rectilinear lens): None [1].
+    level
+        The disc is where the luminance exceeds this [the luminance's unit],
+        instead of ``level_fraction`` of the median: for a caller that knows
+        the dark surround's own level (its flare and noise).
 
     Returns
     -------
@@ -119,7 +123,8 @@ def detect_image_circle(luminance, *, level_fraction: float = 0.02,
     pos = lum[np.isfinite(lum) & (lum > 0)]
     if pos.size == 0:
         raise RegionError("the frame is black: no image circle to find")
-    level = level_fraction * float(np.median(pos[pos >= np.percentile(pos, 50)]))
+    if level is None:
+        level = level_fraction * float(np.median(pos[pos >= np.percentile(pos, 50)]))
     lit = np.isfinite(lum) & (lum > level)
     if 1.0 - lit.mean() < min_dark_fraction:
         return None

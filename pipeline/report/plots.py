@@ -187,10 +187,15 @@ def _plot_auto(fig, sol, seg):
         b = seg.border_px
         ax.add_patch(Rectangle((b, b), w * u - 2 * b, h * u - 2 * b, fill=False, ec="white", lw=0.6,
                                ls=":"))
+    handles += _ground_outlines(ax, seg, extent, o)
     handles += _evidence_markers(ax, seg.evidence)
     ax.legend(handles=[x for x in handles if x is not None], loc="lower right", fontsize=7.5,
               framealpha=0.7)
-    ax.set_title(f"{Path(seg.path).name}: log-luminance, regions measured{_turned(o)}", fontsize=10)
+    weak = seg.evidence is not None and bool(seg.evidence.weak)
+    resolved = getattr(getattr(sol, "sun", None), "resolved", True)
+    ax.set_title(f"{Path(seg.path).name}: log-luminance, regions measured{_turned(o)}"
+                 + ("\nWEAK shadow evidence: the sun is not resolved (see the warnings)" if weak or not resolved
+                    else ""), fontsize=10, color="#c00000" if weak or not resolved else "black")
 
     axh = fig.add_subplot(gs[0, 1])
     counts, edges = seg.histogram
@@ -323,8 +328,12 @@ _REASON_COLOURS = {"accepted": "#b6ff3b", "not_ground": "#ffffff", "implausible"
                    "other_shadow": "#2e8b57"}
 
 
-def _evidence_markers(ax, evidence) -> list:
-    """One marker per edge segment at its centre, coloured by its verdict; the legend handles."""
+def _evidence_markers(ax, evidence, *, accepted_label: str = "accepted") -> list:
+    """One marker per edge segment at its centre, coloured by its verdict; the legend handles.
+
+    ``accepted_label`` names the segments that passed the edge tests (a refusal
+    that came after them says they were not enough).
+    """
     if evidence is None or not len(evidence.reasons):
         return []
     handles = []
@@ -333,13 +342,29 @@ def _evidence_markers(ax, evidence) -> list:
     for key, colour in _REASON_COLOURS.items():
         m = reasons == key
         if m.any():
+            name = accepted_label if key == "accepted" else key.replace("_", " ")
             handles.append(ax.scatter(c[m, 0], c[m, 1], s=14 if key == "accepted" else 10, c=colour,
                                       marker="o" if key == "accepted" else "x", linewidths=0.9,
-                                      label=f"{key.replace('_', ' ')} ({int(m.sum())})"))
+                                      label=f"{name} ({int(m.sum())})"))
     return handles
 
 
-def plot_refusal(seg, path) -> Path:
+def _ground_outlines(ax, seg, extent, orient: int = 1) -> list:
+    """The sky and the outside of a fisheye's image circle, outlined: what is not ground."""
+    g = getattr(seg, "ground", None)
+    if g is None:
+        return []
+    out = []
+    for m, colour, label in ((g.sky, "#ffffff", "sky (not ground)"),
+                             (g.outside_circle, "#ff3bf5", "outside the image circle")):
+        if m is not None and m.any():
+            mv = to_viewer(m, orient)
+            ms = _stride(mv.shape)
+            out.append(_outline(ax, mv[::ms, ::ms], extent, colour, label, width=1.0, style="dotted"))
+    return out
+
+
+def plot_refusal(seg, path, *, why: str | None = None) -> Path:
     """The picture of a refused frame: its log-luminance and every edge segment by why it was rejected.
 
     Parameters
@@ -348,6 +373,9 @@ def plot_refusal(seg, path) -> Path:
         The :class:`sunshade.image.segment.core.Segmentation` the refusal carries.
     path
         Destination ``.png``; written atomically.
+    why
+        When the segments that passed the edge tests were refused after them
+        (their pairs disagree): what refused them, for their legend entry.
     """
     import matplotlib
 
@@ -367,7 +395,9 @@ def plot_refusal(seg, path) -> Path:
     ms = _stride(seg.shadow.shape)
     handles = [_outline(ax, seg.shadow[::ms, ::ms], extent, "#00e5ff", "dark class (not verified)", width=0.8,
                         style="dashed")]
-    handles += _evidence_markers(ax, seg.evidence)
+    handles += _ground_outlines(ax, seg, extent)
+    handles += _evidence_markers(ax, seg.evidence, accepted_label="passed the edge tests, then refused: "
+                                 + (why or "not enough"))
     ax.legend(handles=[x for x in handles if x is not None], loc="lower right", fontsize=7.5, framealpha=0.7)
     ax.set_title(f"{Path(seg.path).name}: no verified cast shadow; edge segments by why they were rejected",
                  fontsize=10)

@@ -19,8 +19,15 @@ from sunshade.physics.radiometry import true_sun_solid_angle
 from tests.conftest import sample
 
 
-@pytest.mark.parametrize("scene", [dict(occluder="none", stripes=3, stripe_albedo_factor=0.4),
-                                   dict(occluder="none", image_circle=0.9)])
+def test_a_fisheyes_dark_ring_alone_is_exit_5_no_shadow(tmp_path, capsys):
+    # The image circle is left out before the classes: inside it is plain ground.
+    synthetic.make_single(tmp_path, seed=7, size=(640, 480), noise="low", occluder="none", image_circle=0.9)
+    assert run(["solve", str(tmp_path / "frame.dng")]) == EXIT_REGION == 5
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no shadow found automatically" in err[0] and "--lit-roi" in err[0], err
+
+
+@pytest.mark.parametrize("scene", [dict(occluder="none", stripes=3, stripe_albedo_factor=0.4)])
 def test_no_cast_shadow_is_exit_5_with_one_line_and_a_plot(tmp_path, capsys, scene):
     synthetic.make_single(tmp_path, seed=7, size=(640, 480), noise="low", **scene)
     png = tmp_path / "refused.png"
@@ -64,10 +71,18 @@ def test_a_landscape_is_refused(capsys):
 
 
 @pytest.mark.samples
-def test_a_lake_shore_under_cloud_is_not_reported_as_a_resolved_sun(capsys):
-    assert run(["solve", str(sample("blackmagic-pocket4k-lake.dng")), "--json", "--bootstrap", "300"]) == 0
-    d = json.loads(capsys.readouterr().out)
-    assert d["shadow_evidence"]["weak"] and d["sun_resolved"] is False
+def test_a_lake_shore_under_cloud_is_refused_with_the_sky_excluded(capsys, tmp_path):
+    # Overcast: no cast shadow.  The sky, and the lake that mirrors it, are not ground, so the
+    # trees against them and the far shore are rejected as sky/ground edges; nothing passes.
+    png = tmp_path / "lake.png"
+    assert run(["solve", str(sample("blackmagic-pocket4k-lake.dng")), "--json", "--plot", str(png)]) == 5
+    out = capsys.readouterr()
+    assert out.out == ""
+    err = out.err.strip().splitlines()
+    assert len(err) == 1 and "no verified cast shadow found" in err[0], err
+    assert "as sky/ground or outside the image circle" in err[0]
+    assert "--lit-roi" in err[0] and "--plot" in err[0]
+    assert png.stat().st_size > 10_000
 
 
 @pytest.mark.samples

@@ -58,7 +58,8 @@ class LogLuminance:
     log_luminance
         (h, w) float32 smoothed log10 luminance, -inf where not positive [log10 units].
     inner
-        (h, w) cells inside the excluded frame border.
+        (h, w) cells inside the excluded frame border (and inside a fisheye's
+        image circle, when ``outside`` was given).
     usable
         ``used & positive & inner``: the cells the threshold is computed on.
     border_px
@@ -133,7 +134,8 @@ def _fail_no_shadow(path: str, what: str):
     raise NoShadowError(f"no shadow found automatically: {what}", path=path)
 
 
-def log_luminance(image, cells, *, border_px: float, smooth: float) -> LogLuminance:
+def log_luminance(image, cells, *, border_px: float, smooth: float, luminance: np.ndarray | None = None,
+                  outside: np.ndarray | None = None) -> LogLuminance:
     """Step 1: luminance of the cells, smoothed, in log10, split by Otsu's threshold.
 
     Parameters
@@ -146,6 +148,13 @@ def log_luminance(image, cells, *, border_px: float, smooth: float) -> LogLumina
         Width of the excluded frame border [px].
     smooth : float
         Gaussian sigma of the linear-luminance smoothing [cells]; 0 for none.
+    luminance : numpy.ndarray, optional
+        (h, w) the cells' camera luminance, if already computed [DN or file units].
+    outside : numpy.ndarray, optional
+        (h, w) cells outside a fisheye's image circle [bool]: never used, out
+        of the threshold's histogram and of the smoothing (the dark ring would
+        drag the rim dark), and given their nearest inside cell's smoothed
+        value, so that no class edge runs along the rim.
 
     Raises
     ------
@@ -153,18 +162,29 @@ def log_luminance(image, cells, *, border_px: float, smooth: float) -> LogLumina
         No usable cell, or fewer than 64 inside the border.
     """
     path = str(image.path)
-    y = camera_to_luminance(cells.rgb, image.camera_to_xyz.astype(np.float32))
+    y = (camera_to_luminance(cells.rgb, image.camera_to_xyz.astype(np.float32)) if luminance is None
+         else luminance)
     bad = cells.rejected | ~np.isfinite(y)
+    ring = outside is not None and bool(outside.any())
+    if ring:
+        bad = bad | outside
     used = ~bad
     if not used.any():
         raise RegionError("no usable samples (all clipped, at the floor or not finite)", path=path)
     ys = _smoothed(np.where(used, y, 0.0), used, smooth)
+    if ring:
+        from scipy import ndimage
+
+        _, (ri, ci) = ndimage.distance_transform_edt(outside, return_indices=True)
+        ys = ys[ri, ci]
     positive = ys > 0
     logy = np.where(positive, np.log10(np.where(positive, ys, 1.0)), -np.inf).astype(np.float32)
     h, w = cells.shape
     bc = int(math.ceil(border_px / cells.unit))
     inner = np.zeros((h, w), dtype=bool)
     inner[bc:h - bc, bc:w - bc] = True
+    if ring:
+        inner &= ~outside
     usable = used & positive & inner
     if usable.sum() < 64:
         raise RegionError(f"only {int(usable.sum())} usable cells after excluding a {border_px:g}-px "

@@ -9,15 +9,16 @@ returns to the measurement, the plots and the masks.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from sunshade.image.colorimetry import camera_to_luminance
 from sunshade.image.samples import cell_samples
 from sunshade.image.segment.classes import check_split, clean_classes, log_luminance
 from sunshade.image.segment.evidence import NoCastShadowError, verify_edges
 from sunshade.image.segment.exclusions import SPECULAR_FACTOR, excluded_counts, frame_border_px, specular_mask
-from sunshade.image.segment.ground import find_ground
+from sunshade.image.segment.ground import find_ground, image_circle
 from sunshade.image.segment.margins import (
     class_distances,
     converged_margins,
@@ -32,6 +33,14 @@ __all__ = [
     "segment",
     "check_grid",
 ]
+
+
+#: Cells off the ground (sky, outside the image circle) are keyed to an edge, and
+#: vote its tile off the ground, only within this many band depths of it [1].  Why 2: the
+#: verification's bands end one band depth past a margin of about one band depth
+#: (a 10-40 px penumbra's), and the sky's or the ring's own edge has its off-ground
+#: cells right at the edge; farther cells are in no band (the sums skip them).
+NEAR_GROUND_BANDS = 2.0
 
 
 @dataclass(frozen=True)
@@ -217,19 +226,30 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
     s = cell_samples(image, scale, clip_threshold=clip_threshold)
     if border_px is None:
         border_px = frame_border_px(image.width, image.height)
-    lum = log_luminance(image, s, border_px=border_px, smooth=smooth)
+    # A fisheye's image circle first: Otsu's threshold, the classes and their edges are
+    # those of the ground inside it, not of the dark ring around it.
+    y = camera_to_luminance(s.rgb, image.camera_to_xyz.astype(np.float32))
+    circle, outside = image_circle(y, ~s.rejected, s.unit)
+    lum = log_luminance(image, s, border_px=border_px, smooth=smooth, luminance=y, outside=outside)
     cls = clean_classes(lum, s.clipped, smooth=smooth, min_region_fraction=min_region_fraction)
     check_split(path, lum, cls, min_region_fraction=min_region_fraction, min_contrast=min_contrast,
                 max_valley=max_valley)
     specular = specular_mask(lum.luminance, 10 ** cls.lit_median_log10, specular_factor)
     ground = find_ground(lum.luminance, s.rgb, lum.used, s.clipped, cls.lit, cls.shadow_core, lum.inner,
-                         s.unit)
+                         circle, outside)
     measurable = lum.inner & ~specular & ground.mask  # what the profiles and the bands may use
     u = float(s.unit)
     reach_px, _ = reach_bounds_px(u)
     tile = float(tile_px) if tile_px is not None else float(band_px)
     dist = class_distances(cls.lit, cls.shadow_core, u, reach_px + u)
-    edges = edge_cells(cls, dist, ground.mask, u, tile_px=tile, segment_px=max(2.0 * tile, 8.0 * u),
+    # Off-ground cells far from an edge are not keyed to it (no band uses them, and they
+    # would vote its tile off the ground): a shadow on the ground near the horizon or a
+    # fisheye's rim reaches the sky or the ring only with its far cells, while the sky's
+    # own edge has its sky cells next to it.
+    near_px = NEAR_GROUND_BANDS * float(band_px)
+    far_off = ~ground.mask & ((cls.lit & (dist.lit_px > near_px)) | (cls.shadow_core & (dist.shadow_px > near_px)))
+    edge_cls = replace(cls, lit=cls.lit & ~far_off, shadow_core=cls.shadow_core & ~far_off)
+    edges = edge_cells(edge_cls, dist, ground.mask, u, tile_px=tile, segment_px=max(2.0 * tile, 8.0 * u),
                        reach_px=reach_px)
     tile_sums = binned_sums(edges, lum.luminance, s.rgb, lum.used & measurable)
     seg_sums = segment_sums(edges, tile_sums)

@@ -103,17 +103,20 @@ class NoCastShadowError(RegionError):
 
     Carries the :class:`ShadowEvidence` and the segmentation it was found on
     (``evidence``, ``segmentation``), so the app can still draw the rejected
-    edges (``--plot``).
+    edges (``--plot``), and ``after_tests``: what refused the segments that
+    passed the edge tests, when a later test did (None when none passed).
     """
 
-    def __init__(self, message: str, *, path=None, evidence=None, segmentation=None):
+    def __init__(self, message: str, *, path=None, evidence=None, segmentation=None,
+                 after_tests: str | None = None):
         super().__init__(message, path=path)
         self.evidence = evidence
         self.segmentation = segmentation
+        self.after_tests = after_tests
 
     def with_hint(self, hint: str) -> NoCastShadowError:
         return type(self)(f"{self.message}{hint}", path=self.path, evidence=self.evidence,
-                          segmentation=self.segmentation)
+                          segmentation=self.segmentation, after_tests=self.after_tests)
 
 
 def max_sun_to_sky(zenith_deg: float, rho_max: float = RHO_MAX) -> float:

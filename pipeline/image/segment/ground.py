@@ -4,15 +4,18 @@ A cast shadow is measured with both sides on the ground.  Two parts of a
 photograph are never ground, and their edges look like shadow edges to a
 threshold:
 
-* **outside a fisheye's image circle** (:func:`image_circle`): dark corners
-  joined into one region whose boundary is a circle.  The circle is fitted
-  to the boundary with RANSAC (``skimage.measure.ransac`` with a
-  ``CircleModel``), and everything beyond a margin inside it is excluded;
-* **the sky** (:func:`sky_mask`): a region touching the top of the frame that
-  is smooth (its local texture under half the ground's: shadowed ground has
-  the lit ground's texture, the sky has none), bluer than the lit ground, and
-  brighter than shadowed ground (the sky is 1/albedo times brighter than the
-  ground it lights), clipped cells joining it.
+* **outside a fisheye's image circle** (:func:`image_circle`): four dark
+  corners around a lit disc, the disc's rim found and fitted by
+  :func:`sunshade.image.circle.detect_image_circle`, everything beyond a
+  margin inside it excluded.  It is found before the classes
+  (:func:`sunshade.image.segment.classes.log_luminance` leaves it out of the
+  threshold), so the dark ring makes no class edge at all;
+* **the sky** (:func:`sky_mask`): a region touching the top of the frame (or
+  a fisheye's upper rim) that is smooth (its local texture under half the
+  ground's at the bottom of the frame: shadowed ground has the lit ground's
+  texture, the sky has none), bluer than the lit ground, and brighter than
+  shadowed ground (the sky is 1/albedo times brighter than the ground it
+  lights), clipped cells joining it.
 
 Both are conservative: what they miss, the tests of the edges themselves
 (:mod:`sunshade.image.segment.evidence`) still reject.
@@ -24,7 +27,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sunshade.image.robust import median
+from sunshade.errors import RegionError
+from sunshade.image.circle import detect_image_circle
+from sunshade.image.robust import MAD_TO_SIGMA, median
 
 __all__ = [
     "Ground",
@@ -63,69 +68,86 @@ class Ground:
 
 
 def image_circle(y: np.ndarray, used: np.ndarray, unit_px: float, *, dark_fraction: float = 0.1,
-                 seed: int = 0):
+                 margin_fraction: float = 0.015, margin_cells: float = 2.0):
     """A fisheye's image circle, if the frame has one: (cx, cy, radius) [px] and the cells outside it.
+
+    The circle is found by :func:`sunshade.image.circle.detect_image_circle`
+    (the one implementation, shared with the sky brackets) on the cells'
+    luminance, and kept only if it is a fisheye's: the frame's four corners
+    dark and outside it, its centre near the frame's, its radius at least
+    a third of the short side.
 
     Parameters
     ----------
     y : numpy.ndarray
         (h, w) camera luminance of the cells [DN or file units].
     used : numpy.ndarray
-        (h, w) cells whose value is usable [bool].
+        (h, w) cells whose value is usable [bool] (clipped cells count as lit).
     unit_px : float
         Side of a cell [px].
     dark_fraction : float
-        Cells under this fraction of the frame's 90th-percentile luminance are dark [1].
-    seed : int
-        Seed of RANSAC's sampling.
+        Each corner's median is at most this fraction of the frame's 90th
+        percentile, or there is no dark surround [1].  Why 0.1: the dark ring
+        of a fisheye holds only flare, a few per cent of the ground's signal.
+        The rim itself is taken at three times the ring's level (and six of
+        its noise's sd above it), under a cast shadow's 1/k of the lit ground.
+    margin_fraction, margin_cells : float
+        Cells beyond ``radius − (margin_fraction · radius + margin_cells cells)``
+        are outside [1, cells]: the lens's falloff and flare at the rim, and
+        the rim's mixed cells, are no ground.
 
     Returns
     -------
     circle : tuple or None
-        (cx, cy, radius) [px]; None when the four corners are not all dark or
-        the dark region's edge is no circle.
+        (cx, cy, radius) [px]; None when the frame has no dark surround or it
+        is not a fisheye's circle.
     outside : numpy.ndarray
-        (h, w) cells outside the circle less a margin of 1.5 % of its radius
-        and two cells (its lens falloff and flare) [bool]; all False without one.
+        (h, w) cells outside the circle less the margin [bool]; all False without one.
     """
-    from scipy import ndimage
-
     h, w = y.shape
     none = (None, np.zeros((h, w), dtype=bool))
-    good = used & np.isfinite(y)
-    if good.sum() < 64:
+    finite = np.isfinite(y)
+    if int((used & finite).sum()) < 64:
         return none
-    ref = float(np.percentile(y[good], 90))
-    dark = ~good | (y < dark_fraction * ref)
+    lum = np.where(finite, y, 0.0)
+    pos = lum[finite & (lum > 0)]
+    if pos.size == 0:
+        return none
+    bright = float(np.percentile(pos, 90))
     ch, cw = max(h // 20, 1), max(w // 20, 1)
-    corners = [dark[:ch, :cw], dark[:ch, -cw:], dark[-ch:, :cw], dark[-ch:, -cw:]]
-    if min(float(c.mean()) for c in corners) < 0.9:
+    corners = np.concatenate([c.ravel() for c in (lum[:ch, :cw], lum[:ch, -cw:], lum[-ch:, :cw], lum[-ch:, -cw:])])
+    ring = float(median(corners))
+    # Cheap first: a fisheye's circle leaves the four corners dark, each of them.
+    if max(float(median(c)) for c in np.split(corners, 4)) > dark_fraction * bright:
         return none
-    lab, _ = ndimage.label(dark, structure=np.ones((3, 3), dtype=bool))
-    ids = np.unique(np.concatenate([c.ravel() for c in (lab[:ch, :cw], lab[:ch, -cw:], lab[-ch:, :cw],
-                                                          lab[-ch:, -cw:])]))
-    outside = np.isin(lab, ids[ids > 0])
-    edge = outside & ~ndimage.binary_erosion(outside, border_value=1)
-    edge[[0, -1], :] = False
-    edge[:, [0, -1]] = False
-    rr, cc = np.nonzero(edge)
-    if rr.size < 20:
-        return none
-    pts = np.column_stack([(cc + 0.5) * unit_px, (rr + 0.5) * unit_px])
-    from skimage.measure import CircleModel, ransac
+    from scipy import ndimage
 
-    model, inliers = ransac(pts, CircleModel, min_samples=3, residual_threshold=2.0 * unit_px,
-                            max_trials=200, rng=seed)
-    if model is None or inliers is None or inliers.mean() < 0.6:
+    # The rim is found cell by cell: a 5 x 5 median takes out the dark ring's noise (a
+    # high-ISO frame's flare is mostly noise) and keeps the rim where it is.
+    smooth = ndimage.median_filter(lum, size=5, mode="nearest")
+    c_s = np.concatenate([c.ravel() for c in (smooth[:ch, :cw], smooth[:ch, -cw:], smooth[-ch:, :cw],
+                                               smooth[-ch:, -cw:])])
+    ring_sd = MAD_TO_SIGMA * float(median(np.abs(c_s - median(c_s))))
+    # The rim: well above the ring's flare and its noise, well below the ground (a cast
+    # shadow on it is at 1/k of the lit ground, k ~ 2-10).
+    level = max(3.0 * ring, ring + 6.0 * ring_sd, 0.02 * bright)
+    try:
+        found = detect_image_circle(smooth, level=level)
+    except RegionError:
         return none
-    cx, cy, r = (float(v) for v in (*model.center, model.radius))
-    if not (abs(cx - w * unit_px / 2) < 0.15 * min(h, w) * unit_px
-            and abs(cy - h * unit_px / 2) < 0.15 * min(h, w) * unit_px and r > 0.15 * min(h, w) * unit_px):
+    if found is None:
         return none
-    yy = (np.arange(h) + 0.5)[:, None] * unit_px
-    xx = (np.arange(w) + 0.5)[None, :] * unit_px
-    beyond = np.hypot(xx - cx, yy - cy) > r - (0.015 * r + 2.0 * unit_px)
-    return (cx, cy, r), beyond
+    cx, cy, r = found.cx, found.cy, found.radius
+    short = min(h, w)
+    corner_r = np.hypot(np.array([0.0, w, 0.0, w]) - cx, np.array([0.0, 0.0, h, h]) - cy)
+    if not (abs(cx - w / 2) < 0.15 * short and abs(cy - h / 2) < 0.15 * short and r > short / 3
+            and np.all(corner_r > r)):
+        return none
+    yy = (np.arange(h) + 0.5)[:, None]
+    xx = (np.arange(w) + 0.5)[None, :]
+    outside = np.hypot(xx - cx, yy - cy) > r - (margin_fraction * r + margin_cells)
+    u = float(unit_px)
+    return (cx * u, cy * u, r * u), outside
 
 
 def local_texture(log_y: np.ndarray, good: np.ndarray, *, size: int = 5) -> np.ndarray:
@@ -149,9 +171,30 @@ def local_texture(log_y: np.ndarray, good: np.ndarray, *, size: int = 5) -> np.n
     return ndimage.uniform_filter(hp, size) / np.maximum(ndimage.uniform_filter(g, size), 1e-9)
 
 
+#: The reference ground is the lowest part of the ground region: this fraction of
+#: its rows [1].  Why: a photograph of a shadow on the ground has the ground nearest
+#: the camera at the bottom, whatever else (a lake, the sky) its upper part shows.
+GROUND_REFERENCE_ROWS = 0.4
+
+
+#: Cells beside an edge whose local texture (:func:`local_texture`) the edge raises [cells].
+SKY_EDGE_CELLS = 5
+
+
 def sky_mask(y: np.ndarray, rgb: np.ndarray, used: np.ndarray, clipped: np.ndarray, lit: np.ndarray,
              shadow: np.ndarray, inner: np.ndarray, *, min_fraction: float = 0.01) -> np.ndarray:
     """(h, w) cells taken for sky: smooth, bluer than the lit ground, brighter than its shade, at the top.
+
+    The reference is the ground at the bottom of the region
+    (:data:`GROUND_REFERENCE_ROWS`): its texture, both classes together (a
+    cast shadow keeps the texture of its surface), and its colour, the lit
+    class's if it holds a quarter of those cells, else all of them (an
+    overcast frame or one whose lit class is the sky and its reflection on
+    water).  Sky cells are smooth (texture under half the ground's), bluer
+    (ln B/R 0.05 above it) and brighter than the shadow class's median
+    twice over; clipped cells join them.  The sky is their regions that
+    touch the region's top in some column (the top of the frame, or the
+    upper rim of a fisheye's image circle).
 
     Parameters
     ----------
@@ -161,7 +204,7 @@ def sky_mask(y: np.ndarray, rgb: np.ndarray, used: np.ndarray, clipped: np.ndarr
         (h, w, 3) camera RGB of the cells.
     used, clipped, lit, shadow, inner : numpy.ndarray
         (h, w) usable cells, cells with a clipped sample, the two classes and
-        the cells inside the frame border [bool].
+        the cells of the region (inside the frame border and the image circle) [bool].
     min_fraction : float
         A sky region covers at least this fraction of the frame [1].
 
@@ -173,30 +216,40 @@ def sky_mask(y: np.ndarray, rgb: np.ndarray, used: np.ndarray, clipped: np.ndarr
     from scipy import ndimage
 
     h, w = y.shape
-    good = used & np.isfinite(y) & (y > 0) & np.all(rgb > 0, axis=-1)
+    good = used & inner & np.isfinite(y) & (y > 0) & np.all(rgb > 0, axis=-1)
     none = np.zeros((h, w), dtype=bool)
-    # The reference ground: the lower half of the frame (the sky is above the horizon).
-    low = np.zeros((h, w), dtype=bool)
-    low[h // 2:] = True
-    ref_lit = good & lit & low & inner
-    ref_sh = good & shadow & inner
-    if ref_lit.sum() < 50:
+    rows = np.nonzero(inner.any(axis=1))[0]
+    if rows.size < 8:
         return none
+    low = np.zeros((h, w), dtype=bool)
+    low[int(rows[-1] + 1 - GROUND_REFERENCE_ROWS * (rows[-1] + 1 - rows[0])):] = True
+    ref = good & low
+    if ref.sum() < 50:
+        return none
+    ref_lit = ref & lit
+    ref_colour = ref_lit if ref_lit.sum() >= max(50, 0.25 * ref.sum()) else ref
+    ref_sh = good & shadow
     logy = np.log10(np.where(good, y, 1.0))
     tex = local_texture(logy, good)
     blue = np.log(np.where(good, rgb[..., 2], 1.0) / np.where(good, rgb[..., 0], 1.0))
-    tex_ref = float(median(tex[ref_lit]))
-    blue_ref = float(median(blue[ref_lit]))
+    tex_ref = float(median(tex[ref]))
+    blue_ref = float(median(blue[ref_colour]))
     shade = float(median(y[ref_sh])) if ref_sh.sum() >= 50 else 0.0
     cand = good & (tex < 0.5 * tex_ref) & (blue > blue_ref + 0.05) & (y > 2.0 * shade)
-    cand |= clipped
+    cand |= clipped & inner
     cand = ndimage.binary_opening(cand, structure=np.ones((3, 3), dtype=bool))
     lab, n = ndimage.label(cand, structure=np.ones((3, 3), dtype=bool))
     if n == 0:
         return none
-    top = np.nonzero(inner.any(axis=1))[0]
-    row0 = int(top[0]) if top.size else 0
-    touching = np.unique(lab[row0:row0 + 3][lab[row0:row0 + 3] > 0])
+    # The region's top in each column: the frame's top row inside the border, or a
+    # fisheye's upper rim.
+    cols = np.nonzero(inner.any(axis=0))[0]
+    first = np.argmax(inner[:, cols], axis=0)
+    top = np.zeros((h, w), dtype=bool)
+    for dr in range(3):
+        top[np.minimum(first + dr, h - 1), cols] = True
+    top &= inner
+    touching = np.unique(lab[top & (lab > 0)])
     sizes = np.bincount(lab.ravel(), minlength=n + 1)
     keep = [i for i in touching if sizes[i] >= min_fraction * h * w]
     if not keep:
@@ -206,11 +259,16 @@ def sky_mask(y: np.ndarray, rgb: np.ndarray, used: np.ndarray, clipped: np.ndarr
     if not (sky & ~clipped).any():
         return none
     sky = ndimage.binary_closing(sky, structure=np.ones((3, 3), dtype=bool), iterations=2)
-    return ndimage.binary_fill_holes(sky)
+    sky = ndimage.binary_fill_holes(sky)
+    # Up to its edge: the texture (a 5-cell mean of a 3-cell high-pass, then the opening)
+    # is high for SKY_EDGE_CELLS cells beside any edge, the skyline's too; the sky is in the
+    # lit class, so it grows into the lit cells there and stops at the dark class.
+    sky = ndimage.binary_dilation(sky, iterations=SKY_EDGE_CELLS, mask=lit & inner & ~shadow)
+    return sky & inner
 
 
 def find_ground(y: np.ndarray, rgb: np.ndarray, used: np.ndarray, clipped: np.ndarray, lit: np.ndarray,
-                shadow: np.ndarray, inner: np.ndarray, unit_px: float) -> Ground:
+                shadow: np.ndarray, inner: np.ndarray, circle: tuple | None, outside: np.ndarray) -> Ground:
     """The ground cells of a frame: neither outside a fisheye's image circle nor sky.
 
     Parameters
@@ -222,14 +280,13 @@ def find_ground(y: np.ndarray, rgb: np.ndarray, used: np.ndarray, clipped: np.nd
     used, clipped, lit, shadow, inner : numpy.ndarray
         (h, w) usable cells, cells with a clipped sample, the two classes and
         the cells inside the frame border [bool].
-    unit_px : float
-        Side of a cell [px].
+    circle, outside : tuple or None, numpy.ndarray
+        A fisheye's image circle and the cells outside it, from :func:`image_circle`.
 
     Returns
     -------
     Ground
     """
-    circle, outside = image_circle(y, used, unit_px)
     inside = ~outside
     sky = sky_mask(y, rgb, used & inside, clipped & inside, lit & inside, shadow & inside, inner & inside)
     return Ground(mask=inside & ~sky, sky=sky, outside_circle=outside, circle=circle)

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from sunshade.errors import RegionError
+from sunshade.image.segment.classes import NoShadowError
 from sunshade.image.segment.core import segment
 from sunshade.image.segment.evidence import (
     REASONS,
@@ -60,7 +61,6 @@ def test_plausibility_bound_is_rho_max_times_the_true_sun():
 @pytest.mark.parametrize("opts,reason", [
     (dict(stripes=3, stripe_albedo_factor=0.4), "flat"),
     (dict(stripes=3, stripe_albedo_factor=0.4, stripe_tint=(1.2, 0.7)), "lit_bluer"),
-    (dict(image_circle=0.9), "not_ground"),
 ])
 def test_scenes_without_a_cast_shadow_are_refused_with_the_reason(opts, reason):
     img, res = scene_image(7, size=(640, 480), occluder="none", **opts)
@@ -74,6 +74,16 @@ def test_scenes_without_a_cast_shadow_are_refused_with_the_reason(opts, reason):
     assert REASONS[reason] in str(info.value)
     # The refusal carries a segmentation for --plot, with no bands.
     assert info.value.segmentation is not None and not info.value.segmentation.lit_band.any()
+
+
+@pytest.mark.parametrize("seed,iso", [(7, 100.0), (8, 1600.0)])
+def test_a_fisheyes_dark_ring_alone_is_no_shadow(seed, iso):
+    # The circle is found before the classes, so the ring makes no class edge: what is
+    # left is plain ground, and the frame is refused as showing no sun/shade split.
+    img, res = scene_image(seed, size=(640, 480), occluder="none", image_circle=0.9, noise="iso", iso=iso)
+    assert not res.truth["cast_shadow"]
+    with pytest.raises(NoShadowError, match="no shadow found automatically"):
+        segment(img)
 
 
 def test_plain_ground_is_refused():
@@ -126,7 +136,11 @@ def test_the_cast_shadow_is_chosen_among_the_traps(trap):
         # The stripes' and the sky's edges are in the dark class's boundary, and rejected.
         assert sum(counts.get(r, 0) for r in ("flat", "lit_bluer", "not_daylight", "not_ground")) > 0, counts
     if trap.get("image_circle"):
-        assert counts.get("not_ground", 0) > 0, counts
+        # The ring is out of the classes: no edge segment lies along the rim, none outside it.
+        cx, cy, r = seg.ground.circle
+        assert abs(r - trap["image_circle"] * 240) < 3, seg.ground.circle
+        rad = np.hypot(ev.centres_px[:, 0] - cx, ev.centres_px[:, 1] - cy)
+        assert rad.max() < 0.9 * r, rad.max()
 
 
 def test_bimodal_region_finds_a_region_partly_lit():

@@ -44,7 +44,8 @@ def test_the_sky_band_is_excluded_from_the_ground():
     seg, _ = segment(img)
     g = seg.ground
     assert g.circle is None
-    # The top rows are sky, the bottom ones ground; no measured band is in the sky.
-    assert g.sky[:30].mean() > 0.9 and not g.sky[-60:].any()
+    # The top rows (inside the frame border, 4 cells) are sky, the bottom ones ground; no
+    # measured band is in the sky.
+    assert g.sky[4:30, 4:-4].mean() > 0.9 and not g.sky[-60:].any()
     assert not (seg.lit_band & g.sky).any() and not (seg.shadow_band & g.sky).any()
     assert seg.excluded["sky"] > 0
