@@ -255,7 +255,8 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
     seg_sums = segment_sums(edges, tile_sums)
     profiles = fit_profiles(seg_sums, u)
     evidence, ratios = verify_edges(edges, seg_sums, profiles, image.camera_to_xyz, band_px=band_px,
-                                    sky_view=sky_view, zenith_deg=sun_zenith_deg)
+                                    sky_view=sky_view, zenith_deg=sun_zenith_deg,
+                                    off_ground=off_ground_sides(edges, ground.mask, near_px))
     common = dict(path=path, unit=s.unit, scale=scale, threshold_log10=lum.threshold_log10,
                   lit_median_log10=cls.lit_median_log10, shadow_median_log10=cls.shadow_median_log10,
                   separability=lum.separability, shadow=cls.shadow, lit=cls.lit, border_px=float(border_px),
@@ -284,6 +285,35 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
         excluded=excluded_counts(s, lum, cls, dist, margins, specular, pairs, ground), profile=margins.profile,
         margins=margins, **common)
     return seg, s
+
+
+def off_ground_sides(edges, ground: np.ndarray, near_px: float) -> np.ndarray:
+    """(n_segments,) segments one of whose sides is mostly off the ground near the edge.
+
+    The sky's own edge (or a fisheye ring's) has its off-ground cells next to it, on one
+    side; a cast shadow has ground on both sides where its bands are.
+
+    Parameters
+    ----------
+    edges : sunshade.image.segment.profiles.EdgeCells
+        The keyed cells (tile, side, signed distance).
+    ground : numpy.ndarray
+        (h, w) ground cells [bool].
+    near_px : float
+        Cells up to this distance from the edge are looked at [px].
+    """
+    n = edges.n_segments
+    near = (edges.tile >= 0) & (np.abs(np.nan_to_num(edges.x_px, nan=np.inf)) <= near_px)
+    seg = edges.segment_of_tile[edges.tile[near]]
+    ok = seg >= 0
+    seg, side, off = seg[ok], edges.side[near][ok], ~ground[near][ok]
+    out = np.zeros(n, dtype=bool)
+    for s_ in (1, -1):
+        m = side == s_
+        total = np.bincount(seg[m], minlength=n)
+        bad = np.bincount(seg[m], weights=off[m], minlength=n)
+        out |= bad > 0.5 * np.maximum(total, 1)
+    return out
 
 
 def _checked_scale(image, scale, penumbra_margin_px, band_px) -> int:

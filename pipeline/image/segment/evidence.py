@@ -616,7 +616,7 @@ VERIFY_BIAS = 1e-2
 
 
 def verify_edges(edges, seg_sums, profiles, camera_to_xyz, *, band_px: float, sky_view: float,
-                 zenith_deg: float) -> tuple[ShadowEvidence, SegmentRatios]:
+                 zenith_deg: float, off_ground: np.ndarray | None = None) -> tuple[ShadowEvidence, SegmentRatios]:
     """Test every edge segment as a cast-shadow edge on one surface, and choose the shadow.
 
     Segments whose edge is off the ground (the sky, outside a fisheye's image
@@ -640,6 +640,9 @@ def verify_edges(edges, seg_sums, profiles, camera_to_xyz, *, band_px: float, sk
         V of the shadowed ground [1].
     zenith_deg : float
         Solar zenith [°] (0 gives the loosest plausibility bound).
+    off_ground : numpy.ndarray, optional
+        (n,) segments one of whose sides is mostly off the ground near the edge
+        (:func:`sunshade.image.segment.core.off_ground_sides`): rejected as not ground.
 
     Returns
     -------
@@ -661,6 +664,8 @@ def verify_edges(edges, seg_sums, profiles, camera_to_xyz, *, band_px: float, sk
     off = np.bincount(seg_t, weights=(edges.edge_kind[ok_t] == EDGE_NOT_GROUND), minlength=n)
     tiles = np.bincount(seg_t, minlength=n)
     reasons[off > 0.5 * np.maximum(tiles, 1)] = "not_ground"
+    if off_ground is not None:
+        reasons[np.asarray(off_ground, dtype=bool)] = "not_ground"
     has_sides = (seg_sums.count[:, 0].sum(axis=1) > 0) & (seg_sums.count[:, 1].sum(axis=1) > 0)
     reasons[(reasons == "") & has_sides & ~ratios.valid] = "too_thin"
     reasons[(reasons == "") & ~profiles.fitted & ratios.valid] = "no_direct_sun"

@@ -177,6 +177,12 @@ def local_texture(log_y: np.ndarray, good: np.ndarray, *, size: int = 5) -> np.n
 GROUND_REFERENCE_ROWS = 0.4
 
 
+#: A clear sky is at least this much bluer than sunlit ground, in ln(B/R) [1].  Why 0.3:
+#: a 10000-16000 K sky over ground lit by a 5000-6000 K sun and that sky is 0.5-0.7 bluer
+#: in the cameras' own channels (the synthetic scenes: 0.6); ground materials at the top of
+#: a frame are rarely that much bluer than the ground at its bottom.
+CLEAR_SKY_BLUER = 0.3
+
 #: Cells beside an edge whose local texture (:func:`local_texture`) the edge raises [cells].
 SKY_EDGE_CELLS = 5
 
@@ -188,11 +194,14 @@ def sky_mask(y: np.ndarray, rgb: np.ndarray, used: np.ndarray, clipped: np.ndarr
     The reference is the ground at the bottom of the region
     (:data:`GROUND_REFERENCE_ROWS`): its texture, both classes together (a
     cast shadow keeps the texture of its surface), and its colour, the lit
-    class's if it holds a quarter of those cells, else all of them (an
-    overcast frame or one whose lit class is the sky and its reflection on
-    water).  Sky cells are smooth (texture under half the ground's), bluer
-    (ln B/R 0.05 above it) and brighter than the shadow class's median
-    twice over; clipped cells join them.  The sky is their regions that
+    class's if it holds a quarter of those cells, else all of them (the
+    ground there in shade, an overcast frame, or one whose lit class is the
+    sky and its reflection on water).  Sky cells are smooth (texture under
+    half the ground's, or under twice the ground's for a sky
+    :data:`CLEAR_SKY_BLUER` bluer than sunlit ground: at high ISO noise is
+    most of both), bluer (ln B/R 0.05 above sunlit
+    ground, or no more than 0.05 below shaded ground) and brighter than the
+    shadow class's median twice over; clipped cells join them.  The sky is their regions that
     touch the region's top in some column (the top of the frame, or the
     upper rim of a fisheye's image circle).
 
@@ -227,15 +236,31 @@ def sky_mask(y: np.ndarray, rgb: np.ndarray, used: np.ndarray, clipped: np.ndarr
     if ref.sum() < 50:
         return none
     ref_lit = ref & lit
-    ref_colour = ref_lit if ref_lit.sum() >= max(50, 0.25 * ref.sum()) else ref
+    sunlit = ref_lit.sum() >= max(50, 0.25 * ref.sum())
+    ref_colour = ref_lit if sunlit else ref
     ref_sh = good & shadow
     logy = np.log10(np.where(good, y, 1.0))
     tex = local_texture(logy, good)
-    blue = np.log(np.where(good, rgb[..., 2], 1.0) / np.where(good, rgb[..., 0], 1.0))
+    # The colour over the texture's 5-cell window: one cell's ln(B/R) is noisy at high ISO.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        blue = np.log(ndimage.uniform_filter(np.where(good, rgb[..., 2], 0.0).astype(np.float64), 5)
+                      / ndimage.uniform_filter(np.where(good, rgb[..., 0], 0.0).astype(np.float64), 5))
+    blue = np.where(good & np.isfinite(blue), blue, 0.0)
     tex_ref = float(median(tex[ref]))
     blue_ref = float(median(blue[ref_colour]))
     shade = float(median(y[ref_sh])) if ref_sh.sum() >= 50 else 0.0
-    cand = good & (tex < 0.5 * tex_ref) & (blue > blue_ref + 0.05) & (y > 2.0 * shade)
+    smooth = tex < 0.5 * tex_ref
+    if sunlit:
+        # At high ISO the noise is most of any texture, the sky's and the ground's alike (the
+        # sky is no brighter than sunlit ground, its noise as large): a clear sky, far bluer
+        # than the sunlit ground, needs only not to be much more textured than the ground.
+        smooth |= (tex < 2.0 * tex_ref) & (blue > blue_ref + CLEAR_SKY_BLUER)
+    # Bluer than sunlit ground; without any at the bottom (the ground there in shade, or an
+    # overcast frame) at least about as blue as the ground the sky alone lights: its light's
+    # colour times the albedo's, which is warm for soil, asphalt, wood and plants.
+    bluer = blue > blue_ref + (0.05 if sunlit else -0.05)
+    sky_like = good & bluer & (y > 2.0 * shade)
+    cand = sky_like & smooth
     cand |= clipped & inner
     cand = ndimage.binary_opening(cand, structure=np.ones((3, 3), dtype=bool))
     lab, n = ndimage.label(cand, structure=np.ones((3, 3), dtype=bool))
@@ -261,9 +286,10 @@ def sky_mask(y: np.ndarray, rgb: np.ndarray, used: np.ndarray, clipped: np.ndarr
     sky = ndimage.binary_closing(sky, structure=np.ones((3, 3), dtype=bool), iterations=2)
     sky = ndimage.binary_fill_holes(sky)
     # Up to its edge: the texture (a 5-cell mean of a 3-cell high-pass, then the opening)
-    # is high for SKY_EDGE_CELLS cells beside any edge, the skyline's too; the sky is in the
-    # lit class, so it grows into the lit cells there and stops at the dark class.
-    sky = ndimage.binary_dilation(sky, iterations=SKY_EDGE_CELLS, mask=lit & inner & ~shadow)
+    # is high for SKY_EDGE_CELLS cells beside any edge, the skyline's too; so the sky grows
+    # into the cells there that have its colour and brightness, and stops at the dark class
+    # and at the sunlit ground.
+    sky = ndimage.binary_dilation(sky, iterations=SKY_EDGE_CELLS, mask=sky_like & lit & ~shadow)
     return sky & inner
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from sunshade.image.colorimetry import camera_to_luminance
 from sunshade.image.samples import cell_samples
@@ -49,3 +50,85 @@ def test_the_sky_band_is_excluded_from_the_ground():
     assert g.sky[4:30, 4:-4].mean() > 0.9 and not g.sky[-60:].any()
     assert not (seg.lit_band & g.sky).any() and not (seg.shadow_band & g.sky).any()
     assert seg.excluded["sky"] > 0
+
+
+#: A fisheye frame at ISO 1600 whose dark ring is mostly noise, a straight shadow edge
+#: across the disc (from the benchmark's fisheye_circle family).
+_NOISY_FISHEYE = {"texture_amplitude": 0.05, "albedo_gradient": 0.12, "albedo": 0.29, "sun_zenith_deg": 51.1,
+                  "occluder": "edge", "penumbra_px": 6.3, "image_circle": 0.876}
+
+
+def test_image_circle_is_found_in_a_noisy_ring():
+    from sunshade.image.segment.ground import image_circle
+
+    img, res = scene_image(1408, size=(640, 480), noise="iso", iso=1600.0, **_NOISY_FISHEYE)
+    _, y, used = _cells(img)
+    circle, outside = image_circle(y, used, 2.0)
+    assert circle is not None
+    truth = res.truth["traps"]["image_circle"]
+    assert abs(circle[0] - 320) < 2 and abs(circle[1] - 240) < 2
+    assert abs(circle[2] - truth["radius_px"]) < 2, (circle, truth)
+    # The margin inside the rim: 1.5 % of the radius and two cells.
+    r_cells = np.hypot(*(np.argwhere(~outside) - [119.5, 159.5]).T).max()
+    assert 2.0 * r_cells < truth["radius_px"] - 0.015 * truth["radius_px"] - 2
+
+
+def test_a_shadow_in_a_noisy_fisheye_is_measured_inside_the_circle():
+    from tests.image.segment.conftest import omega_from_k, segment_pairs
+
+    img, res = scene_image(1408, size=(640, 480), noise="iso", iso=1600.0, **_NOISY_FISHEYE)
+    seg, _, pairs = segment_pairs(img, sun_zenith_deg=_NOISY_FISHEYE["sun_zenith_deg"])
+    cx, cy, r = seg.ground.circle
+    ev = seg.evidence
+    assert ev.counts().get("accepted", 0) >= 6, ev.counts()
+    # No class edge along the rim (the shadow's edge runs on outside it: rejected there), no
+    # band outside it.
+    rad = np.hypot(ev.centres_px[:, 0] - cx, ev.centres_px[:, 1] - cy)
+    assert (rad < 0.9 * r)[ev.accepted].all()
+    assert (np.asarray(ev.reasons)[rad > r] == "not_ground").all()
+    assert not ((seg.lit_band | seg.shadow_band) & seg.ground.outside_circle).any()
+    # The ring taken for the shadow gave Omega 10x the sun (issue 14); what is left here is
+    # the ISO-1600 statistics of 30-odd pairs.
+    err = omega_from_k(pairs.ratio, res.truth) / res.truth["sun_solid_angle_sr"] - 1
+    assert abs(err) < 0.05, err
+
+
+@pytest.mark.parametrize("seed,opts,horizon_edge", [
+    # ISO 1600: the ground's texture is mostly noise, the sky's is all noise (a fixed
+    # fraction of the ground's texture misses the sky).
+    # The shadow meets the horizon: the sky against shade is a class edge, to be rejected.
+    (1408, {"texture_amplitude": 0.05, "albedo_gradient": 0.21, "albedo": 0.11, "sun_zenith_deg": 44.3,
+            "occluder": "edge", "penumbra_px": 10.6, "sky_fraction": 0.221}, True),
+    # The bottom of the frame in shade: no sunlit ground there to compare the sky's colour with
+    # (the horizon is sky against sunlit ground, no class edge).
+    (1429, {"texture_amplitude": 0.15, "albedo_gradient": 0.18, "albedo": 0.18, "sun_zenith_deg": 53.2,
+            "occluder": "edge", "penumbra_px": 19.6, "sky_fraction": 0.288}, False),
+])
+def test_the_sky_is_found_in_noisy_frames_and_its_edges_rejected(seed, opts, horizon_edge):
+    img, res = scene_image(seed, size=(640, 480), noise="iso", iso=1600.0, **opts)
+    seg, _ = segment(img, sun_zenith_deg=opts["sun_zenith_deg"])
+    true_sky = (res.frame.material == 3)[::2, ::2]
+    g = seg.ground
+    inner = np.zeros_like(true_sky)
+    inner[4:-4, 4:-4] = True
+    assert (g.sky & true_sky).sum() > 0.9 * (true_sky & inner).sum()
+    assert not (g.sky & ~true_sky).sum() > 0.01 * true_sky.sum()
+    # No band in the sky but for a few of the horizon's mixed cells.
+    bands = seg.lit_band | seg.shadow_band
+    assert (bands & true_sky).sum() <= 0.01 * bands.sum()
+    # The horizon's segments (sky 16 px above, away from the cast shadow's edge) are rejected
+    # as sky/ground edges; the accepted ones are the shadow's.
+    from scipy import ndimage
+
+    ev = seg.evidence
+    c = np.asarray(ev.centres_px)
+    umbra, sky_px = res.umbra_mask, res.frame.material == 3
+    # The cast shadow's own edge: umbra against the ground (not against the sky).
+    shadow_edge = ndimage.binary_dilation(umbra, iterations=2) & ~umbra & ~sky_px
+    d_shadow = ndimage.distance_transform_edt(~shadow_edge)
+    x, y = np.clip(c[:, 0].astype(int), 0, 639), np.clip(c[:, 1].astype(int), 0, 479)
+    near_horizon = true_sky[np.clip(y // 2 - 8, 0, 239), x // 2] & (d_shadow[y, x] > opts["penumbra_px"] + 16)
+    assert not (ev.accepted & near_horizon).any()
+    if horizon_edge:
+        assert near_horizon.sum() >= 5
+        assert (np.asarray(ev.reasons)[near_horizon] == "not_ground").mean() > 0.5, ev.counts()
