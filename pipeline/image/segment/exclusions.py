@@ -98,7 +98,8 @@ def excluded_counts(cells, lum: LogLuminance, cls: Classes, dist: Distances, mar
         ``below_noise_floor_cells`` [cells], ``pairs_dropped_clipped`` and
         ``pairs_dropped_one_sided`` [pairs].
     """
-    border = ~lum.inner
+    # lum.inner leaves out a fisheye's outside too: that is counted as outside_image_circle.
+    border = ~lum.inner if ground is None else ~lum.inner & ~ground.outside_circle
     penumbra = (cls.lit & (dist.lit_px < margins.lit_px)) | (cls.shadow_core & (dist.shadow_px < margins.shadow_px))
     excluded = {k: v * cells.per_cell for k, v in {
         "border": int(border.sum()),
@@ -114,7 +115,7 @@ def excluded_counts(cells, lum: LogLuminance, cls: Classes, dist: Distances, mar
         excluded["negative"] = int((cells.negative & ~border).sum()) * cells.per_cell
     if ground is not None:
         excluded["sky"] = int((ground.sky & ~border).sum()) * cells.per_cell
-        excluded["outside_image_circle"] = int((ground.outside_circle & ~border).sum()) * cells.per_cell
+        excluded["outside_image_circle"] = int(ground.outside_circle.sum()) * cells.per_cell
     excluded.update(below_noise_floor_cells=int((lum.used & ~lum.positive).sum()),
                     pairs_dropped_clipped=pairs.dropped_clipped,
                     pairs_dropped_one_sided=pairs.dropped_one_sided)

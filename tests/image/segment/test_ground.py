@@ -132,3 +132,12 @@ def test_the_sky_is_found_in_noisy_frames_and_its_edges_rejected(seed, opts, hor
     if horizon_edge:
         assert near_horizon.sum() >= 5
         assert (np.asarray(ev.reasons)[near_horizon] == "not_ground").mean() > 0.5, ev.counts()
+
+
+def test_the_outside_of_the_circle_is_counted_as_such():
+    img, _ = scene_image(1408, size=(640, 480), noise="iso", iso=1600.0, **_NOISY_FISHEYE)
+    seg, _ = segment(img, sun_zenith_deg=_NOISY_FISHEYE["sun_zenith_deg"])
+    out = seg.ground.outside_circle
+    assert seg.excluded["outside_image_circle"] == int(out.sum()) * 1
+    # The frame border counts only the border cells inside the circle.
+    assert seg.excluded["border"] < 0.1 * seg.excluded["outside_image_circle"]
