@@ -266,9 +266,11 @@ def _measure_pairs(image, req: AutoRequest, seg, smp, pairs, warns, exposure, pa
             f"{100 * MAX_PAIR_SCATTER_LN_K:.0f} %); of the other edge segments, {others}"
             f"{_NO_CAST_SHADOW_HINT}", path=image.path, evidence=seg.evidence, segmentation=seg,
             after_tests=f"their {pairs.n} pairs disagree")
-    if scatter > 0.15:
+    pairs_disagree = scatter > 0.15
+    if pairs_disagree:
         warns.append(f"{name}: the edge pairs disagree (robust sd of their ratios {100 * scatter:.0f} %): "
-                     "the edges found are not all the same surface in sun and shade; check --plot")
+                     "the edges found are not all the same surface in sun and shade; check --plot; the "
+                     "sun is not reported as resolved")
     # measure_samples() sees the band cells with their clipped ones, so its counts
     # and its clipped-fraction rule are those of every other region.
     common = dict(exposure=exposure, max_clipped_fraction=req.max_clipped_fraction)
@@ -289,7 +291,8 @@ def _measure_pairs(image, req: AutoRequest, seg, smp, pairs, warns, exposure, pa
     lit = _region_from_pairs(lit0, lrgb, image.camera_to_xyz)
     shadow = _region_from_pairs(sh0, srgb, image.camera_to_xyz)
     sun = infer(lit, shadow, params, ratio_boot=boot)
-    if seg.evidence is not None and seg.evidence.weak:
+    if (seg.evidence is not None and seg.evidence.weak) or pairs_disagree:
+        # Weak evidence is no resolved sun, whatever the interval says.
         sun = replace(sun, resolved=False)
     if boot is not None:
         sun = replace(sun, interval_method=(

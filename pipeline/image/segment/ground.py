@@ -23,6 +23,7 @@ Both are conservative: what they miss, the tests of the edges themselves
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -194,13 +195,15 @@ def sky_mask(y: np.ndarray, rgb: np.ndarray, used: np.ndarray, clipped: np.ndarr
     The reference is the ground at the bottom of the region
     (:data:`GROUND_REFERENCE_ROWS`): its texture, both classes together (a
     cast shadow keeps the texture of its surface), and its colour, the lit
-    class's if it holds a quarter of those cells, else all of them (the
-    ground there in shade, an overcast frame, or one whose lit class is the
-    sky and its reflection on water).  Sky cells are smooth (texture under
+    class's if it holds a quarter of those cells, else the shadow class's
+    there (the ground there in shade, an overcast frame, or one whose lit
+    class is the sky and its reflection on water); colours are ratios of
+    sums (a noisy cell's own ratio is biased).  Sky cells are smooth (texture under
     half the ground's, or under twice the ground's for a sky
     :data:`CLEAR_SKY_BLUER` bluer than sunlit ground: at high ISO noise is
-    most of both), bluer (ln B/R 0.05 above sunlit
-    ground, or no more than 0.05 below shaded ground) and brighter than the
+    most of both), bluer (ln B/R 0.05 above sunlit ground, or above the
+    shaded ground: a grey ground in shade has the sky's own colour, and that
+    sky is not found) and brighter than the
     shadow class's median twice over; clipped cells join them.  The sky is their regions that
     touch the region's top in some column (the top of the frame, or the
     upper rim of a fisheye's image circle).
@@ -225,7 +228,10 @@ def sky_mask(y: np.ndarray, rgb: np.ndarray, used: np.ndarray, clipped: np.ndarr
     from scipy import ndimage
 
     h, w = y.shape
-    good = used & inner & np.isfinite(y) & (y > 0) & np.all(rgb > 0, axis=-1)
+    # Colours are ratios of sums over all usable cells: at high ISO a shadow's red channel
+    # is often below zero in a cell, and keeping only positive cells would redden it.
+    valid = used & inner & np.isfinite(y) & np.all(np.isfinite(rgb), axis=-1)
+    good = valid & (y > 0)
     none = np.zeros((h, w), dtype=bool)
     rows = np.nonzero(inner.any(axis=1))[0]
     if rows.size < 8:
@@ -237,17 +243,21 @@ def sky_mask(y: np.ndarray, rgb: np.ndarray, used: np.ndarray, clipped: np.ndarr
         return none
     ref_lit = ref & lit
     sunlit = ref_lit.sum() >= max(50, 0.25 * ref.sum())
-    ref_colour = ref_lit if sunlit else ref
+    ref_shade = ref & shadow
+    ref_colour = ref_lit if sunlit else (ref_shade if ref_shade.sum() >= 50 else ref)
     ref_sh = good & shadow
     logy = np.log10(np.where(good, y, 1.0))
     tex = local_texture(logy, good)
     # The colour over the texture's 5-cell window: one cell's ln(B/R) is noisy at high ISO.
+    b_sum = np.where(valid, rgb[..., 2], 0.0).astype(np.float64)
+    r_sum = np.where(valid, rgb[..., 0], 0.0).astype(np.float64)
     with np.errstate(divide="ignore", invalid="ignore"):
-        blue = np.log(ndimage.uniform_filter(np.where(good, rgb[..., 2], 0.0).astype(np.float64), 5)
-                      / ndimage.uniform_filter(np.where(good, rgb[..., 0], 0.0).astype(np.float64), 5))
-    blue = np.where(good & np.isfinite(blue), blue, 0.0)
+        blue = np.log(ndimage.uniform_filter(b_sum, 5) / ndimage.uniform_filter(r_sum, 5))
+        blue_ref = float(np.log(b_sum[ref_colour].sum() / r_sum[ref_colour].sum()))
+    blue = np.where(good & np.isfinite(blue), blue, -np.inf)
+    if not math.isfinite(blue_ref):
+        return none
     tex_ref = float(median(tex[ref]))
-    blue_ref = float(median(blue[ref_colour]))
     shade = float(median(y[ref_sh])) if ref_sh.sum() >= 50 else 0.0
     smooth = tex < 0.5 * tex_ref
     if sunlit:
@@ -256,9 +266,11 @@ def sky_mask(y: np.ndarray, rgb: np.ndarray, used: np.ndarray, clipped: np.ndarr
         # than the sunlit ground, needs only not to be much more textured than the ground.
         smooth |= (tex < 2.0 * tex_ref) & (blue > blue_ref + CLEAR_SKY_BLUER)
     # Bluer than sunlit ground; without any at the bottom (the ground there in shade, or an
-    # overcast frame) at least about as blue as the ground the sky alone lights: its light's
-    # colour times the albedo's, which is warm for soil, asphalt, wood and plants.
-    bluer = blue > blue_ref + (0.05 if sunlit else -0.05)
+    # overcast frame) bluer than the ground the sky alone lights: the sky's light is that
+    # light's colour over the albedo's, which is warm for soil, asphalt, wood and plants.  (A
+    # grey ground in shade under it has the sky's colour: that sky is not found, and its
+    # edges are left to the edge tests.)
+    bluer = blue > blue_ref + 0.05
     sky_like = good & bluer & (y > 2.0 * shade)
     cand = sky_like & smooth
     cand |= clipped & inner
