@@ -9,15 +9,16 @@ returns to the measurement, the plots and the masks.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from sunshade.image.colorimetry import camera_to_luminance
 from sunshade.image.samples import cell_samples
 from sunshade.image.segment.classes import check_split, clean_classes, log_luminance
 from sunshade.image.segment.evidence import NoCastShadowError, verify_edges
 from sunshade.image.segment.exclusions import SPECULAR_FACTOR, excluded_counts, frame_border_px, specular_mask
-from sunshade.image.segment.ground import find_ground
+from sunshade.image.segment.ground import find_ground, image_circle
 from sunshade.image.segment.margins import (
     class_distances,
     converged_margins,
@@ -32,6 +33,14 @@ __all__ = [
     "segment",
     "check_grid",
 ]
+
+
+#: Cells off the ground (sky, outside the image circle) are keyed to an edge, and
+#: vote its tile off the ground, only within this many band depths of it [1].  Why 2: the
+#: verification's bands end one band depth past a margin of about one band depth
+#: (a 10-40 px penumbra's), and the sky's or the ring's own edge has its off-ground
+#: cells right at the edge; farther cells are in no band (the sums skip them).
+NEAR_GROUND_BANDS = 2.0
 
 
 @dataclass(frozen=True)
@@ -217,25 +226,37 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
     s = cell_samples(image, scale, clip_threshold=clip_threshold)
     if border_px is None:
         border_px = frame_border_px(image.width, image.height)
-    lum = log_luminance(image, s, border_px=border_px, smooth=smooth)
+    # A fisheye's image circle first: Otsu's threshold, the classes and their edges are
+    # those of the ground inside it, not of the dark ring around it.
+    y = camera_to_luminance(s.rgb, image.camera_to_xyz.astype(np.float32))
+    circle, outside = image_circle(y, ~s.rejected, s.unit)
+    lum = log_luminance(image, s, border_px=border_px, smooth=smooth, luminance=y, outside=outside)
     cls = clean_classes(lum, s.clipped, smooth=smooth, min_region_fraction=min_region_fraction)
     check_split(path, lum, cls, min_region_fraction=min_region_fraction, min_contrast=min_contrast,
                 max_valley=max_valley)
     specular = specular_mask(lum.luminance, 10 ** cls.lit_median_log10, specular_factor)
     ground = find_ground(lum.luminance, s.rgb, lum.used, s.clipped, cls.lit, cls.shadow_core, lum.inner,
-                         s.unit)
+                         circle, outside)
     measurable = lum.inner & ~specular & ground.mask  # what the profiles and the bands may use
     u = float(s.unit)
     reach_px, _ = reach_bounds_px(u)
     tile = float(tile_px) if tile_px is not None else float(band_px)
     dist = class_distances(cls.lit, cls.shadow_core, u, reach_px + u)
-    edges = edge_cells(cls, dist, ground.mask, u, tile_px=tile, segment_px=max(2.0 * tile, 8.0 * u),
+    # Off-ground cells far from an edge are not keyed to it (no band uses them, and they
+    # would vote its tile off the ground): a shadow on the ground near the horizon or a
+    # fisheye's rim reaches the sky or the ring only with its far cells, while the sky's
+    # own edge has its sky cells next to it.
+    near_px = NEAR_GROUND_BANDS * float(band_px)
+    far_off = ~ground.mask & ((cls.lit & (dist.lit_px > near_px)) | (cls.shadow_core & (dist.shadow_px > near_px)))
+    edge_cls = replace(cls, lit=cls.lit & ~far_off, shadow_core=cls.shadow_core & ~far_off)
+    edges = edge_cells(edge_cls, dist, ground.mask, u, tile_px=tile, segment_px=max(2.0 * tile, 8.0 * u),
                        reach_px=reach_px)
     tile_sums = binned_sums(edges, lum.luminance, s.rgb, lum.used & measurable)
     seg_sums = segment_sums(edges, tile_sums)
     profiles = fit_profiles(seg_sums, u)
     evidence, ratios = verify_edges(edges, seg_sums, profiles, image.camera_to_xyz, band_px=band_px,
-                                    sky_view=sky_view, zenith_deg=sun_zenith_deg)
+                                    sky_view=sky_view, zenith_deg=sun_zenith_deg,
+                                    off_ground=off_ground_sides(edges, ground.mask, near_px))
     common = dict(path=path, unit=s.unit, scale=scale, threshold_log10=lum.threshold_log10,
                   lit_median_log10=cls.lit_median_log10, shadow_median_log10=cls.shadow_median_log10,
                   separability=lum.separability, shadow=cls.shadow, lit=cls.lit, border_px=float(border_px),
@@ -264,6 +285,35 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
         excluded=excluded_counts(s, lum, cls, dist, margins, specular, pairs, ground), profile=margins.profile,
         margins=margins, **common)
     return seg, s
+
+
+def off_ground_sides(edges, ground: np.ndarray, near_px: float) -> np.ndarray:
+    """(n_segments,) segments one of whose sides is mostly off the ground near the edge.
+
+    The sky's own edge (or a fisheye ring's) has its off-ground cells next to it, on one
+    side; a cast shadow has ground on both sides where its bands are.
+
+    Parameters
+    ----------
+    edges : sunshade.image.segment.profiles.EdgeCells
+        The keyed cells (tile, side, signed distance).
+    ground : numpy.ndarray
+        (h, w) ground cells [bool].
+    near_px : float
+        Cells up to this distance from the edge are looked at [px].
+    """
+    n = edges.n_segments
+    near = (edges.tile >= 0) & (np.abs(np.nan_to_num(edges.x_px, nan=np.inf)) <= near_px)
+    seg = edges.segment_of_tile[edges.tile[near]]
+    ok = seg >= 0
+    seg, side, off = seg[ok], edges.side[near][ok], ~ground[near][ok]
+    out = np.zeros(n, dtype=bool)
+    for s_ in (1, -1):
+        m = side == s_
+        total = np.bincount(seg[m], minlength=n)
+        bad = np.bincount(seg[m], weights=off[m], minlength=n)
+        out |= bad > 0.5 * np.maximum(total, 1)
+    return out
 
 
 def _checked_scale(image, scale, penumbra_margin_px, band_px) -> int:
