@@ -359,8 +359,6 @@ def fit_profiles(sums: BinnedSums, unit_px: float, *, min_cells: int = 4) -> Pro
     -------
     Profiles
     """
-    from scipy.special import ndtr
-
     xb, yb, cnt, var = _profile_arrays(sums)
     wgt = np.where(cnt >= min_cells, cnt, 0.0)
     n_seg, nbin = xb.shape
@@ -371,33 +369,28 @@ def fit_profiles(sums: BinnedSums, unit_px: float, *, min_cells: int = 4) -> Pro
     sw = wgt.sum(axis=1)
     swy = (wgt * yb).sum(axis=1)
     swyy = (wgt * yb * yb).sum(axis=1)
-    best = np.full(n_seg, np.inf)
-    best_s = np.zeros(n_seg)
-    best_c = np.zeros(n_seg)
-    best_lv = np.zeros((n_seg, 2))
-    sse_of_sigma = np.full((sig_grid.size, n_seg), np.inf)
-    err = np.seterr(invalid="ignore", divide="ignore", over="ignore")  # empty bins give NaN, then inf SSE
-    for k_sig, sg in enumerate(sig_grid):
-        f = ndtr((xb[None, :, :] - c_grid[:, None, None] * sg) / sg)  # (nc, n_seg, nbin)
-        swf = (wgt * f).sum(axis=2)
-        swff = (wgt * f * f).sum(axis=2)
-        swfy = (wgt * f * yb).sum(axis=2)
-        det = sw * swff - swf * swf
-        with np.errstate(divide="ignore", invalid="ignore"):
-            s_lv = (swff * swy - swf * swfy) / det
-            d_lv = (sw * swfy - swf * swy) / det
-        sse = swyy - s_lv * swy - d_lv * swfy
-        sse = np.where((det > 1e-9 * np.maximum(sw, 1) ** 2) & (d_lv > 0), sse, np.inf)
-        i = np.argmin(sse, axis=0)
-        v = sse[i, np.arange(n_seg)]
-        sse_of_sigma[k_sig] = v
-        better = v < best
-        best = np.where(better, v, best)
-        best_s = np.where(better, sg, best_s)
-        best_c = np.where(better, c_grid[i], best_c)
-        best_lv[better, 0] = s_lv[i, np.arange(n_seg)][better]
-        best_lv[better, 1] = (s_lv + d_lv)[i, np.arange(n_seg)][better]
-    np.seterr(**err)
+    # Only the weighted bins enter the sums, and most are empty (a 12 MP frame's 2841
+    # segments x 64 bins are a fifth full): the erf is evaluated on those alone, laid out
+    # flat segment after segment, and summed per segment with one reduceat.  The sums are
+    # the same up to their rounding; where several σ fit exactly alike (a sharp step: every σ
+    # well under a cell gives the same 0/1 profile) that rounding may pick another of them.
+    rows, cols = np.nonzero(wgt)
+    entries = (wgt[rows, cols], xb[rows, cols], yb[rows, cols])
+    has = np.unique(rows)
+    starts = np.searchsorted(rows, has)
+    totals = (sw, swy, swyy)
+
+    sse_of_sigma, c_of_sigma, s_of_sigma, l_of_sigma = _grid_sse(sig_grid, c_grid, entries, totals, has,
+                                                                 starts, n_seg)
+    # The first σ of least SSE, as a scan with a strict "<" would keep; none finite: no fit.
+    v = np.where(np.isnan(sse_of_sigma), np.inf, sse_of_sigma)
+    k_best = np.argmin(v, axis=0)
+    idx = np.arange(n_seg)
+    best = v[k_best, idx]
+    found = np.isfinite(best)
+    best_s = np.where(found, sig_grid[k_best], 0.0)
+    best_c = np.where(found, c_of_sigma[k_best, idx], 0.0)
+    best_lv = np.where(found[:, None], np.column_stack([s_of_sigma[k_best, idx], l_of_sigma[k_best, idx]]), 0.0)
     best_s = _refined_sigma(sig_grid, sse_of_sigma, best_s)
     both = ((wgt[:, :nbin // 2] > 0).sum(axis=1) >= 2) & ((wgt[:, nbin // 2:] > 0).sum(axis=1) >= 2)
     fitted = np.isfinite(best) & both & (best_lv[:, 1] > best_lv[:, 0])
@@ -416,6 +409,63 @@ def fit_profiles(sums: BinnedSums, unit_px: float, *, min_cells: int = 4) -> Pro
     return Profiles(fitted=fitted, sigma_cells_px=best_s, sigma_px=sigma, x0_px=x0,
                     shadow_level=best_lv[:, 0], lit_level=best_lv[:, 1], overshoot=overshoot,
                     residual=np.where(fitted, resid, np.inf))
+
+
+def _grid_sse(sigmas, c_grid, entries, totals, has, starts, n_seg):
+    """The least-squares levels and SSE of each segment at each σ of ``sigmas``, least over the offsets.
+
+    Parameters
+    ----------
+    sigmas : numpy.ndarray
+        (m,) σ [px].
+    c_grid : numpy.ndarray
+        (nc,) offsets of the centre [σ].
+    entries : tuple of numpy.ndarray
+        Weight, position [px] and mean luminance of each weighted bin, segment after segment.
+    totals : tuple of numpy.ndarray
+        (n_seg,) sums of the weights, of weight × luminance and of weight × luminance².
+    has, starts : numpy.ndarray
+        The segments with a weighted bin, and where each one's bins start in ``entries``.
+    n_seg : int
+        Segments [1].
+
+    Returns
+    -------
+    sse, c, shadow, lit : numpy.ndarray
+        (m, n_seg) least SSE over the offsets (inf where no step up fits), its offset [σ], S and L.
+    """
+    from scipy.special import ndtr
+
+    w_e, x_e, y_e = entries
+    sw, swy, swyy = totals
+    out = [np.empty((sigmas.size, n_seg)) for _ in range(4)]
+    idx = np.arange(n_seg)
+
+    def per_segment(a):  # (nc, entries) -> (nc, n_seg) sums; 0 for a segment with no weighted bin
+        o = np.zeros((a.shape[0], n_seg))
+        if has.size:
+            o[:, has] = np.add.reduceat(a, starts, axis=1)
+        return o
+
+    # Empty segments give NaN levels, then an inf SSE.
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        for k, sg in enumerate(sigmas):
+            f = ndtr((x_e[None, :] - c_grid[:, None] * sg) / sg)  # (nc, entries)
+            wf = w_e * f
+            swf = per_segment(wf)
+            swff = per_segment(wf * f)
+            swfy = per_segment(wf * y_e)
+            det = sw * swff - swf * swf
+            s_lv = (swff * swy - swf * swfy) / det
+            d_lv = (sw * swfy - swf * swy) / det
+            sse = swyy - s_lv * swy - d_lv * swfy
+            sse = np.where((det > 1e-9 * np.maximum(sw, 1) ** 2) & (d_lv > 0), sse, np.inf)
+            i = np.argmin(sse, axis=0)
+            out[0][k] = sse[i, idx]
+            out[1][k] = c_grid[i]
+            out[2][k] = s_lv[i, idx]
+            out[3][k] = (s_lv + d_lv)[i, idx]
+    return tuple(out)
 
 
 def _refined_sigma(grid: np.ndarray, sse: np.ndarray, best: np.ndarray) -> np.ndarray:
