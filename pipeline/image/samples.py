@@ -347,20 +347,38 @@ def _cell_gains(image, fld, cell: int, hc: int, wc: int, coef: np.ndarray):
     return site_gain, (total @ weights).astype(np.float32)
 
 
-def _cell_any(mask: np.ndarray, cell: int) -> np.ndarray:
+def _cell_count(mask: np.ndarray, cell: int) -> np.ndarray:
+    """(h // cell, w // cell) int32 True samples of each whole cell of ``mask``.
+
+    Clipped and floor samples are few: those of a sparse mask are found and
+    counted per cell (a pass that reads the mask once), which is many times
+    faster than numpy's reduction over a reshape's two strided axes; a dense
+    mask is summed as ``cell``² strided slices.
+    """
     h, w = mask.shape[0] // cell, mask.shape[1] // cell
-    return mask[:h * cell, :w * cell].reshape(h, cell, w, cell).any(axis=(1, 3))
+    m = mask[:h * cell, :w * cell]
+    n = int(np.count_nonzero(m))
+    if n == 0:
+        return np.zeros((h, w), dtype=np.int32)
+    if n <= m.size // 16:
+        k = np.flatnonzero(m)  # on the cropped view: its own row-major index
+        r, c = np.divmod(k, w * cell)
+        return np.bincount((r // cell) * w + c // cell, minlength=h * w).reshape(h, w).astype(np.int32)
+    out = np.zeros((h, w), dtype=np.int32)
+    for i in range(cell):
+        for j in range(cell):
+            out += m[i::cell, j::cell]
+    return out
+
+
+def _cell_any(mask: np.ndarray, cell: int) -> np.ndarray:
+    return _cell_count(mask, cell) > 0
 
 
 def _cell_flags(masks, cell: int) -> dict:
     """Per-cell flags (any sample) and, for clipped and at-floor, sample counts, from the
     per-sample (clipped, floor, at_floor) masks."""
     clipped, floor, at_floor = masks
-    h, w = clipped.shape[0] // cell, clipped.shape[1] // cell
-
-    def count(m):
-        return m[:h * cell, :w * cell].reshape(h, cell, w, cell).sum(axis=(1, 3), dtype=np.int32)
-
-    n_clip, n_zero = count(clipped), count(at_floor)
+    n_clip, n_zero = _cell_count(clipped, cell), _cell_count(at_floor, cell)
     return dict(clipped=n_clip > 0, floor=_cell_any(floor, cell), at_floor=n_zero > 0,
                 clipped_count=n_clip, at_floor_count=n_zero)

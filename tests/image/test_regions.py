@@ -227,3 +227,21 @@ def test_clipped_fraction_is_of_samples_not_cells():
     n_clip = cells.count("clipped", np.ones(cells.shape, dtype=bool))
     assert n_clip == len(set(zip(rows.tolist(), cols.tolist())))
     assert r.n_used == int((~cells.clipped).sum())
+
+
+@pytest.mark.parametrize("density", [0.0, 1e-3, 0.5])
+@pytest.mark.parametrize("cell", [1, 2, 3])
+def test_cell_counts_are_the_samples_flagged_in_each_whole_cell(density, cell):
+    """Sparse masks are counted from their True samples, dense ones by strided slices: both
+    give each whole cell's count (the last partial row and column of cells left out)."""
+    from sunshade.image.samples import _cell_count
+
+    rng = np.random.default_rng(7)
+    m = rng.random((101, 153)) < density
+    m[0, 0] = m[5, 7] = True  # at least two, in known cells
+    h, w = 101 // cell, 153 // cell
+    want = np.array([[m[i * cell:(i + 1) * cell, j * cell:(j + 1) * cell].sum() for j in range(w)]
+                     for i in range(h)])
+    got = _cell_count(m, cell)
+    assert got.dtype == np.int32 and got.shape == (h, w)
+    assert np.array_equal(got, want)
