@@ -9,6 +9,12 @@
   import included, over the floor process (import numpy and rawpy, unpack the file)
   run next to it.  Target ≤ 3×.
 
+Each ratio is the median over the rounds, with its minimum, in wall time and in process CPU time
+(user + system: what the process itself used, the steadier figure on a shared machine; the warm
+one counts every thread of the process).  The package's modules are byte-compiled first, as an
+installed package's are (the floor's numpy and rawpy are), so a cold process does not pay for
+compiling them when ``PYTHONDONTWRITEBYTECODE`` is set.
+
 The same two ratios are measured on the compressed Blackmagic sample
 (``../shared/samples/blackmagic-pocket4k-lake.dng``, lossy 12-bit DCT tiles), where it
 exists; it is refused or weak (no cast shadow under cloud), which is what its time is for.
@@ -24,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import os
 import statistics
 import subprocess
 import sys
@@ -49,28 +56,42 @@ def _frame() -> Path:
     return f
 
 
-def _proc_time(argv) -> float:
+def _proc_time(argv) -> tuple[float, float]:
+    """(wall, CPU) seconds of one child process; CPU is its user + system time."""
+    before = os.times()
     t0 = time.perf_counter()
     subprocess.run(argv, capture_output=True, check=False)
-    return time.perf_counter() - t0
+    wall = time.perf_counter() - t0
+    after = os.times()
+    return wall, (after.children_user - before.children_user) + (after.children_system - before.children_system)
 
 
-def cold(path: Path, rounds: int) -> tuple[float, float]:
-    """(median ratio of the solve process to the floor process, median solve seconds)."""
+def _summary(ratios, cpu_ratios, secs) -> dict:
+    """Median and minimum of the per-round ratios (wall and CPU), and the median seconds."""
+    return {"ratio": statistics.median(ratios), "ratio_min": min(ratios),
+            "cpu_ratio": statistics.median(cpu_ratios), "cpu_ratio_min": min(cpu_ratios),
+            "s": statistics.median(secs)}
+
+
+def cold(path: Path, rounds: int) -> dict:
+    """The solve process over the floor process, run in turn (see :func:`_summary`)."""
+    subprocess.run([sys.executable, "-m", "compileall", "-q", str(ROOT / "pipeline"), str(ROOT / "synthetic")],
+                   capture_output=True, check=False)
     solve = [sys.executable, "-m", "sunshade", "solve", str(path), "--json", "--sun-zenith", "30"]
     floor = [sys.executable, "-c", FLOOR, str(path)]
     _proc_time(floor), _proc_time(solve)  # warm the page cache
-    ratios, secs = [], []
+    ratios, cpu, secs = [], [], []
     for _ in range(rounds):
-        f = _proc_time(floor)
-        s = _proc_time(solve)
+        f, fc = _proc_time(floor)
+        s, sc = _proc_time(solve)
         ratios.append(s / f)
+        cpu.append(sc / fc)
         secs.append(s)
-    return statistics.median(ratios), statistics.median(secs)
+    return _summary(ratios, cpu, secs)
 
 
-def warm(path: Path, rounds: int) -> tuple[float, float]:
-    """(median ratio of decode + automatic regions to LibRaw's unpack in one process, median seconds)."""
+def warm(path: Path, rounds: int) -> dict:
+    """Decode + automatic regions over LibRaw's unpack, in one process, in turn (see :func:`_summary`)."""
     import rawpy
 
     from sunshade.app.auto import AutoRequest, _read, measure_auto
@@ -92,16 +113,17 @@ def warm(path: Path, rounds: int) -> tuple[float, float]:
         img.release()
 
     unpack(), auto()
-    ratios, secs = [], []
+    ratios, cpu, secs = [], [], []
     for _ in range(rounds):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         unpack()
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.process_time()
         auto()
-        t2 = time.perf_counter()
+        t2, c2 = time.perf_counter(), time.process_time()
         ratios.append((t2 - t1) / (t1 - t0))
+        cpu.append((c2 - c1) / (c1 - c0))
         secs.append(t2 - t1)
-    return statistics.median(ratios), statistics.median(secs)
+    return _summary(ratios, cpu, secs)
 
 
 def main(argv=None) -> int:
@@ -111,19 +133,25 @@ def main(argv=None) -> int:
     rows = []
     cases = [("synthetic 24 MP", _frame())] + ([("blackmagic (lossy DCT)", SAMPLE)] if SAMPLE.is_file() else [])
     for name, path in cases:
-        wr, ws = warm(path, args.rounds)
-        cr, cs = cold(path, args.rounds)
-        rows.append({"case": name, "warm_ratio": wr, "warm_s": ws, "warm_target": 1.5, "cold_ratio": cr,
-                     "cold_s": cs, "cold_target": 3.0, "pass": wr <= 1.5 and cr <= 3.0})
+        w = warm(path, args.rounds)
+        c = cold(path, args.rounds)
+        # The first columns are the ones make bench's table shows.
+        rows.append({"case": name, "warm_ratio": w["ratio"], "warm_ratio_min": w["ratio_min"],
+                     "warm_cpu_ratio": w["cpu_ratio"], "cold_ratio": c["ratio"], "cold_ratio_min": c["ratio_min"],
+                     "cold_cpu_ratio": c["cpu_ratio"], "pass": w["ratio"] <= 1.5 and c["ratio"] <= 3.0,
+                     "warm_s": w["s"], "cold_s": c["s"], "rounds": args.rounds,
+                     "warm_cpu_ratio_min": w["cpu_ratio_min"], "cold_cpu_ratio_min": c["cpu_ratio_min"],
+                     "warm_target": 1.5, "cold_target": 3.0})
     RESULTS.mkdir(parents=True, exist_ok=True)
     with open(RESULTS / "auto_speed.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
     for r in rows:
-        print(f"{r['case']}: warm {r['warm_ratio']:.2f}x LibRaw unpack ({r['warm_s']:.2f} s, target 1.5x); "
-              f"cold {r['cold_ratio']:.2f}x the floor process ({r['cold_s']:.2f} s, target 3x)"
-              + ("" if r["pass"] else "  FAIL"))
+        print(f"{r['case']}: warm {r['warm_ratio']:.2f}x LibRaw unpack (min {r['warm_ratio_min']:.2f}x; CPU "
+              f"{r['warm_cpu_ratio']:.2f}x; {r['warm_s']:.2f} s; target 1.5x); cold {r['cold_ratio']:.2f}x the "
+              f"floor process (min {r['cold_ratio_min']:.2f}x; CPU {r['cold_cpu_ratio']:.2f}x; "
+              f"{r['cold_s']:.2f} s; target 3x)" + ("" if r["pass"] else "  FAIL"))
     return 0 if all(r["pass"] for r in rows) else 1
 
 
