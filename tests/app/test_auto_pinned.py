@@ -1,9 +1,10 @@
 """measure_auto's answers pinned on seeded small scenes, so that work on its speed cannot change them.
 
 The numbers were recorded from main at b3ed89c (before the speed work of issue 14, item 7) with
-the scenes below; a change meant to change the statistics (the margins, the pairs, the edge tests)
-records them again, a change meant only to make it faster must leave them as they are (up to float
-noise: k and the margins to 1e-9 relative, the counts exactly).
+the scenes below, and sky_band's again at 84a1b78 (the sky is now grown to its edge and the horizon
+rejected as not_ground: issue 14, item 1).  A change meant to change the statistics (the margins,
+the pairs, the edge tests) records them again; a change meant only to make it faster must leave
+them as they are (up to float noise: k and the margins to 1e-9 relative, the counts exactly).
 """
 
 from __future__ import annotations
@@ -40,9 +41,9 @@ PINNED = {
                  "counts": {"accepted": 34, "no_direct_sun": 2}},
     "stripes_no_shadow": {"refused": "NoCastShadowError",
                           "counts": {"flat": 116, "no_direct_sun": 3, "too_thin": 5, "lit_bluer": 1}},
-    "sky_band": {"k": 7.768364519674814, "margin_lit_px": 9.427346965295378,
-                 "margin_shadow_px": 6.456795339618079, "pairs": 23,
-                 "counts": {"not_ground": 8, "flat": 1, "accepted": 14, "no_direct_sun": 2}},
+    "sky_band": {"k": 7.478938125743967, "margin_lit_px": 21.89362434971465,
+                 "margin_shadow_px": 18.909041657275626, "pairs": 24,
+                 "counts": {"not_ground": 8, "accepted": 15, "no_direct_sun": 2}},
 }
 
 
