@@ -9,6 +9,7 @@ segmentation's bands and from the whole-frame fallback region of
 from __future__ import annotations
 
 import numpy as np
+
 from sunshade.image.segment.classes import Classes, LogLuminance
 from sunshade.image.segment.edges import disk_footprint
 from sunshade.image.segment.margins import Distances, Margins

@@ -98,7 +98,6 @@ def paired_tiles(path: str, cells, used: np.ndarray, cls: Classes, edges, margin
     NoEdgePairsError
         No pair is kept.
     """
-    u = cells.unit
     band = margins.band_px
     lit_band_all, sh_band_all, lit_far, sh_far = band_masks(edges, margins, tile_ok, measurable)
     tile_map = np.where(lit_band_all | sh_band_all, edges.tile, -1)
