@@ -27,6 +27,19 @@ def pair(tmp_path_factory):
     return d
 
 
+def _same(a, b, *, rel: float = 1e-12) -> bool:
+    """``a == b`` for JSON trees, floats to ``rel``: the CLI runs in a fresh process, and its floats
+    may differ from this one's in the last bits (seen once in a loaded ``-n 2`` run: a CCT 1.3e-13
+    apart, its uv equal)."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k], rel=rel) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_same(x, y, rel=rel) for x, y in zip(a, b))
+    if isinstance(a, float) and isinstance(b, float):
+        return a == pytest.approx(b, rel=rel, nan_ok=True)
+    return a == b
+
+
 def _cli_json(*args) -> dict:
     r = subprocess.run([sys.executable, "-m", "sunshade", *map(str, args), "--json"], capture_output=True,
                        text=True, cwd=ROOT)
@@ -145,7 +158,7 @@ def test_measure_sky_bracket_closes_the_loop_and_equals_the_cli(tmp_path):
     assert m.colours["sun"]["cct_k"] == pytest.approx(5500.0, rel=0.02)
     cli = _cli_json("sky", *frames, "--projection", "equisolid", "--fov", "180",
                     *[f"--nd={k}={v:g}" for k, v in nd.items()], "--colour")
-    assert json.loads(json.dumps(m.to_dict())) == cli
+    assert _same(json.loads(json.dumps(m.to_dict())), cli)
     # The measured rho, as solve's sun_sky_ratio, gives the true sun.
     r = sunshade.solve_pair(tmp_path / truth["lit"], tmp_path / truth["shadow"],
                             sun_sky_ratio=m.sun_sky_luminance_ratio_equivalent, sun_zenith_deg=m.sun_zenith_deg)
