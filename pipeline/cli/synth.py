@@ -160,13 +160,13 @@ def add_parser(subparsers, name: str = "synth", parents=()):
 _SKY_TYPES = {"clear": 12, "uniform": 5}
 
 
-def _size(text: str) -> tuple[int, int]:
+def _size(text: str, flag: str = "--size") -> tuple[int, int]:
     m = re.fullmatch(r"\s*(\d+)\s*[xX×]\s*(\d+)\s*", str(text))
     if not m:
-        raise UsageError(f"--size must look like 640x480 (width x height), got {quote(text)}")
+        raise UsageError(f"{flag} must look like 640x480 (width x height), got {quote(text)}")
     w, h = int(m.group(1)), int(m.group(2))
     if w < 32 or h < 32 or w % 2 or h % 2 or w * h > 120_000_000:
-        raise UsageError(f"--size must be even width and height >= 32 and at most 120 MP, got {quote(text)}")
+        raise UsageError(f"{flag} must be even width and height >= 32 and at most 120 MP, got {quote(text)}")
     return w, h
 
 
@@ -309,7 +309,7 @@ def _day_spec(args, options: dict):
         raise UsageError(f"--sun-azimuth must be a finite number of degrees, got {args.sun_azimuth:g}")
     if not 90 <= args.fov <= 230:
         raise UsageError(f"--fov must be in [90, 230] degrees for the day's fisheye, got {args.fov:g}")
-    sw, sh = _size(args.sky_size)
+    sw, sh = _size(args.sky_size, "--sky-size")
     if sw * sh > 60_000_000:
         raise UsageError(f"--sky-size must be at most 60 MP, got {quote(args.sky_size)}")
     for flag, value in (("--sky-luminance", args.sky_luminance), ("--sun-sky-ratio", args.sun_sky_ratio)):

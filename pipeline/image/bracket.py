@@ -72,6 +72,12 @@ class FrameNoise:
     shot_dn: float
     read_var_dn2: float
 
+    def __post_init__(self):
+        # A zero read variance gives a dark site an infinite weight (inf * 0 = NaN in the merge).
+        if not (self.shot_dn >= 0 and self.read_var_dn2 > 0):
+            raise ValueError(f"FrameNoise needs shot_dn >= 0 and read_var_dn2 > 0 [DN²], got "
+                             f"shot_dn={self.shot_dn!r}, read_var_dn2={self.read_var_dn2!r}")
+
 
 def typical_noise(white_minus_black: float, iso: float | None, *, full_well_e: float = 30000.0,
                   read_noise_e: float = 3.0, base_iso: float = 100.0) -> FrameNoise:

@@ -37,7 +37,7 @@ from sunshade.image.exposure import Exposure, exposure_from_exif
 from sunshade.image.falloff import GainField
 from sunshade.image.orient import ORIENTATION_NAMES, orientation_of_flip, viewer_shape
 from sunshade.image.regions import place_roi
-from sunshade.io.dngtags import DngInfo, read_dng_info
+from sunshade.io.dngtags import LINEAR_RAW_PHOTOMETRIC, DngInfo, raw_page, read_dng_info
 from sunshade.io.exif import as_float, capture_metadata, lens_metadata, read_metadata, tag_numbers
 from sunshade.io.formats import image_kind
 from sunshade.io.native import native_stderr, openable_path
@@ -553,12 +553,14 @@ def _read_linear_dng(path: Path, info: DngInfo, tags: dict, *, max_megapixels: f
             "limit; raise --max-megapixels if the file is genuine", path=path)
     try:
         with tifffile.TiffFile(path) as tf:
-            ifd0 = tf.pages[0]
-            pages = [ifd0] + list(getattr(ifd0, "pages", None) or [])
-            page = next(pg for pg in pages if int(getattr(pg, "subfiletype", 0)) == 0)
+            # The one rule for the main image, so the pixels come from the page whose ActiveArea
+            # and linearisation table ``info`` holds.
+            page = raw_page(tf)
+            if page is None or int(page.photometric) != LINEAR_RAW_PHOTOMETRIC:
+                raise UnreadableFileError("LinearRaw DNG has no main image", path=path)
             data = page.asarray()
-    except StopIteration:
-        raise UnreadableFileError("LinearRaw DNG has no main image", path=path) from None
+    except UnreadableFileError:
+        raise
     except Exception as exc:  # tifffile and its codecs raise many kinds on damaged data
         raise UnreadableFileError(f"cannot decode the LinearRaw data ({type(exc).__name__}: "
                                   f"{str(exc)[:150]}); the file is damaged, or its compression needs "

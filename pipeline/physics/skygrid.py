@@ -298,6 +298,7 @@ def camera_rotation(tilt_deg: float, tilt_azimuth_deg: float) -> np.ndarray:
 
 def _wrap_2pi(phi):
     """``phi`` in [0, 2π) [rad], in place: arctan2's range plus a rotation needs one turn at most."""
+    phi = np.asarray(phi)  # a 0-d array, not a numpy scalar, can be written in place
     np.add(phi, 2 * np.pi, out=phi, where=phi < 0)
     np.subtract(phi, 2 * np.pi, out=phi, where=phi >= 2 * np.pi)
     return phi
@@ -331,7 +332,8 @@ def lens_directions(px, py, projection, R, half, rot, tilt):
     """
     px, py = np.asarray(px, dtype=np.float64), np.asarray(py, dtype=np.float64)
     # sqrt(x² + y²), not hypot: a tenth of the time, and x, y are pixel offsets far from overflow.
-    r = np.sqrt(np.square(px) + np.square(py))
+    # asarray again: for scalar px, py numpy returns scalars, and the in-place ops need arrays.
+    r = np.asarray(np.sqrt(np.square(px) + np.square(py)))
     theta, jac = _fisheye_theta(np.minimum(r, R, out=r) if projection != "rectilinear" else r,
                                 projection, R, half)
     # rot in [0, 2π) keeps arctan2 + rot within one turn of [0, 2π).

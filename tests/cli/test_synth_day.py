@@ -91,3 +91,11 @@ def test_day_usage_errors(tmp_path, capsys, flags, message):
 
     assert run(["synth", str(tmp_path / "d"), "--kind", "day", *flags]) == EXIT_USAGE
     assert message in capsys.readouterr().err
+
+
+def test_a_bad_sky_size_names_its_own_flag(tmp_path, capsys):
+    from sunshade.cli import run
+
+    assert run(["synth", str(tmp_path / "d"), "--kind", "day", "--sky-size", "7x5"]) == 2
+    err = capsys.readouterr().err
+    assert "--sky-size must be even" in err and "--size must" not in err

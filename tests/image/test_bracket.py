@@ -142,3 +142,11 @@ def test_a_bayer_mosaic_merges_per_site_and_tiles_in_the_same_pass():
     rgb, clipped = tile_rgb(merged.planes, (0, 1, 1, 2), clipped=merged.clipped_all)
     assert np.array_equal(merged.rgb, rgb) and np.array_equal(merged.clipped_tiles, clipped)
     assert float(rgb[..., 1].mean()) == pytest.approx(2.0 * 110.0, rel=0.01)
+
+
+def test_frame_noise_refuses_a_zero_read_variance():
+    # a zero variance would weight a dark site infinitely: NaN in the merge, not a number
+    with pytest.raises(ValueError, match="read_var_dn2 > 0"):
+        FrameNoise(shot_dn=0.5, read_var_dn2=0.0)
+    with pytest.raises(ValueError, match="shot_dn >= 0"):
+        FrameNoise(shot_dn=float("nan"), read_var_dn2=1.0)

@@ -128,3 +128,12 @@ def test_camera_rotation_takes_the_zenith_to_the_axis():
     assert axis[2] == pytest.approx(math.cos(math.radians(40)))
     assert math.degrees(math.atan2(axis[0], axis[1])) % 360 == pytest.approx(200)
     assert r @ r.T == pytest.approx(np.eye(3))
+
+
+def test_lens_directions_takes_scalars_as_arrays_of_one():
+    from sunshade.physics.skygrid import lens_directions
+
+    one = lens_directions(10.0, 5.0, "equisolid", 100.0, math.pi / 2, 0.3, None)
+    arr = lens_directions(np.array([10.0]), np.array([5.0]), "equisolid", 100.0, math.pi / 2, 0.3, None)
+    for s, a in zip(one, arr):
+        assert float(s) == a[0]

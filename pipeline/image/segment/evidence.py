@@ -487,9 +487,13 @@ class ShadowEvidence:
         c = {k: v for k, v in self.counts().items() if k != "accepted"}
         if not c:
             return "no edge segment had a band on both sides"
-        parts = [f"{v} as {REASONS[k]}" for k, v in sorted(c.items(), key=lambda kv: -kv[1])]
-        return "rejected " + "; ".join(parts[:4]) + (f"; and {len(parts) - 4} other reasons" if len(parts) > 4
-                                                    else "")
+        ranked = sorted(c.items(), key=lambda kv: -kv[1])
+        parts = [f"{v} as {REASONS[k]}" for k, v in ranked[:4]]
+        rest = ranked[4:]
+        if rest:
+            n = sum(v for _, v in rest)
+            parts.append(f"and {n} for {len(rest)} other reason{'s' if len(rest) > 1 else ''}")
+        return "rejected " + "; ".join(parts)
 
 
 def _group_stats(ratios: SegmentRatios, seg: np.ndarray, sky_view: float, y_row: np.ndarray):

@@ -224,7 +224,7 @@ def texture_variance(seg: Segmentation, samples, camera_to_xyz, pairs: PairedBan
     if cv is not None and "lit" in cv:
         cv, cv_s = cv["lit"], cv["shadow"]
     if cv is None:
-        return {"total": 0.0, "within": 0.0, "between": 0.0, "shadow_covariance": False,
+        return {"total": 0.0, "within": 0.0, "between": 0.0, "shadow_noise_var": 0.0,
                 "cell": max(1, int(math.ceil(max(seg.tile.shape) / max_grid)))}
     cov, shape, b, hb, wb = cv["cov"], cv["shape"], cv["b"], cv["hb"], cv["wb"]
     used = ~samples.rejected
