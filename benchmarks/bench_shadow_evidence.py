@@ -118,7 +118,11 @@ def solve_one(job: tuple) -> dict:
     from tests.image.conftest import scene_image
 
     opts, noise, iso = scene_options(family, i)
-    img, res = scene_image(1400 + i, size=size, noise=noise, iso=iso, **opts)
+    # Each family its own textures and shapes: with one seed for scene i in every family, the families'
+    # errors were correlated (z 0.70-0.84 between disc, erf_tail and sharp) and a pooled coverage
+    # counted about half as many independent scenes as it said.
+    fam_index = [f[0] for f in FAMILIES].index(family)
+    img, res = scene_image(1400 + 1000 * fam_index + i, size=size, noise=noise, iso=iso, **opts)
     truth = res.truth
     st = Settings(sun_zenith_deg=opts["sun_zenith_deg"])
     t0 = time.perf_counter()
