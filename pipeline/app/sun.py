@@ -20,6 +20,7 @@ import numpy as np
 from sunshade.app.config import Settings
 from sunshade.errors import PhysicsError
 from sunshade.image.resample import bootstrap_means
+from sunshade.image.robust import percentile
 from sunshade.physics import radiometry
 from sunshade.physics.skymodel import (
     Geometry,
@@ -118,30 +119,6 @@ def _omega(rho, k, p: SunParams):
     if p.geometry is not None:
         return sun_solid_angle_general(rho, k, p.geometry)
     return radiometry.sun_solid_angle(rho, k, p.zenith_deg, p.sky_view_factor)
-
-
-def _percentile(a, q) -> np.ndarray:
-    """``np.percentile(a, q)`` (its default linear method, bit for bit) by partition.
-
-    np.percentile sorts through np.unique, whose first call imports numpy.ma
-    (~9 ms): a tenth of the time a whole RAW pair takes above LibRaw's unpack.
-    """
-    a = np.asarray(a, dtype=np.float64).ravel()
-    q = np.asarray(q, dtype=np.float64) / 100.0
-    if a.size == 0:
-        raise ValueError("percentile of an empty array")
-    if np.isnan(a).any():
-        return np.full(q.shape, np.nan)
-    n = a.size
-    virtual = (n - 1) * q
-    lo = np.floor(virtual).astype(np.intp)
-    hi = np.minimum(lo + 1, n - 1)
-    part = np.partition(a, sorted({*lo.tolist(), *hi.tolist()}))
-    x0, x1 = part[lo], part[hi]
-    t = virtual - lo
-    diff = x1 - x0
-    # numpy's _lerp: from the nearer end, so the result is monotone and exact at the ends.
-    return np.where(t >= 0.5, x1 - diff * (1 - t), x0 + diff * t)
 
 
 def _rho(omega, k, p: SunParams):
@@ -287,7 +264,7 @@ def lit_shadow_ratio(lit, shadow, params: SunParams, rng, q, *, ratio_boot=None)
     if ratio_boot is None or not len(ratio_boot):
         return LitShadowRatio(k, None, (math.nan, math.nan), method)
     ratio_boot = np.asarray(ratio_boot, dtype=np.float64)
-    return LitShadowRatio(k, ratio_boot, tuple(float(x) for x in _percentile(ratio_boot, q)), method)
+    return LitShadowRatio(k, ratio_boot, tuple(float(x) for x in percentile(ratio_boot, q)), method)
 
 
 @dataclass(frozen=True)
@@ -335,14 +312,14 @@ def omega_intervals(ratio: LitShadowRatio, params: SunParams, rng, q) -> OmegaIn
     if boot is None:
         nan = (math.nan, math.nan)
         return OmegaIntervals(omega, nan, None, nan)
-    om_ci = tuple(float(x) for x in _percentile(_omega(rho, boot, params), q))
+    om_ci = tuple(float(x) for x in percentile(_omega(rho, boot, params), q))
     if not params.sun_sky_ratio_sigma > 0:
         return OmegaIntervals(omega, om_ci, None, om_ci)
     z = rng.standard_normal(boot.size)
     # Log-normal: a relative sigma that keeps rho positive.
     rho_draw = rho * np.exp(params.sun_sky_ratio_sigma * z)
-    om_ci_rho = tuple(float(x) for x in _percentile(_omega(rho_draw, k, params), q))
-    om_ci_tot = tuple(float(x) for x in _percentile(_omega(rho_draw, boot, params), q))
+    om_ci_rho = tuple(float(x) for x in percentile(_omega(rho_draw, k, params), q))
+    om_ci_tot = tuple(float(x) for x in percentile(_omega(rho_draw, boot, params), q))
     return OmegaIntervals(omega, om_ci, om_ci_rho, om_ci_tot)
 
 

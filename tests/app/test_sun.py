@@ -66,15 +66,15 @@ def test_k_very_large_tiny_sky_is_stable():
 
 
 def test_percentile_by_partition_equals_numpy_bit_for_bit():
-    """sun._percentile replaces np.percentile (whose np.unique imports numpy.ma) exactly."""
-    from sunshade.app.sun import _percentile
+    """robust.percentile replaces np.percentile (whose np.unique imports numpy.ma) exactly."""
+    from sunshade.image.robust import percentile
 
     rng = np.random.default_rng(0)
     for n in [*range(1, 40), 1999, 2000, 2001]:
         a = rng.standard_normal(n) * rng.uniform(0.1, 1e5)
         for q in ((2.5, 97.5), (0.0, 100.0), (50.0,), (0.5, 99.5)):
-            np.testing.assert_array_equal(_percentile(a, q), np.percentile(a, q))
-    assert np.isnan(_percentile(np.array([1.0, np.nan]), (2.5, 97.5))).all()
+            np.testing.assert_array_equal(percentile(a, q), np.percentile(a, q))
+    assert np.isnan(percentile(np.array([1.0, np.nan]), (2.5, 97.5))).all()
 
 
 def test_infer_keeps_the_seed_path_bit_for_bit():

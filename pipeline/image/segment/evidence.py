@@ -40,7 +40,7 @@ import numpy as np
 
 from sunshade.errors import RegionError
 from sunshade.image.colorimetry import camera_to_luminance
-from sunshade.image.robust import MAD_TO_SIGMA, median
+from sunshade.image.robust import MAD_TO_SIGMA, median, percentile
 from sunshade.image.segment.classes import histogram_valley
 from sunshade.image.segment.margins import model_margins
 from sunshade.image.segment.profiles import EDGE_NOT_GROUND, band_sums
@@ -720,7 +720,7 @@ def bimodal_region(luminance: np.ndarray, *, min_contrast: float = 1.5, max_vall
     v = np.log10(y)
     if float(v.max() - v.min()) <= 0:
         return None
-    p5, p95 = np.percentile(v, [5, 95])
+    p5, p95 = percentile(v, [5, 95])
     t = 0.5 * float(p5 + p95)
     lo, hi = v[v < t], v[v >= t]
     if min(lo.size, hi.size) < min_fraction * v.size:
