@@ -166,11 +166,14 @@ def run_task(task: Task) -> dict:
             row["exif_solar_zenith_deg"] = _solar_zenith_deg(when, gps)
     if row["time"] is None and pos.get("time"):  # a --time given for a file without one
         row["time"], row["time_source"] = pos["time"], pos.get("source")
+    # The result is json_safe already (Solution.to_dict): only the row's own columns are
+    # cleaned, not the ~190 values of the result a second time (~0.6 ms a row).
+    row = json_safe(row)
     row.update(result)
     row["index"] = task.index
-    row["key"] = task.key
+    row["key"] = json_safe(task.key)
     row["elapsed_s"] = time.perf_counter() - t0
-    return json_safe(row)
+    return row
 
 
 

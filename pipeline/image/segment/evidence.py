@@ -726,10 +726,10 @@ def bimodal_region(luminance: np.ndarray, *, min_contrast: float = 1.5, max_vall
     if min(lo.size, hi.size) < min_fraction * v.size:
         return None
     contrast = float(10 ** (median(hi) - median(lo)))
+    if contrast < min_contrast:  # one light (the usual ROI): no histogram needed
+        return None
     counts, edges = np.histogram(v, bins=64)
-    if contrast >= min_contrast and histogram_valley(counts, edges, t) <= max_valley:
-        return contrast
-    return None
+    return contrast if histogram_valley(counts, edges, t) <= max_valley else None
 
 
 def pair_signature(lit_rgb, shadow_rgb, camera_to_xyz, *, sky_view: float = 1.0) -> tuple[str | None, tuple]:
