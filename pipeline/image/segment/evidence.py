@@ -33,6 +33,7 @@ passes.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -156,7 +157,15 @@ def daylight_signatures(camera_to_xyz, *, n: int = 9) -> tuple[np.ndarray, np.nd
     grid : numpy.ndarray
         (n·n, 3) τ over sun 4000–6500 K × sky 6500–25000 K (mired-spaced).
     """
-    to_cam = np.linalg.inv(np.asarray(camera_to_xyz, dtype=np.float64))
+    m = np.ascontiguousarray(camera_to_xyz, dtype=np.float64)
+    return _daylight_signatures(m.tobytes(), m.shape, n)
+
+
+@functools.lru_cache(maxsize=8)
+def _daylight_signatures(matrix: bytes, shape: tuple, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`daylight_signatures` of one matrix (its bytes), kept: every frame of a batch from
+    one camera has the same matrix (0.6 ms a frame).  Read-only arrays, as they are shared."""
+    to_cam = np.linalg.inv(np.frombuffer(matrix, dtype=np.float64).reshape(shape))
 
     def tau(sun_k, sky_k):
         s = xy_to_XYZ(daylight_xy(sun_k)) @ to_cam.T
@@ -168,7 +177,10 @@ def daylight_signatures(camera_to_xyz, *, n: int = 9) -> tuple[np.ndarray, np.nd
     ss, kk = np.meshgrid(sun_k, sky_k, indexing="ij")
     # The sky is bluer than the sun that shines through it: at least MIN_SKY_SUN_MIRED apart.
     keep = (1e6 / ss - 1e6 / kk) >= MIN_SKY_SUN_MIRED
-    return tau(SUN_CCT_K, SKY_CCT_K), tau(ss[keep], kk[keep])
+    nominal, grid = tau(SUN_CCT_K, SKY_CCT_K), tau(ss[keep], kk[keep])
+    nominal.setflags(write=False)
+    grid.setflags(write=False)
+    return nominal, grid
 
 
 #: Least colour difference of a clear sky and its sun [mired]: a hazy 7000 K sky over
