@@ -62,7 +62,9 @@ class Solution:
         (label, text) rows for the table.
     artifacts
         In-memory outputs for plots and mask files (never in the JSON), e.g.
-        the :class:`sunshade.image.segment.core.Segmentation` of automatic regions.
+        the :class:`sunshade.image.segment.core.Segmentation` of automatic regions, or
+        ``lit_metadata``, the lit image's :attr:`sunshade.io.decode.Image.metadata` (a
+        batch's time and GPS columns read it instead of the file a second time).
     """
 
     lit: RegionStats

@@ -296,5 +296,6 @@ def _finish(lit_img, pending, req: _PairRequest, warnings, stats, load, shadow_p
             "matrix_sources": (lit_src, sh_img.matrix_source), "warnings": warnings + notes,
             "extra": extra, "extra_rows": rows,
             "artifacts": {"orientation": (lit_img.orientation, sh_img.orientation),
+                          "lit_metadata": lit_img.metadata,
                           "falloff_fields": {str(lit_img.path): lit_img.falloff,
                                              str(sh_img.path): sh_img.falloff}}}

@@ -67,7 +67,7 @@ def _solar_zenith_deg(when: str | None, place: dict) -> float | None:
     return pos["apparent_zenith_deg"]
 
 
-def _capture(path, utc_offset=None) -> tuple[str | None, str | None, dict]:
+def _capture(path, utc_offset=None, metadata=None) -> tuple[str | None, str | None, dict]:
     """The row's capture time (ISO 8601 text or None), where it came from, and the GPS columns.
 
     EXIF only (``header=False``): the ``time`` and ``gps`` columns report what
@@ -75,9 +75,12 @@ def _capture(path, utc_offset=None) -> tuple[str | None, str | None, dict]:
     time is the one the sun's position uses
     (:func:`sunshade.app.sunpos.resolve_capture_time`: the GPS UTC stamps,
     then DateTimeOriginal with its offset, ``--utc-offset`` or the zone of the
-    GPS position), else the camera's bare local time.
+    GPS position), else the camera's bare local time.  ``metadata``: the file's
+    :func:`sunshade.io.decode.read_capture_metadata` if the solve has it already.
     """
-    capture = sunpos.capture_time_place(read_capture_metadata(path), header=False)
+    if metadata is None:
+        metadata = read_capture_metadata(path)
+    capture = sunpos.capture_time_place(metadata, header=False)
     found = None
     with contextlib.suppress(SunshadeError):  # no zone to be had: the bare local time
         found = sunpos.resolve_capture_time(capture, utc_offset=utc_offset, path=path)
@@ -126,6 +129,9 @@ def run_task(task: Task) -> dict:
         finally:
             limit_threads(before)
         result = sol.to_dict()
+        # A RAW file's Image.metadata is read_capture_metadata's (EXIF/DNG tags, plus the lens
+        # keys, which the time and GPS ignore): the file's tags are not read a second time.
+        lit_metadata = sol.artifacts.get("lit_metadata") if sol.kinds[0] == "raw" else None
         if not result.get("direct_sun", True) and not task.allow_no_sun:
             k = result.get("ratio_lit_shadow")
             return error_row(
@@ -146,7 +152,7 @@ def run_task(task: Task) -> dict:
                           elapsed_s=time.perf_counter() - t0)
     when, when_source, gps = None, None, {}
     with contextlib.suppress(Exception):  # the time is for the plot; a solved input stays solved
-        when, when_source, gps = _capture(lit_path, task.settings.utc_offset)
+        when, when_source, gps = _capture(lit_path, task.settings.utc_offset, lit_metadata)
     row: dict[str, Any] = {"input": task.input, "shadow_input": task.shadow_input, "ok": True,
                            "time": when, "time_source": when_source}
     if task.label is not None:
