@@ -74,7 +74,21 @@ def test_percentile_by_partition_equals_numpy_bit_for_bit():
         a = rng.standard_normal(n) * rng.uniform(0.1, 1e5)
         for q in ((2.5, 97.5), (0.0, 100.0), (50.0,), (0.5, 99.5)):
             np.testing.assert_array_equal(percentile(a, q), np.percentile(a, q))
+        assert percentile(a, 37.0) == np.percentile(a, 37.0)
     assert np.isnan(percentile(np.array([1.0, np.nan]), (2.5, 97.5))).all()
+
+
+def test_median_by_partition_equals_numpy_bit_for_bit():
+    """robust.median (one single-kth partition) gives np.median's value exactly, ties and all."""
+    from sunshade.image.robust import median
+
+    rng = np.random.default_rng(1)
+    for n in [*range(1, 40), 1999, 2000, 40000]:
+        a = rng.standard_normal(n) * rng.uniform(0.1, 1e5)
+        assert median(a) == np.median(a)
+        ties = rng.integers(0, 3, n).astype(np.float64)
+        assert median(ties) == np.median(ties)
+    assert math.isnan(median(np.array([])))
 
 
 def test_infer_keeps_the_seed_path_bit_for_bit():

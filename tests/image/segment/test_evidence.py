@@ -153,6 +153,24 @@ def test_bimodal_region_finds_a_region_partly_lit():
     assert 5 < bimodal_region(two) < 7
 
 
+def test_bimodal_region_contrast_is_the_two_parts_medians_bit_for_bit():
+    """One partition gives the medians of the parts below and above the split exactly."""
+    from sunshade.image.robust import median, percentile
+    from sunshade.image.segment.evidence import bimodal_region
+
+    rng = np.random.default_rng(3)
+    for n in (64, 65, 999, 1000, 4001):
+        for sep in (1.0, 2.0, 6.0):
+            y = 100 * np.exp(0.2 * rng.standard_normal(n))
+            y[: n // 3] *= sep
+            v = np.log10(y)
+            p5, p95 = percentile(v, [5, 95])
+            t = 0.5 * float(p5 + p95)
+            contrast = float(10 ** (median(v[v >= t]) - median(v[v < t])))
+            got = bimodal_region(y, min_contrast=0.0, max_valley=np.inf, min_fraction=0.0)
+            assert got == contrast, (n, sep)
+
+
 def test_pair_signature_tells_a_material_pair_from_sun_and_shade():
     from sunshade.image.segment.evidence import pair_signature
 
