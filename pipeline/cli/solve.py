@@ -12,6 +12,7 @@ import sys
 from dataclasses import fields
 from pathlib import Path
 
+from sunshade import report  # its submodules load on first use: --json needs none of them
 from sunshade.app.config import SETTING_HELP, Settings, load_config, merge_settings, setting_flag
 from sunshade.app.plan import make_plan, requested_from_args
 from sunshade.app.result import read_truth
@@ -20,9 +21,6 @@ from sunshade.cli import COMMANDS
 from sunshade.errors import EXIT_PHYSICS, RegionError, UsageError
 from sunshade.io.decode import read_capture_metadata
 from sunshade.io.rows import dumps
-from sunshade.report.masks import save_masks
-from sunshade.report.plots import plot_refusal, plot_solution
-from sunshade.report.tables import format_table, timing_report
 
 __all__ = [
     "add_solve_options",
@@ -156,15 +154,15 @@ def run(args: argparse.Namespace) -> int:
         # A refusal still draws the edges it rejected, by reason, for --plot.
         seg = getattr(exc, "segmentation", None)
         if seg is not None and getattr(args, "plot", None):
-            plot_refusal(seg, args.plot, why=getattr(exc, "after_tests", None))
+            report.plots.plot_refusal(seg, args.plot, why=getattr(exc, "after_tests", None))
         raise
     if getattr(args, "plot", None):
-        plot_solution(sol, args.plot)
+        report.plots.plot_solution(sol, args.plot)
     if getattr(args, "save_masks", None):
-        save_masks(sol, args.save_masks)
-    print(dumps(sol.to_dict()) if args.json else format_table(sol))
+        report.masks.save_masks(sol, args.save_masks)
+    print(dumps(sol.to_dict()) if args.json else report.tables.format_table(sol))
     if getattr(args, "timing", False):
-        print(timing_report(plan), file=sys.stderr)
+        print(report.tables.timing_report(plan), file=sys.stderr)
     if not sol.sun.direct_sun and not args.allow_no_sun:
         # The result is printed (it says what was measured), but a script must not take
         # "no direct sun" for an answer: exit 6, as batch's error rows do.
