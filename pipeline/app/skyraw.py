@@ -259,14 +259,13 @@ def _located(img, ref, locate):
 
 
 def _located_key(img, ref) -> tuple:
-    """What :func:`_located` depends on: the frame, the reference's matrix and orientation, the levels."""
+    """What :func:`_located` depends on: the frame, the reference's matrix and orientation, the levels.
+
+    Plain values (the matrix as a tuple of floats), so that two keys compare with ``==``.
+    """
     _, _, black, _, colours, _ = _frame_samples(img)
-    return (img.path, np.array(ref.camera_to_xyz, dtype=np.float64), ref.orientation, colours, black)
-
-
-def _same_key(a, b) -> bool:
-    return (a[0] == b[0] and np.array_equal(a[1], b[1]) and a[2] == b[2] and a[3] == b[3]
-            and a[4] == b[4])
+    matrix = tuple(np.asarray(ref.camera_to_xyz, dtype=np.float64).ravel().tolist())
+    return (img.path, matrix, ref.orientation, colours, black)
 
 
 def _longest_by_exif(paths, req: BracketRequest):
@@ -363,7 +362,7 @@ def read_bracket(paths, req: BracketRequest, *, locate=None) -> Bracket:
     inside = None
     if locate is not None:
         longest = max(range(len(frames)), key=lambda i: frames[i].exposure)
-        if early is not None and _same_key(early[1], _located_key(images[longest], ref)):
+        if early is not None and early[1] == _located_key(images[longest], ref):
             if isinstance(early[0], Exception):
                 raise early[0]
             inside = early[0]
