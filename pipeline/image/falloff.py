@@ -39,6 +39,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from sunshade.concurrency import parallel as _parallel
+from sunshade.concurrency import threads as _threads
 from sunshade.errors import RegionError
 from sunshade.image.blocks import raw_rejection, site_block_sums_rows
 
@@ -62,6 +64,11 @@ __all__ = [
 #: Values per band of rows in :meth:`GainField.corrected_block_sums`: half a MB of float64, so
 #: every step of a band reads it from cache.
 _BAND_VALUES = 1 << 16
+
+#: :meth:`GainField.corrected_block_sums` splits a plane's rows of blocks across two threads from
+#: this many values on [values]: a 4 MP Bayer frame's site plane, whose sums cost some 3 ms (a
+#: 12 MP frame's, 3 M values: 7-10 ms on one thread), against a thread's start and join of ~0.5 ms.
+_TWO_THREAD_MIN_VALUES = 1_000_000
 
 
 def _axis(rel, origin: float, spacing: float, n: int):
@@ -347,18 +354,32 @@ class GainField:
             out = g if out is None else out * g
         return np.ones((rows.size, cols.size)) if out is None else out
 
-    def corrected(self, dark, black: float, rows, cols, **where) -> np.ndarray:
+    def corrected(self, dark, black: float, rows, cols, *, gain: np.ndarray | None = None,
+                  out: np.ndarray | None = None, **where) -> np.ndarray:
         """Black-subtracted values ``dark`` of the pixels ``rows`` x ``cols``, corrected [DN].
 
         ``dark`` may be a sum over ``n`` pixels with ``black`` then ``n`` times
-        the black level; ``where`` are :meth:`gain`'s keywords.  A gain on
-        the stored values (OpcodeList1) scales the black level too:
-        ``g₂ · (g₁ · dark + (g₁ − 1) · black)``.
+        the black level; ``where`` are :meth:`gain`'s keywords.  The
+        correction is ``g · dark``; a gain on the stored values (OpcodeList1)
+        scales the black level too: ``g₂ · (g₁ · dark + (g₁ − 1) · black)``.
+
+        Parameters
+        ----------
+        gain
+            :meth:`gain` of these pixels with ``where`` (every component),
+            when the caller has it already (e.g. to report it): not evaluated
+            again.  A field with gains on the stored values evaluates its two
+            parts itself.
+        out
+            Where to write the result, cast to its dtype as numpy's ``out``
+            is (``dark`` itself may be given) [DN].
         """
         if not self.on_stored:
-            return dark * self.gain(rows, cols, **where)
+            g = self.gain(rows, cols, **where) if gain is None else gain
+            return np.multiply(dark, g, out=out, casting="same_kind")
         g1 = self.gain(rows, cols, stored=True, **where)
-        return self.gain(rows, cols, stored=False, **where) * (g1 * dark + (g1 - 1.0) * black)
+        return np.multiply(self.gain(rows, cols, stored=False, **where), g1 * dark + (g1 - 1.0) * black,
+                           out=out, casting="same_kind")
 
     def _plane(self, comp: GainComponent, plane: int, colour: int) -> int:
         """The stage plane a component sees for image plane ``plane`` / site colour ``colour``."""
@@ -427,19 +448,42 @@ class GainField:
             wm[i1, np.arange(h)] += w1
             mats.append((gcx, wm, i0, i1))
         step = max(1, min(block, _BAND_VALUES // max(w, 1)))
-        for k, r in enumerate(range(0, h, block)):
-            col_sums = np.zeros(w)
-            for a in range(r, min(r + block, h), step):
-                b = min(a + step, r + block, h)
-                dark = np.subtract(values[a:b], black, dtype=np.float64)
-                if used is not None:
-                    dark *= used[a:b]
-                if not whole:
-                    col_sums += dark.sum(axis=0)
-                for gcx, wm, i0, i1 in mats:
-                    lo, hi = int(i0[a:b].min()), int(i1[a:b].max()) + 1
-                    col_sums += np.einsum("aj,aj->j", wm[lo:hi, a:b] @ dark, gcx[lo:hi])
-            out[k] = np.add.reduceat(col_sums, starts)
+        # Only a band with a row that holds an unused pixel is masked: a product with 1 leaves the others
+        # as they are (clipped highlights are usually in a few places of the frame).
+        masked = None if used is None else ~np.logical_and.reduce(used, axis=1)
+
+        def block_rows(ks) -> None:
+            # One band buffer per thread, reused: a fresh half-MB array for every band costs more in
+            # page faults than the subtraction that fills it (5x on a 12 MP frame).
+            buf = np.empty((min(step, h), w))
+            for k in ks:
+                r = k * block
+                col_sums = np.zeros(w)
+                for a in range(r, min(r + block, h), step):
+                    b = min(a + step, r + block, h)
+                    # A copy, then the black level: the same float64 values as one subtraction that
+                    # casts, at less than half its cost on a strided integer view (and no subtraction
+                    # for a black level of 0).
+                    dark = buf[:b - a]
+                    np.copyto(dark, values[a:b])
+                    if black != 0.0:
+                        dark -= black
+                    if masked is not None and masked[a:b].any():
+                        dark *= used[a:b]
+                    if not whole:
+                        col_sums += dark.sum(axis=0)
+                    for gcx, wm, i0, i1 in mats:
+                        lo, hi = int(i0[a:b].min()), int(i1[a:b].max()) + 1
+                        col_sums += np.einsum("aj,aj->j", wm[lo:hi, a:b] @ dark, gcx[lo:hi])
+                out[k] = np.add.reduceat(col_sums, starts)
+
+        # Each row of blocks is its own sum, the same on any thread (numpy's loops and BLAS release
+        # the GIL): two threads for a large plane.
+        ks = range(out.shape[0])
+        if h * w >= _TWO_THREAD_MIN_VALUES and len(ks) >= 2 and _threads() >= 2:
+            _parallel(*(lambda part=ks[i::2]: block_rows(part) for i in range(2)))
+        else:
+            block_rows(ks)
         return out
 
     def _separable_parts(self, rows, cols, plane: int, colour: int):

@@ -197,11 +197,9 @@ def _raw_samples(image, x0, y0, w, h, clip_threshold) -> Samples:
                 np.subtract(site, np.float32(image.black[i, j]), out=out, dtype=np.float32)
                 if fld is not None:
                     rows, cols = y0 + i + p * np.arange(hs), x0 + j + p * np.arange(ws)
+                    # The gain is reported too: evaluated once, and handed to corrected().
                     g = fld.gain(rows, cols, colour=c)
-                    if fld.on_stored:
-                        out[...] = fld.corrected(out, float(image.black[i, j]), rows, cols, colour=c)
-                    else:  # corrected() is this product: the gain is evaluated once
-                        np.multiply(out, g, out=out, casting="same_kind")
+                    fld.corrected(out, float(image.black[i, j]), rows, cols, gain=g, out=out, colour=c)
                     gain[..., c] += (g / counts[c]).astype(np.float32)
                 out *= np.float32(1.0 / counts[c])
                 if not first:

@@ -228,6 +228,60 @@ def test_corrected_block_sums_equal_the_per_pixel_gain(name, block, masked):
     assert worst < 1e-12
 
 
+def test_corrected_block_sums_of_a_large_plane_are_the_same_on_two_threads():
+    """A 12 MP frame's site plane (1500 x 2000): its rows of blocks split across two threads give the
+    one-thread sums bit for bit, and a mask in a few bands (clipped highlights) masks only those."""
+    from sunshade.concurrency import limit_threads
+
+    rng = np.random.default_rng(7)
+    stage = (3000, 4000)
+    fld = GainField("gainmap", tuple(GainComponent(m, (0, 0), stage)
+                                     for m in per_site_maps(rng, stage, points=(23, 23))))
+    hs, ws = 1500, 2000
+    values = rng.integers(0, 4096, size=(hs, ws)).astype(np.uint16)
+    used = np.ones((hs, ws), dtype=bool)
+    used[40:52, 100:900] = False  # a highlight: 12 rows of one band
+    used[1203, 1999] = False
+    rows, cols = 2 * np.arange(hs), 1 + 2 * np.arange(ws)
+    before = limit_threads(1)
+    try:
+        one = fld.corrected_block_sums(values, 64.0, rows, cols, 87, used=used)
+        limit_threads(2)
+        two = fld.corrected_block_sums(values, 64.0, rows, cols, 87, used=used)
+    finally:
+        limit_threads(before)
+    assert one.shape == (18, 23) and one.tobytes() == two.tobytes()
+    ref = reference_block_sums(fld, values, 64.0, rows, cols, 87, used)
+    np.testing.assert_allclose(two, ref, rtol=1e-12)
+    # The masked samples are out of their blocks' sums (the reference without the mask differs there only).
+    full = reference_block_sums(fld, values, 64.0, rows, cols, 87, None)
+    differs = np.argwhere(~np.isclose(full, ref, rtol=1e-12, atol=0))
+    assert sorted(map(tuple, differs.tolist())) == [(0, 1), (0, 2), (0, 3), (0, 4), (0, 5), (0, 6), (0, 7),
+                                                    (0, 8), (0, 9), (0, 10), (13, 22)]
+
+
+def test_corrected_takes_the_gain_the_caller_has():
+    """``gain=`` is the gain :meth:`GainField.gain` gives (not evaluated again); ``out=`` casts into it.
+    An OpcodeList1 field evaluates its two parts itself: the product of both is not enough."""
+    rng = np.random.default_rng(4)
+    stage = (40, 60)
+    maps = per_site_maps(rng, stage)
+    fld = GainField("gainmap", tuple(GainComponent(m, (0, 0), stage) for m in maps))
+    rows, cols = 1 + 2 * np.arange(20), 2 * np.arange(30)
+    dark = rng.uniform(-5.0, 3000.0, (20, 30)).astype(np.float32)
+    g = fld.gain(rows, cols)
+    assert np.all(g != 1.0)  # the site's map touches every pixel
+    np.testing.assert_array_equal(fld.corrected(dark, 64.0, rows, cols, gain=g), dark * g)
+    np.testing.assert_array_equal(fld.corrected(dark, 64.0, rows, cols), dark * g)
+    out = dark.copy()
+    assert fld.corrected(out, 64.0, rows, cols, gain=g, out=out) is out
+    np.testing.assert_array_equal(out, (dark * g).astype(np.float32))
+    stored = GainField("gainmap", (GainComponent(maps[2], (0, 0), stage, on_stored=True),))
+    g1 = stored.gain(rows, cols)
+    expect = g1 * dark + (g1 - 1.0) * 64.0
+    np.testing.assert_array_equal(stored.corrected(dark, 64.0, rows, cols, gain=np.ones_like(g1)), expect)
+
+
 def test_corrected_block_sums_read_wide_planes_in_chunks():
     """A plane wider than a chunk is summed in row bands inside each block (the GoPro's 2000 columns)."""
     rng = np.random.default_rng(2)
