@@ -55,8 +55,6 @@ import tempfile
 import time
 from pathlib import Path
 
-from sunshade.app.auto import solve_auto
-
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
@@ -129,6 +127,8 @@ def _omega(truth, k):
 
 
 def w_floor(files, param):
+    # Nothing of sunshade's at the top of this file: every worker, the floor's too, imports it, and
+    # the floor would then pay a solve's imports (sunshade.app.auto: ~0.13 s CPU of its ~0.38 s).
     import numpy  # noqa: F401  (the floor imports what any answer needs)
     import rawpy
 
@@ -265,6 +265,7 @@ def w_segment(files, param):
     """The automatic regions of one frame on a 1/s segmentation grid."""
     from dataclasses import dataclass
 
+    from sunshade.app.auto import solve_auto
     from sunshade.app.config import Settings
 
     @dataclass(frozen=True)
