@@ -21,7 +21,6 @@ the sRGB curve, so their ratios are approximate.
 
 from __future__ import annotations
 
-import contextlib
 import math
 import os
 import re
@@ -31,7 +30,6 @@ from typing import Any
 
 import numpy as np
 
-from sunshade.concurrency import background as _background
 from sunshade.concurrency import preload as _preload
 from sunshade.errors import UnreadableFileError, UsageError
 from sunshade.image.colorimetry import SRGB_TO_XYZ, rgb_to_xyz_matrix
@@ -353,84 +351,14 @@ def _check_dng_strips(tags: dict, path: Path) -> None:
 def _read_raw(path: Path, *, max_megapixels: float, preload: tuple[str, ...] = ()) -> Image:
     import rawpy
 
+    tags = read_metadata(path)
     dng = path.suffix.lower() in (".dng", ".gpr")
+    info = read_dng_info(path) if dng else None
+    if dng:
+        _check_dng_cfa(tags, path)
+        _check_dng_strips(tags, path)
     with openable_path(path) as name:
-        # LibRaw opens and unpacks the file on a thread (its unpack releases the GIL) while this one
-        # reads the tags, tifffile's import included (some 13 ms that came before the unpack).  The
-        # tags are judged first all the same: a file they refuse raises as it did before LibRaw ran.
-        libraw = _background(lambda: _libraw_unpack(rawpy, name, max_megapixels))
-        try:
-            tags = read_metadata(path)
-            info = read_dng_info(path) if dng else None
-            if dng:
-                _check_dng_cfa(tags, path)
-                _check_dng_strips(tags, path)
-        except BaseException:
-            libraw.wait()  # no decoder left running behind an error
-            with contextlib.suppress(Exception):
-                libraw.result().raw.close()
-            raise
-        # Imported while LibRaw still unpacks (the tags took a fraction of its time).
-        loader = _preload(*preload) if preload else None
-        return _decode_raw(rawpy, path, name, libraw.result(), tags, info, dng,
-                           max_megapixels=max_megapixels, loader=loader)
-
-
-@dataclass
-class _Unpacked:
-    """What LibRaw made of a file (:func:`_libraw_unpack`), for :func:`_decode_raw` to judge.
-
-    Attributes
-    ----------
-    raw
-        The ``rawpy.RawPy``.
-    open_failure, open_said
-        The exception ``open_file`` raised (or None) and what LibRaw printed meanwhile.
-    sizes
-        ``raw.sizes`` once the file is open, before the unpack, or None.
-    failure, said
-        The exception ``unpack`` raised (or None) and what LibRaw printed meanwhile.
-    mosaic
-        ``raw_image_visible``, or None.
-    """
-
-    raw: Any
-    open_failure: BaseException | None = None
-    open_said: list[str] = field(default_factory=list)
-    sizes: Any = None
-    failure: BaseException | None = None
-    said: list[str] = field(default_factory=list)
-    mosaic: Any = None
-
-
-def _libraw_unpack(rawpy, name: str, max_megapixels: float) -> _Unpacked:
-    """LibRaw's ``open_file`` then, if the declared frame is within ``max_megapixels`` and not
-    empty, its ``unpack``: every outcome is recorded, none raised (:func:`_decode_raw` decides)."""
-    run = _Unpacked(raw=rawpy.RawPy())
-    try:
-        with native_stderr(name) as said:
-            try:
-                run.raw.open_file(name)
-            except (rawpy.LibRawError, OSError) as exc:
-                run.open_failure = exc
-        run.open_said = said
-        if run.open_failure is not None:
-            return run
-        # Read before the unpack: a failed one leaves LibRaw's sizes at 0.
-        sizes = run.sizes = run.raw.sizes
-        if sizes.raw_width * sizes.raw_height / 1e6 > max_megapixels or sizes.width == 0 or sizes.height == 0:
-            return run  # refused before any pixel buffer is allocated
-        with native_stderr(name) as said:
-            try:
-                run.raw.unpack()
-                run.mosaic = run.raw.raw_image_visible
-            except (rawpy.LibRawError, MemoryError, ValueError) as exc:
-                run.failure = exc
-        run.said = said
-        return run
-    except BaseException:
-        run.raw.close()
-        raise
+        return _decode_raw(rawpy, path, name, tags, info, dng, max_megapixels=max_megapixels, preload=preload)
 
 
 def _libraw_said(lines: list[str], name: str) -> str:
@@ -438,13 +366,17 @@ def _libraw_said(lines: list[str], name: str) -> str:
     return "; ".join(ln.removeprefix(f"{name}: ") for ln in lines)[:300]
 
 
-def _decode_raw(rawpy, path: Path, name: str, run: _Unpacked, tags: dict, info, dng: bool, *,
-                max_megapixels: float, loader) -> Image:
-    """:func:`_read_raw` once LibRaw has opened (and unpacked) the file under ``name``
-    (:func:`openable_path`, :func:`_libraw_unpack`); ``loader`` is the preload's thread."""
-    raw = run.raw
+def _decode_raw(rawpy, path: Path, name: str, tags: dict, info, dng: bool, *, max_megapixels: float,
+                preload: tuple[str, ...]) -> Image:
+    """:func:`_read_raw` once the file has a ``name`` LibRaw can open (:func:`openable_path`)."""
+    raw = rawpy.RawPy()
     decoded = False
-    failure, said = run.open_failure, run.open_said
+    failure = None
+    with native_stderr(name) as said:
+        try:
+            raw.open_file(name)
+        except (rawpy.LibRawError, OSError) as exc:
+            failure = exc
     if failure is not None and info is not None and info.linear_raw:
         return _read_linear_dng(path, info, tags, max_megapixels=max_megapixels)
     if isinstance(failure, rawpy.LibRawFileUnsupportedError):
@@ -458,7 +390,7 @@ def _decode_raw(rawpy, path: Path, name: str, run: _Unpacked, tags: dict, info, 
     warnings = [f"{path.name}: LibRaw reported '{_libraw_said(said, name)}' while opening it; "
                 "the file may be damaged"] if said else []
     try:
-        sizes = run.sizes
+        sizes = raw.sizes
         mp = sizes.raw_width * sizes.raw_height / 1e6
         if mp > max_megapixels:
             raise UnreadableFileError(
@@ -466,7 +398,13 @@ def _decode_raw(rawpy, path: Path, name: str, run: _Unpacked, tags: dict, info, 
                 f"{max_megapixels:g} MP limit; raise --max-megapixels if the file is genuine", path=path)
         if sizes.width == 0 or sizes.height == 0:
             raise UnreadableFileError("RAW file declares an empty image", path=path)
-        failure, said, mosaic = run.failure, run.said, run.mosaic
+        loader = _preload(*preload) if preload else None
+        with native_stderr(name) as said:
+            try:
+                raw.unpack()
+                mosaic = raw.raw_image_visible
+            except (rawpy.LibRawError, MemoryError, ValueError) as exc:
+                failure = exc
         if failure is not None:
             if info is not None and info.linear_raw:
                 raw.close()

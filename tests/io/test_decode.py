@@ -78,21 +78,3 @@ def test_decoded_mosaic_is_read_in_place(scenes):
     assert int(img.mosaic.sum(dtype=np.int64)) == before
     img.release()
     assert img.mosaic is None
-
-
-def test_tags_refuse_a_file_while_libraw_unpacks_it(tmp_path, seeds):
-    """LibRaw unpacks on a thread while the tags are read: a file the tags refuse (a CMYG
-    CFAPattern LibRaw would map onto R, G, B) raises the tags' error, and no decoder is left running."""
-    import threading
-
-    from sunshade.errors import UnreadableFileError
-    from sunshade.io.decode import read_image
-    from tests.conftest import fuzz_module
-
-    bad = fuzz_module().patch_fields(seeds["dng"], tmp_path / "cmyg.dng", {"CFAPattern": [3, 4, 5, 3]})
-    with pytest.raises(UnreadableFileError, match="does not name exactly red, green and blue"):
-        read_image(bad)
-    assert not [t for t in threading.enumerate() if t.name == "sunshade-background"]
-    # The seed itself decodes, with the sizes LibRaw gave before its unpack.
-    img = read_image(seeds["dng"])
-    assert (img.height, img.width) == (48, 64) and img.mosaic.shape == (48, 64)
