@@ -18,7 +18,7 @@ from tests.conftest import ROOT, run_cli
 
 def test_light_imports():
     """`sunshade --help` and `sunshade lab` must not import the heavy libraries."""
-    heavy = ["rawpy", "OpenImageIO", "colour", "skimage", "matplotlib", "pvlib", "dask", "tifffile"]
+    heavy = ["rawpy", "OpenImageIO", "colour", "skimage", "matplotlib", "pvlib", "dask", "tifffile", "numba"]
     code = ("import sys, sunshade.cli as c\n"
             "c.build_parser(full=True)\n"
             f"print([m for m in {heavy!r} if m in sys.modules])\n")
@@ -88,8 +88,9 @@ def test_partial_read_solve_imports_no_decoder(demo_pair, sun):
     code, out, err, mods = run_cli(*argv)
     assert code in (0, 6), err
     assert json.loads(out)["ratio_lit_shadow"] > 0
-    heavy = {"rawpy", "colour", "OpenImageIO", "exifread", "scipy", "matplotlib", "skimage", "pvlib"}
+    heavy = {"rawpy", "colour", "OpenImageIO", "exifread", "scipy", "matplotlib", "skimage", "pvlib", "numba"}
     assert not (mods & heavy), sorted(mods & heavy)
     assert "tifffile" in mods
     code, out, err, mods = run_cli(*argv, "--full-decode")
-    assert "rawpy" in mods and "colour" not in mods and "exifread" not in mods
+    # A solve never imports numba: only a sky bracket's merge does.
+    assert "rawpy" in mods and "colour" not in mods and "exifread" not in mods and "numba" not in mods

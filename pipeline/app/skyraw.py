@@ -213,6 +213,7 @@ def _frame_samples(img):
 
 
 def _gain_planes(img, sites, colours, shape, warnings):
+    """The falloff gain of each site's plane as one (sites, h, w) float32 array, or None."""
     fld = img.falloff
     if fld is None:
         return None
@@ -220,14 +221,14 @@ def _gain_planes(img, sites, colours, shape, warnings):
         warnings.append(f"{img.path.name}: the GainMap acts on the stored values (OpcodeList1); its "
                         "black-level term is left out of the merge (below 0.1 % of the signal)")
     h, w = shape
-    out = []
-    for (dy, dx), ch in zip(sites, colours):
+    out = np.empty((len(sites), h, w), dtype=np.float32)
+    for s, ((dy, dx), ch) in enumerate(zip(sites, colours)):
         if img.kind == "raw":
             p, q = img.pattern.shape
             rows, cols = np.arange(dy, dy + h * p, p), np.arange(dx, dx + w * q, q)
-            out.append(fld.gain(rows, cols, plane=0, colour=ch).astype(np.float32))
+            out[s] = fld.gain(rows, cols, plane=0, colour=ch)
         else:
-            out.append(fld.gain(np.arange(h), np.arange(w), plane=ch, colour=ch).astype(np.float32))
+            out[s] = fld.gain(np.arange(h), np.arange(w), plane=ch, colour=ch)
     return out
 
 
@@ -370,7 +371,7 @@ def read_bracket(paths, req: BracketRequest, *, locate=None) -> Bracket:
             inside = _located(images[longest], ref, locate)
     # DN per exposure [DN / s] → cd/m^2: full scale is the saturation luminance exposure.
     merged = merge_bracket(frames, gains=gains, inside=inside, threads=threads(), colours=colours,
-                           scale=[SATURATION_LUMINANCE_EXPOSURE / s for s in span])
+                           scale=[SATURATION_LUMINANCE_EXPOSURE / s for s in span], planes=False)
     rgb, clipped = merged.rgb, merged.clipped_tiles
     for info, use in zip(infos, merged.usage):
         info.update(use.as_dict())

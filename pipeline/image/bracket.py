@@ -23,9 +23,12 @@ the largest lower bound (the shortest frame's clip level over its
 
 Planes are whole CFA sub-grids (``[dy::p, dx::q]``) of a Bayer mosaic, or
 the channels of a LinearRaw frame: one value per sample, never interpolated.
-:func:`tile_rgb` turns the merged planes into camera RGB per CFA tile (the
-mean of the tile's sites of each colour), which the colour matrix turns into
-luminance.
+The merge also makes camera RGB per CFA tile (the mean of the tile's sites of
+each colour), which the colour matrix turns into luminance.
+
+The merge is one compiled pass (numba) over the frames' rows: every site's
+estimate in float32, in the formula's order, with its statistics summed per
+column; only a bracket imports numba.
 
 References
 ----------
@@ -38,7 +41,6 @@ References
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -47,12 +49,10 @@ from sunshade.concurrency import parallel
 
 __all__ = [
     "BracketFrame",
-    "CHUNK_SAMPLES",
     "FrameNoise",
     "FrameUsage",
     "MergedBracket",
     "merge_bracket",
-    "tile_rgb",
     "typical_noise",
 ]
 
@@ -180,8 +180,9 @@ class MergedBracket:
         Share of the sites (of ``inside``) clipped in a longer frame and near
         black in every shorter one: measured only by noise [1].
     rgb, clipped_tiles
-        With ``colours``: :func:`tile_rgb` of the planes and of ``clipped_all``,
-        made piece by piece in the merge's own pass [radiance units, bool].
+        With ``colours``: per CFA tile, the mean of each colour's merged sites
+        (h, w, 3), and the tiles with a site clipped in every frame (h, w), made in
+        the merge's own pass [radiance units, bool].
     """
 
     planes: tuple[np.ndarray, ...]
@@ -193,158 +194,179 @@ class MergedBracket:
     clipped_tiles: np.ndarray | None = None
 
 
-#: Samples per piece of the mosaic merged at once: the pieces of every frame and their
-#: temporaries (about 50 bytes a sample for five frames: 3 MB) stay in the cache, and the
-#: few dozen numpy calls per piece cost little beside the arithmetic.
-CHUNK_SAMPLES = 1 << 16
+def _merge_tiles(raws, n_frames, order, black, clip, inv_k, k, floor, shot, read_over_k, lower, scale,
+                 gains, has_gains, ins, has_ins, colours, n_colour, p, q, t0, t1, x, clipped, dark, rgb, tiles,
+                 has_rgb, keep):
+    """Merge the tile rows ``t0:t1`` of the mosaic (compiled by :func:`_kernel`).
 
+    Row by row, in passes over the row whose temporaries stay in the cache (each pass
+    a plain loop over the columns that the compiler vectorises): the frames' dark-subtracted
+    values and unclipped flags; the prediction of the longest unclipped frame (a sample is
+    near black when its *predicted* signal is, so the choice does not follow its own noise);
+    the weighted sums, w = k q and w d / k = d q with q = 1 / (shot ref + read / k); the
+    merged value; and, per tile row, the camera RGB.  Every value is float32 in the order of
+    the formula, frame by frame in the input order, so the values depend on neither the
+    threads nor the bands; the statistics are summed per column (the energy in float64)
+    and then over the columns.
 
-def _site_row(values, tile, width: int, dtype):
-    """Per-site constants as a (p, W) row pattern that broadcasts over a (n/p, p, W)
-    piece of the mosaic, or a scalar when every site has the same value."""
-    values = [float(v) for v in values]
-    if all(v == values[0] for v in values):
-        return np.dtype(dtype).type(values[0])
-    p, q = tile
-    return np.tile(np.asarray(values, dtype=dtype).reshape(p, q), (1, width // q))
-
-
-def _clip_threshold(values, tile, width: int, dtype):
-    """(threshold, all_below): ``samples < threshold`` is unclipped.  For an integer mosaic
-    the threshold is an integer of its own type (v < c <=> v < ceil(c)), so the comparison
-    needs no float conversion; all_below says every value is below the clip level."""
-    if np.dtype(dtype).kind not in "ui":
-        return _site_row(values, tile, width, np.float64), False
-    info = np.iinfo(dtype)
-    t = [min(max(math.ceil(v), int(info.min)), int(info.max) + 1) for v in values]
-    if all(v > info.max for v in t):
-        return None, True
-    if any(v > info.max for v in t):
-        return _site_row(t, tile, width, np.int64), False
-    return _site_row(t, tile, width, dtype), False
-
-
-@dataclass(frozen=True)
-class _Frame:
-    """One frame's constants as the merge's float32 passes use them."""
-
-    black: object       # per site [DN]: float32 or a (p, W) row pattern
-    clip: object        # samples < clip are unclipped (None: all are)
-    inv_k: np.float32
-    k: np.float32
-    floor: np.float32   # near-black floor over k [DN per unit exposure]
-    shot: np.float32    # shot-noise coefficient [DN per DN]
-    read_over_k: np.float32  # read-noise variance over k [DN² per unit exposure]
-
-
-class _Workspace:
-    """One thread's buffers for a piece of the mosaic, reused piece after piece."""
-
-    def __init__(self, n_frames: int, size: int):
-        f32 = np.float32
-        self.d = [np.empty(size, f32) for _ in range(n_frames)]
-        self.u = [np.empty(size, bool) for _ in range(n_frames)]
-        self.f = {name: np.empty(size, f32) for name in ("ref", "wsum", "acc", "var", "q")}
-        self.b = {name: np.empty(size, bool) for name in ("have", "new", "dark", "allu", "used", "tmp")}
-
-    def views(self, shape):
-        n = math.prod(shape)
-        return ([a[:n].reshape(shape) for a in self.d], [a[:n].reshape(shape) for a in self.u],
-                {k: a[:n].reshape(shape) for k, a in self.f.items()},
-                {k: a[:n].reshape(shape) for k, a in self.b.items()})
-
-
-def _merge_piece(raws, consts, order, ins, ws: _Workspace, out, lower_bound, scale):
-    """Merge one piece of the mosaic (arrays (n/p, p, W)) into ``out`` = (x, clipped_all, dark_all).
-
-    Returns (counts (F, 3), energy (F,), gap sites) over ``ins`` (None: every site).
+    Returns
+    -------
+    tuple
+        (counts (F, 2): unclipped and used sites of ``ins``; energy (F,): each frame's
+        part of the merged signal over ``ins``; gap sites of ``ins``; sites of ``ins``).
     """
-    x_out, clipped_out, dark_out = out
-    shape = x_out.shape
-    d, u, f, b = ws.views(shape)
-    n_in = math.prod(shape) if ins is None else int(np.count_nonzero(ins))
-    ref, have, new, dark, allu, tmp = f["ref"], b["have"], b["new"], b["dark"], b["allu"], b["tmp"]
-    ref.fill(0.0)
-    have.fill(False)
-    dark.fill(False)
-    allu.fill(True)
-    # The longest unclipped frame's reading predicts every frame's signal: a sample is near
-    # black when its *predicted* signal is, so the choice does not follow its own noise;
-    # the same prediction sets the weights.  Longest first: the first unclipped reading of
-    # a site is its prediction.  Selections are products with 0/1 masks (exact), not
-    # masked loops, which are many times slower on the noisy masks of dark areas.
-    v = f["var"]
-    for i in reversed(order):
-        c = consts[i]
-        np.subtract(raws[i], c.black, out=d[i], dtype=np.float32)
-        if c.clip is None:
-            u[i].fill(True)
+    n_sites = p * q
+    width = x.shape[1]
+    zero, one = np.float32(0.0), np.float32(1.0)
+    f32 = np.float32
+    # The tile's constants as rows of the mosaic (site dy * q + c % q of column c).
+    black_row = np.empty((n_frames, p, width), f32)
+    clip_row = np.empty((n_frames, p, width), np.float64)
+    lower_row = np.empty((p, width), f32)
+    scale_row = np.empty((p, width), f32)
+    for dy in range(p):
+        for c in range(width):
+            s = dy * q + c % q
+            for i in range(n_frames):
+                black_row[i, dy, c] = black[i, s]
+                clip_row[i, dy, c] = clip[i, s]
+            lower_row[dy, c] = lower[s]
+            scale_row[dy, c] = scale[s]
+    first = np.zeros(n_sites, np.bool_)
+    seen = np.zeros(3, np.bool_)
+    for s in range(n_sites):
+        first[s] = not seen[colours[s]]
+        seen[colours[s]] = True
+    # The masks are 0/1 bytes combined with & | ^: branch-free, so the loops vectorise.
+    u8, one8 = np.uint8, np.uint8(1)
+    d = np.empty((n_frames, width), f32)
+    u = np.empty((n_frames, width), u8)
+    ref = np.empty(width, f32)
+    have = np.empty(width, u8)
+    dk = np.empty(width, u8)
+    allu = np.empty(width, u8)
+    acc = np.empty(width, f32)
+    wsum = np.empty(width, f32)
+    qi = np.empty(width, f32)
+    gain = np.ones(width, f32)
+    inside = np.ones(width, u8)
+    n_u = np.zeros((n_frames, width), np.int64)
+    n_used = np.zeros((n_frames, width), np.int64)
+    energy_col = np.zeros((n_frames, width), np.float64)
+    gap_col = np.zeros(width, np.int64)
+    n_in = 0
+    for t in range(t0, t1):
+        if has_ins:
+            for c in range(width):
+                inside[c] = ins[t, c // q]
+                n_in += inside[c]
         else:
-            np.less(raws[i], c.clip, out=u[i])
-        np.logical_not(have, out=new)
-        new &= u[i]
-        np.multiply(d[i], c.inv_k, out=v)
-        v *= new
-        ref += v
-        np.less_equal(v, c.floor, out=tmp)
-        tmp &= new
-        dark |= tmp
-        have |= u[i]
-        allu &= u[i]
-    clipped_all = np.logical_not(have, out=clipped_out)
-    dark_all = dark
-    np.copyto(dark_out, dark_all)
-    # Clipped in a longer frame, near black in every shorter one: a gap in the bracket.
-    np.logical_not(allu, out=allu)
-    allu &= dark_all
-    if ins is not None:
-        allu &= ins
-    n_gap = int(np.count_nonzero(allu))
-    np.maximum(ref, 0, out=ref)
-    wsum, acc, var, q, used = f["wsum"], f["acc"], f["var"], f["q"], b["used"]
-    wsum.fill(0.0)
-    acc.fill(0.0)
-    counts = np.zeros((len(consts), 3))
-    for n, c in enumerate(consts):
-        np.greater(ref, c.floor, out=used)
-        used |= dark_all
-        used &= u[n]
-        # w = k² / var and w d / k = d k / var with var = k shot ref + read: one
-        # quotient q = 1 / (shot ref + read / k) makes both, w = k q and w d / k = d q.
-        np.multiply(ref, c.shot, out=var)
-        var += c.read_over_k
-        np.reciprocal(var, out=q)
-        q *= used
-        np.multiply(d[n], q, out=d[n])
-        acc += d[n]
-        q *= c.k
-        wsum += q
-        if ins is None:
-            n_u, n_used = np.count_nonzero(u[n]), np.count_nonzero(used)
-        else:
-            n_u = np.count_nonzero(np.logical_and(u[n], ins, out=tmp))
-            n_used = np.count_nonzero(np.logical_and(used, ins, out=tmp))
-        # used is a part of unclipped: clipped, near black and used add up to the inside.
-        counts[n] = (n_in - n_u, n_u - n_used, n_used)
-    # Sites no frame measured (wsum 0) divide by 1: their sum is 0 too.
-    np.less_equal(wsum, 0, out=tmp)
-    wsum += tmp
-    np.divide(acc, wsum, out=x_out)
-    np.reciprocal(wsum, out=q)
-    if ins is not None:
-        q *= ins
-    flat_q = q.reshape(-1)
-    energy = np.array([float(np.dot(c.reshape(-1), flat_q)) for c in d])
-    x_out *= scale
-    if clipped_all.any():
-        # The tightest lower bound: the largest clip level over k among the frames.
-        np.multiply(clipped_all, lower_bound, out=var)
-        x_out += var
-    return counts, energy, n_gap
+            n_in += width
+        for dy in range(p):
+            r = t * p + dy
+            for i in range(n_frames):
+                row, di, ui, bi, ci = raws[i][r], d[i], u[i], black_row[i, dy], clip_row[i, dy]
+                for c in range(width):
+                    di[c] = f32(row[c]) - bi[c]
+                    ui[c] = u8(np.float64(row[c]) < ci[c])
+            # Longest first: the first unclipped reading of a site is its prediction.
+            ref[:] = zero
+            have[:] = 0
+            dk[:] = 0
+            allu[:] = 1
+            for m in range(n_frames - 1, -1, -1):
+                i = order[m]
+                ik, fl, di, ui = inv_k[i], floor[i], d[i], u[i]
+                for c in range(width):
+                    new = ui[c] & (have[c] ^ one8)
+                    pred = di[c] * ik
+                    ref[c] = pred if new else ref[c]
+                    dk[c] = (u8(pred <= fl) & new) | (dk[c] & (new ^ one8))
+                    have[c] |= ui[c]
+                    allu[c] &= ui[c]
+            for c in range(width):
+                ref[c] = ref[c] if ref[c] > zero else zero
+            acc[:] = zero
+            wsum[:] = zero
+            for n in range(n_frames):
+                fl, sh, rk, kn = floor[n], shot[n], read_over_k[n], k[n]
+                dn, un, nu, nus = d[n], u[n], n_u[n], n_used[n]
+                for c in range(width):
+                    used = (u8(ref[c] > fl) | dk[c]) & un[c]
+                    qn = one / (ref[c] * sh + rk)
+                    qn = qn if used else zero
+                    dq = dn[c] * qn
+                    dn[c] = dq
+                    acc[c] += dq
+                    wsum[c] += qn * kn
+                    nu[c] += un[c] & inside[c]
+                    nus[c] += used & inside[c]
+            if has_gains:
+                for dx in range(q):
+                    for j in range(width // q):
+                        gain[j * q + dx] = gains[dy * q + dx, t, j]
+            # Without ``keep`` the planes are one tile row's buffers (rows 0:p).
+            rr = r if keep else dy
+            xr, cr, kr, lr, sr = x[rr], clipped[rr], dark[rr], lower_row[dy], scale_row[dy]
+            for c in range(width):
+                # Sites no frame measured (wsum 0) divide by 1: their sum is 0 too.
+                ws = wsum[c] + one if wsum[c] <= zero else wsum[c]
+                xv = acc[c] / ws * sr[c]
+                # Clipped in every frame: the tightest lower bound, the largest clip level over k.
+                xv = xv if have[c] else xv + lr[c]
+                xr[c] = xv * gain[c] if has_gains else xv
+                cr[c] = have[c] ^ one8
+                kr[c] = dk[c]
+                qi[c] = one / ws if inside[c] else zero
+                # Clipped in a longer frame, near black in every shorter one: a gap.
+                gap_col[c] += (allu[c] ^ one8) & dk[c] & inside[c]
+            for n in range(n_frames):
+                dn, en = d[n], energy_col[n]
+                for c in range(width):
+                    en[c] += np.float64(dn[c] * qi[c])
+        if has_rgb:
+            # Each colour's sites summed in site order, then their mean: the tile's camera RGB.
+            for s in range(n_sites):
+                rr = t * p + s // q if keep else s // q
+                xr, cr, dx, ch = x[rr], clipped[rr], s % q, colours[s]
+                rt, tt = rgb[t], tiles[t]
+                for j in range(width // q):
+                    v = xr[j * q + dx]
+                    rt[j, ch] = v if first[s] else rt[j, ch] + v
+                    tt[j] = cr[j * q + dx] if s == 0 else tt[j] | cr[j * q + dx]
+            for ch in range(3):
+                if n_colour[ch] != one:
+                    rt = rgb[t]
+                    for j in range(width // q):
+                        rt[j, ch] = rt[j, ch] / n_colour[ch]
+    counts = np.empty((n_frames, 2), np.int64)
+    energy = np.empty(n_frames, np.float64)
+    for n in range(n_frames):
+        counts[n, 0] = n_u[n].sum()
+        counts[n, 1] = n_used[n].sum()
+        energy[n] = energy_col[n].sum()
+    return counts, energy, gap_col.sum(), n_in * p
+
+
+_KERNEL = []
+
+
+def _kernel():
+    """:func:`_merge_tiles` compiled by numba (imported here: only a bracket needs it).
+
+    ``cache=True`` keeps the machine code next to this module (``__pycache__``): the first
+    merge of each kind of bracket (frame count, sample type) compiles it once, later
+    processes load it.  ``nogil``: the caller's threads merge bands of rows at once.
+    """
+    if not _KERNEL:
+        import numba
+
+        _KERNEL.append(numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy")(_merge_tiles))
+    return _KERNEL[0]
 
 
 def merge_bracket(frames, *, inside=None, gains=None, scale=None, colours=None,
-                  threads: int = 1) -> MergedBracket:
+                  threads: int = 1, planes: bool = True) -> MergedBracket:
     """Merge a bracket per sample site with noise-optimal weights (module docstring).
 
     Parameters
@@ -355,15 +377,19 @@ def merge_bracket(frames, *, inside=None, gains=None, scale=None, colours=None,
         (h, w) plane-shaped mask of the sites the usage statistics count [bool]
         (None: all).
     gains
-        Per plane, a falloff gain to multiply the merged radiance by [1], or None.
+        Per plane, a falloff gain to multiply the merged radiance by (or None: 1), or
+        one (planes, h, w) float32 array of them [1]; None: no gain.
     scale
         Per plane, a factor from DN per unit exposure to the caller's unit, applied
         in the same pass [unit per DN s⁻¹], or None (DN per unit exposure).
     colours
         Colour of each site (0 R, 1 G, 2 B) to make :attr:`MergedBracket.rgb`
-        per tile while each piece is in the cache [1], or None.
+        per tile in the same pass [1], or None.
     threads
-        Threads to merge on [1] (numpy releases the GIL; bands of rows each).
+        Threads to merge on [1] (the compiled kernel releases the GIL; a band of rows each).
+    planes
+        Keep the merged planes and their clipped and dark sites; False (with
+        ``colours``) keeps only the RGB per tile, and the planes are empty tuples.
 
     Returns
     -------
@@ -372,7 +398,8 @@ def merge_bracket(frames, *, inside=None, gains=None, scale=None, colours=None,
     Raises
     ------
     ValueError
-        No frames, frames whose mosaics differ, or a non-positive exposure.
+        No frames, frames whose mosaics differ, a non-positive exposure, or
+        neither planes nor colours.
     """
     frames = list(frames)
     if not frames:
@@ -392,106 +419,73 @@ def merge_bracket(frames, *, inside=None, gains=None, scale=None, colours=None,
         inside = np.asarray(inside, dtype=bool)
         if inside.shape != plane_shape:
             raise ValueError(f"inside is {inside.shape}, the planes are {plane_shape}")
-    n_inside = max((plane_shape[0] * plane_shape[1] if inside is None else int(np.count_nonzero(inside)))
-                   * n_planes, 1)
     scale = [1.0] * n_planes if scale is None else [float(v) for v in scale]
-    dtype = ref.samples.dtype
-    consts = []
-    for fr in frames:
-        clip, all_below = _clip_threshold(fr.clip, ref.tile, W, dtype)
-        consts.append(_Frame(black=_site_row(fr.black, ref.tile, W, np.float32),
-                             clip=None if all_below else clip,
-                             inv_k=np.float32(1.0 / fr.exposure), k=np.float32(fr.exposure),
-                             floor=np.float32(fr.floor_dn / fr.exposure), shot=np.float32(fr.noise.shot_dn),
-                             read_over_k=np.float32(fr.noise.read_var_dn2 / fr.exposure)))
-    lower = [max((fr.clip[s] - fr.black[s]) / fr.exposure for fr in frames) * scale[s] for s in range(n_planes)]
-    lower_row = _site_row(lower, ref.tile, W, np.float32)
-    scale_row = _site_row(scale, ref.tile, W, np.float32)
-    order = sorted(range(len(frames)), key=lambda i: frames[i].exposure)
-    ins_mosaic = None if inside is None else np.repeat(np.repeat(inside, p, axis=0), q, axis=1)
-    x = np.empty((H, W), dtype=np.float32)
-    clipped = np.empty((H, W), dtype=bool)
-    dark = np.empty((H, W), dtype=bool)
-    rgb = None if colours is None else np.empty(plane_shape + (3,), dtype=np.float32)
-    tiles = None if colours is None else np.empty(plane_shape, dtype=bool)
-    step = max(p, CHUNK_SAMPLES // max(W, 1) // p * p)
-    bands = [(r, min(r + step, H)) for r in range(0, H, step)]
+    n_frames = len(frames)
+    f32 = np.float32
+    # Per frame and site, the constants as the float32 passes use them (the clip level in
+    # float64: a sample is compared as it is stored).
+    black = np.array([fr.black for fr in frames], dtype=f32)
+    clip = np.array([fr.clip for fr in frames], dtype=np.float64)
+    inv_k = np.array([1.0 / fr.exposure for fr in frames], dtype=f32)
+    k = np.array([fr.exposure for fr in frames], dtype=f32)
+    floor = np.array([fr.floor_dn / fr.exposure for fr in frames], dtype=f32)
+    shot = np.array([fr.noise.shot_dn for fr in frames], dtype=f32)
+    read_over_k = np.array([fr.noise.read_var_dn2 / fr.exposure for fr in frames], dtype=f32)
+    lower = np.array([max((fr.clip[s] - fr.black[s]) / fr.exposure for fr in frames) * scale[s]
+                      for s in range(n_planes)], dtype=f32)
+    order = np.array(sorted(range(n_frames), key=lambda i: frames[i].exposure), dtype=np.int64)
+    samples = [fr.samples for fr in frames]
+    if len({a.flags.c_contiguous for a in samples}) > 1:
+        samples = [np.ascontiguousarray(a) for a in samples]
+    # The frames as one tuple of a power-of-two length (padded with the first): a compiled
+    # kernel serves brackets of 3 and 4 frames alike.
+    raws = tuple(samples) + (samples[0],) * ((1 << (n_frames - 1).bit_length()) - n_frames)
+    if gains is None:
+        gain_planes, has_gains = np.ones((n_planes, 1, 1), dtype=f32), False
+    elif isinstance(gains, np.ndarray) and gains.shape == (n_planes,) + plane_shape:
+        gain_planes, has_gains = np.ascontiguousarray(gains, dtype=f32), True
+    else:
+        gain_planes, has_gains = np.empty((n_planes,) + plane_shape, dtype=f32), True
+        for s, g in enumerate(gains):
+            gain_planes[s] = 1.0 if g is None else g
+    ins = np.ones((1, 1), dtype=np.uint8) if inside is None else np.ascontiguousarray(inside).view(np.uint8)
+    has_rgb = colours is not None
+    if has_rgb:
+        colours = np.asarray(colours, dtype=np.int64)
+        n_colour = np.bincount(colours, minlength=3)
+        if colours.size != n_planes or n_colour.size > 3 or not (n_colour > 0).all():
+            raise ValueError(f"the planes' colours {tuple(colours.tolist())} do not cover R, G and B")
+    else:
+        colours, n_colour = np.zeros(n_planes, dtype=np.int64), np.ones(3)
+    if not (planes or has_rgb):
+        raise ValueError("a merge keeps its planes, or their colours per tile, or both")
+    rgb = np.empty(plane_shape + (3,) if has_rgb else (1, 1, 3), dtype=f32)
+    tiles = np.empty(plane_shape if has_rgb else (1, 1), dtype=bool)
+    kernel = _kernel()
+    n = max(1, min(int(threads), plane_shape[0]))
+    # Each thread a contiguous band of tile rows: its rows stay in its own core's cache.
+    cuts = [plane_shape[0] * i // n for i in range(n + 1)]
+    # The planes, or (without ``planes``) one tile row's buffers for each thread.
+    out = [(np.empty((H if planes else p, W), dtype=f32), np.empty((H if planes else p, W), dtype=bool),
+            np.empty((H if planes else p, W), dtype=bool)) for _ in range(1 if planes else n)]
+    constants = (order, black, clip, inv_k, k, floor, shot, read_over_k, lower, np.asarray(scale, dtype=f32),
+                 gain_planes, has_gains, ins, inside is not None, colours, n_colour.astype(f32), p, q)
 
-    def work(part):
-        ws = _Workspace(len(frames), step * W)
-        c, e, g = np.zeros((len(frames), 3)), np.zeros(len(frames)), 0
-        for a, z in part:
-            shape = ((z - a) // p, p, W)
-            raws = [fr.samples[a:z].reshape(shape) for fr in frames]
-            ins = None if ins_mosaic is None else ins_mosaic[a:z].reshape(shape)
-            out = (x[a:z].reshape(shape), clipped[a:z].reshape(shape), dark[a:z].reshape(shape))
-            cnt, en, gap = _merge_piece(raws, consts, order, ins, ws, out, lower_row, scale_row)
-            if gains is not None:
-                for (dy, dx), gain in zip(((i, j) for i in range(p) for j in range(q)), gains):
-                    if gain is not None:
-                        x[a + dy:z:p, dx::q] *= np.asarray(gain[a // p:z // p], dtype=np.float32)
-            if colours is not None:
-                tile_rgb(_planes(x[a:z], ref.tile), colours, clipped=_planes(clipped[a:z], ref.tile),
-                         out=(rgb[a // p:z // p], tiles[a // p:z // p]))
-            c += cnt
-            e += en
-            g += gap
-        return c, e, g
+    def band(i):
+        x, clipped, dark = out[0 if planes else i]
+        return kernel(raws, n_frames, *constants, cuts[i], cuts[i + 1], x, clipped.view(np.uint8),
+                      dark.view(np.uint8), rgb, tiles.view(np.uint8), has_rgb, planes)
 
-    n = max(1, min(int(threads), len(bands)))
-    # Each thread a contiguous share of the bands: its rows stay in its own core's cache.
-    cuts = [len(bands) * i // n for i in range(n + 1)]
-    counts, energy, gaps = np.zeros((len(frames), 3)), np.zeros(len(frames)), 0
-    for c, e, g in parallel(*[(lambda part=bands[cuts[i]:cuts[i + 1]]: work(part)) for i in range(n)]):
-        counts += c
-        energy += e
-        gaps += g
+    parts = parallel(*[(lambda i=i: band(i)) for i in range(n)])
+    counts = sum(c for c, _, _, _ in parts)
+    energy = sum(e for _, e, _, _ in parts)
+    gaps = sum(g for _, _, g, _ in parts)
+    n_inside = max(sum(m for _, _, _, m in parts), 1)
     total = float(energy.sum()) or 1.0
-    usage = tuple(FrameUsage(float(c[0] / n_inside), float(c[1] / n_inside), float(c[2] / n_inside),
-                             float(e / total)) for c, e in zip(counts, energy))
-    return MergedBracket(_planes(x, ref.tile), _planes(clipped, ref.tile), _planes(dark, ref.tile), usage,
-                         gaps / n_inside, rgb, tiles)
-
-
-def tile_rgb(planes, channels, *, clipped=None, out=None) -> tuple[np.ndarray, np.ndarray | None]:
-    """Camera RGB per CFA tile: the mean of each colour's planes (no interpolation).
-
-    Parameters
-    ----------
-    planes
-        Merged planes (:attr:`MergedBracket.planes`) [radiance units].
-    channels
-        Colour of each plane (0 R, 1 G, 2 B) [1].
-    clipped
-        Per plane, sites clipped in every frame [bool], or None.
-    out
-        (rgb, tiles) arrays to write into instead of new ones (tiles may be None).
-
-    Returns
-    -------
-    tuple
-        (h, w, 3) float32 camera RGB, and the (h, w) tiles with a site
-        clipped in every frame (None without ``clipped``).
-    """
-    h, w = planes[0].shape
-    n = np.bincount(np.asarray(channels, dtype=np.intp), minlength=3)
-    if not (n[:3] > 0).all() or n.size > 3:
-        raise ValueError(f"the planes' colours {tuple(channels)} do not cover R, G and B")
-    rgb = np.empty((h, w, 3), dtype=np.float32) if out is None else out[0]
-    seen = [False] * 3
-    for pl, ch in zip(planes, channels):
-        if seen[ch]:
-            rgb[..., ch] += pl
-        else:
-            rgb[..., ch] = pl
-            seen[ch] = True
-    for ch in range(3):
-        if n[ch] != 1:
-            rgb[..., ch] /= np.float32(n[ch])
-    tiles_clipped = None
-    if clipped is not None:
-        tiles_clipped = np.zeros((h, w), dtype=bool) if out is None or out[1] is None else out[1]
-        tiles_clipped[...] = clipped[0]
-        for c in clipped[1:]:
-            tiles_clipped |= c
-    return rgb, tiles_clipped
+    usage = tuple(FrameUsage(float((n_inside - n_u) / n_inside), float((n_u - n_used) / n_inside),
+                             float(n_used / n_inside), float(e / total))
+                  for (n_u, n_used), e in zip(counts.tolist(), energy.tolist()))
+    x, clipped, dark = out[0] if planes else ((), (), ())
+    return MergedBracket(_planes(x, ref.tile) if planes else (), _planes(clipped, ref.tile) if planes else (),
+                         _planes(dark, ref.tile) if planes else (), usage, gaps / n_inside,
+                         rgb if has_rgb else None, tiles if has_rgb else None)

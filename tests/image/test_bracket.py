@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sunshade.image.bracket import BracketFrame, FrameNoise, merge_bracket, tile_rgb, typical_noise
+from sunshade.image.bracket import BracketFrame, FrameNoise, merge_bracket, typical_noise
 
 WHITE, BLACK = 16000, 1000
 NOISE = FrameNoise(shot_dn=0.5, read_var_dn2=4.0)
@@ -97,13 +97,23 @@ def test_bad_brackets_are_value_errors():
         merge_bracket([a, b])
 
 
-def test_tile_rgb_averages_each_colours_sites():
-    planes = [np.full((2, 2), v, np.float32) for v in (1.0, 2.0, 4.0, 8.0)]
-    rgb, clipped = tile_rgb(planes, (0, 1, 1, 2), clipped=[np.zeros((2, 2), bool)] * 3 + [np.eye(2, dtype=bool)])
-    assert rgb[0, 0].tolist() == [1.0, 3.0, 8.0]
-    assert clipped.tolist() == [[True, False], [False, True]]
+def test_rgb_per_tile_is_the_mean_of_each_colours_sites():
+    # One frame, noiseless: R = 1, G = 2 and 4 (mean 3), B = 8 DN per unit k; the B site of
+    # the tiles on the diagonal is clipped, so those tiles are flagged and hold its lower bound.
+    tile = np.array([[1.0, 2.0], [4.0, 8.0]])
+    raw = np.tile(tile * 100 + BLACK, (2, 2))
+    raw[1, 1] = raw[3, 3] = WHITE
+    frame = BracketFrame(samples=raw.astype(np.uint16), tile=(2, 2), black=(BLACK,) * 4,
+                         clip=(BLACK + 0.98 * (WHITE - BLACK),) * 4, exposure=100.0, noise=NOISE, floor_dn=6.0)
+    merged = merge_bracket([frame], colours=(0, 1, 1, 2), planes=False)
+    assert merged.planes == () and merged.clipped_all == ()
+    assert merged.rgb[0, 1].tolist() == [1.0, 3.0, 8.0]
+    assert merged.rgb[0, 0, 2] == pytest.approx(0.98 * (WHITE - BLACK) / 100.0)
+    assert merged.clipped_tiles.tolist() == [[True, False], [False, True]]
     with pytest.raises(ValueError, match="cover"):
-        tile_rgb(planes[:2], (0, 1))
+        merge_bracket([frame], colours=(0, 1, 1, 1))
+    with pytest.raises(ValueError, match="keeps"):
+        merge_bracket([frame], planes=False)
 
 
 def test_typical_noise_scales_with_iso():
@@ -139,9 +149,17 @@ def test_a_bayer_mosaic_merges_per_site_and_tiles_in_the_same_pass():
     for plane, want in zip(merged.planes, x.ravel()):
         assert plane.shape == (16, 24)
         assert float(plane.mean()) == pytest.approx(2.0 * want, rel=0.01)
-    rgb, clipped = tile_rgb(merged.planes, (0, 1, 1, 2), clipped=merged.clipped_all)
-    assert np.array_equal(merged.rgb, rgb) and np.array_equal(merged.clipped_tiles, clipped)
-    assert float(rgb[..., 1].mean()) == pytest.approx(2.0 * 110.0, rel=0.01)
+    # The tile's RGB is the mean of its colour's merged sites, exactly as the float32 planes add.
+    pl = merged.planes
+    assert np.array_equal(merged.rgb, np.stack([pl[0], (pl[1] + pl[2]) / np.float32(2), pl[3]], axis=-1))
+    assert np.array_equal(merged.clipped_tiles, pl[0] != pl[0])
+    assert float(merged.rgb[..., 1].mean()) == pytest.approx(2.0 * 110.0, rel=0.01)
+    # Bands on two threads and on one give the same values, and so does a merge without planes;
+    # the energy shares are float64 sums in another order.
+    one = merge_bracket(frames, colours=(0, 1, 1, 2), scale=(2.0, 2.0, 2.0, 2.0), threads=1, planes=False)
+    assert np.array_equal(one.rgb, merged.rgb) and np.array_equal(one.clipped_tiles, merged.clipped_tiles)
+    for a, b in zip(one.usage, merged.usage):
+        assert a.as_dict() == pytest.approx(b.as_dict(), rel=1e-12)
 
 
 def test_frame_noise_refuses_a_zero_read_variance():
