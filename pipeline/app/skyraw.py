@@ -309,8 +309,9 @@ def read_bracket(paths, req: BracketRequest, *, locate=None) -> Bracket:
         The options.
     locate
         ``f(luminance, tile_px) -> mask``: given the longest frame's luminance per
-        tile (viewer orientation), the tiles of the image (the circle), over which
-        the frames' usage is counted [-]; None: all.
+        tile (viewer orientation), the tiles of the image (the circle): only they
+        are merged (the others' RGB is 0) and the frames' usage is counted over
+        them [-]; None: all.
 
     Returns
     -------
@@ -371,7 +372,8 @@ def read_bracket(paths, req: BracketRequest, *, locate=None) -> Bracket:
             inside = _located(images[longest], ref, locate)
     # DN per exposure [DN / s] → cd/m^2: full scale is the saturation luminance exposure.
     merged = merge_bracket(frames, gains=gains, inside=inside, threads=threads(), colours=colours,
-                           scale=[SATURATION_LUMINANCE_EXPOSURE / s for s in span], planes=False)
+                           scale=[SATURATION_LUMINANCE_EXPOSURE / s for s in span], planes=False,
+                           only_inside=inside is not None)
     rgb, clipped = merged.rgb, merged.clipped_tiles
     for info, use in zip(infos, merged.usage):
         info.update(use.as_dict())
@@ -412,17 +414,21 @@ MIN_RIM_COVERAGE = 0.25
 
 
 def _rim_coverage(grid, circle, req: BracketRequest):
-    """The grid without the tiles the rim barely touches, and the rim tiles with each one's lit share.
+    """Drop from ``grid`` the tiles the rim barely touches; the rim tiles kept with each one's lit share.
+
+    The grid's solid angle, upper solid angle and cosine weight of a dropped tile are set
+    to 0 in place (the grid is the caller's own, just made).
 
     Returns
     -------
     tuple
-        (grid, (rows, cols, share)): the tiles the rim cuts that are kept and their lit share [1].
+        ((rows, cols, share): the tiles the rim cuts that are kept and their lit share [1],
+        (rows, cols): the tiles dropped).
     """
     h, w = grid.shape
-    none = (np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.float32))
+    none = np.zeros(0, dtype=np.intp)
     if req.projection == "rectilinear":
-        return grid, none
+        return (none, none, np.zeros(0, dtype=np.float32)), (none, none)
     cx, cy, r = circle
     # Only the tiles within a half-diagonal of the rim can be cut by it: |dist - r| < 0.75,
     # compared as squares (no square root per tile).
@@ -440,14 +446,10 @@ def _rim_coverage(grid, circle, req: BracketRequest):
     # threshold: rounding in the sum of its solid angle must not decide whether it is kept.
     drop = cut & (share < MIN_RIM_COVERAGE - 1e-9)
     keep = cut & ~drop
-    if drop.any():
-        di, dj = ii[drop], jj[drop]
-        arrays = {name: np.array(getattr(grid, name)) for name in ("solid_angle", "upper_solid_angle",
-                                                                   "cosine_weight")}
-        for a in arrays.values():
-            a[di, dj] = 0.0
-        grid = replace(grid, **arrays)
-    return grid, (ii[keep], jj[keep], share[keep].astype(np.float32))
+    di, dj = ii[drop], jj[drop]
+    for name in ("solid_angle", "upper_solid_angle", "cosine_weight"):
+        getattr(grid, name)[di, dj] = 0.0
+    return (ii[keep], jj[keep], share[keep].astype(np.float32)), (di, dj)
 
 
 def _box(mask) -> tuple[slice, slice]:
@@ -508,30 +510,32 @@ def measure_bracket(paths, req: BracketRequest, *, keep_arrays: bool = False, re
     found = {}
 
     def locate(lum, unit):
+        # While the other frames decode: the circle, the lens grid, the rim tiles and the box.
         h, w = lum.shape
         circle, found["circle"] = _circle(req, lum, unit)
-        found["circle_px"] = circle if circle is not None else (w / 2.0, h / 2.0, min(h, w) / 2.0)
+        circle_px = circle if circle is not None else (w / 2.0, h / 2.0, min(h, w) / 2.0)
         big = h * w > 1_000_000
-        found["grid"] = fisheye_grid(h, w, projection=req.projection, fov_deg=req.fov_deg,
-                                     rotate_deg=req.rotate_deg, circle=circle,
-                                     tilt_deg=req.camera_tilt_deg, tilt_azimuth_deg=req.camera_azimuth_deg,
-                                     nodes=1 if big else 4, edge_subdivisions=8 if big else 24,
-                                     threads=threads())
-        return found["grid"].solid_angle > 0
+        grid = fisheye_grid(h, w, projection=req.projection, fov_deg=req.fov_deg, rotate_deg=req.rotate_deg,
+                            circle=circle, tilt_deg=req.camera_tilt_deg, tilt_azimuth_deg=req.camera_azimuth_deg,
+                            nodes=1 if big else 4, edge_subdivisions=8 if big else 24, threads=threads())
+        inside = grid.solid_angle > 0
+        found["rim"], found["dropped"] = _rim_coverage(grid, circle_px, req)
+        found["grid"] = grid
+        # The sky is measured on the box round the image circle: outside it nothing is seen.
+        found["box"] = _box(grid.solid_angle > 0)
+        return inside
 
     br = read_bracket(paths, req, locate=locate)
-    grid, (ri, rj, share) = _rim_coverage(found["grid"], found["circle_px"], req)
+    grid, (ri, rj, share), (di, dj), box = found["grid"], found["rim"], found["dropped"], found["box"]
     circle_info = found["circle"]
     m = br.camera_to_xyz
-    # Outside the image there is only noise: it is no part of the sky.  A tile the rim cuts
+    # Outside the image there is only noise: it is no part of the sky (the merge left the
+    # tiles outside it 0, and the rim's barely lit tiles are dropped).  A tile the rim cuts
     # recorded its lit part's light spread over the whole tile: over its lit share, it is
     # the sky's luminance there.
     rgb = br.rgb
     rgb[ri, rj] /= share[:, None]
-    seen = grid.solid_angle > 0
-    rgb[~seen] = 0.0
-    # The sky is measured on the box round the image circle: outside it nothing is seen.
-    box = _box(seen)
+    rgb[di, dj] = 0.0
     meas = measure_sky(rgb[box], _crop(grid, box), camera_to_xyz=m, threshold=req.threshold,
                        max_sun_radius_deg=req.max_sun_radius_deg,
                        measured_illuminance=req.measured_illuminance, up="z",

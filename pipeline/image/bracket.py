@@ -196,7 +196,7 @@ class MergedBracket:
 
 def _merge_tiles(raws, n_frames, order, black, clip, inv_k, k, floor, shot, read_over_k, lower, scale,
                  gains, has_gains, ins, has_ins, colours, n_colour, p, q, t0, t1, x, clipped, dark, rgb, tiles,
-                 has_rgb, keep):
+                 has_rgb, keep, crop):
     """Merge the tile rows ``t0:t1`` of the mosaic (compiled by :func:`_kernel`).
 
     Row by row, in passes over the row whose temporaries stay in the cache (each pass
@@ -255,43 +255,60 @@ def _merge_tiles(raws, n_frames, order, black, clip, inv_k, k, floor, shot, read
     energy_col = np.zeros((n_frames, width), np.float64)
     gap_col = np.zeros(width, np.int64)
     n_in = 0
+    w = width // q
     for t in range(t0, t1):
+        # The tiles merged: all, or (``crop``) the span of the row's tiles inside.
+        j0, j1 = 0, w
+        if crop:
+            j0, j1 = w, 0
+            for j in range(w):
+                if ins[t, j]:
+                    j0, j1 = min(j0, j), j + 1
+            j0 = min(j0, j1)
+            if has_rgb:
+                rgb[t, :j0] = zero
+                rgb[t, j1:] = zero
+                tiles[t, :j0] = 0
+                tiles[t, j1:] = 0
+            if j0 == j1:
+                continue
+        c0, c1 = j0 * q, j1 * q
         if has_ins:
-            for c in range(width):
+            for c in range(c0, c1):
                 inside[c] = ins[t, c // q]
                 n_in += inside[c]
         else:
-            n_in += width
+            n_in += c1 - c0
         for dy in range(p):
             r = t * p + dy
             for i in range(n_frames):
                 row, di, ui, bi, ci = raws[i][r], d[i], u[i], black_row[i, dy], clip_row[i, dy]
-                for c in range(width):
+                for c in range(c0, c1):
                     di[c] = f32(row[c]) - bi[c]
                     ui[c] = u8(np.float64(row[c]) < ci[c])
             # Longest first: the first unclipped reading of a site is its prediction.
-            ref[:] = zero
-            have[:] = 0
-            dk[:] = 0
-            allu[:] = 1
+            ref[c0:c1] = zero
+            have[c0:c1] = 0
+            dk[c0:c1] = 0
+            allu[c0:c1] = 1
             for m in range(n_frames - 1, -1, -1):
                 i = order[m]
                 ik, fl, di, ui = inv_k[i], floor[i], d[i], u[i]
-                for c in range(width):
+                for c in range(c0, c1):
                     new = ui[c] & (have[c] ^ one8)
                     pred = di[c] * ik
                     ref[c] = pred if new else ref[c]
                     dk[c] = (u8(pred <= fl) & new) | (dk[c] & (new ^ one8))
                     have[c] |= ui[c]
                     allu[c] &= ui[c]
-            for c in range(width):
+            for c in range(c0, c1):
                 ref[c] = ref[c] if ref[c] > zero else zero
-            acc[:] = zero
-            wsum[:] = zero
+            acc[c0:c1] = zero
+            wsum[c0:c1] = zero
             for n in range(n_frames):
                 fl, sh, rk, kn = floor[n], shot[n], read_over_k[n], k[n]
                 dn, un, nu, nus = d[n], u[n], n_u[n], n_used[n]
-                for c in range(width):
+                for c in range(c0, c1):
                     used = (u8(ref[c] > fl) | dk[c]) & un[c]
                     qn = one / (ref[c] * sh + rk)
                     qn = qn if used else zero
@@ -303,12 +320,12 @@ def _merge_tiles(raws, n_frames, order, black, clip, inv_k, k, floor, shot, read
                     nus[c] += used & inside[c]
             if has_gains:
                 for dx in range(q):
-                    for j in range(width // q):
+                    for j in range(j0, j1):
                         gain[j * q + dx] = gains[dy * q + dx, t, j]
             # Without ``keep`` the planes are one tile row's buffers (rows 0:p).
             rr = r if keep else dy
             xr, cr, kr, lr, sr = x[rr], clipped[rr], dark[rr], lower_row[dy], scale_row[dy]
-            for c in range(width):
+            for c in range(c0, c1):
                 # Sites no frame measured (wsum 0) divide by 1: their sum is 0 too.
                 ws = wsum[c] + one if wsum[c] <= zero else wsum[c]
                 xv = acc[c] / ws * sr[c]
@@ -322,23 +339,27 @@ def _merge_tiles(raws, n_frames, order, black, clip, inv_k, k, floor, shot, read
                 gap_col[c] += (allu[c] ^ one8) & dk[c] & inside[c]
             for n in range(n_frames):
                 dn, en = d[n], energy_col[n]
-                for c in range(width):
+                for c in range(c0, c1):
                     en[c] += np.float64(dn[c] * qi[c])
         if has_rgb:
             # Each colour's sites summed in site order, then their mean: the tile's camera RGB.
+            rt, tt = rgb[t], tiles[t]
             for s in range(n_sites):
                 rr = t * p + s // q if keep else s // q
                 xr, cr, dx, ch = x[rr], clipped[rr], s % q, colours[s]
-                rt, tt = rgb[t], tiles[t]
-                for j in range(width // q):
+                for j in range(j0, j1):
                     v = xr[j * q + dx]
                     rt[j, ch] = v if first[s] else rt[j, ch] + v
                     tt[j] = cr[j * q + dx] if s == 0 else tt[j] | cr[j * q + dx]
             for ch in range(3):
                 if n_colour[ch] != one:
-                    rt = rgb[t]
-                    for j in range(width // q):
+                    for j in range(j0, j1):
                         rt[j, ch] = rt[j, ch] / n_colour[ch]
+            if crop:
+                for j in range(j0, j1):
+                    if not ins[t, j]:
+                        rt[j] = zero
+                        tt[j] = 0
     counts = np.empty((n_frames, 2), np.int64)
     energy = np.empty(n_frames, np.float64)
     for n in range(n_frames):
@@ -366,7 +387,7 @@ def _kernel():
 
 
 def merge_bracket(frames, *, inside=None, gains=None, scale=None, colours=None,
-                  threads: int = 1, planes: bool = True) -> MergedBracket:
+                  threads: int = 1, planes: bool = True, only_inside: bool = False) -> MergedBracket:
     """Merge a bracket per sample site with noise-optimal weights (module docstring).
 
     Parameters
@@ -390,6 +411,9 @@ def merge_bracket(frames, *, inside=None, gains=None, scale=None, colours=None,
     planes
         Keep the merged planes and their clipped and dark sites; False (with
         ``colours``) keeps only the RGB per tile, and the planes are empty tuples.
+    only_inside
+        Merge only the tiles of ``inside`` (each tile row's span of them; needs
+        ``planes=False``): the RGB of the others is 0 and they are not clipped.
 
     Returns
     -------
@@ -398,8 +422,8 @@ def merge_bracket(frames, *, inside=None, gains=None, scale=None, colours=None,
     Raises
     ------
     ValueError
-        No frames, frames whose mosaics differ, a non-positive exposure, or
-        neither planes nor colours.
+        No frames, frames whose mosaics differ, a non-positive exposure,
+        neither planes nor colours, or ``only_inside`` without ``inside`` or with planes.
     """
     frames = list(frames)
     if not frames:
@@ -459,6 +483,8 @@ def merge_bracket(frames, *, inside=None, gains=None, scale=None, colours=None,
         colours, n_colour = np.zeros(n_planes, dtype=np.int64), np.ones(3)
     if not (planes or has_rgb):
         raise ValueError("a merge keeps its planes, or their colours per tile, or both")
+    if only_inside and (inside is None or planes):
+        raise ValueError("only_inside merges the tiles of inside, without planes")
     rgb = np.empty(plane_shape + (3,) if has_rgb else (1, 1, 3), dtype=f32)
     tiles = np.empty(plane_shape if has_rgb else (1, 1), dtype=bool)
     kernel = _kernel()
@@ -474,7 +500,7 @@ def merge_bracket(frames, *, inside=None, gains=None, scale=None, colours=None,
     def band(i):
         x, clipped, dark = out[0 if planes else i]
         return kernel(raws, n_frames, *constants, cuts[i], cuts[i + 1], x, clipped.view(np.uint8),
-                      dark.view(np.uint8), rgb, tiles.view(np.uint8), has_rgb, planes)
+                      dark.view(np.uint8), rgb, tiles.view(np.uint8), has_rgb, planes, only_inside)
 
     parts = parallel(*[(lambda i=i: band(i)) for i in range(n)])
     counts = sum(c for c, _, _, _ in parts)
