@@ -194,44 +194,41 @@ class MergedBracket:
     clipped_tiles: np.ndarray | None = None
 
 
-def _merge_tiles(raws, n_frames, order, black, clip, inv_k, k, floor, shot, read_over_k, lower, scale,
+#: Columns of a row the kernel's passes work on at once: every temporary of a chunk
+#: (about 30 bytes a column for five frames) stays in the core's L1/L2 cache.
+CHUNK_COLUMNS = 1024
+
+
+def _merge_tiles(raws, n_frames, order, black, thr, flat, inv_k, k, floor, shot, read_over_k, lower, scale,
                  gains, has_gains, ins, has_ins, colours, n_colour, p, q, t0, t1, x, clipped, dark, rgb, tiles,
                  has_rgb, keep, crop):
     """Merge the tile rows ``t0:t1`` of the mosaic (compiled by :func:`_kernel`).
 
-    Row by row, in passes over the row whose temporaries stay in the cache (each pass
-    a plain loop over the columns that the compiler vectorises): the frames' dark-subtracted
-    values and unclipped flags; the prediction of the longest unclipped frame (a sample is
-    near black when its *predicted* signal is, so the choice does not follow its own noise);
-    the weighted sums, w = k q and w d / k = d q with q = 1 / (shot ref + read / k); the
-    merged value; and, per tile row, the camera RGB.  Every value is float32 in the order of
-    the formula, frame by frame in the input order, so the values depend on neither the
-    threads nor the bands; the statistics are summed per column (the energy in float64)
-    and then over the columns.
+    A row at a time, in chunks of :data:`CHUNK_COLUMNS` columns, in passes whose
+    temporaries stay in the cache (each pass a plain loop over the columns that the
+    compiler vectorises): the frames' dark-subtracted values and unclipped flags; the
+    prediction of the longest unclipped frame (a sample is near black when its *predicted*
+    signal is, so the choice does not follow its own noise); the weighted sums, w = k q and
+    w d / k = d q with q = 1 / (shot ref + read / k); the merged value; and, per tile row,
+    the camera RGB.  Every value is float32 in the order of the formula, frame by frame in
+    the input order, so the values depend on neither the threads nor the chunks.
+
+    ``thr`` is the clip level as the smallest value of the samples' comparison type at or
+    above it (``v < thr`` exactly when the stored ``v`` is below the clip level); ``flat``
+    says a frame's black and clip levels are the same at every site.
 
     Returns
     -------
     tuple
         (counts (F, 2): unclipped and used sites of ``ins``; energy (F,): each frame's
-        part of the merged signal over ``ins``; gap sites of ``ins``; sites of ``ins``).
+        part of the merged signal over ``ins`` (float64); gap sites of ``ins``; sites of ``ins``).
     """
     n_sites = p * q
     width = x.shape[1]
+    w = width // q
+    chunk = max(CHUNK_COLUMNS // q, 1) * q
     zero, one = np.float32(0.0), np.float32(1.0)
     f32 = np.float32
-    # The tile's constants as rows of the mosaic (site dy * q + c % q of column c).
-    black_row = np.empty((n_frames, p, width), f32)
-    clip_row = np.empty((n_frames, p, width), np.float64)
-    lower_row = np.empty((p, width), f32)
-    scale_row = np.empty((p, width), f32)
-    for dy in range(p):
-        for c in range(width):
-            s = dy * q + c % q
-            for i in range(n_frames):
-                black_row[i, dy, c] = black[i, s]
-                clip_row[i, dy, c] = clip[i, s]
-            lower_row[dy, c] = lower[s]
-            scale_row[dy, c] = scale[s]
     first = np.zeros(n_sites, np.bool_)
     seen = np.zeros(3, np.bool_)
     for s in range(n_sites):
@@ -239,23 +236,22 @@ def _merge_tiles(raws, n_frames, order, black, clip, inv_k, k, floor, shot, read
         seen[colours[s]] = True
     # The masks are 0/1 bytes combined with & | ^: branch-free, so the loops vectorise.
     u8, one8 = np.uint8, np.uint8(1)
-    d = np.empty((n_frames, width), f32)
-    u = np.empty((n_frames, width), u8)
-    ref = np.empty(width, f32)
-    have = np.empty(width, u8)
-    dk = np.empty(width, u8)
-    allu = np.empty(width, u8)
-    acc = np.empty(width, f32)
-    wsum = np.empty(width, f32)
-    qi = np.empty(width, f32)
-    gain = np.ones(width, f32)
-    inside = np.ones(width, u8)
-    n_u = np.zeros((n_frames, width), np.int64)
-    n_used = np.zeros((n_frames, width), np.int64)
-    energy_col = np.zeros((n_frames, width), np.float64)
-    gap_col = np.zeros(width, np.int64)
+    d = np.empty((n_frames, chunk), f32)
+    u = np.empty((n_frames, chunk), u8)
+    ref = np.empty(chunk, f32)
+    have = np.empty(chunk, u8)
+    dk = np.empty(chunk, u8)
+    allu = np.empty(chunk, u8)
+    acc = np.empty(chunk, f32)
+    wsum = np.empty(chunk, f32)
+    qi = np.empty(chunk, f32)
+    gain = np.ones(chunk, f32)
+    inside = np.ones(chunk, u8)
+    n_u = np.zeros(n_frames, np.int64)
+    n_used = np.zeros(n_frames, np.int64)
+    energy = np.zeros(n_frames, np.float64)
+    n_gap = 0
     n_in = 0
-    w = width // q
     for t in range(t0, t1):
         # The tiles merged: all, or (``crop``) the span of the row's tiles inside.
         j0, j1 = 0, w
@@ -270,103 +266,130 @@ def _merge_tiles(raws, n_frames, order, black, clip, inv_k, k, floor, shot, read
                 rgb[t, j1:] = zero
                 tiles[t, :j0] = 0
                 tiles[t, j1:] = 0
-            if j0 == j1:
-                continue
-        c0, c1 = j0 * q, j1 * q
-        if has_ins:
-            for c in range(c0, c1):
-                inside[c] = ins[t, c // q]
-                n_in += inside[c]
-        else:
-            n_in += c1 - c0
-        for dy in range(p):
-            r = t * p + dy
-            for i in range(n_frames):
-                row, di, ui, bi, ci = raws[i][r], d[i], u[i], black_row[i, dy], clip_row[i, dy]
-                for c in range(c0, c1):
-                    di[c] = f32(row[c]) - bi[c]
-                    ui[c] = u8(np.float64(row[c]) < ci[c])
-            # Longest first: the first unclipped reading of a site is its prediction.
-            ref[c0:c1] = zero
-            have[c0:c1] = 0
-            dk[c0:c1] = 0
-            allu[c0:c1] = 1
-            for m in range(n_frames - 1, -1, -1):
-                i = order[m]
-                ik, fl, di, ui = inv_k[i], floor[i], d[i], u[i]
-                for c in range(c0, c1):
-                    new = ui[c] & (have[c] ^ one8)
-                    pred = di[c] * ik
-                    ref[c] = pred if new else ref[c]
-                    dk[c] = (u8(pred <= fl) & new) | (dk[c] & (new ^ one8))
-                    have[c] |= ui[c]
-                    allu[c] &= ui[c]
-            for c in range(c0, c1):
-                ref[c] = ref[c] if ref[c] > zero else zero
-            acc[c0:c1] = zero
-            wsum[c0:c1] = zero
-            for n in range(n_frames):
-                fl, sh, rk, kn = floor[n], shot[n], read_over_k[n], k[n]
-                dn, un, nu, nus = d[n], u[n], n_u[n], n_used[n]
-                for c in range(c0, c1):
-                    used = (u8(ref[c] > fl) | dk[c]) & un[c]
-                    qn = one / (ref[c] * sh + rk)
-                    qn = qn if used else zero
-                    dq = dn[c] * qn
-                    dn[c] = dq
-                    acc[c] += dq
-                    wsum[c] += qn * kn
-                    nu[c] += un[c] & inside[c]
-                    nus[c] += used & inside[c]
-            if has_gains:
+        for cc in range(j0 * q, j1 * q, chunk):
+            n = min(chunk, j1 * q - cc)
+            if has_ins:
+                for c in range(n):
+                    inside[c] = ins[t, (cc + c) // q]
+                    n_in += inside[c]
+            else:
+                n_in += n
+            for dy in range(p):
+                r = t * p + dy
+                for i in range(n_frames):
+                    row, di, ui = raws[i][r, cc:cc + n], d[i], u[i]
+                    if flat[i]:
+                        b, th = black[i, 0], thr[i, 0]
+                        for c in range(n):
+                            di[c] = f32(row[c]) - b
+                            ui[c] = u8(row[c] < th)
+                    else:
+                        for dx in range(q):
+                            b, th = black[i, dy * q + dx], thr[i, dy * q + dx]
+                            for c in range(dx, n, q):
+                                di[c] = f32(row[c]) - b
+                                ui[c] = u8(row[c] < th)
+                # Longest first: the first unclipped reading of a site is its prediction.
+                ref[:n] = zero
+                have[:n] = 0
+                dk[:n] = 0
+                allu[:n] = 1
+                for m in range(n_frames - 1, -1, -1):
+                    i = order[m]
+                    ik, fl, di, ui = inv_k[i], floor[i], d[i], u[i]
+                    for c in range(n):
+                        new = ui[c] & (have[c] ^ one8)
+                        pred = di[c] * ik
+                        ref[c] = pred if new else ref[c]
+                        dk[c] = (u8(pred <= fl) & new) | (dk[c] & (new ^ one8))
+                        have[c] |= ui[c]
+                        allu[c] &= ui[c]
+                for c in range(n):
+                    ref[c] = ref[c] if ref[c] > zero else zero
+                acc[:n] = zero
+                wsum[:n] = zero
+                for f in range(n_frames):
+                    fl, sh, rk, kf = floor[f], shot[f], read_over_k[f], k[f]
+                    df, uf = d[f], u[f]
+                    cu = 0
+                    cused = 0
+                    for c in range(n):
+                        used = (u8(ref[c] > fl) | dk[c]) & uf[c]
+                        qf = one / (ref[c] * sh + rk)
+                        qf = qf if used else zero
+                        dq = df[c] * qf
+                        df[c] = dq
+                        acc[c] += dq
+                        wsum[c] += qf * kf
+                        cu += uf[c] & inside[c]
+                        cused += used & inside[c]
+                    n_u[f] += cu
+                    n_used[f] += cused
+                if has_gains:
+                    for dx in range(q):
+                        for c in range(dx, n, q):
+                            gain[c] = gains[dy * q + dx, t, (cc + c) // q]
+                # Without ``keep`` the planes are one tile row's buffers (rows 0:p).
+                rr = r if keep else dy
+                xr, cr, kr = x[rr, cc:cc + n], clipped[rr, cc:cc + n], dark[rr, cc:cc + n]
+                gap = 0
+                for c in range(n):
+                    # Sites no frame measured (wsum 0) divide by 1: their sum is 0 too.
+                    ws = wsum[c] + one if wsum[c] <= zero else wsum[c]
+                    xr[c] = acc[c] / ws
+                    cr[c] = have[c] ^ one8
+                    kr[c] = dk[c]
+                    qi[c] = one / ws if inside[c] else zero
+                    # Clipped in a longer frame, near black in every shorter one: a gap.
+                    gap += (allu[c] ^ one8) & dk[c] & inside[c]
+                n_gap += gap
                 for dx in range(q):
-                    for j in range(j0, j1):
-                        gain[j * q + dx] = gains[dy * q + dx, t, j]
-            # Without ``keep`` the planes are one tile row's buffers (rows 0:p).
-            rr = r if keep else dy
-            xr, cr, kr, lr, sr = x[rr], clipped[rr], dark[rr], lower_row[dy], scale_row[dy]
-            for c in range(c0, c1):
-                # Sites no frame measured (wsum 0) divide by 1: their sum is 0 too.
-                ws = wsum[c] + one if wsum[c] <= zero else wsum[c]
-                xv = acc[c] / ws * sr[c]
-                # Clipped in every frame: the tightest lower bound, the largest clip level over k.
-                xv = xv if have[c] else xv + lr[c]
-                xr[c] = xv * gain[c] if has_gains else xv
-                cr[c] = have[c] ^ one8
-                kr[c] = dk[c]
-                qi[c] = one / ws if inside[c] else zero
-                # Clipped in a longer frame, near black in every shorter one: a gap.
-                gap_col[c] += (allu[c] ^ one8) & dk[c] & inside[c]
-            for n in range(n_frames):
-                dn, en = d[n], energy_col[n]
-                for c in range(c0, c1):
-                    en[c] += np.float64(dn[c] * qi[c])
-        if has_rgb:
-            # Each colour's sites summed in site order, then their mean: the tile's camera RGB.
-            rt, tt = rgb[t], tiles[t]
-            for s in range(n_sites):
-                rr = t * p + s // q if keep else s // q
-                xr, cr, dx, ch = x[rr], clipped[rr], s % q, colours[s]
-                for j in range(j0, j1):
-                    v = xr[j * q + dx]
-                    rt[j, ch] = v if first[s] else rt[j, ch] + v
-                    tt[j] = cr[j * q + dx] if s == 0 else tt[j] | cr[j * q + dx]
-            for ch in range(3):
-                if n_colour[ch] != one:
-                    for j in range(j0, j1):
-                        rt[j, ch] = rt[j, ch] / n_colour[ch]
-            if crop:
-                for j in range(j0, j1):
-                    if not ins[t, j]:
-                        rt[j] = zero
-                        tt[j] = 0
+                    sc, lo = scale[dy * q + dx], lower[dy * q + dx]
+                    for c in range(dx, n, q):
+                        # Clipped in every frame: the tightest lower bound, the largest clip
+                        # level over k.
+                        xv = xr[c] * sc
+                        xv = xv if have[c] else xv + lo
+                        xr[c] = xv * gain[c] if has_gains else xv
+                for f in range(n_frames):
+                    # Four running sums in a fixed order: the float64 additions overlap.
+                    df = d[f]
+                    e0 = e1 = e2 = e3 = 0.0
+                    c = 0
+                    while c + 4 <= n:
+                        e0 += np.float64(df[c] * qi[c])
+                        e1 += np.float64(df[c + 1] * qi[c + 1])
+                        e2 += np.float64(df[c + 2] * qi[c + 2])
+                        e3 += np.float64(df[c + 3] * qi[c + 3])
+                        c += 4
+                    while c < n:
+                        e0 += np.float64(df[c] * qi[c])
+                        c += 1
+                    energy[f] += (e0 + e1) + (e2 + e3)
+            if has_rgb:
+                # Each colour's sites summed in site order, then their mean: the tile's camera RGB.
+                ja, jz = cc // q, cc // q + n // q
+                rt, tt = rgb[t], tiles[t]
+                for s in range(n_sites):
+                    rr = t * p + s // q if keep else s // q
+                    xr, cr, dx, ch = x[rr], clipped[rr], s % q, colours[s]
+                    for j in range(ja, jz):
+                        v = xr[j * q + dx]
+                        rt[j, ch] = v if first[s] else rt[j, ch] + v
+                        tt[j] = cr[j * q + dx] if s == 0 else tt[j] | cr[j * q + dx]
+                for ch in range(3):
+                    if n_colour[ch] != one:
+                        for j in range(ja, jz):
+                            rt[j, ch] = rt[j, ch] / n_colour[ch]
+                if crop:
+                    for j in range(ja, jz):
+                        if not ins[t, j]:
+                            rt[j] = zero
+                            tt[j] = 0
     counts = np.empty((n_frames, 2), np.int64)
-    energy = np.empty(n_frames, np.float64)
-    for n in range(n_frames):
-        counts[n, 0] = n_u[n].sum()
-        counts[n, 1] = n_used[n].sum()
-        energy[n] = energy_col[n].sum()
-    return counts, energy, gap_col.sum(), n_in * p
+    counts[:, 0] = n_u
+    counts[:, 1] = n_used
+    return counts, energy, n_gap, n_in * p
 
 
 _KERNEL = []
@@ -450,6 +473,15 @@ def merge_bracket(frames, *, inside=None, gains=None, scale=None, colours=None,
     # float64: a sample is compared as it is stored).
     black = np.array([fr.black for fr in frames], dtype=f32)
     clip = np.array([fr.clip for fr in frames], dtype=np.float64)
+    flat = np.array([len(set(fr.black)) == 1 and len(set(fr.clip)) == 1 for fr in frames], dtype=np.uint8)
+    dtype = ref.samples.dtype
+    if dtype.kind in "ui" and dtype.itemsize <= 2 or dtype == np.float32:
+        # Samples a float32 holds exactly: the smallest float32 at or above the clip level
+        # makes `v < thr` the same test as `v < clip`, in float32.
+        thr = clip.astype(f32)
+        thr = np.where(thr < clip, np.nextafter(thr, f32(np.inf)), thr).astype(f32)
+    else:
+        thr = clip
     inv_k = np.array([1.0 / fr.exposure for fr in frames], dtype=f32)
     k = np.array([fr.exposure for fr in frames], dtype=f32)
     floor = np.array([fr.floor_dn / fr.exposure for fr in frames], dtype=f32)
@@ -494,7 +526,7 @@ def merge_bracket(frames, *, inside=None, gains=None, scale=None, colours=None,
     # The planes, or (without ``planes``) one tile row's buffers for each thread.
     out = [(np.empty((H if planes else p, W), dtype=f32), np.empty((H if planes else p, W), dtype=bool),
             np.empty((H if planes else p, W), dtype=bool)) for _ in range(1 if planes else n)]
-    constants = (order, black, clip, inv_k, k, floor, shot, read_over_k, lower, np.asarray(scale, dtype=f32),
+    constants = (order, black, thr, flat, inv_k, k, floor, shot, read_over_k, lower, np.asarray(scale, dtype=f32),
                  gain_planes, has_gains, ins, inside is not None, colours, n_colour.astype(f32), p, q)
 
     def band(i):
