@@ -250,11 +250,28 @@ def _weighted_median(values, weights, mask):
         # A regular lattice of the pixels: the median of a sky moves by far less than the
         # threshold's factor of 1000 cares about, and a full sort of 10^7 values costs seconds.
         idx = idx[::-(-idx.size // MEDIAN_SAMPLE)]
-    values, weights = np.ravel(values)[idx], np.ravel(weights)[idx]
+    # By (row, column): np.ravel would copy a cropped (non-contiguous) array whole.
+    at = np.unravel_index(idx, np.shape(mask))
+    values, weights = np.asarray(values)[at], np.asarray(weights)[at]
     # Any sort order gives the same value: equal values are one run wherever they sit in it.
     order = np.argsort(values)
     c = np.cumsum(weights[order])
     return float(values[order][min(np.searchsorted(c, 0.5 * c[-1]), values.size - 1)])
+
+
+def _bbox(mask, pad: int = 0) -> tuple[slice, slice] | None:
+    """The rows and columns of ``mask``'s bounding box widened by ``pad`` (inside the
+    array), or None when it is empty: work on a small region's box, not the whole image."""
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    if rows.size == 0:
+        return None
+    return (slice(max(int(rows[0]) - pad, 0), int(rows[-1]) + pad + 1),
+            slice(max(int(cols[0]) - pad, 0), int(cols[-1]) + pad + 1))
+
+
+def _grid_box(grid: SkyGrid, box) -> SkyGrid:
+    """``grid``'s directions on ``box`` (views): its :meth:`SkyGrid.directions_at` on a box's mask."""
+    return replace(grid, zenith=np.asarray(grid.zenith)[box], azimuth=np.asarray(grid.azimuth)[box])
 
 
 def _label(mask, wrap):
@@ -478,23 +495,32 @@ def _brightest_compact_region(cand, lum, om, grid: SkyGrid, limit_deg: float):
     ``limit_deg`` of its flux centroid, or None; rank counts the brighter ones passed over."""
     from scipy import ndimage
 
-    labels, _ = _label(cand, grid.projection == "latlong")
-    ids, inv = np.unique(labels[cand], return_inverse=True)
+    wrap = grid.projection == "latlong"
+    # On the candidates' box: the labels are the same (numbered in raster order), the
+    # arrays far smaller; a latitude-longitude map keeps its width (its seam joins regions).
+    cb = _bbox(cand)
+    if wrap or cb is None:
+        cb = (slice(0, cand.shape[0]), slice(0, cand.shape[1]))
+    r0, c0 = cb[0].start, cb[1].start
+    cand_b, lum_b, om_b = cand[cb], lum[cb], om[cb]
+    labels, _ = _label(cand_b, wrap)
+    ids, inv = np.unique(labels[cand_b], return_inverse=True)
     peak = np.full(ids.size, -np.inf)
-    np.maximum.at(peak, inv, lum[cand])
+    np.maximum.at(peak, inv, lum_b[cand_b])
     peaks = dict(zip(ids.tolist(), peak.tolist()))
     boxes = ndimage.find_objects(labels)
     # The few brightest candidates: a sun is among them or there is none.
     for rank, i in enumerate(sorted(peaks, key=peaks.get, reverse=True)[:20]):
         box = boxes[i - 1]
-        if grid.projection == "latlong" and box[1].stop - box[1].start < labels.shape[1]:
+        if wrap and box[1].stop - box[1].start < labels.shape[1]:
             # A region joined across the seam has pixels outside its own label's box.
             box = (box[0], slice(0, labels.shape[1]))
         sub = labels[box] == i
-        region = np.zeros(labels.shape, dtype=bool)
-        region[box] = sub
-        wts = (lum[box] * om[box])[sub]
-        dr = grid.directions_at(region)
+        whole = (slice(box[0].start + r0, box[0].stop + r0), slice(box[1].start + c0, box[1].stop + c0))
+        region = np.zeros(cand.shape, dtype=bool)
+        region[whole] = sub
+        wts = (lum_b[box] * om_b[box])[sub]
+        dr = _grid_box(grid, whole).directions_at(sub)
         d = (dr * wts[:, None]).sum(axis=0)
         norm = np.linalg.norm(d)
         if not norm > 0:
@@ -665,20 +691,18 @@ def _sun_skirt(sky: SkyLuminance, grid: SkyGrid, cand, direction, radius_deg: fl
     r_ring = r_s + max(1.0, 3.0 * pitch)
     # Only the pixels near the sun: a box around it in a fisheye image (its scale varies
     # by less than 3x across the circle); all of a latitude-longitude or rectilinear one.
-    near = sky.upper.copy()
+    box = (slice(0, cand.shape[0]), slice(0, cand.shape[1]))
     if grid.projection not in ("latlong", "rectilinear") and region is not None:
-        rows, cols = np.nonzero(region)
-        m = int(math.ceil(3.0 * r_ring / pitch)) + 3
-        box = np.zeros(near.shape, dtype=bool)
-        box[max(rows.min() - m, 0):rows.max() + m + 1, max(cols.min() - m, 0):cols.max() + m + 1] = True
-        near &= box
+        box = _bbox(region, int(math.ceil(3.0 * r_ring / pitch)) + 3)
+    near = sky.upper[box]
     ang = np.full(near.shape, np.inf)
     ii, jj = np.nonzero(near)
-    cosang = grid.directions_at(near) @ direction
+    cosang = _grid_box(grid, box).directions_at(near) @ direction
     ang[ii, jj] = np.rad2deg(np.arccos(np.clip(cosang, -1.0, 1.0)))
-    mask = ang <= r_s
-    ring = (ang > r_s) & (ang <= r_ring) & ~cand
-    background = float(np.median(sky.luminance[ring])) if ring.any() else 0.0
+    mask = np.zeros(cand.shape, dtype=bool)
+    mask[box] = ang <= r_s
+    ring = (ang > r_s) & (ang <= r_ring) & ~cand[box]
+    background = float(np.median(sky.luminance[box][ring])) if ring.any() else 0.0
     return mask, r_s, background
 
 
@@ -686,12 +710,9 @@ def _background_rgb(sky: SkyLuminance, mask, ring_lum: float):
     """RGB of the sky behind the sun: the sun's surround's median colour at its luminance."""
     if sky.rgb is None or sky.y_row is None:
         return None
-    near = sky.upper & ~mask
-    rows, cols = np.nonzero(mask)
-    m = 3
-    box = np.zeros(mask.shape, dtype=bool)
-    box[max(rows.min() - m, 0):rows.max() + m + 1, max(cols.min() - m, 0):cols.max() + m + 1] = True
-    med = np.median(np.asarray(sky.rgb, dtype=np.float64)[near & box], axis=0) if (near & box).any() \
+    box = _bbox(mask, 3)
+    near = sky.upper[box] & ~mask[box]
+    med = np.median(np.asarray(np.asarray(sky.rgb)[box][near], dtype=np.float64), axis=0) if near.any() \
         else np.ones(3)
     y = float(med @ sky.y_row)
     return tuple(float(v) for v in (med * (ring_lum / y) if y > 0 else np.zeros(3)))
@@ -838,15 +859,18 @@ class SunFlux:
     warnings: tuple[str, ...] = ()
 
 
-def _flux_centroid_px(mask, lum, om, wrap: bool) -> tuple[float, float]:
+def _flux_centroid_px(mask, lum, om, wrap: bool, width: int, origin=(0, 0)) -> tuple[float, float]:
+    """(x, y) of the flux centre of ``mask`` on a box of the image at ``origin`` (row, column)
+    of an image ``width`` wide [px]."""
     ii, jj = np.nonzero(mask)
+    ii, jj = ii + origin[0], jj + origin[1]
     w = lum[mask] * om[mask]
     cy = float(np.sum(ii * w) / w.sum()) + 0.5
     if wrap:
         # A circular mean: a sun on the 0/360° seam has pixels at both edges.
-        ang = 2 * np.pi * (jj + 0.5) / lum.shape[1]
+        ang = 2 * np.pi * (jj + 0.5) / width
         cx = float(np.mod(np.arctan2(np.sum(np.sin(ang) * w), np.sum(np.cos(ang) * w)), 2 * np.pi)
-                   / (2 * np.pi) * lum.shape[1])
+                   / (2 * np.pi) * width)
     else:
         cx = float(np.sum(jj * w) / w.sum()) + 0.5
     return cx, cy
@@ -872,8 +896,10 @@ def sun_flux(sun: SunRegion, lum, sky: SkyLuminance, grid: SkyGrid) -> SunFlux:
     """
     if not sun.found:
         return SunFlux()
-    mask, om = sun.mask, sky.solid_angle_sr
-    cosg = np.clip(grid.directions_at(mask) @ sun.direction_enu, 0.0, 1.0)
+    # On the sun's box: the same pixels in the same order, without whole-image passes.
+    box = _bbox(sun.mask)
+    mask, om, lum = sun.mask[box], sky.solid_angle_sr[box], np.asarray(lum)[box]
+    cosg = np.clip(_grid_box(grid, box).directions_at(mask) @ sun.direction_enu, 0.0, 1.0)
     warnings = []
     if sun.zenith_deg > 89.0:
         warnings.append(f"the sun is at the horizon (zenith {sun.zenith_deg:.2f}°): the shadow method's "
@@ -881,12 +907,14 @@ def sun_flux(sun: SunRegion, lum, sky: SkyLuminance, grid: SkyGrid) -> SunFlux:
     if np.sum(mask) <= 2:
         warnings.append("the sun covers only 1-2 pixels: its direction is quantised to the pixel grid")
     excess = lum[mask] - sun.background_luminance
+    cx, cy = _flux_centroid_px(mask, lum, om, grid.projection == "latlong", sun.mask.shape[1],
+                               (box[0].start, box[1].start))
     return SunFlux(
-        irradiance_horizontal=float(np.sum(excess * sky.cosine_weight_sr[mask])),
+        irradiance_horizontal=float(np.sum(excess * sky.cosine_weight_sr[box][mask])),
         irradiance_normal=float(np.sum(excess * om[mask] * cosg)),
         apparent_solid_angle_sr=float(np.sum(om[mask])),
         peak_luminance=float(lum[mask].max()),
-        centroid_px=_flux_centroid_px(mask, lum, om, grid.projection == "latlong"),
+        centroid_px=(cx, cy),
         warnings=tuple(warnings))
 
 
