@@ -62,6 +62,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from sunshade._version import __version__
+from sunshade.concurrency import TWO_THREAD_MIN_CELLS, background, parallel, threads
 from sunshade.errors import PhysicsError, UsageError, quote, usage_error
 from sunshade.image.colorimetry import SRGB_TO_XYZ
 from sunshade.io.panorama import read_panorama
@@ -392,41 +393,55 @@ def sky_luminance(rgb, grid: SkyGrid, *, camera_to_xyz=None) -> SkyLuminance:
     """
     m = np.asarray(SRGB_TO_XYZ if camera_to_xyz is None else camera_to_xyz, dtype=np.float64)
     rgb = np.asarray(rgb)
-    if rgb.ndim == 2:
-        lum = rgb.astype(np.float64)
-        rgb3 = None
-    else:
-        rgb3 = rgb
-        # Channel by channel into float64: no float64 copy of the whole RGB frame.
-        lum = np.multiply(rgb[..., 0], m[1, 0], dtype=np.float64)
-        lum += np.multiply(rgb[..., 1], m[1, 1], dtype=np.float64)
-        lum += np.multiply(rgb[..., 2], m[1, 2], dtype=np.float64)
-    if lum.shape != grid.shape:
-        raise UsageError(f"panorama is {lum.shape[1]}x{lum.shape[0]} but the grid is "
+    if rgb.shape[:2] != grid.shape:
+        raise UsageError(f"panorama is {rgb.shape[1]}x{rgb.shape[0]} but the grid is "
                          f"{grid.shape[1]}x{grid.shape[0]}")
+    rgb3 = None if rgb.ndim == 2 else rgb
+    lum = np.empty(rgb.shape[:2])
+    n_bands = 2 if lum.size >= TWO_THREAD_MIN_CELLS and threads() > 1 else 1
+    cuts = [lum.shape[0] * i // n_bands for i in range(n_bands + 1)]
+
+    def band(a, z):
+        # Channel by channel into float64 (no float64 copy of the whole RGB frame), by bands
+        # of rows on two threads: each pixel's value is the same.
+        out = lum[a:z]
+        if rgb3 is None:
+            out[...] = rgb[a:z]
+        else:
+            np.multiply(rgb[a:z, :, 0], m[1, 0], out=out, dtype=np.float64)
+            out += np.multiply(rgb[a:z, :, 1], m[1, 1], dtype=np.float64)
+            out += np.multiply(rgb[a:z, :, 2], m[1, 2], dtype=np.float64)
+        return bool(np.isfinite(out).all()), bool((out < 0).any())
+
+    checks = parallel(*[(lambda a=cuts[i], z=cuts[i + 1]: band(a, z)) for i in range(n_bands)])
     warnings: list[str] = []
-    finite = np.isfinite(lum)
-    if not finite.all():
+    if not all(ok for ok, _ in checks):
+        finite = np.isfinite(lum)
         warnings.append(f"{int((~finite).sum())} non-finite pixels treated as 0")
         lum = np.where(finite, lum, 0.0)
-    if (lum < 0).any():
+        checks = [(True, bool((lum < 0).any()))]
+    if any(neg for _, neg in checks):
         n = int((lum < 0).sum())
         warnings.append(f"{n} pixels with negative luminance (out-of-gamut RGB) kept as they are")
     om_up = np.asarray(grid.upper_solid_angle, dtype=np.float64)
     cw = np.asarray(grid.cosine_weight, dtype=np.float64)
     om = np.asarray(grid.solid_angle, dtype=np.float64)
+    # The horizontal irradiance (a whole-image sum, as it always was) on a second thread.
+    total = background(lambda: float(np.sum(lum * cw)))
     upper = om_up > 0
-    if not upper.any() or not (lum[upper] > 0).any():
+    lit = upper.any() and (lum[upper] > 0).any()
+    coverage = float(om_up.sum() / (2 * np.pi))
+    total_irradiance = total.result()
+    if not lit:
         why = "; ".join(warnings)  # all non-finite, or all negative: say so rather than "black"
         raise PhysicsError("the upper hemisphere of the panorama is black" + (f" ({why})" if why else "")
                            + ": nothing to measure; check the file and --projection/--up")
-    coverage = float(om_up.sum() / (2 * np.pi))
     if coverage < 0.999:
         warnings.append(f"the image covers {100 * coverage:.1f} % of the upper hemisphere's solid "
                         "angle: the sky outside the field of view is missing from E_sky")
     return SkyLuminance(luminance=lum, rgb=rgb3, solid_angle_sr=om, upper_solid_angle_sr=om_up,
                         cosine_weight_sr=cw, upper=upper, hemisphere_coverage=coverage,
-                        total_irradiance_horizontal=float(np.sum(lum * cw)), warnings=tuple(warnings),
+                        total_irradiance_horizontal=total_irradiance, warnings=tuple(warnings),
                         y_row=m[1].copy())
 
 
@@ -982,10 +997,13 @@ def integrate_sun_and_sky(sky: SkyLuminance, sun: SunRegion, fill: SunFill,
     # The sky behind the sun (its ring's median) belongs to the sky.
     behind = sky.upper & sun.mask
     b = sun.background_luminance
-    e_sky = float(np.sum((lum * sky.cosine_weight_sr)[sky_px]) + b * np.sum(sky.cosine_weight_sr[behind]))
-    om_sky = float(np.sum(sky.upper_solid_angle_sr[sky_px]) + np.sum(sky.upper_solid_angle_sr[behind]))
-    l_mean = (float(np.sum((lum * sky.upper_solid_angle_sr)[sky_px])
-                    + b * np.sum(sky.upper_solid_angle_sr[behind])) / om_sky) if om_sky > 0 else math.nan
+    om_up, cw = sky.upper_solid_angle_sr, sky.cosine_weight_sr
+    # Whole-image sums, each as it always was, two at a time on two threads.
+    e_sky, (om_sky, lum_om) = parallel(
+        lambda: float(np.sum((lum * cw)[sky_px]) + b * np.sum(cw[behind])),
+        lambda: (float(np.sum(om_up[sky_px]) + np.sum(om_up[behind])),
+                 np.sum((lum * om_up)[sky_px]) + b * np.sum(om_up[behind])))
+    l_mean = float(lum_om) / om_sky if om_sky > 0 else math.nan
     l_eq = e_sky / math.pi
     omega_true = float(true_sun_solid_angle())
     flux = sun_flux(sun, lum, sky, grid)
