@@ -199,29 +199,61 @@ class MergedBracket:
 CHUNK_COLUMNS = 1024
 
 
+def _sum_products(a, b, n):
+    """sum(a[:n] * b[:n]) of float32 products in float64: four running sums in a fixed order,
+    so the additions overlap (compiled with the kernel)."""
+    e0 = e1 = e2 = e3 = 0.0
+    c = 0
+    while c + 4 <= n:
+        e0 += np.float64(a[c] * b[c])
+        e1 += np.float64(a[c + 1] * b[c + 1])
+        e2 += np.float64(a[c + 2] * b[c + 2])
+        e3 += np.float64(a[c + 3] * b[c + 3])
+        c += 4
+    while c < n:
+        e0 += np.float64(a[c] * b[c])
+        c += 1
+    return (e0 + e1) + (e2 + e3)
+
+
+def _tile_rgb(x, clipped, rgb, tiles, ins, crop, colours, first, n_colour, q, ja, jz):
+    """Tiles ``ja:jz`` of one tile row (``x``, ``clipped``: its p rows of sites): each colour's
+    sites summed in site order, then their mean, the camera RGB (compiled with the kernel)."""
+    for s in range(colours.size):
+        xr, cr, dx, ch = x[s // q], clipped[s // q], s % q, colours[s]
+        for j in range(ja, jz):
+            v = xr[j * q + dx]
+            rgb[j, ch] = v if first[s] else rgb[j, ch] + v
+            tiles[j] = cr[j * q + dx] if s == 0 else tiles[j] | cr[j * q + dx]
+    for ch in range(3):
+        if n_colour[ch] != 1:
+            for j in range(ja, jz):
+                rgb[j, ch] = rgb[j, ch] / n_colour[ch]
+    if crop:
+        for j in range(ja, jz):
+            if not ins[j]:
+                rgb[j] = 0
+                tiles[j] = 0
+
+
+# The kernel works a row at a time, in chunks of CHUNK_COLUMNS columns, in passes whose
+# temporaries stay in the cache (each pass a plain loop over the columns that the compiler
+# vectorises): the frames' dark-subtracted values and unclipped flags; the prediction of the
+# longest unclipped frame (a sample is near black when its *predicted* signal is, so the
+# choice does not follow its own noise); the weighted sums, w = k q and w d / k = d q with
+# q = 1 / (shot ref + read / k); the merged value; and, per tile row, the camera RGB.  Every
+# value is float32 in the order of the formula, frame by frame in the input order, so the
+# values depend on neither the threads nor the chunks.  ``thr`` is the clip level as the
+# smallest value of the samples' comparison type at or above it (``v < thr`` exactly when the
+# stored ``v`` is below the clip level); ``flat`` says a frame's black and clip levels are the
+# same at every site.
 def _merge_tiles(raws, n_frames, order, black, thr, flat, inv_k, k, floor, shot, read_over_k, lower, scale,
                  gains, has_gains, ins, has_ins, colours, n_colour, p, q, t0, t1, x, clipped, dark, rgb, tiles,
                  has_rgb, keep, crop):
-    """Merge the tile rows ``t0:t1`` of the mosaic (compiled by :func:`_kernel`).
+    """Merge the tile rows ``t0:t1`` of the mosaic (compiled by :func:`_kernel`; see the comment above).
 
-    A row at a time, in chunks of :data:`CHUNK_COLUMNS` columns, in passes whose
-    temporaries stay in the cache (each pass a plain loop over the columns that the
-    compiler vectorises): the frames' dark-subtracted values and unclipped flags; the
-    prediction of the longest unclipped frame (a sample is near black when its *predicted*
-    signal is, so the choice does not follow its own noise); the weighted sums, w = k q and
-    w d / k = d q with q = 1 / (shot ref + read / k); the merged value; and, per tile row,
-    the camera RGB.  Every value is float32 in the order of the formula, frame by frame in
-    the input order, so the values depend on neither the threads nor the chunks.
-
-    ``thr`` is the clip level as the smallest value of the samples' comparison type at or
-    above it (``v < thr`` exactly when the stored ``v`` is below the clip level); ``flat``
-    says a frame's black and clip levels are the same at every site.
-
-    Returns
-    -------
-    tuple
-        (counts (F, 2): unclipped and used sites of ``ins``; energy (F,): each frame's
-        part of the merged signal over ``ins`` (float64); gap sites of ``ins``; sites of ``ins``).
+    Returns (counts (F, 2): unclipped and used sites of ``ins``; energy (F,): each frame's part of
+    the merged signal over ``ins``, float64; gap sites of ``ins``; sites of ``ins``).
     """
     n_sites = p * q
     width = x.shape[1]
@@ -352,40 +384,11 @@ def _merge_tiles(raws, n_frames, order, black, thr, flat, inv_k, k, floor, shot,
                         xv = xv if have[c] else xv + lo
                         xr[c] = xv * gain[c] if has_gains else xv
                 for f in range(n_frames):
-                    # Four running sums in a fixed order: the float64 additions overlap.
-                    df = d[f]
-                    e0 = e1 = e2 = e3 = 0.0
-                    c = 0
-                    while c + 4 <= n:
-                        e0 += np.float64(df[c] * qi[c])
-                        e1 += np.float64(df[c + 1] * qi[c + 1])
-                        e2 += np.float64(df[c + 2] * qi[c + 2])
-                        e3 += np.float64(df[c + 3] * qi[c + 3])
-                        c += 4
-                    while c < n:
-                        e0 += np.float64(df[c] * qi[c])
-                        c += 1
-                    energy[f] += (e0 + e1) + (e2 + e3)
+                    energy[f] += _sum_products(d[f], qi, n)
             if has_rgb:
-                # Each colour's sites summed in site order, then their mean: the tile's camera RGB.
-                ja, jz = cc // q, cc // q + n // q
-                rt, tt = rgb[t], tiles[t]
-                for s in range(n_sites):
-                    rr = t * p + s // q if keep else s // q
-                    xr, cr, dx, ch = x[rr], clipped[rr], s % q, colours[s]
-                    for j in range(ja, jz):
-                        v = xr[j * q + dx]
-                        rt[j, ch] = v if first[s] else rt[j, ch] + v
-                        tt[j] = cr[j * q + dx] if s == 0 else tt[j] | cr[j * q + dx]
-                for ch in range(3):
-                    if n_colour[ch] != one:
-                        for j in range(ja, jz):
-                            rt[j, ch] = rt[j, ch] / n_colour[ch]
-                if crop:
-                    for j in range(ja, jz):
-                        if not ins[t, j]:
-                            rt[j] = zero
-                            tt[j] = 0
+                _tile_rgb(x[t * p:t * p + p] if keep else x, clipped[t * p:t * p + p] if keep else clipped,
+                          rgb[t], tiles[t], ins[t] if crop else ins[0], crop, colours, first, n_colour, q,
+                          cc // q, cc // q + n // q)
     counts = np.empty((n_frames, 2), np.int64)
     counts[:, 0] = n_u
     counts[:, 1] = n_used
@@ -405,7 +408,12 @@ def _kernel():
     if not _KERNEL:
         import numba
 
-        _KERNEL.append(numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy")(_merge_tiles))
+        jit = numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy")
+        # The kernel's helpers are compiled first and stand in for the Python functions of the
+        # same name (the kernel finds them among this module's globals when it is compiled).
+        for name in ("_sum_products", "_tile_rgb"):
+            globals()[name] = jit(globals()[name])
+        _KERNEL.append(jit(_merge_tiles))
     return _KERNEL[0]
 
 
