@@ -426,17 +426,23 @@ def _rim_coverage(grid, circle, req: BracketRequest):
         (rows, cols): the tiles dropped).
     """
     h, w = grid.shape
-    none = np.zeros(0, dtype=np.intp)
     if req.projection == "rectilinear":
+        none = np.zeros(0, dtype=np.intp)
         return (none, none, np.zeros(0, dtype=np.float32)), (none, none)
     cx, cy, r = circle
     # Only the tiles within a half-diagonal of the rim can be cut by it: |dist - r| < 0.75,
-    # compared as squares (no square root per tile).
+    # compared as squares (no square root per tile), on the rows and columns that reach it.
     x, y = np.arange(w) + 0.5 - cx, np.arange(h) + 0.5 - cy
-    d2 = np.square(x)[None, :] + np.square(y)[:, None]
+    rows, cols = np.flatnonzero(np.abs(y) < r + 0.75), np.flatnonzero(np.abs(x) < r + 0.75)
+    if rows.size == 0 or cols.size == 0:
+        none = np.zeros(0, dtype=np.intp)
+        return (none, none, np.zeros(0, dtype=np.float32)), (none, none)
+    r0, c0 = int(rows[0]), int(cols[0])
+    d2 = np.square(x[c0:cols[-1] + 1])[None, :] + np.square(y[r0:rows[-1] + 1])[:, None]
     near = d2 < (r + 0.75) ** 2
     near &= d2 > max(r - 0.75, 0.0) ** 2
     ii, jj = np.nonzero(near)
+    ii, jj = ii + r0, jj + c0
     del d2, near
     _, _, _, jac = lens_directions(x[jj], y[ii], req.projection, r, math.radians(req.fov_deg) / 2, 0.0, None)
     with np.errstate(invalid="ignore", divide="ignore"):
