@@ -140,7 +140,7 @@ def speed(quick: bool) -> dict:
     truth = json.loads((CACHE / "truth.json").read_text())
     paths = [CACHE / f for f in truth["files"]]
     req = BracketRequest(projection="equisolid", nd_stops=truth["nd"])
-    measure_bracket(paths, req)  # warm: imports and the page cache, as the floor's
+    measure_bracket(paths, req)  # warm: imports, the page cache and the merge kernel (numba), as the floor's
     _floor(paths)
     floors, times, cpu_floors, cpu_times, m = [], [], [], [], None
     for _ in range(1 if quick else 5):

@@ -168,3 +168,27 @@ def test_frame_noise_refuses_a_zero_read_variance():
         FrameNoise(shot_dn=0.5, read_var_dn2=0.0)
     with pytest.raises(ValueError, match="shot_dn >= 0"):
         FrameNoise(shot_dn=float("nan"), read_var_dn2=1.0)
+
+
+def test_only_inside_merges_the_inside_tiles_alone():
+    # A 2-frame Bayer bracket and a disc of tiles: the tiles inside get the full merge's RGB
+    # bit for bit, the others 0 and unclipped, and the statistics are those over the disc.
+    rng = np.random.default_rng(13)
+    x = rng.uniform(5.0, 80000.0, (40, 60))
+    frames = []
+    for k in (4.0, 0.25):
+        raw = np.clip(np.rint(x * k + BLACK + rng.normal(0, 2.0, x.shape)), 0, WHITE).astype(np.uint16)
+        frames.append(BracketFrame(samples=raw, tile=(2, 2), black=(BLACK,) * 4,
+                                   clip=(BLACK + 0.98 * (WHITE - BLACK),) * 4, exposure=k, noise=NOISE, floor_dn=6.0))
+    yy, xx = np.mgrid[0:20, 0:30]
+    disc = (yy - 9.5) ** 2 + (xx - 14.5) ** 2 < 81
+    full = merge_bracket(frames, inside=disc, colours=(0, 1, 1, 2))
+    only = merge_bracket(frames, inside=disc, colours=(0, 1, 1, 2), planes=False, only_inside=True, threads=2)
+    assert np.array_equal(only.rgb[disc], full.rgb[disc]) and not only.rgb[~disc].any()
+    assert np.array_equal(only.clipped_tiles[disc], full.clipped_tiles[disc]) and not only.clipped_tiles[~disc].any()
+    assert full.clipped_tiles[disc].any()  # both frames clip above 58800 DN per unit k
+    for a, b in zip(only.usage, full.usage):
+        assert a.as_dict() == pytest.approx(b.as_dict(), rel=1e-12)
+    assert only.gap_fraction == full.gap_fraction
+    with pytest.raises(ValueError, match="only_inside"):
+        merge_bracket(frames, inside=disc, colours=(0, 1, 1, 2), only_inside=True)
