@@ -62,6 +62,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from sunshade._version import __version__
+from sunshade.concurrency import TWO_THREAD_MIN_CELLS, background, parallel, threads
 from sunshade.errors import PhysicsError, UsageError, quote, usage_error
 from sunshade.image.colorimetry import SRGB_TO_XYZ
 from sunshade.io.panorama import read_panorama
@@ -250,11 +251,28 @@ def _weighted_median(values, weights, mask):
         # A regular lattice of the pixels: the median of a sky moves by far less than the
         # threshold's factor of 1000 cares about, and a full sort of 10^7 values costs seconds.
         idx = idx[::-(-idx.size // MEDIAN_SAMPLE)]
-    values, weights = np.ravel(values)[idx], np.ravel(weights)[idx]
+    # By (row, column): np.ravel would copy a cropped (non-contiguous) array whole.
+    at = np.unravel_index(idx, np.shape(mask))
+    values, weights = np.asarray(values)[at], np.asarray(weights)[at]
     # Any sort order gives the same value: equal values are one run wherever they sit in it.
     order = np.argsort(values)
     c = np.cumsum(weights[order])
     return float(values[order][min(np.searchsorted(c, 0.5 * c[-1]), values.size - 1)])
+
+
+def _bbox(mask, pad: int = 0) -> tuple[slice, slice] | None:
+    """The rows and columns of ``mask``'s bounding box widened by ``pad`` (inside the
+    array), or None when it is empty: work on a small region's box, not the whole image."""
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    if rows.size == 0:
+        return None
+    return (slice(max(int(rows[0]) - pad, 0), int(rows[-1]) + pad + 1),
+            slice(max(int(cols[0]) - pad, 0), int(cols[-1]) + pad + 1))
+
+
+def _grid_box(grid: SkyGrid, box) -> SkyGrid:
+    """``grid``'s directions on ``box`` (views): its :meth:`SkyGrid.directions_at` on a box's mask."""
+    return replace(grid, zenith=np.asarray(grid.zenith)[box], azimuth=np.asarray(grid.azimuth)[box])
 
 
 def _label(mask, wrap):
@@ -375,41 +393,55 @@ def sky_luminance(rgb, grid: SkyGrid, *, camera_to_xyz=None) -> SkyLuminance:
     """
     m = np.asarray(SRGB_TO_XYZ if camera_to_xyz is None else camera_to_xyz, dtype=np.float64)
     rgb = np.asarray(rgb)
-    if rgb.ndim == 2:
-        lum = rgb.astype(np.float64)
-        rgb3 = None
-    else:
-        rgb3 = rgb
-        # Channel by channel into float64: no float64 copy of the whole RGB frame.
-        lum = np.multiply(rgb[..., 0], m[1, 0], dtype=np.float64)
-        lum += np.multiply(rgb[..., 1], m[1, 1], dtype=np.float64)
-        lum += np.multiply(rgb[..., 2], m[1, 2], dtype=np.float64)
-    if lum.shape != grid.shape:
-        raise UsageError(f"panorama is {lum.shape[1]}x{lum.shape[0]} but the grid is "
+    if rgb.shape[:2] != grid.shape:
+        raise UsageError(f"panorama is {rgb.shape[1]}x{rgb.shape[0]} but the grid is "
                          f"{grid.shape[1]}x{grid.shape[0]}")
+    rgb3 = None if rgb.ndim == 2 else rgb
+    lum = np.empty(rgb.shape[:2])
+    n_bands = 2 if lum.size >= TWO_THREAD_MIN_CELLS and threads() > 1 else 1
+    cuts = [lum.shape[0] * i // n_bands for i in range(n_bands + 1)]
+
+    def band(a, z):
+        # Channel by channel into float64 (no float64 copy of the whole RGB frame), by bands
+        # of rows on two threads: each pixel's value is the same.
+        out = lum[a:z]
+        if rgb3 is None:
+            out[...] = rgb[a:z]
+        else:
+            np.multiply(rgb[a:z, :, 0], m[1, 0], out=out, dtype=np.float64)
+            out += np.multiply(rgb[a:z, :, 1], m[1, 1], dtype=np.float64)
+            out += np.multiply(rgb[a:z, :, 2], m[1, 2], dtype=np.float64)
+        return bool(np.isfinite(out).all()), bool((out < 0).any())
+
+    checks = parallel(*[(lambda a=cuts[i], z=cuts[i + 1]: band(a, z)) for i in range(n_bands)])
     warnings: list[str] = []
-    finite = np.isfinite(lum)
-    if not finite.all():
+    if not all(ok for ok, _ in checks):
+        finite = np.isfinite(lum)
         warnings.append(f"{int((~finite).sum())} non-finite pixels treated as 0")
         lum = np.where(finite, lum, 0.0)
-    if (lum < 0).any():
+        checks = [(True, bool((lum < 0).any()))]
+    if any(neg for _, neg in checks):
         n = int((lum < 0).sum())
         warnings.append(f"{n} pixels with negative luminance (out-of-gamut RGB) kept as they are")
     om_up = np.asarray(grid.upper_solid_angle, dtype=np.float64)
     cw = np.asarray(grid.cosine_weight, dtype=np.float64)
     om = np.asarray(grid.solid_angle, dtype=np.float64)
+    # The horizontal irradiance (a whole-image sum, as it always was) on a second thread.
+    total = background(lambda: float(np.sum(lum * cw)))
     upper = om_up > 0
-    if not upper.any() or not (lum[upper] > 0).any():
+    lit = upper.any() and (lum[upper] > 0).any()
+    coverage = float(om_up.sum() / (2 * np.pi))
+    total_irradiance = total.result()
+    if not lit:
         why = "; ".join(warnings)  # all non-finite, or all negative: say so rather than "black"
         raise PhysicsError("the upper hemisphere of the panorama is black" + (f" ({why})" if why else "")
                            + ": nothing to measure; check the file and --projection/--up")
-    coverage = float(om_up.sum() / (2 * np.pi))
     if coverage < 0.999:
         warnings.append(f"the image covers {100 * coverage:.1f} % of the upper hemisphere's solid "
                         "angle: the sky outside the field of view is missing from E_sky")
     return SkyLuminance(luminance=lum, rgb=rgb3, solid_angle_sr=om, upper_solid_angle_sr=om_up,
                         cosine_weight_sr=cw, upper=upper, hemisphere_coverage=coverage,
-                        total_irradiance_horizontal=float(np.sum(lum * cw)), warnings=tuple(warnings),
+                        total_irradiance_horizontal=total_irradiance, warnings=tuple(warnings),
                         y_row=m[1].copy())
 
 
@@ -478,23 +510,32 @@ def _brightest_compact_region(cand, lum, om, grid: SkyGrid, limit_deg: float):
     ``limit_deg`` of its flux centroid, or None; rank counts the brighter ones passed over."""
     from scipy import ndimage
 
-    labels, _ = _label(cand, grid.projection == "latlong")
-    ids, inv = np.unique(labels[cand], return_inverse=True)
+    wrap = grid.projection == "latlong"
+    # On the candidates' box: the labels are the same (numbered in raster order), the
+    # arrays far smaller; a latitude-longitude map keeps its width (its seam joins regions).
+    cb = _bbox(cand)
+    if wrap or cb is None:
+        cb = (slice(0, cand.shape[0]), slice(0, cand.shape[1]))
+    r0, c0 = cb[0].start, cb[1].start
+    cand_b, lum_b, om_b = cand[cb], lum[cb], om[cb]
+    labels, _ = _label(cand_b, wrap)
+    ids, inv = np.unique(labels[cand_b], return_inverse=True)
     peak = np.full(ids.size, -np.inf)
-    np.maximum.at(peak, inv, lum[cand])
+    np.maximum.at(peak, inv, lum_b[cand_b])
     peaks = dict(zip(ids.tolist(), peak.tolist()))
     boxes = ndimage.find_objects(labels)
     # The few brightest candidates: a sun is among them or there is none.
     for rank, i in enumerate(sorted(peaks, key=peaks.get, reverse=True)[:20]):
         box = boxes[i - 1]
-        if grid.projection == "latlong" and box[1].stop - box[1].start < labels.shape[1]:
+        if wrap and box[1].stop - box[1].start < labels.shape[1]:
             # A region joined across the seam has pixels outside its own label's box.
             box = (box[0], slice(0, labels.shape[1]))
         sub = labels[box] == i
-        region = np.zeros(labels.shape, dtype=bool)
-        region[box] = sub
-        wts = (lum[box] * om[box])[sub]
-        dr = grid.directions_at(region)
+        whole = (slice(box[0].start + r0, box[0].stop + r0), slice(box[1].start + c0, box[1].stop + c0))
+        region = np.zeros(cand.shape, dtype=bool)
+        region[whole] = sub
+        wts = (lum_b[box] * om_b[box])[sub]
+        dr = _grid_box(grid, whole).directions_at(sub)
         d = (dr * wts[:, None]).sum(axis=0)
         norm = np.linalg.norm(d)
         if not norm > 0:
@@ -665,20 +706,18 @@ def _sun_skirt(sky: SkyLuminance, grid: SkyGrid, cand, direction, radius_deg: fl
     r_ring = r_s + max(1.0, 3.0 * pitch)
     # Only the pixels near the sun: a box around it in a fisheye image (its scale varies
     # by less than 3x across the circle); all of a latitude-longitude or rectilinear one.
-    near = sky.upper.copy()
+    box = (slice(0, cand.shape[0]), slice(0, cand.shape[1]))
     if grid.projection not in ("latlong", "rectilinear") and region is not None:
-        rows, cols = np.nonzero(region)
-        m = int(math.ceil(3.0 * r_ring / pitch)) + 3
-        box = np.zeros(near.shape, dtype=bool)
-        box[max(rows.min() - m, 0):rows.max() + m + 1, max(cols.min() - m, 0):cols.max() + m + 1] = True
-        near &= box
+        box = _bbox(region, int(math.ceil(3.0 * r_ring / pitch)) + 3)
+    near = sky.upper[box]
     ang = np.full(near.shape, np.inf)
     ii, jj = np.nonzero(near)
-    cosang = grid.directions_at(near) @ direction
+    cosang = _grid_box(grid, box).directions_at(near) @ direction
     ang[ii, jj] = np.rad2deg(np.arccos(np.clip(cosang, -1.0, 1.0)))
-    mask = ang <= r_s
-    ring = (ang > r_s) & (ang <= r_ring) & ~cand
-    background = float(np.median(sky.luminance[ring])) if ring.any() else 0.0
+    mask = np.zeros(cand.shape, dtype=bool)
+    mask[box] = ang <= r_s
+    ring = (ang > r_s) & (ang <= r_ring) & ~cand[box]
+    background = float(np.median(sky.luminance[box][ring])) if ring.any() else 0.0
     return mask, r_s, background
 
 
@@ -686,12 +725,9 @@ def _background_rgb(sky: SkyLuminance, mask, ring_lum: float):
     """RGB of the sky behind the sun: the sun's surround's median colour at its luminance."""
     if sky.rgb is None or sky.y_row is None:
         return None
-    near = sky.upper & ~mask
-    rows, cols = np.nonzero(mask)
-    m = 3
-    box = np.zeros(mask.shape, dtype=bool)
-    box[max(rows.min() - m, 0):rows.max() + m + 1, max(cols.min() - m, 0):cols.max() + m + 1] = True
-    med = np.median(np.asarray(sky.rgb, dtype=np.float64)[near & box], axis=0) if (near & box).any() \
+    box = _bbox(mask, 3)
+    near = sky.upper[box] & ~mask[box]
+    med = np.median(np.asarray(np.asarray(sky.rgb)[box][near], dtype=np.float64), axis=0) if near.any() \
         else np.ones(3)
     y = float(med @ sky.y_row)
     return tuple(float(v) for v in (med * (ring_lum / y) if y > 0 else np.zeros(3)))
@@ -838,15 +874,18 @@ class SunFlux:
     warnings: tuple[str, ...] = ()
 
 
-def _flux_centroid_px(mask, lum, om, wrap: bool) -> tuple[float, float]:
+def _flux_centroid_px(mask, lum, om, wrap: bool, width: int, origin=(0, 0)) -> tuple[float, float]:
+    """(x, y) of the flux centre of ``mask`` on a box of the image at ``origin`` (row, column)
+    of an image ``width`` wide [px]."""
     ii, jj = np.nonzero(mask)
+    ii, jj = ii + origin[0], jj + origin[1]
     w = lum[mask] * om[mask]
     cy = float(np.sum(ii * w) / w.sum()) + 0.5
     if wrap:
         # A circular mean: a sun on the 0/360° seam has pixels at both edges.
-        ang = 2 * np.pi * (jj + 0.5) / lum.shape[1]
+        ang = 2 * np.pi * (jj + 0.5) / width
         cx = float(np.mod(np.arctan2(np.sum(np.sin(ang) * w), np.sum(np.cos(ang) * w)), 2 * np.pi)
-                   / (2 * np.pi) * lum.shape[1])
+                   / (2 * np.pi) * width)
     else:
         cx = float(np.sum(jj * w) / w.sum()) + 0.5
     return cx, cy
@@ -872,8 +911,10 @@ def sun_flux(sun: SunRegion, lum, sky: SkyLuminance, grid: SkyGrid) -> SunFlux:
     """
     if not sun.found:
         return SunFlux()
-    mask, om = sun.mask, sky.solid_angle_sr
-    cosg = np.clip(grid.directions_at(mask) @ sun.direction_enu, 0.0, 1.0)
+    # On the sun's box: the same pixels in the same order, without whole-image passes.
+    box = _bbox(sun.mask)
+    mask, om, lum = sun.mask[box], sky.solid_angle_sr[box], np.asarray(lum)[box]
+    cosg = np.clip(_grid_box(grid, box).directions_at(mask) @ sun.direction_enu, 0.0, 1.0)
     warnings = []
     if sun.zenith_deg > 89.0:
         warnings.append(f"the sun is at the horizon (zenith {sun.zenith_deg:.2f}°): the shadow method's "
@@ -881,12 +922,14 @@ def sun_flux(sun: SunRegion, lum, sky: SkyLuminance, grid: SkyGrid) -> SunFlux:
     if np.sum(mask) <= 2:
         warnings.append("the sun covers only 1-2 pixels: its direction is quantised to the pixel grid")
     excess = lum[mask] - sun.background_luminance
+    cx, cy = _flux_centroid_px(mask, lum, om, grid.projection == "latlong", sun.mask.shape[1],
+                               (box[0].start, box[1].start))
     return SunFlux(
-        irradiance_horizontal=float(np.sum(excess * sky.cosine_weight_sr[mask])),
+        irradiance_horizontal=float(np.sum(excess * sky.cosine_weight_sr[box][mask])),
         irradiance_normal=float(np.sum(excess * om[mask] * cosg)),
         apparent_solid_angle_sr=float(np.sum(om[mask])),
         peak_luminance=float(lum[mask].max()),
-        centroid_px=_flux_centroid_px(mask, lum, om, grid.projection == "latlong"),
+        centroid_px=(cx, cy),
         warnings=tuple(warnings))
 
 
@@ -954,10 +997,13 @@ def integrate_sun_and_sky(sky: SkyLuminance, sun: SunRegion, fill: SunFill,
     # The sky behind the sun (its ring's median) belongs to the sky.
     behind = sky.upper & sun.mask
     b = sun.background_luminance
-    e_sky = float(np.sum((lum * sky.cosine_weight_sr)[sky_px]) + b * np.sum(sky.cosine_weight_sr[behind]))
-    om_sky = float(np.sum(sky.upper_solid_angle_sr[sky_px]) + np.sum(sky.upper_solid_angle_sr[behind]))
-    l_mean = (float(np.sum((lum * sky.upper_solid_angle_sr)[sky_px])
-                    + b * np.sum(sky.upper_solid_angle_sr[behind])) / om_sky) if om_sky > 0 else math.nan
+    om_up, cw = sky.upper_solid_angle_sr, sky.cosine_weight_sr
+    # Whole-image sums, each as it always was, two at a time on two threads.
+    e_sky, (om_sky, lum_om) = parallel(
+        lambda: float(np.sum((lum * cw)[sky_px]) + b * np.sum(cw[behind])),
+        lambda: (float(np.sum(om_up[sky_px]) + np.sum(om_up[behind])),
+                 np.sum((lum * om_up)[sky_px]) + b * np.sum(om_up[behind])))
+    l_mean = float(lum_om) / om_sky if om_sky > 0 else math.nan
     l_eq = e_sky / math.pi
     omega_true = float(true_sun_solid_angle())
     flux = sun_flux(sun, lum, sky, grid)

@@ -213,6 +213,7 @@ def _frame_samples(img):
 
 
 def _gain_planes(img, sites, colours, shape, warnings):
+    """The falloff gain of each site's plane as one (sites, h, w) float32 array, or None."""
     fld = img.falloff
     if fld is None:
         return None
@@ -220,14 +221,14 @@ def _gain_planes(img, sites, colours, shape, warnings):
         warnings.append(f"{img.path.name}: the GainMap acts on the stored values (OpcodeList1); its "
                         "black-level term is left out of the merge (below 0.1 % of the signal)")
     h, w = shape
-    out = []
-    for (dy, dx), ch in zip(sites, colours):
+    out = np.empty((len(sites), h, w), dtype=np.float32)
+    for s, ((dy, dx), ch) in enumerate(zip(sites, colours)):
         if img.kind == "raw":
             p, q = img.pattern.shape
             rows, cols = np.arange(dy, dy + h * p, p), np.arange(dx, dx + w * q, q)
-            out.append(fld.gain(rows, cols, plane=0, colour=ch).astype(np.float32))
+            out[s] = fld.gain(rows, cols, plane=0, colour=ch)
         else:
-            out.append(fld.gain(np.arange(h), np.arange(w), plane=ch, colour=ch).astype(np.float32))
+            out[s] = fld.gain(np.arange(h), np.arange(w), plane=ch, colour=ch)
     return out
 
 
@@ -308,8 +309,9 @@ def read_bracket(paths, req: BracketRequest, *, locate=None) -> Bracket:
         The options.
     locate
         ``f(luminance, tile_px) -> mask``: given the longest frame's luminance per
-        tile (viewer orientation), the tiles of the image (the circle), over which
-        the frames' usage is counted [-]; None: all.
+        tile (viewer orientation), the tiles of the image (the circle): only they
+        are merged (the others' RGB is 0) and the frames' usage is counted over
+        them [-]; None: all.
 
     Returns
     -------
@@ -370,7 +372,8 @@ def read_bracket(paths, req: BracketRequest, *, locate=None) -> Bracket:
             inside = _located(images[longest], ref, locate)
     # DN per exposure [DN / s] → cd/m^2: full scale is the saturation luminance exposure.
     merged = merge_bracket(frames, gains=gains, inside=inside, threads=threads(), colours=colours,
-                           scale=[SATURATION_LUMINANCE_EXPOSURE / s for s in span])
+                           scale=[SATURATION_LUMINANCE_EXPOSURE / s for s in span], planes=False,
+                           only_inside=inside is not None)
     rgb, clipped = merged.rgb, merged.clipped_tiles
     for info, use in zip(infos, merged.usage):
         info.update(use.as_dict())
@@ -411,25 +414,35 @@ MIN_RIM_COVERAGE = 0.25
 
 
 def _rim_coverage(grid, circle, req: BracketRequest):
-    """The grid without the tiles the rim barely touches, and the rim tiles with each one's lit share.
+    """Drop from ``grid`` the tiles the rim barely touches; the rim tiles kept with each one's lit share.
+
+    The grid's solid angle, upper solid angle and cosine weight of a dropped tile are set
+    to 0 in place (the grid is the caller's own, just made).
 
     Returns
     -------
     tuple
-        (grid, (rows, cols, share)): the tiles the rim cuts that are kept and their lit share [1].
+        ((rows, cols, share): the tiles the rim cuts that are kept and their lit share [1],
+        (rows, cols): the tiles dropped).
     """
     h, w = grid.shape
-    none = (np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.float32))
     if req.projection == "rectilinear":
-        return grid, none
+        none = np.zeros(0, dtype=np.intp)
+        return (none, none, np.zeros(0, dtype=np.float32)), (none, none)
     cx, cy, r = circle
     # Only the tiles within a half-diagonal of the rim can be cut by it: |dist - r| < 0.75,
-    # compared as squares (no square root per tile).
+    # compared as squares (no square root per tile), on the rows and columns that reach it.
     x, y = np.arange(w) + 0.5 - cx, np.arange(h) + 0.5 - cy
-    d2 = np.square(x)[None, :] + np.square(y)[:, None]
+    rows, cols = np.flatnonzero(np.abs(y) < r + 0.75), np.flatnonzero(np.abs(x) < r + 0.75)
+    if rows.size == 0 or cols.size == 0:
+        none = np.zeros(0, dtype=np.intp)
+        return (none, none, np.zeros(0, dtype=np.float32)), (none, none)
+    r0, c0 = int(rows[0]), int(cols[0])
+    d2 = np.square(x[c0:cols[-1] + 1])[None, :] + np.square(y[r0:rows[-1] + 1])[:, None]
     near = d2 < (r + 0.75) ** 2
     near &= d2 > max(r - 0.75, 0.0) ** 2
     ii, jj = np.nonzero(near)
+    ii, jj = ii + r0, jj + c0
     del d2, near
     _, _, _, jac = lens_directions(x[jj], y[ii], req.projection, r, math.radians(req.fov_deg) / 2, 0.0, None)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -439,14 +452,10 @@ def _rim_coverage(grid, circle, req: BracketRequest):
     # threshold: rounding in the sum of its solid angle must not decide whether it is kept.
     drop = cut & (share < MIN_RIM_COVERAGE - 1e-9)
     keep = cut & ~drop
-    if drop.any():
-        di, dj = ii[drop], jj[drop]
-        arrays = {name: np.array(getattr(grid, name)) for name in ("solid_angle", "upper_solid_angle",
-                                                                   "cosine_weight")}
-        for a in arrays.values():
-            a[di, dj] = 0.0
-        grid = replace(grid, **arrays)
-    return grid, (ii[keep], jj[keep], share[keep].astype(np.float32))
+    di, dj = ii[drop], jj[drop]
+    for name in ("solid_angle", "upper_solid_angle", "cosine_weight"):
+        getattr(grid, name)[di, dj] = 0.0
+    return (ii[keep], jj[keep], share[keep].astype(np.float32)), (di, dj)
 
 
 def _box(mask) -> tuple[slice, slice]:
@@ -507,30 +516,32 @@ def measure_bracket(paths, req: BracketRequest, *, keep_arrays: bool = False, re
     found = {}
 
     def locate(lum, unit):
+        # While the other frames decode: the circle, the lens grid, the rim tiles and the box.
         h, w = lum.shape
         circle, found["circle"] = _circle(req, lum, unit)
-        found["circle_px"] = circle if circle is not None else (w / 2.0, h / 2.0, min(h, w) / 2.0)
+        circle_px = circle if circle is not None else (w / 2.0, h / 2.0, min(h, w) / 2.0)
         big = h * w > 1_000_000
-        found["grid"] = fisheye_grid(h, w, projection=req.projection, fov_deg=req.fov_deg,
-                                     rotate_deg=req.rotate_deg, circle=circle,
-                                     tilt_deg=req.camera_tilt_deg, tilt_azimuth_deg=req.camera_azimuth_deg,
-                                     nodes=1 if big else 4, edge_subdivisions=8 if big else 24,
-                                     threads=threads())
-        return found["grid"].solid_angle > 0
+        grid = fisheye_grid(h, w, projection=req.projection, fov_deg=req.fov_deg, rotate_deg=req.rotate_deg,
+                            circle=circle, tilt_deg=req.camera_tilt_deg, tilt_azimuth_deg=req.camera_azimuth_deg,
+                            nodes=1 if big else 4, edge_subdivisions=8 if big else 24, threads=threads())
+        inside = grid.solid_angle > 0
+        found["rim"], found["dropped"] = _rim_coverage(grid, circle_px, req)
+        found["grid"] = grid
+        # The sky is measured on the box round the image circle: outside it nothing is seen.
+        found["box"] = _box(grid.solid_angle > 0)
+        return inside
 
     br = read_bracket(paths, req, locate=locate)
-    grid, (ri, rj, share) = _rim_coverage(found["grid"], found["circle_px"], req)
+    grid, (ri, rj, share), (di, dj), box = found["grid"], found["rim"], found["dropped"], found["box"]
     circle_info = found["circle"]
     m = br.camera_to_xyz
-    # Outside the image there is only noise: it is no part of the sky.  A tile the rim cuts
+    # Outside the image there is only noise: it is no part of the sky (the merge left the
+    # tiles outside it 0, and the rim's barely lit tiles are dropped).  A tile the rim cuts
     # recorded its lit part's light spread over the whole tile: over its lit share, it is
     # the sky's luminance there.
     rgb = br.rgb
     rgb[ri, rj] /= share[:, None]
-    seen = grid.solid_angle > 0
-    rgb[~seen] = 0.0
-    # The sky is measured on the box round the image circle: outside it nothing is seen.
-    box = _box(seen)
+    rgb[di, dj] = 0.0
     meas = measure_sky(rgb[box], _crop(grid, box), camera_to_xyz=m, threshold=req.threshold,
                        max_sun_radius_deg=req.max_sun_radius_deg,
                        measured_illuminance=req.measured_illuminance, up="z",
