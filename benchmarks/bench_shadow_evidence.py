@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import math
 import statistics
 import sys
@@ -189,15 +190,29 @@ def main(argv=None) -> int:
                     help="frame WIDTHxHEIGHT [px] (default 640x480; a real photo is 4000x3000 and more)")
     ap.add_argument("--out", default="shadow_evidence",
                     help="stem of the csv files in benchmarks/results (default shadow_evidence)")
+    ap.add_argument("--from-partial", action="store_true",
+                    help="summarise the rows a run has written so far (STEM_scenes.partial.jsonl), run nothing")
     args = ap.parse_args(argv)
     size = tuple(int(v) for v in args.size.lower().split("x"))
     fams = [f for f in FAMILIES if args.only is None or f[0] in args.only]
-    jobs = [(f[0], i, size) for f in fams for i in range(args.n)]
+    # Scene-major, so a run stopped part-way holds every family to the same count.
+    jobs = [(f[0], i, size) for i in range(args.n) for f in fams]
     t0 = time.perf_counter()
-    with ProcessPoolExecutor(max_workers=args.jobs, mp_context=get_context("spawn")) as ex:
-        rows = list(ex.map(solve_one, jobs, chunksize=4))
-    summary = summarise(rows)
     RESULTS.mkdir(parents=True, exist_ok=True)
+    # Each scene's row as it comes (a long run at a camera's size can be summarised part-way:
+    # ``--from-partial``).
+    partial = RESULTS / f"{args.out}_scenes.partial.jsonl"
+    if args.from_partial:
+        rows = [json.loads(line) for line in partial.read_text().splitlines() if line.strip()]
+    else:
+        rows = []
+        with ProcessPoolExecutor(max_workers=args.jobs, mp_context=get_context("spawn")) as ex, \
+                open(partial, "w") as fh:
+            for row in ex.map(solve_one, jobs, chunksize=1):
+                rows.append(row)
+                fh.write(json.dumps(row) + "\n")
+                fh.flush()
+    summary = summarise(rows)
     cols = ["family", "check", "n", "refused", "refusal_rate", "err_median_pct", "err_max_pct",
             "err_mean_signed_pct", "within_1pct", "within_2pct", "coverage", "half_width_median_pct",
             "half_width_bootstrap_median_pct", "z_rms", "seconds_median", "pass"]
@@ -210,6 +225,8 @@ def main(argv=None) -> int:
         w = csv.DictWriter(fh, fieldnames=keys)
         w.writeheader()
         w.writerows(rows)
+    if not args.from_partial:
+        partial.unlink()
     print(f"{len(rows)} scenes in {time.perf_counter() - t0:.0f} s")
     for s in summary:
         print("  ".join(f"{k}={v:.3g}" if isinstance(v, float) and not isinstance(v, bool) else f"{k}={v}"

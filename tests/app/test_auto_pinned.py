@@ -2,7 +2,10 @@
 
 The numbers were recorded from main at b3ed89c (before the speed work of issue 14, item 7) with
 the scenes below, and sky_band's again at 84a1b78 (the sky is now grown to its edge and the horizon
-rejected as not_ground: issue 14, item 1).  A change meant to change the statistics (the margins,
+rejected as not_ground: issue 14, item 1), and all again when the margins were cross-fitted (chosen on
+one fold of the edge tiles, measured on the other: the truth is k 7.488 in every scene; erf_tail 1.09 ->
+0.79 % from it, stripes 1.72 -> 1.59 %, pole 0.48 -> 0.68 %, blob 1.58 -> 2.07 %, sky_band 0.12 -> 3.1 %,
+each inside its 95 % interval: single 640 x 480 frames, whose error the texture sets).  A change meant to change the statistics (the margins,
 the pairs, the edge tests) records them again; a change meant only to make it faster must leave
 them as they are (up to float noise: k and the margins to 1e-9 relative, the counts exactly).
 """
@@ -27,22 +30,22 @@ SCENES = {
 }
 
 PINNED = {
-    "blob": {"k": 7.369635561039141, "margin_lit_px": 8.520121542195188,
-             "margin_shadow_px": 6.185334395346693, "pairs": 60,
+    "blob": {"k": 7.3331462138651355, "margin_lit_px": 9.344257012819684,
+             "margin_shadow_px": 6.848140543820791, "pairs": 60,
              "counts": {"accepted": 32, "no_direct_sun": 6, "too_thin": 1}},
-    "pole_widening": {"k": 7.523785645607093, "margin_lit_px": 15.33896487133871,
-                      "margin_shadow_px": 12.76701457654234, "pairs": 51,
+    "pole_widening": {"k": 7.538734956672549, "margin_lit_px": 17.132489630245047,
+                      "margin_shadow_px": 15.825052851552353, "pairs": 52,
                       "counts": {"accepted": 33, "no_direct_sun": 4, "too_thin": 3}},
-    "stripes_and_shadow": {"k": 7.359399897990056, "margin_lit_px": 8.713641281616958,
-                           "margin_shadow_px": 6.063234515095225, "pairs": 63,
+    "stripes_and_shadow": {"k": 7.368841531243278, "margin_lit_px": 8.810582066106091,
+                           "margin_shadow_px": 6.24851556903592, "pairs": 64,
                            "counts": {"accepted": 35, "no_direct_sun": 3, "too_thin": 1}},
-    "erf_tail": {"k": 7.569990932773699, "margin_lit_px": 34.13192492188456,
-                 "margin_shadow_px": 29.20347496768703, "pairs": 56,
+    "erf_tail": {"k": 7.547356963963069, "margin_lit_px": 30.256125967561236,
+                 "margin_shadow_px": 26.078495087075744, "pairs": 58,
                  "counts": {"accepted": 34, "no_direct_sun": 2}},
     "stripes_no_shadow": {"refused": "NoCastShadowError",
                           "counts": {"flat": 116, "no_direct_sun": 3, "too_thin": 5, "lit_bluer": 1}},
-    "sky_band": {"k": 7.478938125743967, "margin_lit_px": 21.89362434971465,
-                 "margin_shadow_px": 18.909041657275626, "pairs": 24,
+    "sky_band": {"k": 7.720657414451921, "margin_lit_px": 12.227866330215289,
+                 "margin_shadow_px": 10.120343659606684, "pairs": 24,
                  "counts": {"not_ground": 8, "accepted": 15, "no_direct_sun": 2}},
 }
 

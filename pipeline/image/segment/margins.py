@@ -49,6 +49,8 @@ __all__ = [
     "model_margins",
     "converged_margins",
     "fold_sides",
+    "other_fold_fits",
+    "block_se",
     "fixed_margins",
     "band_masks",
 ]
@@ -290,7 +292,7 @@ def _step_outward(tile_sums, unit_px, tiles, base_l, base_s, sig, limit_px, band
             # The weighted mean change's standard error, from the tiles' scatter of changes.
             se = float(np.sqrt(np.sum(ww ** 2 * (d - np.average(d, weights=ww)) ** 2)) / ww.sum())
             if row_block is not None:
-                se = max(se, _block_se(d, ww, row_block[both]))
+                se = max(se, block_se(d, ww, row_block[both]))
             steps.append((t, k, se, change))
             # Calm: within the noise, or under MODEL_BIAS (an albedo gradient across the edge
             # moves k steadily as the bands move apart: that is not partial sun).
@@ -304,7 +306,7 @@ def _step_outward(tile_sums, unit_px, tiles, base_l, base_s, sig, limit_px, band
     return chosen, steps, calm >= 2
 
 
-def _block_se(d: np.ndarray, w: np.ndarray, block: np.ndarray, *, min_blocks: int = 3) -> float:
+def block_se(d: np.ndarray, w: np.ndarray, block: np.ndarray, *, min_blocks: int = 3) -> float:
     """Standard error of the weighted mean of ``d`` from the scatter of its blocks' means (0 under
     ``min_blocks`` blocks)."""
     _, b = np.unique(block, return_inverse=True)
@@ -321,7 +323,7 @@ def _block_se(d: np.ndarray, w: np.ndarray, block: np.ndarray, *, min_blocks: in
     return float(np.sqrt(np.sum(wb ** 2 * (db - mean) ** 2) * n / (n - 1)) / wb.sum())
 
 
-def _other_fold_fits(centres_px: np.ndarray, fold: np.ndarray, tile_seg: np.ndarray, seg: np.ndarray,
+def other_fold_fits(centres_px: np.ndarray, fold: np.ndarray, tile_seg: np.ndarray, seg: np.ndarray,
                      per_segment: tuple, side_px: float, *, n_near: int = 4) -> tuple:
     """Per tile, the median of ``per_segment`` arrays over the ``n_near`` segments of the other fold
     nearest to it (by their centres).
@@ -530,7 +532,7 @@ def converged_margins(edges, tile_sums, seg_sums, profiles, accepted: np.ndarray
         fold = _parity(centres, side)
         # Each tile's margins from the fits of the other fold's segments near it: its own
         # segment's fit follows the texture its bands see (+0.3 % in k, docs/segmentation.md).
-        bl, bs, sg = _other_fold_fits(centres, fold, edges.segment_of_tile[acc_tiles], seg,
+        bl, bs, sg = other_fold_fits(centres, fold, edges.segment_of_tile[acc_tiles], seg,
                                       (base_l, base_s, sig), side)
         cell = np.floor(centres / side).astype(np.int64)
         block_id = cell[:, 0] * 1_000_003 + cell[:, 1]

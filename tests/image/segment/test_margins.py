@@ -70,3 +70,70 @@ def test_the_flag_sets_every_segments_margins():
     seg, _, _ = segment_pairs(img, penumbra_margin_px=20)
     assert seg.margin_source == "flag" and seg.margin_px == seg.shadow_margin_px == 20
     assert np.all(seg.margins.segment_lit_px == 20) and seg.margins.sd_ln_k == 0
+
+
+def test_folds_are_a_checkerboard_of_blocks_halved_until_each_fold_has_three():
+    from sunshade.image.segment.margins import fold_sides
+
+    line = np.column_stack([np.arange(8, 1024, 16.0), np.full(64, 40.0)])
+    assert fold_sides(line, 128.0) == 128.0  # 8 blocks along the edge, 4 a fold
+    assert fold_sides(line[:16], 128.0) == 32.0  # 256 px: 2 blocks -> 4 -> 8 (4 a fold)
+    assert fold_sides(line[:2], 128.0) is None  # 32 px of edge: never three blocks a fold
+
+
+def test_block_noise_is_the_standard_error_of_the_blocks_means():
+    from sunshade.image.segment.margins import block_se
+
+    d = np.array([1.0, 1, 2, 2, 3, 3, 4, 4])
+    # Block means 1..4 with equal weights: sd(ddof=1) / sqrt(4) = 1.2910 / 2.
+    assert abs(block_se(d, np.ones(8), np.repeat([7, 3, 5, 9], 2)) - 0.645497) < 1e-6
+    assert block_se(d, np.ones(8), np.zeros(8, dtype=int)) == 0.0  # one block: no estimate
+
+
+def test_each_tile_takes_its_margins_from_the_other_folds_segments():
+    from sunshade.image.segment.margins import other_fold_fits
+
+    # Four segments of two tiles each along a line, 128-px blocks: segments 0, 2 in fold 0, 1, 3 in 1.
+    x = np.array([20.0, 40, 150, 170, 280, 300, 410, 430])
+    centres = np.column_stack([x, np.full(8, 10.0)])
+    fold = (np.floor(x / 128).astype(int)) & 1
+    tile_seg = np.repeat(np.arange(4), 2)
+    (got,) = other_fold_fits(centres, fold, tile_seg, np.arange(4), (np.array([10.0, 20, 30, 40]),), 128.0,
+                             n_near=2)
+    # Fold 0's tiles get the median of fold 1's segments (20, 40), fold 1's of fold 0's (10, 30).
+    assert np.allclose(got[fold == 0], 30.0) and np.allclose(got[fold == 1], 20.0), got
+
+
+def test_the_margins_are_chosen_on_one_fold_and_measured_on_the_other():
+    img, _ = scene_image(44, occluder="pole", size=(640, 480), penumbra_px=4, penumbra_end_px=60,
+                         texture_amplitude=0.02)
+    seg, _, _ = segment_pairs(img)
+    mg = seg.margins
+    assert mg.fold_block_px is not None and len(mg.chosen_sigmas) == 2
+    assert {s[0] for s in mg.steps} == {0, 1}  # each fold stepped on its own
+    finite = np.isfinite(mg.tile_lit_px)
+    assert finite.sum() >= seg.evidence.counts()["accepted"] and np.all(mg.tile_shadow_px[finite] > 0)
+    d = mg.as_dict()
+    assert d["choice_ln_k"] == mg.choice_ln_k >= 0
+    assert abs(mg.sd_ln_k ** 2 - (mg.last_change_ln_k ** 2 + mg.tail_ln_k ** 2 + mg.choice_ln_k ** 2)) < 1e-15
+
+
+def test_bands_chosen_on_textured_ground_do_not_follow_its_texture():
+    """benchmarks/bench_band_selection.py's worst scene (1600x1200, 15 % texture): the bands the textured
+    image chose, against those of the same scene rendered without texture, both measured on the textured
+    image.  Stepping and measuring on the same tiles followed the texture outward, +3.1 % in k; chosen on
+    one fold and measured on the other, with the tiles' margins from the other fold's fits, +1.2 %."""
+    import math
+
+    from sunshade.image.segment.bands import albedo_trend, paired_bands
+
+    scene = dict(occluder="blob", albedo=0.25, albedo_gradient=0.1, sun_zenith_deg=30.0, penumbra_px=10.0,
+                 size=(1600, 1200), noise="none")
+    img, _ = scene_image(5003, texture_amplitude=0.15, **scene)
+    img0, _ = scene_image(5003, texture_amplitude=0.0, **scene)
+    seg, smp, _ = segment_pairs(img)
+    seg0, _, _ = segment_pairs(img0)
+    cam = img.camera_to_xyz
+    own = paired_bands(seg, smp, cam, gradient=albedo_trend(seg, smp, cam)).ratio
+    flat = paired_bands(seg0, smp, cam, gradient=albedo_trend(seg0, smp, cam)).ratio
+    assert abs(math.log(own / flat)) < 0.015, math.log(own / flat)
