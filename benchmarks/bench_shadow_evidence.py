@@ -32,7 +32,12 @@ row per scene) and prints the table.
 Usage::
 
     .venv/bin/python benchmarks/bench_shadow_evidence.py [--n 50] [--jobs 2] [--size 1600x1200]
-        [--only disc erf_tail] [--out STEM]
+        [--only disc erf_tail] [--out STEM] [--from-partial]
+
+Each scene's row is also written as it comes to ``STEM_scenes.partial.jsonl`` (removed at the end), so a
+long run at a camera's size can be summarised part-way with ``--from-partial``; the scenes run scene by
+scene across the families, so a part-way run holds every family to the same count.  At 2400×1800 a
+scene takes ~3.5 s (600 scenes with ``--jobs 2``: ~30 min).
 """
 
 from __future__ import annotations
