@@ -6,13 +6,13 @@ import argparse
 import sys
 from pathlib import Path
 
-from sunshade.app.batch.explain import explain_batch
+from sunshade import report  # its submodules load on first use: only --plot needs one (numpy)
+from sunshade.app import batch as batch_app  # its submodules load on first use: a run needs no explain
 from sunshade.app.batch.run import run_batch
 from sunshade.cli import COMMANDS
-from sunshade.cli.solve import add_solve_options, settings_from_args
+from sunshade.cli.options import add_solve_options, settings_from_args
 from sunshade.errors import EXIT_OK, SunshadeError, UsageError, one_line
 from sunshade.io.rows import FORMATS, output_format, read_rows
-from sunshade.report.plots import plot_rows
 
 __all__ = [
     "add_parser",
@@ -72,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
     """``sunshade batch``: returns 0, 1 (some rows failed) or 130 (interrupted)."""
     settings = settings_from_args(args)
     if args.explain:
-        print(explain_batch(args.inputs, settings=settings, recursive=args.recursive,
+        print(batch_app.explain.explain_batch(args.inputs, settings=settings, recursive=args.recursive,
                             allow_no_sun=args.allow_no_sun))
         return 0
     if args.out is None:
@@ -90,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
     if args.plot and not summary.interrupted:
         out = Path(args.out)
         try:
-            plot_rows(read_rows(out, output_format(out, args.fmt)), args.plot,
+            report.plots.plot_rows(read_rows(out, output_format(out, args.fmt)), args.plot,
                       title=f"sunshade batch: {out.name}")
         except SunshadeError as exc:  # after the run: the rows are written whatever happens here
             plot_error = exc

@@ -42,9 +42,11 @@ References
 
 from __future__ import annotations
 
+import io
 import math
 import mmap
-from dataclasses import dataclass
+import os
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -298,8 +300,68 @@ def _black(tags) -> np.ndarray:
                      for i in range(2)], dtype=np.float64)
 
 
+class _RecordingReader(io.RawIOBase):
+    """A file read through, noting every byte range read: what a structure was parsed from."""
+
+    def __init__(self, fh, name: str):
+        self._fh, self.name, self.ranges = fh, name, []
+
+    def readable(self) -> bool:
+        return True
+
+    def seekable(self) -> bool:
+        return True
+
+    def seek(self, offset: int, whence: int = 0) -> int:
+        return self._fh.seek(offset, whence)
+
+    def tell(self) -> int:
+        return self._fh.tell()
+
+    def readinto(self, buffer) -> int:
+        at = self._fh.tell()
+        n = self._fh.readinto(buffer)
+        if n:
+            self.ranges.append((at, n))
+        return n
+
+    def extents(self, fd: int, gap: int = 4096) -> tuple[tuple[int, bytes], ...]:
+        """The ranges read, merged across gaps of up to ``gap`` bytes, with their bytes now."""
+        merged: list[list[int]] = []
+        for at, n in sorted(self.ranges):
+            if merged and at <= merged[-1][1] + gap:
+                merged[-1][1] = max(merged[-1][1], at + n)
+            else:
+                merged.append([at, at + n])
+        return tuple((a, os.pread(fd, b - a, a)) for a, b in merged)
+
+
+@dataclass(frozen=True)
+class _KnownLayout:
+    """A structure read by :func:`open_layout`, with every byte it was read from."""
+
+    size: int
+    extents: tuple[tuple[int, bytes], ...]
+    layout: RawLayout
+
+    def matches(self, fd: int, size: int) -> bool:
+        return size == self.size and all(os.pread(fd, len(b), a) == b for a, b in self.extents)
+
+
+#: Structures read lately (:func:`open_layout`), at most this many: the next file of the same
+#: size whose bytes are those the structure was read from has that structure — a time-lapse's
+#: frames from one camera, when their headers are identical — and tifffile is not run again.
+LAYOUT_CACHE_MAX_ENTRIES = 4
+_layout_cache: list[_KnownLayout] = []
+
+
 def open_layout(path) -> RawLayout:
     """Read a DNG's structure and levels with tifffile, without its pixels.
+
+    tifffile's parse (and this module's checks) is a function of the bytes it read and of the
+    file's size: they are noted, and a later file of the same size with the same bytes in
+    those places gets the same layout (its own path) without a parse — verified byte for byte,
+    a few kilobytes, never assumed from a name or a size alone.
 
     Parameters
     ----------
@@ -315,11 +377,28 @@ def open_layout(path) -> RawLayout:
     FullDecodeNeeded
         The file is not a DNG this reader reproduces exactly (the message says why).
     """
+    p = Path(path)
+    with open(p, "rb", buffering=0) as fh:
+        fd = fh.fileno()
+        size = os.fstat(fd).st_size
+        for known in _layout_cache:
+            if known.matches(fd, size):
+                lay = known.layout
+                return replace(lay, path=p, tags=None if lay.tags is None else dict(lay.tags))
+        rec = _RecordingReader(fh, str(p))
+        layout = _read_layout(p, rec, size)
+        if len(_layout_cache) >= LAYOUT_CACHE_MAX_ENTRIES:
+            _layout_cache.pop(0)
+        _layout_cache.append(_KnownLayout(size, rec.extents(fd), layout))
+    return layout
+
+
+def _read_layout(p: Path, fh: _RecordingReader, size: int) -> RawLayout:
+    """:func:`open_layout`'s parse of the open file ``fh`` (``size`` bytes)."""
     import tifffile
 
-    p = Path(path)
     try:
-        with tifffile_messages() as log, tifffile.TiffFile(p) as tf:
+        with tifffile_messages() as log, tifffile.TiffFile(fh) as tf:
             if not tf.is_dng:
                 raise FullDecodeNeeded("not a DNG")
             page = raw_page(tf)
@@ -355,24 +434,22 @@ def open_layout(path) -> RawLayout:
         raise FullDecodeNeeded(f"tifffile cannot read the structure ({type(exc).__name__})") from None
     if damaged_tags(log):
         raise FullDecodeNeeded("tifffile dropped a damaged tag of the raw image")
-    _check_counts(layout)
+    _check_counts(layout, size)
     if comp == 7:
-        with open(p, "rb") as fh:
-            fh.seek(layout.offsets[0])
-            frame = _jpeg_frame(fh.read(min(layout.counts[0], 1 << 16)))
+        fh.seek(layout.offsets[0])
+        frame = _jpeg_frame(fh.read(min(layout.counts[0], 1 << 16)))
         if frame != 0xC3:
             kind = f"SOF{frame - 0xC0} DCT" if frame > 0 else "unrecognised"
             raise FullDecodeNeeded(f"{kind} JPEG tiles (LibRaw decodes DCT JPEG with its own IDCT)")
     return layout
 
 
-def _check_counts(layout: RawLayout) -> None:
+def _check_counts(layout: RawLayout, size: int) -> None:
     sh, _sw = layout.segment_shape
     across = math.ceil(layout.width / layout.segment_shape[1])
     down = math.ceil(layout.height / sh)
     if len(layout.offsets) != across * down or len(layout.counts) != len(layout.offsets):
         raise FullDecodeNeeded(f"{len(layout.offsets)} segments for a {across}x{down} grid")
-    size = layout.path.stat().st_size
     for i, (off, n) in enumerate(zip(layout.offsets, layout.counts)):
         rows = sh if layout.tiled else min(sh, layout.height - (i // across) * sh)
         need = rows * layout._row_bytes() if layout.compression == 1 else 1

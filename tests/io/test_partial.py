@@ -153,3 +153,57 @@ def test_touched_counts_tiles_and_bytes(tmp_path):
     assert t.describe() == "reads 4 of 35 tiles (0.033 MB of 0.29 MB)"
     strips = open_layout(write(tmp_path, "s", mosaic(), rows_per_strip=10)).touched([(0, 5, 10, 10)])
     assert (strips.segments, strips.rows, strips.total_rows, strips.nbytes) == (2, 10, H, 10 * W * 2)
+
+
+def test_a_file_with_the_same_header_bytes_gets_the_structure_without_a_parse(tmp_path, monkeypatch):
+    """A time-lapse's frames: the second file of the same size whose header bytes (every byte
+    tifffile read) are the first's gets its layout, with its own path, and no tifffile parse;
+    its pixels are its own."""
+    import tifffile
+
+    from sunshade.io import partial
+
+    partial._layout_cache.clear()
+    a, b = write(tmp_path, "a", mosaic(1), tile=64), write(tmp_path, "b", mosaic(2), tile=64)
+    first = open_layout(a)
+    partial._layout_cache.clear()
+    fresh_b = open_layout(b)
+    partial._layout_cache.clear()
+    open_layout(a)
+    monkeypatch.setattr(tifffile, "TiffFile", None)  # a parse would fail now
+    got = open_layout(b)
+    assert got.path == b and first.path == a
+    assert (got.offsets, got.counts, got.origin, got.shape, got.tags) == \
+        (fresh_b.offsets, fresh_b.counts, fresh_b.origin, fresh_b.shape, fresh_b.tags)
+    assert np.array_equal(got.cfa, fresh_b.cfa) and np.array_equal(got.black, fresh_b.black)
+    rect = [(5, 7, 100, 60)]
+    assert np.array_equal(read_rects(got, rect)[0], mosaic(2)[7:67, 5:105])
+
+
+@pytest.mark.parametrize("change", ["exposure", "cfa", "size"])
+def test_a_header_that_differs_anywhere_read_is_parsed_again(tmp_path, change):
+    """Same size, one tag value different (the exposure time, the CFA pattern), or another size:
+    a miss, and the layout is the file's own."""
+    from sunshade.io import partial
+
+    partial._layout_cache.clear()
+    a = write(tmp_path, "a", mosaic(1))
+    open_layout(a)
+    cam = get_camera("canon-eos-5d-mark-ii")
+    if change == "exposure":
+        b = write_dng(tmp_path / "b.dng", mosaic(2), cam, Exposure(exposure_time_s=0.02, f_number=8.0,
+                                                                     iso=100.0))
+    elif change == "cfa":
+        b = write(tmp_path, "b", mosaic(2), cfa="BGGR")
+    else:
+        b = write(tmp_path, "b", mosaic(2)[:-2])
+    if change != "size":
+        assert b.stat().st_size == a.stat().st_size
+    got = open_layout(b)
+    partial._layout_cache.clear()
+    ref = open_layout(b)
+    assert got.tags == ref.tags and np.array_equal(got.cfa, ref.cfa) and got.shape == ref.shape
+    if change == "exposure":
+        assert got.tags["EXIF ExposureTime"] != open_layout(a).tags["EXIF ExposureTime"]
+    if change == "cfa":
+        assert not np.array_equal(got.cfa, open_layout(a).cfa)

@@ -46,6 +46,11 @@ class ProcessPool:
             # The server imports only this light module; numpy, rawpy and their
             # thread pools load in each child after the fork.
             self.ctx.set_forkserver_preload(["sunshade.app.batch.worker"])
+            # Started now, it imports them while the parent plans the tasks; the first worker's
+            # start waits only for what is left of that.
+            from multiprocessing import forkserver
+
+            forkserver.ensure_running()
         self.jobs, self.timeout = max(1, int(jobs)), timeout
         self.workers: list[dict] = []
 
@@ -63,6 +68,24 @@ class ProcessPool:
             w["proc"].kill()
         w["proc"].join(5)
 
+    def _assign(self, i: int, pending) -> None:
+        """Send worker ``i`` the next pending task, if it is idle and one is left."""
+        w = self.workers[i]
+        if w["task"] is not None or not pending:
+            return
+        task = pending.popleft()
+        for _attempt in range(2):
+            try:
+                w["conn"].send(task)
+                break
+            except (OSError, ValueError):
+                # It died idle (killed from outside): replace it, send again.
+                self._retire(w)
+                self.workers[i] = w = self._start()
+        else:
+            raise RuntimeError("cannot start batch worker processes")
+        w["task"], w["since"] = task, time.monotonic()
+
     def run(self, tasks: list[Task]) -> Iterator[tuple[Task, dict]]:
         from collections import deque
         from multiprocessing.connection import wait
@@ -71,20 +94,8 @@ class ProcessPool:
         self.workers = [self._start() for _ in range(min(self.jobs, len(tasks)))]
         try:
             while pending or any(w["task"] is not None for w in self.workers):
-                for i, w in enumerate(self.workers):
-                    if w["task"] is None and pending:
-                        task = pending.popleft()
-                        for attempt in range(2):
-                            try:
-                                w["conn"].send(task)
-                                break
-                            except (OSError, ValueError):
-                                # It died idle (killed from outside): replace it, send again.
-                                self._retire(w)
-                                self.workers[i] = w = self._start()
-                        else:
-                            raise RuntimeError("cannot start batch worker processes")
-                        w["task"], w["since"] = task, time.monotonic()
+                for i in range(len(self.workers)):
+                    self._assign(i, pending)
                 busy = [w for w in self.workers if w["task"] is not None]
                 ready = set(wait([w["conn"] for w in busy] + [w["proc"].sentinel for w in busy],
                                  timeout=0.5))
@@ -113,6 +124,10 @@ class ProcessPool:
                         self.workers[i] = w = self._start()
                     if row is not None:
                         w["task"] = None
+                        # The worker's next input goes out before this row is written: the row's
+                        # fsync (~3 ms, as long as a partial-read solve) overlaps the next solve
+                        # instead of idling the worker.  Still one input per worker at a time.
+                        self._assign(i, pending)
                         yield task, row
         finally:
             self.close()

@@ -367,12 +367,14 @@ def run_batch(inputs: Iterable[str], *, out, fmt: str | None = None, settings: S
     if resume and overwrite:
         raise UsageError("--resume and --overwrite contradict each other; choose one")
     jobs = jobs or _default_jobs()
+    # The local pool first: its forkserver loads the solve pipeline while the tasks are planned.
+    runner = None if scheduler else ProcessPool(jobs, start_method=start_method, timeout=timeout)
     tasks, duplicates = plan_tasks(inputs, settings=settings, recursive=recursive, allow_no_sun=allow_no_sun)
     ensure_not_input(out, [p for t in tasks for p in (t.input, t.shadow_input) if p])
     for other in also_writes:
         ensure_not_input(other, [p for t in tasks for p in (t.input, t.shadow_input) if p])
-    runner = (DaskRunner(scheduler, jobs=jobs) if scheduler else
-              ProcessPool(jobs, start_method=start_method, timeout=timeout))
+    if runner is None:
+        runner = DaskRunner(scheduler, jobs=jobs)
     output = RowWriter(out, fmt, resume=resume, overwrite=overwrite)
     summary = BatchSummary(total=len(tasks), duplicates=duplicates, output=str(out))
     status: dict[str, bool] = {}  # key -> ok, of the plan's inputs

@@ -10,6 +10,13 @@ import sys
 import time
 from typing import Any
 
+# What every solve loads on its first call, loaded here instead: the forkserver imports this
+# module once and forks the workers from it, so they share these rather than each paying
+# ~50 ms for them in its first input (tifffile reads a DNG's structure, numpy.random draws
+# the bootstrap).
+import numpy.random  # noqa: F401
+import tifffile  # noqa: F401
+
 from sunshade.app import sunpos
 from sunshade.app.batch.tasks import Task, error_row
 from sunshade.app.result import read_truth
