@@ -30,16 +30,35 @@ def _draw_weights(rng: np.random.Generator, rows: int, nb: int) -> np.ndarray:
     return np.bincount(idx.ravel(), minlength=rows * nb).reshape(rows, nb).astype(np.float64)
 
 
-#: Rows of weights per matrix product: small enough that OpenBLAS runs each on one thread (a
-#: 2000 x 400 product spread over busy cores took 24 ms, in 64-row pieces 1 ms), so the sums do
-#: not depend on the thread count.
+#: Rows of weights per matrix-vector product: small enough that OpenBLAS runs each on one thread
+#: (a 2000 x 400 product spread over busy cores took 24 ms, in 64-row pieces 1 ms).
 _PRODUCT_ROWS = 64
 
 
 def _weighted_sums(weights: np.ndarray, values: np.ndarray, out: np.ndarray) -> None:
-    """``out[:] = weights @ values`` in pieces of :data:`_PRODUCT_ROWS` rows."""
+    """``out[:] = weights @ values`` for one column, in pieces of :data:`_PRODUCT_ROWS` rows.
+
+    One column at a time: a matrix-vector product is a dot product per resample, the same
+    whatever the thread count or the piece size, and 3x faster than OpenBLAS's matrix product
+    with two columns (0.16 vs 0.53 ms for 2000 x 400).
+    """
     for j in range(0, weights.shape[0], _PRODUCT_ROWS):
         np.matmul(weights[j:j + _PRODUCT_ROWS], values, out=out[j:j + _PRODUCT_ROWS])
+
+
+def _column_sums(weights: np.ndarray, column: np.ndarray, out: np.ndarray) -> None:
+    """The resampled sums of one column into ``out``.
+
+    A column of one integer value (every block's sample count, in a region of whole blocks)
+    needs no product: each resample's weights are counts that sum to nb, so the product is
+    nb times that value exactly (every partial sum is an integer below 2**53).
+    """
+    c = column[0]
+    nb = column.shape[0]
+    if c == int(c) and abs(c) * nb < 2.0 ** 53 and np.all(column == c):
+        out[:] = c * nb
+    else:
+        _weighted_sums(weights, column, out)
 
 
 def resampled_sums(columns, n: int, rng: np.random.Generator) -> list[np.ndarray]:
@@ -48,8 +67,8 @@ def resampled_sums(columns, n: int, rng: np.random.Generator) -> list[np.ndarray
     Each resample is nb blocks drawn uniformly with replacement (nb block indices per
     resample, as ever); its value is the sum of the drawn blocks', computed as the
     resample's weights (how often each block was drawn, a multinomial count vector [1])
-    times the column: one matrix product for all resamples and columns instead of a gather
-    of n·nb values per column.  The draws depend only on the generator's state, so the
+    times the column: one matrix-vector product per column for all resamples instead of a
+    gather of n·nb values.  The draws depend only on the generator's state, so the
     weights are kept (:data:`WEIGHTS_CACHE_MAX_ENTRIES`): the next solve with the same seed —
     every frame of a fixed-ROI batch — skips the draw and pays only the product, and the
     generator is left where the draws would have left it.  Same seed, same resamples.
@@ -90,16 +109,20 @@ def resampled_sums(columns, n: int, rng: np.random.Generator) -> list[np.ndarray
             if len(_weights_cache) >= WEIGHTS_CACHE_MAX_ENTRIES:
                 _weights_cache.pop(next(iter(_weights_cache)))
             _weights_cache[key] = (weights, rng.bit_generator.state)
-    out = np.empty((n, values.shape[1]))
+    cols = np.ascontiguousarray(values.T)
+    out = np.empty((cols.shape[0], n))
     if key is not None:
-        _weighted_sums(weights, values, out)
-        return list(out.T)
+        for c, o in zip(cols, out):
+            _column_sums(weights, c, o)
+        return list(out)
     # A long bootstrap: chunks bound the (rows, nb) weights at 8 MB, never kept.
     step = max(1, (1 << 20) // nb)
     for i in range(0, n, step):
         rows = min(step, n - i)
-        _weighted_sums(_draw_weights(rng, rows, nb), values, out[i:i + rows])
-    return list(out.T)
+        w = _draw_weights(rng, rows, nb)
+        for c, o in zip(cols, out):
+            _column_sums(w, c, o[i:i + rows])
+    return list(out)
 
 
 def bootstrap_means(sums: np.ndarray, counts: np.ndarray, n: int,
