@@ -93,3 +93,31 @@ def test_partial_read_solve_imports_no_decoder(demo_pair, sun):
     assert "tifffile" in mods
     code, out, err, mods = run_cli(*argv, "--full-decode")
     assert "rawpy" in mods and "colour" not in mods and "exifread" not in mods
+
+
+def test_batch_parent_imports_no_numpy_and_its_workers_preload_the_first_solve(demo_pair, tmp_path):
+    """``sunshade batch`` schedules from a light parent: its parser and a whole fixed-ROI run
+    import no numpy, tifffile, rawpy or the solve pipeline there (the workers do, in their own
+    processes); the worker module, which the forkserver imports once for every worker it forks,
+    brings what a first partial-read solve would otherwise load in each worker."""
+    code = ("import sys, sunshade.cli as c\n"
+            "c.build_parser('batch')\n"
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in ('numpy', 'tifffile', 'rawpy')"
+            " or m in ('sunshade.app.solve', 'sunshade.app.batch.explain', 'sunshade.report.plots')))\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "[]"
+    d, _ = demo_pair
+    out = tmp_path / "rows.jsonl"
+    code, _out, err, mods = run_cli("batch", d, "--lit-roi", "20,20,60,40", "--shadow-roi",
+                                    "100,60,60,40", "--sun-zenith", "30", "-q", "--jobs", "1", "-o", out)
+    assert code == 0, err
+    rows = [json.loads(line) for line in out.read_text().splitlines()]
+    assert len(rows) == 1 and rows[0]["ok"] and rows[0]["ratio_lit_shadow"] > 0
+    assert not (mods & {"numpy", "tifffile", "rawpy", "colour", "scipy", "matplotlib"}), sorted(mods)
+    code = ("import sys, sunshade.app.batch.worker\n"
+            "print(all(m in sys.modules for m in ('tifffile', 'numpy.random', 'sunshade.app.solve')), "
+            "'rawpy' in sys.modules)\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["True", "False"]
