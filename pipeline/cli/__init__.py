@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import errno
+import gc
 import importlib
 import os
 import sys
@@ -283,4 +284,18 @@ def _run(argv, debug) -> int:
 
 
 def main() -> int:
+    """The ``sunshade`` console script: :func:`run` in a process of its own."""
+    # The command's modules (numpy and the pipeline: ~180 of them) are imported with the cyclic
+    # garbage collector paused: imports leave no cyclic garbage, yet it passed over the new
+    # objects ~50 times in a ROI solve's start-up (~5-10 ms of CPU). Only here, where the
+    # process is the command's own: run() called from Python leaves the collector alone.
+    command = next((a for a in sys.argv[1:] if not a.startswith("-")), None)
+    if command in COMMANDS and gc.isenabled():
+        gc.disable()
+        try:
+            importlib.import_module(COMMANDS[command].module)
+        except Exception:  # run() imports it again and reports the error its own way
+            pass
+        finally:
+            gc.enable()
     return run()
