@@ -19,6 +19,28 @@ from sunshade.concurrency import LIBRARY_THREAD_VARS
 from sunshade.errors import EXIT_INTERNAL, UsageError, one_line, quote
 
 
+@contextlib.contextmanager
+def _one_library_thread():
+    """:data:`LIBRARY_THREAD_VARS` at 1 (unless set) in the environment of a process started here.
+
+    A worker sets them too (:func:`~sunshade.app.batch.worker.worker_main`), but only after the
+    forkserver (or a spawned worker) has imported numpy, whose OpenBLAS would start a thread per
+    core there: ~40 ms of CPU on a core the other worker needs.  The parent's own environment is
+    as it was afterwards.
+    """
+    before = {var: os.environ.get(var) for var in LIBRARY_THREAD_VARS}
+    for var in LIBRARY_THREAD_VARS:
+        os.environ.setdefault(var, "1")
+    try:
+        yield
+    finally:
+        for var, value in before.items():
+            if value is None:
+                os.environ.pop(var, None)
+            else:
+                os.environ[var] = value
+
+
 def signal_name(code: int | None) -> str:
     if code is None:
         return "unknown cause"
@@ -43,21 +65,23 @@ class ProcessPool:
                              f"{', '.join(m for m in methods if m != 'fork')}, got {quote(method)}")
         self.ctx = mp.get_context(method)
         if method == "forkserver":
-            # The server imports only this light module; numpy, rawpy and their
-            # thread pools load in each child after the fork.
+            # The server imports the worker module (numpy, tifffile, the solve pipeline; rawpy
+            # only when a file needs LibRaw) once, and every worker is forked from it.
             self.ctx.set_forkserver_preload(["sunshade.app.batch.worker"])
             # Started now, it imports them while the parent plans the tasks; the first worker's
             # start waits only for what is left of that.
             from multiprocessing import forkserver
 
-            forkserver.ensure_running()
+            with _one_library_thread():
+                forkserver.ensure_running()
         self.jobs, self.timeout = max(1, int(jobs)), timeout
         self.workers: list[dict] = []
 
     def _start(self) -> dict:
         parent, child = self.ctx.Pipe()
         proc = self.ctx.Process(target=_worker_entry, args=(child,), daemon=True, name="sunshade-batch")
-        proc.start()
+        with _one_library_thread():
+            proc.start()
         child.close()
         return {"proc": proc, "conn": parent, "task": None, "since": 0.0}
 
