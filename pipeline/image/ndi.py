@@ -1,10 +1,9 @@
 """What the automatic regions need of image primitives and scipy / scikit-image do not offer as such.
 
 Every primitive the segmentation uses comes from a library: Otsu's
-threshold, the disk footprint and the small-object / small-hole removal from
-scikit-image (``skimage.filters``, ``skimage.morphology``), the Gaussian
-blur, binary morphology, labelling and the Euclidean distance transform from
-``scipy.ndimage``.  One thing they lack is kept here:
+threshold from scikit-image (``skimage.filters``), the Gaussian blur, binary
+morphology, labelling and the Euclidean distance transform from
+``scipy.ndimage``.  Two things are kept here:
 
 :func:`distance_transform`
     ``scipy.ndimage.distance_transform_edt`` computes the distance of every
@@ -18,6 +17,15 @@ blur, binary morphology, labelling and the Euclidean distance transform from
     -1), the convention every caller relies on.  Measured on the 750 × 500
     cell grid of a 24 MP frame with a shadow over a third of it: the box is
     about half the grid, and the transform costs half as much.
+
+:func:`remove_small_objects`, :func:`remove_small_holes`, :func:`disk`
+    scikit-image's functions of these names (``skimage.morphology``), as
+    they are written there: ``scipy.ndimage.label``, a ``bincount`` of the
+    labels, and the disc ``x² + y² <= r²``.  Importing ``skimage.morphology``
+    for them imports ``scipy.spatial`` (with ``scipy.sparse`` and
+    ``scipy.linalg``), 0.1 s of a cold ``sunshade solve`` on a quiet machine
+    that the segmentation never uses; ``tests/image/test_ndi.py`` checks them
+    against scikit-image's on random masks.
 
 Why not the hand-written numpy copies this module used to hold (issue 14):
 they existed to save the 0.3–0.6 s that importing scipy.ndimage and
@@ -39,6 +47,9 @@ import numpy as np
 __all__ = [
     "LIBRARY_MODULES",
     "distance_transform",
+    "remove_small_objects",
+    "remove_small_holes",
+    "disk",
 ]
 
 
@@ -46,7 +57,72 @@ __all__ = [
 #: use them, so that ``import sunshade.app.auto`` stays light): importing them
 #: costs 0.3–0.6 s, which :func:`sunshade.app.auto.solve_auto` hides by
 #: importing them while LibRaw unpacks the file.
-LIBRARY_MODULES = ("scipy.ndimage", "scipy.special", "skimage.filters.thresholding", "skimage.morphology")
+LIBRARY_MODULES = ("scipy.ndimage", "scipy.special", "skimage.filters.thresholding")
+
+
+def remove_small_objects(mask: np.ndarray, max_size: int) -> np.ndarray:
+    """``mask`` less its 4-connected components of at most ``max_size`` elements.
+
+    ``skimage.morphology.remove_small_objects(mask, max_size=max_size)`` of a
+    bool mask (connectivity 1), without importing ``skimage.morphology``.
+
+    Parameters
+    ----------
+    mask : numpy.ndarray
+        (h, w) [bool].
+    max_size : int
+        Components of this many elements or fewer are removed [elements].
+
+    Returns
+    -------
+    numpy.ndarray
+        (h, w) a new bool array.
+
+    Examples
+    --------
+    >>> a = np.array([[0, 0, 0, 1, 0], [1, 1, 1, 0, 0], [1, 1, 1, 0, 1]], bool)
+    >>> remove_small_objects(a, 5).astype(int)
+    array([[0, 0, 0, 0, 0],
+           [1, 1, 1, 0, 0],
+           [1, 1, 1, 0, 0]])
+    """
+    from scipy import ndimage
+
+    out = np.array(mask, dtype=bool)
+    if max_size <= 0:
+        return out
+    labels = np.zeros(out.shape, dtype=np.int32)
+    ndimage.label(out, ndimage.generate_binary_structure(out.ndim, 1), output=labels)
+    out[(np.bincount(labels.ravel()) <= max_size)[labels]] = False
+    return out
+
+
+def remove_small_holes(mask: np.ndarray, max_size: int) -> np.ndarray:
+    """``mask`` with its 4-connected holes (components of ``~mask``) of at most ``max_size`` elements filled.
+
+    ``skimage.morphology.remove_small_holes(mask, max_size=max_size)`` of a
+    bool mask (connectivity 1): :func:`remove_small_objects` of the complement.
+
+    Parameters
+    ----------
+    mask : numpy.ndarray
+        (h, w) [bool].
+    max_size : int
+        Holes of this many elements or fewer are filled [elements].
+    """
+    return ~remove_small_objects(~np.asarray(mask, dtype=bool), max_size)
+
+
+def disk(radius: int) -> np.ndarray:
+    """(2r + 1, 2r + 1) bool disc: ``x² + y² <= r²``, ``skimage.morphology.disk(r)``.
+
+    Parameters
+    ----------
+    radius : int
+        r [elements].
+    """
+    r = np.arange(-radius, radius + 1)
+    return r[None, :] ** 2 + r[:, None] ** 2 <= radius ** 2
 
 
 def distance_transform(mask, *, sampling: float = 1.0, max_distance: float,

@@ -1,9 +1,12 @@
-"""sunshade.image.ndi: the distance transform bounded to the box around the boundary, against scipy's.
+"""sunshade.image.ndi: the distance transform bounded to the box around the boundary, against scipy's,
+and the small-object / small-hole removal and the disc, against scikit-image's.
 
 The segmentation's other primitives are scipy.ndimage's and scikit-image's
 own; what this module adds is the bound (``inf`` and index -1 beyond
 ``max_distance``) and the box it computes in, so the distances are checked
-against ``scipy.ndimage.distance_transform_edt`` of the whole array.
+against ``scipy.ndimage.distance_transform_edt`` of the whole array; and
+``skimage.morphology``'s three functions without its import, checked element
+for element against it.
 """
 
 from __future__ import annotations
@@ -51,6 +54,40 @@ def test_library_modules_are_importable():
 
     for name in ndi.LIBRARY_MODULES:
         importlib.import_module(name)
+
+
+def test_the_segmentation_does_not_import_skimage_morphology():
+    """skimage.morphology imports scipy.spatial (0.1 s of a cold solve); the segmentation uses ndi's."""
+    code = ("import sys, numpy as np; from sunshade.image import ndi; from sunshade.image.segment import classes; "
+            "m = np.random.default_rng(0).random((40, 50)) < 0.5; ndi.remove_small_holes(ndi.remove_small_objects("
+            "m, 5), 5); ndi.disk(2); bad = [m for m in sys.modules if m.startswith(('skimage.morphology', "
+            "'scipy.spatial'))]; assert not bad, bad")
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+@pytest.mark.parametrize("max_size", [0, 1, 3, 10, 60])
+def test_small_objects_and_holes_are_scikit_images(max_size):
+    from skimage import morphology
+
+    masks = [_rng(21, i).random((47, 63)) < p for i, p in enumerate([0.3, 0.5, 0.6, 0.9])]
+    masks += [_blobs((90, 70), 22), ~_blobs((90, 70), 23), np.zeros((5, 6), bool), np.ones((5, 6), bool)]
+    for m in masks:
+        got = ndi.remove_small_objects(m, max_size)
+        assert got is not m and got.dtype == bool
+        np.testing.assert_array_equal(got, morphology.remove_small_objects(m, max_size=max_size))
+        np.testing.assert_array_equal(ndi.remove_small_holes(m, max_size),
+                                      morphology.remove_small_holes(m, max_size=max_size))
+    a = np.array([[0, 0, 0, 1, 0], [1, 1, 1, 0, 0], [1, 1, 1, 0, 1]], bool)
+    # 4-connected: the diagonal pixel at (0, 3) is its own 1-element object.
+    assert ndi.remove_small_objects(a, 1).sum() == 6 and ndi.remove_small_objects(a, 0).sum() == 8
+
+
+@pytest.mark.parametrize("radius", [0, 1, 2, 3, 5, 8])
+def test_disk_is_scikit_images(radius):
+    from skimage import morphology
+
+    np.testing.assert_array_equal(ndi.disk(radius), morphology.disk(radius).astype(bool))
+    assert ndi.disk(radius).dtype == bool
 
 
 def test_the_box_is_smaller_than_the_grid_for_a_small_shadow():

@@ -262,7 +262,6 @@ def clean_classes(lum: LogLuminance, clipped: np.ndarray, *, smooth: float,
         (at least 4 cells) are dropped / filled [1].
     """
     from scipy import ndimage
-    from skimage.morphology import remove_small_holes, remove_small_objects
 
     shadow_raw = (lum.log_luminance < lum.threshold_log10) & ~clipped
     r = max(1, int(round(smooth)))
@@ -274,8 +273,8 @@ def clean_classes(lum: LogLuminance, clipped: np.ndarray, *, smooth: float,
     sh = pad[r + 1:-(r + 1), r + 1:-(r + 1)]
     h, w = sh.shape
     min_cells = max(int(min_region_fraction * h * w), 4)
-    sh = remove_small_objects(sh, max_size=min_cells - 1)
-    sh = remove_small_holes(sh, max_size=min_cells - 1)
+    sh = ndi.remove_small_objects(sh, min_cells - 1)
+    sh = ndi.remove_small_holes(sh, min_cells - 1)
     usable, logy = lum.usable, lum.log_luminance
     n_sh, n_lit = int((sh & usable).sum()), int((~sh & usable).sum())
     med_sh = float(median(logy[sh & usable])) if n_sh else -math.inf

@@ -17,10 +17,8 @@ __all__ = [
 
 
 def disk_footprint(radius: int) -> np.ndarray:
-    """Disc structuring element of ``radius`` (at least 1) [cells]: ``skimage.morphology.disk``."""
-    from skimage.morphology import disk
-
-    return disk(max(int(radius), 1)).astype(bool)
+    """Disc structuring element of ``radius`` (at least 1) [cells]: :func:`sunshade.image.ndi.disk`."""
+    return ndi.disk(max(int(radius), 1))
 
 
 def edt_near_edges(mask: np.ndarray, unit: float, max_px: float):
