@@ -13,6 +13,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from sunshade.concurrency import TWO_THREAD_MIN_CELLS, background, threads
 from sunshade.image.colorimetry import camera_to_luminance
 from sunshade.image.samples import cell_samples
 from sunshade.image.segment.classes import check_split, clean_classes, log_luminance
@@ -234,14 +235,26 @@ def segment(image, *, scale: int = 1, penumbra_margin_px: float | None = None,
     cls = clean_classes(lum, s.clipped, smooth=smooth, min_region_fraction=min_region_fraction)
     check_split(path, lum, cls, min_region_fraction=min_region_fraction, min_contrast=min_contrast,
                 max_valley=max_valley)
-    specular = specular_mask(lum.luminance, 10 ** cls.lit_median_log10, specular_factor)
-    ground = find_ground(lum.luminance, s.rgb, lum.used, s.clipped, cls.lit, cls.shadow_core, lum.inner,
-                         circle, outside)
-    measurable = lum.inner & ~specular & ground.mask  # what the profiles and the bands may use
     u = float(s.unit)
     reach_px, _ = reach_bounds_px(u)
+
+    def ground_of():
+        return find_ground(lum.luminance, s.rgb, lum.used, s.clipped, cls.lit, cls.shadow_core, lum.inner,
+                           circle, outside)
+
+    # The sky's filters and the classes' distance transforms need only the classes: on a
+    # large grid the sky is found on a second thread while the transforms run (whole-grid
+    # numpy and scipy.ndimage passes, which release the GIL).
+    job = background(ground_of) if cls.lit.size >= TWO_THREAD_MIN_CELLS and threads() >= 2 else None
+    try:
+        specular = specular_mask(lum.luminance, 10 ** cls.lit_median_log10, specular_factor)
+        dist = class_distances(cls.lit, cls.shadow_core, u, reach_px + u)
+        ground = job.result() if job is not None else ground_of()
+    finally:
+        if job is not None:
+            job.wait()  # never leave it running past a failure
+    measurable = lum.inner & ~specular & ground.mask  # what the profiles and the bands may use
     tile = float(tile_px) if tile_px is not None else float(band_px)
-    dist = class_distances(cls.lit, cls.shadow_core, u, reach_px + u)
     # Off-ground cells far from an edge are not keyed to it (no band uses them, and they
     # would vote its tile off the ground): a shadow on the ground near the horizon or a
     # fisheye's rim reaches the sky or the ring only with its far cells, while the sky's

@@ -230,7 +230,8 @@ def sky_mask(y: np.ndarray, rgb: np.ndarray, used: np.ndarray, clipped: np.ndarr
     h, w = y.shape
     # Colours are ratios of sums over all usable cells: at high ISO a shadow's red channel
     # is often below zero in a cell, and keeping only positive cells would redden it.
-    valid = used & inner & np.isfinite(y) & np.all(np.isfinite(rgb), axis=-1)
+    finite = np.isfinite(rgb)  # its three channels and-ed as columns: np.all over a last axis of 3 is slow
+    valid = used & inner & np.isfinite(y) & finite[..., 0] & finite[..., 1] & finite[..., 2]
     good = valid & (y > 0)
     none = np.zeros((h, w), dtype=bool)
     rows = np.nonzero(inner.any(axis=1))[0]
@@ -246,8 +247,6 @@ def sky_mask(y: np.ndarray, rgb: np.ndarray, used: np.ndarray, clipped: np.ndarr
     ref_shade = ref & shadow
     ref_colour = ref_lit if sunlit else (ref_shade if ref_shade.sum() >= 50 else ref)
     ref_sh = good & shadow
-    logy = np.log10(np.where(good, y, 1.0))
-    tex = local_texture(logy, good)
     # The colour over the texture's 5-cell window: one cell's ln(B/R) is noisy at high ISO.
     b_sum = np.where(valid, rgb[..., 2], 0.0).astype(np.float64)
     r_sum = np.where(valid, rgb[..., 0], 0.0).astype(np.float64)
@@ -257,14 +256,7 @@ def sky_mask(y: np.ndarray, rgb: np.ndarray, used: np.ndarray, clipped: np.ndarr
     blue = np.where(good & np.isfinite(blue), blue, -np.inf)
     if not math.isfinite(blue_ref):
         return none
-    tex_ref = float(median(tex[ref]))
     shade = float(median(y[ref_sh])) if ref_sh.sum() >= 50 else 0.0
-    smooth = tex < 0.5 * tex_ref
-    if sunlit:
-        # At high ISO the noise is most of any texture, the sky's and the ground's alike (the
-        # sky is no brighter than sunlit ground, its noise as large): a clear sky, far bluer
-        # than the sunlit ground, needs only not to be much more textured than the ground.
-        smooth |= (tex < 2.0 * tex_ref) & (blue > blue_ref + CLEAR_SKY_BLUER)
     # Bluer than sunlit ground; without any at the bottom (the ground there in shade, or an
     # overcast frame) bluer than the ground the sky alone lights: the sky's light is that
     # light's colour over the albedo's, which is warm for soil, asphalt, wood and plants.  (A
@@ -272,12 +264,6 @@ def sky_mask(y: np.ndarray, rgb: np.ndarray, used: np.ndarray, clipped: np.ndarr
     # edges are left to the edge tests.)
     bluer = blue > blue_ref + 0.05
     sky_like = good & bluer & (y > 2.0 * shade)
-    cand = sky_like & smooth
-    cand |= clipped & inner
-    cand = ndimage.binary_opening(cand, structure=np.ones((3, 3), dtype=bool))
-    lab, n = ndimage.label(cand, structure=np.ones((3, 3), dtype=bool))
-    if n == 0:
-        return none
     # The region's top in each column: the frame's top row inside the border, or a
     # fisheye's upper rim.
     cols = np.nonzero(inner.any(axis=0))[0]
@@ -286,9 +272,26 @@ def sky_mask(y: np.ndarray, rgb: np.ndarray, used: np.ndarray, clipped: np.ndarr
     for dr in range(3):
         top[np.minimum(first + dr, h - 1), cols] = True
     top &= inner
-    touching = np.unique(lab[top & (lab > 0)])
-    sizes = np.bincount(lab.ravel(), minlength=n + 1)
-    keep = [i for i in touching if sizes[i] >= min_fraction * h * w]
+    eight = np.ones((3, 3), dtype=bool)
+    min_cells = min_fraction * h * w
+    # The candidates below are sky-like (or clipped) cells, opened: each of their regions lies
+    # inside one region of the sky-like and clipped cells.  Without such a region that
+    # touches the top and is large enough, none of theirs is, and the texture is not needed.
+    if not _top_regions(sky_like | (clipped & inner), top, min_cells, eight)[1]:
+        return none
+    logy = np.log10(np.where(good, y, 1.0))
+    tex = local_texture(logy, good)
+    tex_ref = float(median(tex[ref]))
+    smooth = tex < 0.5 * tex_ref
+    if sunlit:
+        # At high ISO the noise is most of any texture, the sky's and the ground's alike (the
+        # sky is no brighter than sunlit ground, its noise as large): a clear sky, far bluer
+        # than the sunlit ground, needs only not to be much more textured than the ground.
+        smooth |= (tex < 2.0 * tex_ref) & (blue > blue_ref + CLEAR_SKY_BLUER)
+    cand = sky_like & smooth
+    cand |= clipped & inner
+    cand = ndimage.binary_opening(cand, structure=eight)
+    lab, keep = _top_regions(cand, top, min_cells, eight)
     if not keep:
         return none
     sky = np.isin(lab, keep)
@@ -303,6 +306,35 @@ def sky_mask(y: np.ndarray, rgb: np.ndarray, used: np.ndarray, clipped: np.ndarr
     # and at the sunlit ground.
     sky = ndimage.binary_dilation(sky, iterations=SKY_EDGE_CELLS, mask=sky_like & lit & ~shadow)
     return sky & inner
+
+
+def _top_regions(mask: np.ndarray, top: np.ndarray, min_cells: float, structure: np.ndarray):
+    """Labels of ``mask``'s regions and those of them that touch ``top`` with ``min_cells`` cells or more.
+
+    Parameters
+    ----------
+    mask, top : numpy.ndarray
+        (h, w) the cells, and the region's top rows [bool].
+    min_cells : float
+        Fewest cells of a region kept [cells].
+    structure : numpy.ndarray
+        The connectivity of ``scipy.ndimage.label``.
+
+    Returns
+    -------
+    labels : numpy.ndarray
+        (h, w) int labels (0 off ``mask``).
+    keep : list of int
+        The labels kept, in increasing order.
+    """
+    from scipy import ndimage
+
+    lab, n = ndimage.label(mask, structure=structure)
+    if n == 0:
+        return lab, []
+    touching = np.unique(lab[top & (lab > 0)])
+    sizes = np.bincount(lab.ravel(), minlength=n + 1)
+    return lab, [i for i in touching if sizes[i] >= min_cells]
 
 
 def find_ground(y: np.ndarray, rgb: np.ndarray, used: np.ndarray, clipped: np.ndarray, lit: np.ndarray,

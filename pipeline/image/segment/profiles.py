@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from sunshade.concurrency import parallel, threads
 from sunshade.image.segment.classes import Classes
 
 __all__ = [
@@ -48,6 +49,12 @@ __all__ = [
 #: that is not ground (the sky, outside a fisheye's image circle), anything else
 #: (a dark speck, the border, a specular or clipped cell).
 EDGE_SHADOW, EDGE_NOT_GROUND, EDGE_OTHER = 0, 1, 2
+
+#: The profile fit's σ grid is split across two threads from this many erf evaluations
+#: per σ on [1] (weighted bins × offsets): some 0.4 ms of erf per σ, 15 ms for the grid's 36,
+#: against 0.5 ms for a thread's start and join.  The 24 MP frame has 50 000, its fit
+#: 40 ms of CPU; set by that measurement, not by a sweep.
+TWO_THREAD_MIN_ERF = 20_000
 
 
 @dataclass(frozen=True)
@@ -251,10 +258,11 @@ def edge_cells(cls: Classes, dist, ground: np.ndarray, unit_px: float, *, tile_p
                       np.where(cls.shadow_core[ekr, ekc], EDGE_SHADOW, EDGE_OTHER)).astype(np.int8)
     votes = np.bincount(tile[keyed] * 3 + kind_k, minlength=3 * nt).reshape(nt, 3)
     edge_kind = np.where(votes[:, EDGE_SHADOW] >= votes[:, EDGE_OTHER], EDGE_SHADOW, EDGE_OTHER)
-    edge_kind = np.where(votes[:, EDGE_NOT_GROUND] >= 0.3 * votes.sum(axis=1), EDGE_NOT_GROUND,
-                         edge_kind).astype(np.int8)
+    # The three columns added as columns: numpy's sum over a last axis of 3 costs ten times more.
+    n_votes = votes[:, 0] + votes[:, 1] + votes[:, 2]
+    edge_kind = np.where(votes[:, EDGE_NOT_GROUND] >= 0.3 * n_votes, EDGE_NOT_GROUND, edge_kind).astype(np.int8)
     # Segments: g x g blocks of tiles, numbered densely over the tiles that hold cells.
-    has = votes.sum(axis=1) > 0
+    has = n_votes > 0
     t_ids = np.nonzero(has)[0]
     block = (t_ids // ntx // g) * (-(-ntx // g)) + (t_ids % ntx) // g
     seg_of_tile = np.full(nt, -1, dtype=np.int64)
@@ -447,24 +455,33 @@ def _grid_sse(sigmas, c_grid, entries, totals, has, starts, n_seg):
             o[:, has] = np.add.reduceat(a, starts, axis=1)
         return o
 
-    # Empty segments give NaN levels, then an inf SSE.
-    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        for k, sg in enumerate(sigmas):
-            f = ndtr((x_e[None, :] - c_grid[:, None] * sg) / sg)  # (nc, entries)
-            wf = w_e * f
-            swf = per_segment(wf)
-            swff = per_segment(wf * f)
-            swfy = per_segment(wf * y_e)
-            det = sw * swff - swf * swf
-            s_lv = (swff * swy - swf * swfy) / det
-            d_lv = (sw * swfy - swf * swy) / det
-            sse = swyy - s_lv * swy - d_lv * swfy
-            sse = np.where((det > 1e-9 * np.maximum(sw, 1) ** 2) & (d_lv > 0), sse, np.inf)
-            i = np.argmin(sse, axis=0)
-            out[0][k] = sse[i, idx]
-            out[1][k] = c_grid[i]
-            out[2][k] = s_lv[i, idx]
-            out[3][k] = (s_lv + d_lv)[i, idx]
+    def fit(ks):  # the σ of ``ks``: each fills its own row of ``out``
+        # Empty segments give NaN levels, then an inf SSE.
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            for k in ks:
+                sg = sigmas[k]
+                f = ndtr((x_e[None, :] - c_grid[:, None] * sg) / sg)  # (nc, entries)
+                wf = w_e * f
+                swf = per_segment(wf)
+                swff = per_segment(wf * f)
+                swfy = per_segment(wf * y_e)
+                det = sw * swff - swf * swf
+                s_lv = (swff * swy - swf * swfy) / det
+                d_lv = (sw * swfy - swf * swy) / det
+                sse = swyy - s_lv * swy - d_lv * swfy
+                sse = np.where((det > 1e-9 * np.maximum(sw, 1) ** 2) & (d_lv > 0), sse, np.inf)
+                i = np.argmin(sse, axis=0)
+                out[0][k] = sse[i, idx]
+                out[1][k] = c_grid[i]
+                out[2][k] = s_lv[i, idx]
+                out[3][k] = (s_lv + d_lv)[i, idx]
+
+    if w_e.size * c_grid.size >= TWO_THREAD_MIN_ERF and threads() >= 2:
+        # The erf is most of the fit's time, and numpy's and scipy's ufuncs release the GIL:
+        # the σ alternate between two threads (each row is the same as on one thread).
+        parallel(lambda: fit(range(0, sigmas.size, 2)), lambda: fit(range(1, sigmas.size, 2)))
+    else:
+        fit(range(sigmas.size))
     return tuple(out)
 
 
