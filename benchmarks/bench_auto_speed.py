@@ -3,8 +3,11 @@
 * **warm**: in one process, after one warm-up, the median time of decoding the frame
   and measuring it with automatic regions (:func:`sunshade.app.auto.measure_auto`, edge
   verification and bootstrap included) over the median time of LibRaw's unpack of the
-  same file (``rawpy.imread(...).raw_image_visible``) in the same process — what
-  a batch pays per frame.  Target ≤ 1.5×.
+  same file (``rawpy.imread(...).raw_image_visible``) in the same process.  Target ≤ 1.5×.
+  Measured twice: with the process's two threads (a ``sunshade solve``'s, the ``warm``
+  columns) and with one (``warm_1t``: a ``sunshade batch`` worker's, which
+  :func:`sunshade.concurrency.limit_threads` holds to one core while ``--jobs`` workers
+  fill the others, so its CPU time is what the batch pays per frame).
 * **cold**: the whole ``sunshade solve FRAME --json --sun-zenith 30`` process, every
   import included, over the floor process (import numpy and rawpy, unpack the file)
   run next to it.  Target ≤ 3×.
@@ -90,8 +93,21 @@ def cold(path: Path, rounds: int) -> dict:
     return _summary(ratios, cpu, secs)
 
 
-def warm(path: Path, rounds: int) -> dict:
-    """Decode + automatic regions over LibRaw's unpack, in one process, in turn (see :func:`_summary`)."""
+def warm(path: Path, rounds: int, *, threads: int | None = None) -> dict:
+    """Decode + automatic regions over LibRaw's unpack, in one process, in turn (see :func:`_summary`).
+
+    ``threads``: the solve's thread limit (1: a batch worker's), None for the machine's cores.
+    """
+    from sunshade.concurrency import limit_threads
+
+    before = limit_threads(threads)
+    try:
+        return _warm(path, rounds)
+    finally:
+        limit_threads(before)
+
+
+def _warm(path: Path, rounds: int) -> dict:
     import rawpy
 
     from sunshade.app.auto import AutoRequest, _read, measure_auto
@@ -134,6 +150,7 @@ def main(argv=None) -> int:
     cases = [("synthetic 24 MP", _frame())] + ([("blackmagic (lossy DCT)", SAMPLE)] if SAMPLE.is_file() else [])
     for name, path in cases:
         w = warm(path, args.rounds)
+        w1 = warm(path, args.rounds, threads=1)
         c = cold(path, args.rounds)
         # The first columns are the ones make bench's table shows.
         rows.append({"case": name, "warm_ratio": w["ratio"], "warm_ratio_min": w["ratio_min"],
@@ -141,7 +158,10 @@ def main(argv=None) -> int:
                      "cold_cpu_ratio": c["cpu_ratio"], "pass": w["ratio"] <= 1.5 and c["ratio"] <= 3.0,
                      "warm_s": w["s"], "cold_s": c["s"], "rounds": args.rounds,
                      "warm_cpu_ratio_min": w["cpu_ratio_min"], "cold_cpu_ratio_min": c["cpu_ratio_min"],
-                     "warm_target": 1.5, "cold_target": 3.0})
+                     "warm_target": 1.5, "cold_target": 3.0,
+                     "warm_1t_ratio": w1["ratio"], "warm_1t_ratio_min": w1["ratio_min"],
+                     "warm_1t_cpu_ratio": w1["cpu_ratio"], "warm_1t_s": w1["s"],
+                     "load_1min": os.getloadavg()[0]})
     RESULTS.mkdir(parents=True, exist_ok=True)
     with open(RESULTS / "auto_speed.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
@@ -151,7 +171,9 @@ def main(argv=None) -> int:
         print(f"{r['case']}: warm {r['warm_ratio']:.2f}x LibRaw unpack (min {r['warm_ratio_min']:.2f}x; CPU "
               f"{r['warm_cpu_ratio']:.2f}x; {r['warm_s']:.2f} s; target 1.5x); cold {r['cold_ratio']:.2f}x the "
               f"floor process (min {r['cold_ratio_min']:.2f}x; CPU {r['cold_cpu_ratio']:.2f}x; "
-              f"{r['cold_s']:.2f} s; target 3x)" + ("" if r["pass"] else "  FAIL"))
+              f"{r['cold_s']:.2f} s; target 3x); warm on one thread (a batch worker) "
+              f"{r['warm_1t_ratio']:.2f}x (CPU {r['warm_1t_cpu_ratio']:.2f}x); load {r['load_1min']:.1f}"
+              + ("" if r["pass"] else "  FAIL"))
     return 0 if all(r["pass"] for r in rows) else 1
 
 

@@ -114,13 +114,17 @@ def image_circle(y: np.ndarray, used: np.ndarray, unit_px: float, *, dark_fracti
     pos = lum[finite & (lum > 0)]
     if pos.size == 0:
         return none
-    bright = float(np.percentile(pos, 90))
     ch, cw = max(h // 20, 1), max(w // 20, 1)
     corners = np.concatenate([c.ravel() for c in (lum[:ch, :cw], lum[:ch, -cw:], lum[-ch:, :cw], lum[-ch:, -cw:])])
-    ring = float(median(corners))
-    # Cheap first: a fisheye's circle leaves the four corners dark, each of them.
-    if max(float(median(c)) for c in np.split(corners, 4)) > dark_fraction * bright:
+    # Cheap first: a fisheye's circle leaves the four corners dark, each of them.  The brightest
+    # cell bounds the 90th percentile, so corners bright against it need no percentile.
+    corner_max = max(float(median(c)) for c in np.split(corners, 4))
+    if corner_max > dark_fraction * float(pos.max()):
         return none
+    bright = float(np.percentile(pos, 90))
+    if corner_max > dark_fraction * bright:
+        return none
+    ring = float(median(corners))
     from scipy import ndimage
 
     # The rim is found cell by cell: a 5 x 5 median takes out the dark ring's noise (a
