@@ -93,3 +93,22 @@ def test_partial_read_solve_imports_no_decoder(demo_pair, sun):
     assert "tifffile" in mods
     code, out, err, mods = run_cli(*argv, "--full-decode")
     assert "rawpy" in mods and "colour" not in mods and "exifread" not in mods
+
+
+def test_automatic_regions_import_no_unused_scipy_subpackage(scenes):
+    """Issue 14 item 7: a solve with automatic regions imports scipy.ndimage and Otsu's threshold,
+    not ``skimage.morphology``, which would bring scipy.spatial with scipy.sparse and scipy.linalg
+    (0.1 s of a cold solve that the segmentation never uses; ``sunshade.image.ndi`` has its three
+    functions)."""
+    code = ("import json, sys\nfrom sunshade.cli import run\n"
+            "code = run(sys.argv[1:])\nsys.stdout.flush()\n"
+            "print('@@MODULES@@' + json.dumps(sorted(sys.modules)), file=sys.stderr)\nsys.exit(code)\n")
+    r = subprocess.run([sys.executable, "-c", code, "solve", str(scenes / "single" / "frame.dng"), "--sun-zenith",
+                        "30", "--json"], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert json.loads(r.stdout)["segmentation"]["pairs"] > 0
+    mods = set(json.loads(r.stderr[r.stderr.rfind("@@MODULES@@") + len("@@MODULES@@"):]))
+    assert {"scipy.ndimage", "skimage.filters.thresholding"} <= mods
+    unused = sorted(m for m in mods if m.split(".")[:2] in (["skimage", "morphology"], ["scipy", "spatial"],
+                                                            ["scipy", "sparse"], ["scipy", "linalg"]))
+    assert not unused, unused
