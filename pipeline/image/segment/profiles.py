@@ -50,10 +50,10 @@ __all__ = [
 #: (a dark speck, the border, a specular or clipped cell).
 EDGE_SHADOW, EDGE_NOT_GROUND, EDGE_OTHER = 0, 1, 2
 
-#: The profile fit's σ grid is split across two threads from this many erf evaluations
-#: per σ on [1] (weighted bins × offsets): some 0.4 ms of erf per σ, 15 ms for the grid's 36,
+#: The profile fit's σ grid is split across two threads from this many elements of its
+#: per-σ arrays on [1] (weighted bins × offsets): some 0.2 ms per σ, 7 ms for the grid's 36,
 #: against 0.5 ms for a thread's start and join.  The 24 MP frame has 50 000, its fit
-#: 40 ms of CPU; set by that measurement, not by a sweep.
+#: 20 ms of CPU; set by that measurement, not by a sweep.
 TWO_THREAD_MIN_ERF = 20_000
 
 
@@ -455,12 +455,18 @@ def _grid_sse(sigmas, c_grid, entries, totals, has, starts, n_seg):
             o[:, has] = np.add.reduceat(a, starts, axis=1)
         return o
 
+    # Bins of different segments often share a mean position (a third to a half of them are
+    # distinct): the erf, most of the fit's time, is evaluated once per position.  The same
+    # inputs give the same values, so the fit is unchanged to the last bit.
+    x_u, at = np.unique(x_e, return_inverse=True)
+    at = at.ravel()
+
     def fit(ks):  # the σ of ``ks``: each fills its own row of ``out``
         # Empty segments give NaN levels, then an inf SSE.
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
             for k in ks:
                 sg = sigmas[k]
-                f = ndtr((x_e[None, :] - c_grid[:, None] * sg) / sg)  # (nc, entries)
+                f = np.take(ndtr((x_u[None, :] - c_grid[:, None] * sg) / sg), at, axis=1)  # (nc, entries)
                 wf = w_e * f
                 swf = per_segment(wf)
                 swff = per_segment(wf * f)
@@ -477,8 +483,8 @@ def _grid_sse(sigmas, c_grid, entries, totals, has, starts, n_seg):
                 out[3][k] = (s_lv + d_lv)[i, idx]
 
     if w_e.size * c_grid.size >= TWO_THREAD_MIN_ERF and threads() >= 2:
-        # The erf is most of the fit's time, and numpy's and scipy's ufuncs release the GIL:
-        # the σ alternate between two threads (each row is the same as on one thread).
+        # numpy's and scipy's ufuncs release the GIL: the σ alternate between two threads
+        # (each row is the same as on one thread).
         parallel(lambda: fit(range(0, sigmas.size, 2)), lambda: fit(range(1, sigmas.size, 2)))
     else:
         fit(range(sigmas.size))
