@@ -3,7 +3,7 @@
 Every primitive the segmentation uses comes from a library: Otsu's
 threshold from scikit-image (``skimage.filters``), the Gaussian blur, binary
 morphology, labelling and the Euclidean distance transform from
-``scipy.ndimage``.  Two things are kept here:
+``scipy.ndimage``.  Four things are kept here:
 
 :func:`distance_transform`
     ``scipy.ndimage.distance_transform_edt`` computes the distance of every
@@ -27,6 +27,16 @@ morphology, labelling and the Euclidean distance transform from
     that the segmentation never uses; ``tests/image/test_ndi.py`` checks them
     against scikit-image's on random masks.
 
+:func:`fill_holes`
+    ``scipy.ndimage.binary_fill_holes`` by one labelling of the background
+    instead of scipy's dilation from the edge repeated until it stops (a
+    sky's holes on a 9 MP frame's grid: 14 → 4 ms); tested equal to scipy's.
+
+:func:`square_opening`, :func:`square_closing`
+    scipy's binary opening and closing by the 3 × 3 square, from its
+    separable minimum and maximum filters (19 → 9 ms for the sky's closing
+    on a 9 MP frame's grid); tested equal to scipy's.
+
 Why not the hand-written numpy copies this module used to hold (issue 14):
 they existed to save the 0.3–0.6 s that importing scipy.ndimage and
 scikit-image takes; the automatic regions now import them while LibRaw
@@ -49,6 +59,9 @@ __all__ = [
     "distance_transform",
     "remove_small_objects",
     "remove_small_holes",
+    "fill_holes",
+    "square_opening",
+    "square_closing",
     "disk",
 ]
 
@@ -111,6 +124,86 @@ def remove_small_holes(mask: np.ndarray, max_size: int) -> np.ndarray:
         Holes of this many elements or fewer are filled [elements].
     """
     return ~remove_small_objects(~np.asarray(mask, dtype=bool), max_size)
+
+
+def fill_holes(mask: np.ndarray) -> np.ndarray:
+    """``scipy.ndimage.binary_fill_holes(mask)``: the background not 4-connected to the array's edge, filled.
+
+    scipy grows the background from the edge by one binary dilation after another until it
+    stops, one pass per cell of the longest background path (14 ms on the 540 × 1024 grid of a
+    9 MP frame); one labelling of the background gives the same mask (4 ms).
+
+    Parameters
+    ----------
+    mask : numpy.ndarray
+        (h, w) [bool].
+
+    Returns
+    -------
+    numpy.ndarray
+        (h, w) a new bool array.
+
+    Examples
+    --------
+    >>> ring = np.array([[1, 1, 1, 0], [1, 0, 1, 0], [1, 1, 1, 0]], bool)
+    >>> fill_holes(ring).astype(int)
+    array([[1, 1, 1, 0],
+           [1, 1, 1, 0],
+           [1, 1, 1, 0]])
+    """
+    from scipy import ndimage
+
+    m = np.asarray(mask, dtype=bool)
+    if m.ndim != 2 or m.size == 0:
+        return ndimage.binary_fill_holes(m)
+    labels, n = ndimage.label(~m)  # scipy's default structure: 4-connected, as binary_fill_holes'
+    open_ = np.zeros(n + 1, dtype=bool)
+    open_[np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]])] = True
+    open_[0] = False
+    return ~open_[labels]
+
+
+def square_opening(mask: np.ndarray, iterations: int = 1) -> np.ndarray:
+    """``scipy.ndimage.binary_opening(mask, np.ones((3, 3)), iterations)``, by separable filters.
+
+    ``iterations`` erosions by the 3 × 3 square are one by the (2n + 1)² square, and so are
+    the dilations; scipy's binary morphology takes every element of the structure in turn,
+    ``minimum_filter``/``maximum_filter`` one axis at a time (half the time on a 9 MP frame's
+    grid).  Outside the array counts as False, as for scipy's default ``border_value=0``.
+
+    Parameters
+    ----------
+    mask : numpy.ndarray
+        (h, w) [bool].
+    iterations : int
+        Erosions, then as many dilations, by the 3 × 3 square [1], >= 1.
+    """
+    from scipy import ndimage
+
+    size = 2 * int(iterations) + 1
+    m = np.asarray(mask, dtype=bool)
+    return ndimage.maximum_filter(ndimage.minimum_filter(m, size, mode="constant", cval=0), size,
+                                  mode="constant", cval=0)
+
+
+def square_closing(mask: np.ndarray, iterations: int = 1) -> np.ndarray:
+    """``scipy.ndimage.binary_closing(mask, np.ones((3, 3)), iterations)``, by separable filters.
+
+    The dilations first, then the erosions; see :func:`square_opening`.
+
+    Parameters
+    ----------
+    mask : numpy.ndarray
+        (h, w) [bool].
+    iterations : int
+        Dilations, then as many erosions, by the 3 × 3 square [1], >= 1.
+    """
+    from scipy import ndimage
+
+    size = 2 * int(iterations) + 1
+    m = np.asarray(mask, dtype=bool)
+    return ndimage.minimum_filter(ndimage.maximum_filter(m, size, mode="constant", cval=0), size,
+                                  mode="constant", cval=0)
 
 
 def disk(radius: int) -> np.ndarray:

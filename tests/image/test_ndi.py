@@ -82,6 +82,37 @@ def test_small_objects_and_holes_are_scikit_images(max_size):
     assert ndi.remove_small_objects(a, 1).sum() == 6 and ndi.remove_small_objects(a, 0).sum() == 8
 
 
+@pytest.mark.parametrize("iterations", [1, 2, 3])
+def test_square_opening_and_closing_are_scipys(iterations):
+    sq = np.ones((3, 3), bool)
+    masks = [_blobs((90, 70), 30), ~_blobs((90, 70), 31), _blobs((1, 80), 32), _blobs((80, 1), 33),
+             np.zeros((5, 6), bool), np.ones((5, 6), bool)]
+    masks += [_rng(34, i).random((37, 41)) < p for i, p in enumerate([0.2, 0.5, 0.8, 0.95])]
+    for m in masks:
+        np.testing.assert_array_equal(ndi.square_opening(m, iterations),
+                                      sndi.binary_opening(m, sq, iterations=iterations))
+        np.testing.assert_array_equal(ndi.square_closing(m, iterations),
+                                      sndi.binary_closing(m, sq, iterations=iterations))
+
+
+def test_fill_holes_is_scipys():
+    masks = [_blobs((90, 70), 24), ~_blobs((90, 70), 25), _blobs((1, 80), 26), _blobs((80, 1), 27),
+             np.zeros((5, 6), bool), np.ones((5, 6), bool), np.zeros((0, 4), bool)]
+    for i in range(60):
+        shape = tuple(int(v) for v in _rng(28, i).integers(1, 50, 2))
+        smooth = sndi.gaussian_filter(_rng(29, i).random(shape), i % 3)
+        masks.append(smooth > np.quantile(smooth, 0.2 + 0.01 * i))
+    ring = np.ones((7, 7), bool)
+    ring[2:5, 2:5] = False
+    ring[3, 3] = True
+    masks.append(ring)  # a hole with an island inside it
+    for m in masks:
+        got = ndi.fill_holes(m)
+        assert got is not m and got.dtype == bool
+        np.testing.assert_array_equal(got, sndi.binary_fill_holes(m))
+    assert ndi.fill_holes(ring).all()
+
+
 @pytest.mark.parametrize("radius", [0, 1, 2, 3, 5, 8])
 def test_disk_is_scikit_images(radius):
     from skimage import morphology

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sunshade.errors import RegionError
+from sunshade.image import ndi
 from sunshade.image.circle import detect_image_circle
 from sunshade.image.robust import MAD_TO_SIGMA, median
 
@@ -294,7 +295,7 @@ def sky_mask(y: np.ndarray, rgb: np.ndarray, used: np.ndarray, clipped: np.ndarr
         smooth |= (tex < 2.0 * tex_ref) & (blue > blue_ref + CLEAR_SKY_BLUER)
     cand = sky_like & smooth
     cand |= clipped & inner
-    cand = ndimage.binary_opening(cand, structure=eight)
+    cand = ndi.square_opening(cand)
     lab, keep = _top_regions(cand, top, min_cells, eight)
     if not keep:
         return none
@@ -302,8 +303,8 @@ def sky_mask(y: np.ndarray, rgb: np.ndarray, used: np.ndarray, clipped: np.ndarr
     # Clipped cells alone (a sunlit white wall at the top) are no sky.
     if not (sky & ~clipped).any():
         return none
-    sky = ndimage.binary_closing(sky, structure=np.ones((3, 3), dtype=bool), iterations=2)
-    sky = ndimage.binary_fill_holes(sky)
+    sky = ndi.square_closing(sky, iterations=2)
+    sky = ndi.fill_holes(sky)
     # Up to its edge: the texture (a 5-cell mean of a 3-cell high-pass, then the opening)
     # is high for SKY_EDGE_CELLS cells beside any edge, the skyline's too; so the sky grows
     # into the cells there that have its colour and brightness, and stops at the dark class
