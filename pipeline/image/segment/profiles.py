@@ -293,8 +293,12 @@ def binned_sums(edges: EdgeCells, y: np.ndarray, rgb: np.ndarray, usable: np.nda
     """
     nb = edges.nbins
     m = usable & (edges.side != 0) & np.isfinite(y)
-    rows, t = np.unique(edges.tile[m], return_inverse=True)
-    t = t.ravel()
+    tm = edges.tile[m]
+    # The tiles present, in order, and each cell's rank among them: np.unique's values and
+    # inverse, by counting (the tile numbers are below n_tiles) rather than by sorting.
+    present = np.bincount(tm, minlength=edges.n_tiles) > 0
+    rows = np.flatnonzero(present)
+    t = (np.cumsum(present) - 1)[tm]
     s01 = (edges.side[m] > 0).astype(np.int64)
     x = edges.x_px[m].astype(np.float64)
     j = np.minimum((np.abs(x) / edges.unit_px).astype(np.int64), nb - 1)
@@ -306,10 +310,9 @@ def binned_sums(edges: EdgeCells, y: np.ndarray, rgb: np.ndarray, usable: np.nda
     def acc(weights=None):
         return np.bincount(key, weights=weights, minlength=size).reshape(nt, 2, nb)
 
-    rgb_m = rgb[m].astype(np.float64)
     rgb_s = np.empty((nt, 2, nb, 3))
     for c in range(3):
-        rgb_s[..., c] = acc(rgb_m[:, c])
+        rgb_s[..., c] = acc(rgb[..., c][m])  # bincount takes the weights as float64
     return BinnedSums(count=acc(), x=acc(x), y=acc(yv), y2=acc(yv * yv), rgb=rgb_s, rows=rows)
 
 
