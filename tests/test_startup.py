@@ -126,9 +126,9 @@ def test_batch_parent_imports_no_numpy_and_its_workers_preload_the_first_solve(d
 
 def test_automatic_regions_import_no_unused_scipy_subpackage(scenes):
     """Issue 14 item 7: a solve with automatic regions imports scipy.ndimage and Otsu's threshold,
-    not ``skimage.morphology``, which would bring scipy.spatial with scipy.sparse and scipy.linalg
-    (0.1 s of a cold solve that the segmentation never uses; ``sunshade.image.ndi`` has its three
-    functions)."""
+    not ``skimage.morphology`` (``sunshade.image.ndi`` has its three functions). scipy.spatial
+    (with scipy.sparse and scipy.linalg, ~0.1 s of a cold solve) comes only with the cross-fitted
+    margins' KD-tree (``segment.margins.other_fold_fits``), which uses it."""
     code = ("import json, sys\nfrom sunshade.cli import run\n"
             "code = run(sys.argv[1:])\nsys.stdout.flush()\n"
             "print('@@MODULES@@' + json.dumps(sorted(sys.modules)), file=sys.stderr)\nsys.exit(code)\n")
@@ -138,6 +138,6 @@ def test_automatic_regions_import_no_unused_scipy_subpackage(scenes):
     assert json.loads(r.stdout)["segmentation"]["pairs"] > 0
     mods = set(json.loads(r.stderr[r.stderr.rfind("@@MODULES@@") + len("@@MODULES@@"):]))
     assert {"scipy.ndimage", "skimage.filters.thresholding"} <= mods
-    unused = sorted(m for m in mods if m.split(".")[:2] in (["skimage", "morphology"], ["scipy", "spatial"],
-                                                            ["scipy", "sparse"], ["scipy", "linalg"]))
+    unused = sorted(m for m in mods if m.split(".")[:2] == ["skimage", "morphology"])
     assert not unused, unused
+    assert "scipy.spatial" in mods and "scipy.spatial._ckdtree" in mods

@@ -22,10 +22,11 @@ morphology, labelling and the Euclidean distance transform from
     scikit-image's functions of these names (``skimage.morphology``), as
     they are written there: ``scipy.ndimage.label``, a ``bincount`` of the
     labels, and the disc ``x² + y² <= r²``.  Importing ``skimage.morphology``
-    for them imports ``scipy.spatial`` (with ``scipy.sparse`` and
-    ``scipy.linalg``), 0.1 s of a cold ``sunshade solve`` on a quiet machine
-    that the segmentation never uses; ``tests/image/test_ndi.py`` checks them
-    against scikit-image's on random masks.
+    for them imports all of ``skimage.morphology`` and ``scipy.spatial`` (with
+    ``scipy.sparse`` and ``scipy.linalg``) at once; ``tests/image/test_ndi.py``
+    checks them against scikit-image's on random masks.  (The cross-fitted
+    margins now use ``scipy.spatial``'s KD-tree, so a cold automatic solve
+    pays scipy.spatial's ~0.1 s import again, for a tool it uses.)
 
 :func:`fill_holes`
     ``scipy.ndimage.binary_fill_holes`` by one labelling of the background
