@@ -8,6 +8,7 @@ needs them.  What a run loads against its plan is ``tests/cli/test_solve.py``'s.
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
@@ -141,3 +142,23 @@ def test_automatic_regions_import_no_unused_scipy_subpackage(scenes):
     unused = sorted(m for m in mods if m.split(".")[:2] == ["skimage", "morphology"])
     assert not unused, unused
     assert "scipy.spatial" in mods and "scipy.spatial._ckdtree" in mods
+
+
+@pytest.mark.parametrize("given", [None, "3"])
+def test_console_script_pins_blas_threads_before_numpy(given):
+    """The console script sets the BLAS/OpenMP pools to one thread (sunshade threads itself)
+    before numpy loads, keeping a value the user gave; run() from Python changes nothing."""
+    code = ("import os, sys\nfrom sunshade.cli import main, run\n"
+            "print(os.environ.get('OPENBLAS_NUM_THREADS'), 'numpy' in sys.modules)\n"
+            "run(['--version'])\nprint(os.environ.get('OPENBLAS_NUM_THREADS'))\n"
+            "sys.argv = ['sunshade', '--version']\n"
+            "try:\n    main()\nexcept SystemExit:\n    pass\n"
+            "import numpy\nprint(os.environ.get('OPENBLAS_NUM_THREADS'))\n")
+    env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS",
+                                                            "MKL_NUM_THREADS")}
+    if given is not None:
+        env["OPENBLAS_NUM_THREADS"] = given
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env=env)
+    assert r.returncode == 0, r.stderr
+    lines = [line for line in r.stdout.splitlines() if not line.startswith("sunshade ")]
+    assert lines == [f"{given} False", str(given), given or "1"], r.stdout
