@@ -12,6 +12,7 @@ those of :mod:`sunshade.app.sky` (docs/sky.md).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from itertools import pairwise
 
@@ -220,27 +221,35 @@ def latlong_grid(height: int, width: int, *, rotate_deg: float = 0.0) -> SkyGrid
     )
 
 
+def _focal(projection, R, half_fov):
+    """Focal length [px] of a lens whose image circle of radius R [px] spans half_fov [rad] off axis."""
+    if projection == "equidistant":
+        return R / half_fov
+    if projection == "equisolid":
+        return R / (2 * np.sin(half_fov / 2))
+    if projection == "stereographic":
+        return R / (2 * np.tan(half_fov / 2))
+    if projection == "rectilinear":
+        return R / np.tan(half_fov)
+    raise ValueError(f"projection {projection!r} is unknown; choose one of {', '.join(PROJECTIONS)}")
+
+
 def _fisheye_theta(r, projection, R, half_fov):
     """Zenith angle of radius r [px] and the Jacobian dω/dA [sr px⁻²]."""
+    f = _focal(projection, R, half_fov)
     if projection == "equidistant":
-        f = R / half_fov
         theta = r / f
         with np.errstate(invalid="ignore", divide="ignore"):
             jac = np.where(theta > 1e-12, np.sin(theta) / np.where(theta > 0, theta, 1.0), 1.0) / f ** 2
     elif projection == "equisolid":
-        f = R / (2 * np.sin(half_fov / 2))
         theta = 2 * np.arcsin(np.clip(r / (2 * f), 0.0, 1.0))
         jac = np.full_like(theta, 1.0 / f ** 2)  # equal-area: dω = dA / f²
     elif projection == "stereographic":
-        f = R / (2 * np.tan(half_fov / 2))
         theta = 2 * np.arctan(r / (2 * f))
         jac = np.cos(theta / 2) ** 4 / f ** 2
-    elif projection == "rectilinear":
-        f = R / np.tan(half_fov)
+    else:
         theta = np.arctan(r / f)
         jac = np.cos(theta) ** 3 / f ** 2  # dA = f² dω / cos³θ on a plane at distance f
-    else:
-        raise ValueError(f"projection {projection!r} is unknown; choose one of {', '.join(PROJECTIONS)}")
     return theta, jac
 
 
@@ -304,7 +313,7 @@ def _wrap_2pi(phi):
     return phi
 
 
-def lens_directions(px, py, projection, R, half, rot, tilt):
+def lens_directions(px, py, projection, R, half, rot, tilt, *, azimuth: bool = True):
     """Where a lens image's points look.
 
     Parameters
@@ -322,6 +331,8 @@ def lens_directions(px, py, projection, R, half, rot, tilt):
         Azimuth of the top of the frame (of the level camera) [rad].
     tilt
         (3, 3) :func:`camera_rotation`, or None for a zenith-looking camera.
+    azimuth
+        False: a zenith-looking camera's azimuths are not needed (None is returned).
 
     Returns
     -------
@@ -336,6 +347,8 @@ def lens_directions(px, py, projection, R, half, rot, tilt):
     r = np.asarray(np.sqrt(np.square(px) + np.square(py)))
     theta, jac = _fisheye_theta(np.minimum(r, R, out=r) if projection != "rectilinear" else r,
                                 projection, R, half)
+    if tilt is None and not azimuth:
+        return theta, theta, None, jac
     # rot in [0, 2π) keeps arctan2 + rot within one turn of [0, 2π).
     phi = _wrap_2pi(np.arctan2(-px, -py) + float(np.mod(rot, 2 * np.pi)))
     if tilt is None:
@@ -437,6 +450,15 @@ def _fisheye_band(rows, cols, x, y, projection, R, half, rot, tilt, nodes, edge_
     """Fill rows ``rows`` × columns ``cols`` of :func:`fisheye_grid`'s arrays ``out`` in place."""
     zen, az, omega, upper, cosw = (a[rows, cols] for a in out)
     xb, yb = x[cols], y[rows]
+    if nodes == 1 and tilt is None:
+        # The centres in one compiled pass (the same formulas, in the same order); the rim's
+        # sub-points below as for any grid.
+        cut = np.zeros(zen.shape, dtype=np.bool_)
+        f = float(_focal(projection, R, half))
+        _centre_kernel()(xb, yb, PROJECTIONS.index(projection), float(R), f, f ** 2, float(np.mod(rot, 2 * np.pi)),
+                         zen, az, omega, upper, cosw, cut)
+        _integrate_rim(cut, xb, yb, projection, R, half, rot, tilt, edge_subdivisions, (omega, upper, cosw))
+        return
     if projection == "rectilinear":
         full = np.ones(zen.shape, dtype=bool)
         cut = np.zeros(zen.shape, dtype=bool)
@@ -456,22 +478,7 @@ def _fisheye_band(rows, cols, x, y, projection, R, half, rot, tilt, nodes, edge_
     del az_c
 
     def integrate(mask, offs, wts, clip):
-        idx = np.nonzero(mask)
-        if idx[0].size == 0:
-            return
-        step = max(1, 400000 // offs.size ** 2)
-        for start in range(0, idx[0].size, step):
-            ii, jj = idx[0][start:start + step], idx[1][start:start + step]
-            px = xb[jj][:, None, None] + offs[None, :, None]
-            py = yb[ii][:, None, None] + offs[None, None, :]
-            _, zw, _, jac = lens_directions(px, py, projection, R, half, rot, tilt)
-            w = jac * wts[None, :, None] * wts[None, None, :]
-            if clip:
-                w = np.where(np.square(px) + np.square(py) <= R * R, w, 0.0)
-            above = zw < np.pi / 2
-            omega[ii, jj] = w.sum(axis=(1, 2))
-            upper[ii, jj] = np.where(above, w, 0.0).sum(axis=(1, 2))
-            cosw[ii, jj] = np.where(above, w * np.cos(zw), 0.0).sum(axis=(1, 2))
+        _integrate(mask, offs, wts, clip, xb, yb, projection, R, half, rot, tilt, (omega, upper, cosw))
 
     if nodes == 1:
         # One Gauss point is the pixel's centre, already computed.
@@ -484,6 +491,109 @@ def _fisheye_band(rows, cols, x, y, projection, R, half, rot, tilt, nodes, edge_
     else:
         g, gw = np.polynomial.legendre.leggauss(nodes)
         integrate(full, 0.5 * g, 0.5 * gw, clip=False)
-    m = edge_subdivisions
+    _integrate_rim(cut, xb, yb, projection, R, half, rot, tilt, edge_subdivisions, (omega, upper, cosw))
+
+
+def _integrate(mask, offs, wts, clip, xb, yb, projection, R, half, rot, tilt, out):
+    """Sum the pixels ``mask`` of the band (columns ``xb``, rows ``yb``) over the sub-points
+    ``offs`` × ``offs`` [px] of weights ``wts`` into ``out`` = (omega, upper, cosw), in place;
+    ``clip``: only the sub-points inside the circle count."""
+    omega, upper, cosw = out
+    idx = np.nonzero(mask)
+    if idx[0].size == 0:
+        return
+    step = max(1, 400000 // offs.size ** 2)
+    for start in range(0, idx[0].size, step):
+        ii, jj = idx[0][start:start + step], idx[1][start:start + step]
+        px = xb[jj][:, None, None] + offs[None, :, None]
+        py = yb[ii][:, None, None] + offs[None, None, :]
+        # The sums need each sub-point's zenith only: no arctan2 for a zenith-looking camera.
+        _, zw, _, jac = lens_directions(px, py, projection, R, half, rot, tilt, azimuth=False)
+        w = jac * wts[None, :, None] * wts[None, None, :]
+        if clip:
+            w = np.where(np.square(px) + np.square(py) <= R * R, w, 0.0)
+        above = zw < np.pi / 2
+        omega[ii, jj] = w.sum(axis=(1, 2))
+        upper[ii, jj] = np.where(above, w, 0.0).sum(axis=(1, 2))
+        cosw[ii, jj] = np.where(above, w * np.cos(zw), 0.0).sum(axis=(1, 2))
+
+
+def _integrate_rim(cut, xb, yb, projection, R, half, rot, tilt, m, out):
+    """The pixels ``cut`` by the circle on an ``m`` × ``m`` midpoint grid (:func:`_integrate`)."""
     mid = (np.arange(m) + 0.5) / m - 0.5
-    integrate(cut, mid, np.full(m, 1.0 / m), clip=True)
+    _integrate(cut, mid, np.full(m, 1.0 / m), True, xb, yb, projection, R, half, rot, tilt, out)
+
+
+def _centres(xb, yb, code, R, f, f2, rot, zen, az, omega, upper, cosw, cut):  # pragma: no cover - compiled
+    """:func:`_fisheye_band` for one Gauss point (the pixel's centre) and a zenith-looking camera.
+
+    The formulas of :func:`lens_directions` and :func:`_fisheye_theta` for one pixel at a
+    time, in their order of operations (but an equisolid lens's cos θ, as 1 − 2 sin²(θ/2)) (``code`` = the projection's index in
+    :data:`PROJECTIONS`, ``f`` its focal length and ``f2`` = ``f ** 2`` [px, px²], ``rot``
+    in [0, 2π)): a pixel wholly inside the circle gets its centre's direction, Jacobian,
+    upper part and cosine weight; a pixel the circle cuts gets its (rim-clamped) centre's
+    direction and is marked in ``cut`` for the sub-point sums; the others are left alone.
+    Compiled by :func:`_centre_kernel`.
+    """
+    r2 = R * R
+    for i in range(yb.size):
+        y = yb[i]
+        ay = abs(y)
+        for j in range(xb.size):
+            x = xb[j]
+            ax = abs(x)
+            if code != 4:
+                full = (ax + 0.5) ** 2 + (ay + 0.5) ** 2 <= r2
+                if not full:
+                    if max(ax - 0.5, 0.0) ** 2 + max(ay - 0.5, 0.0) ** 2 >= r2:
+                        continue
+                    cut[i, j] = True
+            else:
+                full = True
+            r = math.sqrt(x * x + y * y)
+            cos_theta = math.nan
+            if code == 1:  # equidistant
+                r = min(r, R)
+                theta = r / f
+                jac = (math.sin(theta) / theta if theta > 1e-12 else 1.0) / f2
+            elif code == 2:  # equisolid
+                r = min(r, R)
+                s = min(max(r / (2 * f), 0.0), 1.0)
+                theta = 2 * math.asin(s)
+                cos_theta = 1.0 - 2.0 * (s * s)  # cos 2α = 1 − 2 sin²α: no cosine to evaluate
+                jac = 1.0 / f2
+            elif code == 3:  # stereographic
+                r = min(r, R)
+                theta = 2 * math.atan(r / (2 * f))
+                jac = math.cos(theta / 2) ** 4.0 / f2
+            else:  # rectilinear
+                theta = math.atan(r / f)
+                jac = math.cos(theta) ** 3.0 / f2
+            phi = math.atan2(-x, -y) + rot
+            if phi < 0:
+                phi += 2 * math.pi
+            if phi >= 2 * math.pi:
+                phi -= 2 * math.pi
+            zen[i, j] = theta
+            az[i, j] = phi
+            if full:
+                omega[i, j] = jac
+                if theta < math.pi / 2:
+                    upper[i, j] = jac
+                    cosw[i, j] = (math.cos(theta) if math.isnan(cos_theta) else cos_theta) * jac
+
+
+_KERNEL = []
+
+
+def _centre_kernel():
+    """:func:`_centres` compiled by numba (imported here: only a large RAW bracket's grid needs it).
+
+    ``cache=True`` keeps the machine code in ``__pycache__``; ``nogil``: the bands of
+    :func:`fisheye_grid` run on threads at once.
+    """
+    if not _KERNEL:
+        import numba
+
+        _KERNEL.append(numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy")(_centres))
+    return _KERNEL[0]
