@@ -451,13 +451,10 @@ def _fisheye_band(rows, cols, x, y, projection, R, half, rot, tilt, nodes, edge_
     zen, az, omega, upper, cosw = (a[rows, cols] for a in out)
     xb, yb = x[cols], y[rows]
     if nodes == 1 and tilt is None:
-        # The centres in one compiled pass (the same formulas, in the same order); the rim's
-        # sub-points below as for any grid.
-        cut = np.zeros(zen.shape, dtype=np.bool_)
+        # The centres, and the rim's sub-points, in one compiled pass.
         f = float(_focal(projection, R, half))
         _centre_kernel()(xb, yb, PROJECTIONS.index(projection), float(R), f, f ** 2, float(np.mod(rot, 2 * np.pi)),
-                         zen, az, omega, upper, cosw, cut)
-        _integrate_rim(cut, xb, yb, projection, R, half, rot, tilt, edge_subdivisions, (omega, upper, cosw))
+                         int(edge_subdivisions), zen, az, omega, upper, cosw)
         return
     if projection == "rectilinear":
         full = np.ones(zen.shape, dtype=bool)
@@ -524,51 +521,48 @@ def _integrate_rim(cut, xb, yb, projection, R, half, rot, tilt, m, out):
     _integrate(cut, mid, np.full(m, 1.0 / m), True, xb, yb, projection, R, half, rot, tilt, out)
 
 
-def _centres(xb, yb, code, R, f, f2, rot, zen, az, omega, upper, cosw, cut):  # pragma: no cover - compiled
+def _lens_point(r, code, R, f, f2):  # pragma: no cover - compiled
+    """:func:`_fisheye_theta` at one radius ``r`` [px]: (θ [rad], dω/dA [sr px⁻²], cos θ).
+
+    The same formulas in the same order (``code``: the projection's index in
+    :data:`PROJECTIONS`; ``f``, ``f2`` = ``f ** 2``: its focal length [px, px²]), but an
+    equisolid lens's cos θ is 1 − 2 sin²(θ/2), which needs no cosine.
+    """
+    if code == 1:  # equidistant
+        theta = min(r, R) / f
+        return theta, (math.sin(theta) / theta if theta > 1e-12 else 1.0) / f2, math.cos(theta)
+    if code == 2:  # equisolid
+        s = min(max(min(r, R) / (2 * f), 0.0), 1.0)
+        return 2 * math.asin(s), 1.0 / f2, 1.0 - 2.0 * (s * s)
+    if code == 3:  # stereographic
+        theta = 2 * math.atan(min(r, R) / (2 * f))
+        return theta, math.cos(theta / 2) ** 4.0 / f2, math.cos(theta)
+    theta = math.atan(r / f)  # rectilinear: the frame, not a circle, bounds it
+    return theta, math.cos(theta) ** 3.0 / f2, math.cos(theta)
+
+
+def _centres(xb, yb, code, R, f, f2, rot, m, zen, az, omega, upper, cosw):  # pragma: no cover - compiled
     """:func:`_fisheye_band` for one Gauss point (the pixel's centre) and a zenith-looking camera.
 
-    The formulas of :func:`lens_directions` and :func:`_fisheye_theta` for one pixel at a
-    time, in their order of operations (but an equisolid lens's cos θ, as 1 − 2 sin²(θ/2)) (``code`` = the projection's index in
-    :data:`PROJECTIONS`, ``f`` its focal length and ``f2`` = ``f ** 2`` [px, px²], ``rot``
-    in [0, 2π)): a pixel wholly inside the circle gets its centre's direction, Jacobian,
-    upper part and cosine weight; a pixel the circle cuts gets its (rim-clamped) centre's
-    direction and is marked in ``cut`` for the sub-point sums; the others are left alone.
-    Compiled by :func:`_centre_kernel`.
+    The formulas of :func:`lens_directions` and :func:`_fisheye_band` one pixel at a time
+    (:func:`_lens_point`; ``rot`` in [0, 2π)): a pixel wholly inside the circle gets its
+    centre's direction, Jacobian, upper part and cosine weight; a pixel the circle cuts
+    gets its (rim-clamped) centre's direction and the sums over its ``m`` × ``m`` midpoint
+    sub-points inside the circle; the others are left alone.  Compiled by
+    :func:`_centre_kernel`.
     """
     r2 = R * R
+    wt = 1.0 / m
     for i in range(yb.size):
         y = yb[i]
         ay = abs(y)
         for j in range(xb.size):
             x = xb[j]
             ax = abs(x)
-            if code != 4:
-                full = (ax + 0.5) ** 2 + (ay + 0.5) ** 2 <= r2
-                if not full:
-                    if max(ax - 0.5, 0.0) ** 2 + max(ay - 0.5, 0.0) ** 2 >= r2:
-                        continue
-                    cut[i, j] = True
-            else:
-                full = True
-            r = math.sqrt(x * x + y * y)
-            cos_theta = math.nan
-            if code == 1:  # equidistant
-                r = min(r, R)
-                theta = r / f
-                jac = (math.sin(theta) / theta if theta > 1e-12 else 1.0) / f2
-            elif code == 2:  # equisolid
-                r = min(r, R)
-                s = min(max(r / (2 * f), 0.0), 1.0)
-                theta = 2 * math.asin(s)
-                cos_theta = 1.0 - 2.0 * (s * s)  # cos 2α = 1 − 2 sin²α: no cosine to evaluate
-                jac = 1.0 / f2
-            elif code == 3:  # stereographic
-                r = min(r, R)
-                theta = 2 * math.atan(r / (2 * f))
-                jac = math.cos(theta / 2) ** 4.0 / f2
-            else:  # rectilinear
-                theta = math.atan(r / f)
-                jac = math.cos(theta) ** 3.0 / f2
+            full = code == 4 or (ax + 0.5) ** 2 + (ay + 0.5) ** 2 <= r2
+            if not full and max(ax - 0.5, 0.0) ** 2 + max(ay - 0.5, 0.0) ** 2 >= r2:
+                continue
+            theta, jac, cos_theta = _lens_point(math.sqrt(x * x + y * y), code, R, f, f2)
             phi = math.atan2(-x, -y) + rot
             if phi < 0:
                 phi += 2 * math.pi
@@ -580,7 +574,25 @@ def _centres(xb, yb, code, R, f, f2, rot, zen, az, omega, upper, cosw, cut):  # 
                 omega[i, j] = jac
                 if theta < math.pi / 2:
                     upper[i, j] = jac
-                    cosw[i, j] = (math.cos(theta) if math.isnan(cos_theta) else cos_theta) * jac
+                    cosw[i, j] = cos_theta * jac
+                continue
+            om = up = cw = 0.0
+            for a in range(m):
+                px = x + ((a + 0.5) / m - 0.5)
+                for b in range(m):
+                    py = y + ((b + 0.5) / m - 0.5)
+                    d2 = px * px + py * py
+                    if d2 > r2:
+                        continue
+                    t, jc, c = _lens_point(math.sqrt(d2), code, R, f, f2)
+                    w = jc * wt * wt
+                    om += w
+                    if t < math.pi / 2:
+                        up += w
+                        cw += w * c
+            omega[i, j] = om
+            upper[i, j] = up
+            cosw[i, j] = cw
 
 
 _KERNEL = []
@@ -590,10 +602,14 @@ def _centre_kernel():
     """:func:`_centres` compiled by numba (imported here: only a large RAW bracket's grid needs it).
 
     ``cache=True`` keeps the machine code in ``__pycache__``; ``nogil``: the bands of
-    :func:`fisheye_grid` run on threads at once.
+    :func:`fisheye_grid` run on threads at once.  :func:`_lens_point` is compiled first and
+    stands in for the Python function of that name (the kernel finds it among this
+    module's globals when it is compiled).
     """
     if not _KERNEL:
         import numba
 
-        _KERNEL.append(numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy")(_centres))
+        jit = numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy")
+        globals()["_lens_point"] = jit(_lens_point)
+        _KERNEL.append(jit(_centres))
     return _KERNEL[0]

@@ -2,7 +2,8 @@
 
 ``fisheye_grid(..., nodes=1)`` of an untilted camera (a large RAW bracket's grid) fills the pixels
 inside the circle in one compiled pass; its sums are pinned to those of the numpy pass it replaced
-(same formulas: the solid angles bit for bit, equisolid cosine weights to the rounding of cos θ).
+(same formulas: the centres bit for bit, the rim's sums in another order, equisolid cosine weights
+to the rounding of cos θ).
 """
 
 from __future__ import annotations
@@ -90,3 +91,25 @@ def test_a_180_degree_equisolid_circle_is_the_hemisphere():
     assert g.solid_angle.sum() == pytest.approx(2 * np.pi, rel=1e-5)
     assert g.upper_solid_angle.sum() == pytest.approx(2 * np.pi, rel=1e-5)
     assert g.cosine_weight.sum() == pytest.approx(np.pi, rel=1e-5)
+
+
+@pytest.mark.parametrize("case", ["equidistant 190", "stereographic 200", "equisolid off the frame"])
+def test_a_pixel_the_rim_cuts_sums_its_sub_points_inside(case):
+    kw = CASES[case][0]
+    g = _grid(case)
+    h, w = g.shape
+    cx, cy, R = kw.get("circle") or (w / 2.0, h / 2.0, min(h, w) / 2.0)
+    x = np.arange(w) + 0.5 - cx
+    y = np.arange(h) + 0.5 - cy
+    full = np.square(np.abs(x) + 0.5)[None, :] + np.square(np.abs(y) + 0.5)[:, None] <= R * R
+    ii, jj = np.nonzero(np.isfinite(g.zenith) & ~full)
+    mid = (np.arange(8) + 0.5) / 8 - 0.5
+    px = x[jj][:, None, None] + mid[None, :, None]
+    py = y[ii][:, None, None] + mid[None, None, :]
+    _, zen, _, jac = lens_directions(px, py, kw["projection"], R, math.radians(kw["fov_deg"]) / 2, 0.0, None)
+    wt = np.where(np.square(px) + np.square(py) <= R * R, jac / 64, 0.0)
+    above = zen < np.pi / 2
+    scale = g.solid_angle[ii, jj].max()
+    for got, want in ((g.solid_angle, wt), (g.upper_solid_angle, np.where(above, wt, 0.0)),
+                      (g.cosine_weight, np.where(above, wt * np.cos(zen), 0.0))):
+        np.testing.assert_allclose(got[ii, jj], want.sum(axis=(1, 2)), rtol=0, atol=1e-13 * scale)
