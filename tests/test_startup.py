@@ -96,6 +96,23 @@ def test_partial_read_solve_imports_no_decoder(demo_pair, sun):
     assert "rawpy" in mods and "colour" not in mods and "exifread" not in mods and "numba" not in mods
 
 
+def test_roi_solve_imports_no_segmentation(demo_pair):
+    """A solve with ROIs checks its regions (part lit? daylight's signature?) through
+    ``sunshade.image.checks`` and loads none of the segmentation's modules (issue 18: start-up)."""
+    d, _ = demo_pair
+    code = ("import sys\n"
+            "from sunshade.cli import run\n"
+            "code = run(sys.argv[1:])\n"
+            "print(code, sorted(m for m in sys.modules if m.startswith(('sunshade.image.segment', "
+            "'sunshade.image.checks', 'sunshade.app.auto'))))\n")
+    argv = ["solve", d / "lit.dng", d / "shadow.dng", "--lit-roi", "20,20,60,40", "--shadow-roi",
+            "100,60,60,40", "--sun-zenith", "30", "--json"]
+    r = subprocess.run([sys.executable, "-c", code, *map(str, argv)], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    last = r.stdout.strip().splitlines()[-1]
+    assert last == "0 ['sunshade.image.checks']", last
+
+
 def test_batch_parent_imports_no_numpy_and_its_workers_preload_the_first_solve(demo_pair, tmp_path):
     """``sunshade batch`` schedules from a light parent: its parser and a whole fixed-ROI run
     import no numpy, tifffile, rawpy or the solve pipeline there (the workers do, in their own

@@ -27,11 +27,11 @@ from sunshade.app.realsky import RunRequest, prepare_run, report_run
 from sunshade.app.result import Solution, compare_with_truth, reconcile_exposures
 from sunshade.app.sun import SunParams, infer
 from sunshade.errors import RegionError, UsageError
+from sunshade.image.checks import REASONS, bimodal_region, pair_signature
 from sunshade.image.colorimetry import camera_to_luminance
 from sunshade.image.exposure import apply_overrides
 from sunshade.image.regions import measure, place_roi
 from sunshade.image.samples import samples
-from sunshade.image.segment.evidence import REASONS, bimodal_region, pair_signature
 from sunshade.io.decode import read_image, read_raw_regions
 from sunshade.io.partial import FullDecodeNeeded
 from sunshade.io.response import parse_tone_curve

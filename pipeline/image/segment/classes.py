@@ -19,6 +19,7 @@ import numpy as np
 
 from sunshade.errors import RegionError
 from sunshade.image import ndi
+from sunshade.image.checks import histogram_valley
 from sunshade.image.colorimetry import camera_to_luminance
 from sunshade.image.robust import median
 from sunshade.image.segment.edges import disk_footprint
@@ -286,24 +287,6 @@ def clean_classes(lum: LogLuminance, clipped: np.ndarray, *, smooth: float,
                    dark_specks=dark_speck, bright_specks=bright_speck, n_shadow=n_sh, n_lit=n_lit,
                    n_usable=int(usable.sum()), shadow_median_log10=med_sh, lit_median_log10=med_lit,
                    contrast=10 ** (med_lit - med_sh) if n_sh and n_lit else math.inf)
-
-
-def histogram_valley(counts: np.ndarray, edges: np.ndarray, threshold_log10: float) -> float:
-    """Density at the threshold over the smaller class's peak, on the 5-bin smoothed histogram [1].
-
-    Parameters
-    ----------
-    counts, edges : numpy.ndarray
-        The histogram of :attr:`LogLuminance.histogram` [cells], [log10 units].
-    threshold_log10 : float
-        Otsu's threshold [log10 units].
-    """
-    dens = np.convolve(counts.astype(float), np.ones(5) / 5, mode="same")
-    centres_h = 0.5 * (edges[1:] + edges[:-1])
-    i_t = int(np.clip(np.searchsorted(centres_h, threshold_log10), 0, len(dens) - 1))
-    peak_lo = dens[:i_t].max() if i_t > 0 else 0.0
-    peak_hi = dens[i_t:].max()
-    return dens[max(i_t - 2, 0):i_t + 3].min() / max(min(peak_lo, peak_hi), 1e-12)
 
 
 def check_split(path: str, lum: LogLuminance, cls: Classes, *, min_region_fraction: float,
