@@ -98,13 +98,15 @@ def test_partial_read_solve_imports_no_decoder(demo_pair, sun):
 
 def test_roi_solve_imports_no_segmentation(demo_pair):
     """A solve with ROIs checks its regions (part lit? daylight's signature?) through
-    ``sunshade.image.checks`` and loads none of the segmentation's modules (issue 18: start-up)."""
+    ``sunshade.image.checks`` and loads none of the segmentation's modules; in the seed's world
+    (horizontal, uniform sky) it loads no CIE sky model either (issue 18: start-up)."""
     d, _ = demo_pair
     code = ("import sys\n"
             "from sunshade.cli import run\n"
             "code = run(sys.argv[1:])\n"
             "print(code, sorted(m for m in sys.modules if m.startswith(('sunshade.image.segment', "
-            "'sunshade.image.checks', 'sunshade.app.auto'))))\n")
+            "'sunshade.image.checks', 'sunshade.app.auto', 'sunshade.physics.skymodel', "
+            "'sunshade.physics.integrate'))))\n")
     argv = ["solve", d / "lit.dng", d / "shadow.dng", "--lit-roi", "20,20,60,40", "--shadow-roi",
             "100,60,60,40", "--sun-zenith", "30", "--json"]
     r = subprocess.run([sys.executable, "-c", code, *map(str, argv)], capture_output=True, text=True, cwd=ROOT)

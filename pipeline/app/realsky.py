@@ -16,20 +16,18 @@ import math
 import warnings
 from dataclasses import dataclass
 from datetime import datetime
+from typing import TYPE_CHECKING
 
+from sunshade import physics
 from sunshade.app import sunpos
 from sunshade.app.config import Settings
 from sunshade.app.sun import check_sun_zenith
 from sunshade.errors import PhysicsError, UsageError
 from sunshade.physics import colours, radiometry, solar
 from sunshade.physics.catalog import parse_sky
-from sunshade.physics.skymodel import (
-    Geometry,
-    SurfaceFacesAwayError,
-    diffuse_factors,
-    needs_sun_azimuth,
-    sun_solid_angle_general,
-)
+
+if TYPE_CHECKING:  # annotations only: the skies load on first use (physics/__init__.py)
+    from sunshade.physics.skymodel import Geometry
 
 __all__ = [
     "RunRequest",
@@ -145,7 +143,7 @@ def prepare_run(request: RunRequest, metadata=None, *, path=None) -> RunModel:
     Raises
     ------
     PhysicsError, UsageError
-        As :func:`sunshade.app.sunpos.resolve_sun_position` and :func:`diffuse_factors`;
+        As :func:`sunshade.app.sunpos.resolve_sun_position` and :func:`sunshade.physics.skymodel.diffuse_factors`;
         a tilted surface or CIE sky without the sun's azimuth is a UsageError.
     """
     r = request
@@ -156,17 +154,17 @@ def prepare_run(request: RunRequest, metadata=None, *, path=None) -> RunModel:
     seed_world = (r.surface_tilt_deg == 0.0 and parse_sky(r.sky) is None)
     geometry = None
     if not seed_world:
-        if pos.azimuth_deg is None and needs_sun_azimuth(pos.zenith_deg, r.sky, r.surface_tilt_deg):
+        if pos.azimuth_deg is None and physics.skymodel.needs_sun_azimuth(pos.zenith_deg, r.sky, r.surface_tilt_deg):
             raise UsageError(_NEEDS_AZIMUTH)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             try:
-                geometry = diffuse_factors(pos.zenith_deg, pos.azimuth_deg, sky=r.sky,
-                                           surface_tilt_deg=r.surface_tilt_deg,
-                                           surface_azimuth_deg=r.surface_azimuth_deg,
-                                           sky_view_factor=r.sky_view_factor,
-                                           ground_albedo=r.ground_albedo)
-            except SurfaceFacesAwayError as exc:
+                geometry = physics.skymodel.diffuse_factors(pos.zenith_deg, pos.azimuth_deg, sky=r.sky,
+                                                            surface_tilt_deg=r.surface_tilt_deg,
+                                                            surface_azimuth_deg=r.surface_azimuth_deg,
+                                                            sky_view_factor=r.sky_view_factor,
+                                                            ground_albedo=r.ground_albedo)
+            except physics.skymodel.SurfaceFacesAwayError as exc:
                 raise exc.with_hint("; check --surface-azimuth (clockwise from north)") from exc
         notes += [str(w.message) for w in caught]
     elif not pos.zenith_deg < 90.0:
@@ -322,7 +320,7 @@ def _clear_sky_check(pos, g, sun, sky_view_factor: float, notes, *, clear_range=
         x = max((k * sky_view_factor - 1.0) * math.pi / cos_z, 0.0)
     else:
         d_h = g.sky_diffuse_horizontal
-        x = max(float(sun_solid_angle_general(1.0, k, g)), 0.0)
+        x = max(float(physics.skymodel.sun_solid_angle_general(1.0, k, g)), 0.0)
     measured = d_h / (x * cos_z + d_h)
     pred = cs["diffuse_fraction"]
     out = dict(cs)

@@ -14,19 +14,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from sunshade import physics
 from sunshade.app.config import Settings
 from sunshade.errors import PhysicsError
 from sunshade.image.resample import bootstrap_means
 from sunshade.image.robust import percentile
 from sunshade.physics import radiometry
-from sunshade.physics.skymodel import (
-    Geometry,
-    sun_sky_luminance_ratio_general,
-    sun_solid_angle_general,
-)
+
+if TYPE_CHECKING:  # annotations only: the skies load on first use (physics/__init__.py)
+    from sunshade.physics.skymodel import Geometry
 
 __all__ = [
     "SunParams",
@@ -117,13 +117,13 @@ class SunResult:
 
 def _omega(rho, k, p: SunParams):
     if p.geometry is not None:
-        return sun_solid_angle_general(rho, k, p.geometry)
+        return physics.skymodel.sun_solid_angle_general(rho, k, p.geometry)
     return radiometry.sun_solid_angle(rho, k, p.zenith_deg, p.sky_view_factor)
 
 
 def _rho(omega, k, p: SunParams):
     if p.geometry is not None:
-        return sun_sky_luminance_ratio_general(omega, k, p.geometry)
+        return physics.skymodel.sun_sky_luminance_ratio_general(omega, k, p.geometry)
     return radiometry.sun_sky_luminance_ratio(omega, k, p.zenith_deg, p.sky_view_factor)
 
 
