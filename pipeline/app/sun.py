@@ -93,6 +93,17 @@ class SunParams:
 
 @dataclass(frozen=True)
 class SunResult:
+    """What :func:`infer` finds: k, the sun's share, Ω and its intervals, against the true sun.
+
+    The fields are those of the ``--json`` output (``sun_solid_angle_ci_sr`` there is
+    ``sun_solid_angle_ci95_sr``): the lit/shadow ratio k [1] and its interval, the sun's fraction
+    of the lit side's light and E_sun/E_sky [1], Ω [sr] with the intervals from the noise, from ρ
+    and both, the angular diameter [°], the verdicts of :class:`SunVerdict` (direct sun, resolved),
+    the interval's method [text], the true sun's Ω [sr] and diameter [°], the ρ the true sun
+    implies [1], the inference's :class:`SunParams`, its warnings [text], and the ρ measured when
+    Ω is given [1].
+    """
+
     ratio_lit_shadow: float
     ratio_lit_shadow_ci: tuple[float, float]
     sun_fraction: float
