@@ -14,19 +14,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from sunshade import physics
 from sunshade.app.config import Settings
 from sunshade.errors import PhysicsError
 from sunshade.image.resample import bootstrap_means
 from sunshade.image.robust import percentile
 from sunshade.physics import radiometry
-from sunshade.physics.skymodel import (
-    Geometry,
-    sun_sky_luminance_ratio_general,
-    sun_solid_angle_general,
-)
+
+if TYPE_CHECKING:  # annotations only: the skies load on first use (physics/__init__.py)
+    from sunshade.physics.skymodel import Geometry
 
 __all__ = [
     "SunParams",
@@ -93,6 +93,17 @@ class SunParams:
 
 @dataclass(frozen=True)
 class SunResult:
+    """What :func:`infer` finds: k, the sun's share, Ω and its intervals, against the true sun.
+
+    The fields are those of the ``--json`` output (``sun_solid_angle_ci_sr`` there is
+    ``sun_solid_angle_ci95_sr``): the lit/shadow ratio k [1] and its interval, the sun's fraction
+    of the lit side's light and E_sun/E_sky [1], Ω [sr] with the intervals from the noise, from ρ
+    and both, the angular diameter [°], the verdicts of :class:`SunVerdict` (direct sun, resolved),
+    the interval's method [text], the true sun's Ω [sr] and diameter [°], the ρ the true sun
+    implies [1], the inference's :class:`SunParams`, its warnings [text], and the ρ measured when
+    Ω is given [1].
+    """
+
     ratio_lit_shadow: float
     ratio_lit_shadow_ci: tuple[float, float]
     sun_fraction: float
@@ -117,13 +128,13 @@ class SunResult:
 
 def _omega(rho, k, p: SunParams):
     if p.geometry is not None:
-        return sun_solid_angle_general(rho, k, p.geometry)
+        return physics.skymodel.sun_solid_angle_general(rho, k, p.geometry)
     return radiometry.sun_solid_angle(rho, k, p.zenith_deg, p.sky_view_factor)
 
 
 def _rho(omega, k, p: SunParams):
     if p.geometry is not None:
-        return sun_sky_luminance_ratio_general(omega, k, p.geometry)
+        return physics.skymodel.sun_sky_luminance_ratio_general(omega, k, p.geometry)
     return radiometry.sun_sky_luminance_ratio(omega, k, p.zenith_deg, p.sky_view_factor)
 
 
