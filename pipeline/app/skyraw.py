@@ -413,6 +413,37 @@ def _circle(req: BracketRequest, lum_y, u: int) -> tuple[tuple[float, float, flo
 MIN_RIM_COVERAGE = 0.25
 
 
+def _annulus_tiles(x, y, rows, cols, r: float):
+    """Tiles (rows, cols, row-major) of the box ``rows`` x ``cols`` whose centre's squared
+    distance ``x² + y²`` lies strictly between (r - 0.75)² and (r + 0.75)².
+
+    The test is made only on each row's two runs of columns that can pass it (found by a
+    square root per row, widened by a tile so that rounding cannot leave one out), not on
+    the whole box: the same tiles, ~20 ms less on a 24 MP bracket.
+    """
+    c0, c1 = int(cols[0]), int(cols[-1])
+    ii = np.arange(int(rows[0]), int(rows[-1]) + 1)
+    y2 = np.square(y[ii])
+    cx = 0.5 - x[0]  # x[j] = j + 0.5 - cx
+    outer = np.sqrt(np.maximum((r + 0.75) ** 2 - y2, 0.0)) + 1.0
+    inner = np.sqrt(np.maximum(max(r - 0.75, 0.0) ** 2 - y2, 0.0)) - 1.0
+    a = np.maximum(np.ceil(cx - 0.5 - outer), c0).astype(np.intp)
+    b = np.minimum(np.floor(cx - 0.5 + outer), c1).astype(np.intp)
+    hole = inner > 0
+    left_end = np.where(hole, np.minimum(np.floor(cx - 0.5 - inner).astype(np.intp), b), b)
+    right_start = np.maximum(np.where(hole, np.ceil(cx - 0.5 + inner).astype(np.intp), b + 1), np.maximum(left_end + 1, a))
+    starts = np.column_stack([a, right_start]).ravel()
+    lengths = np.maximum(np.column_stack([left_end, b]).ravel() - starts + 1, 0)
+    offsets = np.cumsum(lengths) - lengths
+    total = int(lengths.sum())
+    jj = np.arange(total) - np.repeat(offsets - starts, lengths)
+    ii = np.repeat(np.repeat(ii, 2), lengths)
+    d2 = np.square(x[jj]) + np.square(y[ii])
+    near = d2 < (r + 0.75) ** 2
+    near &= d2 > max(r - 0.75, 0.0) ** 2
+    return ii[near], jj[near]
+
+
 def _rim_coverage(grid, circle, req: BracketRequest):
     """Drop from ``grid`` the tiles the rim barely touches; the rim tiles kept with each one's lit share.
 
@@ -437,13 +468,7 @@ def _rim_coverage(grid, circle, req: BracketRequest):
     if rows.size == 0 or cols.size == 0:
         none = np.zeros(0, dtype=np.intp)
         return (none, none, np.zeros(0, dtype=np.float32)), (none, none)
-    r0, c0 = int(rows[0]), int(cols[0])
-    d2 = np.square(x[c0:cols[-1] + 1])[None, :] + np.square(y[r0:rows[-1] + 1])[:, None]
-    near = d2 < (r + 0.75) ** 2
-    near &= d2 > max(r - 0.75, 0.0) ** 2
-    ii, jj = np.nonzero(near)
-    ii, jj = ii + r0, jj + c0
-    del d2, near
+    ii, jj = _annulus_tiles(x, y, rows, cols, r)
     _, _, _, jac = lens_directions(x[jj], y[ii], req.projection, r, math.radians(req.fov_deg) / 2, 0.0, None)
     with np.errstate(invalid="ignore", divide="ignore"):
         share = np.clip(grid.solid_angle[ii, jj] / jac, 0.0, 1.0)
