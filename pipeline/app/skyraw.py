@@ -287,6 +287,39 @@ def _longest_by_exif(paths, req: BracketRequest):
     return max(range(len(factors)), key=factors.__getitem__)
 
 
+class _SharedDecode:
+    """Frames decoded by whichever thread is free: each takes the next one not yet taken.
+
+    A thread that has other work first (the longest frame's circle and grid) joins when it is
+    done, so the decodes do not wait on one thread while the other idles.  Errors are kept
+    per frame and :meth:`images` raises the first frame's in ``paths`` order (what decoding
+    them in turn would raise), whichever thread met it first.
+    """
+
+    def __init__(self, paths, req: BracketRequest):
+        import itertools
+
+        self._paths, self._req = list(paths), req
+        self._next = itertools.count()  # next() on it is atomic under the GIL
+        self._out: list = [None] * len(self._paths)
+        self._err: list = [None] * len(self._paths)
+
+    def work(self) -> None:
+        while (i := next(self._next)) < len(self._paths):
+            if any(e is not None for e in self._err):
+                return  # a frame failed: the bracket fails, no more decoding
+            try:
+                self._out[i] = read_image(self._paths[i], max_megapixels=self._req.max_megapixels)
+            except Exception as exc:  # noqa: BLE001 - raised in order by images()
+                self._err[i] = exc
+
+    def images(self) -> list:
+        for exc in self._err:
+            if exc is not None:
+                raise exc
+        return self._out
+
+
 def _decode(paths, req: BracketRequest, n: int) -> list:
     """Decode ``paths`` on ``n`` threads (LibRaw's unpack releases the GIL), in order."""
     n = max(1, min(n, len(paths)))
@@ -330,7 +363,8 @@ def read_bracket(paths, req: BracketRequest, *, locate=None) -> Bracket:
     else:
         # The longest frame first: while the others decode on another thread, its preview
         # finds the image circle and the lens grid is computed.
-        rest = background(lambda: _decode(paths[:first] + paths[first + 1:], req, threads() - 1))
+        shared = _SharedDecode(paths[:first] + paths[first + 1:], req)
+        rest = [background(shared.work) for _ in range(max(threads() - 1, 1))]
         try:
             img = read_image(paths[first], max_megapixels=req.max_megapixels)
             # Its own matrix and orientation stand for the first frame's, checked below; what
@@ -339,9 +373,11 @@ def read_bracket(paths, req: BracketRequest, *, locate=None) -> Bracket:
                 early = (_located(img, img, locate), _located_key(img, img))
             except Exception as exc:  # noqa: BLE001 - re-raised below when the guess was right
                 early = (exc, _located_key(img, img))
+            shared.work()  # then the frames no other thread has taken yet
         finally:
-            rest.wait()
-        others = rest.result()
+            for t in rest:
+                t.wait()
+        others = shared.images()
         images = others[:first] + [img] + others[first:]
     _check_matching(images)
     warnings: list[str] = []

@@ -9,6 +9,7 @@ latitude-longitude grid, independently of the lens grid the measurement uses.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -208,3 +209,29 @@ def test_a_linear_raw_dng_frame(tmp_path):
     assert d["circle"]["radius_px"] == pytest.approx(100.0, abs=0.5)
     assert d["tile_px"] == 1
     assert m.sun_found and m.sun_zenith_deg < 1.0
+
+
+def test_damaged_frames_report_the_first_in_order_whichever_thread_decodes_them(tmp_path):
+    """The frames other than the longest are decoded by whichever thread is free; the error
+    raised is the first damaged frame's in the order given, as decoding them in turn would."""
+    from sunshade.app import skyraw
+    from sunshade.concurrency import limit_threads
+
+    spec = SkyBracketSpec(**SMALL, frames=4)
+    paths, truth = render_sky_bracket(spec, tmp_path)
+    req = BracketRequest(projection=spec.projection, fov_deg=spec.fov_deg, nd_stops=truth["nd"])
+    longest = skyraw._longest_by_exif(paths, req)
+    assert longest is not None
+    damaged = [p for i, p in enumerate(paths) if i != longest][1:]
+    for p in damaged:
+        data = Path(p).read_bytes()
+        Path(p).write_bytes(data[: len(data) // 3])
+    before = limit_threads(2)
+    try:
+        for _ in range(4):
+            with pytest.raises(UnreadableFileError) as err:
+                measure_bracket(paths, req)
+            assert Path(damaged[0]).name in str(err.value)
+            assert Path(damaged[1]).name not in str(err.value)
+    finally:
+        limit_threads(before)
