@@ -322,13 +322,9 @@ class _SharedDecode:
 
 def _decode(paths, req: BracketRequest, n: int) -> list:
     """Decode ``paths`` on ``n`` threads (LibRaw's unpack releases the GIL), in order."""
-    n = max(1, min(n, len(paths)))
-    parts = parallel(*[(lambda part=paths[i::n]: [read_image(p, max_megapixels=req.max_megapixels)
-                                                  for p in part]) for i in range(n)])
-    images = [None] * len(paths)
-    for i, part in enumerate(parts):
-        images[i::n] = part
-    return images
+    shared = _SharedDecode(paths, req)
+    parallel(*[shared.work] * max(1, min(n, len(paths))))
+    return shared.images()
 
 
 def read_bracket(paths, req: BracketRequest, *, locate=None) -> Bracket:
