@@ -303,6 +303,9 @@ def main() -> int:
         gc.disable()
         try:
             importlib.import_module(COMMANDS[command].module)
+        except KeyboardInterrupt:  # Ctrl-C while ~180 modules load: the same line as in run()
+            print("sunshade: interrupted", file=sys.stderr)
+            return EXIT_INTERRUPTED
         except Exception:  # run() imports it again and reports the error its own way
             pass
         finally:

@@ -41,6 +41,7 @@ References
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -396,6 +397,7 @@ def _merge_tiles(raws, n_frames, order, black, thr, flat, inv_k, k, floor, shot,
 
 
 _KERNEL = []
+_KERNEL_LOCK = threading.Lock()
 
 
 def _kernel():
@@ -405,15 +407,18 @@ def _kernel():
     merge of each kind of bracket (frame count, sample type) compiles it once, later
     processes load it.  ``nogil``: the caller's threads merge bands of rows at once.
     """
-    if not _KERNEL:
-        import numba
+    # Under a lock: two threads' first merges would both rebind the helpers below, and numba
+    # refuses to jit a function that is already jitted.
+    with _KERNEL_LOCK:
+        if not _KERNEL:
+            import numba
 
-        jit = numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy")
-        # The kernel's helpers are compiled first and stand in for the Python functions of the
-        # same name (the kernel finds them among this module's globals when it is compiled).
-        for name in ("_sum_products", "_tile_rgb"):
-            globals()[name] = jit(globals()[name])
-        _KERNEL.append(jit(_merge_tiles))
+            jit = numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy")
+            # The kernel's helpers are compiled first and stand in for the Python functions of
+            # the same name (the kernel finds them among this module's globals when compiled).
+            for name in ("_sum_products", "_tile_rgb"):
+                globals()[name] = jit(globals()[name])
+            _KERNEL.append(jit(_merge_tiles))
     return _KERNEL[0]
 
 
@@ -501,6 +506,12 @@ def merge_bracket(frames, *, inside=None, gains=None, scale=None, colours=None,
     samples = [fr.samples for fr in frames]
     if len({a.flags.c_contiguous for a in samples}) > 1:
         samples = [np.ascontiguousarray(a) for a in samples]
+    if len({a.flags.writeable for a in samples}) > 1:
+        # numba types a read-only array apart from a writable one, and a tuple of both cannot
+        # be indexed at run time: read-only views of them all (the kernel only reads them).
+        samples = [a.view() for a in samples]
+        for a in samples:
+            a.flags.writeable = False
     # The frames as one tuple of a power-of-two length (padded with the first): a compiled
     # kernel serves brackets of 3 and 4 frames alike.
     raws = tuple(samples) + (samples[0],) * ((1 << (n_frames - 1).bit_length()) - n_frames)

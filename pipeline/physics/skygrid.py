@@ -13,6 +13,7 @@ those of :mod:`sunshade.app.sky` (docs/sky.md).
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
 from itertools import pairwise
 
@@ -596,6 +597,7 @@ def _centres(xb, yb, code, R, f, f2, rot, m, zen, az, omega, upper, cosw):  # pr
 
 
 _KERNEL = []
+_KERNEL_LOCK = threading.Lock()
 
 
 def _centre_kernel():
@@ -606,10 +608,13 @@ def _centre_kernel():
     stands in for the Python function of that name (the kernel finds it among this
     module's globals when it is compiled).
     """
-    if not _KERNEL:
-        import numba
+    # Under a lock: the bands' threads call this at once on a process's first grid, and two
+    # would both rebind _lens_point (numba refuses to jit a function that is already jitted).
+    with _KERNEL_LOCK:
+        if not _KERNEL:
+            import numba
 
-        jit = numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy")
-        globals()["_lens_point"] = jit(_lens_point)
-        _KERNEL.append(jit(_centres))
+            jit = numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy")
+            globals()["_lens_point"] = jit(_lens_point)
+            _KERNEL.append(jit(_centres))
     return _KERNEL[0]

@@ -192,3 +192,33 @@ def test_only_inside_merges_the_inside_tiles_alone():
     assert only.gap_fraction == full.gap_fraction
     with pytest.raises(ValueError, match="only_inside"):
         merge_bracket(frames, inside=disc, colours=(0, 1, 1, 2), only_inside=True)
+
+
+def test_read_only_and_writable_frames_merge_alike():
+    """A caller's read-only mosaic beside writable ones (numba types them apart) merges as all writable."""
+    rng = np.random.default_rng(5)
+    x = np.geomspace(5.0, 5e4, 64 * 48).reshape(64, 48)
+    frames = _frames(x, [4.0, 1.0, 0.25], rng=rng)
+    want = merge_bracket(frames)
+    frames[1].samples.flags.writeable = False
+    got = merge_bracket(frames)
+    assert np.array_equal(got.planes[0], want.planes[0])
+    assert np.array_equal(got.clipped_all[0], want.clipped_all[0])
+
+
+@pytest.mark.parametrize("name", ["sunshade.image.bracket:_kernel", "sunshade.physics.skygrid:_centre_kernel"])
+def test_the_first_kernel_call_from_several_threads_at_once(name):
+    """A process's first merges (or grid bands) call the compiler on several threads at once:
+    the helpers are jitted once, under a lock (numba refuses to jit a jitted function)."""
+    import subprocess
+    import sys
+
+    mod, fn = name.split(":")
+    code = ("import sys, threading, importlib\nsys.setswitchinterval(1e-6)\n"
+            f"f = getattr(importlib.import_module({mod!r}), {fn!r})\nerrs = []\n"
+            "def run():\n    try:\n        f()\n    except Exception as e:\n        errs.append(repr(e))\n"
+            "ts = [threading.Thread(target=run) for _ in range(4)]\n"
+            "[t.start() for t in ts]\n[t.join() for t in ts]\nprint(errs)\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.strip() == "[]"
