@@ -43,8 +43,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 # As the ``sunshade`` console script and a batch worker run: BLAS/OpenMP pools at one thread
 # (unless set), before numpy loads.  The floor process inherits it; it does no BLAS work.
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
+from sunshade.concurrency import one_library_thread  # noqa: E402  (no numpy: before it loads)
+
+one_library_thread()
 CACHE = ROOT / "benchmarks" / ".cache" / "single_24mp"
 RESULTS = ROOT / "benchmarks" / "results"
 SAMPLE = ROOT.parent / "shared" / "samples" / "blackmagic-pocket4k-lake.dng"

@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import os
 import shutil
 import statistics
 import sys
@@ -39,8 +38,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 # As the ``sunshade`` console script runs (``cli.main``): BLAS/OpenMP pools at one thread
 # (unless set), before numpy loads; the floor in this process does no BLAS work.
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
+from sunshade.concurrency import one_library_thread  # noqa: E402  (no numpy: before it loads)
+
+one_library_thread()
 
 from sunshade.app.skyraw import BracketRequest, measure_bracket  # noqa: E402
 from sunshade.synthetic.skybracket import SkyBracketSpec, render_sky_bracket  # noqa: E402

@@ -18,6 +18,7 @@ __all__ = [
     "background",
     "preload",
     "LIBRARY_THREAD_VARS",
+    "one_library_thread",
     "TWO_THREAD_MIN_CELLS",
     "TWO_THREAD_MIN_SAMPLES",
 ]
@@ -147,6 +148,18 @@ def preload(*modules: str):
 #: Environment variables that set BLAS/OpenMP thread pools: pinned to 1 in a batch
 #: worker, since N workers on N cores with threads inside each would oversubscribe them.
 LIBRARY_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def one_library_thread(env=None):
+    """Set :data:`LIBRARY_THREAD_VARS` to 1 in ``env`` (None: ``os.environ``), keeping any already set.
+
+    sunshade runs its own threads; a BLAS/OpenMP pool on top of them only spins. It must be
+    set before numpy loads in the process concerned: its pool starts then.
+    """
+    env = os.environ if env is None else env
+    for var in LIBRARY_THREAD_VARS:
+        env.setdefault(var, "1")
+    return env
 
 
 #: Whole-grid numpy passes on the segmentation's cells (the two classes' distance

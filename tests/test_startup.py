@@ -181,3 +181,12 @@ def test_console_script_pins_blas_threads_before_numpy(given):
     assert r.returncode == 0, r.stderr
     lines = [line for line in r.stdout.splitlines() if not line.startswith("sunshade ")]
     assert lines == [f"{given} False", str(given), given or "1"], r.stdout
+
+
+def test_one_library_thread_sets_only_what_is_unset():
+    from sunshade.concurrency import LIBRARY_THREAD_VARS, one_library_thread
+
+    env = {"OPENBLAS_NUM_THREADS": "3", "PATH": "/bin"}
+    assert one_library_thread(env) is env
+    assert env == {"PATH": "/bin", "OPENBLAS_NUM_THREADS": "3",
+                   **{v: "1" for v in LIBRARY_THREAD_VARS if v != "OPENBLAS_NUM_THREADS"}}

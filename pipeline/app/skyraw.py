@@ -24,6 +24,7 @@ for the synthetic camera and nominal (often within ±30 %) for a real one;
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -297,8 +298,6 @@ class _SharedDecode:
     """
 
     def __init__(self, paths, req: BracketRequest):
-        import itertools
-
         self._paths, self._req = list(paths), req
         self._next = itertools.count()  # next() on it is atomic under the GIL
         self._out: list = [None] * len(self._paths)

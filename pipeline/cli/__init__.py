@@ -21,7 +21,7 @@ import warnings
 from typing import NamedTuple
 
 from sunshade._version import __version__
-from sunshade.concurrency import LIBRARY_THREAD_VARS
+from sunshade.concurrency import one_library_thread
 from sunshade.errors import (
     EXIT_INTERNAL,
     EXIT_INTERRUPTED,
@@ -286,18 +286,16 @@ def _run(argv, debug) -> int:
 
 def main() -> int:
     """The ``sunshade`` console script: :func:`run` in a process of its own."""
+    # BLAS's pool on top of sunshade's own threads spins on the tiny products of colour
+    # conversion. At one thread, side by side (6 rounds, loaded 2-core machine): a 24 MP
+    # automatic solve 1.21 vs 1.38 s of CPU, a pair 0.58 vs 0.65 s, a panorama 0.62 vs 0.77 s,
+    # a 5-frame bracket 2.81 vs 2.86 s, none slower in wall. Only here: run() called from
+    # Python leaves the caller's pools alone.
+    one_library_thread()
     # The command's modules (numpy and the pipeline: ~180 of them) are imported with the cyclic
     # garbage collector paused: imports leave no cyclic garbage, yet it passed over the new
     # objects ~50 times in a ROI solve's start-up (~5-10 ms of CPU). Only here, where the
     # process is the command's own: run() called from Python leaves the collector alone.
-    # sunshade runs its own threads (bands of rows on two cores); BLAS's pool on top of them
-    # spins on the tiny products of colour conversion. At one thread, side by side (6 rounds,
-    # loaded 2-core machine): a 24 MP automatic solve 1.21 vs 1.38 s of CPU, a pair 0.58 vs
-    # 0.65 s, a panorama 0.62 vs 0.77 s, a 5-frame bracket 2.81 vs 2.86 s, none slower in wall.
-    # Set before numpy loads (its pool starts then); a user's own setting is kept. Only here:
-    # run() called from Python leaves the caller's pools alone.
-    for var in LIBRARY_THREAD_VARS:
-        os.environ.setdefault(var, "1")
     command = next((a for a in sys.argv[1:] if not a.startswith("-")), None)
     if command in COMMANDS and gc.isenabled():
         gc.disable()

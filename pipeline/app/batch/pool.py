@@ -15,7 +15,7 @@ import time
 from typing import Iterator
 
 from sunshade.app.batch.tasks import Task, error_row
-from sunshade.concurrency import LIBRARY_THREAD_VARS
+from sunshade.concurrency import LIBRARY_THREAD_VARS, one_library_thread
 from sunshade.errors import EXIT_INTERNAL, UsageError, one_line, quote
 
 
@@ -29,8 +29,7 @@ def _one_library_thread():
     as it was afterwards.
     """
     before = {var: os.environ.get(var) for var in LIBRARY_THREAD_VARS}
-    for var in LIBRARY_THREAD_VARS:
-        os.environ.setdefault(var, "1")
+    one_library_thread()
     try:
         yield
     finally:
@@ -192,9 +191,7 @@ class _Helper:
         import subprocess
 
         if self.proc is None or self.proc.poll() is not None:
-            env = dict(os.environ)
-            for var in LIBRARY_THREAD_VARS:
-                env.setdefault(var, "1")
+            env = one_library_thread(dict(os.environ))
             self.proc = subprocess.Popen(
                 [sys.executable, "-c", "from sunshade.app.batch.worker import helper_main; helper_main()"],
                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)

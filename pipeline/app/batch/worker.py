@@ -21,7 +21,7 @@ from sunshade.app import sunpos
 from sunshade.app.batch.tasks import Task, error_row
 from sunshade.app.result import read_truth
 from sunshade.app.solve import solve
-from sunshade.concurrency import LIBRARY_THREAD_VARS, limit_threads
+from sunshade.concurrency import limit_threads, one_library_thread
 from sunshade.errors import (
     EXIT_INTERNAL,
     EXIT_PHYSICS,
@@ -194,9 +194,8 @@ def worker_main(conn) -> None:
     """A pool worker: run the tasks the parent sends, one at a time, until told to stop."""
     # Ctrl-C reaches the whole process group; the parent decides how to stop.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    for var in LIBRARY_THREAD_VARS:
-        # N workers on N cores: BLAS/OpenMP threads inside each would oversubscribe them.
-        os.environ.setdefault(var, "1")
+    # N workers on N cores: BLAS/OpenMP threads inside each would oversubscribe them.
+    one_library_thread()
     while True:
         try:
             task = conn.recv()
